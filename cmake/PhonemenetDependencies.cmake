@@ -1,0 +1,16 @@
+# All third-party dependencies, found once. Also used (as a copy) by the installed
+# phonemenetConfig.cmake so that downstream projects resolve the same targets.
+find_package(Torch REQUIRED)
+find_package(OpenMesh REQUIRED)          # Debian's OpenMesh ships no version file
+find_package(yaml-cpp 0.7 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(SndFile QUIET CONFIG)
+if(NOT TARGET SndFile::sndfile)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(PHONEMENET_SNDFILE REQUIRED IMPORTED_TARGET sndfile)
+  add_library(SndFile::sndfile INTERFACE IMPORTED GLOBAL)
+  target_link_libraries(SndFile::sndfile INTERFACE PkgConfig::PHONEMENET_SNDFILE)
+endif()
+find_package(Flite REQUIRED)

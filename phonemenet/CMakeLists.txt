@@ -1,0 +1,22 @@
+# Library `phonemenet`: core, formats, text, modules, train, infer, export.
+# Each folder lists its own sources in sources.cmake (explicit lists, no globbing).
+add_library(phonemenet STATIC)
+add_library(phonemenet::phonemenet ALIAS phonemenet)
+add_dependencies(phonemenet phonemenet_version_stamp)
+
+include(core/sources.cmake)
+include(formats/sources.cmake)
+include(text/sources.cmake)
+include(modules/sources.cmake)
+
+target_include_directories(phonemenet PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+  $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/generated>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_definitions(phonemenet PRIVATE
+  PHONEMENET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(phonemenet
+  PUBLIC torch yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json
+  PRIVATE OpenMeshCore SndFile::sndfile Flite::Flite ${CMAKE_DL_LIBS})
+phonemenet_warnings(phonemenet)
+phonemenet_pch(phonemenet)

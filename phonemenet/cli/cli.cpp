@@ -1,0 +1,91 @@
+#include "phonemenet/cli/cli.h"
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <iostream>
+
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/log.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/core/version_stamp.h"
+
+namespace phonemenet::cli {
+
+std::function<int()> not_implemented(const std::string& name) {
+  return [name]() {
+    std::fprintf(stderr, "error: %s is not implemented yet\n", name.c_str());
+    return 1;
+  };
+}
+
+std::string version_text() {
+  BlasInfo blas = detect_blas(true);
+  std::string s = std::string("phonemenet ") + PHONEMENET_VERSION + " (" + PHONEMENET_GIT_DESCRIBE + ")\n";
+  s += "libtorch " + torch_version() + "\n";
+  s += "BLAS " + blas.str() + "\n";
+  if (blas.reference) {
+    std::fprintf(
+        stderr,
+        "warning: the reference BLAS is loaded (%s); GEMMs run ~50x slower. Install "
+        "libopenblas0-openmp and select it: update-alternatives --config libblas.so.3-x86_64-linux-gnu\n",
+        blas.library.c_str());
+  }
+  return s;
+}
+
+int run_cli(int argc, const char* const* argv) {
+  Context ctx;
+  CLI::App app{"PhonemeNet: text-driven 3D facial animation", "phonemenet"};
+  app.set_version_flag(
+      "--version", [] { return version_text(); }, "Print version, libtorch and BLAS, then exit");
+  int verbose = 0;
+  bool quiet = false;
+  app.add_flag("-v,--verbose", verbose, "More log output (-v debug, -vv trace)");
+  app.add_flag("-q,--quiet", quiet, "Only warnings and errors on stderr");
+  app.add_option("--threads", ctx.threads, "Intra-op threads (overrides run.threads; 0 = all cores)")
+      ->check(CLI::Range(0, 1024));
+  app.require_subcommand(1);
+  app.fallthrough();
+
+  add_data_commands(app, ctx);
+  add_text_commands(app, ctx);
+  add_model_commands(app, ctx);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    std::fprintf(stderr, "Run with --help for usage.\n");
+    return 2;
+  }
+  ctx.verbosity = quiet ? -1 : verbose;
+  init_logging(ctx.verbosity);
+  if (ctx.threads > 0) set_threads(ctx.threads);
+  if (!ctx.action) {
+    std::fprintf(stderr, "error: no command given\n%s", app.help().c_str());
+    return 2;
+  }
+  try {
+    return ctx.action();
+  } catch (const std::exception& e) {
+    std::fflush(stdout);
+    std::fprintf(stderr, "error: %s\n", describe_exception(e).c_str());
+    return 1;
+  }
+}
+
+int run_cli(const std::vector<std::string>& args) {
+  std::vector<const char*> argv{"phonemenet"};
+  for (const auto& a : args) argv.push_back(a.c_str());
+  return run_cli(static_cast<int>(argv.size()), argv.data());
+}
+
+}  // namespace phonemenet::cli

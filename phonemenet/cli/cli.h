@@ -1,0 +1,39 @@
+#pragma once
+/// The `phonemenet` command line (CLI11). `run_cli` is the whole program: it parses,
+/// runs one command, catches every exception, prints one `error: ...` line and
+/// returns the exit code (0 ok, 1 error, 2 bad usage). Tests call it in-process.
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace CLI {
+class App;
+}
+
+namespace phonemenet::cli {
+
+/// Options shared by all subcommands and the action chosen by the parser.
+struct Context {
+  int verbosity = 0;            ///< -v count (negative with --quiet)
+  int threads = 0;              ///< --threads; 0 = from config / all cores
+  std::function<int()> action;  ///< set by the chosen subcommand's callback
+};
+
+/// Registers `data synth|inspect|prepare` (commands_data.cpp).
+void add_data_commands(CLI::App& app, Context& ctx);
+/// Registers `g2p` (commands_text.cpp).
+void add_text_commands(CLI::App& app, Context& ctx);
+/// Registers `train`, `evaluate`, `synthesize`, `render` (commands_model.cpp).
+void add_model_commands(CLI::App& app, Context& ctx);
+
+/// An action for a command that has not landed yet: prints
+/// "error: <name> is not implemented yet" and returns 1.
+std::function<int()> not_implemented(const std::string& name);
+
+/// Text of `phonemenet --version`: version + git describe, libtorch, BLAS in use.
+std::string version_text();
+
+int run_cli(int argc, const char* const* argv);
+int run_cli(const std::vector<std::string>& args);  ///< args without argv[0]
+
+}  // namespace phonemenet::cli

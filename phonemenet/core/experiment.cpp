@@ -1,0 +1,69 @@
+#include "phonemenet/core/experiment.h"
+
+#include "phonemenet/core/errors.h"
+
+namespace phonemenet {
+
+DataConfig data_config_from(ConfigReader& r) {
+  DataConfig c;
+  c.root = r.required<std::string>("root");
+  c.format = r.choice("format", c.format, {"arkit", "beat", "meshes", "vocaset"});
+  c.rig = r.get<std::string>("rig", c.rig);
+  c.fps = r.get<int>("fps", c.fps);
+  if (c.fps <= 0 || c.fps > 240) r.fail("fps", "expected 1..240, got " + std::to_string(c.fps));
+  c.max_frames = r.get<int>("max_frames", c.max_frames);
+  if (c.max_frames < 1)
+    r.fail("max_frames", "expected a positive frame count, got " + std::to_string(c.max_frames));
+  r.finish();
+  return c;
+}
+
+RunConfig run_config_from(ConfigReader& r) {
+  RunConfig c;
+  c.dir = r.get<std::string>("dir", c.dir);
+  if (c.dir.empty()) r.fail("dir", "must not be empty");
+  c.seed = r.get<int64_t>("seed", c.seed);
+  c.threads = r.get<int>("threads", c.threads);
+  if (c.threads < 0 || c.threads > 1024)
+    r.fail("threads", "expected 0 (all cores) or 1..1024, got " + std::to_string(c.threads));
+  c.device = r.get<std::string>("device", c.device);
+  const bool cuda = c.device == "cuda" || (c.device.rfind("cuda:", 0) == 0 && c.device.size() > 5 &&
+                                           c.device.find_first_not_of("0123456789", 5) == std::string::npos);
+  if (c.device != "cpu" && !cuda) r.fail("device", "expected cpu, cuda or cuda:N, got " + quote(c.device));
+  r.finish();
+  return c;
+}
+
+ExperimentConfig experiment_from_source(const ConfigSource& source) {
+  ConfigReader root(source);
+  ExperimentConfig cfg;
+  cfg.source_file = source.main_file;
+  {
+    ConfigReader data = root.section("data");
+    cfg.data = data_config_from(data);
+  }
+  {
+    // Filled in by the model issues; until then the section takes no keys.
+    ConfigReader model = root.section("model");
+    model.finish();
+  }
+  {
+    ConfigReader train = root.section("train");
+    train.finish();
+  }
+  {
+    ConfigReader run = root.section("run");
+    cfg.run = run_config_from(run);
+  }
+  root.finish();
+  cfg.resolved_yaml = emit_yaml(root.resolved());
+  return cfg;
+}
+
+ExperimentConfig load_experiment(const std::string& path, const std::vector<std::string>& overrides) {
+  ConfigSource src = load_config_file(path);
+  for (const auto& o : overrides) apply_override(src, o);
+  return experiment_from_source(src);
+}
+
+}  // namespace phonemenet

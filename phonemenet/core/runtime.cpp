@@ -1,0 +1,145 @@
+#include "phonemenet/core/runtime.h"
+
+#include <ATen/Context.h>
+#include <ATen/Parallel.h>
+#include <climits>
+#include <dlfcn.h>
+#include <spdlog/spdlog.h>
+#include <torch/cuda.h>
+#include <torch/types.h>
+#include <torch/utils.h>
+#include <torch/version.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <thread>
+
+#include "phonemenet/core/errors.h"
+
+namespace phonemenet {
+
+std::string BlasInfo::str() const {
+  std::string s = name;
+  if (!library.empty()) s += " [" + library + "]";
+  if (gflops > 0) {
+    char buf[64];
+    std::snprintf(buf, sizeof(buf), ", %.1f GFLOP/s sgemm 256", gflops);
+    s += buf;
+  }
+  return s;
+}
+
+std::string torch_version() {
+  return TORCH_VERSION;
+}
+
+namespace runtime_detail {
+
+std::string library_of(const char* symbol) {
+  void* sym = dlsym(RTLD_DEFAULT, symbol);
+  if (!sym) return "";
+  Dl_info dl{};
+  if (!dladdr(sym, &dl) || !dl.dli_fname) return "";
+  char resolved[PATH_MAX];
+  return realpath(dl.dli_fname, resolved) ? std::string(resolved) : std::string(dl.dli_fname);
+}
+
+}  // namespace runtime_detail
+
+BlasInfo detect_blas(bool probe) {
+  BlasInfo info;
+  info.name = "unknown";
+  info.library = runtime_detail::library_of("sgemm_");
+  // Judge by the library that defines sgemm_ itself: OpenBLAS's LAPACK may be loaded
+  // (and export openblas_get_config) while the reference BLAS answers sgemm_.
+  using ConfigFn = char* (*)();
+  ConfigFn openblas_config = nullptr;
+  if (!info.library.empty()) {
+    if (void* handle = dlopen(info.library.c_str(), RTLD_NOW | RTLD_NOLOAD)) {
+      openblas_config = reinterpret_cast<ConfigFn>(dlsym(handle, "openblas_get_config"));
+      dlclose(handle);
+    }
+  }
+  if (openblas_config) {
+    std::string cfg = openblas_config();
+    info.name = cfg.rfind("OpenBLAS", 0) == 0 ? cfg : "OpenBLAS " + cfg;
+    auto sp = info.name.find(' ', 9);  // keep "OpenBLAS x.y.z", drop the build flags
+    if (sp != std::string::npos) info.name = info.name.substr(0, sp);
+    if (info.library.find("openmp") != std::string::npos)
+      info.name += " (openmp)";
+    else if (info.library.find("pthread") != std::string::npos)
+      info.name += " (pthread)";
+    else if (info.library.find("serial") != std::string::npos)
+      info.name += " (serial)";
+  } else if (!runtime_detail::library_of("MKL_Get_Version").empty() &&
+             runtime_detail::library_of("MKL_Get_Version") == info.library) {
+    info.name = "MKL";
+  } else if (!runtime_detail::library_of("bli_info_get_version_str").empty() &&
+             runtime_detail::library_of("bli_info_get_version_str") == info.library) {
+    info.name = "BLIS";
+  } else if (!info.library.empty() && (info.library.find("/blas/") != std::string::npos ||
+                                       info.library.find("libblas.so") != std::string::npos ||
+                                       info.library.find("librefblas") != std::string::npos)) {
+    info.name = "reference BLAS (netlib)";
+    info.reference = true;
+  }
+  if (probe) {
+    try {
+      torch::NoGradGuard no_grad;
+      auto gen = at::detail::createCPUGenerator(1234);
+      torch::Tensor a = at::randn({256, 256}, gen), b = at::randn({256, 256}, gen);
+      torch::Tensor c = torch::mm(a, b);  // warm-up
+      int reps = 0;
+      auto t0 = std::chrono::steady_clock::now();
+      double elapsed = 0;
+      do {
+        c = torch::mm(a, b);
+        ++reps;
+        elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      } while (elapsed < 0.05 && reps < 2000);
+      info.gflops = 2.0 * 256 * 256 * 256 * reps / elapsed / 1e9;
+    } catch (const std::exception&) {
+      info.gflops = 0;
+    }
+  }
+  return info;
+}
+
+int set_threads(int threads) {
+  int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  at::set_num_threads(n);
+  return at::get_num_threads();
+}
+
+RuntimeInfo setup_runtime(const RunConfig& run) {
+  RuntimeInfo info;
+  info.threads = set_threads(run.threads);
+  info.seed = run.seed;
+  info.device = run.device;
+  torch::manual_seed(static_cast<uint64_t>(run.seed));
+  if (run.device != "cpu") {
+    if (!torch::cuda::is_available()) {
+      throw DataError("run.device: " + quote(run.device) +
+                      " requested but this LibTorch build has no usable CUDA device (use device: cpu)");
+    }
+    torch::Device dev(run.device);
+    if (dev.has_index() && dev.index() >= static_cast<int>(torch::cuda::device_count())) {
+      throw DataError("run.device: " + quote(run.device) + " but only " +
+                      std::to_string(torch::cuda::device_count()) + " CUDA device(s) exist");
+    }
+    torch::cuda::manual_seed_all(static_cast<uint64_t>(run.seed));
+  }
+  info.blas = detect_blas(true);
+  spdlog::info("runtime: threads={} seed={} device={} torch={}", info.threads, info.seed, info.device,
+               torch_version());
+  spdlog::info("runtime: BLAS {}", info.blas.str());
+  if (info.blas.reference) {
+    spdlog::warn(
+        "runtime: the reference BLAS is loaded ({}); GEMMs run ~50x slower. Install "
+        "libopenblas0-openmp and select it: update-alternatives --config libblas.so.3-x86_64-linux-gnu",
+        info.blas.library);
+  }
+  return info;
+}
+
+}  // namespace phonemenet

@@ -1,0 +1,44 @@
+#pragma once
+/// Process-wide runtime setup: intra-op threads, seeds, device, and a check of the
+/// BLAS library LibTorch actually calls (Debian's libtorch uses whatever
+/// libblas.so.3 is selected; the reference BLAS is ~50x slower than OpenBLAS).
+#include <cstdint>
+#include <string>
+
+#include "phonemenet/core/experiment.h"
+
+namespace phonemenet {
+
+/// What BLAS is loaded and how fast it is.
+struct BlasInfo {
+  std::string library;      ///< resolved path of the library that defines sgemm_ ("" if none found)
+  std::string name;         ///< "OpenBLAS 0.3.21 (openmp)", "reference BLAS (netlib)", "MKL", "unknown"
+  bool reference = false;   ///< true for the slow netlib reference implementation
+  double gflops = 0.0;      ///< measured float32 GEMM throughput (256x256x256), 0 when not probed
+  std::string str() const;  ///< one line for --version and logs
+};
+
+/// Finds the library behind `sgemm_` with dladdr and, when `probe` is true, times a
+/// 256x256 float GEMM. Never throws.
+BlasInfo detect_blas(bool probe = true);
+
+/// Summary of what setup_runtime applied.
+struct RuntimeInfo {
+  int threads = 1;
+  int64_t seed = 0;
+  std::string device = "cpu";
+  BlasInfo blas;
+};
+
+/// Sets intra-op threads (0 = hardware threads), seeds torch's CPU (and CUDA) generators,
+/// checks that the requested device exists (DataError otherwise), detects the BLAS,
+/// logs all of it at info level and warns loudly on the reference BLAS.
+RuntimeInfo setup_runtime(const RunConfig& run);
+
+/// Threads only (used by the CLI's --threads before any config is read). 0 = hardware threads.
+int set_threads(int threads);
+
+/// "1.13.1" style version of the LibTorch we run against.
+std::string torch_version();
+
+}  // namespace phonemenet

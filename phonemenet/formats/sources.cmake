@@ -1,0 +1,2 @@
+target_sources(phonemenet PRIVATE
+  formats/arkit.cpp)

@@ -1,0 +1,13 @@
+# Google Benchmark programs; EXCLUDE_FROM_ALL (build with `cmake --build B --target bench_NAME`).
+find_package(benchmark QUIET)
+if(NOT benchmark_FOUND)
+  message(STATUS "phonemenet: Google Benchmark not found; benchmarks disabled")
+  return()
+endif()
+function(phonemenet_add_bench name)
+  add_executable(${name} EXCLUDE_FROM_ALL ${ARGN})
+  target_link_libraries(${name} PRIVATE phonemenet_cli benchmark::benchmark)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  phonemenet_warnings(${name})
+endfunction()
+include(sources.cmake)

@@ -1,0 +1,12 @@
+# libFuzzer targets, one per codec: configure with clang and -DPHONEMENET_BUILD_FUZZERS=ON.
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(WARNING "phonemenet: fuzzers need clang (CXX=clang++); skipped")
+  return()
+endif()
+function(phonemenet_add_fuzzer name)
+  add_executable(${name} ${ARGN})
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer,address)
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer,address)
+  target_link_libraries(${name} PRIVATE phonemenet)
+endfunction()
+include(sources.cmake)

@@ -1,0 +1,1 @@
+# phonemenet_add_fuzzer(fuzz_NAME file.cpp) lines, one per codec

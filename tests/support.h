@@ -1,0 +1,66 @@
+#pragma once
+// Shared test helpers: seeded fixture, temp dirs, paths to test data and the shared rig.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+namespace phonemenet::test {
+
+/// Re-seeds torch before every test (PyTorch's SeedingFixture idea).
+class SeededTest : public ::testing::Test {
+ protected:
+  void SetUp() override;
+};
+
+/// A fresh empty directory under the gtest temp dir, removed at destruction.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& name = "pn");
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  std::filesystem::path path_;
+};
+
+/// Environment variable or a fallback.
+std::string env_or(const char* name, const std::string& fallback);
+
+/// Path of the built `phonemenet` executable.
+std::string phonemenet_bin();
+
+/// tests/data (checked-in tiny files).
+std::string test_data(const std::string& relative = "");
+
+/// ../shared/ict-facekit when present, else "" (tests that need it GTEST_SKIP()).
+std::string ict_facekit_dir();
+
+/// Writes text to a file (binary mode).
+void write_file(const std::string& path, const std::string& content);
+std::string read_file(const std::string& path);
+
+/// Runs the CLI in-process, capturing stdout and stderr.
+struct CliResult {
+  int code = 0;
+  std::string out, err;
+};
+CliResult run_cli(const std::vector<std::string>& args);
+
+}  // namespace phonemenet::test
+
+/// EXPECT that `stmt` throws `type` whose what() contains `substr`.
+#define PN_EXPECT_THROW_WITH(stmt, type, substr)                                 \
+  do {                                                                           \
+    try {                                                                        \
+      stmt;                                                                      \
+      ADD_FAILURE() << "expected " #type " containing \"" << (substr) << "\"";   \
+    } catch (const type& e__) {                                                  \
+      EXPECT_NE(std::string(e__.what()).find(substr), std::string::npos)         \
+          << "message: " << e__.what() << "\nexpected to contain: " << (substr); \
+    }                                                                            \
+  } while (0)

@@ -1,0 +1,3 @@
+list(APPEND PHONEMENET_TEST_SOURCES
+  unit/core/test_config.cpp
+  unit/core/test_core.cpp)

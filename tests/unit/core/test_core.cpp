@@ -1,0 +1,129 @@
+// Errors, runtime (threads, seeds, BLAS detection), progress bar, and the CLI skeleton.
+#include <ATen/Parallel.h>
+#include <gtest/gtest.h>
+#include <torch/cuda.h>
+#include <torch/types.h>
+
+#include <cstdlib>
+
+#include "phonemenet/cli/cli.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/log.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/formats/arkit.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+TEST(Errors, FormatErrorCarriesLocation) {
+  FormatError e("take.csv", 3, "column 'JawOpen': expected a number, got 'abc'");
+  EXPECT_STREQ(e.what(), "take.csv:3: column 'JawOpen': expected a number, got 'abc'");
+  EXPECT_EQ(e.line(), 3);
+  FormatError o = FormatError::at_offset("w.npy", 10, "bad magic");
+  EXPECT_STREQ(o.what(), "w.npy@10: bad magic");
+  EXPECT_EQ(o.offset(), 10);
+  EXPECT_EQ(quote("a\nb"), "'a\\nb'");
+  EXPECT_EQ(quote(std::string(100, 'x'), 5), "'xxxxx...'");
+}
+
+TEST(Runtime, ThreadsAndSeeds) {
+  RunConfig run;
+  run.threads = 2;
+  run.seed = 42;
+  RuntimeInfo info = setup_runtime(run);
+  EXPECT_EQ(info.threads, 2);
+  EXPECT_EQ(at::get_num_threads(), 2);
+  torch::Tensor a = torch::rand({4});
+  setup_runtime(run);
+  torch::Tensor b = torch::rand({4});
+  EXPECT_TRUE(torch::equal(a, b));
+  set_threads(1);
+  run.device = "cuda:0";
+  if (!torch::cuda::is_available()) {
+    PN_EXPECT_THROW_WITH(setup_runtime(run), DataError, "no usable CUDA device");
+  }
+}
+
+TEST(Runtime, DetectsLoadedBlas) {
+  BlasInfo info = detect_blas(true);
+  EXPECT_FALSE(info.library.empty());
+  EXPECT_GT(info.gflops, 0.0);
+  EXPECT_NE(info.str().find(info.name), std::string::npos);
+}
+
+TEST(Progress, RendersCountRateAndEta) {
+  Progress p("synth", 10);
+  p.set_tty(false);
+  p.advance(4);
+  std::string line = p.render(10);
+  EXPECT_NE(line.find("synth [====>     ] 4/10"), std::string::npos) << line;
+  EXPECT_NE(line.find("ETA"), std::string::npos) << line;
+  p.finish();
+  EXPECT_EQ(format_duration(65), "1:05");
+  EXPECT_EQ(format_duration(3723), "1:02:03");
+}
+
+TEST(Arkit, OrdersAndNames) {
+  ASSERT_EQ(arkit_names().size(), 52u);
+  EXPECT_EQ(arkit_names()[17], "jawOpen");
+  EXPECT_EQ(arkit_names()[51], "tongueOut");
+  const auto& llf = arkit_llf_csv_order();
+  ASSERT_EQ(llf.size(), 52u);
+  EXPECT_EQ(llf[15], "JawRight");
+  EXPECT_EQ(llf[16], "JawLeft");
+  EXPECT_EQ(llf[21], "MouthRight");
+  EXPECT_EQ(arkit_beat_order().size(), 51u);
+  EXPECT_EQ(arkit_alphabetical_order().front(), "browDownLeft");
+  EXPECT_EQ(arkit_mediapipe_order().front(), "_neutral");
+  EXPECT_EQ(arkit_index("EyeBlinkLeft"), 0);
+  EXPECT_EQ(arkit_index("eyeBlink_L"), 0);
+  EXPECT_EQ(arkit_index("MOUTHSMILE_R"), 24);
+  EXPECT_EQ(arkit_index("nonsense"), -1);
+  EXPECT_EQ(arkit_underscore_name(0), "eyeBlink_L");
+  EXPECT_EQ(arkit_pascal_name(17), "JawOpen");
+  for (int i = 0; i < kArkitCount; ++i) {
+    EXPECT_EQ(arkit_index(arkit_pascal_name(i)), i);
+    EXPECT_EQ(arkit_index(arkit_underscore_name(i)), i);
+  }
+  EXPECT_THROW(arkit_indices({"jawOpen", "JawOpen"}), std::invalid_argument);
+}
+
+TEST(Cli, HelpVersionAndUsageErrors) {
+  auto help = test::run_cli({"--help"});
+  EXPECT_EQ(help.code, 0);
+  for (const char* cmd : {"data", "g2p", "train", "evaluate", "synthesize", "render"}) {
+    EXPECT_NE(help.out.find(cmd), std::string::npos) << cmd;
+  }
+  auto version = test::run_cli({"--version"});
+  EXPECT_EQ(version.code, 0);
+  EXPECT_NE(version.out.find("libtorch "), std::string::npos) << version.out;
+  EXPECT_NE(version.out.find("BLAS "), std::string::npos) << version.out;
+
+  auto none = test::run_cli({});
+  EXPECT_EQ(none.code, 2);
+  auto bad = test::run_cli({"train", "--stage", "everything", "--config", "x.yaml"});
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("error: "), std::string::npos);
+  auto unknown = test::run_cli({"frobnicate"});
+  EXPECT_EQ(unknown.code, 2);
+}
+
+TEST(Cli, VersionWarnsOnReferenceBlas) {
+  // A real process with the reference BLAS forced in front of the selected one.
+  const std::string ref = "/usr/lib/x86_64-linux-gnu/blas";
+  if (!std::filesystem::exists(ref + "/libblas.so.3"))
+    GTEST_SKIP() << "reference BLAS (libblas3) not installed";
+  const std::string bin = test::phonemenet_bin();
+  ASSERT_FALSE(bin.empty());
+  test::TempDir dir("blas");
+  const std::string out = dir.file("out.txt");
+  int rc = std::system(("LD_LIBRARY_PATH=" + ref + " " + bin + " --version > " + out + " 2>&1").c_str());
+  ASSERT_EQ(rc, 0);
+  std::string text = test::read_file(out);
+  EXPECT_NE(text.find("reference BLAS"), std::string::npos) << text;
+  EXPECT_NE(text.find("warning"), std::string::npos) << text;
+}
+
+}  // namespace
+}  // namespace phonemenet
