@@ -3,6 +3,9 @@
 add_library(phonemenet_cli STATIC
   cli.cpp
   commands_data.cpp
+  commands_synth.cpp
+  commands_inspect.cpp
+  commands_prepare.cpp
   commands_text.cpp
   commands_model.cpp)
 target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_evaluation

@@ -21,6 +21,10 @@ struct Context {
 
 /// Registers `data synth|inspect|prepare` (commands_data.cpp).
 void add_data_commands(CLI::App& app, Context& ctx);
+/// The three `data` subcommands, each in its own file.
+void add_data_synth_command(CLI::App& data, Context& ctx);
+void add_data_inspect_command(CLI::App& data, Context& ctx);
+void add_data_prepare_command(CLI::App& data, Context& ctx);
 /// Registers `g2p` (commands_text.cpp).
 void add_text_commands(CLI::App& app, Context& ctx);
 /// Registers `train`, `evaluate`, `synthesize`, `render` (commands_model.cpp).

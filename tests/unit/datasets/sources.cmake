@@ -1,1 +1,3 @@
-list(APPEND PHONEMENET_TEST_SOURCES)
+include(unit/datasets/sources_rig.cmake OPTIONAL)
+include(unit/datasets/sources_synthetic.cmake OPTIONAL)
+include(unit/datasets/sources_corpus.cmake OPTIONAL)
