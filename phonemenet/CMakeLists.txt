@@ -4,6 +4,12 @@ add_library(phonemenet STATIC)
 add_library(phonemenet::phonemenet ALIAS phonemenet)
 add_dependencies(phonemenet phonemenet_version_stamp)
 
+include(${PROJECT_SOURCE_DIR}/cmake/EmbedResources.cmake)
+include(resources.cmake)
+phonemenet_embed_resources(OUTPUT ${PROJECT_BINARY_DIR}/generated/phonemenet_resources.cpp
+                           ROOT ${PROJECT_SOURCE_DIR} FILES ${PHONEMENET_RESOURCES})
+target_sources(phonemenet PRIVATE ${PROJECT_BINARY_DIR}/generated/phonemenet_resources.cpp)
+
 include(core/sources.cmake)
 include(formats/sources.cmake)
 include(text/sources.cmake)

@@ -3,4 +3,5 @@ target_sources(phonemenet PRIVATE
   core/config.cpp
   core/experiment.cpp
   core/runtime.cpp
-  core/log.cpp)
+  core/log.cpp
+  core/resources.cpp)

@@ -9,6 +9,7 @@
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
+#include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
 #include "tests/support.h"
 
@@ -49,6 +50,13 @@ TEST(Runtime, DetectsLoadedBlas) {
   EXPECT_FALSE(info.library.empty());
   EXPECT_GT(info.gflops, 0.0);
   EXPECT_NE(info.str().find(info.name), std::string::npos);
+}
+
+TEST(Resources, EmbeddedFilesAreReadable) {
+  std::string_view self = resource("phonemenet/core/resources.h");
+  EXPECT_NE(self.find("compiled into the library"), std::string_view::npos);
+  EXPECT_TRUE(has_resource("phonemenet/core/resources.h"));
+  PN_EXPECT_THROW_WITH(resource("nope.txt"), DataError, "'nope.txt' does not exist");
 }
 
 TEST(Progress, RendersCountRateAndEta) {
