@@ -2,4 +2,10 @@
 # Read them with phonemenet::resource("path"). One line per file; keep sorted by area.
 set(PHONEMENET_RESOURCES
   phonemenet/core/resources.h  # self-test entry
+  phonemenet/text/symbols/espnet.txt
+  phonemenet/text/symbols/ipa_to_arpabet.tsv
+  phonemenet/text/symbols/speechbrain.txt
+  datasets/rigs/ict_facekit_regions.txt  # ICT-FaceKit vertex regions (scripts/derive_ict_regions.py)
+  datasets/synthetic/sentences.txt  # synthetic corpus: sentence list, templates, word lists
+  datasets/synthetic/visemes.tsv    # synthetic corpus: phone -> ARKit viseme targets
 )

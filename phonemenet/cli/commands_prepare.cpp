@@ -1,15 +1,65 @@
 // `phonemenet data prepare --config CFG`: index, chunk, split, cache.
 #include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
 
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "datasets/cache.h"
+#include "datasets/corpus.h"
+#include "datasets/rig.h"
 #include "phonemenet/cli/cli.h"
+#include "phonemenet/core/experiment.h"
 
 namespace phonemenet::cli {
 
+namespace prepare_detail {
+
+struct PrepareArgs {
+  std::string config;
+  std::vector<std::string> overrides;
+};
+
+int run_prepare(const PrepareArgs& args) {
+  const ExperimentConfig cfg = load_experiment(args.config, args.overrides);
+  VertexLayout layout;
+  if (cfg.data.format == "meshes") {
+    const BlendshapeRig rig = BlendshapeRig::load(cfg.data.rig);
+    layout.num_vertices = rig.num_vertices();
+    layout.mask = rig.mask();
+    spdlog::info("prepare: rig {} ({} vertices, {} masked)", rig.name(), rig.num_vertices(),
+                 rig.num_masked_vertices());
+  }
+  const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
+  spdlog::info("prepare: {} corpus {} -> {}", cfg.data.format, cfg.data.root, cache);
+  const PrepareResult r = prepare_corpus(cfg.data, cache, layout);
+  nlohmann::json j = corpus_summary_json(r.corpus);
+  j["cache"] = r.cache_path;
+  j["from_cache"] = r.from_cache;
+  std::string text = corpus_summary_text(r.corpus);
+  if (!text.empty() && text.back() == '\n') text.pop_back();
+  spdlog::info("prepare: {}{}", r.from_cache ? "(cache is up to date) " : "", text);
+  if (!r.corpus.skipped.empty())
+    spdlog::warn("prepare: skipped {} bad utterance(s)/subject(s) (data.skip_invalid: true)",
+                 r.corpus.skipped.size());
+  if (!r.corpus.phone_split_words.empty())
+    spdlog::warn("prepare: {} word(s) longer than data.max_frames = {} were split at phone boundaries",
+                 r.corpus.phone_split_words.size(), cfg.data.max_frames);
+  std::printf("%s\n", j.dump(2).c_str());
+  std::fflush(stdout);
+  return 0;
+}
+
+}  // namespace prepare_detail
+
 void add_data_prepare_command(CLI::App& data, Context& ctx) {
   CLI::App* prepare = data.add_subcommand("prepare", "Index, chunk, split and cache a corpus");
-  prepare->add_option("--config", "Experiment config (YAML)")->required();
-  prepare->add_option("--set", "Override key.path=value (repeatable)");
-  prepare->callback([&ctx] { ctx.action = not_implemented("data prepare"); });
+  auto args = std::make_shared<prepare_detail::PrepareArgs>();
+  prepare->add_option("--config", args->config, "Experiment config (YAML)")->required();
+  prepare->add_option("--set", args->overrides, "Override key.path=value (repeatable)");
+  prepare->callback([&ctx, args] { ctx.action = [args] { return prepare_detail::run_prepare(*args); }; });
 }
 
 }  // namespace phonemenet::cli

@@ -1,1 +1,4 @@
-target_sources(phonemenet PRIVATE)
+target_sources(phonemenet PRIVATE
+  text/phones.cpp
+  text/g2p.cpp
+  text/speech.cpp)

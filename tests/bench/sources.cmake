@@ -1,1 +1,4 @@
 # phonemenet_add_bench(bench_NAME file.cpp) lines, one per benchmark program
+phonemenet_add_bench(bench_text bench_text.cpp)
+phonemenet_add_bench(bench_encoder bench_encoder.cpp)
+phonemenet_add_bench(bench_dataset bench_dataset.cpp)

@@ -1,1 +1,3 @@
-list(APPEND PHONEMENET_TEST_SOURCES)
+list(APPEND PHONEMENET_TEST_SOURCES
+  unit/text/test_text.cpp
+  unit/text/test_g2p.cpp)

@@ -1,0 +1,155 @@
+#pragma once
+/// The synthetic COMOCAP-style corpus: sentences, per-subject timing, and the files on disk.
+///
+/// The paper's multi-subject data (COMOCAP) is not public. This generator writes a corpus of the
+/// same shape and the same hard property -- the same text is articulated differently by
+/// different subjects (one-to-many) -- in the real on-disk formats, so it goes through the real
+/// loaders (`data.format: arkit` for multi, `meshes` for single).
+///
+/// Multi-subject layout (`--kind multi`):
+///   DIR/corpus.yaml                      generator, version, seed, rig, fps, subjects, sentences
+///                                        with their split, counts (see write_corpus_yaml)
+///   DIR/subjects.yaml                    SubjectStyle of every subject
+///   DIR/splits.yaml                      train/val/test lists of utterance stems (data.split_file)
+///   DIR/subjects/<S01>/<sent_0001>.csv       Live Link Face CSV, 60 fps on a 60 fps timecode
+///   DIR/subjects/<S01>/<sent_0001>.TextGrid  MFA style: `words` and `phones` tiers, ARPAbet with
+///                                        stress, silences as empty intervals, span = the take
+///   DIR/subjects/<S01>/<sent_0001>.txt       transcript
+///   DIR/subjects/<S01>/<sent_0001>.wav       flite speech with the same phone timing (16 kHz)
+/// Every subject speaks every sentence; stems are shared across subjects (same stem = same text).
+///
+/// Single-subject layout (`--kind single`): DIR/corpus.yaml, DIR/subjects.yaml, DIR/splits.yaml,
+/// DIR/neutral.obj, DIR/regions.txt (the rig's regions), DIR/<sent_0001>/frame_00000.obj ...
+/// (the rig applied to the weights, full head, 60 fps, no head motion), DIR/<sent_0001>.TextGrid,
+/// .txt and .wav.
+///
+/// Timing of an utterance (time_utterance): flite's phone durations at the subject's speaking
+/// rate, times the subject's habitual vowel_length / consonant_length factors, then per-phone
+/// log-normal jitter (sd phone_jitter), interior pauses scaled by
+/// pause_scale, edge silences (the subject's lead_silence before, 0.3 s after, +- 0.03 s sd), minimum 30 ms
+/// per phone (50 ms for P/B/M), boundaries on a 10 ms grid; the take has ceil(seconds * fps) frames and the
+/// final silence is stretched to end exactly at frames / fps.
+#include <nlohmann/json.hpp>
+#include <torch/types.h>
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "datasets/synthetic/articulation.h"
+#include "phonemenet/formats/textgrid.h"
+#include "phonemenet/text/g2p.h"
+
+namespace phonemenet::synth {
+
+/// Version written to corpus.yaml; bump when the output for a given seed changes.
+constexpr int kGeneratorVersion = 1;
+
+enum class CorpusKind { kMulti, kSingle };
+
+struct SynthOptions {
+  std::string out;  ///< output directory (created; see synthesize_corpus for reuse)
+  CorpusKind kind = CorpusKind::kMulti;
+  int subjects = 8;                ///< multi: number of subjects (>= 1); single: must be 1
+  int sentences = 0;               ///< sentences per subject (>= 1); 0 = 60 for multi, 8 for single
+  std::string rig = "procedural";  ///< BlendshapeRig::load spec; multi: only validated and recorded
+  uint64_t seed = 0;
+  bool force = false;              ///< write into a non-empty folder that is not a synth output
+  bool audio = true;               ///< write the .wav files
+  double held_out_fraction = 0.2;  ///< share of sentences held out (half val, half test), [0, 0.9]
+  double fps = 60;                 ///< motion frame rate
+  bool progress = true;            ///< show a progress bar on stderr
+};
+
+struct SynthSummary {
+  std::string out, kind, rig;
+  int64_t subjects = 0, sentences = 0, train_sentences = 0, val_sentences = 0, test_sentences = 0;
+  int64_t utterances = 0, frames = 0, files = 0, bytes = 0;
+  int64_t phone_coverage = 0;  ///< distinct ARPAbet base phones spoken (of 39)
+  double speech_seconds = 0;   ///< total duration of all takes
+  double elapsed_seconds = 0;
+  nlohmann::json to_json() const;
+};
+
+/// Generates a corpus. The output for the same options is byte-identical (elapsed time is only
+/// in the summary). `out` must be absent, empty, or a previous synth output: the files of the
+/// previous output (corpus.yaml, subjects.yaml, splits.yaml, subjects/, neutral.obj,
+/// regions.txt, sent_*) are removed first; any other entry makes it refuse with a DataError
+/// naming it, unless `force` (then other files are left alone and synth files overwritten).
+/// DataError/ConfigError for bad options, a rig that does not load, or failed writes.
+SynthSummary synthesize_corpus(const SynthOptions& options);
+
+/// What a corpus will contain, decided from the options alone (no files): the sentence list and
+/// split, the subjects and their styles, and the seed of every utterance.
+struct SynthPlan {
+  std::vector<std::string> subject_ids;   ///< "S01", "S02", ...
+  std::vector<SubjectStyle> styles;       ///< one per subject
+  std::vector<std::string> sentence_ids;  ///< "sent_0001", ... (the utterance stems)
+  std::vector<std::string> sentences;     ///< texts
+  std::vector<std::string> splits;        ///< "train" | "val" | "test" per sentence
+  uint64_t seed = 0;
+  /// Seed of subject i speaking sentence j (synthesize_utterance's `seed`).
+  uint64_t utterance_seed(int subject, int sentence) const;
+};
+
+/// The plan synthesize_corpus follows. ConfigError/DataError for bad options.
+SynthPlan plan_corpus(const SynthOptions& options);
+
+// ---------------------------------------------------------------------------------------------
+// Building blocks (used by synthesize_corpus; public for tests and tools)
+
+/// The parsed sentence material file (format in datasets/synthetic/sentences.txt).
+struct SentenceMaterial {
+  std::vector<std::string> sentences;  ///< hand-written list, in file order
+  std::vector<std::string> templates;  ///< patterns with {list} slots
+  std::map<std::string, std::vector<std::string>> lists;
+};
+
+/// Parses sentence material. FormatError "name:line: ..." for a line outside a section, an
+/// unknown section, an empty list item, a template slot naming no list, or an empty file.
+SentenceMaterial parse_sentence_material(const std::string& text, const std::string& name);
+
+/// The embedded datasets/synthetic/sentences.txt (parsed once).
+const SentenceMaterial& default_sentence_material();
+
+/// `n` distinct sentences: the hand-written ones first (in order), then template sentences
+/// drawn with `seed`. DataError when n < 1 or the material cannot give n distinct sentences.
+std::vector<std::string> corpus_sentences(int n, uint64_t seed,
+                                          const SentenceMaterial& material = default_sentence_material());
+
+/// "train" / "val" / "test" for each of `n` sentences: held = round(n * held_out_fraction)
+/// (at least 1 when n >= 2 and the fraction > 0), val = held / 2, test = the rest; which
+/// sentences are held out is drawn with `seed`.
+std::vector<std::string> assign_sentence_splits(int n, double held_out_fraction, uint64_t seed);
+
+/// One utterance's timing: phones and words in seconds (G2pResult conventions: contiguous
+/// phones from 0, frames at `fps`), num_frames = round(total_seconds * fps) exactly.
+struct UtteranceTiming {
+  G2pResult timing;
+  int64_t num_frames = 0;
+  double fps = 60;
+};
+
+/// Times `text` for a subject (see the file comment); `seed` drives the jitter.
+UtteranceTiming time_utterance(const std::string& text, const SubjectStyle& style, uint64_t seed,
+                               double fps = 60);
+
+/// MFA-style TextGrid of a timing: tiers "words" and "phones" spanning [0, num_frames / fps];
+/// silences are empty intervals; word labels are flite's normalised lower-case words.
+TextGrid timing_to_textgrid(const UtteranceTiming& timing);
+
+/// A complete synthetic utterance: timing plus weights [T, 52] float32 in [0, 1] at timing.fps.
+struct SynthUtterance {
+  UtteranceTiming timing;
+  torch::Tensor weights;
+};
+
+/// time_utterance(text, style, derive_seed(seed, {1})) + articulate(..., derive_seed(seed, {2})).
+SynthUtterance synthesize_utterance(const std::string& text, const SubjectStyle& style, uint64_t seed,
+                                    double fps = 60);
+
+/// Distinct ARPAbet base phones (no stress, no silence) of the sentences, via text_to_phones.
+std::vector<std::string> phones_covered(const std::vector<std::string>& sentences);
+
+}  // namespace phonemenet::synth

@@ -1,0 +1,167 @@
+// WAV audio through libsndfile: reading from a byte buffer with sf_open_virtual, writing
+// PCM16 / PCM24 / float32 files. No resampling anywhere.
+#include "phonemenet/formats/wav.h"
+
+#include <sndfile.h>
+#include <torch/types.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "phonemenet/core/errors.h"
+
+namespace phonemenet {
+namespace wav_detail {
+
+struct Buffer {
+  const std::string* bytes;
+  sf_count_t pos = 0;
+};
+
+sf_count_t vio_len(void* user) {
+  return static_cast<sf_count_t>(static_cast<Buffer*>(user)->bytes->size());
+}
+
+sf_count_t vio_seek(sf_count_t offset, int whence, void* user) {
+  auto* b = static_cast<Buffer*>(user);
+  const auto size = static_cast<sf_count_t>(b->bytes->size());
+  sf_count_t base = 0;
+  if (whence == SEEK_CUR) base = b->pos;
+  if (whence == SEEK_END) base = size;
+  const sf_count_t target = base + offset;
+  if (target < 0) return -1;
+  b->pos = std::min(target, size);
+  return b->pos;
+}
+
+sf_count_t vio_read(void* ptr, sf_count_t count, void* user) {
+  auto* b = static_cast<Buffer*>(user);
+  const auto size = static_cast<sf_count_t>(b->bytes->size());
+  const sf_count_t n = std::max<sf_count_t>(0, std::min(count, size - b->pos));
+  if (n > 0) std::memcpy(ptr, b->bytes->data() + b->pos, static_cast<size_t>(n));
+  b->pos += n;
+  return n;
+}
+
+sf_count_t vio_write(const void*, sf_count_t, void*) {
+  return 0;
+}
+
+sf_count_t vio_tell(void* user) {
+  return static_cast<Buffer*>(user)->pos;
+}
+
+struct SndCloser {
+  SNDFILE* f;
+  ~SndCloser() {
+    if (f != nullptr) sf_close(f);
+  }
+};
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw FormatError(path, 0, std::string("cannot open file: ") + std::strerror(errno));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw FormatError(path, 0, "read error");
+  return ss.str();
+}
+
+}  // namespace wav_detail
+
+Audio parse_wav(const std::string& bytes, const std::string& name) {
+  namespace d = wav_detail;
+  SF_VIRTUAL_IO vio{d::vio_len, d::vio_seek, d::vio_read, d::vio_write, d::vio_tell};
+  d::Buffer buf{&bytes, 0};
+  SF_INFO info;
+  std::memset(&info, 0, sizeof(info));
+  SNDFILE* f = sf_open_virtual(&vio, SFM_READ, &info, &buf);
+  if (f == nullptr)
+    throw FormatError(name, 0, std::string("not readable audio: libsndfile: ") + sf_strerror(nullptr));
+  d::SndCloser closer{f};
+  const int major = info.format & SF_FORMAT_TYPEMASK;
+  if (major != SF_FORMAT_WAV && major != SF_FORMAT_WAVEX && major != SF_FORMAT_RF64) {
+    char hex[16];
+    std::snprintf(hex, sizeof(hex), "0x%06x", static_cast<unsigned>(major));
+    throw FormatError(name, 0, std::string("not a WAV file (libsndfile detected container ") + hex + ")");
+  }
+  if (info.channels < 1 || info.channels > 1024) {
+    throw FormatError(name, 0, "unsupported channel count " + std::to_string(info.channels));
+  }
+  if (info.samplerate <= 0)
+    throw FormatError(name, 0, "invalid sample rate " + std::to_string(info.samplerate));
+  // Even 4-bit ADPCM needs half a byte per sample: more frames than that cannot be in the bytes.
+  const auto limit = static_cast<sf_count_t>(bytes.size()) * 2 + 16;
+  if (info.frames < 0 || info.frames > limit / info.channels) {
+    throw FormatError(name, 0,
+                      "header claims " + std::to_string(info.frames) + " frames of " +
+                          std::to_string(info.channels) + " channels, more than " +
+                          std::to_string(bytes.size()) + " bytes can hold");
+  }
+  const int64_t frames = info.frames, channels = info.channels;
+  std::vector<float> interleaved(static_cast<size_t>(frames * channels));
+  const sf_count_t got = frames > 0 ? sf_readf_float(f, interleaved.data(), frames) : 0;
+  if (got != frames) {
+    const std::string err = sf_strerror(f);
+    throw FormatError(name, 0,
+                      "truncated audio: header promises " + std::to_string(frames) + " frames, read " +
+                          std::to_string(got) + " (libsndfile: " + err + ")");
+  }
+  Audio a;
+  a.sample_rate = info.samplerate;
+  a.samples = torch::empty({channels, frames}, torch::kFloat32);  // owns its memory (from_blob does not)
+  a.samples.copy_(torch::from_blob(interleaved.data(), {frames, channels}, torch::kFloat32).t());
+  // Float WAVs can hold anything; NaN/Inf would poison every feature computed downstream.
+  const float* p = a.samples.data_ptr<float>();
+  for (int64_t i = 0; i < a.samples.numel(); ++i) {
+    if (!std::isfinite(p[i])) {
+      throw FormatError(name, 0,
+                        "sample " + std::to_string(i % std::max<int64_t>(frames, 1)) + " of channel " +
+                            std::to_string(i / std::max<int64_t>(frames, 1)) + " is not finite");
+    }
+  }
+  return a;
+}
+
+Audio read_wav(const std::string& path) {
+  return parse_wav(wav_detail::slurp(path), path);
+}
+
+void write_wav(const std::string& path, const Audio& audio, WavEncoding enc) {
+  namespace d = wav_detail;
+  const torch::Tensor& s = audio.samples;
+  if (!s.defined() || s.dim() != 2 || s.size(0) < 1 || !s.is_floating_point()) {
+    throw DataError(path + ": audio samples must be a floating [C, N] tensor with C >= 1, got " +
+                    (s.defined() ? c10::str(s.sizes(), " ", s.scalar_type()) : std::string("undefined")));
+  }
+  if (audio.sample_rate <= 0)
+    throw DataError(path + ": invalid sample rate " + std::to_string(audio.sample_rate));
+  torch::Tensor inter = s.detach().to(torch::kCPU, torch::kFloat32).t().contiguous();  // [N, C]
+  if (!torch::isfinite(inter).all().item<bool>())
+    throw DataError(path + ": audio samples contain NaN or Inf");
+  if (enc != WavEncoding::kFloat32) inter = inter.clamp(-1.0, 1.0);
+  SF_INFO info;
+  std::memset(&info, 0, sizeof(info));
+  info.samplerate = audio.sample_rate;
+  info.channels = static_cast<int>(s.size(0));
+  const int sub = enc == WavEncoding::kPcm16   ? SF_FORMAT_PCM_16
+                  : enc == WavEncoding::kPcm24 ? SF_FORMAT_PCM_24
+                                               : SF_FORMAT_FLOAT;
+  info.format = SF_FORMAT_WAV | sub;
+  SNDFILE* f = sf_open(path.c_str(), SFM_WRITE, &info);
+  if (f == nullptr) throw DataError(path + ": cannot write WAV: libsndfile: " + sf_strerror(nullptr));
+  d::SndCloser closer{f};
+  const sf_count_t frames = inter.size(0);
+  const sf_count_t put = frames > 0 ? sf_writef_float(f, inter.data_ptr<float>(), frames) : 0;
+  if (put != frames) throw DataError(path + ": short WAV write: libsndfile: " + sf_strerror(f));
+  closer.f = nullptr;
+  if (sf_close(f) != 0) throw DataError(path + ": closing WAV failed: libsndfile: " + sf_strerror(nullptr));
+}
+
+}  // namespace phonemenet

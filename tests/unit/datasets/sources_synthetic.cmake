@@ -1,0 +1,2 @@
+# Synthetic corpus generator tests (owner: synth).
+list(APPEND PHONEMENET_TEST_SOURCES unit/datasets/test_synthetic.cpp)

@@ -1,0 +1,1 @@
+list(APPEND PHONEMENET_TEST_SOURCES unit/formats/test_llf_csv.cpp unit/formats/test_textgrid.cpp)
