@@ -39,7 +39,7 @@ namespace phonemenet {
 
 /// Resolution and size of the procedural head. Units are centimetres (like ICT-FaceKit):
 /// the head is about 16 cm wide, 23 cm tall, 19 cm deep, facing +z, y up, x to the
-/// subject's left. Default resolution gives about 3,500 vertices.
+/// subject's left. Default resolution: 3,992 vertices (3,185 masked), 7,880 triangles.
 struct ProceduralRigOptions {
   /// Rings from the crown to the bottom of the neck (>= 16).
   int64_t rings = 56;
@@ -84,7 +84,7 @@ class BlendshapeRig {
   /// Shapes not listed are absent (zero basis rows, present=false).
   static BlendshapeRig from_manifest(const std::string& yaml_path);
 
-  /// The built-in parametric head (about 4,900 vertices at the default resolution: skin with a
+  /// The built-in parametric head (3,992 vertices at the default resolution: skin with a
   /// mouth slit, eyeballs, mouth cavity, tongue) with all 52 shapes, built-in regions (lips,
   /// upper_face, lower_face, face, nose, eyes, eye_left, eye_right, eyeballs, tongue,
   /// mouth_interior, back_head, neck) and a mask that drops back_head and neck.
