@@ -51,8 +51,18 @@ PreparedCorpus synthetic_corpus(int64_t n) {
   return c;
 }
 
+/// Temporary cache files, removed at exit.
+struct TempCaches {
+  std::map<int64_t, std::string> files;
+  ~TempCaches() {
+    std::error_code ec;
+    for (const auto& [n, f] : files) fs::remove(f, ec);
+  }
+};
+
 const std::string& cache_file(int64_t n) {
-  static std::map<int64_t, std::string> files;
+  static TempCaches temp;
+  auto& files = temp.files;
   auto it = files.find(n);
   if (it != files.end()) return it->second;
   const fs::path p = fs::temp_directory_path() / ("pn_bench_dataset_" + std::to_string(n) + ".pncache");
