@@ -78,11 +78,13 @@ TextEncoderConfig text_encoder_config_from(ConfigReader& r) {
   c.ffn = r.get<int>("ffn", c.ffn);
   positive("ffn", c.ffn);
   c.kernels = r.get<std::vector<int>>("kernels", c.kernels);
-  if (c.kernels.size() != 2 || c.kernels[0] < 1 || c.kernels[0] % 2 == 0 || c.kernels[1] < 1 || c.kernels[1] % 2 == 0)
+  if (c.kernels.size() != 2 || c.kernels[0] < 1 || c.kernels[0] % 2 == 0 || c.kernels[1] < 1 ||
+      c.kernels[1] % 2 == 0)
     r.fail("kernels", "expected two odd positive kernel sizes, e.g. [9, 1]");
   c.duration_kernel = r.get<int>("duration_kernel", c.duration_kernel);
   if (c.duration_kernel < 1 || c.duration_kernel % 2 == 0)
-    r.fail("duration_kernel", "expected an odd positive kernel size, got " + std::to_string(c.duration_kernel));
+    r.fail("duration_kernel",
+           "expected an odd positive kernel size, got " + std::to_string(c.duration_kernel));
   c.dropout = r.get<double>("dropout", c.dropout);
   if (!(c.dropout >= 0 && c.dropout < 1)) r.fail("dropout", "expected a probability in [0, 1)");
   c.duration_dropout = r.get<double>("duration_dropout", c.duration_dropout);
@@ -134,7 +136,8 @@ DurationAdapterOptions duration_adapter_options(const AdapterConfig& c) {
   if (c.mode == "interpolate") return o.mode(AdapterMode::kInterpolate);
   if (c.mode == "interpolate_center") return o.mode(AdapterMode::kInterpolateCenter);
   if (c.mode == "repeat") return o.mode(AdapterMode::kRepeat);
-  throw ConfigError("model.adapter.mode: expected interpolate|interpolate_center|repeat, got " + quote(c.mode));
+  throw ConfigError("model.adapter.mode: expected interpolate|interpolate_center|repeat, got " +
+                    quote(c.mode));
 }
 
 ExperimentConfig experiment_from_source(const ConfigSource& source) {

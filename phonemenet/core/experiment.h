@@ -26,14 +26,14 @@ struct DataConfig {
   int max_frames = 150;            ///< chunk length limit in frames (150 = 5 s at 30 fps)
   // Corpus preparation (datasets/corpus.h, `phonemenet data prepare`; datasets/README.md).
   std::vector<double> split_ratios = {0.85, 0.075, 0.075};  ///< train/val/test share of sentences
-  std::string split_file;          ///< explicit split (YAML or text); "" = split_ratios
-  int64_t split_seed = 0;          ///< seed of the sentence -> split assignment
-  bool skip_invalid = false;       ///< skip bad utterances (always reported) instead of failing
-  int frame_tolerance = 3;         ///< frames the motion may differ from the alignment
-  std::string cache_dir;           ///< prepared-corpus cache folder; "" = <run.dir>/cache
-  double source_fps = 0;           ///< motion rate of mesh corpora; 0 = corpus.yaml / format default
-  double timecode_fps = 60;        ///< Live Link Face timecode frame rate
-  bool swap_jaw_mouth_lr = false;  ///< swap Jaw/Mouth Left/Right columns of LLF CSVs
+  std::string split_file;             ///< explicit split (YAML or text); "" = split_ratios
+  int64_t split_seed = 0;             ///< seed of the sentence -> split assignment
+  bool skip_invalid = false;          ///< skip bad utterances (always reported) instead of failing
+  int frame_tolerance = 3;            ///< frames the motion may differ from the alignment
+  std::string cache_dir;              ///< prepared-corpus cache folder; "" = <run.dir>/cache
+  double source_fps = 0;              ///< motion rate of mesh corpora; 0 = corpus.yaml / format default
+  double timecode_fps = 60;           ///< Live Link Face timecode frame rate
+  bool swap_jaw_mouth_lr = false;     ///< swap Jaw/Mouth Left/Right columns of LLF CSVs
   std::vector<std::string> subjects;  ///< only these subjects; empty = all
 };
 
@@ -47,16 +47,16 @@ struct RunConfig {
 
 /// `model.text_encoder:` the FastSpeech 2 encoder + duration predictor (modules/text_encoder.h).
 struct TextEncoderConfig {
-  int d_model = 384;                 ///< width C (even; heads must divide it)
-  int layers = 4;                    ///< FFT blocks
-  int heads = 2;                     ///< attention heads
-  int ffn = 1024;                    ///< hidden channels of the conv feed-forward network
-  std::vector<int> kernels = {9, 1};  ///< FFN conv kernel sizes (two, odd)
-  int duration_kernel = 3;           ///< duration predictor conv kernel (odd)
-  double dropout = 0.2;              ///< encoder dropout in [0, 1)
-  double duration_dropout = 0.5;     ///< duration predictor dropout in [0, 1)
-  std::string weights;               ///< converted safetensors file (as given); "" = random init
-  bool frozen = false;               ///< no gradients, eval mode; default: true iff weights != ""
+  int d_model = 384;                    ///< width C (even; heads must divide it)
+  int layers = 4;                       ///< FFT blocks
+  int heads = 2;                        ///< attention heads
+  int ffn = 1024;                       ///< hidden channels of the conv feed-forward network
+  std::vector<int> kernels = {9, 1};    ///< FFN conv kernel sizes (two, odd)
+  int duration_kernel = 3;              ///< duration predictor conv kernel (odd)
+  double dropout = 0.2;                 ///< encoder dropout in [0, 1)
+  double duration_dropout = 0.5;        ///< duration predictor dropout in [0, 1)
+  std::string weights;                  ///< converted safetensors file (as given); "" = random init
+  bool frozen = false;                  ///< no gradients, eval mode; default: true iff weights != ""
   std::string symbols = "speechbrain";  ///< token table: speechbrain (42) | espnet (78)
 };
 
@@ -96,7 +96,8 @@ AdapterConfig adapter_config_from(ConfigReader& reader);
 /// `vocab_size` / `padding_idx` come from the symbol table (Tokenizer(table).size() / pad_id()).
 struct TextEncoderOptions;
 struct DurationAdapterOptions;
-TextEncoderOptions text_encoder_options(const TextEncoderConfig& config, int64_t vocab_size, int64_t padding_idx);
+TextEncoderOptions text_encoder_options(const TextEncoderConfig& config, int64_t vocab_size,
+                                        int64_t padding_idx);
 DurationAdapterOptions duration_adapter_options(const AdapterConfig& config);
 
 }  // namespace phonemenet
