@@ -1,4 +1,5 @@
 target_sources(phonemenet PRIVATE
+  core/bytes.cpp
   core/errors.cpp
   core/config.cpp
   core/experiment.cpp

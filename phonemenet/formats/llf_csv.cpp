@@ -14,6 +14,7 @@
 #include <sstream>
 #include <utility>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/arkit.h"
 #include "phonemenet/formats/beat_json.h"
@@ -23,23 +24,6 @@ namespace llf_csv_detail {
 
 /// Weights may leave [0, 1] by this much (float noise) and are clamped; more is an error.
 constexpr double kWeightTolerance = 1e-3;
-
-std::string slurp_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(path + ": cannot open for reading: " + std::strerror(errno));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw DataError(path + ": read failed");
-  return ss.str();
-}
-
-void spill_file(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw DataError(path + ": cannot open for writing: " + std::strerror(errno));
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  out.close();
-  if (!out) throw DataError(path + ": write failed");
-}
 
 std::string trim_ws(const std::string& s) {
   size_t a = 0, b = s.size();
@@ -410,7 +394,7 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
 }
 
 LlfTake read_llf_csv(const std::string& path, const LlfReadOptions& options) {
-  return parse_llf_csv(llf_csv_detail::slurp_file(path), path, options);
+  return parse_llf_csv(read_file_bytes(path), path, options);
 }
 
 std::string format_llf_timecode(double seconds, double timecode_fps) {
@@ -487,7 +471,7 @@ std::string encode_llf_csv(const torch::Tensor& weights, double fps, const torch
 
 void write_llf_csv(const std::string& path, const torch::Tensor& weights, double fps,
                    const torch::Tensor& rotations, double timecode_fps, double start_seconds) {
-  llf_csv_detail::spill_file(path, encode_llf_csv(weights, fps, rotations, timecode_fps, start_seconds));
+  write_file_bytes(path, encode_llf_csv(weights, fps, rotations, timecode_fps, start_seconds));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -605,7 +589,7 @@ BeatTake parse_beat_json(const std::string& bytes, const std::string& name, doub
 }
 
 BeatTake read_beat_json(const std::string& path, double fps) {
-  return parse_beat_json(llf_csv_detail::slurp_file(path), path, fps);
+  return parse_beat_json(read_file_bytes(path), path, fps);
 }
 
 }  // namespace phonemenet

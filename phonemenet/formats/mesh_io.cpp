@@ -22,20 +22,12 @@
 #include <sstream>
 #include <vector>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/mesh.h"
 
 namespace phonemenet {
 namespace mesh_io_detail {
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw FormatError(path, 0, std::string("cannot open file: ") + std::strerror(errno));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw FormatError(path, 0, "read error");
-  return ss.str();
-}
 
 std::string lower(std::string s) {
   for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -602,19 +594,11 @@ std::string encode_ply(const WriteInput& w) {
   return out;
 }
 
-void spit(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw DataError(path + ": cannot open for writing: " + std::strerror(errno));
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  out.close();
-  if (!out) throw DataError(path + ": write failed");
-}
-
 void write_checked(const std::string& path, const std::string& ext, const WriteInput& w) {
   if (ext == "obj") {
-    spit(path, encode_obj(w));
+    write_file_bytes(path, encode_obj(w));
   } else if (ext == "ply") {
-    spit(path, encode_ply(w));
+    write_file_bytes(path, encode_ply(w));
   } else {
     throw DataError(path + ": cannot write mesh format " + quote(ext) + " (expected .obj or .ply)");
   }
@@ -644,7 +628,7 @@ Mesh read_mesh(const std::string& path, bool triangulate) {
   if (ext != "obj" && ext != "ply" && ext != "off") {
     throw FormatError(path, 0, "unknown mesh extension " + quote(ext) + " (expected .obj, .ply or .off)");
   }
-  return parse_mesh(d::slurp(path), ext, path, triangulate);
+  return parse_mesh(read_file_bytes(path), ext, path, triangulate);
 }
 
 void write_mesh(const std::string& path, const torch::Tensor& vertices, const torch::Tensor& faces) {

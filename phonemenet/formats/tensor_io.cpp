@@ -13,6 +13,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/npy.h"
 #include "phonemenet/formats/safetensors.h"
@@ -23,23 +24,6 @@
 
 namespace phonemenet {
 namespace tensor_io_detail {
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw FormatError(path, 0, std::string("cannot open file: ") + std::strerror(errno));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw FormatError(path, 0, "read error");
-  return ss.str();
-}
-
-void spit(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw DataError(path + ": cannot open for writing: " + std::strerror(errno));
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  out.close();
-  if (!out) throw DataError(path + ": write failed");
-}
 
 uint64_t load_le(const std::string& b, size_t at, int n) {
   uint64_t v = 0;
@@ -414,7 +398,7 @@ torch::Tensor parse_npy(const std::string& bytes, const std::string& name) {
 }
 
 torch::Tensor read_npy(const std::string& path) {
-  return parse_npy(tensor_io_detail::slurp(path), path);
+  return parse_npy(read_file_bytes(path), path);
 }
 
 std::string encode_npy(const torch::Tensor& t) {
@@ -448,7 +432,7 @@ std::string encode_npy(const torch::Tensor& t) {
 }
 
 void write_npy(const std::string& path, const torch::Tensor& t) {
-  tensor_io_detail::spit(path, encode_npy(t));
+  write_file_bytes(path, encode_npy(t));
 }
 
 // ====================================================================== safetensors
@@ -613,7 +597,7 @@ SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& n
 }
 
 SafetensorsFile read_safetensors(const std::string& path) {
-  return parse_safetensors(tensor_io_detail::slurp(path), path);
+  return parse_safetensors(read_file_bytes(path), path);
 }
 
 std::string encode_safetensors(const std::vector<std::pair<std::string, torch::Tensor>>& tensors,
@@ -661,7 +645,7 @@ std::string encode_safetensors(const std::vector<std::pair<std::string, torch::T
 void write_safetensors(const std::string& path,
                        const std::vector<std::pair<std::string, torch::Tensor>>& tensors,
                        const std::map<std::string, std::string>& metadata) {
-  tensor_io_detail::spit(path, encode_safetensors(tensors, metadata));
+  write_file_bytes(path, encode_safetensors(tensors, metadata));
 }
 
 }  // namespace phonemenet

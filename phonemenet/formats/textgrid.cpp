@@ -11,6 +11,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -18,41 +19,6 @@ namespace textgrid_detail {
 
 /// Interval boundaries may disagree by this much (seconds) and still count as touching.
 constexpr double kTimeTolerance = 1e-6;
-
-std::string slurp_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(path + ": cannot open for reading: " + std::strerror(errno));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw DataError(path + ": read failed");
-  return ss.str();
-}
-
-void spill_file(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw DataError(path + ": cannot open for writing: " + std::strerror(errno));
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  out.close();
-  if (!out) throw DataError(path + ": write failed");
-}
-
-void append_utf8(std::string& out, uint32_t cp) {
-  if (cp < 0x80) {
-    out += static_cast<char>(cp);
-  } else if (cp < 0x800) {
-    out += static_cast<char>(0xC0 | (cp >> 6));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  } else if (cp < 0x10000) {
-    out += static_cast<char>(0xE0 | (cp >> 12));
-    out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  } else {
-    out += static_cast<char>(0xF0 | (cp >> 18));
-    out += static_cast<char>(0x80 | ((cp >> 12) & 0x3F));
-    out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  }
-}
 
 /// UTF-8 text of the file: strips a UTF-8 BOM, converts UTF-16 LE/BE with BOM.
 std::string to_utf8(const std::string& bytes, const std::string& name) {
@@ -80,7 +46,7 @@ std::string to_utf8(const std::string& bytes, const std::string& name) {
     } else if (u >= 0xDC00 && u <= 0xDFFF) {
       throw FormatError::at_offset(name, static_cast<int64_t>(i), "unpaired UTF-16 low surrogate");
     }
-    append_utf8(out, u);
+    phonemenet::append_utf8(out, static_cast<char32_t>(u));
   }
   return out;
 }
@@ -346,7 +312,7 @@ TextGrid parse_textgrid(const std::string& bytes, const std::string& name) {
 }
 
 TextGrid read_textgrid(const std::string& path) {
-  return parse_textgrid(textgrid_detail::slurp_file(path), path);
+  return parse_textgrid(read_file_bytes(path), path);
 }
 
 std::string encode_textgrid(const TextGrid& tg, bool short_format) {
@@ -402,7 +368,7 @@ std::string encode_textgrid(const TextGrid& tg, bool short_format) {
 }
 
 void write_textgrid(const std::string& path, const TextGrid& tg, bool short_format) {
-  textgrid_detail::spill_file(path, encode_textgrid(tg, short_format));
+  write_file_bytes(path, encode_textgrid(tg, short_format));
 }
 
 const TextGridTier* TextGrid::find_tier(const std::string& kind) const {

@@ -14,6 +14,7 @@
 #include <sstream>
 #include <vector>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -63,15 +64,6 @@ struct SndCloser {
     if (f != nullptr) sf_close(f);
   }
 };
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw FormatError(path, 0, std::string("cannot open file: ") + std::strerror(errno));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw FormatError(path, 0, "read error");
-  return ss.str();
-}
 
 }  // namespace wav_detail
 
@@ -130,7 +122,7 @@ Audio parse_wav(const std::string& bytes, const std::string& name) {
 }
 
 Audio read_wav(const std::string& path) {
-  return parse_wav(wav_detail::slurp(path), path);
+  return parse_wav(read_file_bytes(path), path);
 }
 
 void write_wav(const std::string& path, const Audio& audio, WavEncoding enc) {

@@ -7,6 +7,7 @@
 #include <map>
 #include <utility>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/text/flite_internal.h"
 #include "phonemenet/text/phones.h"
@@ -144,26 +145,6 @@ std::string hex_code(char32_t cp) {
   return "U+" + h;
 }
 
-std::string encode_cp(char32_t cp) {
-  std::string out;
-  if (cp < 0x80) {
-    out += static_cast<char>(cp);
-  } else if (cp < 0x800) {
-    out += static_cast<char>(0xC0 | (cp >> 6));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  } else if (cp < 0x10000) {
-    out += static_cast<char>(0xE0 | (cp >> 12));
-    out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  } else {
-    out += static_cast<char>(0xF0 | (cp >> 18));
-    out += static_cast<char>(0x80 | ((cp >> 12) & 0x3F));
-    out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-    out += static_cast<char>(0x80 | (cp & 0x3F));
-  }
-  return out;
-}
-
 // ASCII for one Latin-1 / Latin Extended-A letter; false when `cp` is not one.
 bool fold_latin(char32_t cp, std::string& out) {
   // U+00C0..U+00FF; placeholders: '1' AE, '2' ae, '3' Th, '4' th, '5' ss, '*' not a letter.
@@ -264,7 +245,11 @@ bool map_unicode(char32_t cp, std::string& out) {
 }
 
 std::string describe_char(char32_t cp) {
-  std::string shown = cp < 0x20 || cp == 0x7F || (cp >= 0x80 && cp < 0xA0) ? std::string() : encode_cp(cp);
+  std::string shown = cp < 0x20 || cp == 0x7F || (cp >= 0x80 && cp < 0xA0) ? std::string() : [&] {
+    std::string e;
+    append_utf8(e, cp);
+    return e;
+  }();
   return (shown.empty() ? std::string("control character ") : quote(shown) + " ") + "(" + hex_code(cp) + ")";
 }
 

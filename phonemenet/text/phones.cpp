@@ -6,6 +6,7 @@
 #include <map>
 #include <utility>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/resources.h"
 #include "phonemenet/text/tokenizer.h"
@@ -63,28 +64,6 @@ std::vector<char32_t> utf8_decode(const std::string& s) {
     for (int k = 1; k < n; ++k) cp = (cp << 6) | (static_cast<unsigned char>(s[i + k]) & 0x3F);
     out.push_back(cp);
     i += n;
-  }
-  return out;
-}
-
-std::string utf8_encode(const std::vector<char32_t>& cps) {
-  std::string out;
-  for (char32_t cp : cps) {
-    if (cp < 0x80) {
-      out += static_cast<char>(cp);
-    } else if (cp < 0x800) {
-      out += static_cast<char>(0xC0 | (cp >> 6));
-      out += static_cast<char>(0x80 | (cp & 0x3F));
-    } else if (cp < 0x10000) {
-      out += static_cast<char>(0xE0 | (cp >> 12));
-      out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-      out += static_cast<char>(0x80 | (cp & 0x3F));
-    } else {
-      out += static_cast<char>(0xF0 | (cp >> 18));
-      out += static_cast<char>(0x80 | ((cp >> 12) & 0x3F));
-      out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-      out += static_cast<char>(0x80 | (cp & 0x3F));
-    }
   }
   return out;
 }
@@ -233,7 +212,9 @@ std::vector<std::string> ipa_to_arpabet(const std::string& ipa, const std::strin
   if (it != table.end()) return it->second;
   auto cps = phones_detail::utf8_decode(label);
   cps.erase(std::remove_if(cps.begin(), cps.end(), phones_detail::is_ipa_modifier), cps.end());
-  it = table.find(phones_detail::utf8_encode(cps));
+  std::string key;
+  for (char32_t cp : cps) append_utf8(key, cp);
+  it = table.find(key);
   if (it != table.end()) return it->second;
   throw DataError((where.empty() ? std::string() : where + ": ") + "unknown IPA phone " + quote(label) +
                   " (not in " + phones_detail::kIpaTable + ")");

@@ -121,7 +121,7 @@ TEST(Mesh, ObjAndPlyRoundTripAndSequences) {
 }
 
 TEST(Mesh, BadInputNamesFileLineAndValue) {
-  PN_EXPECT_THROW_WITH(read_mesh("/nonexistent/a.obj"), FormatError, "/nonexistent/a.obj: cannot open file");
+  PN_EXPECT_THROW_WITH(read_mesh("/nonexistent/a.obj"), DataError, "/nonexistent/a.obj: cannot open file");
   PN_EXPECT_THROW_WITH(parse_mesh("# nothing\n\n", "obj", "e.obj"), FormatError,
                        "e.obj: mesh has no vertices");
   PN_EXPECT_THROW_WITH(parse_mesh("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n", "obj", "r.obj"), FormatError,
@@ -256,7 +256,7 @@ TEST(Wav, BadInputNamesFileAndLibsndfileMessage) {
                        "j.wav: not readable audio: libsndfile: ");
   PN_EXPECT_THROW_WITH(parse_wav("", "empty.wav"), FormatError,
                        "empty.wav: not readable audio: libsndfile: ");
-  PN_EXPECT_THROW_WITH(read_wav("/nonexistent/a.wav"), FormatError, "/nonexistent/a.wav: cannot open file");
+  PN_EXPECT_THROW_WITH(read_wav("/nonexistent/a.wav"), DataError, "/nonexistent/a.wav: cannot open file");
   test::TempDir dir("wavbad");
   Audio a;
   a.samples = torch::zeros({1, 10});

@@ -161,7 +161,7 @@ TEST(Npy, BadInputNamesFileOffsetAndValue) {
                        FormatError, "k.npy@129: bool element 1 has byte value 7");
   PN_EXPECT_THROW_WITH(parse_npy(ttd::npy_bytes("{'descr': '<f4', 'shape': (2,), }", two), "l.npy"),
                        FormatError, "header lacks 'fortran_order'");
-  PN_EXPECT_THROW_WITH(read_npy("/nonexistent/x.npy"), FormatError, "/nonexistent/x.npy: cannot open file");
+  PN_EXPECT_THROW_WITH(read_npy("/nonexistent/x.npy"), DataError, "/nonexistent/x.npy: cannot open file");
 }
 
 TEST(Npy, NumpyReadsOurFilesAndWeReadNumpys) {
@@ -319,7 +319,7 @@ TEST(Safetensors, BadInputNamesFileOffsetAndValue) {
   PN_EXPECT_THROW_WITH(
       parse(R"({"w":{"dtype":"F32","shape":[4294967296,4294967296],"data_offsets":[0,8]}})", d8), FormatError,
       "needs more");
-  PN_EXPECT_THROW_WITH(read_safetensors("/nonexistent/y.safetensors"), FormatError, "cannot open file");
+  PN_EXPECT_THROW_WITH(read_safetensors("/nonexistent/y.safetensors"), DataError, "cannot open file");
 }
 
 TEST(Safetensors, EmptyFileAndZeroLengthTensorsAreValid) {
