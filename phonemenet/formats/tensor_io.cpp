@@ -489,6 +489,11 @@ SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& n
     const auto colon = msg.find("]: ");
     if (colon != std::string::npos) msg = msg.substr(colon + 3);
     throw FormatError::at_offset(name, at, "header is not valid JSON (" + msg + ")");
+  } catch (const nlohmann::json::exception& e) {  // e.g. a number that overflows a double
+    std::string msg = e.what();
+    const auto colon = msg.find("] ");
+    if (colon != std::string::npos) msg = msg.substr(colon + 2);
+    throw FormatError::at_offset(name, 8, "header is not valid JSON (" + msg + ")");
   }
   if (!j.is_object()) {
     throw FormatError::at_offset(

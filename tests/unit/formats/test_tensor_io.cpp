@@ -291,6 +291,9 @@ TEST(Safetensors, BadInputNamesFileOffsetAndValue) {
   PN_EXPECT_THROW_WITH(parse("[1, 2]", ""), FormatError,
                        "m.st@8: header must be a JSON object, got array '[1,2]'");
   PN_EXPECT_THROW_WITH(parse("{\"a\": ", ""), FormatError, "m.st@14: header is not valid JSON");
+  // Found by fuzz_safetensors: a number that overflows a double is a FormatError too.
+  PN_EXPECT_THROW_WITH(parse(R"({"__metadata__":{"k":2e829}})", ""), FormatError,
+                       "m.st@8: header is not valid JSON (number overflow");
   const std::string a = R"({"dtype":"F32","shape":[2],"data_offsets":[0,8]})";
   PN_EXPECT_THROW_WITH(parse("{\"x\":" + a + ",\"x\":" + a + "}", d8), FormatError,
                        "m.st@62: duplicate JSON key 'x'");
