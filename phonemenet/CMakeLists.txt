@@ -19,8 +19,6 @@ target_include_directories(phonemenet PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
   $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/generated>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_compile_definitions(phonemenet PRIVATE
-  PHONEMENET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(phonemenet
   PUBLIC torch yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json
   PRIVATE OpenMeshCore SndFile::sndfile Flite::Flite ${CMAKE_DL_LIBS})
