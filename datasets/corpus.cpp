@@ -1047,6 +1047,22 @@ nlohmann::json inspect_corpus_json(const std::string& dir) {
   if (idx.source_fps > 0) j["source_fps"] = idx.source_fps;
   nlohmann::json problems = nlohmann::json::array();
   for (const auto& p : idx.problems) problems.push_back({{"file", p.file}, {"reason", p.reason}});
+  // Frames at the model rate (30 fps), per subject: every utterance is loaded (motion + alignment);
+  // one that fails to load is listed under problems instead of stopping the inspection.
+  int64_t frames = 0;
+  nlohmann::json subject_frames = nlohmann::json::object();
+  for (const auto& u : idx.utterances) {
+    try {
+      const Sample s = load_utterance(idx, u, data);
+      frames += s.num_frames();
+      subject_frames[u.subject] = subject_frames.value(u.subject, int64_t{0}) + s.num_frames();
+    } catch (const std::exception& e) {
+      problems.push_back({{"file", u.motion}, {"reason", e.what()}});
+    }
+  }
+  j["fps"] = data.fps;
+  j["frames"] = frames;
+  j["subject_frames"] = subject_frames;
   j["problems"] = problems;
   return j;
 }

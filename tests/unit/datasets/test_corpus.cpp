@@ -417,6 +417,17 @@ TEST(ArkitCorpus, LiveLinkFaceFixtureConvertsTo30Fps) {
   EXPECT_NEAR(ps.samples[0].weights[5][mr].item<double>(), 0.1, 1e-6);
 }
 
+TEST(ArkitCorpus, InspectReportsSubjectsUtterancesAndFrames) {
+  const nlohmann::json j = inspect_corpus_json(test::test_data("corpus/llf"));
+  EXPECT_EQ(j["kind"], "corpus");
+  EXPECT_EQ(j["format"], "arkit");
+  EXPECT_EQ(j["utterances"], 1);
+  EXPECT_EQ(j["subjects"]["A01"], 1);
+  EXPECT_EQ(j["frames"], 30);
+  EXPECT_EQ(j["subject_frames"]["A01"], 30);
+  EXPECT_TRUE(j["problems"].empty()) << j.dump();
+}
+
 TEST(ArkitCorpus, SixtyFpsTakesResampleAndTolerance) {
   TempDir dir("corpus60");
   // 1.3 s alignment = 39 frames; the 60 fps take has 78 rows (+2 rows = 1 frame: within tolerance).
