@@ -2,3 +2,4 @@
 phonemenet_add_bench(bench_text bench_text.cpp)
 phonemenet_add_bench(bench_encoder bench_encoder.cpp)
 phonemenet_add_bench(bench_dataset bench_dataset.cpp)
+phonemenet_add_bench(bench_rig bench_rig.cpp)

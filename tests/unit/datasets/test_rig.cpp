@@ -245,6 +245,12 @@ TEST(BlendshapeRig, IctFaceKitFolder) {
   EXPECT_TRUE(
       torch::allclose(rig->basis()[idx("browInnerUp")], ((l - n) + (r - n)).reshape({-1}), 1e-5, 1e-5));
 
+  // deltas() of a one-hot jawOpen weight is the jawOpen OBJ minus the neutral on the masked vertices.
+  torch::Tensor w = torch::zeros({1, 52});
+  w[0][idx("jawOpen")] = 1.0;
+  const torch::Tensor jaw = read_mesh(dir + "/jawOpen.obj").vertices.slice(0, 0, 9409);
+  EXPECT_TRUE(torch::allclose(rig->deltas(w)[0], (jaw - n).reshape({-1}), 1e-5, 1e-5));
+
   for (const char* name : {"lips", "upper_face", "eyes", "back_head"}) {
     ASSERT_TRUE(rig->has_region(name)) << name;
     EXPECT_GT(rig->region(name).numel(), 50) << name;
