@@ -9,6 +9,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -37,25 +38,6 @@ T get_at(const std::string& bytes, size_t off) {
   return v;
 }
 
-std::string read_all(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(path + ": cannot open the corpus cache");
-  in.seekg(0, std::ios::end);
-  std::string s(static_cast<size_t>(in.tellg()), '\0');
-  in.seekg(0);
-  in.read(s.data(), static_cast<std::streamsize>(s.size()));
-  if (!in) throw DataError(path + ": cannot read the corpus cache");
-  return s;
-}
-
-uint64_t fnv(const std::string& s, uint64_t h = 1469598103934665603ULL) {
-  for (unsigned char c : s) {
-    h ^= c;
-    h *= 1099511628211ULL;
-  }
-  return h;
-}
-
 std::string stat_line(const std::string& path) {
   std::error_code ec;
   const auto size = fs::file_size(path, ec);
@@ -81,9 +63,9 @@ std::string corpus_fingerprint(const DataConfig& d, const CorpusIndex& index) {
   o << "\n";
   std::string text = o.str();
   if (!d.split_file.empty()) text += cache_detail::stat_line(d.split_file);
-  uint64_t h = cache_detail::fnv(text);
-  for (const auto& f : index.source_files) h = cache_detail::fnv(cache_detail::stat_line(f), h);
-  h = cache_detail::fnv(std::to_string(index.source_files.size()), h);
+  uint64_t h = fnv1a_64(text);
+  for (const auto& f : index.source_files) h = fnv1a_64(cache_detail::stat_line(f), h);
+  h = fnv1a_64(std::to_string(index.source_files.size()), h);
   char buf[17];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
   return buf;
@@ -376,12 +358,12 @@ PreparedCorpus read_corpus_cache(const std::string& path, std::string* fingerpri
   in.seekg(0, std::ios::end);
   const uint64_t size = static_cast<uint64_t>(in.tellg());
   in.seekg(0);
-  if (size < 24) return parse_corpus_cache(cache_detail::read_all(path), path, fingerprint);
+  if (size < 24) return parse_corpus_cache(read_file_bytes(path), path, fingerprint);
   std::string prefix(24, '\0');
   in.read(prefix.data(), 24);
   const uint64_t hlen = cache_detail::get_at<uint64_t>(prefix, 16);
   if (std::memcmp(prefix.data(), cache_detail::kMagic, 8) != 0 || hlen > size - 24)
-    return parse_corpus_cache(cache_detail::read_all(path), path, fingerprint);
+    return parse_corpus_cache(read_file_bytes(path), path, fingerprint);
   prefix.resize(24 + hlen);
   in.read(prefix.data() + 24, static_cast<std::streamsize>(hlen));
   uint64_t moff = 0, mbytes = 0;
@@ -393,13 +375,13 @@ PreparedCorpus read_corpus_cache(const std::string& path, std::string* fingerpri
     frames = h.at("frames").get<int64_t>();
     dim = h.at("dim").get<int64_t>();
   } catch (const nlohmann::json::exception&) {
-    return parse_corpus_cache(cache_detail::read_all(path), path, fingerprint);
+    return parse_corpus_cache(read_file_bytes(path), path, fingerprint);
   }
   const uint64_t base = 24 + hlen;
   frames = std::max<int64_t>(frames, 0);
   dim = std::max<int64_t>(dim, 0);
   if (base + moff + mbytes > size || mbytes != static_cast<uint64_t>(frames * dim) * 4)
-    return parse_corpus_cache(cache_detail::read_all(path), path, fingerprint);
+    return parse_corpus_cache(read_file_bytes(path), path, fingerprint);
   prefix.resize(base + moff);
   in.read(prefix.data() + base, static_cast<std::streamsize>(moff));
   torch::Tensor motion = torch::empty({frames, dim}, torch::kFloat);

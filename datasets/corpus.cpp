@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/beat_json.h"
 #include "phonemenet/formats/llf_csv.h"
@@ -129,14 +130,6 @@ std::string join_words(const std::vector<WordSpan>& words) {
   std::string s;
   for (const auto& w : words) s += (s.empty() ? "" : " ") + w.text;
   return s;
-}
-
-uint64_t fnv1a(const std::string& s, uint64_t h = 1469598103934665603ULL) {
-  for (unsigned char c : s) {
-    h ^= c;
-    h *= 1099511628211ULL;
-  }
-  return h;
 }
 
 uint64_t splitmix(uint64_t x) {
@@ -646,7 +639,7 @@ std::map<std::string, Split> assign_splits(const std::vector<std::string>& sente
   std::set<std::string> unique(sentence_keys.begin(), sentence_keys.end());
   std::vector<std::pair<uint64_t, std::string>> order;
   const uint64_t salt = corpus_detail::splitmix(static_cast<uint64_t>(seed));
-  for (const auto& k : unique) order.push_back({corpus_detail::splitmix(corpus_detail::fnv1a(k) ^ salt), k});
+  for (const auto& k : unique) order.push_back({corpus_detail::splitmix(fnv1a_64(k) ^ salt), k});
   std::sort(order.begin(), order.end());
   const int64_t n = static_cast<int64_t>(order.size());
   int64_t n_val = std::llround(n * ratios[1]), n_test = std::llround(n * ratios[2]);

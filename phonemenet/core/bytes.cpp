@@ -26,6 +26,14 @@ void write_file_bytes(const std::string& path, const std::string& bytes) {
   if (!out) throw DataError(path + ": write failed");
 }
 
+uint64_t fnv1a_64(const std::string& bytes, uint64_t h) {
+  for (unsigned char c : bytes) {
+    h ^= c;
+    h *= 1099511628211ULL;
+  }
+  return h;
+}
+
 void append_utf8(std::string& out, char32_t cp) {
   if (cp < 0x80) {
     out += static_cast<char>(cp);

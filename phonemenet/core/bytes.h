@@ -1,6 +1,7 @@
 #pragma once
 /// Whole-file byte I/O and UTF-8 encoding shared by the codecs. Readers parse byte
 /// buffers; these are the only places that touch the file system for them.
+#include <cstdint>
 #include <string>
 
 namespace phonemenet {
@@ -11,6 +12,10 @@ std::string read_file_bytes(const std::string& path);
 /// Replaces a file's contents. DataError "path: cannot open for writing: <reason>" /
 /// "path: write failed".
 void write_file_bytes(const std::string& path, const std::string& bytes);
+
+/// 64-bit FNV-1a hash of `bytes`, continuing from `h` (chain calls to hash several strings).
+/// Stable across runs and platforms: used for cache fingerprints and seeded orderings.
+uint64_t fnv1a_64(const std::string& bytes, uint64_t h = 1469598103934665603ULL);
 
 /// Appends the UTF-8 encoding of one code point (U+0000..U+10FFFF) to `out`.
 void append_utf8(std::string& out, char32_t code_point);
