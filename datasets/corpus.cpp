@@ -12,6 +12,8 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/rng.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/beat_json.h"
 #include "phonemenet/formats/llf_csv.h"
 #include "phonemenet/formats/mesh.h"
@@ -25,29 +27,8 @@ namespace corpus_detail {
 
 namespace fs = std::filesystem;
 
-std::string read_text_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(path + ": cannot open file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::string trim(const std::string& s) {
-  size_t b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  size_t e = s.find_last_not_of(" \t\r\n");
-  return s.substr(b, e - b + 1);
-}
-
-std::string lower_ascii(std::string s) {
-  for (char& c : s)
-    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
-  return s;
-}
-
 bool has_ext(const fs::path& p, const std::string& ext) {
-  return lower_ascii(p.extension().string()) == ext;
+  return to_lower(p.extension().string()) == ext;
 }
 
 bool is_mesh_file(const fs::path& p) {
@@ -132,13 +113,6 @@ std::string join_words(const std::vector<WordSpan>& words) {
   return s;
 }
 
-uint64_t splitmix(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
-
 /// Vertices [V, 3] of a template / neutral file (.obj/.ply/.off or .npy [V, 3] / [V*3]).
 torch::Tensor read_vertices(const std::string& path) {
   if (has_ext(path, ".npy")) {
@@ -196,7 +170,7 @@ void index_take_corpus(const DataConfig& data, CorpusIndex& idx) {
     seen.insert(subject);
     std::map<std::string, std::map<std::string, std::string>> by_stem;  // stem -> ext -> path
     for (const fs::path& f : list_dir(dir, false)) {
-      std::string ext = lower_ascii(f.extension().string());
+      std::string ext = to_lower(f.extension().string());
       if (ext == mext || ext == ".textgrid" || ext == ".txt") by_stem[f.stem().string()][ext] = f.string();
     }
     int64_t count = 0;
@@ -358,7 +332,7 @@ const char* split_name(Split split) {
 }
 
 Split split_from_name(const std::string& name) {
-  const std::string n = corpus_detail::lower_ascii(corpus_detail::trim(name));
+  const std::string n = to_lower(trim(name));
   if (n == "train") return Split::kTrain;
   if (n == "val" || n == "validation" || n == "dev") return Split::kVal;
   if (n == "test") return Split::kTest;
@@ -432,7 +406,6 @@ int64_t Alignment::num_frames() const {
 }
 
 Alignment alignment_from_textgrid(const TextGrid& tg, int fps, const std::string& name) {
-  using corpus_detail::trim;
   const TextGridTier* ph = tg.find_tier("phones");
   const TextGridTier* wt = tg.find_tier("words");
   if (ph && !ph->is_interval) ph = nullptr;
@@ -638,8 +611,8 @@ std::map<std::string, Split> assign_splits(const std::vector<std::string>& sente
   TORCH_CHECK(ratios.size() == 3, "assign_splits: need 3 ratios");
   std::set<std::string> unique(sentence_keys.begin(), sentence_keys.end());
   std::vector<std::pair<uint64_t, std::string>> order;
-  const uint64_t salt = corpus_detail::splitmix(static_cast<uint64_t>(seed));
-  for (const auto& k : unique) order.push_back({corpus_detail::splitmix(fnv1a_64(k) ^ salt), k});
+  const uint64_t salt = splitmix64(static_cast<uint64_t>(seed));
+  for (const auto& k : unique) order.push_back({splitmix64(fnv1a_64(k) ^ salt), k});
   std::sort(order.begin(), order.end());
   const int64_t n = static_cast<int64_t>(order.size());
   int64_t n_val = std::llround(n * ratios[1]), n_test = std::llround(n * ratios[2]);
@@ -668,7 +641,7 @@ std::map<std::string, Split> parse_split_file(const std::string& bytes, const st
       throw FormatError(
           name, line, quote(key) + " is listed in both " + split_name(it->second) + " and " + split_name(s));
   };
-  const std::string ext = corpus_detail::lower_ascii(std::filesystem::path(name).extension().string());
+  const std::string ext = to_lower(std::filesystem::path(name).extension().string());
   if (ext == ".yaml" || ext == ".yml") {
     YAML::Node n;
     try {
@@ -700,7 +673,7 @@ std::map<std::string, Split> parse_split_file(const std::string& bytes, const st
   int64_t no = 0;
   while (std::getline(in, line)) {
     ++no;
-    const std::string t = corpus_detail::trim(line);
+    const std::string t = trim(line);
     if (t.empty() || t[0] == '#') continue;
     const size_t sp = t.find_first_of(" \t");
     if (sp == std::string::npos)
@@ -711,13 +684,13 @@ std::map<std::string, Split> parse_split_file(const std::string& bytes, const st
     } catch (const DataError&) {
       throw FormatError(name, no, "unknown split " + quote(t.substr(0, sp)) + "; expected train|val|test");
     }
-    add(corpus_detail::trim(t.substr(sp)), s, no);
+    add(trim(t.substr(sp)), s, no);
   }
   return out;
 }
 
 std::map<std::string, Split> read_split_file(const std::string& path) {
-  return parse_split_file(corpus_detail::read_text_file(path), path);
+  return parse_split_file(read_file_bytes(path), path);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -775,7 +748,7 @@ Sample load_utterance(const CorpusIndex& index, const UtteranceFiles& files, con
   // Transcript.
   const std::string words = normalize_transcript(corpus_detail::join_words(al.words));
   if (!files.transcript.empty()) {
-    s.text = normalize_transcript(corpus_detail::read_text_file(files.transcript));
+    s.text = normalize_transcript(read_file_bytes(files.transcript));
     if (aligned && !al.words.empty() && s.text != words)
       throw DataError(files.transcript + ": transcript " + quote(s.text) +
                       " disagrees with the TextGrid words " + quote(words) + " of " + files.textgrid);

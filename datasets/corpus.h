@@ -30,7 +30,7 @@
 #include <vector>
 
 #include "datasets/sample.h"
-#include "phonemenet/core/experiment.h"
+#include "phonemenet/config/experiment.h"
 #include "phonemenet/formats/textgrid.h"
 
 namespace phonemenet {

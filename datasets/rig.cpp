@@ -14,9 +14,11 @@
 #include <sstream>
 #include <thread>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/resources.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
 #include "phonemenet/formats/mesh.h"
 #include "phonemenet/formats/npy.h"
@@ -30,13 +32,6 @@ namespace fs = std::filesystem;
 constexpr const char* kIctRegionsResource = "datasets/rigs/ict_facekit_regions.txt";
 constexpr int64_t kIctVertexCount = 26719;
 constexpr int64_t kIctFaceAreaLast = 9408;  // ICT "full face area": vertices 0..9408 inclusive
-
-std::string trim(const std::string& s) {
-  size_t b = 0, e = s.size();
-  while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
-  while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
-  return s.substr(b, e - b);
-}
 
 bool parse_index(const std::string& token, int64_t& out) {
   if (token.empty() || token.size() > 18) return false;
@@ -68,14 +63,6 @@ bool valid_region_name(const std::string& name) {
   for (char c : name)
     if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_') return false;
   return true;
-}
-
-std::string read_file_bytes(const std::string& path, const std::string& what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(what + ": cannot open " + quote(path));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
 }
 
 // Index list of a manifest mask: "0-9408, 9500 9600-9700".
@@ -157,12 +144,12 @@ RegionMap parse_regions(const std::string& text, const std::string& name, int64_
   int64_t line_no = 0;
   while (std::getline(in, line)) {
     ++line_no;
-    const std::string t = rig_detail::trim(line);
+    const std::string t = trim(line);
     if (t.empty() || t[0] == '#') continue;
     const size_t colon = t.find(':');
     if (colon == std::string::npos)
       throw FormatError(name, line_no, "expected 'name: indices...', got " + quote(t));
-    const std::string region = rig_detail::trim(t.substr(0, colon));
+    const std::string region = trim(t.substr(0, colon));
     if (!rig_detail::valid_region_name(region))
       throw FormatError(name, line_no, "bad region name " + quote(region) + " (letters, digits, '_')");
     std::istringstream ss(t.substr(colon + 1));
@@ -433,7 +420,7 @@ BlendshapeRig BlendshapeRig::from_manifest(const std::string& yaml_path) {
   RegionMap regions;
   if (regions_file) {
     const std::string rpath = require_file("regions", *regions_file);
-    regions = parse_regions(rig_detail::read_file_bytes(rpath, where("regions")), rpath, V);
+    regions = parse_regions(read_file_bytes(rpath), rpath, V);
   }
   return from_parts(name, neutral.vertices, neutral.faces, mask, basis, present, std::move(regions));
 }

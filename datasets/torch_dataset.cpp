@@ -6,28 +6,9 @@
 #include <algorithm>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/rng.h"
 
 namespace phonemenet {
-
-namespace torch_dataset_detail {
-
-uint64_t splitmix_next(uint64_t& state) {
-  uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
-/// Unbiased integer in [0, bound) (rejection sampling on 64 bits).
-uint64_t below(uint64_t& state, uint64_t bound) {
-  const uint64_t limit = UINT64_MAX - UINT64_MAX % bound;
-  uint64_t x;
-  do x = splitmix_next(state);
-  while (x >= limit);
-  return x % bound;
-}
-
-}  // namespace torch_dataset_detail
 
 CorpusDataset::CorpusDataset(std::shared_ptr<const PreparedCorpus> corpus, Split split,
                              std::shared_ptr<const BlendshapeRig> rig, PhoneEncoder encode, int64_t pad_id,
@@ -116,10 +97,9 @@ std::vector<size_t> epoch_order(size_t n, uint64_t seed, int64_t epoch, bool shu
   std::vector<size_t> order(n);
   for (size_t i = 0; i < n; ++i) order[i] = i;
   if (!shuffle || n < 2) return order;
-  uint64_t state = seed;
-  state = torch_dataset_detail::splitmix_next(state) ^ static_cast<uint64_t>(epoch) * 0xD1B54A32D192ED03ULL;
+  SplitMix64 rng(SplitMix64(seed).next() ^ static_cast<uint64_t>(epoch) * 0xD1B54A32D192ED03ULL);
   for (size_t i = n - 1; i > 0; --i) {
-    const size_t j = static_cast<size_t>(torch_dataset_detail::below(state, static_cast<uint64_t>(i) + 1));
+    const size_t j = static_cast<size_t>(rng.below(static_cast<uint64_t>(i) + 1));
     std::swap(order[i], order[j]);
   }
   return order;

@@ -1,4 +1,5 @@
-# Library `phonemenet`: core, formats, text, modules, train, infer, export.
+# Library `phonemenet`: core, formats, text, modules, config (the ground floor).
+# train/, infer/ and export/ are the library `phonemenet_train` (phonemenet/train/CMakeLists.txt).
 # Each folder lists its own sources in sources.cmake (explicit lists, no globbing).
 add_library(phonemenet STATIC)
 add_library(phonemenet::phonemenet ALIAS phonemenet)
@@ -14,6 +15,7 @@ include(core/sources.cmake)
 include(formats/sources.cmake)
 include(text/sources.cmake)
 include(modules/sources.cmake)
+include(config/sources.cmake)
 
 target_include_directories(phonemenet PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>

@@ -8,6 +8,7 @@
 
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/resources.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
 
 namespace phonemenet::synth {
@@ -20,11 +21,9 @@ constexpr double kPi = 3.14159265358979323846;
 std::string viseme_key(const std::string& phone) {
   std::string p = phone;
   if (!p.empty() && p.back() >= '0' && p.back() <= '9') p.pop_back();
-  std::string lower = p;
-  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  const std::string lower = to_lower(p);
   if (lower.empty() || lower == "sil" || lower == "sp" || lower == "spn" || lower == "pau") return "sil";
-  for (char& c : p) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-  return p;
+  return to_upper(p);
 }
 
 int stress_digit(const std::string& phone) {
@@ -178,38 +177,6 @@ const ShapeGroups& shape_groups() {
 }
 
 }  // namespace articulation_detail
-
-// ---------------------------------------------------------------------------------------------
-// Random numbers
-
-uint64_t SynthRng::next() {
-  state_ += 0x9E3779B97F4A7C15ULL;
-  uint64_t z = state_;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
-double SynthRng::uniform() {
-  return static_cast<double>(next() >> 11) * (1.0 / 9007199254740992.0);
-}
-
-double SynthRng::normal() {
-  double u1 = uniform();
-  double u2 = uniform();
-  if (u1 < 1e-300) u1 = 1e-300;
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * articulation_detail::kPi * u2);
-}
-
-uint64_t derive_seed(uint64_t seed, std::initializer_list<uint64_t> path) {
-  SynthRng rng(seed ^ 0x5EEDF00DCAFEULL);
-  uint64_t s = rng.next();
-  for (uint64_t p : path) {
-    SynthRng step(s ^ (p * 0xD6E8FEB86659FD93ULL + 0x632BE59BD9B4E019ULL));
-    s = step.next();
-  }
-  return s;
-}
 
 // ---------------------------------------------------------------------------------------------
 // Viseme table

@@ -48,29 +48,14 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/core/rng.h"
+
 namespace phonemenet::synth {
 
-/// Small deterministic generator (splitmix64) with portable uniform and normal draws (the
-/// standard library's distributions differ between implementations; these do not).
-class SynthRng {
- public:
-  explicit SynthRng(uint64_t seed) : state_(seed) {}
-  /// Next raw 64-bit value.
-  uint64_t next();
-  /// Uniform in [0, 1).
-  double uniform();
-  /// Uniform in [lo, hi).
-  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
-  /// Standard normal (Box-Muller).
-  double normal();
-
- private:
-  uint64_t state_;
-};
-
-/// A seed derived from a parent seed and a path of integers (subject, sentence, ...):
-/// independent streams for independent purposes.
-uint64_t derive_seed(uint64_t seed, std::initializer_list<uint64_t> path);
+/// The corpus generator's random numbers: the portable SplitMix64 of core/rng.h (uniform and
+/// normal draws identical on every platform); derive_seed() there gives independent streams.
+using SynthRng = ::phonemenet::SplitMix64;
+using ::phonemenet::derive_seed;
 
 /// One segment of a viseme row: target weights (52, canonical order) and which shapes it names.
 struct VisemeTarget {

@@ -16,6 +16,7 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
 #include "phonemenet/core/resources.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/llf_csv.h"
 #include "phonemenet/formats/mesh.h"
 #include "phonemenet/formats/wav.h"
@@ -29,13 +30,6 @@ namespace corpus_writer_detail {
 namespace fs = std::filesystem;
 
 const char kGeneratorName[] = "phonemenet data synth";
-
-std::string trim(const std::string& s) {
-  size_t a = s.find_first_not_of(" \t\r\n");
-  if (a == std::string::npos) return "";
-  size_t b = s.find_last_not_of(" \t\r\n");
-  return s.substr(a, b - a + 1);
-}
 
 /// Slot names of a template ("{name} saw {noun}" -> name, noun). Throws on an unclosed brace.
 std::vector<std::string> template_slots(const std::string& tpl, const std::string& name, int64_t line) {
@@ -277,7 +271,6 @@ nlohmann::json SynthSummary::to_json() const {
 // Sentences
 
 SentenceMaterial parse_sentence_material(const std::string& text, const std::string& name) {
-  using corpus_writer_detail::trim;
   SentenceMaterial m;
   std::istringstream in(text);
   std::string line, section, list;

@@ -1,5 +1,5 @@
 # The command line: a static library (so tests can call run_cli in-process) and a
-# thin executable. Links all three libraries; nothing below depends on it.
+# thin executable. Links every library; nothing below depends on it.
 add_library(phonemenet_cli STATIC
   cli.cpp
   commands_data.cpp
@@ -7,8 +7,11 @@ add_library(phonemenet_cli STATIC
   commands_inspect.cpp
   commands_prepare.cpp
   commands_text.cpp
-  commands_model.cpp)
-target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_evaluation
+  commands_model.cpp
+  commands_train.cpp
+  commands_evaluate.cpp
+  commands_synthesize.cpp)
+target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_train phonemenet_evaluation
                       PRIVATE CLI11::CLI11 OpenMeshCore)
 add_dependencies(phonemenet_cli phonemenet_version_stamp)
 phonemenet_warnings(phonemenet_cli)

@@ -52,6 +52,11 @@ int run_cli(int argc, const char* const* argv) {
   add_data_commands(app, ctx);
   add_text_commands(app, ctx);
   add_model_commands(app, ctx);
+  add_train_command(app, ctx);
+  add_plot_command(app, ctx);
+  add_evaluate_command(app, ctx);
+  add_synthesize_command(app, ctx);
+  add_render_command(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -27,8 +27,16 @@ void add_data_inspect_command(CLI::App& data, Context& ctx);
 void add_data_prepare_command(CLI::App& data, Context& ctx);
 /// Registers `g2p` (commands_text.cpp).
 void add_text_commands(CLI::App& app, Context& ctx);
-/// Registers `train`, `evaluate`, `synthesize`, `render` (commands_model.cpp).
+/// Registers `model summary` (commands_model.cpp).
 void add_model_commands(CLI::App& app, Context& ctx);
+/// Registers `train` and `plot` (commands_train.cpp).
+void add_train_command(CLI::App& app, Context& ctx);
+void add_plot_command(CLI::App& app, Context& ctx);
+/// Registers `evaluate` (commands_evaluate.cpp).
+void add_evaluate_command(CLI::App& app, Context& ctx);
+/// Registers `synthesize` and `render` (commands_synthesize.cpp).
+void add_synthesize_command(CLI::App& app, Context& ctx);
+void add_render_command(CLI::App& app, Context& ctx);
 
 /// An action for a command that has not landed yet: prints
 /// "error: <name> is not implemented yet" and returns 1.

@@ -24,6 +24,7 @@
 #include "datasets/rig.h"
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
 #include "phonemenet/formats/beat_json.h"
 #include "phonemenet/formats/llf_csv.h"
@@ -38,12 +39,6 @@ namespace phonemenet::cli {
 namespace commands_inspect_detail {
 
 namespace fs = std::filesystem;
-
-std::string lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return s;
-}
 
 std::string dtype_name(const torch::Tensor& t) {
   switch (t.scalar_type()) {
@@ -153,7 +148,7 @@ nlohmann::json inspect_path(const std::string& path) {
     return j;
   }
   if (!fs::exists(p, ec)) throw DataError(path + ": no such file or directory");
-  const std::string ext = lower(p.extension().string());
+  const std::string ext = to_lower(p.extension().string());
   if (ext == ".csv") {
     const LlfTake t = read_llf_csv(path);
     nlohmann::json j = take_json(path, "llf_csv", t.weights, t.present, t.fps, t.times);

@@ -11,7 +11,7 @@
 #include "datasets/corpus.h"
 #include "datasets/rig.h"
 #include "phonemenet/cli/cli.h"
-#include "phonemenet/core/experiment.h"
+#include "phonemenet/config/experiment.h"
 
 namespace phonemenet::cli {
 

@@ -5,9 +5,15 @@
 #include <cstdint>
 #include <string>
 
-#include "phonemenet/core/experiment.h"
-
 namespace phonemenet {
+
+/// `run:` where outputs go and how the process runs (read by config/experiment.h).
+struct RunConfig {
+  std::string dir = "runs/default";  ///< run directory (checkpoints, logs, resolved config)
+  int64_t seed = 0;                  ///< seeds torch and every generator derived from it
+  int threads = 0;                   ///< intra-op threads; 0 = all hardware threads
+  std::string device = "cpu";        ///< cpu | cuda | cuda:N
+};
 
 /// What BLAS is loaded and how fast it is.
 struct BlasInfo {

@@ -2,7 +2,9 @@ target_sources(phonemenet PRIVATE
   core/bytes.cpp
   core/errors.cpp
   core/config.cpp
-  core/experiment.cpp
   core/runtime.cpp
   core/log.cpp
-  core/resources.cpp)
+  core/resources.cpp
+  core/rng.cpp
+  core/strings.cpp
+  core/timing.cpp)

@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "phonemenet/core/strings.h"
+
 namespace phonemenet {
 
 const std::vector<std::string>& arkit_names() {
@@ -96,8 +98,7 @@ const std::vector<std::string>& arkit_mediapipe_order() {
 }
 
 std::string normalize_arkit_name(const std::string& name) {
-  std::string s;
-  for (unsigned char c : name) s += static_cast<char>(std::tolower(c));
+  std::string s = to_lower(name);
   auto strip_suffix = [&](const std::string& suf, const std::string& repl) {
     if (s.size() > suf.size() && s.compare(s.size() - suf.size(), suf.size(), suf) == 0) {
       s = s.substr(0, s.size() - suf.size()) + repl;

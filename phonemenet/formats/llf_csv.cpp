@@ -16,6 +16,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
 #include "phonemenet/formats/beat_json.h"
 
@@ -24,18 +25,6 @@ namespace llf_csv_detail {
 
 /// Weights may leave [0, 1] by this much (float noise) and are clamped; more is an error.
 constexpr double kWeightTolerance = 1e-3;
-
-std::string trim_ws(const std::string& s) {
-  size_t a = 0, b = s.size();
-  while (a < b && (s[a] == ' ' || s[a] == '\t')) ++a;
-  while (b > a && (s[b - 1] == ' ' || s[b - 1] == '\t')) --b;
-  return s.substr(a, b - a);
-}
-
-std::string lower_ascii(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 /// Parses the whole cell as a float (no spaces inside, no leading '+'); false when it is not a number.
 bool parse_float_cell(const std::string& cell, float& out) {
@@ -61,10 +50,10 @@ std::vector<std::string> split_cells(const std::string& line) {
   while (true) {
     size_t comma = line.find(',', start);
     if (comma == std::string::npos) {
-      cells.push_back(trim_ws(line.substr(start)));
+      cells.push_back(trim(line.substr(start)));
       break;
     }
-    cells.push_back(trim_ws(line.substr(start, comma - start)));
+    cells.push_back(trim(line.substr(start, comma - start)));
     start = comma + 1;
   }
   return cells;
@@ -191,10 +180,10 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
   }
   // Blank lines are allowed only at the end.
   size_t n_lines = lines.size();
-  while (n_lines > 0 && d::trim_ws(lines[n_lines - 1]).empty()) --n_lines;
+  while (n_lines > 0 && trim(lines[n_lines - 1]).empty()) --n_lines;
   if (n_lines > 0 && n_lines < lines.size()) last_terminated = true;
   for (size_t i = 0; i < n_lines; ++i)
-    if (d::trim_ws(lines[i]).empty()) throw FormatError(name, static_cast<int64_t>(i + 1), "blank line");
+    if (trim(lines[i]).empty()) throw FormatError(name, static_cast<int64_t>(i + 1), "blank line");
   if (n_lines == 0) throw FormatError(name, 1, "empty file, expected a Live Link Face CSV header");
 
   // Header.
@@ -207,7 +196,7 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
   std::vector<std::string> unknown;
   for (size_t c = 0; c < names.size(); ++c) {
     const std::string& n = names[c];
-    const std::string low = d::lower_ascii(n);
+    const std::string low = to_lower(n);
     d::Column col{d::ColumnKind::kShape, -1, n};
     int* slot = nullptr;
     if (low == "timecode") {
@@ -219,7 +208,7 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
     } else {
       const auto& rots = llf_rotation_names();
       for (size_t r = 0; r < rots.size(); ++r)
-        if (d::lower_ascii(rots[r]) == low) {
+        if (to_lower(rots[r]) == low) {
           col.kind = d::ColumnKind::kRotation;
           col.index = static_cast<int>(r);
           slot = &rot_col[r];

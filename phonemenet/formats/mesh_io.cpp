@@ -24,20 +24,16 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/mesh.h"
 
 namespace phonemenet {
 namespace mesh_io_detail {
 
-std::string lower(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
 std::string extension_of(const std::string& path) {
   std::string ext = std::filesystem::path(path).extension().string();
   if (!ext.empty() && ext[0] == '.') ext = ext.substr(1);
-  return lower(ext);
+  return to_lower(ext);
 }
 
 struct RawMesh {
@@ -608,7 +604,7 @@ void write_checked(const std::string& path, const std::string& ext, const WriteI
 
 Mesh parse_mesh(const std::string& bytes, const std::string& ext, const std::string& name, bool triangulate) {
   namespace d = mesh_io_detail;
-  const std::string e = d::lower(ext);
+  const std::string e = to_lower(ext);
   d::RawMesh raw;
   if (e == "obj") {
     raw = d::parse_obj(bytes, name);
@@ -643,7 +639,7 @@ void write_mesh_sequence(const std::string& dir, const torch::Tensor& frames, co
     throw DataError(dir + ": frames must be [T, V, 3], got " +
                     (frames.defined() ? c10::str(frames.sizes()) : std::string("undefined")));
   }
-  const std::string e = d::lower(ext);
+  const std::string e = to_lower(ext);
   if (e != "obj" && e != "ply") throw DataError(dir + ": cannot write mesh format " + quote(ext));
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);

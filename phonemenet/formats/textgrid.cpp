@@ -13,6 +13,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 
 namespace phonemenet {
 namespace textgrid_detail {
@@ -195,11 +196,6 @@ std::string quoted(const std::string& s) {
   return out + "\"";
 }
 
-std::string lower_ascii(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
 }  // namespace textgrid_detail
 
 TextGrid parse_textgrid(const std::string& bytes, const std::string& name) {
@@ -373,12 +369,12 @@ void write_textgrid(const std::string& path, const TextGrid& tg, bool short_form
 
 const TextGridTier* TextGrid::find_tier(const std::string& kind) const {
   namespace d = textgrid_detail;
-  const std::string want = d::lower_ascii(kind);
+  const std::string want = to_lower(kind);
   for (const auto& t : tiers)
-    if (d::lower_ascii(t.name) == want) return &t;
+    if (to_lower(t.name) == want) return &t;
   const std::string suffix = " - " + want;
   for (const auto& t : tiers) {
-    const std::string n = d::lower_ascii(t.name);
+    const std::string n = to_lower(t.name);
     if (n.size() > suffix.size() && n.compare(n.size() - suffix.size(), suffix.size(), suffix) == 0)
       return &t;
   }
@@ -390,7 +386,7 @@ bool is_silence_label(const std::string& label) {
   auto sp = [](char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; };
   while (a < b && sp(label[a])) ++a;
   while (b > a && sp(label[b - 1])) --b;
-  const std::string s = textgrid_detail::lower_ascii(label.substr(a, b - a));
+  const std::string s = to_lower(label.substr(a, b - a));
   return s.empty() || s == "sil" || s == "sp" || s == "spn" || s == "<eps>";
 }
 

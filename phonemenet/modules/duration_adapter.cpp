@@ -55,6 +55,12 @@ std::string adapter_mode_name(AdapterMode mode) {
   return "?";
 }
 
+AdapterMode parse_adapter_mode(const std::string& name) {
+  for (AdapterMode m : {AdapterMode::kInterpolate, AdapterMode::kInterpolateCenter, AdapterMode::kRepeat})
+    if (adapter_mode_name(m) == name) return m;
+  TORCH_CHECK(false, "adapter mode: expected interpolate|interpolate_center|repeat, got '", name, "'");
+}
+
 AdapterPlan plan_adapter(const std::vector<int64_t>& durations, AdapterMode mode) {
   struct Window {
     int64_t phone, start, length;

@@ -35,6 +35,8 @@ enum class AdapterMode { kInterpolate, kInterpolateCenter, kRepeat };
 
 /// "interpolate" / "interpolate_center" / "repeat".
 std::string adapter_mode_name(AdapterMode mode);
+/// Inverse of adapter_mode_name; throws c10::Error listing the three names for anything else.
+AdapterMode parse_adapter_mode(const std::string& name);
 
 struct DurationAdapterOptions {
   /// How frames between keyframes are filled (kInterpolate, the paper's choice).

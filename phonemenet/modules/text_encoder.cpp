@@ -10,6 +10,8 @@
 #include <limits>
 #include <string>
 
+#include "phonemenet/core/timing.h"
+
 namespace phonemenet {
 
 namespace text_encoder_detail {
@@ -223,18 +225,12 @@ torch::Tensor mel_frames_to_video_frames(const torch::Tensor& mel_frames, double
               "fps, sample_rate and hop_length must be positive");
   torch::Tensor m = mel_frames.to(torch::kCPU, torch::kDouble).contiguous();
   const double* d = m.data_ptr<double>();
-  torch::Tensor out = torch::empty({m.size(0)}, torch::kLong);
-  int64_t* o = out.data_ptr<int64_t>();
-  double cumulative = 0;
-  int64_t previous = 0;
-  for (int64_t k = 0; k < m.size(0); ++k) {
+  for (int64_t k = 0; k < m.size(0); ++k)
     TORCH_CHECK(std::isfinite(d[k]) && d[k] >= 0, "mel_frames[", k, "] = ", d[k],
                 " is not a finite value >= 0");
-    cumulative += d[k];
-    const int64_t boundary = std::llround(fps * cumulative * hop_length / sample_rate);
-    o[k] = boundary - previous;
-    previous = boundary;
-  }
+  const std::vector<int64_t> counts =
+      round_cumulative(std::vector<double>(d, d + m.size(0)), fps * hop_length / sample_rate, "mel_frames");
+  torch::Tensor out = torch::tensor(counts, torch::kLong);
   return out;
 }
 

@@ -9,6 +9,8 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/core/timing.h"
 #include "phonemenet/text/flite_internal.h"
 #include "phonemenet/text/phones.h"
 
@@ -47,7 +49,7 @@ std::string arpabet_to_flite(const std::string& phone) {
   if (!is_arpabet(phone)) throw DataError(quote(phone) + " is not an ARPAbet phone");
   std::string base = strip_stress(phone);
   const int stress = stress_of(phone);
-  for (char& c : base) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  base = to_lower(base);
   if (!is_vowel(phone)) return base;
   if (base == "ah" && stress <= 0) return "ax0";
   return base + (stress > 0 ? "1" : "0");
@@ -335,22 +337,7 @@ std::vector<std::string> G2pResult::phone_symbols() const {
 
 std::vector<int64_t> durations_to_frames(const std::vector<double>& seconds, int fps) {
   if (fps <= 0) throw ConfigError("durations_to_frames: fps must be positive, got " + std::to_string(fps));
-  std::vector<int64_t> frames;
-  frames.reserve(seconds.size());
-  double cum = 0;
-  int64_t prev = 0;
-  for (size_t i = 0; i < seconds.size(); ++i) {
-    const double d = seconds[i];
-    if (!std::isfinite(d) || d < 0) {
-      throw DataError("durations_to_frames: duration " + std::to_string(i) + " is " + std::to_string(d) +
-                      " (need a finite value >= 0)");
-    }
-    cum += d;
-    const int64_t boundary = std::llround(cum * fps);
-    frames.push_back(boundary - prev);
-    prev = boundary;
-  }
-  return frames;
+  return round_cumulative(seconds, fps, "durations_to_frames");
 }
 
 G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {

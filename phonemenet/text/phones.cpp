@@ -9,6 +9,7 @@
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/resources.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/text/tokenizer.h"
 
 namespace phonemenet {
@@ -17,35 +18,8 @@ namespace phones_detail {
 
 const char* const kIpaTable = "phonemenet/text/symbols/ipa_to_arpabet.tsv";
 
-std::string lower_ascii(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-std::string trim_ascii(const std::string& s) {
-  size_t b = 0, e = s.size();
-  while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
-  while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
-  return s.substr(b, e - b);
-}
-
 bool in_list(const std::vector<std::string>& list, const std::string& s) {
   return std::find(list.begin(), list.end(), s) != list.end();
-}
-
-// Splits the resource text into lines (handles \r\n); line numbers are 1-based indices + 1.
-std::vector<std::string> split_lines(std::string_view text) {
-  std::vector<std::string> lines;
-  size_t pos = 0;
-  while (pos < text.size()) {
-    size_t nl = text.find('\n', pos);
-    if (nl == std::string_view::npos) nl = text.size();
-    std::string line(text.substr(pos, nl - pos));
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    lines.push_back(std::move(line));
-    pos = nl + 1;
-  }
-  return lines;
 }
 
 // UTF-8 decode / encode of well-formed text (labels come from our own parsers); malformed
@@ -86,7 +60,7 @@ IpaMap load_ipa_table() {
   for (size_t i = 0; i < lines.size(); ++i) {
     const std::string& line = lines[i];
     const auto lineno = static_cast<int64_t>(i + 1);
-    if (trim_ascii(line).empty() || line[0] == '#') continue;
+    if (trim(line).empty() || line[0] == '#') continue;
     const size_t tab = line.find('\t');
     if (tab == std::string::npos || tab == 0) {
       throw FormatError(kIpaTable, lineno, "expected 'IPA<TAB>ARPAbet...', got " + quote(line));
@@ -163,7 +137,7 @@ bool is_vowel(const std::string& phone) {
 }
 
 bool is_silence_phone(const std::string& phone) {
-  const std::string p = phones_detail::lower_ascii(phones_detail::trim_ascii(phone));
+  const std::string p = to_lower(trim(phone));
   return p.empty() || p == "sil" || p == "sp" || p == "spn" || p == "<eps>";
 }
 
@@ -175,7 +149,7 @@ bool is_arpabet(const std::string& phone) {
 }
 
 std::string flite_to_arpabet(const std::string& flite_phone, int stress) {
-  const std::string p = phones_detail::lower_ascii(flite_phone);
+  const std::string p = to_lower(flite_phone);
   if (p == "pau" || p == "h#" || p == "brth") return kSilence;
   std::string base = p;
   int digit = -1;
@@ -203,8 +177,8 @@ std::string flite_to_arpabet(const std::string& flite_phone, int stress) {
 }
 
 std::vector<std::string> ipa_to_arpabet(const std::string& ipa, const std::string& where) {
-  const std::string label = phones_detail::trim_ascii(ipa);
-  const std::string low = phones_detail::lower_ascii(label);
+  const std::string label = trim(ipa);
+  const std::string low = to_lower(label);
   if (low.empty() || low == "sil" || low == "sp" || low == "<eps>") return {kSilence};
   if (low == "spn") return {kSpokenNoise};
   const auto& table = phones_detail::ipa_table();
@@ -237,7 +211,7 @@ std::string symbol_table_name(SymbolTable table) {
 }
 
 SymbolTable parse_symbol_table(const std::string& name) {
-  const std::string n = phones_detail::lower_ascii(name);
+  const std::string n = to_lower(name);
   if (n == "speechbrain") return SymbolTable::kSpeechBrain;
   if (n == "espnet") return SymbolTable::kEspnet;
   throw ConfigError("unknown symbol table " + quote(name) + "; choices: speechbrain, espnet");
@@ -245,10 +219,10 @@ SymbolTable parse_symbol_table(const std::string& name) {
 
 Tokenizer::Tokenizer(SymbolTable table) : table_(table), name_(symbol_table_name(table)) {
   const char* file = tokenizer_detail::table_file(table);
-  auto lines = phones_detail::split_lines(resource(file));
+  auto lines = split_lines(resource(file));
   for (size_t i = 0; i < lines.size(); ++i) {
     const std::string& s = lines[i];
-    if (s.empty() || phones_detail::trim_ascii(s) != s) {
+    if (s.empty() || trim(s) != s) {
       throw FormatError(file, static_cast<int64_t>(i + 1),
                         "expected one symbol without spaces, got " + quote(s));
     }
@@ -283,7 +257,7 @@ std::string Tokenizer::map_phone(const std::string& phone) const {
     if (is_silence_phone(phone)) return "spn";
     return strip_stress(phone);
   }
-  const std::string low = phones_detail::lower_ascii(phones_detail::trim_ascii(phone));
+  const std::string low = to_lower(trim(phone));
   if (low == "spn") return "<unk>";
   if (is_silence_phone(phone)) return ",";
   return phone;

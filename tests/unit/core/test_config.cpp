@@ -2,9 +2,9 @@
 // overrides, includes, and the resolved config round trip.
 #include <gtest/gtest.h>
 
+#include "phonemenet/config/experiment.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
-#include "phonemenet/core/experiment.h"
 #include "tests/support.h"
 
 namespace phonemenet {

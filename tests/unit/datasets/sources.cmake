@@ -1,3 +1,3 @@
-include(unit/datasets/sources_rig.cmake OPTIONAL)
-include(unit/datasets/sources_synthetic.cmake OPTIONAL)
-include(unit/datasets/sources_corpus.cmake OPTIONAL)
+include(unit/datasets/sources_rig.cmake)
+include(unit/datasets/sources_synthetic.cmake)
+include(unit/datasets/sources_corpus.cmake)

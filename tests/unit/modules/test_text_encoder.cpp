@@ -1,17 +1,13 @@
-// Text encoder (FastSpeech 2, SpeechBrain layout), duration predictor, duration adapter,
-// weight loading, the SpeechBrain converter, the model.text_encoder/adapter config keys,
-// and parity with the Python twin (tests/reference/fastspeech2_twin.py).
+// TextEncoder: SpeechBrain keys, masks and padding, gradients, freezing, the Python twin
+// (tests/reference/fastspeech2_twin.py, which also checks the duration adapter) and the converter.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <set>
 
-#include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
-#include "phonemenet/core/experiment.h"
 #include "phonemenet/formats/safetensors.h"
 #include "phonemenet/modules/duration_adapter.h"
 #include "phonemenet/modules/text_encoder.h"
@@ -30,105 +26,6 @@ TextEncoderOptions small_options() {
 
 torch::Tensor lengths_of(std::vector<int64_t> v) {
   return torch::tensor(v, torch::kLong);
-}
-
-// Adapter output for one-hot phone embeddings = the [T, S] weight matrix.
-torch::Tensor weights_matrix(AdapterMode mode, const std::vector<int64_t>& d) {
-  DurationAdapter adapter(DurationAdapterOptions().mode(mode));
-  const auto s = static_cast<int64_t>(d.size());
-  return adapter(torch::eye(s), torch::tensor(d, torch::kLong));
-}
-
-void expect_rows(const torch::Tensor& got, const std::vector<std::vector<float>>& want) {
-  ASSERT_EQ(got.size(0), static_cast<int64_t>(want.size())) << got;
-  for (size_t t = 0; t < want.size(); ++t)
-    for (size_t s = 0; s < want[t].size(); ++s)
-      EXPECT_NEAR(got[t][s].item<float>(), want[t][s], 1e-6) << "frame " << t << " phone " << s << "\n"
-                                                             << got;
-}
-
-// ---------------------------------------------------------------- duration adapter
-// d = [2, 0, 3], phones a, b, c (b has no window):
-//   frames  | 0 | 1 | 2 | 3 | 4 |
-//   window  | a   a | c   c   c |
-TEST(DurationAdapter, InterpolateStartKeyframesSkipsZeroLengthAndHoldsLast) {
-  expect_rows(weights_matrix(AdapterMode::kInterpolate, {2, 0, 3}),
-              {{1, 0, 0}, {0.5, 0, 0.5}, {0, 0, 1}, {0, 0, 1}, {0, 0, 1}});
-  // d = [3, 1, 2]: α = 0, 1/3, 2/3 in a's window; b's single frame is b itself; c holds.
-  expect_rows(weights_matrix(AdapterMode::kInterpolate, {3, 1, 2}),
-              {{1, 0, 0}, {2.f / 3, 1.f / 3, 0}, {1.f / 3, 2.f / 3, 0}, {0, 1, 0}, {0, 0, 1}, {0, 0, 1}});
-  // Leading and trailing zero-length phones: exactly as if deleted.
-  expect_rows(weights_matrix(AdapterMode::kInterpolate, {0, 2, 2, 0}),
-              {{0, 1, 0, 0}, {0, 0.5, 0.5, 0}, {0, 0, 1, 0}, {0, 0, 1, 0}});
-}
-
-TEST(DurationAdapter, InterpolateCenterKeyframesAtWindowCentres) {
-  // centres: a at 0.5, c at 3 → t=0 holds a, t=1 α=0.2, t=2 α=0.6, t≥3 holds c.
-  expect_rows(weights_matrix(AdapterMode::kInterpolateCenter, {2, 0, 3}),
-              {{1, 0, 0}, {0.8f, 0, 0.2f}, {0.4f, 0, 0.6f}, {0, 0, 1}, {0, 0, 1}});
-  // d = [0, 2, 2, 0]: centres 0.5, 2.5 → b, .75b+.25c, .25b+.75c, c.
-  expect_rows(weights_matrix(AdapterMode::kInterpolateCenter, {0, 2, 2, 0}),
-              {{0, 1, 0, 0}, {0, 0.75f, 0.25f, 0}, {0, 0.25f, 0.75f, 0}, {0, 0, 1, 0}});
-}
-
-TEST(DurationAdapter, RepeatIsTheLengthRegulator) {
-  expect_rows(weights_matrix(AdapterMode::kRepeat, {2, 0, 3}),
-              {{1, 0, 0}, {1, 0, 0}, {0, 0, 1}, {0, 0, 1}, {0, 0, 1}});
-}
-
-TEST(DurationAdapter, DegenerateSequences) {
-  for (AdapterMode mode :
-       {AdapterMode::kInterpolate, AdapterMode::kInterpolateCenter, AdapterMode::kRepeat}) {
-    expect_rows(weights_matrix(mode, {4}), {{1}, {1}, {1}, {1}});
-    EXPECT_EQ(weights_matrix(mode, {0, 0}).sizes(), (std::vector<int64_t>{0, 2}));
-  }
-}
-
-TEST(DurationAdapter, GradientsReachTheEmbeddingsButNotSkippedPhones) {
-  torch::Tensor h = torch::randn({3, 4}, torch::requires_grad());
-  DurationAdapter adapter;
-  adapter(h, torch::tensor({2, 0, 3}, torch::kLong)).sum().backward();
-  // column sums of the interpolate weights: a = 1 + 0.5, b = 0, c = 0.5 + 3
-  EXPECT_TRUE(torch::allclose(h.grad().select(1, 0), torch::tensor({1.5f, 0.f, 3.5f})));
-  EXPECT_TRUE(torch::allclose(h.grad(), h.grad().select(1, 0).unsqueeze(1).expand({3, 4})));
-}
-
-TEST(DurationAdapter, BatchedMatchesSingleAndPadsWithZeros) {
-  torch::manual_seed(1);
-  for (AdapterMode mode :
-       {AdapterMode::kInterpolate, AdapterMode::kInterpolateCenter, AdapterMode::kRepeat}) {
-    DurationAdapter adapter(DurationAdapterOptions().mode(mode));
-    torch::Tensor h = torch::randn({2, 4, 3});
-    torch::Tensor d = torch::tensor({3, 0, 2, 1, 1, 4, 0, 0}, torch::kLong).view({2, 4});
-    AdaptedFrames out = adapter->forward_batched(h, lengths_of({4, 2}), d, lengths_of({6, 5}));
-    ASSERT_EQ(out.frames.sizes(), (std::vector<int64_t>{2, 6, 3}));
-    EXPECT_TRUE(torch::equal(out.lengths, lengths_of({6, 5})));
-    EXPECT_TRUE(torch::equal(out.mask[1], torch::tensor({1, 1, 1, 1, 1, 0}).to(torch::kBool)));
-    EXPECT_TRUE(torch::allclose(out.frames[0], adapter(h[0], d[0])));
-    EXPECT_TRUE(
-        torch::allclose(out.frames[1].slice(0, 0, 5), adapter(h[1].slice(0, 0, 2), d[1].slice(0, 0, 2))));
-    EXPECT_EQ(out.frames[1][5].abs().sum().item<float>(), 0.f);
-  }
-}
-
-TEST(DurationAdapter, BadInputNamesTheValues) {
-  DurationAdapter adapter;
-  torch::Tensor h = torch::randn({3, 2});
-  PN_EXPECT_THROW_WITH(adapter(h, torch::tensor({1, -2, 3}, torch::kLong)), c10::Error,
-                       "durations[1] = -2 is negative");
-  PN_EXPECT_THROW_WITH(adapter(h, torch::tensor({1, 2}, torch::kLong)), c10::Error,
-                       "durations must be [S] = [3]");
-  PN_EXPECT_THROW_WITH(adapter(h, torch::tensor({1.f, 2.f, 3.f})), c10::Error, "must be an integral tensor");
-  PN_EXPECT_THROW_WITH(adapter->forward_checked(h, torch::tensor({1, 2, 3}, torch::kLong), 7), c10::Error,
-                       "durations sum to 6 frames but 7 frames were expected");
-  torch::Tensor hb = torch::randn({2, 3, 2});
-  torch::Tensor db = torch::tensor({1, 1, 1, 2, 2, 5}, torch::kLong).view({2, 3});
-  PN_EXPECT_THROW_WITH(adapter->forward_batched(hb, lengths_of({3, 2}), db), c10::Error,
-                       "durations[1, 2] = 5 lies beyond lengths[1] = 2 and must be 0");
-  PN_EXPECT_THROW_WITH(adapter->forward_batched(hb, lengths_of({3, 3}), db, lengths_of({3, 8})), c10::Error,
-                       "item 1: durations sum to 9 frames but total_frames[1] = 8");
-  PN_EXPECT_THROW_WITH(adapter->forward_batched(hb, lengths_of({3, 4}), db), c10::Error,
-                       "lengths[1] = 4 is outside 0..3");
 }
 
 // ---------------------------------------------------------------- encoder
@@ -275,119 +172,6 @@ TEST(TextEncoder, DurationConversions) {
                            torch::tensor({0, 1, 0, 0}, torch::kLong)));
   PN_EXPECT_THROW_WITH(mel_frames_to_video_frames(torch::tensor({1.f, NAN}), 30), c10::Error,
                        "mel_frames[1] = nan is not a finite value >= 0");
-}
-
-// ---------------------------------------------------------------- weights
-TEST(Weights, RoundTripCopiesEveryTensor) {
-  torch::manual_seed(0);
-  TextEncoder a(small_options()), b(small_options());
-  load_named_tensors(*b, named_tensors(*a), "a.safetensors");
-  for (const auto& p : a->named_parameters())
-    EXPECT_TRUE(torch::equal(p.value(), b->named_parameters()[p.key()]));
-  EXPECT_TRUE(b->parameters()[0].requires_grad());
-}
-
-TEST(Weights, AllProblemsInOneErrorAndNothingCopied) {
-  TextEncoder a(small_options()), b(small_options());
-  auto tensors = named_tensors(*a);
-  const torch::Tensor before = b->named_parameters()["encoder.norm.norm.bias"].clone();
-  // drop two keys, add one, break one shape, one dtype
-  tensors.erase(tensors.begin());                                       // embedding
-  tensors.erase(tensors.begin() + 5);                                   // layer 0 pos_ffn.0.conv.bias
-  tensors.emplace_back("decoder.norm.norm.weight", torch::ones({16}));  // unexpected
-  for (auto& [name, t] : tensors) {
-    if (name == "durPred.linear.w.weight") t = torch::zeros({2, 16});             // wrong shape
-    if (name == "encoder.norm.norm.weight") t = torch::ones({16}, torch::kLong);  // wrong kind
-    if (name == "encoder.norm.norm.bias") t = t + 1;
-  }
-  try {
-    load_named_tensors(*b, tensors, "enc.safetensors");
-    FAIL() << "expected DataError";
-  } catch (const DataError& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("enc.safetensors: cannot load weights: 2 missing ("), std::string::npos) << m;
-    EXPECT_NE(m.find("encPreNet.token_embedding.Embedding.weight [42, 16]"), std::string::npos) << m;
-    EXPECT_NE(m.find("encoder.layers.0.pos_ffn.0.conv.bias [32]"), std::string::npos) << m;
-    EXPECT_NE(m.find("1 unexpected (decoder.norm.norm.weight [16])"), std::string::npos) << m;
-    EXPECT_NE(m.find("1 shape mismatch (durPred.linear.w.weight: file [2, 16] vs module [1, 16])"),
-              std::string::npos)
-        << m;
-    EXPECT_NE(m.find("1 dtype mismatch (encoder.norm.norm.weight: file Long vs module Float)"),
-              std::string::npos)
-        << m;
-  }
-  EXPECT_TRUE(torch::equal(before, b->named_parameters()["encoder.norm.norm.bias"]));
-  auto dup = named_tensors(*a);
-  dup.push_back(dup.front());
-  PN_EXPECT_THROW_WITH(load_named_tensors(*b, dup, "d.st"), DataError,
-                       "1 duplicate (encPreNet.token_embedding.Embedding.weight)");
-}
-
-TEST(Weights, SetRequiresGrad) {
-  TextEncoder a(small_options());
-  set_requires_grad(*a, false);
-  for (const auto& p : a->parameters()) EXPECT_FALSE(p.requires_grad());
-}
-
-// ---------------------------------------------------------------- config
-ExperimentConfig config_from(const std::string& model_yaml, const std::vector<std::string>& overrides = {}) {
-  ConfigSource src = load_config_string("data:\n  root: corpus\nmodel:\n" + model_yaml, "exp.yaml");
-  for (const auto& o : overrides) apply_override(src, o);
-  return experiment_from_source(src);
-}
-
-TEST(TextEncoderConfig, DefaultsAndConversion) {
-  ExperimentConfig c = config_from("  {}\n");
-  const TextEncoderConfig& t = c.model.text_encoder;
-  EXPECT_EQ(t.d_model, 384);
-  EXPECT_EQ(t.layers, 4);
-  EXPECT_EQ(t.heads, 2);
-  EXPECT_EQ(t.ffn, 1024);
-  EXPECT_EQ(t.kernels, (std::vector<int>{9, 1}));
-  EXPECT_EQ(t.weights, "");
-  EXPECT_FALSE(t.frozen);
-  EXPECT_EQ(t.symbols, "speechbrain");
-  EXPECT_EQ(c.model.adapter.mode, "interpolate");
-  EXPECT_NE(c.resolved_yaml.find("frozen: false"), std::string::npos) << c.resolved_yaml;
-  TextEncoderOptions o = text_encoder_options(t, 42, 0);
-  EXPECT_EQ(o.d_model(), 384);
-  EXPECT_EQ(o.ffn_dim(), 1024);
-  EXPECT_EQ(o.ffn_kernels(), (std::vector<int64_t>{9, 1}));
-  EXPECT_DOUBLE_EQ(o.dropout(), 0.2);
-  EXPECT_EQ(duration_adapter_options(c.model.adapter).mode(), AdapterMode::kInterpolate);
-}
-
-TEST(TextEncoderConfig, KeysOverridesAndFrozenDefault) {
-  ExperimentConfig c = config_from(
-      "  text_encoder: {d_model: 64, layers: 2, heads: 4, ffn: 128, kernels: [3, 1], dropout: 0.1,\n"
-      "                 weights: enc.safetensors, symbols: espnet}\n  adapter: {mode: repeat}\n",
-      {"model.adapter.mode=interpolate_center"});
-  const TextEncoderConfig& t = c.model.text_encoder;
-  EXPECT_EQ(t.d_model, 64);
-  EXPECT_EQ(t.kernels, (std::vector<int>{3, 1}));
-  EXPECT_EQ(t.weights, "enc.safetensors");
-  EXPECT_TRUE(t.frozen);  // weights given
-  EXPECT_EQ(t.symbols, "espnet");
-  EXPECT_NE(c.resolved_yaml.find("frozen: true"), std::string::npos) << c.resolved_yaml;
-  EXPECT_EQ(duration_adapter_options(c.model.adapter).mode(), AdapterMode::kInterpolateCenter);
-  EXPECT_FALSE(config_from("  text_encoder: {weights: a.st, frozen: false}\n").model.text_encoder.frozen);
-  TextEncoder enc(text_encoder_options(t, 78, 0));
-  EXPECT_EQ(enc->named_parameters()["encPreNet.token_embedding.Embedding.weight"].sizes(),
-            (std::vector<int64_t>{78, 64}));
-}
-
-TEST(TextEncoderConfig, StrictKeysAndRanges) {
-  PN_EXPECT_THROW_WITH(config_from("  text_encoder: {d_modle: 64}\n"), ConfigError,
-                       "model.text_encoder.d_modle: unknown key; did you mean 'd_model'?");
-  PN_EXPECT_THROW_WITH(config_from("  adaptr: {}\n"), ConfigError, "model.adaptr: unknown key");
-  PN_EXPECT_THROW_WITH(config_from("  text_encoder: {heads: 5}\n"), ConfigError,
-                       "model.text_encoder.heads: 5 heads do not divide d_model 384");
-  PN_EXPECT_THROW_WITH(config_from("  text_encoder: {kernels: [9]}\n"), ConfigError,
-                       "model.text_encoder.kernels: expected two odd positive kernel sizes");
-  PN_EXPECT_THROW_WITH(config_from("  text_encoder: {dropout: 1.5}\n"), ConfigError,
-                       "model.text_encoder.dropout");
-  PN_EXPECT_THROW_WITH(config_from("  text_encoder: {symbols: ipa}\n"), ConfigError, "'ipa'");
-  PN_EXPECT_THROW_WITH(config_from("  adapter: {mode: center}\n"), ConfigError, "model.adapter.mode");
 }
 
 // ---------------------------------------------------------------- Python twin and converter

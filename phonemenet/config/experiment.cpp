@@ -1,8 +1,6 @@
-#include "phonemenet/core/experiment.h"
+#include "phonemenet/config/experiment.h"
 
 #include "phonemenet/core/errors.h"
-#include "phonemenet/modules/duration_adapter.h"
-#include "phonemenet/modules/text_encoder.h"
 
 namespace phonemenet {
 
@@ -61,85 +59,6 @@ RunConfig run_config_from(ConfigReader& r) {
   return c;
 }
 
-TextEncoderConfig text_encoder_config_from(ConfigReader& r) {
-  TextEncoderConfig c;
-  auto positive = [&r](const char* key, int value) {
-    if (value < 1) r.fail(key, "expected a positive integer, got " + std::to_string(value));
-  };
-  c.d_model = r.get<int>("d_model", c.d_model);
-  positive("d_model", c.d_model);
-  if (c.d_model % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(c.d_model));
-  c.layers = r.get<int>("layers", c.layers);
-  positive("layers", c.layers);
-  c.heads = r.get<int>("heads", c.heads);
-  positive("heads", c.heads);
-  if (c.d_model % c.heads != 0)
-    r.fail("heads", std::to_string(c.heads) + " heads do not divide d_model " + std::to_string(c.d_model));
-  c.ffn = r.get<int>("ffn", c.ffn);
-  positive("ffn", c.ffn);
-  c.kernels = r.get<std::vector<int>>("kernels", c.kernels);
-  if (c.kernels.size() != 2 || c.kernels[0] < 1 || c.kernels[0] % 2 == 0 || c.kernels[1] < 1 ||
-      c.kernels[1] % 2 == 0)
-    r.fail("kernels", "expected two odd positive kernel sizes, e.g. [9, 1]");
-  c.duration_kernel = r.get<int>("duration_kernel", c.duration_kernel);
-  if (c.duration_kernel < 1 || c.duration_kernel % 2 == 0)
-    r.fail("duration_kernel",
-           "expected an odd positive kernel size, got " + std::to_string(c.duration_kernel));
-  c.dropout = r.get<double>("dropout", c.dropout);
-  if (!(c.dropout >= 0 && c.dropout < 1)) r.fail("dropout", "expected a probability in [0, 1)");
-  c.duration_dropout = r.get<double>("duration_dropout", c.duration_dropout);
-  if (!(c.duration_dropout >= 0 && c.duration_dropout < 1))
-    r.fail("duration_dropout", "expected a probability in [0, 1)");
-  c.weights = r.get<std::string>("weights", c.weights);
-  c.frozen = r.get<bool>("frozen", !c.weights.empty());
-  c.symbols = r.choice("symbols", c.symbols, {"speechbrain", "espnet"});
-  r.finish();
-  return c;
-}
-
-AdapterConfig adapter_config_from(ConfigReader& r) {
-  AdapterConfig c;
-  c.mode = r.choice("mode", c.mode, {"interpolate", "interpolate_center", "repeat"});
-  r.finish();
-  return c;
-}
-
-ModelConfig model_config_from(ConfigReader& r) {
-  ModelConfig c;
-  {
-    ConfigReader s = r.section("text_encoder");
-    c.text_encoder = text_encoder_config_from(s);
-  }
-  {
-    ConfigReader s = r.section("adapter");
-    c.adapter = adapter_config_from(s);
-  }
-  r.finish();
-  return c;
-}
-
-TextEncoderOptions text_encoder_options(const TextEncoderConfig& c, int64_t vocab_size, int64_t padding_idx) {
-  return TextEncoderOptions(vocab_size)
-      .padding_idx(padding_idx)
-      .d_model(c.d_model)
-      .layers(c.layers)
-      .heads(c.heads)
-      .ffn_dim(c.ffn)
-      .ffn_kernels({c.kernels.at(0), c.kernels.at(1)})
-      .dropout(c.dropout)
-      .duration_kernel(c.duration_kernel)
-      .duration_dropout(c.duration_dropout);
-}
-
-DurationAdapterOptions duration_adapter_options(const AdapterConfig& c) {
-  DurationAdapterOptions o;
-  if (c.mode == "interpolate") return o.mode(AdapterMode::kInterpolate);
-  if (c.mode == "interpolate_center") return o.mode(AdapterMode::kInterpolateCenter);
-  if (c.mode == "repeat") return o.mode(AdapterMode::kRepeat);
-  throw ConfigError("model.adapter.mode: expected interpolate|interpolate_center|repeat, got " +
-                    quote(c.mode));
-}
-
 ExperimentConfig experiment_from_source(const ConfigSource& source) {
   ConfigReader root(source);
   ExperimentConfig cfg;
@@ -154,7 +73,7 @@ ExperimentConfig experiment_from_source(const ConfigSource& source) {
   }
   {
     ConfigReader train = root.section("train");
-    train.finish();
+    train.finish();  // keys arrive with the trainers (config/train_config.h)
   }
   {
     ConfigReader run = root.section("run");

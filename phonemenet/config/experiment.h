@@ -3,7 +3,7 @@
 ///
 ///   base: other.yaml        # optional include (core/config.h)
 ///   data:  {root, format, rig, fps, max_frames, ...}
-///   model: {...}            # sections added by the model issues
+///   model: {text_encoder, adapter, ...}   # each family -> its Options (modules/)
 ///   train: {...}
 ///   run:   {dir, seed, threads, device}
 ///
@@ -13,7 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/config/model_config.h"
 #include "phonemenet/core/config.h"
+#include "phonemenet/core/runtime.h"
 
 namespace phonemenet {
 
@@ -37,43 +39,13 @@ struct DataConfig {
   std::vector<std::string> subjects;  ///< only these subjects; empty = all
 };
 
-/// `run:` where outputs go and how the process runs.
-struct RunConfig {
-  std::string dir = "runs/default";  ///< run directory (checkpoints, logs, resolved config)
-  int64_t seed = 0;                  ///< seeds torch and every generator derived from it
-  int threads = 0;                   ///< intra-op threads; 0 = all hardware threads
-  std::string device = "cpu";        ///< cpu | cuda | cuda:N
-};
-
-/// `model.text_encoder:` the FastSpeech 2 encoder + duration predictor (modules/text_encoder.h).
-struct TextEncoderConfig {
-  int d_model = 384;                    ///< width C (even; heads must divide it)
-  int layers = 4;                       ///< FFT blocks
-  int heads = 2;                        ///< attention heads
-  int ffn = 1024;                       ///< hidden channels of the conv feed-forward network
-  std::vector<int> kernels = {9, 1};    ///< FFN conv kernel sizes (two, odd)
-  int duration_kernel = 3;              ///< duration predictor conv kernel (odd)
-  double dropout = 0.2;                 ///< encoder dropout in [0, 1)
-  double duration_dropout = 0.5;        ///< duration predictor dropout in [0, 1)
-  std::string weights;                  ///< converted safetensors file (as given); "" = random init
-  bool frozen = false;                  ///< no gradients, eval mode; default: true iff weights != ""
-  std::string symbols = "speechbrain";  ///< token table: speechbrain (42) | espnet (78)
-};
-
-/// `model.adapter:` how phoneme features are stretched to frames (modules/duration_adapter.h).
-struct AdapterConfig {
-  std::string mode = "interpolate";  ///< interpolate | interpolate_center | repeat
-};
-
-/// `model:` every model section.
-struct ModelConfig {
-  TextEncoderConfig text_encoder;
-  AdapterConfig adapter;
-};
+/// `train:` read by the trainers (config/train_config.h); empty until they land.
+struct TrainConfig {};
 
 struct ExperimentConfig {
   DataConfig data;
   ModelConfig model;
+  TrainConfig train;
   RunConfig run;
   std::string source_file;    ///< the file the user gave ("" when built from text)
   std::string resolved_yaml;  ///< every key with defaults filled in
@@ -88,16 +60,5 @@ ExperimentConfig load_experiment(const std::string& path, const std::vector<std:
 /// Section converters (exposed for tests and for commands that need only one section).
 DataConfig data_config_from(ConfigReader& reader);
 RunConfig run_config_from(ConfigReader& reader);
-ModelConfig model_config_from(ConfigReader& reader);
-TextEncoderConfig text_encoder_config_from(ConfigReader& reader);
-AdapterConfig adapter_config_from(ConfigReader& reader);
-
-/// Options-struct conversions (defined beside the parsers; the option types live in modules/).
-/// `vocab_size` / `padding_idx` come from the symbol table (Tokenizer(table).size() / pad_id()).
-struct TextEncoderOptions;
-struct DurationAdapterOptions;
-TextEncoderOptions text_encoder_options(const TextEncoderConfig& config, int64_t vocab_size,
-                                        int64_t padding_idx);
-DurationAdapterOptions duration_adapter_options(const AdapterConfig& config);
 
 }  // namespace phonemenet

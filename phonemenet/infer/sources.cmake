@@ -1,0 +1,2 @@
+# infer/ sources, relative to phonemenet/train/.
+list(APPEND PHONEMENET_TRAIN_SOURCES)

@@ -1,0 +1,9 @@
+# Library `phonemenet_train`: trainers (train/), inference (infer/) and exporters (export/).
+# Sits above `phonemenet_datasets` (it needs the rig and CorpusDataset) and below
+# `phonemenet_evaluation` (the evaluator runs inference). Each folder lists its own files.
+set(PHONEMENET_TRAIN_SOURCES)
+include(sources.cmake)            # train/: stage 1 and stage 2 trainers, checkpoints, schedules
+include(../infer/sources.cmake)   # infer/: text -> deltas, K samples
+include(../export/sources.cmake)  # export/: OBJ/PLY/NPY/LLF CSV/WAV/glTF/MP4
+phonemenet_add_library(phonemenet_train train "${PHONEMENET_TRAIN_SOURCES}"
+                       PUBLIC phonemenet phonemenet_datasets)
