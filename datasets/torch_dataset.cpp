@@ -59,7 +59,7 @@ CorpusBatch CorpusDataset::get_batch(std::vector<size_t> indices) {
   CorpusBatch b;
   const auto i64 = torch::TensorOptions().dtype(torch::kLong);
   b.subject = torch::empty({B}, i64);
-  b.lengths = torch::empty({B}, i64);
+  b.frame_lengths = torch::empty({B}, i64);
   b.phone_ids = torch::full({B, S}, pad_id_, i64);
   b.durations = torch::zeros({B, S}, i64);
   b.phone_mask = torch::zeros({B, S}, torch::kBool);
@@ -70,7 +70,7 @@ CorpusBatch CorpusDataset::get_batch(std::vector<size_t> indices) {
     const Sample& s = sample(i);
     b.indices.push_back(members_[i]);
     b.subject[k] = s.subject;
-    b.lengths[k] = s.num_frames();
+    b.frame_lengths[k] = s.num_frames();
     const auto& ids = phone_ids_[i];
     const int64_t n = static_cast<int64_t>(ids.size());
     if (n > 0) {

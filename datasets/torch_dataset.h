@@ -36,7 +36,7 @@ struct CorpusBatch {
   torch::Tensor motion;          ///< [B, T, D] float32, 0 past the end: vertex deltas [.., Vm*3] (or
                                  ///< ARKit weights [.., 52] when the dataset has no rig)
   torch::Tensor frame_mask;      ///< [B, T] bool, true on real frames
-  torch::Tensor lengths;         ///< [B] int64 frames per sample
+  torch::Tensor frame_lengths;   ///< [B] int64 frames per sample
 };
 
 /// One split of a prepared corpus as a torch BatchDataset. Copies are cheap (shared pointers) and

@@ -2,6 +2,9 @@
 
 #include "phonemenet/core/errors.h"
 
+#include <algorithm>
+#include <string>
+
 namespace phonemenet {
 
 TextEncoderSection text_encoder_from(ConfigReader& r) {
@@ -56,6 +59,120 @@ DurationAdapterOptions duration_adapter_from(ConfigReader& r) {
   return DurationAdapterOptions().mode(parse_adapter_mode(mode));
 }
 
+namespace model_config_detail {
+
+int64_t positive(ConfigReader& r, const char* key, int64_t def, int64_t min = 1) {
+  const int64_t v = r.get<int64_t>(key, def);
+  if (v < min) r.fail(key, "expected an integer >= " + std::to_string(min) + ", got " + std::to_string(v));
+  return v;
+}
+
+double probability(ConfigReader& r, const char* key, double def) {
+  const double v = r.get<double>(key, def);
+  if (!(v >= 0 && v < 1)) r.fail(key, "expected a probability in [0, 1), got " + std::to_string(v));
+  return v;
+}
+
+double non_negative(ConfigReader& r, const char* key, double def) {
+  const double v = r.get<double>(key, def);
+  if (!(v >= 0)) r.fail(key, "expected a number >= 0, got " + std::to_string(v));
+  return v;
+}
+
+void divides(ConfigReader& r, const char* key, int64_t heads, int64_t width, const char* width_key) {
+  if (width % heads != 0)
+    r.fail(key, std::to_string(heads) + " heads do not divide " + width_key + " " + std::to_string(width));
+}
+
+}  // namespace model_config_detail
+
+VqVaeSection vqvae_from(ConfigReader& r) {
+  using namespace model_config_detail;  // NOLINT: function scope
+  VqVaeSection c;
+  VqVaeOptions& o = c.options;
+  o.vertices(positive(r, "vertices", 0, 0));
+  o.hidden(positive(r, "hidden", o.hidden()));
+  o.layers(positive(r, "layers", o.layers(), 0));
+  o.heads(positive(r, "heads", o.heads()));
+  divides(r, "heads", o.heads(), o.hidden(), "hidden");
+  o.mlp(positive(r, "mlp", o.mlp()));
+  o.face_quan_num(positive(r, "face_quan_num", o.face_quan_num()));
+  o.code_dim(positive(r, "code_dim", o.code_dim(), 0));
+  if (o.code_dim() == 0 && o.hidden() % o.face_quan_num() != 0)
+    r.fail("code_dim", "0 (auto) needs face_quan_num " + std::to_string(o.face_quan_num()) + " to divide hidden " +
+                           std::to_string(o.hidden()));
+  o.n_embed(positive(r, "n_embed", o.n_embed(), 2));
+  o.beta(non_negative(r, "beta", o.beta()));
+  o.neg_slope(non_negative(r, "neg_slope", o.neg_slope()));
+  o.dropout(probability(r, "dropout", o.dropout()));
+  o.codetalker_compat(r.get<bool>("codetalker_compat", o.codetalker_compat()));
+  o.code_projection(r.get<bool>("code_projection", o.code_projection()));
+  o.output_bias(r.get<bool>("output_bias", o.output_bias()));
+  o.max_frames(positive(r, "max_frames", o.max_frames()));
+  r.finish();
+  return c;
+}
+
+AlignerOptions aligner_from(ConfigReader& r) {
+  using namespace model_config_detail;  // NOLINT: function scope
+  AlignerOptions o;
+  o.d_model(positive(r, "d_model", o.d_model(), 2));
+  if (o.d_model() % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(o.d_model()));
+  o.layers(positive(r, "layers", o.layers()));
+  o.heads(positive(r, "heads", o.heads()));
+  divides(r, "heads", o.heads(), o.d_model(), "d_model");
+  o.ffn(positive(r, "ffn", o.ffn()));
+  o.dropout(probability(r, "dropout", o.dropout()));
+  o.period(positive(r, "period", o.period()));
+  o.max_frames(positive(r, "max_frames", o.max_frames()));
+  r.finish();
+  return o;
+}
+
+ModulationSection modulation_from(ConfigReader& r) {
+  using namespace model_config_detail;  // NOLINT: function scope
+  ModulationSection c;
+  ModulationOptions& o = c.options;
+  o.global(r.get<bool>("global", o.global()));
+  o.local(r.get<bool>("local", o.local()));
+  o.latent_dim(positive(r, "latent_dim", o.latent_dim()));
+  o.mlp_hidden(positive(r, "mlp_hidden", o.mlp_hidden()));
+  o.chunk(positive(r, "chunk", o.chunk()));
+  o.local_layers(positive(r, "local_layers", o.local_layers()));
+  o.local_heads(positive(r, "local_heads", o.local_heads()));
+  o.local_ffn(positive(r, "local_ffn", o.local_ffn()));
+  o.dropout(probability(r, "dropout", o.dropout()));
+  r.finish();
+  return c;
+}
+
+VqVaeOptions vqvae_options(const ModelConfig& config, int64_t vertices) {
+  VqVaeOptions o = config.vqvae.options;
+  if (o.vertices() != 0 && o.vertices() != vertices)
+    throw ConfigError("model.vqvae.vertices: the config says " + std::to_string(o.vertices()) +
+                      " vertices but the data has " + std::to_string(vertices));
+  if (vertices < 1) throw ConfigError("model.vqvae.vertices: the data gives no vertex count");
+  o.vertices(vertices);
+  return o;
+}
+
+PhonemeNetOptions phonemenet_options(const ModelConfig& c, int64_t vertices, int64_t subjects) {
+  PhonemeNetOptions o;
+  o.text_encoder = c.text_encoder.options;
+  o.adapter = c.adapter;
+  o.vqvae = vqvae_options(c, vertices);
+  o.aligner = c.aligner;
+  o.modulation = c.modulation.options;
+  o.modulation.subjects(std::max<int64_t>(subjects, 1));
+  o.mode(c.mode).use_vq_prior(c.use_vq_prior).kl_weight(c.kl_weight).feature_weight(c.feature_weight);
+  o.reduction(c.reduction);
+  if (c.text_encoder.options.d_model() % c.modulation.options.local_heads() != 0)
+    throw ConfigError("model.modulation.local_heads: " + std::to_string(c.modulation.options.local_heads()) +
+                      " heads do not divide model.text_encoder.d_model " +
+                      std::to_string(c.text_encoder.options.d_model()));
+  return o;
+}
+
 ModelConfig model_config_from(ConfigReader& r) {
   ModelConfig c;
   {
@@ -66,6 +183,23 @@ ModelConfig model_config_from(ConfigReader& r) {
     ConfigReader s = r.section("adapter");
     c.adapter = duration_adapter_from(s);
   }
+  {
+    ConfigReader s = r.section("vqvae");
+    c.vqvae = vqvae_from(s);
+  }
+  {
+    ConfigReader s = r.section("aligner");
+    c.aligner = aligner_from(s);
+  }
+  {
+    ConfigReader s = r.section("modulation");
+    c.modulation = modulation_from(s);
+  }
+  c.mode = parse_subject_mode(r.choice("mode", "single", {"single", "multi"}));
+  c.use_vq_prior = r.get<bool>("use_vq_prior", c.use_vq_prior);
+  c.kl_weight = model_config_detail::non_negative(r, "kl_weight", c.kl_weight);
+  c.feature_weight = model_config_detail::non_negative(r, "feature_weight", c.feature_weight);
+  c.reduction = parse_loss_reduction(r.choice("reduction", "frame_sum", {"frame_sum", "element_mean"}));
   r.finish();
   return c;
 }

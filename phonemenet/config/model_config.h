@@ -6,6 +6,7 @@
 
 #include "phonemenet/core/config.h"
 #include "phonemenet/modules/duration_adapter.h"
+#include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/modules/text_encoder.h"
 #include "phonemenet/text/tokenizer.h"
 
@@ -21,15 +22,46 @@ struct TextEncoderSection {
   SymbolTable symbols = SymbolTable::kSpeechBrain;  ///< token table: speechbrain (42) | espnet (78)
 };
 
-/// `model:` every model section.
+/// `model.vqvae:` stage-1 sizes. `vertices: 0` (default) = taken from the data (rig / corpus).
+struct VqVaeSection {
+  VqVaeOptions options;  ///< keys: vertices hidden layers heads mlp face_quan_num code_dim n_embed beta
+                         ///< neg_slope dropout codetalker_compat code_projection output_bias max_frames
+};
+
+/// `model.modulation:` keys global local latent_dim mlp_hidden chunk local_layers local_heads local_ffn
+/// dropout. `subjects` comes from the data (subject table).
+struct ModulationSection {
+  ModulationOptions options;
+};
+
+/// `model:` every model section, plus the top-level keys `mode` (single|multi), `use_vq_prior`,
+/// `kl_weight`, `feature_weight`, `reduction` (frame_sum|element_mean).
 struct ModelConfig {
   TextEncoderSection text_encoder;  ///< model.text_encoder
   DurationAdapterOptions adapter;   ///< model.adapter {mode}
+  VqVaeSection vqvae;               ///< model.vqvae
+  AlignerOptions aligner;           ///< model.aligner {d_model layers heads ffn dropout period max_frames}
+  ModulationSection modulation;     ///< model.modulation
+  SubjectMode mode = SubjectMode::kSingle;
+  bool use_vq_prior = true;
+  double kl_weight = 0.001;
+  double feature_weight = 1.0;
+  LossReduction reduction = LossReduction::kFrameSum;
 };
+
+/// Options for PhonemeNet from a model config and the data: `vertices` (V of the deltas) and
+/// `subjects` (rows of the subject table). A non-zero model.vqvae.vertices must equal `vertices`
+/// (ConfigError naming the key and both numbers).
+PhonemeNetOptions phonemenet_options(const ModelConfig& config, int64_t vertices, int64_t subjects);
+/// The stage-1 options alone (same vertex rule).
+VqVaeOptions vqvae_options(const ModelConfig& config, int64_t vertices);
 
 /// Converters, one per family (each calls reader.finish()).
 ModelConfig model_config_from(ConfigReader& reader);
 TextEncoderSection text_encoder_from(ConfigReader& reader);
 DurationAdapterOptions duration_adapter_from(ConfigReader& reader);
+VqVaeSection vqvae_from(ConfigReader& reader);
+AlignerOptions aligner_from(ConfigReader& reader);
+ModulationSection modulation_from(ConfigReader& reader);
 
 }  // namespace phonemenet

@@ -117,7 +117,7 @@ AdapterPlan plan_adapter(const std::vector<int64_t>& durations, AdapterMode mode
 
 DurationAdapterImpl::DurationAdapterImpl(DurationAdapterOptions o) : options(o) {}
 
-torch::Tensor DurationAdapterImpl::forward(const torch::Tensor& phones, const torch::Tensor& durations) {
+torch::Tensor DurationAdapterImpl::forward_single(const torch::Tensor& phones, const torch::Tensor& durations) {
   TORCH_CHECK(phones.dim() == 2 && phones.is_floating_point(), "phones must be floating [S, C], got ",
               phones.scalar_type(), " ", phones.sizes());
   TORCH_CHECK(durations.dim() == 1 && durations.size(0) == phones.size(0), "durations must be [S] = [",
@@ -130,25 +130,26 @@ torch::Tensor DurationAdapterImpl::forward(const torch::Tensor& phones, const to
   return duration_adapter_detail::blend(phones, first, second, w1, w2);
 }
 
-torch::Tensor DurationAdapterImpl::forward_checked(const torch::Tensor& phones,
-                                                   const torch::Tensor& durations, int64_t total_frames) {
-  torch::Tensor out = forward(phones, durations);
+torch::Tensor DurationAdapterImpl::forward_single_checked(const torch::Tensor& phones,
+                                                          const torch::Tensor& durations,
+                                                          int64_t total_frames) {
+  torch::Tensor out = forward_single(phones, durations);
   TORCH_CHECK(out.size(0) == total_frames, "durations sum to ", out.size(0), " frames but ", total_frames,
               " frames were expected");
   return out;
 }
 
-AdaptedFrames DurationAdapterImpl::forward_batched(const torch::Tensor& phones, const torch::Tensor& lengths,
+AdaptedFrames DurationAdapterImpl::forward(const torch::Tensor& phones, const torch::Tensor& phone_lengths,
                                                    const torch::Tensor& durations,
                                                    const torch::Tensor& total_frames) {
   TORCH_CHECK(phones.dim() == 3 && phones.is_floating_point(), "phones must be floating [B, S, C], got ",
               phones.scalar_type(), " ", phones.sizes());
   const int64_t batch = phones.size(0), len = phones.size(1), channels = phones.size(2);
-  TORCH_CHECK(lengths.dim() == 1 && lengths.size(0) == batch, "lengths must be [B] = [", batch, "], got ",
-              lengths.sizes());
+  TORCH_CHECK(phone_lengths.dim() == 1 && phone_lengths.size(0) == batch, "phone_lengths must be [B] = [", batch,
+              "], got ", phone_lengths.sizes());
   TORCH_CHECK(durations.dim() == 2 && durations.size(0) == batch && durations.size(1) == len,
               "durations must be [B, S] = [", batch, ", ", len, "], got ", durations.sizes());
-  const std::vector<int64_t> n = duration_adapter_detail::host_integers(lengths, "lengths");
+  const std::vector<int64_t> n = duration_adapter_detail::host_integers(phone_lengths, "phone_lengths");
   const std::vector<int64_t> d = duration_adapter_detail::host_integers(durations, "durations");
   std::vector<int64_t> expected;
   if (total_frames.defined()) {
@@ -160,10 +161,10 @@ AdaptedFrames DurationAdapterImpl::forward_batched(const torch::Tensor& phones, 
   int64_t t_max = 0;
   std::vector<int64_t> t_len(batch);
   for (int64_t b = 0; b < batch; ++b) {
-    TORCH_CHECK(n[b] >= 0 && n[b] <= len, "lengths[", b, "] = ", n[b], " is outside 0..", len);
+    TORCH_CHECK(n[b] >= 0 && n[b] <= len, "phone_lengths[", b, "] = ", n[b], " is outside 0..", len);
     for (int64_t s = n[b]; s < len; ++s)
       TORCH_CHECK(d[b * len + s] == 0, "durations[", b, ", ", s, "] = ", d[b * len + s],
-                  " lies beyond lengths[", b, "] = ", n[b], " and must be 0");
+                  " lies beyond phone_lengths[", b, "] = ", n[b], " and must be 0");
     for (int64_t s = 0; s < n[b]; ++s)
       TORCH_CHECK(d[b * len + s] >= 0, "durations[", b, ", ", s, "] = ", d[b * len + s], " is negative");
     plans.push_back(
@@ -189,9 +190,9 @@ AdaptedFrames DurationAdapterImpl::forward_batched(const torch::Tensor& phones, 
   torch::Tensor table = phones.reshape({batch * len, channels});
   if (batch * len == 0) table = phones.new_zeros({1, channels});
   out.frames = duration_adapter_detail::blend(table, first, second, w1, w2).view({batch, t_max, channels});
-  out.lengths = torch::tensor(t_len, torch::kLong);
-  out.mask = (torch::arange(t_max, torch::kLong).unsqueeze(0) < out.lengths.unsqueeze(1)).to(phones.device());
-  out.lengths = out.lengths.to(phones.device());
+  out.frame_lengths = torch::tensor(t_len, torch::kLong);
+  out.mask = (torch::arange(t_max, torch::kLong).unsqueeze(0) < out.frame_lengths.unsqueeze(1)).to(phones.device());
+  out.frame_lengths = out.frame_lengths.to(phones.device());
   return out;
 }
 

@@ -47,7 +47,7 @@ struct DurationAdapterOptions {
 struct AdaptedFrames {
   torch::Tensor frames;   ///< [B, T_max, C], zeros after each item's T_b
   torch::Tensor mask;     ///< [B, T_max] bool, true at real frames (t < T_b)
-  torch::Tensor lengths;  ///< [B] int64 T_b = Σ_s durations[b, s]
+  torch::Tensor frame_lengths;  ///< [B] int64 T_b = Σ_s durations[b, s]
 };
 
 /// The sparse form of the adapter: frame t = (1 − alpha[t])·h[first[t]] + alpha[t]·h[second[t]].
@@ -66,15 +66,16 @@ class DurationAdapterImpl : public torch::nn::Cloneable<DurationAdapterImpl> {
   explicit DurationAdapterImpl(DurationAdapterOptions options = DurationAdapterOptions());
   void reset() override {}
 
-  /// phones [S, C] float, durations [S] integral (any device) → [Σ d, C] on phones' device.
-  torch::Tensor forward(const torch::Tensor& phones, const torch::Tensor& durations);
+  /// Batched (the main call, as for TextEncoder): phones [B, S, C], phone_lengths [B] phone counts
+  /// in 0..S, durations [B, S] integral with zeros at s ≥ phone_lengths[b]; total_frames [B]
+  /// (undefined tensor skips the check) → AdaptedFrames.
+  AdaptedFrames forward(const torch::Tensor& phones, const torch::Tensor& phone_lengths,
+                        const torch::Tensor& durations, const torch::Tensor& total_frames);
+  /// One sequence: phones [S, C] float, durations [S] integral (any device) → [Σ d, C] on phones' device.
+  torch::Tensor forward_single(const torch::Tensor& phones, const torch::Tensor& durations);
   /// Same, and checks Σ d == total_frames (error quoting both).
-  torch::Tensor forward_checked(const torch::Tensor& phones, const torch::Tensor& durations,
-                                int64_t total_frames);
-  /// phones [B, S, C], lengths [B] phone counts in 0..S, durations [B, S] integral with zeros at
-  /// s ≥ lengths[b]; total_frames [B] (optional: undefined tensor skips the check) → AdaptedFrames.
-  AdaptedFrames forward_batched(const torch::Tensor& phones, const torch::Tensor& lengths,
-                                const torch::Tensor& durations, const torch::Tensor& total_frames = {});
+  torch::Tensor forward_single_checked(const torch::Tensor& phones, const torch::Tensor& durations,
+                                       int64_t total_frames);
 
   void pretty_print(std::ostream& stream) const override;
   DurationAdapterOptions options;

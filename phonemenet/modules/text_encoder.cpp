@@ -18,46 +18,6 @@ namespace text_encoder_detail {
 
 namespace F = torch::nn::functional;
 
-// lengths [B] (any device, integral) → host vector, each checked to lie in 1..max_length.
-std::vector<int64_t> host_lengths(const torch::Tensor& lengths, int64_t batch, int64_t max_length) {
-  TORCH_CHECK(lengths.dim() == 1 && lengths.size(0) == batch, "lengths must be [B] = [", batch, "], got ",
-              lengths.sizes());
-  TORCH_CHECK(!lengths.is_floating_point() && lengths.scalar_type() != torch::kBool,
-              "lengths must be integral, got ", lengths.scalar_type());
-  torch::Tensor l = lengths.to(torch::kCPU, torch::kLong).contiguous();
-  std::vector<int64_t> out(l.data_ptr<int64_t>(), l.data_ptr<int64_t>() + batch);
-  for (int64_t b = 0; b < batch; ++b)
-    TORCH_CHECK(out[b] >= 1 && out[b] <= max_length, "lengths[", b, "] = ", out[b], " is outside 1..",
-                max_length);
-  return out;
-}
-
-// Index of padded position j (−pad ≤ j < T + pad) for a sequence of valid length L: reflection at
-// 0 and L − 1, continued periodically.
-int64_t reflect_index(int64_t j, int64_t length) {
-  if (length == 1) return 0;
-  const int64_t period = 2 * (length - 1);
-  int64_t m = j % period;
-  if (m < 0) m += period;
-  return m <= length - 1 ? m : period - m;
-}
-
-// xt [B, C, T] → [B, C, T + 2·pad], reflected per row around [0, lengths[b]).
-torch::Tensor reflect_pad_channels_first(const torch::Tensor& xt, const torch::Tensor& lengths, int64_t pad) {
-  const int64_t batch = xt.size(0), time = xt.size(2);
-  const std::vector<int64_t> len = host_lengths(lengths, batch, time);
-  if (pad == 0) return xt;
-  bool full = time > pad;
-  for (int64_t l : len) full = full && l == time;
-  if (full) return F::pad(xt, F::PadFuncOptions({pad, pad}).mode(torch::kReflect));
-  torch::Tensor index = torch::empty({batch, time + 2 * pad}, torch::kLong);
-  auto acc = index.accessor<int64_t, 2>();
-  for (int64_t b = 0; b < batch; ++b)
-    for (int64_t j = 0; j < time + 2 * pad; ++j) acc[b][j] = reflect_index(j - pad, len[b]);
-  index = index.to(xt.device()).unsqueeze(1).expand({batch, xt.size(1), time + 2 * pad});
-  return xt.gather(2, index);
-}
-
 // ---- SbConv1d ----
 SbConv1dImpl::SbConv1dImpl(int64_t in, int64_t out, int64_t k)
     : in_channels(in), out_channels(out), kernel(k) {
@@ -196,24 +156,6 @@ torch::Tensor TransformerStackImpl::forward(const torch::Tensor& x, const torch:
 
 }  // namespace text_encoder_detail
 
-torch::Tensor sinusoidal_positions(int64_t length, int64_t channels, torch::Device device) {
-  TORCH_CHECK(length >= 0 && channels >= 2 && channels % 2 == 0,
-              "sinusoidal_positions needs length >= 0 and an even channel count >= 2, got ", length, ", ",
-              channels);
-  const auto opts = torch::TensorOptions().dtype(torch::kFloat).device(device);
-  torch::Tensor position = torch::arange(0, length, opts).unsqueeze(1);  // [L, 1]
-  torch::Tensor freq = torch::exp(torch::arange(0, channels, 2, opts) * (-std::log(10000.0) / channels));
-  torch::Tensor angle = position * freq;  // [L, C/2]
-  // interleave: even channels sin, odd channels cos
-  return torch::stack({torch::sin(angle), torch::cos(angle)}, 2).reshape({length, channels});
-}
-
-torch::Tensor reflect_pad_time(const torch::Tensor& x, const torch::Tensor& lengths, int64_t pad) {
-  TORCH_CHECK(x.dim() == 3, "reflect_pad_time expects x [B, T, C], got ", x.sizes());
-  TORCH_CHECK(pad >= 0, "pad must be >= 0, got ", pad);
-  return text_encoder_detail::reflect_pad_channels_first(x.transpose(1, 2), lengths, pad).transpose(1, 2);
-}
-
 torch::Tensor log_durations_to_mel_frames(const torch::Tensor& log_durations) {
   return torch::clamp_min(torch::expm1(log_durations), 0.0);
 }
@@ -293,7 +235,7 @@ TextEncoderOutput TextEncoderImpl::encode(const torch::Tensor& tokens, const tor
               tokens.scalar_type(), " ", tokens.sizes());
   const int64_t batch = tokens.size(0), len = tokens.size(1);
   TORCH_CHECK(batch >= 1 && len >= 1, "tokens must be non-empty, got ", tokens.sizes());
-  text_encoder_detail::host_lengths(lengths, batch, len);  // validates
+  host_lengths(lengths, batch, len);  // validates
   const int64_t lo = tokens.min().item<int64_t>(), hi = tokens.max().item<int64_t>();
   TORCH_CHECK(lo >= 0 && hi < options.vocab_size(), "token ids must lie in 0..", options.vocab_size() - 1,
               ", got min ", lo, " max ", hi);

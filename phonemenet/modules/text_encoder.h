@@ -33,6 +33,8 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/modules/functional.h"  // sinusoidal_positions, reflect_pad_time (moved there)
+
 namespace phonemenet {
 
 /// Sizes of the encoder and its duration predictor. Defaults are SpeechBrain's LJSpeech recipe.
@@ -67,19 +69,9 @@ struct TextEncoderOptions {
 /// What the encoder returns.
 struct TextEncoderOutput {
   torch::Tensor hidden;         ///< [B, S, C] float32 phoneme embeddings; exactly 0 at padding
-  torch::Tensor mask;           ///< [B, S] bool, true at real tokens (s < lengths[b])
+  torch::Tensor mask;           ///< [B, S] bool, true at real tokens (s < phone_lengths[b])
   torch::Tensor log_durations;  ///< [B, S] float32 log1p(mel frames); 0 at padding (undefined from encode())
 };
-
-/// Sinusoidal positional table [length, channels] float32 (sin on even, cos on odd channels,
-/// frequency exp(-ln(10000)·2i/channels), no √d scaling), on `device`.
-torch::Tensor sinusoidal_positions(int64_t length, int64_t channels, torch::Device device = torch::kCPU);
-
-/// "Same"-padded time axis for a convolution of kernel `2·pad + 1`: x [B, T, C] → [B, T + 2·pad, C]
-/// where row b reflects around its own valid range [0, lengths[b]) (torch "reflect", continued
-/// periodically when pad ≥ lengths[b]). Positions ≥ lengths[b] are filled from valid positions too.
-/// `lengths` [B] int64 in 1..T (any device).
-torch::Tensor reflect_pad_time(const torch::Tensor& x, const torch::Tensor& lengths, int64_t pad);
 
 /// Inverts the predictor's log domain the way SpeechBrain does at inference:
 /// clamp(expm1(x), min = 0), in mel frames (float, same shape).
@@ -249,12 +241,13 @@ class TextEncoderImpl : public torch::nn::Cloneable<TextEncoderImpl> {
   explicit TextEncoderImpl(TextEncoderOptions options = TextEncoderOptions());
   void reset() override;
 
-  /// tokens [B, S] int64 ids in [0, vocab_size) (pad with padding_idx), lengths [B] int64 in 1..S
-  /// (any device) → hidden, mask and log durations. Valid outputs of item b do not depend on tokens
-  /// at s ≥ lengths[b] nor on the other items. Run with eval() (and NoGradGuard) for inference.
-  TextEncoderOutput forward(const torch::Tensor& tokens, const torch::Tensor& lengths);
+  /// tokens [B, S] int64 ids in [0, vocab_size) (pad with padding_idx), phone_lengths [B] int64 in
+  /// 1..S (any device) → hidden, mask and log durations. Valid outputs of item b do not depend on
+  /// tokens at s ≥ phone_lengths[b] nor on the other items. Run with eval() (and NoGradGuard) for
+  /// inference.
+  TextEncoderOutput forward(const torch::Tensor& tokens, const torch::Tensor& phone_lengths);
   /// Same without the duration predictor (log_durations stays undefined).
-  TextEncoderOutput encode(const torch::Tensor& tokens, const torch::Tensor& lengths);
+  TextEncoderOutput encode(const torch::Tensor& tokens, const torch::Tensor& phone_lengths);
 
   /// Frozen: every parameter stops requiring grad and the module stays in eval mode (dropout off)
   /// even when a parent calls train(). Unfreezing restores requires_grad (mode follows train()).

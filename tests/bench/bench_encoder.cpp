@@ -24,9 +24,9 @@ void BM_EncoderForward(benchmark::State& state) {
   encoder->eval();
   c10::InferenceMode guard;
   const torch::Tensor tokens = torch::randint(1, 40, {1, 60}, torch::kLong);
-  const torch::Tensor lengths = torch::tensor({int64_t{60}});
+  const torch::Tensor phone_lengths = torch::tensor({int64_t{60}});
   for (auto _ : state) {
-    TextEncoderOutput out = encoder(tokens, lengths);
+    TextEncoderOutput out = encoder(tokens, phone_lengths);
     benchmark::DoNotOptimize(out.log_durations.data_ptr<float>());
   }
   state.counters["phones/s"] =
@@ -41,7 +41,7 @@ void BM_Adapter(benchmark::State& state) {
   torch::Tensor durations = torch::full({60}, 2, torch::kLong);
   durations.slice(0, 0, 30).fill_(3);  // 90 + 60 = 150 frames
   c10::InferenceMode guard;
-  for (auto _ : state) benchmark::DoNotOptimize(adapter(phones, durations).data_ptr<float>());
+  for (auto _ : state) benchmark::DoNotOptimize(adapter->forward_single(phones, durations).data_ptr<float>());
 }
 BENCHMARK(BM_Adapter)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
 
@@ -68,7 +68,7 @@ void BM_TextToFrames(benchmark::State& state) {
     for (const auto& p : g.phones) ids.push_back(speechbrain_id(p.phone));
     const auto n = static_cast<int64_t>(ids.size());
     TextEncoderOutput out = encoder(torch::tensor(ids, torch::kLong).view({1, n}), torch::tensor({n}));
-    torch::Tensor f = adapter(out.hidden[0], torch::tensor(g.frames, torch::kLong));
+    torch::Tensor f = adapter->forward_single(out.hidden[0], torch::tensor(g.frames, torch::kLong));
     benchmark::DoNotOptimize(f.data_ptr<float>());
     phones = n;
     frames = f.size(0);

@@ -782,7 +782,7 @@ TEST(TorchDataset, LoaderBatchesPadsAndRepeatsEpochs) {
   ASSERT_EQ(b.motion.sizes(), (torch::IntArrayRef{2, T, ds.motion_dim()}));
   for (int k = 0; k < 2; ++k) {
     const Sample& s = ds.sample(k == 0 ? 0 : 3);
-    EXPECT_EQ(b.lengths[k].item<int64_t>(), s.num_frames());
+    EXPECT_EQ(b.frame_lengths[k].item<int64_t>(), s.num_frames());
     EXPECT_EQ(b.durations[k].sum().item<int64_t>(), s.num_frames());
     EXPECT_EQ(b.phone_mask[k].sum().item<int64_t>(), static_cast<int64_t>(s.phones.size()));
     EXPECT_EQ(b.frame_mask[k].sum().item<int64_t>(), s.num_frames());

@@ -15,7 +15,7 @@ torch::Tensor lengths_of(std::vector<int64_t> v) {
 torch::Tensor weights_matrix(AdapterMode mode, const std::vector<int64_t>& d) {
   DurationAdapter adapter(DurationAdapterOptions().mode(mode));
   const auto s = static_cast<int64_t>(d.size());
-  return adapter(torch::eye(s), torch::tensor(d, torch::kLong));
+  return adapter->forward_single(torch::eye(s), torch::tensor(d, torch::kLong));
 }
 
 void expect_rows(const torch::Tensor& got, const std::vector<std::vector<float>>& want) {
@@ -66,7 +66,7 @@ TEST(DurationAdapter, DegenerateSequences) {
 TEST(DurationAdapter, GradientsReachTheEmbeddingsButNotSkippedPhones) {
   torch::Tensor h = torch::randn({3, 4}, torch::requires_grad());
   DurationAdapter adapter;
-  adapter(h, torch::tensor({2, 0, 3}, torch::kLong)).sum().backward();
+  adapter->forward_single(h, torch::tensor({2, 0, 3}, torch::kLong)).sum().backward();
   // column sums of the interpolate weights: a = 1 + 0.5, b = 0, c = 0.5 + 3
   EXPECT_TRUE(torch::allclose(h.grad().select(1, 0), torch::tensor({1.5f, 0.f, 3.5f})));
   EXPECT_TRUE(torch::allclose(h.grad(), h.grad().select(1, 0).unsqueeze(1).expand({3, 4})));
@@ -79,13 +79,13 @@ TEST(DurationAdapter, BatchedMatchesSingleAndPadsWithZeros) {
     DurationAdapter adapter(DurationAdapterOptions().mode(mode));
     torch::Tensor h = torch::randn({2, 4, 3});
     torch::Tensor d = torch::tensor({3, 0, 2, 1, 1, 4, 0, 0}, torch::kLong).view({2, 4});
-    AdaptedFrames out = adapter->forward_batched(h, lengths_of({4, 2}), d, lengths_of({6, 5}));
+    AdaptedFrames out = adapter(h, lengths_of({4, 2}), d, lengths_of({6, 5}));
     ASSERT_EQ(out.frames.sizes(), (std::vector<int64_t>{2, 6, 3}));
-    EXPECT_TRUE(torch::equal(out.lengths, lengths_of({6, 5})));
+    EXPECT_TRUE(torch::equal(out.frame_lengths, lengths_of({6, 5})));
     EXPECT_TRUE(torch::equal(out.mask[1], torch::tensor({1, 1, 1, 1, 1, 0}).to(torch::kBool)));
-    EXPECT_TRUE(torch::allclose(out.frames[0], adapter(h[0], d[0])));
+    EXPECT_TRUE(torch::allclose(out.frames[0], adapter->forward_single(h[0], d[0])));
     EXPECT_TRUE(
-        torch::allclose(out.frames[1].slice(0, 0, 5), adapter(h[1].slice(0, 0, 2), d[1].slice(0, 0, 2))));
+        torch::allclose(out.frames[1].slice(0, 0, 5), adapter->forward_single(h[1].slice(0, 0, 2), d[1].slice(0, 0, 2))));
     EXPECT_EQ(out.frames[1][5].abs().sum().item<float>(), 0.f);
   }
 }
@@ -93,21 +93,21 @@ TEST(DurationAdapter, BatchedMatchesSingleAndPadsWithZeros) {
 TEST(DurationAdapter, BadInputNamesTheValues) {
   DurationAdapter adapter;
   torch::Tensor h = torch::randn({3, 2});
-  PN_EXPECT_THROW_WITH(adapter(h, torch::tensor({1, -2, 3}, torch::kLong)), c10::Error,
+  PN_EXPECT_THROW_WITH(adapter->forward_single(h, torch::tensor({1, -2, 3}, torch::kLong)), c10::Error,
                        "durations[1] = -2 is negative");
-  PN_EXPECT_THROW_WITH(adapter(h, torch::tensor({1, 2}, torch::kLong)), c10::Error,
+  PN_EXPECT_THROW_WITH(adapter->forward_single(h, torch::tensor({1, 2}, torch::kLong)), c10::Error,
                        "durations must be [S] = [3]");
-  PN_EXPECT_THROW_WITH(adapter(h, torch::tensor({1.f, 2.f, 3.f})), c10::Error, "must be an integral tensor");
-  PN_EXPECT_THROW_WITH(adapter->forward_checked(h, torch::tensor({1, 2, 3}, torch::kLong), 7), c10::Error,
+  PN_EXPECT_THROW_WITH(adapter->forward_single(h, torch::tensor({1.f, 2.f, 3.f})), c10::Error, "must be an integral tensor");
+  PN_EXPECT_THROW_WITH(adapter->forward_single_checked(h, torch::tensor({1, 2, 3}, torch::kLong), 7), c10::Error,
                        "durations sum to 6 frames but 7 frames were expected");
   torch::Tensor hb = torch::randn({2, 3, 2});
   torch::Tensor db = torch::tensor({1, 1, 1, 2, 2, 5}, torch::kLong).view({2, 3});
-  PN_EXPECT_THROW_WITH(adapter->forward_batched(hb, lengths_of({3, 2}), db), c10::Error,
-                       "durations[1, 2] = 5 lies beyond lengths[1] = 2 and must be 0");
-  PN_EXPECT_THROW_WITH(adapter->forward_batched(hb, lengths_of({3, 3}), db, lengths_of({3, 8})), c10::Error,
+  PN_EXPECT_THROW_WITH(adapter(hb, lengths_of({3, 2}), db, torch::Tensor()), c10::Error,
+                       "durations[1, 2] = 5 lies beyond phone_lengths[1] = 2 and must be 0");
+  PN_EXPECT_THROW_WITH(adapter(hb, lengths_of({3, 3}), db, lengths_of({3, 8})), c10::Error,
                        "item 1: durations sum to 9 frames but total_frames[1] = 8");
-  PN_EXPECT_THROW_WITH(adapter->forward_batched(hb, lengths_of({3, 4}), db), c10::Error,
-                       "lengths[1] = 4 is outside 0..3");
+  PN_EXPECT_THROW_WITH(adapter(hb, lengths_of({3, 4}), db, torch::Tensor()), c10::Error,
+                       "phone_lengths[1] = 4 is outside 0..3");
 }
 
 }  // namespace duration_adapter_test

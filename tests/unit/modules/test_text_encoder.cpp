@@ -240,7 +240,7 @@ TEST(TextEncoderTwin, MatchesPythonReference) {
                             std::pair{AdapterMode::kInterpolateCenter, "adapt_interpolate_center"},
                             std::pair{AdapterMode::kRepeat, "adapt_repeat"}}) {
     DurationAdapter adapter(DurationAdapterOptions().mode(mode));
-    const double err = max_err(adapter(phones, durations), *ref.find(name));
+    const double err = max_err(adapter->forward_single(phones, durations), *ref.find(name));
     RecordProperty(std::string(name) + "_max_abs_err", std::to_string(err));
     EXPECT_LE(err, 1e-5) << name;
   }

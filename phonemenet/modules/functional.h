@@ -1,0 +1,71 @@
+#pragma once
+/// Parameter-free tensor functions shared by the module families: positional tables, masks,
+/// per-sequence padding and normalisation. Everything takes and returns tensors; nothing here
+/// reads files or keeps state.
+#include <torch/types.h>
+
+#include <cstdint>
+#include <vector>
+
+namespace phonemenet {
+
+/// Sinusoidal positional table [length, channels] float32 (sin on even, cos on odd channels,
+/// frequency exp(-ln(10000)·2i/channels), no √d scaling), on `device`.
+torch::Tensor sinusoidal_positions(int64_t length, int64_t channels, torch::Device device = torch::kCPU);
+
+/// FaceFormer's periodic positional encoding table [length, channels] float32: row t is
+/// sinusoidal_positions(period, channels) row (t mod period). Any length (built on demand).
+torch::Tensor periodic_positions(int64_t length, int64_t channels, int64_t period,
+                                 torch::Device device = torch::kCPU);
+
+/// "Same"-padded time axis for a convolution of kernel `2·pad + 1`: x [B, T, C] → [B, T + 2·pad, C]
+/// where row b reflects around its own valid range [0, lengths[b]) (torch "reflect", continued
+/// periodically when pad ≥ lengths[b]). Positions ≥ lengths[b] are filled from valid positions too.
+/// `lengths` [B] int64 in 1..T (any device).
+torch::Tensor reflect_pad_time(const torch::Tensor& x, const torch::Tensor& lengths, int64_t pad);
+
+/// reflect_pad_time channels first: xt [B, C, T] → [B, C, T + 2·pad].
+torch::Tensor reflect_pad_channels_first(const torch::Tensor& xt, const torch::Tensor& lengths, int64_t pad);
+
+/// lengths [B] (any device, integral) → host vector, each checked to lie in 1..max_length
+/// (c10::Error naming the index and value otherwise).
+std::vector<int64_t> host_lengths(const torch::Tensor& lengths, int64_t batch, int64_t max_length);
+
+/// Replicate padding per sequence, channels first: x [B, C, T] → [B, C, T + 2·pad]; padded
+/// position j of row b copies frame clamp(j − pad, 0, lengths[b] − 1) (torch "replicate" when
+/// lengths[b] = T). An undefined `lengths` means every row is full length.
+torch::Tensor replicate_pad_channels_first(const torch::Tensor& x, const torch::Tensor& lengths, int64_t pad);
+
+/// ALiBi head slopes (geometric 2^(−8(h+1)/n) for a power of two n; ALiBi's interleave rule
+/// otherwise). 4 heads → {1/4, 1/16, 1/64, 1/256}.
+std::vector<double> alibi_slopes(int64_t heads);
+
+/// FaceFormer's biased causal self-attention mask [heads, length, length] float32, additive:
+/// B[h, i, j] = −slope_h · floor((i − j) / period) for j ≤ i, −inf for j > i. Built for any length.
+torch::Tensor biased_causal_mask(int64_t heads, int64_t length, int64_t period,
+                                 torch::Device device = torch::kCPU);
+
+/// FaceFormer's alignment (memory) mask [frames, memory] bool, TRUE = blocked. With
+/// memory = k·frames, frame i may attend memory positions k·i .. k·i + k − 1 (k = 1: the diagonal).
+/// Throws unless memory is a positive multiple of frames.
+torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device = torch::kCPU);
+
+/// lengths [B] integral → [B, max_length] bool, true where t < lengths[b] (on lengths' device).
+torch::Tensor lengths_to_mask(const torch::Tensor& lengths, int64_t max_length);
+
+/// GELU, tanh form 0.5·x·(1 + tanh(√(2/π)(x + 0.044715x³))).
+torch::Tensor gelu_tanh(const torch::Tensor& x);
+
+/// InstanceNorm1d without affine or running stats over x [B, C, T]: each (b, c) row is normalised
+/// by its mean and biased variance over the valid frames (mask [B, T] bool, true = valid;
+/// undefined = all valid), eps inside the sqrt. Invalid frames are returned as 0.
+torch::Tensor masked_instance_norm(const torch::Tensor& x, const torch::Tensor& mask, double eps = 1e-5);
+
+/// Mean over the valid frames: x [B, T, C], mask [B, T] bool (undefined = all) → [B, C].
+torch::Tensor masked_mean_time(const torch::Tensor& x, const torch::Tensor& mask);
+
+/// Debug builds (NDEBUG undefined) only: throws c10::Error naming `what` and the first non-finite
+/// position when x holds NaN or Inf. A no-op in release builds.
+void debug_check_finite(const torch::Tensor& x, const char* what);
+
+}  // namespace phonemenet

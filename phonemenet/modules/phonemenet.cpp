@@ -1,0 +1,243 @@
+#include "phonemenet/modules/phonemenet.h"
+
+#include "phonemenet/modules/functional.h"
+#include "phonemenet/modules/weights.h"
+
+namespace phonemenet {
+
+std::string subject_mode_name(SubjectMode mode) { return mode == SubjectMode::kMulti ? "multi" : "single"; }
+
+SubjectMode parse_subject_mode(const std::string& name) {
+  if (name == "single") return SubjectMode::kSingle;
+  if (name == "multi") return SubjectMode::kMulti;
+  TORCH_CHECK(false, "unknown model mode '", name, "' (expected single or multi)");
+}
+
+std::string loss_reduction_name(LossReduction r) { return r == LossReduction::kElementMean ? "element_mean" : "frame_sum"; }
+
+LossReduction parse_loss_reduction(const std::string& name) {
+  if (name == "frame_sum") return LossReduction::kFrameSum;
+  if (name == "element_mean") return LossReduction::kElementMean;
+  TORCH_CHECK(false, "unknown loss reduction '", name, "' (expected frame_sum or element_mean)");
+}
+
+namespace phonemenet_detail {
+
+torch::Tensor frame_mask(const torch::Tensor& frame_lengths, int64_t batch, int64_t frames, torch::Device device) {
+  if (!frame_lengths.defined())
+    return torch::ones({batch, frames}, torch::TensorOptions().dtype(torch::kBool).device(device));
+  host_lengths(frame_lengths, batch, frames);
+  return lengths_to_mask(frame_lengths, frames).to(device);
+}
+
+// Σ of masked squared errors of x [B, T, W] (mask [B, T]) reduced by `r`.
+torch::Tensor reduce_squared(const torch::Tensor& diff2, const torch::Tensor& mask, LossReduction r) {
+  torch::Tensor m = mask.to(diff2.dtype()).unsqueeze(2);
+  torch::Tensor total = (diff2 * m).sum();
+  torch::Tensor frames = m.sum().clamp_min(1.0);
+  return r == LossReduction::kFrameSum ? total / frames : total / (frames * static_cast<double>(diff2.size(2)));
+}
+
+void check_same(const char* field, int64_t mine, int64_t theirs) {
+  TORCH_CHECK(mine == theirs, "load_vqvae: stage-1 model has ", field, " = ", theirs, " but this model expects ",
+              mine);
+}
+
+}  // namespace phonemenet_detail
+
+std::vector<std::pair<std::string, torch::Tensor>> PhonemeNetLosses::named() const {
+  return {{"total", total}, {"motion", motion}, {"feature", feature},
+          {"kl_global", kl_global}, {"kl_local", kl_local}, {"kl", kl}};
+}
+
+std::vector<std::pair<std::string, torch::Tensor>> VqVaeLosses::named() const {
+  return {{"total", total}, {"recon", recon}, {"vq", vq}, {"commit", commit}, {"codebook", codebook},
+          {"perplexity", perplexity}};
+}
+
+PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tensor& target,
+                                 const torch::Tensor& frame_lengths, const PhonemeNetOptions& options) {
+  TORCH_CHECK(out.deltas_pred.defined() && target.sizes() == out.deltas_pred.sizes(), "loss: target ",
+              target.sizes(), " does not match the prediction ",
+              out.deltas_pred.defined() ? out.deltas_pred.sizes() : c10::IntArrayRef{});
+  const int64_t batch = target.size(0), frames = target.size(1);
+  torch::Tensor mask = phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device());
+  PhonemeNetLosses l;
+  l.motion = phonemenet_detail::reduce_squared((out.deltas_pred - target).pow(2), mask, options.reduction());
+  if (out.feat_pred.defined() && out.feat_gt_q.defined()) {
+    const int64_t f = out.feat_pred.size(1) / frames;
+    torch::Tensor d2 = (out.feat_pred - out.feat_gt_q.detach()).pow(2).reshape({batch, frames, -1});
+    (void)f;
+    l.feature = phonemenet_detail::reduce_squared(d2, mask, options.reduction());
+  } else {
+    l.feature = torch::zeros({}, target.options());
+  }
+  l.kl_global = out.kl_global.defined() ? out.kl_global : torch::zeros({}, target.options());
+  l.kl_local = out.kl_local.defined() ? out.kl_local : torch::zeros({}, target.options());
+  l.kl = l.kl_global + l.kl_local;
+  l.total = l.motion + options.feature_weight() * l.feature;
+  if (options.mode() == SubjectMode::kMulti) l.total = l.total + options.kl_weight() * l.kl;
+  return l;
+}
+
+VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target, const torch::Tensor& frame_lengths,
+                       double quant_weight) {
+  TORCH_CHECK(out.recon.defined() && target.sizes() == out.recon.sizes(), "vqvae_loss: target ", target.sizes(),
+              " does not match the reconstruction");
+  const int64_t batch = target.size(0), frames = target.size(1);
+  torch::Tensor mask =
+      phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device()).to(target.dtype()).unsqueeze(2);
+  VqVaeLosses l;
+  l.recon = ((out.recon - target).abs() * mask).sum() / (mask.sum() * static_cast<double>(target.size(2))).clamp_min(1.0);
+  l.vq = out.quant.loss;
+  l.commit = out.quant.commit_loss;
+  l.codebook = out.quant.codebook_loss;
+  l.perplexity = out.quant.perplexity;
+  l.total = l.recon + quant_weight * l.vq;
+  return l;
+}
+
+PhonemeNetImpl::PhonemeNetImpl(PhonemeNetOptions o) : options(std::move(o)) { reset(); }
+
+void PhonemeNetImpl::reset() {
+  PhonemeNetOptions& o = options;
+  const int64_t c = o.text_encoder.d_model();
+  const int64_t motion = o.vqvae.vertices() * 3;
+  o.modulation.channels(c);
+  o.aligner.motion_dim(motion).memory_dim(c).output_dim(
+      o.use_vq_prior() ? o.vqvae.face_quan_num() * o.vqvae.resolved_code_dim() : motion);
+  text_encoder = register_module("text_encoder", TextEncoder(o.text_encoder));
+  adapter = register_module("adapter", DurationAdapter(o.adapter));
+  if (o.mode() == SubjectMode::kMulti) modulation = register_module("modulation", Modulation(o.modulation));
+  aligner = register_module("aligner", Aligner(o.aligner));
+  if (o.use_vq_prior()) {
+    vqvae = register_module("vqvae", VqVae(o.vqvae));
+    vqvae->set_frozen(true);
+  }
+}
+
+void PhonemeNetImpl::load_vqvae(const VqVae& stage1) {
+  TORCH_CHECK(vqvae, "load_vqvae: this model has no VQ prior (use_vq_prior: false)");
+  const VqVaeOptions &mine = options.vqvae, &theirs = stage1->options;
+  phonemenet_detail::check_same("vertices", mine.vertices(), theirs.vertices());
+  phonemenet_detail::check_same("hidden", mine.hidden(), theirs.hidden());
+  phonemenet_detail::check_same("layers", mine.layers(), theirs.layers());
+  phonemenet_detail::check_same("heads", mine.heads(), theirs.heads());
+  phonemenet_detail::check_same("mlp", mine.mlp(), theirs.mlp());
+  phonemenet_detail::check_same("face_quan_num", mine.face_quan_num(), theirs.face_quan_num());
+  phonemenet_detail::check_same("code_dim", mine.resolved_code_dim(), theirs.resolved_code_dim());
+  phonemenet_detail::check_same("n_embed", mine.n_embed(), theirs.n_embed());
+  TORCH_CHECK(mine.codetalker_compat() == theirs.codetalker_compat(),
+              "load_vqvae: codetalker_compat differs between the stage-1 model and this model");
+  std::vector<std::pair<std::string, torch::Tensor>> tensors;
+  for (auto& [name, t] : named_tensors(*stage1)) tensors.emplace_back(name, t.detach());
+  load_named_tensors(*vqvae, tensors, "stage-1 VQ-VAE");
+  vqvae->set_frozen(true);
+}
+
+ModulationOutput PhonemeNetImpl::condition(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
+                                           const torch::Tensor& durations, const torch::Tensor& frame_lengths,
+                                           const torch::Tensor& subject, LatentMode mode, double temperature) {
+  TextEncoderOutput text = text_encoder->encode(phone_ids, phone_lengths);
+  AdaptedFrames frames = adapter(text.hidden, phone_lengths, durations, frame_lengths);
+  TORCH_CHECK(frames.frames.size(1) >= 1, "durations give no frames");
+  if (modulation) return modulation(frames.frames, frames.frame_lengths, subject, mode, temperature);
+  ModulationOutput out;
+  out.hidden = frames.frames;
+  out.kl_global = torch::zeros({}, frames.frames.options());
+  out.kl_local = torch::zeros({}, frames.frames.options());
+  return out;
+}
+
+PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
+                                         const torch::Tensor& durations, const torch::Tensor& frame_lengths,
+                                         const torch::Tensor& target, const torch::Tensor& subject) {
+  const int64_t motion = options.vqvae.vertices() * 3;
+  TORCH_CHECK(target.dim() == 3 && target.size(2) == motion, "target deltas must be [B, T, ", motion, "] (",
+              options.vqvae.vertices(), " vertices), got ", target.sizes());
+  TORCH_CHECK(frame_lengths.defined(), "forward needs frame_lengths [B]");
+  debug_check_finite(target, "target deltas");
+  ModulationOutput cond =
+      condition(phone_ids, phone_lengths, durations, frame_lengths, subject, LatentMode::kPosterior, 1.0);
+  const int64_t batch = target.size(0), frames = target.size(1);
+  TORCH_CHECK(cond.hidden.size(0) == batch && cond.hidden.size(1) == frames, "durations give ", cond.hidden.size(1),
+              " frames (longest item) but target has ", frames);
+  PhonemeNetOutput out;
+  out.frame_mask = lengths_to_mask(frame_lengths, frames).to(target.device());
+  out.kl_global = cond.kl_global;
+  out.kl_local = cond.kl_local;
+  torch::Tensor feat = aligner(AlignerImpl::shift_right(target), cond.hidden, frame_lengths);  // [B, T, out]
+  torch::Tensor maskf = out.frame_mask.to(target.dtype()).unsqueeze(2);
+  if (!vqvae) {
+    out.deltas_pred = feat * maskf;
+    return out;
+  }
+  const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
+  out.feat_pred = feat.reshape({batch, frames * f, d});
+  QuantizerOutput q = vqvae->quantize(out.feat_pred, frame_lengths);
+  out.indices = q.indices;
+  out.deltas_pred = vqvae->decode(q.z_q, frame_lengths);
+  {
+    torch::NoGradGuard no_grad;
+    out.feat_gt_q = vqvae->quantize(vqvae->encode(target, frame_lengths), frame_lengths).z_q.detach();
+  }
+  return out;
+}
+
+GenerateOutput PhonemeNetImpl::generate(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
+                                        const torch::Tensor& durations, const torch::Tensor& subject,
+                                        const GenerateOptions& g) {
+  TORCH_CHECK(g.samples() >= 1, "samples must be >= 1, got ", g.samples());
+  TORCH_CHECK(durations.dim() == 2, "durations must be [B, S], got ", durations.sizes());
+  const torch::Tensor frame_lengths = durations.sum(1).to(torch::kLong);
+  const int64_t motion = options.vqvae.vertices() * 3;
+  std::vector<torch::Tensor> all_deltas, all_indices;
+  torch::Tensor mask;
+  for (int64_t k = 0; k < g.samples(); ++k) {
+    ModulationOutput cond =
+        condition(phone_ids, phone_lengths, durations, frame_lengths, subject, g.latent(), g.temperature());
+    const int64_t batch = cond.hidden.size(0), frames = cond.hidden.size(1);
+    mask = lengths_to_mask(frame_lengths, frames).to(cond.hidden.device());
+    AlignerCache cache = aligner->start(cond.hidden, frame_lengths);
+    torch::Tensor prev = torch::zeros({batch, motion}, cond.hidden.options());
+    std::vector<torch::Tensor> steps, codes;
+    const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
+    for (int64_t t = 0; t < frames; ++t) {
+      torch::Tensor out = aligner->step(prev, cache);  // [B, out]
+      if (!vqvae) {
+        steps.push_back(out);
+        prev = out;
+        continue;
+      }
+      QuantizerOutput q = vqvae->quantize(out.view({batch, f, d}), torch::Tensor());
+      codes.push_back(q.z_q);
+      if (t + 1 < frames) {  // decode the prefix (non-causal decoder), feed back its last frame
+        torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, t + 1).clamp_min(1);
+        torch::Tensor dec = vqvae->decode(torch::cat(codes, 1), prefix_lengths);  // [B, t+1, V·3]
+        prev = dec.select(1, t);
+      }
+    }
+    torch::Tensor maskf = mask.to(cond.hidden.dtype()).unsqueeze(2);
+    if (!vqvae) {
+      all_deltas.push_back(torch::stack(steps, 1) * maskf);
+      continue;
+    }
+    torch::Tensor feats = torch::cat(codes, 1);  // [B, T·F, d] (already code vectors)
+    QuantizerOutput q = vqvae->quantize(feats, frame_lengths);
+    all_indices.push_back(q.indices);
+    all_deltas.push_back(vqvae->decode(q.z_q, frame_lengths));
+  }
+  GenerateOutput out;
+  out.deltas = torch::stack(all_deltas, 0);
+  if (!all_indices.empty()) out.indices = torch::stack(all_indices, 0);
+  out.frame_mask = mask;
+  return out;
+}
+
+void PhonemeNetImpl::pretty_print(std::ostream& s) const {
+  s << "phonemenet::PhonemeNet(mode=" << subject_mode_name(options.mode())
+    << ", use_vq_prior=" << (options.use_vq_prior() ? "true" : "false") << ", kl_weight=" << options.kl_weight()
+    << ")";
+}
+
+}  // namespace phonemenet

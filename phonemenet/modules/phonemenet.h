@@ -1,0 +1,160 @@
+#pragma once
+/// PhonemeNet (paper §3): TextEncoder → DurationAdapter → [Modulation] → Aligner → frozen
+/// quantizer + VQ decoder → vertex deltas. Losses of Eq. 7–10 and of CodeTalker's stage 1.
+///
+/// Teacher-forced training step (stage 2):
+///   out = net->forward(phone_ids, phone_lengths, durations, frame_lengths, target, subject);
+///   PhonemeNetLosses l = phonemenet_loss(out, target, frame_lengths, net->options);
+///   l.total.backward();
+/// Stage 1: VqVaeOutput o = vqvae->forward(target, frame_lengths); vqvae_loss(o, target, frame_lengths).
+/// Inference: net->eval(); NoGradGuard; net->generate(...) (autoregressive, aligner KV cache).
+///
+/// API stability note: these signatures are the contract for train/ and infer/; any change is
+/// announced here.
+#include <torch/nn/cloneable.h>
+#include <torch/nn/module.h>
+#include <torch/nn/pimpl.h>
+#include <torch/types.h>
+
+#include <cstdint>
+#include <ostream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "phonemenet/modules/aligner.h"
+#include "phonemenet/modules/duration_adapter.h"
+#include "phonemenet/modules/modulation.h"
+#include "phonemenet/modules/text_encoder.h"
+#include "phonemenet/modules/vqvae.h"
+
+namespace phonemenet {
+
+enum class SubjectMode { kSingle, kMulti };
+/// "single" / "multi".
+std::string subject_mode_name(SubjectMode mode);
+SubjectMode parse_subject_mode(const std::string& name);
+
+/// How the squared errors of Eq. 7 are reduced.
+enum class LossReduction {
+  kFrameSum,     ///< paper Eq. 7: Σ over a frame's coordinates (codes), mean over valid frames
+  kElementMean,  ///< CodeTalker: mean over every valid element (nn.MSELoss)
+};
+std::string loss_reduction_name(LossReduction r);
+LossReduction parse_loss_reduction(const std::string& name);
+
+struct PhonemeNetOptions {
+  TextEncoderOptions text_encoder;
+  DurationAdapterOptions adapter;
+  /// Used in kMulti only (channels = text_encoder.d_model, set by the constructor).
+  ModulationOptions modulation;
+  /// motion_dim, memory_dim and output_dim are filled by the constructor from vqvae/text_encoder.
+  AlignerOptions aligner;
+  /// The stage-1 model's sizes (must match the VqVae given to load_vqvae).
+  VqVaeOptions vqvae;
+  /// single (no modulation) | multi.
+  TORCH_ARG(SubjectMode, mode) = SubjectMode::kSingle;
+  /// false: the aligner regresses deltas directly (over-smoothing baseline); no VQ-VAE needed.
+  TORCH_ARG(bool, use_vq_prior) = true;
+  /// γ of Eq. 10 (0.001).
+  TORCH_ARG(double, kl_weight) = 0.001;
+  /// Weight of the feature term ‖sg(z_q) − ẑ‖² of Eq. 7 (1).
+  TORCH_ARG(double, feature_weight) = 1.0;
+  /// Reduction of Eq. 7's squared norms (paper: frame sum).
+  TORCH_ARG(LossReduction, reduction) = LossReduction::kFrameSum;
+};
+
+struct PhonemeNetOutput {
+  torch::Tensor deltas_pred;  ///< [B, T, V·3] predicted deltas (0 at padded frames)
+  torch::Tensor feat_pred;    ///< [B, T·F, d] aligner features before quantisation (undefined w/o VQ)
+  torch::Tensor feat_gt_q;    ///< [B, T·F, d] quantised GT features sg(z_q), no grad (undefined w/o VQ)
+  torch::Tensor indices;      ///< [B, T·F] predicted code indices (undefined w/o VQ)
+  torch::Tensor frame_mask;   ///< [B, T] bool, true at real frames
+  torch::Tensor kl_global;    ///< scalar (0 in single mode)
+  torch::Tensor kl_local;     ///< scalar (0 in single mode)
+};
+
+/// Each term of Eq. 7–10 by name; `total` is what to back-propagate.
+struct PhonemeNetLosses {
+  torch::Tensor total;      ///< motion + feature_weight·feature + kl_weight·kl
+  torch::Tensor motion;     ///< ‖V' − V̂'‖² term
+  torch::Tensor feature;    ///< ‖sg(z_q) − ẑ‖² term (0 without the VQ prior)
+  torch::Tensor kl_global;  ///< KL of z_g
+  torch::Tensor kl_local;   ///< KL of z_c
+  torch::Tensor kl;         ///< kl_global + kl_local (Eq. 9)
+  /// ("total", total), ("motion", motion), ... in this order.
+  std::vector<std::pair<std::string, torch::Tensor>> named() const;
+};
+
+/// Eq. 7–10. target [B, T, V·3]; frame_lengths [B] (undefined = all T).
+PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tensor& target,
+                                 const torch::Tensor& frame_lengths, const PhonemeNetOptions& options);
+
+/// Stage-1 loss terms (CodeTalker: L1 + quant_weight · VQ).
+struct VqVaeLosses {
+  torch::Tensor total;          ///< recon + quant_weight·vq
+  torch::Tensor recon;          ///< mean |recon − target| over valid elements
+  torch::Tensor vq;             ///< β·commit + codebook
+  torch::Tensor commit;         ///< commitment term (before β)
+  torch::Tensor codebook;       ///< codebook term
+  torch::Tensor perplexity;     ///< no grad, for logging
+  std::vector<std::pair<std::string, torch::Tensor>> named() const;
+};
+VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target, const torch::Tensor& frame_lengths,
+                       double quant_weight = 1.0);
+
+/// Inference settings.
+struct GenerateOptions {
+  TORCH_ARG(LatentMode, latent) = LatentMode::kPosterior;
+  TORCH_ARG(double, temperature) = 1.0;
+  /// K samples per item (only differ in multi mode with a stochastic latent).
+  TORCH_ARG(int64_t, samples) = 1;
+};
+
+struct GenerateOutput {
+  torch::Tensor deltas;      ///< [K, B, T, V·3] (0 at padded frames)
+  torch::Tensor indices;     ///< [K, B, T·F] code indices (undefined w/o VQ)
+  torch::Tensor frame_mask;  ///< [B, T] bool
+};
+
+class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
+ public:
+  /// `subjects`: rows of the modulation's subject table (multi mode).
+  explicit PhonemeNetImpl(PhonemeNetOptions options = PhonemeNetOptions());
+  void reset() override;
+
+  /// Copies a trained stage-1 model in (sizes must match options.vqvae: one error naming the
+  /// differing field otherwise) and freezes it.
+  void load_vqvae(const VqVae& stage1);
+
+  /// Phone features per frame: text encoder + duration adapter (+ modulation in multi mode).
+  /// phone_ids [B, S] int64, phone_lengths [B], durations [B, S] frames (0 past each sequence),
+  /// frame_lengths [B] (= row sums; checked), subject [B] int64 (multi mode; may be undefined in single).
+  ModulationOutput condition(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
+                             const torch::Tensor& durations, const torch::Tensor& frame_lengths,
+                             const torch::Tensor& subject, LatentMode mode, double temperature);
+
+  /// Teacher-forced forward. target [B, T, V·3] GT deltas (0 past each sequence).
+  PhonemeNetOutput forward(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
+                           const torch::Tensor& durations, const torch::Tensor& frame_lengths,
+                           const torch::Tensor& target, const torch::Tensor& subject);
+
+  /// Autoregressive inference (run under eval() and NoGradGuard). Frame t's input is the decoded
+  /// delta of frame t − 1 (the VQ decoder re-decodes the prefix, as CodeTalker does); the final
+  /// output decodes all codes in one pass. frame_lengths = row sums of durations.
+  GenerateOutput generate(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
+                          const torch::Tensor& durations, const torch::Tensor& subject,
+                          const GenerateOptions& generate_options);
+
+  void pretty_print(std::ostream& stream) const override;
+
+  PhonemeNetOptions options;
+  TextEncoder text_encoder{nullptr};
+  DurationAdapter adapter{nullptr};
+  Modulation modulation{nullptr};  // null in single mode
+  Aligner aligner{nullptr};
+  VqVae vqvae{nullptr};  // frozen stage 1; null without the VQ prior
+};
+TORCH_MODULE(PhonemeNet);
+
+}  // namespace phonemenet

@@ -1,0 +1,282 @@
+#include "phonemenet/modules/transformer.h"
+
+#include <torch/nn/functional/dropout.h>
+#include <torch/nn/init.h>
+
+#include <cmath>
+#include <limits>
+
+#include "phonemenet/modules/functional.h"
+
+namespace phonemenet {
+
+namespace transformer_detail {
+
+namespace F = torch::nn::functional;
+
+// x [B, T, C] → [B, H, T, C/H].
+torch::Tensor split_heads(const torch::Tensor& x, int64_t heads) {
+  const int64_t b = x.size(0), t = x.size(1), c = x.size(2);
+  return x.view({b, t, heads, c / heads}).transpose(1, 2);
+}
+
+// [B, H, T, D] → [B, T, H·D].
+torch::Tensor merge_heads(const torch::Tensor& x) {
+  const int64_t b = x.size(0), h = x.size(1), t = x.size(2), d = x.size(3);
+  return x.transpose(1, 2).reshape({b, t, h * d});
+}
+
+// Softmax attention of q [B, H, Tq, D] over k, v [B, H, Tk, D] with the masks of transformer.h;
+// logits = q·kᵀ·scale. Rows with every key blocked give 0.
+torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v, double scale,
+                        const torch::Tensor& attn_bias, const torch::Tensor& blocked,
+                        const torch::Tensor& key_padding, double dropout, bool training) {
+  torch::Tensor logits = torch::matmul(q, k.transpose(-2, -1)) * scale;  // [B, H, Tq, Tk]
+  if (attn_bias.defined()) {
+    TORCH_CHECK(attn_bias.dim() == 3 || attn_bias.dim() == 4, "attn_bias must be [H, Tq, Tk] or [B, H, Tq, Tk], got ",
+                attn_bias.sizes());
+    logits = logits + (attn_bias.dim() == 3 ? attn_bias.unsqueeze(0) : attn_bias);
+  }
+  const float neg_inf = -std::numeric_limits<float>::infinity();
+  if (blocked.defined()) {
+    TORCH_CHECK(blocked.dim() == 2 || blocked.dim() == 3, "blocked must be [Tq, Tk] or [B, Tq, Tk], got ",
+                blocked.sizes());
+    logits = logits.masked_fill(blocked.dim() == 2 ? blocked.view({1, 1, blocked.size(0), blocked.size(1)})
+                                                   : blocked.unsqueeze(1),
+                                neg_inf);
+  }
+  if (key_padding.defined()) {
+    TORCH_CHECK(key_padding.dim() == 2 && key_padding.size(0) == q.size(0) && key_padding.size(1) == k.size(2),
+                "key_padding must be [B, Tk] = [", q.size(0), ", ", k.size(2), "], got ", key_padding.sizes());
+    logits = logits.masked_fill(key_padding.view({key_padding.size(0), 1, 1, key_padding.size(1)}), neg_inf);
+  }
+  torch::Tensor weights = torch::softmax(logits, -1);
+  if (blocked.defined() || key_padding.defined() || attn_bias.defined())
+    weights = torch::where(torch::isnan(weights), torch::zeros_like(weights), weights);
+  if (dropout > 0 && training) weights = F::dropout(weights, F::DropoutFuncOptions().p(dropout).training(true));
+  return torch::matmul(weights, v);
+}
+
+torch::Tensor drop(const torch::Tensor& x, double p, bool training) {
+  if (p <= 0 || !training) return x;
+  return F::dropout(x, F::DropoutFuncOptions().p(p).training(true));
+}
+
+}  // namespace transformer_detail
+
+// ---- MultiheadAttention ----
+MultiheadAttentionImpl::MultiheadAttentionImpl(int64_t c, int64_t h, double p) : channels(c), heads(h), dropout(p) {
+  reset();
+}
+
+void MultiheadAttentionImpl::reset() {
+  TORCH_CHECK(channels >= 1 && heads >= 1 && channels % heads == 0, heads, " heads do not divide width ", channels);
+  in_proj_weight = register_parameter("in_proj_weight", torch::empty({3 * channels, channels}));
+  in_proj_bias = register_parameter("in_proj_bias", torch::zeros({3 * channels}));
+  out_proj = register_module("out_proj", torch::nn::Linear(channels, channels));
+  torch::nn::init::xavier_uniform_(in_proj_weight);
+  torch::nn::init::zeros_(out_proj->bias);
+}
+
+AttentionCache MultiheadAttentionImpl::project_kv(const torch::Tensor& key, const torch::Tensor& value) {
+  using transformer_detail::split_heads;
+  const int64_t c = channels;
+  torch::Tensor k = torch::nn::functional::linear(key, in_proj_weight.slice(0, c, 2 * c), in_proj_bias.slice(0, c, 2 * c));
+  torch::Tensor v = torch::nn::functional::linear(value, in_proj_weight.slice(0, 2 * c), in_proj_bias.slice(0, 2 * c));
+  return {split_heads(k, heads), split_heads(v, heads)};
+}
+
+torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& query, const AttentionCache& kv,
+                                             const torch::Tensor& attn_bias, const torch::Tensor& blocked,
+                                             const torch::Tensor& key_padding) {
+  using transformer_detail::merge_heads;
+  using transformer_detail::split_heads;
+  TORCH_CHECK(query.dim() == 3 && query.size(2) == channels, "attention expects query [B, Tq, ", channels, "], got ",
+              query.sizes());
+  torch::Tensor q = torch::nn::functional::linear(query, in_proj_weight.slice(0, 0, channels),
+                                                  in_proj_bias.slice(0, 0, channels));
+  const double scale = 1.0 / std::sqrt(static_cast<double>(channels / heads));
+  torch::Tensor out = transformer_detail::attention(split_heads(q, heads), kv.keys, kv.values, scale, attn_bias,
+                                                    blocked, key_padding, dropout, is_training());
+  return out_proj(merge_heads(out));
+}
+
+torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
+                                              const torch::Tensor& value, const torch::Tensor& attn_bias,
+                                              const torch::Tensor& blocked, const torch::Tensor& key_padding) {
+  return attend(query, project_kv(key, value), attn_bias, blocked, key_padding);
+}
+
+// ---- TransformerDecoderLayer ----
+TransformerDecoderLayerImpl::TransformerDecoderLayerImpl(int64_t c, int64_t h, int64_t f, double p)
+    : channels(c), heads(h), ffn(f), dropout(p) {
+  reset();
+}
+
+void TransformerDecoderLayerImpl::reset() {
+  self_attn = register_module("self_attn", MultiheadAttention(channels, heads, dropout));
+  multihead_attn = register_module("multihead_attn", MultiheadAttention(channels, heads, dropout));
+  linear1 = register_module("linear1", torch::nn::Linear(channels, ffn));
+  linear2 = register_module("linear2", torch::nn::Linear(ffn, channels));
+  norm1 = register_module("norm1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({channels}).eps(1e-5)));
+  norm2 = register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({channels}).eps(1e-5)));
+  norm3 = register_module("norm3", torch::nn::LayerNorm(torch::nn::LayerNormOptions({channels}).eps(1e-5)));
+}
+
+torch::Tensor TransformerDecoderLayerImpl::feed_forward_and_norms(
+    torch::Tensor x, const torch::Tensor& self_out, const std::function<torch::Tensor(const torch::Tensor&)>& cross) {
+  using transformer_detail::drop;
+  const bool tr = is_training();
+  x = norm1(x + drop(self_out, dropout, tr));
+  x = norm2(x + drop(cross(x), dropout, tr));
+  torch::Tensor h = linear2(drop(torch::relu(linear1(x)), dropout, tr));
+  return norm3(x + drop(h, dropout, tr));
+}
+
+torch::Tensor TransformerDecoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& memory,
+                                                   const torch::Tensor& self_bias, const torch::Tensor& memory_blocked,
+                                                   const torch::Tensor& self_padding,
+                                                   const torch::Tensor& memory_padding) {
+  torch::Tensor self_out = self_attn(x, x, x, self_bias, torch::Tensor(), self_padding);
+  return feed_forward_and_norms(x, self_out, [&](const torch::Tensor& y) {
+    return multihead_attn(y, memory, memory, torch::Tensor(), memory_blocked, memory_padding);
+  });
+}
+
+DecoderLayerCache TransformerDecoderLayerImpl::start(const torch::Tensor& memory) {
+  DecoderLayerCache cache;
+  cache.memory = multihead_attn->project_kv(memory, memory);
+  return cache;
+}
+
+torch::Tensor TransformerDecoderLayerImpl::step(const torch::Tensor& x, DecoderLayerCache& cache,
+                                                const torch::Tensor& self_bias, const torch::Tensor& memory_blocked,
+                                                const torch::Tensor& memory_padding) {
+  TORCH_CHECK(x.dim() == 3 && x.size(1) == 1, "decoder step expects x [B, 1, C], got ", x.sizes());
+  AttentionCache kv = self_attn->project_kv(x, x);
+  if (cache.self.keys.defined()) {
+    cache.self.keys = torch::cat({cache.self.keys, kv.keys}, 2);
+    cache.self.values = torch::cat({cache.self.values, kv.values}, 2);
+  } else {
+    cache.self = kv;
+  }
+  torch::Tensor self_out = self_attn->attend(x, cache.self, self_bias, torch::Tensor(), torch::Tensor());
+  return feed_forward_and_norms(x, self_out, [&](const torch::Tensor& y) {
+    return multihead_attn->attend(y, cache.memory, torch::Tensor(), memory_blocked, memory_padding);
+  });
+}
+
+// ---- TransformerEncoderLayer ----
+TransformerEncoderLayerImpl::TransformerEncoderLayerImpl(int64_t c, int64_t h, int64_t f, double p)
+    : channels(c), heads(h), ffn(f), dropout(p) {
+  reset();
+}
+
+void TransformerEncoderLayerImpl::reset() {
+  self_attn = register_module("self_attn", MultiheadAttention(channels, heads, dropout));
+  linear1 = register_module("linear1", torch::nn::Linear(channels, ffn));
+  linear2 = register_module("linear2", torch::nn::Linear(ffn, channels));
+  norm1 = register_module("norm1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({channels}).eps(1e-5)));
+  norm2 = register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({channels}).eps(1e-5)));
+}
+
+torch::Tensor TransformerEncoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& padding) {
+  using transformer_detail::drop;
+  const bool tr = is_training();
+  torch::Tensor y = norm1(x + drop(self_attn(x, x, x, torch::Tensor(), torch::Tensor(), padding), dropout, tr));
+  torch::Tensor h = linear2(drop(torch::relu(linear1(y)), dropout, tr));
+  return norm2(y + drop(h, dropout, tr));
+}
+
+TransformerEncoderImpl::TransformerEncoderImpl(int64_t n, int64_t c, int64_t h, int64_t f, double p)
+    : num_layers(n), channels(c), heads(h), ffn(f), dropout(p) {
+  reset();
+}
+
+void TransformerEncoderImpl::reset() {
+  layers = register_module("layers", torch::nn::ModuleList());
+  for (int64_t i = 0; i < num_layers; ++i) layers->push_back(TransformerEncoderLayer(channels, heads, ffn, dropout));
+}
+
+torch::Tensor TransformerEncoderImpl::forward(const torch::Tensor& x, const torch::Tensor& padding) {
+  torch::Tensor y = x;
+  for (size_t i = 0; i < layers->size(); ++i) y = layers[i]->as<TransformerEncoderLayerImpl>()->forward(y, padding);
+  return y;
+}
+
+// ---- CodeTalker blocks ----
+namespace transformer_detail {
+
+CtAttentionImpl::CtAttentionImpl(int64_t c, int64_t h, double s) : channels(c), heads(h), scale(s) { reset(); }
+
+void CtAttentionImpl::reset() {
+  TORCH_CHECK(channels >= 1 && heads >= 1 && channels % heads == 0, heads, " heads do not divide width ", channels);
+  to_qkv = register_module("to_qkv", torch::nn::Linear(torch::nn::LinearOptions(channels, 3 * channels).bias(false)));
+  to_out = register_module("to_out", torch::nn::Linear(channels, channels));
+}
+
+torch::Tensor CtAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+  std::vector<torch::Tensor> qkv = to_qkv(x).chunk(3, -1);
+  torch::Tensor out = attention(split_heads(qkv[0], heads), split_heads(qkv[1], heads), split_heads(qkv[2], heads),
+                                scale, torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
+  return to_out(merge_heads(out));
+}
+
+CtMlpImpl::CtMlpImpl(int64_t c, int64_t h) : channels(c), hidden(h) { reset(); }
+
+void CtMlpImpl::reset() {
+  l1 = register_module("l1", torch::nn::Linear(channels, hidden));
+  l2 = register_module("l2", torch::nn::Linear(hidden, channels));
+}
+
+torch::Tensor CtMlpImpl::forward(const torch::Tensor& x) { return l2(gelu_tanh(l1(x))); }
+
+CtNormImpl::CtNormImpl(int64_t c, int64_t h, double s, int64_t m)
+    : channels(c), heads(h), mlp_hidden(m), scale(s) {
+  reset();
+}
+
+void CtNormImpl::reset() {
+  norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({channels}).eps(1e-5)));
+  if (mlp_hidden == 0)
+    attention = register_module("fn", CtAttention(channels, heads, scale));
+  else
+    mlp = register_module("fn", CtMlp(channels, mlp_hidden));
+}
+
+torch::Tensor CtNormImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+  torch::Tensor y = norm(x);
+  return attention ? attention(y, key_padding) : mlp(y);
+}
+
+CtResidualImpl::CtResidualImpl(int64_t c, int64_t h, double s, int64_t m)
+    : channels(c), heads(h), mlp_hidden(m), scale(s) {
+  reset();
+}
+
+void CtResidualImpl::reset() { fn = register_module("fn", CtNorm(channels, heads, scale, mlp_hidden)); }
+
+}  // namespace transformer_detail
+
+CtTransformerImpl::CtTransformerImpl(int64_t n, int64_t c, int64_t h, int64_t m, double s)
+    : num_layers(n), channels(c), heads(h), mlp_hidden(m), scale(s) {
+  reset();
+}
+
+void CtTransformerImpl::reset() {
+  TORCH_CHECK(mlp_hidden >= 1, "MLP width must be >= 1, got ", mlp_hidden);
+  blocks = register_module("blocks", torch::nn::ModuleList());
+  for (int64_t i = 0; i < num_layers; ++i) {
+    blocks->push_back(transformer_detail::CtResidual(channels, heads, scale, 0));
+    blocks->push_back(transformer_detail::CtResidual(channels, heads, scale, mlp_hidden));
+  }
+}
+
+torch::Tensor CtTransformerImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+  torch::Tensor y = x;
+  for (size_t i = 0; i < blocks->size(); ++i)
+    y = blocks[i]->as<transformer_detail::CtResidualImpl>()->forward(y, key_padding);
+  return y;
+}
+
+}  // namespace phonemenet

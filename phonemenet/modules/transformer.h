@@ -1,0 +1,192 @@
+#pragma once
+/// Transformer blocks shared by the VQ-VAE, the aligner and the modulation.
+///
+/// Two families:
+/// - PyTorch layout (`MultiheadAttention`, `TransformerDecoderLayer`, `TransformerEncoderLayer`):
+///   post-LN, ReLU, the parameter names of torch.nn.Transformer{Encoder,Decoder}Layer
+///   (`self_attn.in_proj_weight`, `multihead_attn.out_proj.bias`, `linear1`, `norm3`, ...), batch
+///   first. The decoder layer has an incremental `step` with a key/value cache.
+/// - CodeTalker stage-1 layout (`CtTransformer`): pre-LN blocks `blocks.<2i>.fn.{norm, fn.to_qkv,
+///   fn.to_out}` (attention) and `blocks.<2i+1>.fn.{norm, fn.l1, fn.l2}` (tanh-GELU MLP), no final
+///   norm, no dropout, attention scale configurable (CodeTalker: 1/√hidden; clean: 1/√head_dim).
+///   The nesting mirrors CodeTalker's Residual(Norm(fn)) wrappers so converted keys load by name
+///   (names from the public code as recalled; scripts/convert_codetalker.py lists any mismatch).
+///
+/// Masks: `attn_bias` is an additive float mask [H, Tq, Tk] or [B, H, Tq, Tk] (−inf = blocked);
+/// `blocked` is bool [Tq, Tk] or [B, Tq, Tk] (true = blocked); `key_padding` is bool [B, Tk]
+/// (true = padded key). Any may be undefined. A query row with every key blocked returns 0.
+#include <torch/nn/cloneable.h>
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/modulelist.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/normalization.h>
+#include <torch/nn/pimpl.h>
+#include <torch/types.h>
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+namespace phonemenet {
+
+/// Keys and values of one attention, split into heads: [B, H, Tk, head_dim] each.
+struct AttentionCache {
+  torch::Tensor keys, values;
+};
+
+/// torch.nn.MultiheadAttention's parameters (in_proj_weight [3C, C] rows q|k|v, in_proj_bias [3C],
+/// out_proj) with batch-first inputs; dropout on the attention weights in training.
+class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImpl> {
+ public:
+  MultiheadAttentionImpl(int64_t channels, int64_t heads, double dropout);
+  void reset() override;
+  /// query [B, Tq, C], key/value [B, Tk, C] → [B, Tq, C].
+  torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& value,
+                        const torch::Tensor& attn_bias, const torch::Tensor& blocked,
+                        const torch::Tensor& key_padding);
+  /// Projected keys and values of key/value [B, Tk, C] (for a cache).
+  AttentionCache project_kv(const torch::Tensor& key, const torch::Tensor& value);
+  /// Attention of query [B, Tq, C] over cached keys/values → [B, Tq, C].
+  torch::Tensor attend(const torch::Tensor& query, const AttentionCache& kv, const torch::Tensor& attn_bias,
+                       const torch::Tensor& blocked, const torch::Tensor& key_padding);
+  int64_t channels, heads;
+  double dropout;
+  torch::Tensor in_proj_weight, in_proj_bias;
+  torch::nn::Linear out_proj{nullptr};
+};
+TORCH_MODULE(MultiheadAttention);
+
+/// Cache of one decoder layer: self-attention keys/values of the frames so far, and the
+/// projected memory.
+struct DecoderLayerCache {
+  AttentionCache self, memory;
+};
+
+/// torch.nn.TransformerDecoderLayer (post-LN, ReLU, batch_first).
+class TransformerDecoderLayerImpl : public torch::nn::Cloneable<TransformerDecoderLayerImpl> {
+ public:
+  TransformerDecoderLayerImpl(int64_t channels, int64_t heads, int64_t ffn, double dropout);
+  void reset() override;
+  /// x [B, T, C], memory [B, S, C] → [B, T, C]. self_bias: additive [H, T, T] or [B, H, T, T];
+  /// memory_blocked: bool [T, S] or [B, T, S]; paddings bool [B, T] / [B, S] (true = padded).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& memory, const torch::Tensor& self_bias,
+                        const torch::Tensor& memory_blocked, const torch::Tensor& self_padding,
+                        const torch::Tensor& memory_padding);
+  /// Starts a cache: projects memory [B, S, C] once; the self part starts empty.
+  DecoderLayerCache start(const torch::Tensor& memory);
+  /// One new frame x [B, 1, C] attending to the cached frames plus itself (its keys/values are
+  /// appended to cache.self). self_bias [H, 1, t+1] or [B, H, 1, t+1]; memory_blocked [1, S] or
+  /// [B, 1, S]; memory_padding [B, S] → [B, 1, C].
+  torch::Tensor step(const torch::Tensor& x, DecoderLayerCache& cache, const torch::Tensor& self_bias,
+                     const torch::Tensor& memory_blocked, const torch::Tensor& memory_padding);
+  int64_t channels, heads, ffn;
+  double dropout;
+  MultiheadAttention self_attn{nullptr}, multihead_attn{nullptr};
+  torch::nn::Linear linear1{nullptr}, linear2{nullptr};
+  torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr};
+
+ private:
+  torch::Tensor feed_forward_and_norms(torch::Tensor x, const torch::Tensor& self_out,
+                                       const std::function<torch::Tensor(const torch::Tensor&)>& cross);
+};
+TORCH_MODULE(TransformerDecoderLayer);
+
+/// torch.nn.TransformerEncoderLayer (post-LN, ReLU, batch_first).
+class TransformerEncoderLayerImpl : public torch::nn::Cloneable<TransformerEncoderLayerImpl> {
+ public:
+  TransformerEncoderLayerImpl(int64_t channels, int64_t heads, int64_t ffn, double dropout);
+  void reset() override;
+  /// x [B, T, C], padding bool [B, T] (true = padded; may be undefined) → [B, T, C].
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& padding);
+  int64_t channels, heads, ffn;
+  double dropout;
+  MultiheadAttention self_attn{nullptr};
+  torch::nn::Linear linear1{nullptr}, linear2{nullptr};
+  torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
+};
+TORCH_MODULE(TransformerEncoderLayer);
+
+/// A stack of TransformerEncoderLayer under `layers.<i>` (torch.nn.TransformerEncoder, no final norm).
+class TransformerEncoderImpl : public torch::nn::Cloneable<TransformerEncoderImpl> {
+ public:
+  TransformerEncoderImpl(int64_t layers, int64_t channels, int64_t heads, int64_t ffn, double dropout);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& padding);
+  int64_t num_layers, channels, heads, ffn;
+  double dropout;
+  torch::nn::ModuleList layers{nullptr};
+};
+TORCH_MODULE(TransformerEncoder);
+
+// ------------------------------------------------------------------------------------------------
+// CodeTalker stage-1 blocks.
+namespace transformer_detail {
+
+/// `to_qkv` (bias-free, q|k|v then heads) + `to_out`; softmax(q·kᵀ·scale).
+class CtAttentionImpl : public torch::nn::Cloneable<CtAttentionImpl> {
+ public:
+  CtAttentionImpl(int64_t channels, int64_t heads, double scale);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding);
+  int64_t channels, heads;
+  double scale;
+  torch::nn::Linear to_qkv{nullptr}, to_out{nullptr};
+};
+TORCH_MODULE(CtAttention);
+
+/// `l1` → tanh-GELU → `l2`.
+class CtMlpImpl : public torch::nn::Cloneable<CtMlpImpl> {
+ public:
+  CtMlpImpl(int64_t channels, int64_t hidden);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x);
+  int64_t channels, hidden;
+  torch::nn::Linear l1{nullptr}, l2{nullptr};
+};
+TORCH_MODULE(CtMlp);
+
+/// `norm` then `fn` (an attention when `mlp_hidden` == 0, else an MLP).
+class CtNormImpl : public torch::nn::Cloneable<CtNormImpl> {
+ public:
+  CtNormImpl(int64_t channels, int64_t heads, double scale, int64_t mlp_hidden);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding);
+  int64_t channels, heads, mlp_hidden;
+  double scale;
+  torch::nn::LayerNorm norm{nullptr};
+  CtAttention attention{nullptr};  // registered as `fn` when mlp_hidden == 0
+  CtMlp mlp{nullptr};              // registered as `fn` otherwise
+};
+TORCH_MODULE(CtNorm);
+
+/// `fn` (a CtNorm) plus the residual.
+class CtResidualImpl : public torch::nn::Cloneable<CtResidualImpl> {
+ public:
+  CtResidualImpl(int64_t channels, int64_t heads, double scale, int64_t mlp_hidden);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+    return x + fn(x, key_padding);
+  }
+  int64_t channels, heads, mlp_hidden;
+  double scale;
+  CtNorm fn{nullptr};
+};
+TORCH_MODULE(CtResidual);
+
+}  // namespace transformer_detail
+
+/// CodeTalker's stage-1 `Transformer`: `layers` × [x + Attn(LN(x)); x + MLP(LN(x))] under `blocks`.
+class CtTransformerImpl : public torch::nn::Cloneable<CtTransformerImpl> {
+ public:
+  /// scale: attention logit scale (CodeTalker: channels^-0.5; clean: (channels/heads)^-0.5).
+  CtTransformerImpl(int64_t layers, int64_t channels, int64_t heads, int64_t mlp_hidden, double scale);
+  void reset() override;
+  /// x [B, T, C], key_padding bool [B, T] (true = padded; may be undefined) → [B, T, C].
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding);
+  int64_t num_layers, channels, heads, mlp_hidden;
+  double scale;
+  torch::nn::ModuleList blocks{nullptr};
+};
+TORCH_MODULE(CtTransformer);
+
+}  // namespace phonemenet
