@@ -1,15 +1,154 @@
+// `phonemenet model summary --config CFG [--vertices V] [--subjects N] [--frames T] [--set k=v]...`:
+// the module tree with parameter counts (trainable / frozen) and the estimated GFLOP of one
+// training step of each stage, as JSON on stdout (a readable tree on stderr).
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
 
 #include "phonemenet/cli/cli.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/modules/phonemenet.h"
 
 namespace phonemenet::cli {
+
+namespace commands_model_detail {
+
+struct SummaryArgs {
+  std::string config;
+  std::vector<std::string> overrides;
+  int64_t vertices = 0;  // 0 = model.vqvae.vertices
+  int64_t subjects = 1;
+  int64_t frames = 0;  // 0 = data.max_frames
+};
+
+nlohmann::json counts(const torch::nn::Module& m) {
+  int64_t trainable = 0, frozen = 0;
+  for (const auto& p : m.parameters()) (p.requires_grad() ? trainable : frozen) += p.numel();
+  return {{"parameters", trainable + frozen}, {"trainable", trainable}, {"frozen", frozen}};
+}
+
+nlohmann::json tree(const std::string& name, const torch::nn::Module& m, int depth) {
+  nlohmann::json j = counts(m);
+  j["name"] = name;
+  j["type"] = m.name();
+  if (depth > 0) {
+    nlohmann::json children = nlohmann::json::array();
+    for (const auto& c : m.named_children()) children.push_back(tree(c.key(), *c.value(), depth - 1));
+    if (!children.empty()) j["children"] = children;
+  }
+  return j;
+}
+
+void print_tree(const nlohmann::json& j, int indent) {
+  std::cerr << std::string(static_cast<size_t>(indent), ' ') << j["name"].get<std::string>() << " ("
+            << j["type"].get<std::string>() << "): " << j["parameters"].get<int64_t>() << " params, "
+            << j["trainable"].get<int64_t>() << " trainable, " << j["frozen"].get<int64_t>() << " frozen\n";
+  if (j.contains("children"))
+    for (const auto& c : j["children"]) print_tree(c, indent + 2);
+}
+
+// Forward FLOPs (multiply-add = 2) of each family for T frames and S phones.
+double vq_half(const VqVaeOptions& o, double t, bool decoder) {
+  const double h = o.hidden(), v3 = 3.0 * o.vertices(), m = o.mlp(),
+               w = o.face_quan_num() * o.resolved_code_dim();
+  double f = 2 * t * v3 * h + 2 * t * h * h * 5 + 2 * t * h * h;
+  f += o.layers() * (2 * t * h * 3 * h + 4 * t * t * h + 2 * t * h * h + 4 * t * h * m);
+  if (o.has_code_projection()) f += 2 * t * h * w;
+  (void)decoder;
+  return f;
+}
+double quantizer_flops(const VqVaeOptions& o, double t) {
+  return 2 * t * o.face_quan_num() * o.n_embed() * o.resolved_code_dim();
+}
+double aligner_flops(const AlignerOptions& o, double t) {
+  const double d = o.d_model();
+  double f = 2 * t * o.motion_dim() * d + 2 * t * o.memory_dim() * d + 2 * t * d * o.output_dim();
+  f += o.layers() * (2 * t * d * 3 * d + 4 * t * t * d + 2 * t * d * d +  // self-attention
+                     2 * t * d * 3 * d + 4 * t * t * d + 2 * t * d * d +  // cross-attention
+                     4 * t * d * o.ffn());
+  return f;
+}
+double text_flops(const TextEncoderOptions& o, double s) {
+  const double c = o.d_model();
+  return o.layers() * (2 * s * c * 3 * c + 4 * s * s * c + 2 * s * c * c +
+                       2 * s * c * o.ffn_dim() * (o.ffn_kernels()[0] + o.ffn_kernels()[1]));
+}
+double modulation_flops(const ModulationOptions& o, double t) {
+  const double c = o.channels(), n = std::ceil(t / o.chunk());
+  double f = 0;
+  if (o.global()) f += 4 * c * o.mlp_hidden() + 8 * o.latent_dim() * o.mlp_hidden() + 4 * t * c;
+  if (o.local())
+    f += 2 * o.local_layers() * (8 * n * c * c + 4 * n * n * c + 4 * n * c * o.local_ffn()) + 4 * n * c * c +
+         4 * t * c;
+  return f;
+}
+
+int run_summary(const SummaryArgs& args) {
+  const ExperimentConfig cfg = load_experiment(args.config, args.overrides);
+  const int64_t vertices = args.vertices > 0 ? args.vertices : cfg.model.vqvae.options.vertices();
+  if (vertices < 1)
+    throw ConfigError("model summary: give --vertices (model.vqvae.vertices is 0 = taken from the data)");
+  PhonemeNetOptions opts = phonemenet_options(cfg.model, vertices, args.subjects);
+  PhonemeNet net(opts);
+  if (cfg.model.text_encoder.frozen) net->text_encoder->set_frozen(true);
+  const PhonemeNetOptions& o = net->options;  // with the derived aligner/modulation sizes
+  VqVae vq_model(o.vqvae);
+  const double t = static_cast<double>(args.frames > 0 ? args.frames : cfg.data.max_frames);
+  const double s = std::max(1.0, std::round(t / 3));  // ~3 frames per phone at 30 fps
+  const double fw = 1e-9;
+  // Stage 1: forward + backward (≈ 2 × forward) of the whole VQ-VAE.
+  const double stage1 =
+      3 * (vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t) + vq_half(o.vqvae, t, true));
+  // Stage 2: trainable parts ×3; frozen VQ decoder + quantizer ×2 (gradient to its input);
+  // GT encoding forward only; a frozen text encoder forward only.
+  const double text = text_flops(o.text_encoder, s) * (cfg.model.text_encoder.frozen ? 1 : 3);
+  const double modulation = o.mode() == SubjectMode::kMulti ? 3 * modulation_flops(o.modulation, t) : 0;
+  const double vq_stage2 = o.use_vq_prior() ? 2 * (vq_half(o.vqvae, t, true) + quantizer_flops(o.vqvae, t)) +
+                                                  vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t)
+                                            : 0;
+  const double stage2 = text + modulation + 3 * aligner_flops(o.aligner, t) + vq_stage2;
+  nlohmann::json j;
+  j["config"] = args.config;
+  j["vertices"] = vertices;
+  j["subjects"] = args.subjects;
+  j["mode"] = subject_mode_name(o.mode());
+  j["use_vq_prior"] = o.use_vq_prior();
+  j["stage1"] = tree("vqvae", *vq_model, 2);
+  j["stage2"] = tree("phonemenet", *net, 2);
+  j["gflop"] = {{"frames", static_cast<int64_t>(t)},
+                {"phones", static_cast<int64_t>(s)},
+                {"stage1_step", stage1 * fw},
+                {"stage2_step", stage2 * fw},
+                {"note",
+                 "analytic count of matmul/conv/attention FLOPs (multiply-add = 2), batch 1; backward = 2x "
+                 "forward for trained parts, 1x (input gradient) for the frozen VQ decoder"}};
+  print_tree(j["stage1"], 0);
+  print_tree(j["stage2"], 0);
+  std::cout << j.dump(2) << "\n";
+  return 0;
+}
+
+}  // namespace commands_model_detail
 
 void add_model_commands(CLI::App& app, Context& ctx) {
   CLI::App* model = app.add_subcommand("model", "Inspect model configurations");
   model->require_subcommand(1);
   CLI::App* summary = model->add_subcommand("summary", "Module tree, parameter counts, GFLOP per step");
-  summary->add_option("--config", "Experiment config (YAML)")->required();
-  summary->callback([&ctx] { ctx.action = not_implemented("model summary"); });
+  auto args = std::make_shared<commands_model_detail::SummaryArgs>();
+  summary->add_option("--config", args->config, "Experiment config (YAML)")->required();
+  summary->add_option("--vertices", args->vertices, "Mesh vertices V (default: model.vqvae.vertices)");
+  summary->add_option("--subjects", args->subjects, "Rows of the subject table (multi mode)")
+      ->capture_default_str();
+  summary->add_option("--frames", args->frames, "Frames per training sequence (default: data.max_frames)");
+  summary->add_option("--set", args->overrides, "Override a config key (key.path=value)");
+  summary->callback(
+      [&ctx, args] { ctx.action = [args] { return commands_model_detail::run_summary(*args); }; });
 }
 
 }  // namespace phonemenet::cli

@@ -107,6 +107,8 @@ void PhonemeNetImpl::reset() {
   o.aligner.motion_dim(motion).memory_dim(c).output_dim(
       o.use_vq_prior() ? o.vqvae.face_quan_num() * o.vqvae.resolved_code_dim() : motion);
   text_encoder = register_module("text_encoder", TextEncoder(o.text_encoder));
+  // The duration predictor is only used at inference (durations come from the data in training).
+  set_requires_grad(*text_encoder->duration_predictor, false);
   adapter = register_module("adapter", DurationAdapter(o.adapter));
   if (o.mode() == SubjectMode::kMulti) modulation = register_module("modulation", Modulation(o.modulation));
   aligner = register_module("aligner", Aligner(o.aligner));

@@ -149,7 +149,7 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
   void pretty_print(std::ostream& stream) const override;
 
   PhonemeNetOptions options;
-  TextEncoder text_encoder{nullptr};
+  TextEncoder text_encoder{nullptr};  // its duration predictor is frozen (used at inference only)
   DurationAdapter adapter{nullptr};
   Modulation modulation{nullptr};  // null in single mode
   Aligner aligner{nullptr};

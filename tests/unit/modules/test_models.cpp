@@ -1,0 +1,498 @@
+// VQ-VAE, aligner, modulation and PhonemeNet: shapes, masks, batching, gradients, freezing, the KV
+// cache, overfitting, bad input, and parity with the Python twin (tests/reference/codetalker_twin.py)
+// including a fake CodeTalker checkpoint through scripts/convert_codetalker.py.
+#include <gtest/gtest.h>
+#include <torch/nn/module.h>
+#include <torch/optim/adam.h>
+#include <torch/types.h>
+
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+#include "phonemenet/core/errors.h"
+#include "phonemenet/formats/safetensors.h"
+#include "phonemenet/modules/functional.h"
+#include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/modules/weights.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace models_test {
+
+using test::TempDir;
+
+torch::Tensor longs(std::vector<int64_t> v) {
+  return torch::tensor(v, torch::kLong);
+}
+
+double max_abs(const torch::Tensor& a, const torch::Tensor& b) {
+  EXPECT_EQ(a.sizes(), b.sizes());
+  return (a - b).abs().max().item<double>();
+}
+
+VqVaeOptions tiny_vq(bool compat = false) {
+  return VqVaeOptions(10)
+      .hidden(32)
+      .layers(1)
+      .heads(4)
+      .mlp(48)
+      .face_quan_num(4)
+      .n_embed(16)
+      .codetalker_compat(compat);
+}
+
+AlignerOptions tiny_aligner(int64_t motion = 30, int64_t memory = 16, int64_t out = 32) {
+  return AlignerOptions(motion, memory, out).d_model(32).layers(2).heads(4).ffn(64).period(5).max_frames(200);
+}
+
+void randomize(torch::nn::Module& m, double scale = 0.1) {
+  torch::NoGradGuard g;
+  for (auto& p : m.parameters()) p.add_(torch::randn_like(p) * scale);
+}
+
+// ---------------------------------------------------------------- functional
+TEST(Functional, BiasedCausalMaskMatchesFormula) {
+  EXPECT_EQ(alibi_slopes(4), (std::vector<double>{0.25, 0.0625, 0.015625, 0.00390625}));
+  torch::Tensor m = biased_causal_mask(4, 7, 3);
+  ASSERT_EQ(m.sizes(), (c10::IntArrayRef{4, 7, 7}));
+  EXPECT_TRUE(std::isinf(m[0][2][3].item<float>()));
+  EXPECT_FLOAT_EQ(m[0][6][6].item<float>(), 0.f);
+  EXPECT_FLOAT_EQ(m[0][6][4].item<float>(), 0.f);     // i − j = 2 < period
+  EXPECT_FLOAT_EQ(m[0][6][3].item<float>(), -0.25f);  // floor(3/3) = 1
+  EXPECT_FLOAT_EQ(m[1][6][0].item<float>(), -2 * 0.0625f);
+  torch::Tensor a = alignment_mask(3, 6);
+  EXPECT_TRUE(torch::equal(
+      a.logical_not().to(torch::kLong),
+      torch::tensor({{1, 1, 0, 0, 0, 0}, {0, 0, 1, 1, 0, 0}, {0, 0, 0, 0, 1, 1}}, torch::kLong)));
+  EXPECT_THROW(alignment_mask(3, 4), c10::Error);
+  torch::Tensor p = periodic_positions(7, 4, 3);
+  EXPECT_TRUE(torch::equal(p[4], p[1]));
+  EXPECT_TRUE(torch::equal(p.slice(0, 0, 3), sinusoidal_positions(3, 4)));
+}
+
+TEST(Functional, ReplicatePadPerSequence) {
+  torch::Tensor x = torch::arange(5, torch::kFloat).view({1, 1, 5}).repeat({2, 1, 1});
+  torch::Tensor y = replicate_pad_channels_first(x, longs({5, 3}), 2);
+  EXPECT_TRUE(torch::equal(y[0][0], torch::tensor({0.f, 0.f, 0.f, 1.f, 2.f, 3.f, 4.f, 4.f, 4.f})));
+  EXPECT_TRUE(torch::equal(y[1][0].slice(0, 0, 7), torch::tensor({0.f, 0.f, 0.f, 1.f, 2.f, 2.f, 2.f})));
+}
+
+// ---------------------------------------------------------------- VQ-VAE
+TEST(VqVae, ShapesKeysAndQuantizerPicksNearestCode) {
+  torch::manual_seed(0);
+  VqVae vq(tiny_vq(true));
+  vq->eval();
+  torch::Tensor x = torch::randn({2, 7, 30});
+  VqVaeOutput o = vq(x, torch::Tensor());
+  EXPECT_EQ(o.recon.sizes(), (c10::IntArrayRef{2, 7, 30}));
+  EXPECT_EQ(o.z_e.sizes(), (c10::IntArrayRef{2, 28, 8}));
+  EXPECT_EQ(o.quant.indices.sizes(), (c10::IntArrayRef{2, 28}));
+  // nearest code by brute force
+  torch::Tensor e = vq->quantize_->embedding->weight;
+  torch::Tensor d = (o.z_e.unsqueeze(2) - e.view({1, 1, 16, 8})).pow(2).sum(-1);
+  EXPECT_TRUE(torch::equal(d.argmin(-1), o.quant.indices));
+  EXPECT_TRUE(torch::allclose(o.quant.z_q, e.index_select(0, o.quant.indices.flatten()).view({2, 28, 8}), 1e-5, 1e-6));
+  EXPECT_NEAR(o.quant.usage.sum().item<double>(), 56.0, 1e-6);
+  EXPECT_GE(o.quant.perplexity.item<double>(), 1.0);
+  bool has_key = false;
+  for (auto& [name, t] : named_tensors(*vq)) has_key = has_key || name == "encoder.squasher.0.0.weight";
+  EXPECT_TRUE(has_key);
+  EXPECT_EQ(vq->named_parameters().size(), 35u);  // encoder 6 + 11 per layer, decoder 6 + 11, codebook 1
+}
+
+TEST(VqVae, PaddedBatchEqualsSingleSequences) {
+  torch::manual_seed(1);
+  VqVae vq(tiny_vq(false));
+  randomize(*vq);
+  vq->eval();
+  torch::Tensor a = torch::randn({1, 9, 30}), b = torch::randn({1, 5, 30});
+  torch::Tensor batch = torch::cat({a, torch::cat({b, torch::zeros({1, 4, 30})}, 1)}, 0);
+  torch::NoGradGuard g;
+  VqVaeOutput ob = vq(batch, longs({9, 5}));
+  VqVaeOutput oa = vq(a, torch::Tensor()), o1 = vq(b, torch::Tensor());
+  EXPECT_LE(max_abs(ob.recon[0], oa.recon[0]), 1e-5);
+  EXPECT_LE(max_abs(ob.recon[1].slice(0, 0, 5), o1.recon[0]), 1e-5);
+  EXPECT_TRUE(torch::equal(ob.quant.indices[1].slice(0, 0, 20), o1.quant.indices[0]));
+  EXPECT_EQ(ob.recon[1].slice(0, 5).abs().max().item<float>(), 0.f);
+}
+
+TEST(VqVae, GradientsStraightThroughAndFrozen) {
+  torch::manual_seed(2);
+  VqVae vq(tiny_vq(false));
+  torch::Tensor x = torch::randn({1, 6, 30});
+  VqVaeLosses l = vqvae_loss(vq(x, torch::Tensor()), x, torch::Tensor());
+  l.total.backward();
+  for (auto& p : vq->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_GT(p.value().grad().abs().sum().item<double>(), 0.0) << p.key();
+  }
+  vq->set_frozen(true);
+  vq->train();
+  EXPECT_FALSE(vq->is_training());
+  for (auto& p : vq->parameters()) EXPECT_FALSE(p.requires_grad());
+}
+
+TEST(VqVae, BadInputNamesShapeAndLimit) {
+  VqVae vq(tiny_vq(false).max_frames(8));
+  PN_EXPECT_THROW_WITH(vq(torch::randn({1, 4, 33}), torch::Tensor()), c10::Error,
+                       "(10 vertices), got [1, 4, 33]");
+  PN_EXPECT_THROW_WITH(vq(torch::randn({1, 9, 30}), torch::Tensor()), c10::Error, "9 frames is outside 1..8");
+  PN_EXPECT_THROW_WITH(vq->decode_indices(longs({0, 99, 1, 2}).view({1, 4}), torch::Tensor()), c10::Error,
+                       "code index 99 is outside 0..15");
+#ifndef NDEBUG
+  torch::Tensor bad = torch::zeros({1, 3, 30});
+  bad[0][1][2] = std::numeric_limits<float>::quiet_NaN();
+  PN_EXPECT_THROW_WITH(vq(bad, torch::Tensor()), c10::Error, "non-finite value (nan) at [0, 1, 2]");
+#endif
+}
+
+TEST(VqVae, OverfitsTwoSequences) {
+  torch::manual_seed(3);
+  VqVae vq(VqVaeOptions(10).hidden(32).layers(1).heads(4).mlp(64).face_quan_num(4).n_embed(32).dropout(0.0));
+  torch::Tensor t = torch::linspace(0, 1, 12).view({1, 12, 1});
+  torch::Tensor basis = torch::randn({1, 1, 30});
+  torch::Tensor x = torch::cat({torch::sin(6 * t) * basis, torch::cos(4 * t) * basis.flip(2)}, 0);
+  torch::optim::Adam opt(vq->parameters(), torch::optim::AdamOptions(3e-3));
+  double first = 0, last = 0;
+  for (int step = 0; step < 300; ++step) {
+    opt.zero_grad();
+    VqVaeLosses l = vqvae_loss(vq(x, torch::Tensor()), x, torch::Tensor());
+    l.total.backward();
+    opt.step();
+    if (step == 0) first = l.recon.item<double>();
+    last = l.recon.item<double>();
+  }
+  RecordProperty("stage1_recon_l1_first", std::to_string(first));
+  RecordProperty("stage1_recon_l1_last", std::to_string(last));
+  const double scale = x.abs().mean().item<double>();
+  EXPECT_LT(last, 0.1 * scale) << "first " << first << " last " << last << " mean |x| " << scale;
+}
+
+// ---------------------------------------------------------------- aligner
+TEST(Aligner, KvCacheEqualsTeacherForcing) {
+  for (int64_t frames : {1, 2, 37, 150}) {
+    torch::manual_seed(4);
+    Aligner al(tiny_aligner());
+    randomize(*al);
+    al->eval();
+    torch::Tensor motion = torch::randn({2, frames, 30}), memory = torch::randn({2, frames, 16});
+    torch::NoGradGuard g;
+    torch::Tensor prev = AlignerImpl::shift_right(motion);
+    torch::Tensor full = al(prev, memory, torch::Tensor());
+    AlignerCache cache = al->start(memory, torch::Tensor());
+    std::vector<torch::Tensor> steps;
+    for (int64_t t = 0; t < frames; ++t) steps.push_back(al->step(prev.select(1, t), cache));
+    const double err = max_abs(torch::stack(steps, 1), full);
+    RecordProperty("kv_cache_max_abs_err_T" + std::to_string(frames), std::to_string(err));
+    EXPECT_LE(err, 1e-5) << "T = " << frames;
+    EXPECT_THROW(al->step(prev.select(1, 0), cache), c10::Error);
+  }
+}
+
+TEST(Aligner, CausalZeroInitAndLimit) {
+  torch::manual_seed(5);
+  Aligner al(tiny_aligner());
+  torch::Tensor prev = torch::randn({1, 8, 30}), memory = torch::randn({1, 8, 16});
+  EXPECT_EQ(al(prev, memory, torch::Tensor()).abs().max().item<float>(), 0.f);  // zero head
+  randomize(*al);
+  al->eval();
+  torch::Tensor base = al(prev, memory, torch::Tensor());
+  torch::Tensor prev2 = prev.clone(), memory2 = memory.clone();
+  prev2[0][5] += 1.0;
+  memory2[0][6] += 1.0;
+  torch::Tensor changed = al(prev2, memory2, torch::Tensor());
+  EXPECT_LE(max_abs(changed.slice(1, 0, 5), base.slice(1, 0, 5)), 1e-6);  // frames < 5 unaffected
+  EXPECT_GT(max_abs(changed.slice(1, 5), base.slice(1, 5)), 1e-4);
+  PN_EXPECT_THROW_WITH(al(torch::randn({1, 201, 30}), torch::randn({1, 201, 16}), torch::Tensor()),
+                       c10::Error, "201 frames is outside 1..200");
+}
+
+// ---------------------------------------------------------------- modulation
+TEST(Modulation, IdentityAtInitKlAndSubjects) {
+  torch::manual_seed(6);
+  Modulation mod(
+      ModulationOptions(16, 3).latent_dim(4).mlp_hidden(8).chunk(4).local_layers(1).local_heads(4).local_ffn(
+          32));
+  torch::Tensor h = torch::randn({2, 11, 16});
+  ModulationOutput o = mod(h, longs({11, 6}), longs({0, 2}), LatentMode::kPosterior, 1.0);
+  EXPECT_LE(max_abs(o.hidden[0], h[0]), 1e-6);
+  EXPECT_EQ(o.z_local.sizes(), (c10::IntArrayRef{2, 3, 4}));
+  EXPECT_GE(o.kl_global.item<double>(), 0.0);
+  EXPECT_GE(o.kl_local.item<double>(), 0.0);
+  PN_EXPECT_THROW_WITH(mod(h, torch::Tensor(), longs({0, 3}), LatentMode::kMean, 1.0), c10::Error,
+                       "subject[1] = 3 is outside the subject table 0..2");
+  randomize(*mod);
+  mod->eval();
+  ModulationOutput m1 = mod(h, torch::Tensor(), longs({0, 1}), LatentMode::kMean, 1.0);
+  ModulationOutput m2 = mod(h, torch::Tensor(), longs({0, 1}), LatentMode::kMean, 1.0);
+  EXPECT_TRUE(torch::equal(m1.hidden, m2.hidden));
+  ModulationOutput p1 = mod(h, torch::Tensor(), longs({0, 1}), LatentMode::kPrior, 1.0);
+  EXPECT_GT(max_abs(p1.hidden, m1.hidden), 1e-6);
+  EXPECT_GT(max_abs(m1.hidden[0], m2.hidden[1]), 1e-6);  // subjects differ
+  Modulation off(ModulationOptions(16, 3).global(false).local(false));
+  ModulationOutput z = off(h, torch::Tensor(), longs({0, 1}), LatentMode::kMean, 1.0);
+  EXPECT_TRUE(torch::equal(z.hidden, h));
+  EXPECT_EQ(z.kl_global.item<double>(), 0.0);
+}
+
+// ---------------------------------------------------------------- PhonemeNet
+PhonemeNetOptions tiny_net(SubjectMode mode, bool vq = true) {
+  PhonemeNetOptions o;
+  o.text_encoder = TextEncoderOptions(42).d_model(16).layers(1).heads(2).ffn_dim(32);
+  o.vqvae = tiny_vq(false).dropout(0.0);
+  o.aligner = tiny_aligner().dropout(0.0);
+  o.modulation =
+      ModulationOptions(16, 2).latent_dim(4).mlp_hidden(8).chunk(4).local_layers(1).local_heads(2).local_ffn(
+          32);
+  o.mode(mode).use_vq_prior(vq);
+  return o;
+}
+
+struct TinyBatch {
+  torch::Tensor ids, phone_lengths, durations, frame_lengths, target, subject;
+};
+
+TinyBatch tiny_batch() {
+  TinyBatch b;
+  b.ids = torch::tensor({{3, 5, 7, 9}, {4, 6, 8, 0}}, torch::kLong);
+  b.phone_lengths = longs({4, 3});
+  b.durations = torch::tensor({{2, 3, 1, 3}, {3, 2, 2, 0}}, torch::kLong);
+  b.frame_lengths = longs({9, 7});
+  torch::Tensor t = torch::linspace(0, 1, 9).view({1, 9, 1});
+  b.target = torch::cat({torch::sin(5 * t), torch::cos(3 * t)}, 0) * torch::randn({1, 1, 30});
+  b.target[1].slice(0, 7).zero_();
+  b.subject = longs({0, 1});
+  return b;
+}
+
+TEST(PhonemeNet, ForwardShapesGradientsAndFrozenParts) {
+  torch::manual_seed(7);
+  PhonemeNet net(tiny_net(SubjectMode::kMulti));
+  VqVae stage1(tiny_vq(false).dropout(0.0));
+  randomize(*stage1);
+  net->load_vqvae(stage1);
+  net->train();
+  EXPECT_FALSE(net->vqvae->is_training());
+  TinyBatch b = tiny_batch();
+  torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-3));
+  for (int step = 0; step < 3; ++step) {  // zero-initialised heads: gradients reach everything at step 2
+    opt.zero_grad();
+    PhonemeNetOutput o = net(b.ids, b.phone_lengths, b.durations, b.frame_lengths, b.target, b.subject);
+    EXPECT_EQ(o.deltas_pred.sizes(), (c10::IntArrayRef{2, 9, 30}));
+    EXPECT_EQ(o.feat_pred.sizes(), (c10::IntArrayRef{2, 36, 8}));
+    EXPECT_EQ(o.feat_gt_q.sizes(), (c10::IntArrayRef{2, 36, 8}));
+    PhonemeNetLosses l = phonemenet_loss(o, b.target, b.frame_lengths, net->options);
+    EXPECT_EQ(l.named().size(), 6u);
+    l.total.backward();
+    opt.step();
+  }
+  for (auto& p : net->named_parameters()) {
+    const bool frozen = p.key().rfind("vqvae.", 0) == 0 || p.key().rfind("text_encoder.durPred.", 0) == 0;
+    if (frozen) {
+      EXPECT_FALSE(p.value().requires_grad()) << p.key();
+      EXPECT_FALSE(p.value().grad().defined()) << p.key();
+    } else {
+      ASSERT_TRUE(p.value().grad().defined()) << p.key();
+      EXPECT_GT(p.value().grad().abs().sum().item<double>(), 0.0) << p.key();
+    }
+  }
+}
+
+TEST(PhonemeNet, Stage2FitsAndGenerates) {
+  torch::manual_seed(8);
+  TinyBatch b = tiny_batch();
+  VqVae stage1(
+      VqVaeOptions(10).hidden(32).layers(1).heads(4).mlp(64).face_quan_num(4).n_embed(32).dropout(0.0));
+  {
+    torch::optim::Adam opt(stage1->parameters(), torch::optim::AdamOptions(3e-3));
+    for (int step = 0; step < 200; ++step) {
+      opt.zero_grad();
+      vqvae_loss(stage1(b.target, b.frame_lengths), b.target, b.frame_lengths).total.backward();
+      opt.step();
+    }
+  }
+  PhonemeNetOptions o = tiny_net(SubjectMode::kSingle);
+  o.vqvae = stage1->options;
+  PhonemeNet net(o);
+  net->load_vqvae(stage1);
+  torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(2e-3));
+  double first = 0, last = 0;
+  for (int step = 0; step < 200; ++step) {
+    opt.zero_grad();
+    PhonemeNetOutput out =
+        net(b.ids, b.phone_lengths, b.durations, b.frame_lengths, b.target, torch::Tensor());
+    PhonemeNetLosses l = phonemenet_loss(out, b.target, b.frame_lengths, net->options);
+    l.total.backward();
+    opt.step();
+    if (step == 0) first = l.total.item<double>();
+    last = l.total.item<double>();
+  }
+  RecordProperty("stage2_loss_first", std::to_string(first));
+  RecordProperty("stage2_loss_last", std::to_string(last));
+  EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
+  net->eval();
+  torch::NoGradGuard g;
+  GenerateOutput gen =
+      net->generate(b.ids, b.phone_lengths, b.durations, torch::Tensor(), GenerateOptions().samples(2));
+  EXPECT_EQ(gen.deltas.sizes(), (c10::IntArrayRef{2, 2, 9, 30}));
+  EXPECT_EQ(gen.indices.sizes(), (c10::IntArrayRef{2, 2, 36}));
+  EXPECT_TRUE(torch::isfinite(gen.deltas).all().item<bool>());
+  EXPECT_EQ(gen.deltas[0][1].slice(0, 7).abs().max().item<float>(), 0.f);
+}
+
+TEST(PhonemeNet, RegressionBaselineAndBadInput) {
+  torch::manual_seed(9);
+  PhonemeNet net(tiny_net(SubjectMode::kSingle, false));
+  EXPECT_FALSE(net->vqvae);
+  TinyBatch b = tiny_batch();
+  PhonemeNetOutput o = net(b.ids, b.phone_lengths, b.durations, b.frame_lengths, b.target, torch::Tensor());
+  EXPECT_EQ(o.deltas_pred.sizes(), (c10::IntArrayRef{2, 9, 30}));
+  EXPECT_FALSE(o.feat_pred.defined());
+  PhonemeNetLosses l = phonemenet_loss(o, b.target, b.frame_lengths, net->options);
+  EXPECT_EQ(l.feature.item<double>(), 0.0);
+  PhonemeNet vqnet(tiny_net(SubjectMode::kSingle));
+  PN_EXPECT_THROW_WITH(vqnet->load_vqvae(VqVae(tiny_vq(false).vertices(11))), c10::Error,
+                       "stage-1 model has vertices = 11 but this model expects 10");
+  PN_EXPECT_THROW_WITH(vqnet->load_vqvae(VqVae(tiny_vq(false).n_embed(8))), c10::Error, "n_embed = 8");
+  PN_EXPECT_THROW_WITH(
+      vqnet(b.ids, b.phone_lengths, b.durations, b.frame_lengths, torch::randn({2, 9, 33}), torch::Tensor()),
+      c10::Error, "target deltas must be [B, T, 30]");
+}
+
+// ---------------------------------------------------------------- Python twin
+std::string python() {
+  return test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
+}
+std::string source_dir() {
+  return test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../..");
+}
+int run_python(const std::string& args, const std::string& log) {
+  if (!std::filesystem::exists(python())) return -1;
+  const int rc = std::system((python() + " " + args + " > " + log + " 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
+}
+std::string twin() {
+  return source_dir() + "/tests/reference/codetalker_twin.py";
+}
+torch::Tensor find(const SafetensorsFile& f, const std::string& name) {
+  const torch::Tensor* t = f.find(name);
+  EXPECT_NE(t, nullptr) << name;
+  return t ? *t : torch::Tensor();
+}
+
+TEST(ModelsTwin, VqVaeAlignerModulationMatchPython) {
+  TempDir dir("twin");
+  for (bool compat : {true, false}) {
+    torch::manual_seed(10);
+    VqVae vq(tiny_vq(compat));
+    randomize(*vq);
+    vq->eval();
+    torch::Tensor deltas = torch::randn({1, 9, 30});
+    write_safetensors(dir.file("w.safetensors"), named_tensors(*vq));
+    write_safetensors(dir.file("in.safetensors"), {{"deltas", deltas}});
+    const int rc = run_python(twin() + " vqvae --heads 4 --fqn 4 " + (compat ? "--compat " : "") +
+                                  "--weights " + dir.file("w.safetensors") + " --inputs " +
+                                  dir.file("in.safetensors") + " --out " + dir.file("out.safetensors"),
+                              dir.file("log.txt"));
+    if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+    ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
+    SafetensorsFile ref = read_safetensors(dir.file("out.safetensors"));
+    torch::NoGradGuard g;
+    VqVaeOutput o = vq(deltas, torch::Tensor());
+    const double ez = max_abs(o.z_e, find(ref, "z_e")), er = max_abs(o.recon, find(ref, "recon"));
+    RecordProperty(std::string("vqvae_z_e_err_compat") + (compat ? "1" : "0"), std::to_string(ez));
+    RecordProperty(std::string("vqvae_recon_err_compat") + (compat ? "1" : "0"), std::to_string(er));
+    EXPECT_LE(ez, 1e-5);
+    EXPECT_LE(er, 1e-5);
+    EXPECT_TRUE(torch::equal(o.quant.indices, find(ref, "indices")));
+  }
+  {
+    torch::manual_seed(11);
+    Aligner al(tiny_aligner());
+    randomize(*al);
+    al->eval();
+    torch::Tensor prev = AlignerImpl::shift_right(torch::randn({1, 13, 30})),
+                  memory = torch::randn({1, 13, 16});
+    write_safetensors(dir.file("w.safetensors"), named_tensors(*al));
+    write_safetensors(dir.file("in.safetensors"), {{"prev", prev}, {"memory", memory}});
+    ASSERT_EQ(
+        run_python(twin() + " aligner --heads 4 --period 5 --weights " + dir.file("w.safetensors") +
+                       " --inputs " + dir.file("in.safetensors") + " --out " + dir.file("out.safetensors"),
+                   dir.file("log.txt")),
+        0)
+        << test::read_file(dir.file("log.txt"));
+    torch::NoGradGuard g;
+    const double e = max_abs(al(prev, memory, torch::Tensor()),
+                             find(read_safetensors(dir.file("out.safetensors")), "feat"));
+    RecordProperty("aligner_err", std::to_string(e));
+    EXPECT_LE(e, 1e-5);
+  }
+  {
+    torch::manual_seed(12);
+    Modulation mod(ModulationOptions(16, 3)
+                       .latent_dim(4)
+                       .mlp_hidden(8)
+                       .chunk(4)
+                       .local_layers(1)
+                       .local_heads(4)
+                       .local_ffn(32));
+    randomize(*mod, 0.2);
+    mod->eval();
+    torch::Tensor h = torch::randn({1, 11, 16}), subject = longs({2});
+    write_safetensors(dir.file("w.safetensors"), named_tensors(*mod));
+    write_safetensors(dir.file("in.safetensors"), {{"hidden", h}, {"subject", subject}});
+    ASSERT_EQ(
+        run_python(twin() + " modulation --heads 4 --chunk 4 --weights " + dir.file("w.safetensors") +
+                       " --inputs " + dir.file("in.safetensors") + " --out " + dir.file("out.safetensors"),
+                   dir.file("log.txt")),
+        0)
+        << test::read_file(dir.file("log.txt"));
+    SafetensorsFile ref = read_safetensors(dir.file("out.safetensors"));
+    torch::NoGradGuard g;
+    ModulationOutput o = mod(h, torch::Tensor(), subject, LatentMode::kMean, 1.0);
+    const double e = max_abs(o.hidden, find(ref, "hidden"));
+    RecordProperty("modulation_err", std::to_string(e));
+    EXPECT_LE(e, 1e-5);
+    EXPECT_NEAR(o.kl_global.item<double>(), find(ref, "kl_global").item<double>(), 1e-4);
+    EXPECT_NEAR(o.kl_local.item<double>(), find(ref, "kl_local").item<double>(), 1e-4);
+  }
+}
+
+TEST(ModelsTwin, FakeCodeTalkerCheckpointConvertsAndMatches) {
+  TempDir dir("ct");
+  torch::manual_seed(13);
+  torch::Tensor deltas = torch::randn({1, 8, 30}) * 0.1;
+  write_safetensors(dir.file("in.safetensors"), {{"deltas", deltas}});
+  const int rc = run_python(twin() +
+                                " make-ckpt --compat --prefix --vertices 10 --hidden 32 --layers 1 --heads 4 "
+                                "--mlp 48 --fqn 4 --n-embed 16 --out " +
+                                dir.file("model.pth.tar") + " --inputs " + dir.file("in.safetensors") +
+                                " --expected " + dir.file("ref.safetensors"),
+                            dir.file("log.txt"));
+  if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+  ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
+  ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("model.pth.tar") + " " +
+                           dir.file("vq.safetensors"),
+                       dir.file("conv.txt")),
+            0)
+      << test::read_file(dir.file("conv.txt"));
+  VqVae vq(tiny_vq(true));
+  load_named_tensors(*vq, read_safetensors(dir.file("vq.safetensors")).tensors, "vq.safetensors");
+  vq->eval();
+  SafetensorsFile ref = read_safetensors(dir.file("ref.safetensors"));
+  torch::NoGradGuard g;
+  VqVaeOutput o = vq(deltas, torch::Tensor());
+  EXPECT_TRUE(torch::equal(o.quant.indices, find(ref, "indices")));
+  const double e = max_abs(o.recon, find(ref, "recon"));
+  RecordProperty("codetalker_ckpt_recon_err", std::to_string(e));
+  EXPECT_LE(e, 1e-5);
+  // Another vertex count or code layout: one error listing the mis-shaped keys.
+  VqVae other(tiny_vq(true).vertices(11));
+  PN_EXPECT_THROW_WITH(
+      load_named_tensors(*other, read_safetensors(dir.file("vq.safetensors")).tensors, "vq.safetensors"),
+      DataError, "encoder.vertice_mapping.0.weight: file [32, 30] vs module [32, 33]");
+}
+
+}  // namespace models_test
+}  // namespace phonemenet
