@@ -1,3 +1,4 @@
 list(APPEND PHONEMENET_TEST_SOURCES
   unit/core/test_config.cpp
-  unit/core/test_core.cpp)
+  unit/core/test_core.cpp
+  unit/core/test_helpers.cpp)

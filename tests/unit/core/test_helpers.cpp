@@ -1,0 +1,102 @@
+// The shared helpers every room uses: core/strings.h, core/rng.h, core/timing.h.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+#include <set>
+
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/rng.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/core/timing.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace helpers_test {
+
+TEST(Strings, TrimOnlyAsciiWhitespace) {
+  EXPECT_EQ(trim("  a b \t\r\n"), "a b");
+  EXPECT_EQ(trim("\v\f x"), "x");
+  EXPECT_EQ(trim(""), "");
+  EXPECT_EQ(trim(" \t "), "");
+  // UTF-8 bytes (here U+00A0 NO-BREAK SPACE) are not ASCII whitespace and stay.
+  EXPECT_EQ(trim("\xC2\xA0x "), "\xC2\xA0x");
+}
+
+TEST(Strings, CaseMappingIsAsciiOnly) {
+  EXPECT_EQ(to_lower("JawOpen_L"), "jawopen_l");
+  EXPECT_EQ(to_upper("ah0"), "AH0");
+  EXPECT_EQ(to_lower("\xC3\x89"), "\xC3\x89");  // "É" unchanged, bytes intact
+}
+
+TEST(Strings, SplitKeepsEmptyPiecesAndLinesDropTerminators) {
+  EXPECT_EQ(split("a,,b", ','), (std::vector<std::string>{"a", "", "b"}));
+  EXPECT_EQ(split("", ','), (std::vector<std::string>{""}));
+  EXPECT_EQ(split(",", ','), (std::vector<std::string>{"", ""}));
+  EXPECT_EQ(split_whitespace("  a \t b\n"), (std::vector<std::string>{"a", "b"}));
+  EXPECT_EQ(split_lines("a\r\nb\n\nc"), (std::vector<std::string>{"a", "b", "", "c"}));
+  EXPECT_EQ(split_lines("a\n"), (std::vector<std::string>{"a"}));
+  EXPECT_TRUE(split_lines("").empty());
+  EXPECT_EQ(join({"a", "b", "c"}, ", "), "a, b, c");
+  EXPECT_TRUE(starts_with("mouthClose", "mouth"));
+  EXPECT_FALSE(starts_with("m", "mouth"));
+  EXPECT_TRUE(ends_with("eyeBlinkLeft", "Left"));
+  EXPECT_FALSE(ends_with("Left", "eyeBlinkLeft"));
+}
+
+TEST(Rng, SplitMix64ReferenceValues) {
+  // SplitMix64 from seed 0: the published first outputs of the reference generator.
+  SplitMix64 r(0);
+  EXPECT_EQ(r.next(), 0xE220A8397B1DCDAFULL);
+  EXPECT_EQ(r.next(), 0x6E789E6AA1B965F4ULL);
+  EXPECT_EQ(r.next(), 0x06C45D188009454FULL);
+  EXPECT_EQ(splitmix64(0), 0xE220A8397B1DCDAFULL);
+}
+
+TEST(Rng, StateRoundTripsAndDrawsAreInRange) {
+  SplitMix64 a(42);
+  for (int i = 0; i < 5; ++i) a.next();
+  SplitMix64 b(0);
+  b.set_state(a.state());
+  EXPECT_EQ(a.next(), b.next());
+  std::set<uint64_t> seen;
+  double sum = 0, sq = 0;
+  const int n = 20000;
+  for (int i = 0; i < n; ++i) {
+    const double u = a.uniform();
+    ASSERT_GE(u, 0.0);
+    ASSERT_LT(u, 1.0);
+    const uint64_t k = a.below(7);
+    ASSERT_LT(k, 7u);
+    seen.insert(k);
+    const double z = a.normal();
+    sum += z;
+    sq += z * z;
+  }
+  EXPECT_EQ(seen.size(), 7u);
+  EXPECT_NEAR(sum / n, 0.0, 0.05);
+  EXPECT_NEAR(sq / n, 1.0, 0.05);
+}
+
+TEST(Rng, DerivedSeedsAreDistinctAndStable) {
+  const uint64_t a = derive_seed(7, {1, 2});
+  EXPECT_EQ(a, derive_seed(7, {1, 2}));
+  EXPECT_NE(a, derive_seed(7, {2, 1}));
+  EXPECT_NE(a, derive_seed(8, {1, 2}));
+  EXPECT_NE(derive_seed(7, {}), derive_seed(7, {0}));
+}
+
+TEST(Timing, CumulativeRoundingNeverDrifts) {
+  // 10 phones of 0.05 s at 30 fps: 1.5 frames each; rounding each would give 20 (or 10) frames,
+  // rounding boundaries gives round(15) = 15.
+  const std::vector<int64_t> f = round_cumulative(std::vector<double>(10, 0.05), 30);
+  EXPECT_EQ(std::accumulate(f.begin(), f.end(), int64_t{0}), 15);
+  for (int64_t v : f) EXPECT_TRUE(v == 1 || v == 2) << v;
+  EXPECT_EQ(round_cumulative({0.0, 0.01, 0.1}, 30), (std::vector<int64_t>{0, 0, 3}));
+  EXPECT_TRUE(round_cumulative({}, 30).empty());
+  PN_EXPECT_THROW_WITH(round_cumulative({0.1, -0.2}, 30, "phones"), DataError, "phones: duration 1 is");
+  PN_EXPECT_THROW_WITH(round_cumulative({NAN}, 30), DataError, "duration 0");
+}
+
+}  // namespace helpers_test
+}  // namespace phonemenet
