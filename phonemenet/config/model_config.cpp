@@ -1,9 +1,9 @@
 #include "phonemenet/config/model_config.h"
 
-#include "phonemenet/core/errors.h"
-
 #include <algorithm>
 #include <string>
+
+#include "phonemenet/core/errors.h"
 
 namespace phonemenet {
 
@@ -99,8 +99,8 @@ VqVaeSection vqvae_from(ConfigReader& r) {
   o.face_quan_num(positive(r, "face_quan_num", o.face_quan_num()));
   o.code_dim(positive(r, "code_dim", o.code_dim(), 0));
   if (o.code_dim() == 0 && o.hidden() % o.face_quan_num() != 0)
-    r.fail("code_dim", "0 (auto) needs face_quan_num " + std::to_string(o.face_quan_num()) + " to divide hidden " +
-                           std::to_string(o.hidden()));
+    r.fail("code_dim", "0 (auto) needs face_quan_num " + std::to_string(o.face_quan_num()) +
+                           " to divide hidden " + std::to_string(o.hidden()));
   o.n_embed(positive(r, "n_embed", o.n_embed(), 2));
   o.beta(non_negative(r, "beta", o.beta()));
   o.neg_slope(non_negative(r, "neg_slope", o.neg_slope()));

@@ -17,7 +17,9 @@ torch::Tensor padding_of(const torch::Tensor& frame_lengths, int64_t batch, int6
 
 }  // namespace aligner_detail
 
-AlignerImpl::AlignerImpl(AlignerOptions o) : options(std::move(o)) { reset(); }
+AlignerImpl::AlignerImpl(AlignerOptions o) : options(std::move(o)) {
+  reset();
+}
 
 void AlignerImpl::reset() {
   const AlignerOptions& o = options;
@@ -32,8 +34,8 @@ void AlignerImpl::reset() {
   layers = register_module("layers", torch::nn::ModuleList());
   for (int64_t i = 0; i < o.layers(); ++i)
     layers->push_back(TransformerDecoderLayer(o.d_model(), o.heads(), o.ffn(), o.dropout()));
-  feat_map = register_module("feat_map",
-                             torch::nn::Linear(torch::nn::LinearOptions(o.d_model(), o.output_dim()).bias(false)));
+  feat_map = register_module(
+      "feat_map", torch::nn::Linear(torch::nn::LinearOptions(o.d_model(), o.output_dim()).bias(false)));
   torch::NoGradGuard no_grad;
   feat_map->weight.zero_();
 }
@@ -47,27 +49,29 @@ torch::Tensor AlignerImpl::forward(const torch::Tensor& prev_motion, const torch
                                    const torch::Tensor& frame_lengths) {
   namespace F = torch::nn::functional;
   const AlignerOptions& o = options;
-  TORCH_CHECK(prev_motion.dim() == 3 && prev_motion.size(2) == o.motion_dim(), "aligner expects motion [B, T, ",
-              o.motion_dim(), "], got ", prev_motion.sizes());
+  TORCH_CHECK(prev_motion.dim() == 3 && prev_motion.size(2) == o.motion_dim(),
+              "aligner expects motion [B, T, ", o.motion_dim(), "], got ", prev_motion.sizes());
   const int64_t batch = prev_motion.size(0), frames = prev_motion.size(1);
   TORCH_CHECK(frames >= 1 && frames <= o.max_frames(), "aligner: ", frames, " frames is outside 1..",
               o.max_frames(), " (aligner.max_frames)");
   TORCH_CHECK(memory.dim() == 3 && memory.size(0) == batch && memory.size(2) == o.memory_dim() &&
                   memory.size(1) >= frames && memory.size(1) % frames == 0,
-              "aligner expects memory [", batch, ", k·", frames, ", ", o.memory_dim(), "], got ", memory.sizes());
+              "aligner expects memory [", batch, ", k·", frames, ", ", o.memory_dim(), "], got ",
+              memory.sizes());
   debug_check_finite(prev_motion, "aligner motion input");
   debug_check_finite(memory, "aligner memory");
   torch::Tensor padding = aligner_detail::padding_of(frame_lengths, batch, frames);
-  torch::Tensor memory_padding =
-      padding.defined() && memory.size(1) == frames ? padding : torch::Tensor();
+  torch::Tensor memory_padding = padding.defined() && memory.size(1) == frames ? padding : torch::Tensor();
   torch::Tensor x = vertice_map(prev_motion) +
                     periodic_positions(frames, o.d_model(), o.period(), prev_motion.device()).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
+  if (o.dropout() > 0 && is_training())
+    x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
   torch::Tensor mem = memory_map(memory);
   torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
   torch::Tensor blocked = alignment_mask(frames, memory.size(1), x.device());
   for (size_t i = 0; i < layers->size(); ++i)
-    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, mem, self_bias, blocked, padding, memory_padding);
+    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, mem, self_bias, blocked, padding,
+                                                              memory_padding);
   return feat_map(x);
 }
 
@@ -82,21 +86,24 @@ AlignerCache AlignerImpl::start(const torch::Tensor& memory, const torch::Tensor
   cache.frames = memory.size(1);
   cache.memory_padding = aligner_detail::padding_of(frame_lengths, memory.size(0), cache.frames);
   torch::Tensor mem = memory_map(memory);
-  for (size_t i = 0; i < layers->size(); ++i) cache.layers.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
+  for (size_t i = 0; i < layers->size(); ++i)
+    cache.layers.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
   return cache;
 }
 
 torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) {
   namespace F = torch::nn::functional;
   const AlignerOptions& o = options;
-  TORCH_CHECK(prev.dim() == 2 && prev.size(1) == o.motion_dim(), "aligner step expects prev [B, ", o.motion_dim(),
-              "], got ", prev.sizes());
+  TORCH_CHECK(prev.dim() == 2 && prev.size(1) == o.motion_dim(), "aligner step expects prev [B, ",
+              o.motion_dim(), "], got ", prev.sizes());
   TORCH_CHECK(cache.position < cache.frames, "aligner step: all ", cache.frames, " frames are done");
   TORCH_CHECK(static_cast<int64_t>(cache.layers.size()) == o.layers(), "aligner step: cache was not started");
   const int64_t t = cache.position;
-  torch::Tensor x = vertice_map(prev).unsqueeze(1) +
-                    periodic_positions(t + 1, o.d_model(), o.period(), prev.device()).slice(0, t, t + 1).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
+  torch::Tensor x =
+      vertice_map(prev).unsqueeze(1) +
+      periodic_positions(t + 1, o.d_model(), o.period(), prev.device()).slice(0, t, t + 1).unsqueeze(0);
+  if (o.dropout() > 0 && is_training())
+    x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
   // Row t of the biased mask over keys 0..t (all allowed: causal).
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(x.device());
   torch::Tensor steps = torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
@@ -105,16 +112,17 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
   torch::Tensor blocked = (torch::arange(cache.frames, lopt) != t).view({1, cache.frames});
   for (size_t i = 0; i < layers->size(); ++i)
     x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, cache.layers[i], self_bias, blocked,
-                                                          cache.memory_padding);
+                                                           cache.memory_padding);
   ++cache.position;
   return feat_map(x).squeeze(1);
 }
 
 void AlignerImpl::pretty_print(std::ostream& s) const {
   const AlignerOptions& o = options;
-  s << "phonemenet::Aligner(motion=" << o.motion_dim() << ", memory=" << o.memory_dim() << ", out=" << o.output_dim()
-    << ", d=" << o.d_model() << ", layers=" << o.layers() << ", heads=" << o.heads() << ", ffn=" << o.ffn()
-    << ", dropout=" << o.dropout() << ", period=" << o.period() << ")";
+  s << "phonemenet::Aligner(motion=" << o.motion_dim() << ", memory=" << o.memory_dim()
+    << ", out=" << o.output_dim() << ", d=" << o.d_model() << ", layers=" << o.layers()
+    << ", heads=" << o.heads() << ", ffn=" << o.ffn() << ", dropout=" << o.dropout()
+    << ", period=" << o.period() << ")";
 }
 
 }  // namespace phonemenet

@@ -117,7 +117,8 @@ AdapterPlan plan_adapter(const std::vector<int64_t>& durations, AdapterMode mode
 
 DurationAdapterImpl::DurationAdapterImpl(DurationAdapterOptions o) : options(o) {}
 
-torch::Tensor DurationAdapterImpl::forward_single(const torch::Tensor& phones, const torch::Tensor& durations) {
+torch::Tensor DurationAdapterImpl::forward_single(const torch::Tensor& phones,
+                                                  const torch::Tensor& durations) {
   TORCH_CHECK(phones.dim() == 2 && phones.is_floating_point(), "phones must be floating [S, C], got ",
               phones.scalar_type(), " ", phones.sizes());
   TORCH_CHECK(durations.dim() == 1 && durations.size(0) == phones.size(0), "durations must be [S] = [",
@@ -140,13 +141,13 @@ torch::Tensor DurationAdapterImpl::forward_single_checked(const torch::Tensor& p
 }
 
 AdaptedFrames DurationAdapterImpl::forward(const torch::Tensor& phones, const torch::Tensor& phone_lengths,
-                                                   const torch::Tensor& durations,
-                                                   const torch::Tensor& total_frames) {
+                                           const torch::Tensor& durations,
+                                           const torch::Tensor& total_frames) {
   TORCH_CHECK(phones.dim() == 3 && phones.is_floating_point(), "phones must be floating [B, S, C], got ",
               phones.scalar_type(), " ", phones.sizes());
   const int64_t batch = phones.size(0), len = phones.size(1), channels = phones.size(2);
-  TORCH_CHECK(phone_lengths.dim() == 1 && phone_lengths.size(0) == batch, "phone_lengths must be [B] = [", batch,
-              "], got ", phone_lengths.sizes());
+  TORCH_CHECK(phone_lengths.dim() == 1 && phone_lengths.size(0) == batch, "phone_lengths must be [B] = [",
+              batch, "], got ", phone_lengths.sizes());
   TORCH_CHECK(durations.dim() == 2 && durations.size(0) == batch && durations.size(1) == len,
               "durations must be [B, S] = [", batch, ", ", len, "], got ", durations.sizes());
   const std::vector<int64_t> n = duration_adapter_detail::host_integers(phone_lengths, "phone_lengths");
@@ -191,7 +192,8 @@ AdaptedFrames DurationAdapterImpl::forward(const torch::Tensor& phones, const to
   if (batch * len == 0) table = phones.new_zeros({1, channels});
   out.frames = duration_adapter_detail::blend(table, first, second, w1, w2).view({batch, t_max, channels});
   out.frame_lengths = torch::tensor(t_len, torch::kLong);
-  out.mask = (torch::arange(t_max, torch::kLong).unsqueeze(0) < out.frame_lengths.unsqueeze(1)).to(phones.device());
+  out.mask =
+      (torch::arange(t_max, torch::kLong).unsqueeze(0) < out.frame_lengths.unsqueeze(1)).to(phones.device());
   out.frame_lengths = out.frame_lengths.to(phones.device());
   return out;
 }

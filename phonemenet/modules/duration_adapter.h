@@ -45,8 +45,8 @@ struct DurationAdapterOptions {
 
 /// Batched output.
 struct AdaptedFrames {
-  torch::Tensor frames;   ///< [B, T_max, C], zeros after each item's T_b
-  torch::Tensor mask;     ///< [B, T_max] bool, true at real frames (t < T_b)
+  torch::Tensor frames;         ///< [B, T_max, C], zeros after each item's T_b
+  torch::Tensor mask;           ///< [B, T_max] bool, true at real frames (t < T_b)
   torch::Tensor frame_lengths;  ///< [B] int64 T_b = Σ_s durations[b, s]
 };
 

@@ -44,11 +44,13 @@ torch::Tensor reflect_pad_channels_first(const torch::Tensor& xt, const torch::T
   bool full = time > pad;
   for (int64_t l : len) full = full && l == time;
   if (full)
-    return functional_detail::F::pad(xt, functional_detail::F::PadFuncOptions({pad, pad}).mode(torch::kReflect));
+    return functional_detail::F::pad(xt,
+                                     functional_detail::F::PadFuncOptions({pad, pad}).mode(torch::kReflect));
   torch::Tensor index = torch::empty({batch, time + 2 * pad}, torch::kLong);
   auto acc = index.accessor<int64_t, 2>();
   for (int64_t b = 0; b < batch; ++b)
-    for (int64_t j = 0; j < time + 2 * pad; ++j) acc[b][j] = functional_detail::reflect_index(j - pad, len[b]);
+    for (int64_t j = 0; j < time + 2 * pad; ++j)
+      acc[b][j] = functional_detail::reflect_index(j - pad, len[b]);
   index = index.to(xt.device()).unsqueeze(1).expand({batch, xt.size(1), time + 2 * pad});
   return xt.gather(2, index);
 }
@@ -74,20 +76,23 @@ torch::Tensor reflect_pad_time(const torch::Tensor& x, const torch::Tensor& leng
 torch::Tensor periodic_positions(int64_t length, int64_t channels, int64_t period, torch::Device device) {
   TORCH_CHECK(period >= 1, "period must be >= 1, got ", period);
   TORCH_CHECK(length >= 0, "length must be >= 0, got ", length);
-  torch::Tensor table = sinusoidal_positions(std::min(period, std::max<int64_t>(length, 1)), channels, device);
-  torch::Tensor index = torch::arange(length, torch::TensorOptions().dtype(torch::kLong).device(device)) % period;
+  torch::Tensor table =
+      sinusoidal_positions(std::min(period, std::max<int64_t>(length, 1)), channels, device);
+  torch::Tensor index =
+      torch::arange(length, torch::TensorOptions().dtype(torch::kLong).device(device)) % period;
   return table.index_select(0, index);
 }
 
-torch::Tensor replicate_pad_channels_first(const torch::Tensor& x, const torch::Tensor& lengths, int64_t pad) {
+torch::Tensor replicate_pad_channels_first(const torch::Tensor& x, const torch::Tensor& lengths,
+                                           int64_t pad) {
   TORCH_CHECK(x.dim() == 3, "replicate padding expects x [B, C, T], got ", x.sizes());
   TORCH_CHECK(pad >= 0, "pad must be >= 0, got ", pad);
   const int64_t batch = x.size(0), time = x.size(2);
   if (pad == 0) return x;
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(x.device());
   torch::Tensor j = torch::arange(-pad, time + pad, lopt).unsqueeze(0).expand({batch, time + 2 * pad});
-  torch::Tensor last = lengths.defined() ? (lengths.to(lopt) - 1).unsqueeze(1)
-                                         : torch::full({batch, 1}, time - 1, lopt);
+  torch::Tensor last =
+      lengths.defined() ? (lengths.to(lopt) - 1).unsqueeze(1) : torch::full({batch, 1}, time - 1, lopt);
   torch::Tensor index = torch::minimum(torch::clamp_min(j, 0), last);
   return x.gather(2, index.unsqueeze(1).expand({batch, x.size(1), time + 2 * pad}));
 }
@@ -122,8 +127,9 @@ torch::Tensor biased_causal_mask(int64_t heads, int64_t length, int64_t period, 
 }
 
 torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device) {
-  TORCH_CHECK(frames >= 1 && memory >= frames && memory % frames == 0, "alignment mask needs a memory length (",
-              memory, ") that is a positive multiple of the frame count (", frames, ")");
+  TORCH_CHECK(frames >= 1 && memory >= frames && memory % frames == 0,
+              "alignment mask needs a memory length (", memory,
+              ") that is a positive multiple of the frame count (", frames, ")");
   const int64_t k = memory / frames;
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(device);
   torch::Tensor i = torch::arange(frames, lopt).unsqueeze(1);
@@ -132,7 +138,8 @@ torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device devic
 }
 
 torch::Tensor lengths_to_mask(const torch::Tensor& lengths, int64_t max_length) {
-  torch::Tensor t = torch::arange(max_length, torch::TensorOptions().dtype(torch::kLong).device(lengths.device()));
+  torch::Tensor t =
+      torch::arange(max_length, torch::TensorOptions().dtype(torch::kLong).device(lengths.device()));
   return t.unsqueeze(0) < lengths.to(torch::kLong).unsqueeze(1);
 }
 
@@ -148,8 +155,8 @@ torch::Tensor masked_instance_norm(const torch::Tensor& x, const torch::Tensor& 
     torch::Tensor var = (x - mean).pow(2).mean(2, true);
     return (x - mean) / torch::sqrt(var + eps);
   }
-  TORCH_CHECK(mask.dim() == 2 && mask.size(0) == x.size(0) && mask.size(1) == x.size(2), "mask must be [B, T] = [",
-              x.size(0), ", ", x.size(2), "], got ", mask.sizes());
+  TORCH_CHECK(mask.dim() == 2 && mask.size(0) == x.size(0) && mask.size(1) == x.size(2),
+              "mask must be [B, T] = [", x.size(0), ", ", x.size(2), "], got ", mask.sizes());
   torch::Tensor m = mask.to(x.dtype()).unsqueeze(1);  // [B, 1, T]
   torch::Tensor count = m.sum(2, true).clamp_min(1.0);
   torch::Tensor mean = (x * m).sum(2, true) / count;

@@ -63,27 +63,32 @@ torch::nn::Sequential mlp(int64_t in, int64_t hidden, int64_t out, bool zero_las
 
 }  // namespace modulation_detail
 
-ModulationImpl::ModulationImpl(ModulationOptions o) : options(std::move(o)) { reset(); }
+ModulationImpl::ModulationImpl(ModulationOptions o) : options(std::move(o)) {
+  reset();
+}
 
 void ModulationImpl::reset() {
   const ModulationOptions& o = options;
-  TORCH_CHECK(o.channels() >= 1 && o.subjects() >= 1 && o.latent_dim() >= 1 && o.chunk() >= 1 && o.mlp_hidden() >= 1,
-              "modulation: channels, subjects, latent_dim, chunk and mlp_hidden must be >= 1");
+  TORCH_CHECK(
+      o.channels() >= 1 && o.subjects() >= 1 && o.latent_dim() >= 1 && o.chunk() >= 1 && o.mlp_hidden() >= 1,
+      "modulation: channels, subjects, latent_dim, chunk and mlp_hidden must be >= 1");
   TORCH_CHECK(o.local_heads() >= 1 && o.channels() % o.local_heads() == 0, "modulation: ", o.local_heads(),
               " local heads do not divide channels ", o.channels());
   const int64_t c = o.channels(), z = o.latent_dim();
   subject_embedding = register_module("subject_embedding", torch::nn::Embedding(o.subjects(), c));
   if (o.global()) {
-    global_encoder = register_module("global_encoder", modulation_detail::mlp(c, o.mlp_hidden(), 2 * z, false));
-    global_decoder = register_module("global_decoder", modulation_detail::mlp(z, o.mlp_hidden(), 2 * c, true));
+    global_encoder =
+        register_module("global_encoder", modulation_detail::mlp(c, o.mlp_hidden(), 2 * z, false));
+    global_decoder =
+        register_module("global_decoder", modulation_detail::mlp(z, o.mlp_hidden(), 2 * c, true));
   }
   if (o.local()) {
-    local_encoder = register_module(
-        "local_encoder", TransformerEncoder(o.local_layers(), c, o.local_heads(), o.local_ffn(), o.dropout()));
+    local_encoder = register_module("local_encoder", TransformerEncoder(o.local_layers(), c, o.local_heads(),
+                                                                        o.local_ffn(), o.dropout()));
     local_stats = register_module("local_stats", torch::nn::Linear(c, 2 * z));
     local_in = register_module("local_in", torch::nn::Linear(z, c));
-    local_decoder = register_module(
-        "local_decoder", TransformerEncoder(o.local_layers(), c, o.local_heads(), o.local_ffn(), o.dropout()));
+    local_decoder = register_module("local_decoder", TransformerEncoder(o.local_layers(), c, o.local_heads(),
+                                                                        o.local_ffn(), o.dropout()));
     local_out = register_module("local_out", torch::nn::Linear(c, 2 * c));
     modulation_detail::zero_linear(local_out);
   }
@@ -92,18 +97,20 @@ void ModulationImpl::reset() {
 ModulationOutput ModulationImpl::forward(const torch::Tensor& hidden, const torch::Tensor& frame_lengths,
                                          const torch::Tensor& subject, LatentMode mode, double temperature) {
   const ModulationOptions& o = options;
-  TORCH_CHECK(hidden.dim() == 3 && hidden.size(2) == o.channels(), "modulation expects hidden [B, T, ", o.channels(),
-              "], got ", hidden.sizes());
+  TORCH_CHECK(hidden.dim() == 3 && hidden.size(2) == o.channels(), "modulation expects hidden [B, T, ",
+              o.channels(), "], got ", hidden.sizes());
   const int64_t batch = hidden.size(0), frames = hidden.size(1), c = o.channels();
   TORCH_CHECK(frames >= 1, "modulation needs at least one frame");
-  TORCH_CHECK(subject.defined() && subject.dim() == 1 && subject.size(0) == batch && !subject.is_floating_point(),
-              "subject must be integral [B] = [", batch, "], got ", subject.defined() ? subject.sizes() : c10::IntArrayRef{});
+  TORCH_CHECK(
+      subject.defined() && subject.dim() == 1 && subject.size(0) == batch && !subject.is_floating_point(),
+      "subject must be integral [B] = [", batch, "], got ",
+      subject.defined() ? subject.sizes() : c10::IntArrayRef{});
   {
     torch::Tensor s = subject.to(torch::kCPU, torch::kLong);
     for (int64_t b = 0; b < batch; ++b) {
       const int64_t id = s[b].item<int64_t>();
-      TORCH_CHECK(id >= 0 && id < o.subjects(), "subject[", b, "] = ", id, " is outside the subject table 0..",
-                  o.subjects() - 1);
+      TORCH_CHECK(id >= 0 && id < o.subjects(), "subject[", b, "] = ", id,
+                  " is outside the subject table 0..", o.subjects() - 1);
     }
   }
   debug_check_finite(hidden, "modulation input");
@@ -133,9 +140,9 @@ ModulationOutput ModulationImpl::forward(const torch::Tensor& hidden, const torc
     const int64_t padded = n * k;
     torch::Tensor hp = torch::constant_pad_nd(hidden * maskf, {0, 0, 0, padded - frames});
     torch::Tensor mp = torch::constant_pad_nd(maskf, {0, 0, 0, padded - frames});
-    torch::Tensor count = mp.view({batch, n, k, 1}).sum(2);                         // [B, N, 1]
+    torch::Tensor count = mp.view({batch, n, k, 1}).sum(2);                              // [B, N, 1]
     torch::Tensor chunk_mean = hp.view({batch, n, k, c}).sum(2) / count.clamp_min(1.0);  // [B, N, C]
-    torch::Tensor chunk_padding = count.squeeze(2) <= 0;                                // [B, N]
+    torch::Tensor chunk_padding = count.squeeze(2) <= 0;                                 // [B, N]
     torch::Tensor enc = local_encoder(chunk_mean + f_id.unsqueeze(1), chunk_padding);
     std::vector<torch::Tensor> ml = local_stats(enc).chunk(2, -1);  // [B, N, Z]
     out.z_local = modulation_detail::sample(ml[0], ml[1], is_training(), mode, temperature);

@@ -40,7 +40,8 @@ std::string latent_mode_name(LatentMode mode);
 LatentMode parse_latent_mode(const std::string& name);
 
 struct ModulationOptions {
-  ModulationOptions(int64_t channels = 384, int64_t subjects = 1) : channels_(channels), subjects_(subjects) {}
+  ModulationOptions(int64_t channels = 384, int64_t subjects = 1)
+      : channels_(channels), subjects_(subjects) {}
   /// Width C of the phoneme features (384).
   TORCH_ARG(int64_t, channels);
   /// Rows of the subject table f_ID (training subjects).

@@ -5,7 +5,9 @@
 
 namespace phonemenet {
 
-std::string subject_mode_name(SubjectMode mode) { return mode == SubjectMode::kMulti ? "multi" : "single"; }
+std::string subject_mode_name(SubjectMode mode) {
+  return mode == SubjectMode::kMulti ? "multi" : "single";
+}
 
 SubjectMode parse_subject_mode(const std::string& name) {
   if (name == "single") return SubjectMode::kSingle;
@@ -13,7 +15,9 @@ SubjectMode parse_subject_mode(const std::string& name) {
   TORCH_CHECK(false, "unknown model mode '", name, "' (expected single or multi)");
 }
 
-std::string loss_reduction_name(LossReduction r) { return r == LossReduction::kElementMean ? "element_mean" : "frame_sum"; }
+std::string loss_reduction_name(LossReduction r) {
+  return r == LossReduction::kElementMean ? "element_mean" : "frame_sum";
+}
 
 LossReduction parse_loss_reduction(const std::string& name) {
   if (name == "frame_sum") return LossReduction::kFrameSum;
@@ -23,7 +27,8 @@ LossReduction parse_loss_reduction(const std::string& name) {
 
 namespace phonemenet_detail {
 
-torch::Tensor frame_mask(const torch::Tensor& frame_lengths, int64_t batch, int64_t frames, torch::Device device) {
+torch::Tensor frame_mask(const torch::Tensor& frame_lengths, int64_t batch, int64_t frames,
+                         torch::Device device) {
   if (!frame_lengths.defined())
     return torch::ones({batch, frames}, torch::TensorOptions().dtype(torch::kBool).device(device));
   host_lengths(frame_lengths, batch, frames);
@@ -35,24 +40,25 @@ torch::Tensor reduce_squared(const torch::Tensor& diff2, const torch::Tensor& ma
   torch::Tensor m = mask.to(diff2.dtype()).unsqueeze(2);
   torch::Tensor total = (diff2 * m).sum();
   torch::Tensor frames = m.sum().clamp_min(1.0);
-  return r == LossReduction::kFrameSum ? total / frames : total / (frames * static_cast<double>(diff2.size(2)));
+  return r == LossReduction::kFrameSum ? total / frames
+                                       : total / (frames * static_cast<double>(diff2.size(2)));
 }
 
 void check_same(const char* field, int64_t mine, int64_t theirs) {
-  TORCH_CHECK(mine == theirs, "load_vqvae: stage-1 model has ", field, " = ", theirs, " but this model expects ",
-              mine);
+  TORCH_CHECK(mine == theirs, "load_vqvae: stage-1 model has ", field, " = ", theirs,
+              " but this model expects ", mine);
 }
 
 }  // namespace phonemenet_detail
 
 std::vector<std::pair<std::string, torch::Tensor>> PhonemeNetLosses::named() const {
-  return {{"total", total}, {"motion", motion}, {"feature", feature},
+  return {{"total", total},         {"motion", motion},     {"feature", feature},
           {"kl_global", kl_global}, {"kl_local", kl_local}, {"kl", kl}};
 }
 
 std::vector<std::pair<std::string, torch::Tensor>> VqVaeLosses::named() const {
-  return {{"total", total}, {"recon", recon}, {"vq", vq}, {"commit", commit}, {"codebook", codebook},
-          {"perplexity", perplexity}};
+  return {{"total", total},   {"recon", recon},       {"vq", vq},
+          {"commit", commit}, {"codebook", codebook}, {"perplexity", perplexity}};
 }
 
 PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tensor& target,
@@ -80,15 +86,17 @@ PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tenso
   return l;
 }
 
-VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target, const torch::Tensor& frame_lengths,
-                       double quant_weight) {
-  TORCH_CHECK(out.recon.defined() && target.sizes() == out.recon.sizes(), "vqvae_loss: target ", target.sizes(),
-              " does not match the reconstruction");
+VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target,
+                       const torch::Tensor& frame_lengths, double quant_weight) {
+  TORCH_CHECK(out.recon.defined() && target.sizes() == out.recon.sizes(), "vqvae_loss: target ",
+              target.sizes(), " does not match the reconstruction");
   const int64_t batch = target.size(0), frames = target.size(1);
-  torch::Tensor mask =
-      phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device()).to(target.dtype()).unsqueeze(2);
+  torch::Tensor mask = phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device())
+                           .to(target.dtype())
+                           .unsqueeze(2);
   VqVaeLosses l;
-  l.recon = ((out.recon - target).abs() * mask).sum() / (mask.sum() * static_cast<double>(target.size(2))).clamp_min(1.0);
+  l.recon = ((out.recon - target).abs() * mask).sum() /
+            (mask.sum() * static_cast<double>(target.size(2))).clamp_min(1.0);
   l.vq = out.quant.loss;
   l.commit = out.quant.commit_loss;
   l.codebook = out.quant.codebook_loss;
@@ -97,7 +105,9 @@ VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target, cons
   return l;
 }
 
-PhonemeNetImpl::PhonemeNetImpl(PhonemeNetOptions o) : options(std::move(o)) { reset(); }
+PhonemeNetImpl::PhonemeNetImpl(PhonemeNetOptions o) : options(std::move(o)) {
+  reset();
+}
 
 void PhonemeNetImpl::reset() {
   PhonemeNetOptions& o = options;
@@ -139,7 +149,8 @@ void PhonemeNetImpl::load_vqvae(const VqVae& stage1) {
 
 ModulationOutput PhonemeNetImpl::condition(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                                            const torch::Tensor& durations, const torch::Tensor& frame_lengths,
-                                           const torch::Tensor& subject, LatentMode mode, double temperature) {
+                                           const torch::Tensor& subject, LatentMode mode,
+                                           double temperature) {
   TextEncoderOutput text = text_encoder->encode(phone_ids, phone_lengths);
   AdaptedFrames frames = adapter(text.hidden, phone_lengths, durations, frame_lengths);
   TORCH_CHECK(frames.frames.size(1) >= 1, "durations give no frames");
@@ -162,8 +173,8 @@ PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const t
   ModulationOutput cond =
       condition(phone_ids, phone_lengths, durations, frame_lengths, subject, LatentMode::kPosterior, 1.0);
   const int64_t batch = target.size(0), frames = target.size(1);
-  TORCH_CHECK(cond.hidden.size(0) == batch && cond.hidden.size(1) == frames, "durations give ", cond.hidden.size(1),
-              " frames (longest item) but target has ", frames);
+  TORCH_CHECK(cond.hidden.size(0) == batch && cond.hidden.size(1) == frames, "durations give ",
+              cond.hidden.size(1), " frames (longest item) but target has ", frames);
   PhonemeNetOutput out;
   out.frame_mask = lengths_to_mask(frame_lengths, frames).to(target.device());
   out.kl_global = cond.kl_global;
@@ -238,8 +249,8 @@ GenerateOutput PhonemeNetImpl::generate(const torch::Tensor& phone_ids, const to
 
 void PhonemeNetImpl::pretty_print(std::ostream& s) const {
   s << "phonemenet::PhonemeNet(mode=" << subject_mode_name(options.mode())
-    << ", use_vq_prior=" << (options.use_vq_prior() ? "true" : "false") << ", kl_weight=" << options.kl_weight()
-    << ")";
+    << ", use_vq_prior=" << (options.use_vq_prior() ? "true" : "false")
+    << ", kl_weight=" << options.kl_weight() << ")";
 }
 
 }  // namespace phonemenet

@@ -92,16 +92,16 @@ PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tenso
 
 /// Stage-1 loss terms (CodeTalker: L1 + quant_weight · VQ).
 struct VqVaeLosses {
-  torch::Tensor total;          ///< recon + quant_weight·vq
-  torch::Tensor recon;          ///< mean |recon − target| over valid elements
-  torch::Tensor vq;             ///< β·commit + codebook
-  torch::Tensor commit;         ///< commitment term (before β)
-  torch::Tensor codebook;       ///< codebook term
-  torch::Tensor perplexity;     ///< no grad, for logging
+  torch::Tensor total;       ///< recon + quant_weight·vq
+  torch::Tensor recon;       ///< mean |recon − target| over valid elements
+  torch::Tensor vq;          ///< β·commit + codebook
+  torch::Tensor commit;      ///< commitment term (before β)
+  torch::Tensor codebook;    ///< codebook term
+  torch::Tensor perplexity;  ///< no grad, for logging
   std::vector<std::pair<std::string, torch::Tensor>> named() const;
 };
-VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target, const torch::Tensor& frame_lengths,
-                       double quant_weight = 1.0);
+VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target,
+                       const torch::Tensor& frame_lengths, double quant_weight = 1.0);
 
 /// Inference settings.
 struct GenerateOptions {

@@ -33,27 +33,29 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
                         const torch::Tensor& key_padding, double dropout, bool training) {
   torch::Tensor logits = torch::matmul(q, k.transpose(-2, -1)) * scale;  // [B, H, Tq, Tk]
   if (attn_bias.defined()) {
-    TORCH_CHECK(attn_bias.dim() == 3 || attn_bias.dim() == 4, "attn_bias must be [H, Tq, Tk] or [B, H, Tq, Tk], got ",
-                attn_bias.sizes());
+    TORCH_CHECK(attn_bias.dim() == 3 || attn_bias.dim() == 4,
+                "attn_bias must be [H, Tq, Tk] or [B, H, Tq, Tk], got ", attn_bias.sizes());
     logits = logits + (attn_bias.dim() == 3 ? attn_bias.unsqueeze(0) : attn_bias);
   }
   const float neg_inf = -std::numeric_limits<float>::infinity();
   if (blocked.defined()) {
     TORCH_CHECK(blocked.dim() == 2 || blocked.dim() == 3, "blocked must be [Tq, Tk] or [B, Tq, Tk], got ",
                 blocked.sizes());
-    logits = logits.masked_fill(blocked.dim() == 2 ? blocked.view({1, 1, blocked.size(0), blocked.size(1)})
-                                                   : blocked.unsqueeze(1),
-                                neg_inf);
+    logits = logits.masked_fill(
+        blocked.dim() == 2 ? blocked.view({1, 1, blocked.size(0), blocked.size(1)}) : blocked.unsqueeze(1),
+        neg_inf);
   }
   if (key_padding.defined()) {
-    TORCH_CHECK(key_padding.dim() == 2 && key_padding.size(0) == q.size(0) && key_padding.size(1) == k.size(2),
-                "key_padding must be [B, Tk] = [", q.size(0), ", ", k.size(2), "], got ", key_padding.sizes());
+    TORCH_CHECK(
+        key_padding.dim() == 2 && key_padding.size(0) == q.size(0) && key_padding.size(1) == k.size(2),
+        "key_padding must be [B, Tk] = [", q.size(0), ", ", k.size(2), "], got ", key_padding.sizes());
     logits = logits.masked_fill(key_padding.view({key_padding.size(0), 1, 1, key_padding.size(1)}), neg_inf);
   }
   torch::Tensor weights = torch::softmax(logits, -1);
   if (blocked.defined() || key_padding.defined() || attn_bias.defined())
     weights = torch::where(torch::isnan(weights), torch::zeros_like(weights), weights);
-  if (dropout > 0 && training) weights = F::dropout(weights, F::DropoutFuncOptions().p(dropout).training(true));
+  if (dropout > 0 && training)
+    weights = F::dropout(weights, F::DropoutFuncOptions().p(dropout).training(true));
   return torch::matmul(weights, v);
 }
 
@@ -65,12 +67,14 @@ torch::Tensor drop(const torch::Tensor& x, double p, bool training) {
 }  // namespace transformer_detail
 
 // ---- MultiheadAttention ----
-MultiheadAttentionImpl::MultiheadAttentionImpl(int64_t c, int64_t h, double p) : channels(c), heads(h), dropout(p) {
+MultiheadAttentionImpl::MultiheadAttentionImpl(int64_t c, int64_t h, double p)
+    : channels(c), heads(h), dropout(p) {
   reset();
 }
 
 void MultiheadAttentionImpl::reset() {
-  TORCH_CHECK(channels >= 1 && heads >= 1 && channels % heads == 0, heads, " heads do not divide width ", channels);
+  TORCH_CHECK(channels >= 1 && heads >= 1 && channels % heads == 0, heads, " heads do not divide width ",
+              channels);
   in_proj_weight = register_parameter("in_proj_weight", torch::empty({3 * channels, channels}));
   in_proj_bias = register_parameter("in_proj_bias", torch::zeros({3 * channels}));
   out_proj = register_module("out_proj", torch::nn::Linear(channels, channels));
@@ -81,8 +85,10 @@ void MultiheadAttentionImpl::reset() {
 AttentionCache MultiheadAttentionImpl::project_kv(const torch::Tensor& key, const torch::Tensor& value) {
   using transformer_detail::split_heads;
   const int64_t c = channels;
-  torch::Tensor k = torch::nn::functional::linear(key, in_proj_weight.slice(0, c, 2 * c), in_proj_bias.slice(0, c, 2 * c));
-  torch::Tensor v = torch::nn::functional::linear(value, in_proj_weight.slice(0, 2 * c), in_proj_bias.slice(0, 2 * c));
+  torch::Tensor k =
+      torch::nn::functional::linear(key, in_proj_weight.slice(0, c, 2 * c), in_proj_bias.slice(0, c, 2 * c));
+  torch::Tensor v =
+      torch::nn::functional::linear(value, in_proj_weight.slice(0, 2 * c), in_proj_bias.slice(0, 2 * c));
   return {split_heads(k, heads), split_heads(v, heads)};
 }
 
@@ -91,19 +97,20 @@ torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& query, const A
                                              const torch::Tensor& key_padding) {
   using transformer_detail::merge_heads;
   using transformer_detail::split_heads;
-  TORCH_CHECK(query.dim() == 3 && query.size(2) == channels, "attention expects query [B, Tq, ", channels, "], got ",
-              query.sizes());
+  TORCH_CHECK(query.dim() == 3 && query.size(2) == channels, "attention expects query [B, Tq, ", channels,
+              "], got ", query.sizes());
   torch::Tensor q = torch::nn::functional::linear(query, in_proj_weight.slice(0, 0, channels),
                                                   in_proj_bias.slice(0, 0, channels));
   const double scale = 1.0 / std::sqrt(static_cast<double>(channels / heads));
-  torch::Tensor out = transformer_detail::attention(split_heads(q, heads), kv.keys, kv.values, scale, attn_bias,
-                                                    blocked, key_padding, dropout, is_training());
+  torch::Tensor out = transformer_detail::attention(split_heads(q, heads), kv.keys, kv.values, scale,
+                                                    attn_bias, blocked, key_padding, dropout, is_training());
   return out_proj(merge_heads(out));
 }
 
 torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
                                               const torch::Tensor& value, const torch::Tensor& attn_bias,
-                                              const torch::Tensor& blocked, const torch::Tensor& key_padding) {
+                                              const torch::Tensor& blocked,
+                                              const torch::Tensor& key_padding) {
   return attend(query, project_kv(key, value), attn_bias, blocked, key_padding);
 }
 
@@ -124,7 +131,8 @@ void TransformerDecoderLayerImpl::reset() {
 }
 
 torch::Tensor TransformerDecoderLayerImpl::feed_forward_and_norms(
-    torch::Tensor x, const torch::Tensor& self_out, const std::function<torch::Tensor(const torch::Tensor&)>& cross) {
+    torch::Tensor x, const torch::Tensor& self_out,
+    const std::function<torch::Tensor(const torch::Tensor&)>& cross) {
   using transformer_detail::drop;
   const bool tr = is_training();
   x = norm1(x + drop(self_out, dropout, tr));
@@ -134,7 +142,8 @@ torch::Tensor TransformerDecoderLayerImpl::feed_forward_and_norms(
 }
 
 torch::Tensor TransformerDecoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& memory,
-                                                   const torch::Tensor& self_bias, const torch::Tensor& memory_blocked,
+                                                   const torch::Tensor& self_bias,
+                                                   const torch::Tensor& memory_blocked,
                                                    const torch::Tensor& self_padding,
                                                    const torch::Tensor& memory_padding) {
   torch::Tensor self_out = self_attn(x, x, x, self_bias, torch::Tensor(), self_padding);
@@ -150,7 +159,8 @@ DecoderLayerCache TransformerDecoderLayerImpl::start(const torch::Tensor& memory
 }
 
 torch::Tensor TransformerDecoderLayerImpl::step(const torch::Tensor& x, DecoderLayerCache& cache,
-                                                const torch::Tensor& self_bias, const torch::Tensor& memory_blocked,
+                                                const torch::Tensor& self_bias,
+                                                const torch::Tensor& memory_blocked,
                                                 const torch::Tensor& memory_padding) {
   TORCH_CHECK(x.dim() == 3 && x.size(1) == 1, "decoder step expects x [B, 1, C], got ", x.sizes());
   AttentionCache kv = self_attn->project_kv(x, x);
@@ -183,7 +193,8 @@ void TransformerEncoderLayerImpl::reset() {
 torch::Tensor TransformerEncoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& padding) {
   using transformer_detail::drop;
   const bool tr = is_training();
-  torch::Tensor y = norm1(x + drop(self_attn(x, x, x, torch::Tensor(), torch::Tensor(), padding), dropout, tr));
+  torch::Tensor y =
+      norm1(x + drop(self_attn(x, x, x, torch::Tensor(), torch::Tensor(), padding), dropout, tr));
   torch::Tensor h = linear2(drop(torch::relu(linear1(y)), dropout, tr));
   return norm2(y + drop(h, dropout, tr));
 }
@@ -195,41 +206,52 @@ TransformerEncoderImpl::TransformerEncoderImpl(int64_t n, int64_t c, int64_t h, 
 
 void TransformerEncoderImpl::reset() {
   layers = register_module("layers", torch::nn::ModuleList());
-  for (int64_t i = 0; i < num_layers; ++i) layers->push_back(TransformerEncoderLayer(channels, heads, ffn, dropout));
+  for (int64_t i = 0; i < num_layers; ++i)
+    layers->push_back(TransformerEncoderLayer(channels, heads, ffn, dropout));
 }
 
 torch::Tensor TransformerEncoderImpl::forward(const torch::Tensor& x, const torch::Tensor& padding) {
   torch::Tensor y = x;
-  for (size_t i = 0; i < layers->size(); ++i) y = layers[i]->as<TransformerEncoderLayerImpl>()->forward(y, padding);
+  for (size_t i = 0; i < layers->size(); ++i)
+    y = layers[i]->as<TransformerEncoderLayerImpl>()->forward(y, padding);
   return y;
 }
 
 // ---- CodeTalker blocks ----
 namespace transformer_detail {
 
-CtAttentionImpl::CtAttentionImpl(int64_t c, int64_t h, double s) : channels(c), heads(h), scale(s) { reset(); }
+CtAttentionImpl::CtAttentionImpl(int64_t c, int64_t h, double s) : channels(c), heads(h), scale(s) {
+  reset();
+}
 
 void CtAttentionImpl::reset() {
-  TORCH_CHECK(channels >= 1 && heads >= 1 && channels % heads == 0, heads, " heads do not divide width ", channels);
-  to_qkv = register_module("to_qkv", torch::nn::Linear(torch::nn::LinearOptions(channels, 3 * channels).bias(false)));
+  TORCH_CHECK(channels >= 1 && heads >= 1 && channels % heads == 0, heads, " heads do not divide width ",
+              channels);
+  to_qkv = register_module("to_qkv",
+                           torch::nn::Linear(torch::nn::LinearOptions(channels, 3 * channels).bias(false)));
   to_out = register_module("to_out", torch::nn::Linear(channels, channels));
 }
 
 torch::Tensor CtAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
   std::vector<torch::Tensor> qkv = to_qkv(x).chunk(3, -1);
-  torch::Tensor out = attention(split_heads(qkv[0], heads), split_heads(qkv[1], heads), split_heads(qkv[2], heads),
-                                scale, torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
+  torch::Tensor out =
+      attention(split_heads(qkv[0], heads), split_heads(qkv[1], heads), split_heads(qkv[2], heads), scale,
+                torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
   return to_out(merge_heads(out));
 }
 
-CtMlpImpl::CtMlpImpl(int64_t c, int64_t h) : channels(c), hidden(h) { reset(); }
+CtMlpImpl::CtMlpImpl(int64_t c, int64_t h) : channels(c), hidden(h) {
+  reset();
+}
 
 void CtMlpImpl::reset() {
   l1 = register_module("l1", torch::nn::Linear(channels, hidden));
   l2 = register_module("l2", torch::nn::Linear(hidden, channels));
 }
 
-torch::Tensor CtMlpImpl::forward(const torch::Tensor& x) { return l2(gelu_tanh(l1(x))); }
+torch::Tensor CtMlpImpl::forward(const torch::Tensor& x) {
+  return l2(gelu_tanh(l1(x)));
+}
 
 CtNormImpl::CtNormImpl(int64_t c, int64_t h, double s, int64_t m)
     : channels(c), heads(h), mlp_hidden(m), scale(s) {
@@ -254,7 +276,9 @@ CtResidualImpl::CtResidualImpl(int64_t c, int64_t h, double s, int64_t m)
   reset();
 }
 
-void CtResidualImpl::reset() { fn = register_module("fn", CtNorm(channels, heads, scale, mlp_hidden)); }
+void CtResidualImpl::reset() {
+  fn = register_module("fn", CtNorm(channels, heads, scale, mlp_hidden));
+}
 
 }  // namespace transformer_detail
 

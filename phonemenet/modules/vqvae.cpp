@@ -14,17 +14,22 @@ namespace vqvae_detail {
 
 namespace F = torch::nn::functional;
 
-LinearEmbeddingImpl::LinearEmbeddingImpl(int64_t in, int64_t out) : in_features(in), out_features(out) { reset(); }
-void LinearEmbeddingImpl::reset() { net = register_module("net", torch::nn::Linear(in_features, out_features)); }
+LinearEmbeddingImpl::LinearEmbeddingImpl(int64_t in, int64_t out) : in_features(in), out_features(out) {
+  reset();
+}
+void LinearEmbeddingImpl::reset() {
+  net = register_module("net", torch::nn::Linear(in_features, out_features));
+}
 
 void check_options(const VqVaeOptions& o) {
   TORCH_CHECK(o.vertices() >= 1, "vqvae.vertices must be >= 1, got ", o.vertices());
   TORCH_CHECK(o.hidden() >= 2 && o.heads() >= 1 && o.hidden() % o.heads() == 0, "vqvae: ", o.heads(),
               " heads do not divide hidden ", o.hidden());
-  TORCH_CHECK(o.face_quan_num() >= 1 && o.resolved_code_dim() >= 1, "vqvae: face_quan_num ", o.face_quan_num(),
-              " and code_dim ", o.resolved_code_dim(), " must be >= 1");
+  TORCH_CHECK(o.face_quan_num() >= 1 && o.resolved_code_dim() >= 1, "vqvae: face_quan_num ",
+              o.face_quan_num(), " and code_dim ", o.resolved_code_dim(), " must be >= 1");
   TORCH_CHECK(o.n_embed() >= 2, "vqvae.n_embed must be >= 2, got ", o.n_embed());
-  TORCH_CHECK(o.layers() >= 0 && o.mlp() >= 1, "vqvae: layers ", o.layers(), " / mlp ", o.mlp(), " out of range");
+  TORCH_CHECK(o.layers() >= 0 && o.mlp() >= 1, "vqvae: layers ", o.layers(), " / mlp ", o.mlp(),
+              " out of range");
 }
 
 double attention_scale(const VqVaeOptions& o) {
@@ -44,8 +49,8 @@ torch::Tensor conv_block(torch::nn::Conv1d conv, const torch::Tensor& x, const t
 // The positional term: CodeTalker's constant [0, 1, 0, 1, ...] or true sinusoids over time.
 torch::Tensor add_position(const torch::Tensor& x, const VqVaeOptions& o, bool training) {
   const int64_t t = x.size(1), c = x.size(2);
-  torch::Tensor pe = o.codetalker_compat() ? sinusoidal_positions(1, c, x.device())
-                                           : sinusoidal_positions(t, c, x.device());
+  torch::Tensor pe =
+      o.codetalker_compat() ? sinusoidal_positions(1, c, x.device()) : sinusoidal_positions(t, c, x.device());
   torch::Tensor y = x + pe.unsqueeze(0).to(x.dtype());
   if (o.dropout() > 0 && training) y = F::dropout(y, F::DropoutFuncOptions().p(o.dropout()).training(true));
   return y;
@@ -73,7 +78,8 @@ void VectorQuantizerImpl::reset() {
 }
 
 QuantizerOutput VectorQuantizerImpl::forward(const torch::Tensor& z, const torch::Tensor& token_mask) {
-  TORCH_CHECK(z.dim() == 3 && z.size(2) == code_dim, "quantizer expects z [B, N, ", code_dim, "], got ", z.sizes());
+  TORCH_CHECK(z.dim() == 3 && z.size(2) == code_dim, "quantizer expects z [B, N, ", code_dim, "], got ",
+              z.sizes());
   const int64_t batch = z.size(0), tokens = z.size(1);
   const torch::Tensor& e = embedding->weight;
   torch::Tensor flat = z.reshape({-1, code_dim});
@@ -92,7 +98,8 @@ QuantizerOutput VectorQuantizerImpl::forward(const torch::Tensor& z, const torch
   {
     torch::NoGradGuard no_grad;
     torch::Tensor w = m.reshape({-1});
-    out.usage = torch::zeros({n_embed}, z.options().dtype(torch::kFloat)).index_add_(0, indices, w.to(torch::kFloat));
+    out.usage =
+        torch::zeros({n_embed}, z.options().dtype(torch::kFloat)).index_add_(0, indices, w.to(torch::kFloat));
     torch::Tensor p = out.usage / out.usage.sum().clamp_min(1.0);
     out.perplexity = torch::exp(-(p * torch::log(p + 1e-10)).sum());
   }
@@ -111,7 +118,9 @@ torch::Tensor VectorQuantizerImpl::lookup(const torch::Tensor& indices) {
 }
 
 // ---- Encoder ----
-VqEncoderImpl::VqEncoderImpl(VqVaeOptions o) : options(std::move(o)) { reset(); }
+VqEncoderImpl::VqEncoderImpl(VqVaeOptions o) : options(std::move(o)) {
+  reset();
+}
 
 void VqEncoderImpl::reset() {
   const VqVaeOptions& o = options;
@@ -126,11 +135,13 @@ void VqEncoderImpl::reset() {
   block->push_back(conv);
   squasher->push_back(block);
   encoder_linear_embedding = register_module("encoder_linear_embedding", vqvae_detail::LinearEmbedding(h, h));
-  encoder_transformer = register_module(
-      "encoder_transformer", CtTransformer(o.layers(), h, o.heads(), o.mlp(), vqvae_detail::attention_scale(o)));
+  encoder_transformer =
+      register_module("encoder_transformer",
+                      CtTransformer(o.layers(), h, o.heads(), o.mlp(), vqvae_detail::attention_scale(o)));
   if (o.has_code_projection())
-    encoder_linear_embedding_post = register_module(
-        "encoder_linear_embedding_post", vqvae_detail::LinearEmbedding(h, o.face_quan_num() * o.resolved_code_dim()));
+    encoder_linear_embedding_post =
+        register_module("encoder_linear_embedding_post",
+                        vqvae_detail::LinearEmbedding(h, o.face_quan_num() * o.resolved_code_dim()));
 }
 
 torch::Tensor VqEncoderImpl::forward(const torch::Tensor& deltas, const torch::Tensor& frame_lengths) {
@@ -154,25 +165,30 @@ torch::Tensor VqEncoderImpl::forward(const torch::Tensor& deltas, const torch::T
 }
 
 // ---- Decoder ----
-VqDecoderImpl::VqDecoderImpl(VqVaeOptions o) : options(std::move(o)) { reset(); }
+VqDecoderImpl::VqDecoderImpl(VqVaeOptions o) : options(std::move(o)) {
+  reset();
+}
 
 void VqDecoderImpl::reset() {
   const VqVaeOptions& o = options;
   vqvae_detail::check_options(o);
   const int64_t h = o.hidden();
   if (o.has_code_projection())
-    decoder_linear_embedding_pre = register_module(
-        "decoder_linear_embedding_pre", vqvae_detail::LinearEmbedding(o.face_quan_num() * o.resolved_code_dim(), h));
+    decoder_linear_embedding_pre =
+        register_module("decoder_linear_embedding_pre",
+                        vqvae_detail::LinearEmbedding(o.face_quan_num() * o.resolved_code_dim(), h));
   expander = register_module("expander", torch::nn::ModuleList());
   conv = torch::nn::Conv1d(torch::nn::Conv1dOptions(h, h, 5));
   torch::nn::ModuleList block;
   block->push_back(conv);
   expander->push_back(block);
   decoder_linear_embedding = register_module("decoder_linear_embedding", vqvae_detail::LinearEmbedding(h, h));
-  decoder_transformer = register_module(
-      "decoder_transformer", CtTransformer(o.layers(), h, o.heads(), o.mlp(), vqvae_detail::attention_scale(o)));
-  vertice_map_reverse = register_module(
-      "vertice_map_reverse", torch::nn::Linear(torch::nn::LinearOptions(h, o.vertices() * 3).bias(o.output_bias())));
+  decoder_transformer =
+      register_module("decoder_transformer",
+                      CtTransformer(o.layers(), h, o.heads(), o.mlp(), vqvae_detail::attention_scale(o)));
+  vertice_map_reverse =
+      register_module("vertice_map_reverse",
+                      torch::nn::Linear(torch::nn::LinearOptions(h, o.vertices() * 3).bias(o.output_bias())));
 }
 
 torch::Tensor VqDecoderImpl::forward(const torch::Tensor& features, const torch::Tensor& frame_lengths) {
@@ -194,7 +210,9 @@ torch::Tensor VqDecoderImpl::forward(const torch::Tensor& features, const torch:
 }
 
 // ---- VqVae ----
-VqVaeImpl::VqVaeImpl(VqVaeOptions o) : options(std::move(o)) { reset(); }
+VqVaeImpl::VqVaeImpl(VqVaeOptions o) : options(std::move(o)) {
+  reset();
+}
 
 void VqVaeImpl::reset() {
   encoder = register_module("encoder", VqEncoder(options));
@@ -222,8 +240,8 @@ QuantizerOutput VqVaeImpl::quantize(const torch::Tensor& z, const torch::Tensor&
 
 torch::Tensor VqVaeImpl::decode(const torch::Tensor& z_q, const torch::Tensor& frame_lengths) {
   const int64_t f = options.face_quan_num();
-  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == code_dim(), "decode expects z_q [B, T·", f,
-              ", ", code_dim(), "], got ", z_q.sizes());
+  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == code_dim(),
+              "decode expects z_q [B, T·", f, ", ", code_dim(), "], got ", z_q.sizes());
   return decoder(z_q.reshape({z_q.size(0), z_q.size(1) / f, f * code_dim()}), frame_lengths);
 }
 
@@ -246,14 +264,17 @@ void VqVaeImpl::set_frozen(bool frozen) {
   if (frozen) torch::nn::Module::train(false);
 }
 
-void VqVaeImpl::train(bool on) { torch::nn::Module::train(on && !frozen_); }
+void VqVaeImpl::train(bool on) {
+  torch::nn::Module::train(on && !frozen_);
+}
 
 void VqVaeImpl::pretty_print(std::ostream& s) const {
   const VqVaeOptions& o = options;
   s << "phonemenet::VqVae(vertices=" << o.vertices() << ", hidden=" << o.hidden() << ", layers=" << o.layers()
     << ", heads=" << o.heads() << ", mlp=" << o.mlp() << ", codes/frame=" << o.face_quan_num()
     << ", code_dim=" << o.resolved_code_dim() << ", n_embed=" << o.n_embed()
-    << ", codetalker_compat=" << (o.codetalker_compat() ? "true" : "false") << (frozen_ ? ", frozen" : "") << ")";
+    << ", codetalker_compat=" << (o.codetalker_compat() ? "true" : "false") << (frozen_ ? ", frozen" : "")
+    << ")";
 }
 
 // ---- CodeUsage ----
@@ -268,7 +289,9 @@ double CodeUsage::perplexity() const {
   return std::exp(-(p * torch::log(p + 1e-10)).sum().item<double>());
 }
 
-int64_t CodeUsage::used_codes() const { return counts.defined() ? (counts > 0).sum().item<int64_t>() : 0; }
+int64_t CodeUsage::used_codes() const {
+  return counts.defined() ? (counts > 0).sum().item<int64_t>() : 0;
+}
 
 double CodeUsage::used_fraction() const {
   return counts.defined() && counts.numel() > 0 ? static_cast<double>(used_codes()) / counts.numel() : 0.0;

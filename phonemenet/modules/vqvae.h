@@ -41,7 +41,9 @@ struct VqVaeOptions {
   /// code_dim, or hidden / face_quan_num when code_dim is 0.
   int64_t resolved_code_dim() const { return code_dim_ > 0 ? code_dim_ : hidden_ / face_quan_num_; }
   /// Whether the BIWI-style projections exist (asked for, or needed because F·d != hidden).
-  bool has_code_projection() const { return code_projection_ || resolved_code_dim() * face_quan_num_ != hidden_; }
+  bool has_code_projection() const {
+    return code_projection_ || resolved_code_dim() * face_quan_num_ != hidden_;
+  }
   /// Mesh vertices V (input width V·3). Paper: 7,474 (single subject), ICT face area 9,409 (multi).
   TORCH_ARG(int64_t, vertices);
   /// Width of the convolutions and transformers (paper 384; CodeTalker 1024).
@@ -75,7 +77,6 @@ struct VqVaeOptions {
   TORCH_ARG(bool, output_bias) = true;
   /// Longest sequence accepted, in frames (longer input: one error naming both numbers).
   TORCH_ARG(int64_t, max_frames) = 3600;
-
 };
 
 /// What the quantizer returns for z [B, N, d].
@@ -130,8 +131,8 @@ class VqEncoderImpl : public torch::nn::Cloneable<VqEncoderImpl> {
   vqvae_detail::LinearEmbedding encoder_linear_embedding{nullptr};
   CtTransformer encoder_transformer{nullptr};
   vqvae_detail::LinearEmbedding encoder_linear_embedding_post{nullptr};  // only with code projection
-  torch::nn::Linear mapping{nullptr};  // = vertice_mapping[0]
-  torch::nn::Conv1d conv{nullptr};     // = squasher[0][0]
+  torch::nn::Linear mapping{nullptr};                                    // = vertice_mapping[0]
+  torch::nn::Conv1d conv{nullptr};                                       // = squasher[0][0]
 };
 TORCH_MODULE(VqEncoder);
 
@@ -144,7 +145,7 @@ class VqDecoderImpl : public torch::nn::Cloneable<VqDecoderImpl> {
   torch::Tensor forward(const torch::Tensor& features, const torch::Tensor& frame_lengths);
   VqVaeOptions options;
   vqvae_detail::LinearEmbedding decoder_linear_embedding_pre{nullptr};  // only with code projection
-  torch::nn::ModuleList expander{nullptr};  // 0.0: Conv1d(hidden, hidden, 5)
+  torch::nn::ModuleList expander{nullptr};                              // 0.0: Conv1d(hidden, hidden, 5)
   vqvae_detail::LinearEmbedding decoder_linear_embedding{nullptr};
   CtTransformer decoder_transformer{nullptr};
   torch::nn::Linear vertice_map_reverse{nullptr};
@@ -198,9 +199,9 @@ TORCH_MODULE(VqVae);
 struct CodeUsage {
   torch::Tensor counts;  ///< [n_embed] float64 accumulated token counts
   void add(const torch::Tensor& usage);
-  double perplexity() const;      ///< exp(entropy) of the accumulated distribution
-  int64_t used_codes() const;     ///< codes with a count > 0
-  double used_fraction() const;   ///< used_codes / n_embed
+  double perplexity() const;     ///< exp(entropy) of the accumulated distribution
+  int64_t used_codes() const;    ///< codes with a count > 0
+  double used_fraction() const;  ///< used_codes / n_embed
 };
 
 }  // namespace phonemenet

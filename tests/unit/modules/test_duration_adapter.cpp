@@ -84,8 +84,8 @@ TEST(DurationAdapter, BatchedMatchesSingleAndPadsWithZeros) {
     EXPECT_TRUE(torch::equal(out.frame_lengths, lengths_of({6, 5})));
     EXPECT_TRUE(torch::equal(out.mask[1], torch::tensor({1, 1, 1, 1, 1, 0}).to(torch::kBool)));
     EXPECT_TRUE(torch::allclose(out.frames[0], adapter->forward_single(h[0], d[0])));
-    EXPECT_TRUE(
-        torch::allclose(out.frames[1].slice(0, 0, 5), adapter->forward_single(h[1].slice(0, 0, 2), d[1].slice(0, 0, 2))));
+    EXPECT_TRUE(torch::allclose(out.frames[1].slice(0, 0, 5),
+                                adapter->forward_single(h[1].slice(0, 0, 2), d[1].slice(0, 0, 2))));
     EXPECT_EQ(out.frames[1][5].abs().sum().item<float>(), 0.f);
   }
 }
@@ -97,9 +97,10 @@ TEST(DurationAdapter, BadInputNamesTheValues) {
                        "durations[1] = -2 is negative");
   PN_EXPECT_THROW_WITH(adapter->forward_single(h, torch::tensor({1, 2}, torch::kLong)), c10::Error,
                        "durations must be [S] = [3]");
-  PN_EXPECT_THROW_WITH(adapter->forward_single(h, torch::tensor({1.f, 2.f, 3.f})), c10::Error, "must be an integral tensor");
-  PN_EXPECT_THROW_WITH(adapter->forward_single_checked(h, torch::tensor({1, 2, 3}, torch::kLong), 7), c10::Error,
-                       "durations sum to 6 frames but 7 frames were expected");
+  PN_EXPECT_THROW_WITH(adapter->forward_single(h, torch::tensor({1.f, 2.f, 3.f})), c10::Error,
+                       "must be an integral tensor");
+  PN_EXPECT_THROW_WITH(adapter->forward_single_checked(h, torch::tensor({1, 2, 3}, torch::kLong), 7),
+                       c10::Error, "durations sum to 6 frames but 7 frames were expected");
   torch::Tensor hb = torch::randn({2, 3, 2});
   torch::Tensor db = torch::tensor({1, 1, 1, 2, 2, 5}, torch::kLong).view({2, 3});
   PN_EXPECT_THROW_WITH(adapter(hb, lengths_of({3, 2}), db, torch::Tensor()), c10::Error,

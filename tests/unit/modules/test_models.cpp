@@ -92,7 +92,8 @@ TEST(VqVae, ShapesKeysAndQuantizerPicksNearestCode) {
   torch::Tensor e = vq->quantize_->embedding->weight;
   torch::Tensor d = (o.z_e.unsqueeze(2) - e.view({1, 1, 16, 8})).pow(2).sum(-1);
   EXPECT_TRUE(torch::equal(d.argmin(-1), o.quant.indices));
-  EXPECT_TRUE(torch::allclose(o.quant.z_q, e.index_select(0, o.quant.indices.flatten()).view({2, 28, 8}), 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(o.quant.z_q, e.index_select(0, o.quant.indices.flatten()).view({2, 28, 8}),
+                              1e-5, 1e-6));
   EXPECT_NEAR(o.quant.usage.sum().item<double>(), 56.0, 1e-6);
   EXPECT_GE(o.quant.perplexity.item<double>(), 1.0);
   bool has_key = false;
