@@ -1,12 +1,41 @@
-# Quickstart: the synthetic multi-subject corpus written by
+# Quickstart: the synthetic multi-subject corpus, small enough to train both stages on 2 CPU cores
+# in minutes:
 #   phonemenet data synth --out data/quickstart --kind multi --subjects 4 --sentences 12
+#   phonemenet train --config experiments/quickstart.yaml --stage vqvae
+#   phonemenet train --config experiments/quickstart.yaml --stage phonemenet
+#   phonemenet plot runs/quickstart
+# (add --set data.root=DIR --set run.dir=DIR to use other folders; both stages share run.dir).
 data:
   root: data/quickstart
   format: arkit
   rig: procedural
   fps: 30
   max_frames: 150
-  split_file: data/quickstart/splits.yaml   # the generator's held-out sentences
+  split_ratios: [0.75, 0.125, 0.125]   # 12 sentences: 9 train, 2 val, 1 test
+train:
+  vqvae:
+    epochs: 60
+    optimizer: adamw
+    lr: 1.0e-3
+    weight_decay: 0.01
+    schedule: cosine
+    warmup_steps: 20
+    min_lr: 1.0e-4
+    clip: 1.0
+    batch_size: 1
+    val_every: 5
+    log_every: 10
+  phonemenet:
+    epochs: 40
+    optimizer: adam
+    lr: 5.0e-4
+    schedule: cosine
+    warmup_steps: 50
+    min_lr: 1.0e-5
+    clip: 1.0
+    batch_size: 1
+    val_every: 5
+    log_every: 10
 run:
   dir: runs/quickstart
   seed: 0

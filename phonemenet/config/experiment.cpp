@@ -69,11 +69,14 @@ ExperimentConfig experiment_from_source(const ConfigSource& source) {
   }
   {
     ConfigReader model = root.section("model");
+    cfg.train.vqvae_run = model.get<std::string>("vqvae_run", "");  // stage 2: the stage-1 run
     cfg.model = model_config_from(model);
   }
   {
     ConfigReader train = root.section("train");
-    train.finish();  // keys arrive with the trainers (config/train_config.h)
+    const std::string vqvae_run = cfg.train.vqvae_run;
+    cfg.train = train_config_from(train);
+    cfg.train.vqvae_run = vqvae_run;
   }
   {
     ConfigReader run = root.section("run");

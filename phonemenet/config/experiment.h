@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "phonemenet/config/model_config.h"
+#include "phonemenet/config/train_config.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/runtime.h"
 
@@ -39,13 +40,10 @@ struct DataConfig {
   std::vector<std::string> subjects;  ///< only these subjects; empty = all
 };
 
-/// `train:` read by the trainers (config/train_config.h); empty until they land.
-struct TrainConfig {};
-
 struct ExperimentConfig {
   DataConfig data;
   ModelConfig model;
-  TrainConfig train;
+  TrainConfig train;  ///< train: (and model.vqvae_run in train.vqvae_run)
   RunConfig run;
   std::string source_file;    ///< the file the user gave ("" when built from text)
   std::string resolved_yaml;  ///< every key with defaults filled in

@@ -1,2 +1,2 @@
 # train/ sources, relative to phonemenet/train/.
-list(APPEND PHONEMENET_TRAIN_SOURCES)
+list(APPEND PHONEMENET_TRAIN_SOURCES checkpoint.cpp trainer.cpp)

@@ -1,0 +1,96 @@
+#pragma once
+/// `train:` the trainers' settings, one section per stage (train/trainer.h runs them):
+///
+///   train:
+///     workers: 0                  # reserved for background batch loading (0 = calling thread)
+///     vqvae:                      # stage 1 (CodeTalker defaults: AdamW 1e-4, StepLR 20/0.5)
+///       epochs: 200
+///       optimizer: adamw          # adam | adamw
+///       lr: 1.0e-4
+///       weight_decay: 0.01        # AdamW's PyTorch default (CodeTalker passes none)
+///       betas: [0.9, 0.999]
+///       eps: 1.0e-8
+///       schedule: step            # constant | step | cosine (linear warm-up + cosine decay)
+///       warmup_steps: 0           # linear warm-up from 0 (any schedule)
+///       step_size: 20             # step: epochs between decays
+///       step_gamma: 0.5           # step: factor per decay
+///       min_lr: 0                 # cosine: floor
+///       clip: 0                   # max global gradient L2 norm; 0 = no clipping
+///       batch_size: 1
+///       shuffle: true
+///       val_every: 10             # epochs between validations (the last epoch always validates)
+///       checkpoint_every: 0       # epochs between kept `epoch_NNNN.pt` checkpoints; 0 = none
+///       checkpoint_steps: 0       # also rewrite `last.pt` every N optimizer steps (mid-epoch resume)
+///       log_every: 10             # steps between `step` lines in metrics.jsonl
+///       max_steps: 0              # stop after N optimizer steps in total; 0 = run all epochs
+///       recon_loss: l1            # vqvae: l1 | mse on the deltas
+///       quant_loss_weight: 1.0    # vqvae: weight of the VQ loss
+///     phonemenet:                 # stage 2 (paper: Adam 0.9/0.999, eps 1e-8, no decay, warm-up+cosine)
+///       ... same keys ...
+///       motion_weight: 1.0        # phonemenet: weight of the per-vertex term of Eq. 7
+///       feature_weight: 1.0       # phonemenet: weight of ||sg(z_q) - z_hat||^2 of Eq. 7
+///       kl_weight: 0.001          # phonemenet: gamma of Eq. 10
+///
+/// Keys that may change on `--resume` (everything else must equal the run's stored config):
+/// `safe_resume_keys()`.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "phonemenet/core/config.h"
+
+namespace phonemenet {
+
+/// Optimiser, schedule and loop settings of one stage.
+struct StageTrainConfig {
+  int epochs = 100;                          ///< passes over the training split
+  std::string optimizer = "adam";            ///< adam | adamw
+  double lr = 1e-4;                          ///< peak learning rate
+  double weight_decay = 0.0;                 ///< L2 (adam) or decoupled (adamw) decay
+  std::vector<double> betas = {0.9, 0.999};  ///< Adam betas
+  double eps = 1e-8;                         ///< Adam epsilon
+  std::string schedule = "constant";         ///< constant | step | cosine
+  int64_t warmup_steps = 0;                  ///< linear warm-up steps from lr 0
+  int step_size = 20;                        ///< step schedule: epochs between decays
+  double step_gamma = 0.5;                   ///< step schedule: decay factor
+  double min_lr = 0.0;                       ///< cosine floor
+  double clip = 0.0;                         ///< max gradient norm (global L2); 0 = off
+  int batch_size = 1;                        ///< samples per step (padded with masks when > 1)
+  bool shuffle = true;                       ///< shuffle the training split every epoch
+  int val_every = 1;                         ///< epochs between validations
+  int checkpoint_every = 0;                  ///< epochs between kept checkpoints; 0 = none
+  int checkpoint_steps = 0;                  ///< steps between `last` checkpoints; 0 = epoch ends only
+  int log_every = 10;                        ///< steps between metrics lines
+  int64_t max_steps = 0;                     ///< total optimizer steps limit; 0 = none
+  // Loss weights (each stage reads its own).
+  std::string recon_loss = "l1";   ///< vqvae: l1 | mse
+  double quant_loss_weight = 1.0;  ///< vqvae: VQ loss weight
+  double motion_weight = 1.0;      ///< phonemenet: vertex term weight
+  double feature_weight = 1.0;     ///< phonemenet: feature regularisation weight
+  double kl_weight = 0.001;        ///< phonemenet: gamma (Eq. 10)
+};
+
+/// `train:` both stages.
+struct TrainConfig {
+  StageTrainConfig vqvae;       ///< stage 1
+  StageTrainConfig phonemenet;  ///< stage 2
+  int workers = 0;              ///< reserved: background loading threads
+  std::string vqvae_run;        ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
+};
+
+/// Default stage-1 settings (CodeTalker's VOCASET recipe).
+StageTrainConfig default_vqvae_train_config();
+/// Default stage-2 settings (paper §3.7, multi-subject).
+StageTrainConfig default_phonemenet_train_config();
+
+/// Reads `train:` strictly (calls reader.finish()). `vqvae_run` is not read here (model section).
+TrainConfig train_config_from(ConfigReader& reader);
+/// One stage section with `defaults` for absent keys; `stage` is "vqvae" or "phonemenet".
+StageTrainConfig stage_train_config_from(ConfigReader& reader, const StageTrainConfig& defaults,
+                                         const std::string& stage);
+
+/// Key paths that `--resume` accepts with a changed value (epochs, max_steps, logging and
+/// checkpoint cadence, run.threads, run.device, train.workers).
+const std::vector<std::string>& safe_resume_keys();
+
+}  // namespace phonemenet

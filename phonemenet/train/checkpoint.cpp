@@ -1,0 +1,207 @@
+#include "phonemenet/train/checkpoint.h"
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <ATen/Context.h>
+#include <fcntl.h>
+#include <torch/serialize/input-archive.h>
+#include <torch/serialize/output-archive.h>
+#include <unistd.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <mutex>
+#include <set>
+#include <sstream>
+
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/modules/weights.h"
+
+namespace phonemenet {
+
+namespace checkpoint_detail {
+
+constexpr int64_t kFormatVersion = 1;
+
+void fsync_path(const std::string& path, bool directory) {
+  const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
+}
+
+void flatten_yaml(const YAML::Node& node, const std::string& prefix,
+                  std::map<std::string, std::string>& out) {
+  if (node.IsMap()) {
+    for (const auto& kv : node) {
+      const std::string key = kv.first.as<std::string>();
+      flatten_yaml(kv.second, prefix.empty() ? key : prefix + "." + key, out);
+    }
+    return;
+  }
+  YAML::Emitter e;
+  e << YAML::Flow << node;
+  out[prefix] = e.c_str();
+}
+
+}  // namespace checkpoint_detail
+
+void write_file_atomic(const std::string& path, const std::string& bytes) {
+  namespace fs = std::filesystem;
+  const fs::path p(path);
+  std::error_code ec;
+  if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) throw DataError(tmp + ": cannot open for writing: " + std::strerror(errno));
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const std::string why = std::strerror(errno);
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      throw DataError(tmp + ": write failed: " + why);
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+    ::unlink(tmp.c_str());
+    throw DataError(tmp + ": fsync/close failed: " + std::strerror(errno));
+  }
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
+    throw DataError(path + ": cannot rename the temporary file into place: " + why);
+  }
+  checkpoint_detail::fsync_path(p.has_parent_path() ? p.parent_path().string() : ".", true);
+}
+
+std::map<std::string, std::vector<int64_t>> module_tensor_shapes(const torch::nn::Module& module) {
+  std::map<std::string, std::vector<int64_t>> shapes;
+  for (const auto& kv : module.named_parameters(true)) shapes[kv.key()] = kv.value().sizes().vec();
+  for (const auto& kv : module.named_buffers(true)) shapes[kv.key()] = kv.value().sizes().vec();
+  return shapes;
+}
+
+std::string checkpoint_bytes(const torch::nn::Module& module, const torch::optim::Optimizer* optimizer,
+                             const CheckpointMeta& meta) {
+  torch::serialize::OutputArchive archive;
+  c10::Dict<std::string, at::Tensor> tensors;
+  for (const auto& kv : module.named_parameters(true)) tensors.insert(kv.key(), kv.value().detach().cpu());
+  for (const auto& kv : module.named_buffers(true)) tensors.insert(kv.key(), kv.value().detach().cpu());
+  archive.write("format_version", c10::IValue(checkpoint_detail::kFormatVersion));
+  archive.write("stage", c10::IValue(meta.stage));
+  archive.write("config", c10::IValue(meta.config_yaml));
+  archive.write("state", c10::IValue(meta.state.dump()));
+  archive.write("model", c10::IValue(tensors));
+  if (meta.rng_cpu.defined()) archive.write("rng_cpu", meta.rng_cpu, true);
+  if (meta.rng_cuda.defined()) archive.write("rng_cuda", meta.rng_cuda, true);
+  if (optimizer != nullptr) {
+    torch::serialize::OutputArchive opt(archive.compilation_unit());
+    optimizer->save(opt);
+    archive.write("optimizer", opt);
+  }
+  std::ostringstream out;
+  archive.save_to(out);
+  return out.str();
+}
+
+void save_checkpoint(const std::string& path, const torch::nn::Module& module,
+                     const torch::optim::Optimizer* optimizer, const CheckpointMeta& meta) {
+  write_file_atomic(path, checkpoint_bytes(module, optimizer, meta));
+}
+
+namespace checkpoint_detail {
+
+CheckpointMeta read_meta(torch::serialize::InputArchive& archive, const std::string& path) {
+  CheckpointMeta meta;
+  c10::IValue v;
+  if (!archive.try_read("format_version", v) || v.toInt() != kFormatVersion)
+    throw DataError(path + ": not a phonemenet checkpoint (format_version " + std::to_string(kFormatVersion) +
+                    " expected)");
+  archive.read("stage", v);
+  meta.stage = v.toStringRef();
+  archive.read("config", v);
+  meta.config_yaml = v.toStringRef();
+  archive.read("state", v);
+  meta.state = nlohmann::json::parse(v.toStringRef());
+  torch::Tensor t;
+  if (archive.try_read("rng_cpu", t, true)) meta.rng_cpu = t;
+  torch::Tensor c;
+  if (archive.try_read("rng_cuda", c, true)) meta.rng_cuda = c;
+  return meta;
+}
+
+void open_archive(torch::serialize::InputArchive& archive, const std::string& path) {
+  if (!std::filesystem::is_regular_file(path)) throw DataError(path + ": checkpoint not found");
+  const std::string bytes = read_file_bytes(path);
+  try {
+    archive.load_from(bytes.data(), bytes.size(), torch::Device(torch::kCPU));
+  } catch (const c10::Error& e) {
+    throw DataError(path + ": unreadable checkpoint: " + describe_exception(e));
+  }
+}
+
+}  // namespace checkpoint_detail
+
+CheckpointMeta read_checkpoint_meta(const std::string& path) {
+  torch::serialize::InputArchive archive;
+  checkpoint_detail::open_archive(archive, path);
+  return checkpoint_detail::read_meta(archive, path);
+}
+
+CheckpointMeta load_checkpoint(const std::string& path, torch::nn::Module& module,
+                               torch::optim::Optimizer* optimizer) {
+  torch::serialize::InputArchive archive;
+  checkpoint_detail::open_archive(archive, path);
+  CheckpointMeta meta = checkpoint_detail::read_meta(archive, path);
+  c10::IValue v;
+  archive.read("model", v);
+  std::map<std::string, torch::Tensor> stored;
+  for (const auto& kv : v.toGenericDict()) stored[kv.key().toStringRef()] = kv.value().toTensor();
+
+  std::vector<std::pair<std::string, torch::Tensor>> tensors(stored.begin(), stored.end());
+  load_named_tensors(module, tensors, path);  // names, shapes and dtypes checked; all problems listed
+  if (optimizer != nullptr) {
+    torch::serialize::InputArchive opt;
+    if (!archive.try_read("optimizer", opt)) throw DataError(path + ": checkpoint has no optimizer state");
+    optimizer->load(opt);
+  }
+  return meta;
+}
+
+torch::Tensor get_rng_state(const torch::Device& device) {
+  at::Generator gen =
+      device.is_cpu() ? at::detail::getDefaultCPUGenerator() : at::globalContext().defaultGenerator(device);
+  std::lock_guard<std::mutex> lock(gen.mutex());
+  return gen.get_state();
+}
+
+void set_rng_state(const torch::Device& device, const torch::Tensor& state) {
+  at::Generator gen =
+      device.is_cpu() ? at::detail::getDefaultCPUGenerator() : at::globalContext().defaultGenerator(device);
+  std::lock_guard<std::mutex> lock(gen.mutex());
+  gen.set_state(state);
+}
+
+std::vector<std::string> config_differences(const std::string& yaml_a, const std::string& yaml_b) {
+  std::map<std::string, std::string> a, b;
+  checkpoint_detail::flatten_yaml(YAML::Load(yaml_a), "", a);
+  checkpoint_detail::flatten_yaml(YAML::Load(yaml_b), "", b);
+  std::vector<std::string> diff;
+  for (const auto& [k, v] : a) {
+    auto it = b.find(k);
+    if (it == b.end() || it->second != v) diff.push_back(k);
+  }
+  for (const auto& [k, v] : b)
+    if (a.find(k) == a.end()) diff.push_back(k);
+  std::sort(diff.begin(), diff.end());
+  return diff;
+}
+
+}  // namespace phonemenet

@@ -1,0 +1,510 @@
+#include "phonemenet/train/trainer.h"
+
+#include <spdlog/spdlog.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adam.h>
+#include <torch/optim/adamw.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/log.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/train/checkpoint.h"
+
+namespace phonemenet {
+
+namespace trainer_detail {
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void on_stop_signal(int) {
+  g_stop.store(true);
+}
+
+/// Installs SIGINT/SIGTERM handlers for its lifetime and restores the previous ones.
+class SignalScope {
+ public:
+  explicit SignalScope(bool enabled) : enabled_(enabled) {
+    if (!enabled_) return;
+    old_int_ = std::signal(SIGINT, on_stop_signal);
+    old_term_ = std::signal(SIGTERM, on_stop_signal);
+  }
+  ~SignalScope() {
+    if (!enabled_) return;
+    std::signal(SIGINT, old_int_);
+    std::signal(SIGTERM, old_term_);
+  }
+  SignalScope(const SignalScope&) = delete;
+  SignalScope& operator=(const SignalScope&) = delete;
+
+ private:
+  bool enabled_;
+  void (*old_int_)(int) = SIG_DFL;
+  void (*old_term_)(int) = SIG_DFL;
+};
+
+double nan() {
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+nlohmann::json number_or_null(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+}
+
+std::string checkpoint_dir(const std::string& dir) {
+  return dir + "/checkpoints";
+}
+
+void set_lr(torch::optim::Optimizer& opt, double lr) {
+  for (auto& group : opt.param_groups()) group.options().set_lr(lr);
+}
+
+/// A one-line progress bar with the running loss (redrawn on a TTY, logged every 5 s otherwise).
+class EpochBar {
+ public:
+  EpochBar(std::string label, int64_t total, int64_t done)
+      : label_(std::move(label)),
+        total_(total),
+        start_done_(done),
+        done_(done),
+        tty_(isatty(fileno(stderr)) != 0),
+        start_(std::chrono::steady_clock::now()),
+        last_(start_) {}
+  void update(int64_t done, double loss) {
+    done_ = done;
+    loss_ = loss;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_ < (tty_ ? std::chrono::milliseconds(200) : std::chrono::milliseconds(5000))) return;
+    last_ = now;
+    draw(false);
+  }
+  void close() {
+    if (tty_ && drawn_) draw(true);
+  }
+
+ private:
+  void draw(bool final) {
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    const double rate = elapsed > 0 ? (done_ - start_done_) / elapsed : 0.0;
+    const double eta = rate > 0 ? (total_ - done_) / rate : std::nan("");
+    std::string bar;
+    const int width = 24;
+    const int fill = total_ > 0 ? static_cast<int>(width * static_cast<double>(done_) / total_) : 0;
+    for (int i = 0; i < width; ++i) bar += i < fill ? '=' : (i == fill ? '>' : ' ');
+    char buf[256];
+    std::snprintf(buf, sizeof(buf), "%s [%s] %lld/%lld loss %.5g %.1f it/s ETA %s", label_.c_str(),
+                  bar.c_str(), static_cast<long long>(done_), static_cast<long long>(total_), loss_, rate,
+                  format_duration(eta).c_str());
+    if (tty_) {
+      std::fprintf(stderr, "\r%s\x1b[K%s", buf, final ? "\n" : "");
+      std::fflush(stderr);
+      drawn_ = true;
+    } else {
+      spdlog::info("{}", buf);
+    }
+  }
+  std::string label_;
+  int64_t total_, start_done_, done_;
+  double loss_ = 0;
+  bool tty_, drawn_ = false;
+  std::chrono::steady_clock::time_point start_, last_;
+};
+
+std::string sample_ids(const CorpusDataset& ds, const std::vector<size_t>& local) {
+  std::string s;
+  for (size_t i : local) {
+    const Sample& smp = ds.sample(i);
+    s += (s.empty() ? "" : ", ") + smp.utterance + "#" + std::to_string(smp.chunk);
+  }
+  return s;
+}
+
+}  // namespace trainer_detail
+
+double scheduled_lr(const StageTrainConfig& cfg, int64_t step, int64_t steps_per_epoch, int64_t total_steps) {
+  if (cfg.warmup_steps > 0 && step < cfg.warmup_steps)
+    return cfg.lr * static_cast<double>(step + 1) / static_cast<double>(cfg.warmup_steps);
+  if (cfg.schedule == "step") {
+    const int64_t epoch = steps_per_epoch > 0 ? step / steps_per_epoch : 0;
+    return cfg.lr * std::pow(cfg.step_gamma, static_cast<double>(epoch / cfg.step_size));
+  }
+  if (cfg.schedule == "cosine") {
+    const int64_t span = std::max<int64_t>(1, total_steps - cfg.warmup_steps);
+    const double progress = std::min(
+        1.0, std::max(0.0, static_cast<double>(step - cfg.warmup_steps) / static_cast<double>(span)));
+    return cfg.min_lr + (cfg.lr - cfg.min_lr) * 0.5 * (1.0 + std::cos(M_PI * progress));
+  }
+  return cfg.lr;
+}
+
+std::vector<std::vector<size_t>> epoch_batches(size_t n, size_t batch_size, uint64_t seed, int64_t epoch,
+                                               bool shuffle) {
+  const std::vector<size_t> order = epoch_order(n, seed, epoch, shuffle);
+  std::vector<std::vector<size_t>> batches;
+  for (size_t i = 0; i < order.size(); i += batch_size)
+    batches.emplace_back(order.begin() + static_cast<std::ptrdiff_t>(i),
+                         order.begin() + static_cast<std::ptrdiff_t>(std::min(order.size(), i + batch_size)));
+  return batches;
+}
+
+CorpusBatch batch_to(const CorpusBatch& b, const torch::Device& device) {
+  if (device.is_cpu()) return b;
+  CorpusBatch o = b;
+  auto mv = [&device](torch::Tensor& t) {
+    if (t.defined()) t = t.to(device);
+  };
+  mv(o.subject);
+  mv(o.phone_ids);
+  mv(o.durations);
+  mv(o.phone_mask);
+  mv(o.motion);
+  mv(o.frame_mask);
+  mv(o.lengths);
+  return o;
+}
+
+nlohmann::json TrainResult::json() const {
+  using trainer_detail::number_or_null;
+  return {{"dir", dir},
+          {"steps", steps},
+          {"epochs", epochs},
+          {"best_val", number_or_null(best_val)},
+          {"best_epoch", best_epoch},
+          {"first_val", number_or_null(first_val)},
+          {"last_val", number_or_null(last_val)},
+          {"last_train", number_or_null(last_train)},
+          {"interrupted", interrupted}};
+}
+
+void Trainer::request_stop() {
+  trainer_detail::g_stop.store(true);
+}
+
+Trainer::Trainer(TrainStage& stage, CorpusDataset train, std::optional<CorpusDataset> val,
+                 TrainerOptions options)
+    : stage_(stage), train_(std::move(train)), val_(std::move(val)), opt_(std::move(options)) {
+  using trainer_detail::nan;
+  best_val_ = first_val_ = last_val_ = last_train_ = nan();
+  if (train_.size().value() == 0)
+    throw DataError(opt_.dir +
+                    ": the training split has no samples (check data.root, data.subjects and the split)");
+  if (val_ && val_->size().value() == 0) val_.reset();
+  params_ = stage_.trainable_parameters();
+  if (params_.empty()) throw DataError(stage_.name() + ": the model has no trainable parameters");
+  const StageTrainConfig& c = opt_.train;
+  if (c.optimizer == "adamw") {
+    torch::optim::AdamWOptions o(c.lr);
+    o.betas({c.betas[0], c.betas[1]}).eps(c.eps).weight_decay(c.weight_decay);
+    optimizer_ = std::make_unique<torch::optim::AdamW>(params_, o);
+  } else {
+    torch::optim::AdamOptions o(c.lr);
+    o.betas({c.betas[0], c.betas[1]}).eps(c.eps).weight_decay(c.weight_decay);
+    optimizer_ = std::make_unique<torch::optim::Adam>(params_, o);
+  }
+  const int64_t n = static_cast<int64_t>(train_.size().value());
+  steps_per_epoch_ = (n + c.batch_size - 1) / c.batch_size;
+  total_steps_ = steps_per_epoch_ * c.epochs;
+  if (c.max_steps > 0) total_steps_ = std::min(total_steps_, c.max_steps);
+}
+
+void Trainer::append_metrics(const nlohmann::json& line) {
+  std::ofstream out(opt_.dir + "/metrics.jsonl", std::ios::app);
+  out << line.dump() << "\n";
+}
+
+void Trainer::save(const std::string& path) {
+  CheckpointMeta meta;
+  meta.stage = stage_.name();
+  meta.config_yaml = opt_.config_yaml;
+  nlohmann::json sums = nlohmann::json::object();
+  for (const auto& [k, v] : epoch_sums_) sums[k] = v;
+  meta.state = {{"step", step_},
+                {"epoch", epoch_},
+                {"batch_in_epoch", batch_in_epoch_},
+                {"epoch_sums", sums},
+                {"epoch_batches", epoch_batches_},
+                {"epoch_samples", epoch_samples_},
+                {"best_val", trainer_detail::number_or_null(best_val_)},
+                {"best_epoch", best_epoch_},
+                {"first_val", trainer_detail::number_or_null(first_val_)},
+                {"last_val", trainer_detail::number_or_null(last_val_)},
+                {"last_train", trainer_detail::number_or_null(last_train_)},
+                {"stage_epoch_state", stage_.save_epoch_state()},
+                {"seed", opt_.seed}};
+  meta.rng_cpu = get_rng_state(torch::kCPU);
+  if (opt_.device.is_cuda()) meta.rng_cuda = get_rng_state(opt_.device);
+  save_checkpoint(path, stage_.module(), optimizer_.get(), meta);
+}
+
+void Trainer::resume_from_last() {
+  const std::string path = trainer_detail::checkpoint_dir(opt_.dir) + "/last.pt";
+  if (!std::filesystem::exists(path))
+    throw DataError(path + ": --resume needs a checkpoint, but the run directory has none");
+  const CheckpointMeta head = read_checkpoint_meta(path);
+  if (head.stage != stage_.name())
+    throw DataError(path + ": checkpoint of stage '" + head.stage + "', not '" + stage_.name() + "'");
+  std::vector<std::string> unsafe;
+  for (const std::string& k : config_differences(head.config_yaml, opt_.config_yaml)) {
+    const auto& safe = safe_resume_keys();
+    if (std::find(safe.begin(), safe.end(), k) == safe.end()) unsafe.push_back(k);
+  }
+  if (!unsafe.empty())
+    throw ConfigError(opt_.dir + ": --resume with a changed config; differing keys: " + join(unsafe, ", ") +
+                      " (only these may change: " + join(safe_resume_keys(), ", ") + ")");
+  const CheckpointMeta meta = load_checkpoint(path, stage_.module(), optimizer_.get());
+  const nlohmann::json& s = meta.state;
+  auto num = [](const nlohmann::json& v) { return v.is_null() ? trainer_detail::nan() : v.get<double>(); };
+  if (s.at("seed").get<uint64_t>() != opt_.seed)
+    throw DataError(path + ": checkpoint was written with another seed");
+  step_ = s.at("step");
+  epoch_ = s.at("epoch");
+  batch_in_epoch_ = s.at("batch_in_epoch");
+  epoch_sums_.clear();
+  for (const auto& [k, v] : s.at("epoch_sums").items()) epoch_sums_[k] = v.get<double>();
+  epoch_batches_ = s.at("epoch_batches");
+  epoch_samples_ = s.at("epoch_samples");
+  best_val_ = num(s.at("best_val"));
+  best_epoch_ = s.at("best_epoch");
+  first_val_ = num(s.at("first_val"));
+  last_val_ = num(s.at("last_val"));
+  last_train_ = num(s.at("last_train"));
+  stage_.load_epoch_state(s.at("stage_epoch_state"));
+  if (meta.rng_cpu.defined()) set_rng_state(torch::kCPU, meta.rng_cpu);
+  if (opt_.device.is_cuda() && meta.rng_cuda.defined()) set_rng_state(opt_.device, meta.rng_cuda);
+  // Drop metrics lines written after the checkpoint (a killed run's tail).
+  const std::string metrics = opt_.dir + "/metrics.jsonl";
+  if (std::filesystem::exists(metrics)) {
+    std::string kept;
+    for (const std::string& line : split_lines(read_file_bytes(metrics))) {
+      if (trim(line).empty()) continue;
+      try {
+        const auto j = nlohmann::json::parse(line);
+        if (j.value("step", int64_t{0}) <= step_ && j.value("kind", std::string()) != "end")
+          kept += line + "\n";
+      } catch (const nlohmann::json::exception&) {  // a torn last line
+      }
+    }
+    write_file_atomic(metrics, kept);
+  }
+  spdlog::info("{}: resumed at step {} (epoch {}, batch {} of {})", stage_.name(), step_, epoch_ + 1,
+               batch_in_epoch_, steps_per_epoch_);
+}
+
+nlohmann::json Trainer::validate() {
+  nlohmann::json out = nlohmann::json::object();
+  if (!val_) return out;
+  // Validation must not move the training RNG streams.
+  const torch::Tensor rng = get_rng_state(torch::kCPU);
+  torch::Tensor rng_cuda;
+  if (opt_.device.is_cuda()) rng_cuda = get_rng_state(opt_.device);
+  stage_.set_training(false);
+  std::map<std::string, double> sums;
+  int64_t count = 0;
+  {
+    torch::NoGradGuard no_grad;
+    const size_t n = val_->size().value();
+    for (size_t i = 0; i < n; ++i) {
+      const CorpusBatch b = batch_to(val_->get_batch({i}), opt_.device);
+      const LossTerms l = stage_.loss(b);
+      sums["loss"] += l.total.item<double>();
+      for (const auto& [k, v] : l.terms) sums[k] += v.item<double>();
+      ++count;
+    }
+  }
+  set_rng_state(torch::kCPU, rng);
+  if (rng_cuda.defined()) set_rng_state(opt_.device, rng_cuda);
+  for (const auto& [k, v] : sums) out[k] = v / static_cast<double>(std::max<int64_t>(1, count));
+  return out;
+}
+
+TrainResult Trainer::run() {
+  namespace fs = std::filesystem;
+  using trainer_detail::number_or_null;
+  const StageTrainConfig& c = opt_.train;
+  const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
+  if (opt_.resume) {
+    resume_from_last();
+  } else {
+    if (fs::exists(ckdir + "/last.pt"))
+      throw DataError(opt_.dir +
+                      ": the run directory already has checkpoints; pass --resume to continue it or choose "
+                      "another run.dir (nothing was overwritten)");
+    fs::create_directories(ckdir);
+    write_file_atomic(opt_.dir + "/metrics.jsonl", "");
+  }
+  write_file_atomic(opt_.dir + "/config.yaml", opt_.config_yaml);
+  nlohmann::json info = opt_.run_info.is_object() ? opt_.run_info : nlohmann::json::object();
+  info["stage"] = stage_.name();
+  info["steps_per_epoch"] = steps_per_epoch_;
+  info["train_samples"] = train_.size().value();
+  info["val_samples"] = val_ ? val_->size().value() : 0;
+  write_file_atomic(opt_.dir + "/run.json", info.dump(2) + "\n");
+
+  trainer_detail::g_stop.store(false);
+  trainer_detail::SignalScope signals(opt_.handle_signals);
+  const size_t n = train_.size().value();
+  const std::string name = stage_.name();
+  spdlog::info("{}: {} training / {} validation samples, {} steps per epoch, {} epochs ({} steps), {} on {}",
+               name, n, val_ ? val_->size().value() : 0, steps_per_epoch_, c.epochs, total_steps_,
+               c.optimizer, opt_.device.str());
+
+  TrainResult result;
+  result.dir = opt_.dir;
+  auto finish = [&](bool interrupted) {
+    result.steps = step_;
+    result.epochs = epoch_;
+    result.best_val = best_val_;
+    result.best_epoch = best_epoch_;
+    result.first_val = first_val_;
+    result.last_val = last_val_;
+    result.last_train = last_train_;
+    result.interrupted = interrupted;
+    return result;
+  };
+
+  while (epoch_ < c.epochs && step_ < total_steps_) {
+    if (batch_in_epoch_ == 0) {
+      stage_.begin_epoch();
+      epoch_sums_.clear();
+      epoch_batches_ = 0;
+      epoch_samples_ = 0;
+    }
+    const auto batches = epoch_batches(n, static_cast<size_t>(c.batch_size), opt_.seed, epoch_, c.shuffle);
+    trainer_detail::EpochBar bar(
+        name + " epoch " + std::to_string(epoch_ + 1) + "/" + std::to_string(c.epochs),
+        static_cast<int64_t>(batches.size()), batch_in_epoch_);
+    const auto epoch_start = std::chrono::steady_clock::now();
+    int64_t samples_this_pass = 0;
+    auto window_start = std::chrono::steady_clock::now();
+    int64_t window_samples = 0;
+    while (batch_in_epoch_ < static_cast<int64_t>(batches.size()) && step_ < total_steps_) {
+      const auto& local = batches[static_cast<size_t>(batch_in_epoch_)];
+      stage_.set_training(true);
+      const CorpusBatch batch = batch_to(train_.get_batch(local), opt_.device);
+      const LossTerms loss = stage_.loss(batch);
+      std::vector<std::pair<std::string, double>> terms;
+      const double total = loss.total.item<double>();
+      bool finite = std::isfinite(total);
+      for (const auto& [k, v] : loss.terms) {
+        terms.emplace_back(k, v.item<double>());
+        finite = finite && std::isfinite(terms.back().second);
+      }
+      if (!finite) {
+        std::string t = "loss " + std::to_string(total);
+        for (const auto& [k, v] : terms) t += ", " + k + " " + std::to_string(v);
+        throw DataError(opt_.dir + ": non-finite loss at step " + std::to_string(step_ + 1) + " (epoch " +
+                        std::to_string(epoch_ + 1) + "): " + t +
+                        "; samples: " + trainer_detail::sample_ids(train_, local) +
+                        "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)");
+      }
+      optimizer_->zero_grad();
+      loss.total.backward();
+      if (gradient_hook) gradient_hook(params_);
+      const double max_norm = c.clip > 0 ? c.clip : std::numeric_limits<double>::infinity();
+      const double grad_norm = torch::nn::utils::clip_grad_norm_(params_, max_norm);
+      const double lr = scheduled_lr(c, step_, steps_per_epoch_, total_steps_);
+      trainer_detail::set_lr(*optimizer_, lr);
+      optimizer_->step();
+      ++step_;
+      ++batch_in_epoch_;
+      ++epoch_batches_;
+      epoch_samples_ += static_cast<int64_t>(local.size());
+      samples_this_pass += static_cast<int64_t>(local.size());
+      window_samples += static_cast<int64_t>(local.size());
+      epoch_sums_["loss"] += total;
+      for (const auto& [k, v] : terms) epoch_sums_[k] += v;
+      if (step_ % c.log_every == 0 || step_ == total_steps_) {
+        const auto now = std::chrono::steady_clock::now();
+        const double secs = std::chrono::duration<double>(now - window_start).count();
+        nlohmann::json line = {{"kind", "step"}, {"stage", name},
+                               {"step", step_},  {"epoch", epoch_ + 1},
+                               {"lr", lr},       {"grad_norm", number_or_null(grad_norm)},
+                               {"loss", total},  {"samples_per_s", secs > 0 ? window_samples / secs : 0.0}};
+        for (const auto& [k, v] : terms) line[k] = v;
+        append_metrics(line);
+        window_start = now;
+        window_samples = 0;
+      }
+      if (opt_.progress)
+        bar.update(batch_in_epoch_, epoch_sums_["loss"] / static_cast<double>(epoch_batches_));
+      if (on_step) on_step(step_);
+      const bool stop = trainer_detail::g_stop.load();
+      if (c.checkpoint_steps > 0 && step_ % c.checkpoint_steps == 0 && !stop) save(ckdir + "/last.pt");
+      if (stop) {
+        bar.close();
+        save(ckdir + "/last.pt");
+        append_metrics({{"kind", "interrupted"}, {"stage", name}, {"step", step_}, {"epoch", epoch_ + 1}});
+        spdlog::warn("{}: stopped at step {} (epoch {}); checkpoint {}/last.pt; continue with --resume", name,
+                     step_, epoch_ + 1, ckdir);
+        return finish(true);
+      }
+    }
+    bar.close();
+    if (batch_in_epoch_ < static_cast<int64_t>(batches.size())) break;  // max_steps reached mid-epoch
+    // Epoch complete.
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count();
+    ++epoch_;
+    batch_in_epoch_ = 0;
+    nlohmann::json train_terms = nlohmann::json::object();
+    for (const auto& [k, v] : epoch_sums_)
+      train_terms[k] = v / static_cast<double>(std::max<int64_t>(1, epoch_batches_));
+    last_train_ = train_terms.value("loss", trainer_detail::nan());
+    nlohmann::json line = {
+        {"kind", "epoch"},
+        {"stage", name},
+        {"step", step_},
+        {"epoch", epoch_},
+        {"lr", scheduled_lr(c, std::max<int64_t>(0, step_ - 1), steps_per_epoch_, total_steps_)},
+        {"train", train_terms},
+        {"samples_per_s", secs > 0 ? samples_this_pass / secs : 0.0}};
+    const nlohmann::json stats = stage_.epoch_statistics();
+    if (!stats.empty()) line["stats"] = stats;
+    const bool last_epoch = epoch_ >= c.epochs || step_ >= total_steps_;
+    bool improved = false;
+    if (val_ && (epoch_ % c.val_every == 0 || last_epoch)) {
+      const nlohmann::json v = validate();
+      line["val"] = v;
+      last_val_ = v.value("loss", trainer_detail::nan());
+      if (!std::isfinite(first_val_)) first_val_ = last_val_;
+      if (std::isfinite(last_val_) && (!std::isfinite(best_val_) || last_val_ < best_val_)) {
+        best_val_ = last_val_;
+        best_epoch_ = epoch_;
+        improved = true;
+      }
+    }
+    append_metrics(line);
+    std::string msg = name + " epoch " + std::to_string(epoch_) + "/" + std::to_string(c.epochs) + " train " +
+                      std::to_string(last_train_);
+    if (line.contains("val")) msg += " val " + std::to_string(last_val_) + (improved ? " (best)" : "");
+    if (stats.contains("perplexity"))
+      msg += " perplexity " + std::to_string(stats["perplexity"].get<double>());
+    spdlog::info("{}", msg);
+    if (improved) save(ckdir + "/best.pt");
+    if (c.checkpoint_every > 0 && epoch_ % c.checkpoint_every == 0) {
+      char buf[32];
+      std::snprintf(buf, sizeof(buf), "/epoch_%04lld.pt", static_cast<long long>(epoch_));
+      save(ckdir + buf);
+    }
+    save(ckdir + "/last.pt");
+  }
+  if (batch_in_epoch_ > 0) save(ckdir + "/last.pt");
+  append_metrics({{"kind", "end"},
+                  {"stage", name},
+                  {"step", step_},
+                  {"epoch", epoch_},
+                  {"best_val", number_or_null(best_val_)},
+                  {"best_epoch", best_epoch_}});
+  return finish(false);
+}
+
+}  // namespace phonemenet

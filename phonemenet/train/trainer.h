@@ -1,0 +1,143 @@
+#pragma once
+/// The training loop shared by both stages. A stage (train/stages.h) says what the model is and
+/// how one batch becomes a loss; the Trainer owns everything else: epochs, shuffling (a pure
+/// function of the seed and the epoch), the optimizer (Adam/AdamW), learning-rate schedules,
+/// gradient clipping, validation, metrics.jsonl, checkpoints (`last`, `best`, every N epochs),
+/// bit-identical resume, SIGINT/SIGTERM handling and the NaN guard.
+///
+/// One step is, in this order:
+///   forward (stage.loss) → finite check → backward → gradient_hook → clip → lr → optimizer step
+/// so a data-parallel runner can average gradients in `gradient_hook` without touching the loop.
+///
+/// Run directory (`dir`):
+///   config.yaml     resolved config          run.json        stage, git revision, inference facts
+///   metrics.jsonl   one JSON object a line   train.log       the log (written by the CLI)
+///   checkpoints/last.pt  best.pt  epoch_0010.pt ...
+#include <nlohmann/json.hpp>
+#include <torch/nn/module.h>
+#include <torch/optim/optimizer.h>
+#include <torch/types.h>
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "datasets/torch_dataset.h"
+#include "phonemenet/config/train_config.h"
+
+namespace phonemenet {
+
+/// The loss of one batch: `total` drives backward; `terms` are the named parts (scalars) logged
+/// next to it ("rec", "vq", "motion", "feature", "kl_global", ...).
+struct LossTerms {
+  torch::Tensor total;
+  std::vector<std::pair<std::string, torch::Tensor>> terms;
+};
+
+/// What a training stage plugs into the Trainer.
+class TrainStage {
+ public:
+  virtual ~TrainStage() = default;
+  /// "vqvae" | "phonemenet" (names the run sub-folder and metrics lines).
+  virtual std::string name() const = 0;
+  /// The whole model saved in checkpoints (frozen parts included, so a run is self-contained).
+  virtual torch::nn::Module& module() = 0;
+  /// The parameters the optimizer updates (frozen ones excluded).
+  virtual std::vector<torch::Tensor> trainable_parameters() = 0;
+  /// train(true) for a training pass, train(false) for validation; frozen parts stay in eval mode.
+  virtual void set_training(bool training) = 0;
+  /// Forward of one batch (already on the device) to its loss.
+  virtual LossTerms loss(const CorpusBatch& batch) = 0;
+  /// Per-epoch statistics (codebook usage, ...), accumulated by loss() in training mode.
+  virtual void begin_epoch() {}
+  virtual nlohmann::json epoch_statistics() { return nlohmann::json::object(); }
+  /// The accumulators behind epoch_statistics, for mid-epoch checkpoints.
+  virtual nlohmann::json save_epoch_state() { return nlohmann::json::object(); }
+  virtual void load_epoch_state(const nlohmann::json&) {}
+};
+
+/// Learning rate at optimizer step `step` (0-based) of `total_steps` with `steps_per_epoch`:
+/// linear warm-up from 0 over warmup_steps (lr·(step+1)/warmup), then constant, step decay by
+/// epoch (lr·gamma^⌊epoch/step_size⌋) or cosine from lr to min_lr over the remaining steps.
+double scheduled_lr(const StageTrainConfig& cfg, int64_t step, int64_t steps_per_epoch, int64_t total_steps);
+
+/// Batches (lists of split-local indices) of one epoch: epoch_order(n, seed, epoch, shuffle) cut
+/// into batch_size pieces (the last one may be smaller).
+std::vector<std::vector<size_t>> epoch_batches(size_t n, size_t batch_size, uint64_t seed, int64_t epoch,
+                                               bool shuffle);
+
+/// Moves every tensor of a batch to `device`.
+CorpusBatch batch_to(const CorpusBatch& batch, const torch::Device& device);
+
+struct TrainerOptions {
+  StageTrainConfig train;   ///< the stage's section of `train:`
+  std::string dir;          ///< stage run directory (created)
+  std::string config_yaml;  ///< resolved config (written to config.yaml, stored in checkpoints)
+  nlohmann::json run_info;  ///< extra facts for run.json (vertex count, rig, subjects, git, ...)
+  torch::Device device = torch::kCPU;
+  uint64_t seed = 0;           ///< shuffling seed (the torch generators are seeded by setup_runtime)
+  bool resume = false;         ///< continue from dir/checkpoints/last.pt
+  bool progress = true;        ///< progress bar per epoch
+  bool handle_signals = true;  ///< SIGINT/SIGTERM → checkpoint + clean stop
+};
+
+/// What a finished (or stopped) run reports.
+struct TrainResult {
+  int64_t steps = 0;    ///< optimizer steps done in total
+  int64_t epochs = 0;   ///< complete epochs
+  double best_val = 0;  ///< best validation loss (NaN when never validated)
+  int64_t best_epoch = -1;
+  double last_train = 0;     ///< mean training loss of the last complete epoch
+  double last_val = 0;       ///< last validation loss (NaN when never validated)
+  double first_val = 0;      ///< first validation loss of this run directory (NaN when none)
+  bool interrupted = false;  ///< stopped by a signal or request_stop()
+  std::string dir;
+  nlohmann::json json() const;
+};
+
+class Trainer {
+ public:
+  /// `val` may be empty (no validation; `best` is then never written). Throws DataError when the
+  /// training split is empty.
+  Trainer(TrainStage& stage, CorpusDataset train, std::optional<CorpusDataset> val, TrainerOptions options);
+
+  /// Called after backward with the trainable parameters (their .grad() set), before clipping.
+  std::function<void(const std::vector<torch::Tensor>& params)> gradient_hook;
+  /// Called after every optimizer step with the global step count (1-based); tests use it.
+  std::function<void(int64_t step)> on_step;
+
+  /// Runs (or resumes) to the configured end. Throws DataError on a non-finite loss (naming the
+  /// step, the terms and the sample ids; checkpoints on disk stay as they were).
+  TrainResult run();
+
+  /// Asks the loop to checkpoint and stop after the current step (thread- and signal-safe).
+  static void request_stop();
+
+ private:
+  void save(const std::string& path);
+  void resume_from_last();
+  nlohmann::json validate();
+  void append_metrics(const nlohmann::json& line);
+
+  TrainStage& stage_;
+  CorpusDataset train_;
+  std::optional<CorpusDataset> val_;
+  TrainerOptions opt_;
+  std::vector<torch::Tensor> params_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+  // Position.
+  int64_t step_ = 0, epoch_ = 0, batch_in_epoch_ = 0;
+  int64_t steps_per_epoch_ = 0, total_steps_ = 0;
+  std::map<std::string, double> epoch_sums_;
+  int64_t epoch_batches_ = 0, epoch_samples_ = 0;
+  double best_val_, first_val_, last_val_, last_train_;
+  int64_t best_epoch_ = -1;
+};
+
+}  // namespace phonemenet
