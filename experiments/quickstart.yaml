@@ -12,9 +12,16 @@ data:
   fps: 30
   max_frames: 150
   split_ratios: [0.75, 0.125, 0.125]   # 12 sentences: 9 train, 2 val, 1 test
+model:
+  mode: multi                  # subject modulation on (4 synthetic speakers)
+  text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1}
+  adapter: {mode: interpolate}
+  vqvae: {hidden: 64, layers: 2, heads: 4, mlp: 128, face_quan_num: 4, n_embed: 64, dropout: 0.1}
+  aligner: {d_model: 96, layers: 2, heads: 4, ffn: 192, dropout: 0.1}
+  modulation: {latent_dim: 8, mlp_hidden: 64, chunk: 10, local_layers: 1, local_heads: 2, local_ffn: 96}
 train:
   vqvae:
-    epochs: 60
+    epochs: 40
     optimizer: adamw
     lr: 1.0e-3
     weight_decay: 0.01
@@ -26,7 +33,7 @@ train:
     val_every: 5
     log_every: 10
   phonemenet:
-    epochs: 40
+    epochs: 30
     optimizer: adam
     lr: 5.0e-4
     schedule: cosine

@@ -1,25 +1,112 @@
+// `phonemenet train --config CFG --stage vqvae|phonemenet [--set k=v]... [--resume]` and
+// `phonemenet plot RUN_DIR... [--out FILE.png]`.
 #include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
 
 #include "phonemenet/cli/cli.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/resources.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/core/version_stamp.h"
+#include "phonemenet/train/train_run.h"
 
 namespace phonemenet::cli {
 
+namespace train_detail {
+
+struct TrainArgs {
+  std::string config, stage;
+  std::vector<std::string> overrides;
+  bool resume = false;
+};
+
+int run_train(const TrainArgs& args, const Context& ctx) {
+  ExperimentConfig cfg = load_experiment(args.config, args.overrides);
+  if (ctx.threads > 0) cfg.run.threads = ctx.threads;
+  setup_runtime(cfg.run);
+  TrainRunOptions o;
+  o.stage = args.stage;
+  o.resume = args.resume;
+  o.git_revision = PHONEMENET_GIT_DESCRIBE;
+  const TrainResult r = train_experiment(cfg, o);
+  nlohmann::json j = r.json();
+  j["stage"] = args.stage;
+  std::printf("%s\n", j.dump(2).c_str());
+  std::fflush(stdout);
+  return 0;
+}
+
+struct PlotArgs {
+  std::vector<std::string> runs;
+  std::string out;
+};
+
+int run_plot(const PlotArgs& args) {
+  std::string out = args.out;
+  if (out.empty()) out = (std::filesystem::path(args.runs.front()) / "loss_curves.png").string();
+  const char* env = std::getenv("PHONEMENET_PYTHON");
+  const std::string python = env != nullptr && *env != '\0' ? env : "/usr/bin/python3";
+  char tmpl[] = "/tmp/phonemenet_plot_XXXXXX";
+  const int fd = mkstemp(tmpl);
+  if (fd < 0) throw DataError("plot: cannot create a temporary file");
+  ::close(fd);
+  write_file_bytes(tmpl, std::string(resource("scripts/plot_runs.py")));
+  std::vector<std::string> argv_s = {python, tmpl};
+  for (const auto& r : args.runs) argv_s.push_back(r);
+  argv_s.push_back("--out");
+  argv_s.push_back(out);
+  std::vector<char*> argv;
+  for (auto& s : argv_s) argv.push_back(s.data());
+  argv.push_back(nullptr);
+  std::fflush(stdout);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execv(argv[0], argv.data());
+    std::fprintf(stderr, "error: plot: cannot run %s\n", argv[0]);
+    std::_Exit(127);
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  std::remove(tmpl);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " +
+                    std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+                    "; needs python3-matplotlib, see scripts/setup.sh)");
+  return 0;
+}
+
+}  // namespace train_detail
+
 void add_train_command(CLI::App& app, Context& ctx) {
   CLI::App* train = app.add_subcommand("train", "Train stage 1 (VQ-VAE) or stage 2 (PhonemeNet)");
-  train->add_option("--config", "Experiment config (YAML)")->required();
-  train->add_option("--stage", "vqvae | phonemenet")
+  auto args = std::make_shared<train_detail::TrainArgs>();
+  train->add_option("--config", args->config, "Experiment config (YAML)")->required();
+  train->add_option("--stage", args->stage, "vqvae | phonemenet")
       ->required()
       ->check(CLI::IsMember({"vqvae", "phonemenet"}));
-  train->add_option("--set", "Override key.path=value (repeatable)");
-  train->add_flag("--resume", "Resume from the run directory's last checkpoint");
-  train->callback([&ctx] { ctx.action = not_implemented("train"); });
+  train->add_option("--set", args->overrides, "Override key.path=value (repeatable)");
+  train->add_flag("--resume", args->resume, "Resume from the run directory's last checkpoint");
+  train->callback(
+      [&ctx, args] { ctx.action = [&ctx, args] { return train_detail::run_train(*args, ctx); }; });
 }
 
 void add_plot_command(CLI::App& app, Context& ctx) {
   CLI::App* plot = app.add_subcommand("plot", "Loss curves of one or more runs to PNG");
-  plot->add_option("runs", "Run directories")->required();
-  plot->add_option("--out", "Output .png");
-  plot->callback([&ctx] { ctx.action = not_implemented("plot"); });
+  auto args = std::make_shared<train_detail::PlotArgs>();
+  plot->add_option("runs", args->runs, "Run directories (or stage folders)")->required();
+  plot->add_option("--out", args->out, "Output .png (default: <first run>/loss_curves.png)");
+  plot->callback([&ctx, args] { ctx.action = [args] { return train_detail::run_plot(*args); }; });
 }
 
 }  // namespace phonemenet::cli

@@ -79,12 +79,6 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
     c.recon_loss = r.choice("recon_loss", c.recon_loss, {"l1", "mse"});
     c.quant_loss_weight = r.get<double>("quant_loss_weight", c.quant_loss_weight);
     if (!(c.quant_loss_weight >= 0)) r.fail("quant_loss_weight", "expected >= 0");
-  } else {
-    c.motion_weight = r.get<double>("motion_weight", c.motion_weight);
-    c.feature_weight = r.get<double>("feature_weight", c.feature_weight);
-    c.kl_weight = r.get<double>("kl_weight", c.kl_weight);
-    if (!(c.motion_weight >= 0) || !(c.feature_weight >= 0) || !(c.kl_weight >= 0))
-      r.fail("kl_weight", "loss weights must be >= 0");
   }
   r.finish();
   return c;

@@ -27,9 +27,7 @@
 ///       quant_loss_weight: 1.0    # vqvae: weight of the VQ loss
 ///     phonemenet:                 # stage 2 (paper: Adam 0.9/0.999, eps 1e-8, no decay, warm-up+cosine)
 ///       ... same keys ...
-///       motion_weight: 1.0        # phonemenet: weight of the per-vertex term of Eq. 7
-///       feature_weight: 1.0       # phonemenet: weight of ||sg(z_q) - z_hat||^2 of Eq. 7
-///       kl_weight: 0.001          # phonemenet: gamma of Eq. 10
+///   (stage 2 weights its loss terms with model.kl_weight (γ = 0.001) and model.feature_weight)
 ///
 /// Keys that may change on `--resume` (everything else must equal the run's stored config):
 /// `safe_resume_keys()`.
@@ -62,12 +60,9 @@ struct StageTrainConfig {
   int checkpoint_steps = 0;                  ///< steps between `last` checkpoints; 0 = epoch ends only
   int log_every = 10;                        ///< steps between metrics lines
   int64_t max_steps = 0;                     ///< total optimizer steps limit; 0 = none
-  // Loss weights (each stage reads its own).
+  // Stage-1 loss (stage 2 weights its terms with model.kl_weight and model.feature_weight).
   std::string recon_loss = "l1";   ///< vqvae: l1 | mse
   double quant_loss_weight = 1.0;  ///< vqvae: VQ loss weight
-  double motion_weight = 1.0;      ///< phonemenet: vertex term weight
-  double feature_weight = 1.0;     ///< phonemenet: feature regularisation weight
-  double kl_weight = 0.001;        ///< phonemenet: gamma (Eq. 10)
 };
 
 /// `train:` both stages.

@@ -169,7 +169,7 @@ CorpusBatch batch_to(const CorpusBatch& b, const torch::Device& device) {
   mv(o.phone_mask);
   mv(o.motion);
   mv(o.frame_mask);
-  mv(o.lengths);
+  mv(o.frame_lengths);
   return o;
 }
 

@@ -1,0 +1,105 @@
+#include "phonemenet/train/run_loader.h"
+
+#include <torch/torch.h>
+
+#include <filesystem>
+
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/config.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/train_run.h"
+
+namespace phonemenet {
+
+namespace run_loader_detail {
+
+nlohmann::json read_info(const std::string& stage_dir) {
+  const std::string path = stage_dir + "/run.json";
+  try {
+    return nlohmann::json::parse(read_file_bytes(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(path + ": not valid JSON: " + e.what());
+  }
+}
+
+ExperimentConfig read_config(const std::string& stage_dir) {
+  const std::string path = stage_dir + "/config.yaml";
+  const ConfigSource src = load_config_string(read_file_bytes(path), path, stage_dir);
+  return experiment_from_source(src);
+}
+
+}  // namespace run_loader_detail
+
+std::string resolve_stage_dir(const std::string& dir, const std::string& stage) {
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(dir)) throw DataError(dir + ": run directory not found");
+  auto is_stage = [&stage](const fs::path& d) {
+    if (!fs::is_regular_file(d / "run.json")) return false;
+    try {
+      return nlohmann::json::parse(read_file_bytes((d / "run.json").string())).value("stage", "") == stage;
+    } catch (const std::exception&) {
+      return false;
+    }
+  };
+  if (is_stage(dir)) return dir;
+  const fs::path sub = fs::path(dir) / stage;
+  if (is_stage(sub)) return sub.string();
+  throw DataError(dir + ": no " + stage + " run here (expected " + dir + "/run.json or " + sub.string() +
+                  "/run.json with stage '" + stage + "')");
+}
+
+std::string resolve_checkpoint(const std::string& stage_dir, const std::string& which) {
+  namespace fs = std::filesystem;
+  if (which != "best" && which != "last") {
+    if (!fs::is_regular_file(which)) throw DataError(which + ": checkpoint not found");
+    return which;
+  }
+  const std::string best = stage_dir + "/checkpoints/best.pt", last = stage_dir + "/checkpoints/last.pt";
+  if (which == "best" && fs::is_regular_file(best)) return best;
+  if (fs::is_regular_file(last)) return last;
+  throw DataError(stage_dir + ": no checkpoint (checkpoints/last.pt missing)");
+}
+
+VqVae load_vqvae_run(const std::string& dir, ExperimentConfig* config, nlohmann::json* info,
+                     const std::string& which) {
+  const std::string sdir = resolve_stage_dir(dir, "vqvae");
+  const nlohmann::json meta = run_loader_detail::read_info(sdir);
+  const ExperimentConfig cfg = run_loader_detail::read_config(sdir);
+  VqVae model(vqvae_options(cfg.model, meta.at("vertices").get<int64_t>()));
+  load_checkpoint(resolve_checkpoint(sdir, which), *model, nullptr);
+  model->eval();
+  if (config) *config = cfg;
+  if (info) *info = meta;
+  return model;
+}
+
+LoadedRun load_run(const std::string& dir, const std::string& device, const std::string& which) {
+  LoadedRun run;
+  run.dir = resolve_stage_dir(dir, "phonemenet");
+  run.info = run_loader_detail::read_info(run.dir);
+  run.config = run_loader_detail::read_config(run.dir);
+  run.vertices = run.info.at("vertices").get<int64_t>();
+  run.fps = run.info.value("fps", 30);
+  run.symbols = parse_symbol_table(run.info.value("symbols", std::string("speechbrain")));
+  for (const auto& s : run.info.at("subjects")) run.subjects.push_back(s.at("name").get<std::string>());
+  run.rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(run.info.at("rig").get<std::string>()));
+  PhonemeNetOptions po =
+      phonemenet_options(run.config.model, run.vertices, static_cast<int64_t>(run.subjects.size()));
+  if (po.use_vq_prior()) {
+    // The frozen VQ-VAE's sizes are the stage-1 run's (its resolved config is kept in run.json).
+    if (!run.info.contains("vqvae_config"))
+      throw DataError(run.dir + "/run.json: no vqvae_config (the stage-1 config this run was trained with)");
+    const ConfigSource src =
+        load_config_string(run.info["vqvae_config"].get<std::string>(), run.dir + "/run.json:vqvae_config");
+    po.vqvae = vqvae_options(experiment_from_source(src).model, run.vertices);
+  }
+  run.model = PhonemeNet(po);
+  run.checkpoint = resolve_checkpoint(run.dir, which);
+  load_checkpoint(run.checkpoint, *run.model, nullptr);
+  run.model->to(torch::Device(device));
+  run.model->eval();
+  return run;
+}
+
+}  // namespace phonemenet

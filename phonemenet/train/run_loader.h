@@ -1,0 +1,57 @@
+#pragma once
+/// Loading a finished run for inference and evaluation (`phonemenet synthesize`, `evaluate`).
+///
+///   LoadedRun run = load_run("runs/quickstart");          // or runs/quickstart/phonemenet
+///   Tokenizer tok(run.symbols);
+///   torch::NoGradGuard ng;
+///   GenerateOutput g = run.model->generate(ids, phone_lengths, durations, subject, GenerateOptions());
+///   // g.deltas [K, B, T, Vm*3] on the masked vertices of run.rig (add run.rig->template_ / neutral)
+///
+/// The stage-2 checkpoint holds the whole model (frozen text encoder and VQ-VAE included), so the
+/// stage-2 folder alone is enough; the model is rebuilt from the stored resolved config and every
+/// tensor's name and shape is checked before loading.
+#include <nlohmann/json.hpp>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "datasets/rig.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/modules/vqvae.h"
+#include "phonemenet/text/tokenizer.h"
+
+namespace phonemenet {
+
+struct LoadedRun {
+  std::string dir;                                  ///< the stage-2 folder that was loaded
+  std::string checkpoint;                           ///< the checkpoint file used
+  ExperimentConfig config;                          ///< the run's resolved config (as trained)
+  nlohmann::json info;                              ///< run.json
+  PhonemeNet model{nullptr};                        ///< eval mode, on `device`
+  std::shared_ptr<const BlendshapeRig> rig;         ///< the rig the motion lives on (data.rig)
+  std::vector<std::string> subjects;                ///< subject table: id = index (modulation's f_ID rows)
+  SymbolTable symbols = SymbolTable::kSpeechBrain;  ///< the text encoder's token table
+  int64_t vertices = 0;                             ///< masked vertices Vm (deltas are [.., Vm*3])
+  int fps = 30;
+};
+
+/// Loads a stage-2 run: `dir` is the stage folder or the run dir containing `phonemenet/`.
+/// `which` = "best" (falls back to "last" when no validation ran) | "last" | a checkpoint file.
+/// Throws DataError for a missing folder/checkpoint or a checkpoint that does not fit its config.
+LoadedRun load_run(const std::string& dir, const std::string& device = "cpu",
+                   const std::string& which = "best");
+
+/// Loads a stage-1 run (stage folder or run dir containing `vqvae/`) into a VqVae (eval mode).
+VqVae load_vqvae_run(const std::string& dir, ExperimentConfig* config = nullptr,
+                     nlohmann::json* info = nullptr, const std::string& which = "best");
+
+/// The stage folder inside `dir` for `stage` ("vqvae" | "phonemenet"): dir itself when it holds
+/// run.json of that stage, else dir/<stage>. Throws DataError when neither exists.
+std::string resolve_stage_dir(const std::string& dir, const std::string& stage);
+
+/// checkpoints/best.pt when it exists and `which` is "best", else checkpoints/last.pt.
+std::string resolve_checkpoint(const std::string& stage_dir, const std::string& which);
+
+}  // namespace phonemenet

@@ -1,0 +1,104 @@
+#include "phonemenet/train/stages.h"
+
+#include <torch/torch.h>
+
+#include "phonemenet/modules/weights.h"
+
+namespace phonemenet {
+
+namespace stages_detail {
+
+std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m) {
+  std::vector<torch::Tensor> out;
+  for (const auto& p : m.parameters(true))
+    if (p.requires_grad()) out.push_back(p);
+  return out;
+}
+
+}  // namespace stages_detail
+
+VqVaeStage::VqVaeStage(VqVae model, const StageTrainConfig& train) : model_(std::move(model)), train_(train) {
+  begin_epoch();
+}
+
+std::vector<torch::Tensor> VqVaeStage::trainable_parameters() {
+  return stages_detail::requiring_grad(*model_);
+}
+
+LossTerms VqVaeStage::loss(const CorpusBatch& b) {
+  const VqVaeOutput out = model_->forward(b.motion, b.frame_lengths);
+  const VqVaeLosses l = vqvae_loss(out, b.motion, b.frame_lengths, train_.quant_loss_weight);
+  LossTerms t;
+  torch::Tensor recon = l.recon;
+  if (train_.recon_loss == "mse") {
+    const auto mask = b.frame_mask.unsqueeze(-1).to(b.motion.scalar_type());
+    recon = ((out.recon - b.motion).pow(2) * mask).sum() / (mask.sum() * b.motion.size(2));
+  }
+  t.total = recon + train_.quant_loss_weight * l.vq;
+  t.terms = {{"recon", recon.detach()},
+             {"vq", l.vq.detach()},
+             {"commit", l.commit.detach()},
+             {"codebook", l.codebook.detach()},
+             {"perplexity", l.perplexity.detach()}};
+  if (model_->is_training()) usage_.add(out.quant.usage.detach().to(torch::kCPU));
+  return t;
+}
+
+void VqVaeStage::begin_epoch() {
+  usage_ = CodeUsage();
+  usage_.counts = torch::zeros({model_->options.n_embed()}, torch::kFloat64);
+}
+
+nlohmann::json VqVaeStage::epoch_statistics() {
+  const int64_t n = model_->options.n_embed();
+  const int64_t used = usage_.used_codes();
+  return {{"perplexity", usage_.perplexity()},
+          {"used_codes", used},
+          {"dead_codes", n - used},
+          {"used_fraction", usage_.used_fraction()}};
+}
+
+nlohmann::json VqVaeStage::save_epoch_state() {
+  const auto c = usage_.counts.to(torch::kCPU).contiguous();
+  std::vector<double> v(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
+  return {{"code_counts", v}};
+}
+
+void VqVaeStage::load_epoch_state(const nlohmann::json& state) {
+  begin_epoch();
+  if (!state.contains("code_counts")) return;
+  const auto v = state["code_counts"].get<std::vector<double>>();
+  if (static_cast<int64_t>(v.size()) == usage_.counts.numel())
+    usage_.counts = torch::tensor(v, torch::kFloat64);
+}
+
+PhonemeNetStage::PhonemeNetStage(PhonemeNet model, const StageTrainConfig& train, bool freeze_text_encoder)
+    : model_(std::move(model)), train_(train), freeze_text_encoder_(freeze_text_encoder) {
+  if (freeze_text_encoder_) set_requires_grad(*model_->text_encoder, false);
+}
+
+std::vector<torch::Tensor> PhonemeNetStage::trainable_parameters() {
+  return stages_detail::requiring_grad(*model_);
+}
+
+void PhonemeNetStage::set_training(bool training) {
+  model_->train(training);  // the frozen VQ-VAE stays in eval mode (VqVaeImpl::train)
+  if (freeze_text_encoder_) model_->text_encoder->eval();
+}
+
+LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
+  const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
+  const PhonemeNetOutput out =
+      model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
+  const PhonemeNetLosses l = phonemenet_loss(out, b.motion, b.frame_lengths, model_->options);
+  LossTerms t;
+  t.total = l.total;  // motion + feature_weight·feature + kl_weight·kl (the model options)
+  t.terms = {{"motion", l.motion.detach()},
+             {"feature", l.feature.detach()},
+             {"kl_global", l.kl_global.detach()},
+             {"kl_local", l.kl_local.detach()},
+             {"kl", l.kl.detach()}};
+  return t;
+}
+
+}  // namespace phonemenet

@@ -1,0 +1,63 @@
+#pragma once
+/// The two training stages as TrainStage plug-ins (train/trainer.h):
+///   VqVaeStage       stage 1: VQ-VAE on vertex deltas, L1 (or MSE) reconstruction + VQ loss,
+///                    codebook perplexity and usage (dead codes) per epoch.
+///   PhonemeNetStage  stage 2: teacher-forced PhonemeNet with the frozen stage-1 quantizer and
+///                    decoder, loss terms of Eq. 7–10.
+#include <nlohmann/json.hpp>
+
+#include <string>
+#include <vector>
+
+#include "phonemenet/config/train_config.h"
+#include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/modules/vqvae.h"
+#include "phonemenet/train/trainer.h"
+
+namespace phonemenet {
+
+class VqVaeStage : public TrainStage {
+ public:
+  VqVaeStage(VqVae model, const StageTrainConfig& train);
+  std::string name() const override { return "vqvae"; }
+  torch::nn::Module& module() override { return *model_; }
+  std::vector<torch::Tensor> trainable_parameters() override;
+  void set_training(bool training) override { model_->train(training); }
+  /// batch.motion [B, T, V·3] deltas → recon (L1 | MSE over real frames) + quant_loss_weight · VQ.
+  /// Terms: recon, vq, commit, codebook, perplexity.
+  LossTerms loss(const CorpusBatch& batch) override;
+  void begin_epoch() override;
+  /// {perplexity, used_codes, dead_codes, used_fraction} of the epoch's training batches.
+  nlohmann::json epoch_statistics() override;
+  nlohmann::json save_epoch_state() override;
+  void load_epoch_state(const nlohmann::json& state) override;
+  const VqVae& model() const { return model_; }
+
+ private:
+  VqVae model_;
+  StageTrainConfig train_;
+  CodeUsage usage_;
+};
+
+class PhonemeNetStage : public TrainStage {
+ public:
+  /// `model` already holds the frozen stage-1 VQ-VAE (load_vqvae) when it uses the VQ prior;
+  /// `freeze_text_encoder` keeps the text encoder frozen and in eval mode (pretrained weights).
+  PhonemeNetStage(PhonemeNet model, const StageTrainConfig& train, bool freeze_text_encoder);
+  std::string name() const override { return "phonemenet"; }
+  torch::nn::Module& module() override { return *model_; }
+  std::vector<torch::Tensor> trainable_parameters() override;
+  void set_training(bool training) override;
+  /// Teacher-forced forward; total = motion + feature_weight·feature + kl_weight·kl (Eq. 7–10, weights
+  /// from the model options: model.feature_weight, model.kl_weight).
+  /// Terms: motion, feature, kl_global, kl_local, kl.
+  LossTerms loss(const CorpusBatch& batch) override;
+  const PhonemeNet& model() const { return model_; }
+
+ private:
+  PhonemeNet model_;
+  StageTrainConfig train_;
+  bool freeze_text_encoder_;
+};
+
+}  // namespace phonemenet

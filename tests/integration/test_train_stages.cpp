@@ -1,0 +1,171 @@
+// End to end through the CLI: synthesise a tiny corpus, train a few steps of stage 1 and stage 2
+// with tiny model sizes, load the finished run for inference, plot, and the bad-input paths.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include <filesystem>
+
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/formats/arkit.h"
+#include "phonemenet/text/g2p.h"
+#include "phonemenet/text/tokenizer.h"
+#include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/run_loader.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string quickstart() {
+  return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml";
+}
+
+/// Tiny sizes for every model family (seconds on one core).
+std::vector<std::string> tiny_sets(const std::string& corpus, const std::string& run) {
+  return {"--set", "data.root=" + corpus,
+          "--set", "run.dir=" + run,
+          "--set", "run.threads=1",
+          "--set", "model.vqvae.hidden=16",
+          "--set", "model.vqvae.layers=1",
+          "--set", "model.vqvae.heads=2",
+          "--set", "model.vqvae.mlp=32",
+          "--set", "model.vqvae.face_quan_num=2",
+          "--set", "model.vqvae.n_embed=16",
+          "--set", "model.text_encoder.d_model=16",
+          "--set", "model.text_encoder.layers=1",
+          "--set", "model.text_encoder.ffn=32",
+          "--set", "model.aligner.d_model=16",
+          "--set", "model.aligner.layers=1",
+          "--set", "model.aligner.heads=2",
+          "--set", "model.aligner.ffn=32",
+          "--set", "model.modulation.latent_dim=4",
+          "--set", "model.modulation.mlp_hidden=8",
+          "--set", "model.modulation.local_layers=1",
+          "--set", "model.modulation.local_heads=2",
+          "--set", "model.modulation.local_ffn=16",
+          "--set", "train.vqvae.epochs=2",
+          "--set", "train.phonemenet.epochs=2",
+          "--set", "train.vqvae.val_every=1",
+          "--set", "train.phonemenet.val_every=1",
+          "--set", "train.vqvae.max_steps=6",
+          "--set", "train.phonemenet.max_steps=6",
+          "--set", "train.vqvae.log_every=1",
+          "--set", "train.phonemenet.log_every=1"};
+}
+
+test::CliResult train(const std::string& stage, const std::vector<std::string>& sets,
+                      const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> args = {"-q", "train", "--config", quickstart(), "--stage", stage};
+  args.insert(args.end(), sets.begin(), sets.end());
+  args.insert(args.end(), extra.begin(), extra.end());
+  return test::run_cli(args);
+}
+
+TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
+  test::TempDir dir("train_int");
+  const std::string corpus = dir.file("corpus"), run = dir.file("run");
+  const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus, "--kind", "multi", "--subjects",
+                                    "2", "--sentences", "4", "--seed", "3"});
+  ASSERT_EQ(synth.code, 0) << synth.err;
+  // Split 4 sentences 2/1/1 so both train and val have samples.
+  const auto sets = [&] {
+    auto s = tiny_sets(corpus, run);
+    s.insert(s.end(), {"--set", "data.split_ratios=[0.5, 0.25, 0.25]"});
+    return s;
+  }();
+
+  // Stage 2 before stage 1: the stage-1 run is missing; nothing is written.
+  const auto early = train("phonemenet", sets);
+  EXPECT_EQ(early.code, 1);
+  EXPECT_NE(early.err.find("stage-1 run directory not found"), std::string::npos) << early.err;
+  EXPECT_FALSE(fs::exists(run + "/phonemenet"));
+
+  const auto s1 = train("vqvae", sets);
+  ASSERT_EQ(s1.code, 0) << s1.err;
+  const auto j1 = nlohmann::json::parse(s1.out);
+  EXPECT_EQ(j1["steps"], 6);
+  for (const char* f : {"config.yaml", "run.json", "metrics.jsonl", "train.log", "checkpoints/last.pt"})
+    EXPECT_TRUE(fs::exists(run + "/vqvae/" + f)) << f;
+  const auto info = nlohmann::json::parse(read_file_bytes(run + "/vqvae/run.json"));
+  EXPECT_EQ(info["stage"], "vqvae");
+  EXPECT_EQ(info["subjects"].size(), 2u);
+  EXPECT_GT(info["vertices"].get<int64_t>(), 100);
+  bool stats = false;
+  for (const auto& line : split_lines(read_file_bytes(run + "/vqvae/metrics.jsonl"))) {
+    if (trim(line).empty()) continue;
+    const auto j = nlohmann::json::parse(line);
+    if (j["kind"] == "epoch") stats = stats || j["stats"].contains("dead_codes");
+  }
+  EXPECT_TRUE(stats);
+
+  // Stage 2 with another code layout than the stage-1 run: one error naming it.
+  const auto bad = train("phonemenet", sets, {"--set", "model.vqvae.n_embed=32"});
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("code layout"), std::string::npos) << bad.err;
+
+  const auto s2 = train("phonemenet", sets);
+  ASSERT_EQ(s2.code, 0) << s2.err;
+  EXPECT_EQ(nlohmann::json::parse(s2.out)["steps"], 6);
+
+  // --resume with a changed learning rate lists the key; with more epochs it continues.
+  const auto changed = train("phonemenet", sets, {"--resume", "--set", "train.phonemenet.lr=0.5"});
+  EXPECT_EQ(changed.code, 1);
+  EXPECT_NE(changed.err.find("train.phonemenet.lr"), std::string::npos) << changed.err;
+  const auto more = train("phonemenet", sets, {"--resume", "--set", "train.phonemenet.max_steps=8"});
+  ASSERT_EQ(more.code, 0) << more.err;
+  EXPECT_EQ(nlohmann::json::parse(more.out)["steps"], 8);
+
+  // The finished run loads for inference and generates finite motion.
+  LoadedRun loaded = load_run(run);
+  EXPECT_EQ(loaded.subjects.size(), 2u);
+  EXPECT_EQ(loaded.vertices, info["vertices"].get<int64_t>());
+  Tokenizer tok(loaded.symbols);
+  const auto ids = torch::tensor(tok.encode({"HH", "AH0", "L", "OW1"}), torch::kLong).unsqueeze(0);
+  const auto durations = torch::tensor({3, 4, 3, 5}, torch::kLong).unsqueeze(0);
+  torch::NoGradGuard ng;
+  const GenerateOutput g = loaded.model->generate(ids, torch::tensor({4}, torch::kLong), durations,
+                                                  torch::tensor({1}, torch::kLong), GenerateOptions());
+  EXPECT_EQ(g.deltas.size(2), 15);
+  EXPECT_EQ(g.deltas.size(3), loaded.vertices * 3);
+  EXPECT_TRUE(torch::isfinite(g.deltas).all().item<bool>());
+
+  // Plot both stages.
+  const auto plot = test::run_cli({"-q", "plot", run, "--out", dir.file("curves.png")});
+  EXPECT_EQ(plot.code, 0) << plot.err;
+  EXPECT_GT(fs::file_size(dir.file("curves.png")), 1000u);
+}
+
+// Manual check of a trained quickstart (skipped unless PHONEMENET_QUICKSTART_RUN names its run.dir):
+// synthesises a sentence, projects the predicted deltas onto the rig's jawOpen direction (an
+// estimated jawOpen weight per frame), writes <run>/jaw_open.csv and expects the jaw to move.
+TEST(TrainIntegration, QuickstartRunMovesTheJaw) {
+  const std::string dir = test::env_or("PHONEMENET_QUICKSTART_RUN", "");
+  if (dir.empty()) GTEST_SKIP() << "set PHONEMENET_QUICKSTART_RUN to a trained quickstart run.dir";
+  LoadedRun run = load_run(dir);
+  const G2pResult g = text_to_phones("The quick brown fox jumps over the lazy dog, and papa bought a map.");
+  Tokenizer tok(run.symbols);
+  const auto ids = torch::tensor(tok.encode(g.phone_symbols()), torch::kLong).unsqueeze(0);
+  const auto durations = torch::tensor(g.frames, torch::kLong).unsqueeze(0);
+  const auto phone_lengths = torch::tensor({ids.size(1)}, torch::kLong);
+  torch::NoGradGuard ng;
+  const GenerateOutput out =
+      run.model->generate(ids, phone_lengths, durations, torch::tensor({0}, torch::kLong), GenerateOptions());
+  const torch::Tensor deltas = out.deltas[0][0];  // [T, Vm*3]
+  const torch::Tensor jaw = run.rig->basis()[arkit_index("jawOpen")];
+  const torch::Tensor w = deltas.matmul(jaw) / jaw.dot(jaw);  // [T]
+  std::string csv = "frame,jaw_open\n";
+  for (int64_t t = 0; t < w.size(0); ++t)
+    csv += std::to_string(t) + "," + std::to_string(w[t].item<double>()) + "\n";
+  write_file_bytes(dir + "/jaw_open.csv", csv);
+  const double lo = w.min().item<double>(), hi = w.max().item<double>(), sd = w.std().item<double>();
+  std::printf("jaw_open over %lld frames: min %.4f max %.4f std %.4f (csv %s/jaw_open.csv)\n",
+              static_cast<long long>(w.size(0)), lo, hi, sd, dir.c_str());
+  EXPECT_GT(hi - lo, 0.1);
+}
+
+}  // namespace
+}  // namespace phonemenet

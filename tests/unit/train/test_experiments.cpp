@@ -1,0 +1,88 @@
+// Every experiment config in experiments/ loads strictly and builds its models; Table 1's values.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/config/model_config.h"
+#include "phonemenet/core/errors.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string experiments_dir() {
+  return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments";
+}
+
+std::vector<std::string> all_configs() {
+  std::vector<std::string> out;
+  for (const auto& sub : {std::string(), std::string("/ablations")})
+    for (const auto& e : fs::directory_iterator(experiments_dir() + sub))
+      if (e.path().extension() == ".yaml") out.push_back(e.path().string());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+TEST(Experiments, EveryConfigLoadsAndBuildsItsModels) {
+  const auto configs = all_configs();
+  ASSERT_GE(configs.size(), 8u);
+  for (const auto& path : configs) {
+    SCOPED_TRACE(path);
+    const ExperimentConfig cfg = load_experiment(path, {});
+    EXPECT_FALSE(cfg.resolved_yaml.empty());
+    // A few vertices keep the build cheap; every other size is the config's.
+    const int64_t vertices = 8;
+    VqVae vq(vqvae_options(cfg.model, vertices));
+    EXPECT_GT(vq->parameters().size(), 0u);
+    PhonemeNet net(phonemenet_options(cfg.model, vertices, 4));
+    EXPECT_GT(net->parameters().size(), 0u);
+  }
+}
+
+TEST(Experiments, Table1Values) {
+  const ExperimentConfig single = load_experiment(experiments_dir() + "/single_subject.yaml", {});
+  const ExperimentConfig multi = load_experiment(experiments_dir() + "/multi_subject.yaml", {});
+  EXPECT_EQ(vqvae_options(single.model, 8).n_embed(), 128);
+  EXPECT_EQ(vqvae_options(multi.model, 8).n_embed(), 256);
+  EXPECT_EQ(phonemenet_options(multi.model, 8, 4).modulation.chunk(), 10);
+  EXPECT_EQ(phonemenet_options(multi.model, 8, 4).mode(), SubjectMode::kMulti);
+  EXPECT_EQ(phonemenet_options(single.model, 8, 1).mode(), SubjectMode::kSingle);
+  EXPECT_EQ(single.train.vqvae.epochs, 1000);
+  EXPECT_EQ(single.train.phonemenet.epochs, 4000);
+  EXPECT_EQ(multi.train.vqvae.epochs, 100);
+  EXPECT_EQ(multi.train.phonemenet.epochs, 200);
+  EXPECT_DOUBLE_EQ(single.train.phonemenet.lr, 1e-5);
+  EXPECT_DOUBLE_EQ(multi.train.phonemenet.lr, 1e-6);
+  for (const auto* c : {&single, &multi}) {
+    EXPECT_EQ(c->train.phonemenet.optimizer, "adam");
+    EXPECT_EQ(c->train.phonemenet.schedule, "cosine");
+    EXPECT_DOUBLE_EQ(c->train.phonemenet.weight_decay, 0.0);
+    EXPECT_DOUBLE_EQ(c->train.phonemenet.eps, 1e-8);
+    EXPECT_DOUBLE_EQ(c->model.kl_weight, 0.001);
+    EXPECT_GT(c->train.phonemenet.clip, 0.0);
+    EXPECT_EQ(c->train.phonemenet.batch_size, 1);
+  }
+}
+
+TEST(Experiments, TrainSectionIsStrict) {
+  const std::string base = experiments_dir() + "/quickstart.yaml";
+  try {
+    load_experiment(base, {"train.vqvae.lrr=0.1"});
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("did you mean 'lr'"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(load_experiment(base, {"train.phonemenet.schedule=linear"}), ConfigError);
+  EXPECT_THROW(load_experiment(base, {"train.vqvae.epochs=0"}), ConfigError);
+  EXPECT_THROW(load_experiment(base, {"train.phonemenet.betas=[0.9]"}), ConfigError);
+  const ExperimentConfig c = load_experiment(base, {"model.vqvae_run=/some/run"});
+  EXPECT_EQ(c.train.vqvae_run, "/some/run");
+  EXPECT_NE(c.resolved_yaml.find("vqvae_run: /some/run"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace phonemenet

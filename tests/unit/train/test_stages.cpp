@@ -1,0 +1,172 @@
+// The real stages on tiny models: padded batching with masks gives the gradients of batch 1 for
+// equal-length inputs; frozen parts get no gradient; stage-1 statistics.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "phonemenet/modules/weights.h"
+#include "phonemenet/train/stages.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+constexpr int64_t kVertices = 4;  // deltas of 12 numbers per frame
+
+VqVaeOptions tiny_vq() {
+  VqVaeOptions o(kVertices);
+  o.hidden(16).layers(1).heads(2).mlp(32).face_quan_num(2).n_embed(8).dropout(0.0);
+  return o;
+}
+
+PhonemeNetOptions tiny_pn(SubjectMode mode) {
+  PhonemeNetOptions o;
+  o.text_encoder.vocab_size(42).d_model(16).layers(1).heads(2).ffn_dim(32).dropout(0.0).duration_dropout(0.0);
+  o.aligner.d_model(16).layers(1).heads(2).ffn(32).dropout(0.0);
+  o.modulation.subjects(3)
+      .latent_dim(4)
+      .mlp_hidden(8)
+      .chunk(2)
+      .local_layers(1)
+      .local_heads(2)
+      .local_ffn(16)
+      .dropout(0.0);
+  o.vqvae = tiny_vq();
+  o.mode(mode);
+  return o;
+}
+
+/// Two items with the same S and T (B = 2) and each alone (B = 1).
+CorpusBatch make_batch(const std::vector<int64_t>& items, int64_t t = 6) {
+  const int64_t b = static_cast<int64_t>(items.size()), s = 3;
+  CorpusBatch batch;
+  for (int64_t i : items) batch.indices.push_back(i);
+  batch.subject = torch::tensor(items, torch::kLong) % 3;
+  batch.phone_ids = torch::zeros({b, s}, torch::kLong);
+  batch.durations = torch::zeros({b, s}, torch::kLong);
+  batch.motion = torch::zeros({b, t, kVertices * 3});
+  for (int64_t k = 0; k < b; ++k) {
+    const int64_t item = items[static_cast<size_t>(k)];
+    for (int64_t j = 0; j < s; ++j) batch.phone_ids[k][j] = 1 + (item * 7 + j * 3) % 39;
+    batch.durations[k] = torch::tensor(std::vector<int64_t>{2, 1, t - 3}, torch::kLong);
+    torch::manual_seed(100 + item);
+    batch.motion[k] = torch::randn({t, kVertices * 3}) * 0.1;
+  }
+  batch.phone_mask = torch::ones({b, s}, torch::kBool);
+  batch.frame_mask = torch::ones({b, t}, torch::kBool);
+  batch.frame_lengths = torch::full({b}, t, torch::kLong);
+  return batch;
+}
+
+std::vector<torch::Tensor> grads_of(TrainStage& stage, const CorpusBatch& batch) {
+  auto params = stage.trainable_parameters();
+  for (auto& p : params)
+    if (p.grad().defined()) p.grad().zero_();
+  stage.loss(batch).total.backward();
+  std::vector<torch::Tensor> g;
+  for (auto& p : params) g.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+  return g;
+}
+
+void expect_batch1_equivalence(TrainStage& stage) {
+  const auto both = grads_of(stage, make_batch({0, 1}));
+  const auto a = grads_of(stage, make_batch({0}));
+  const auto b = grads_of(stage, make_batch({1}));
+  ASSERT_EQ(both.size(), a.size());
+  double biggest = 0;
+  for (size_t i = 0; i < both.size(); ++i) {
+    const auto mean = (a[i] + b[i]) / 2;
+    EXPECT_TRUE(torch::allclose(both[i], mean, 1e-4, 1e-6))
+        << "parameter " << i << " max diff " << (both[i] - mean).abs().max().item<double>();
+    biggest = std::max(biggest, mean.abs().max().item<double>());
+  }
+  EXPECT_GT(biggest, 0.0);  // the test would pass trivially on zero gradients
+}
+
+TEST(Stages, VqVaeBatchOfEqualLengthsGivesBatch1Gradients) {
+  torch::manual_seed(1);
+  StageTrainConfig tc;
+  VqVaeStage stage(VqVae(tiny_vq()), tc);
+  stage.set_training(true);
+  expect_batch1_equivalence(stage);
+}
+
+TEST(Stages, PhonemeNetSingleBatchOfEqualLengthsGivesBatch1Gradients) {
+  torch::manual_seed(2);
+  StageTrainConfig tc;
+  PhonemeNet net(tiny_pn(SubjectMode::kSingle));
+  PhonemeNetStage stage(net, tc, /*freeze_text_encoder=*/false);
+  stage.set_training(true);
+  expect_batch1_equivalence(stage);
+}
+
+/// Makes the sampled latents deterministic: the log-variance half of the last layer of each
+/// posterior head gets weight 0 and bias -60 (σ = e^-30), so z = μ up to ~1e-13.
+void quiet_latents(PhonemeNet& net) {
+  torch::NoGradGuard ng;
+  for (const std::string head : {"modulation.global_encoder", "modulation.local_stats"}) {
+    std::string last_weight, last_bias;
+    for (const auto& kv : net->named_parameters())
+      if (kv.key().rfind(head, 0) == 0) (kv.value().dim() == 2 ? last_weight : last_bias) = kv.key();
+    ASSERT_FALSE(last_weight.empty()) << head;
+    auto w = net->named_parameters()[last_weight];
+    auto b = net->named_parameters()[last_bias];
+    const int64_t z = w.size(0) / 2;
+    w.slice(0, z).zero_();
+    b.slice(0, z).fill_(-60.0);
+  }
+}
+
+TEST(Stages, PhonemeNetMultiBatchOfEqualLengthsGivesBatch1Gradients) {
+  torch::manual_seed(3);
+  StageTrainConfig tc;
+  PhonemeNet net(tiny_pn(SubjectMode::kMulti));
+  quiet_latents(net);  // the noise drawn for a batch differs from the noise of two single draws
+  PhonemeNetStage stage(net, tc, false);
+  stage.set_training(true);
+  expect_batch1_equivalence(stage);
+}
+
+TEST(Stages, FrozenPartsGetNoGradientAndStayInEvalMode) {
+  torch::manual_seed(4);
+  StageTrainConfig tc;
+  PhonemeNet net(tiny_pn(SubjectMode::kMulti));
+  net->load_vqvae(VqVae(tiny_vq()));
+  PhonemeNetStage stage(net, tc, /*freeze_text_encoder=*/true);
+  stage.set_training(true);
+  EXPECT_FALSE(net->vqvae->is_training());
+  EXPECT_FALSE(net->text_encoder->is_training());
+  EXPECT_TRUE(net->aligner->is_training());
+  const auto trainable = stage.trainable_parameters();
+  for (const auto& p : net->vqvae->parameters()) EXPECT_FALSE(p.requires_grad());
+  for (const auto& p : net->text_encoder->parameters()) EXPECT_FALSE(p.requires_grad());
+  const LossTerms l = stage.loss(make_batch({0, 1}));
+  l.total.backward();
+  for (const auto& p : net->vqvae->parameters()) EXPECT_FALSE(p.grad().defined());
+  int with_grad = 0;
+  for (const auto& p : trainable) with_grad += p.grad().defined() ? 1 : 0;
+  EXPECT_GT(with_grad, 0);
+  std::vector<std::string> names;
+  for (const auto& [k, v] : l.terms) names.push_back(k);
+  EXPECT_EQ(names, (std::vector<std::string>{"motion", "feature", "kl_global", "kl_local", "kl"}));
+}
+
+TEST(Stages, VqVaeEpochStatisticsCountCodes) {
+  torch::manual_seed(5);
+  StageTrainConfig tc;
+  VqVaeStage stage(VqVae(tiny_vq()), tc);
+  stage.set_training(true);
+  stage.begin_epoch();
+  stage.loss(make_batch({0, 1}));
+  const auto s = stage.epoch_statistics();
+  EXPECT_GE(s["used_codes"].get<int64_t>(), 1);
+  EXPECT_EQ(s["used_codes"].get<int64_t>() + s["dead_codes"].get<int64_t>(), 8);
+  EXPECT_GE(s["perplexity"].get<double>(), 1.0);
+  const auto saved = stage.save_epoch_state();
+  stage.begin_epoch();
+  EXPECT_EQ(stage.epoch_statistics()["used_codes"], 0);
+  stage.load_epoch_state(saved);
+  EXPECT_EQ(stage.epoch_statistics(), s);
+}
+
+}  // namespace
+}  // namespace phonemenet
