@@ -533,8 +533,10 @@ BlendshapeRig BlendshapeRig::procedural(const ProceduralRigOptions& options) {
       const pd::D3 d = pd::shape_delta(k, head.verts[i], w[i], eye_l, eye_r);
       for (int c = 0; c < 3; ++c) bacc[k][m * 3 + c] = static_cast<float>(s * d[c]);
     }
-  return from_parts("procedural", neutral, faces, torch::tensor(mask_list, torch::kInt64), basis,
-                    std::vector<bool>(kArkitCount, true), std::move(regions));
+  BlendshapeRig rig = from_parts("procedural", neutral, faces, torch::tensor(mask_list, torch::kInt64), basis,
+                                 std::vector<bool>(kArkitCount, true), std::move(regions));
+  rig.set_units("cm");
+  return rig;
 }
 
 }  // namespace phonemenet

@@ -337,7 +337,10 @@ BlendshapeRig BlendshapeRig::from_ict_folder(const std::string& dir) {
     regions = parse_regions(std::string(resource(rig_detail::kIctRegionsResource)),
                             rig_detail::kIctRegionsResource, V);
   }
-  return from_parts("ict_facekit", neutral.vertices, neutral.faces, mask, basis, present, std::move(regions));
+  BlendshapeRig rig =
+      from_parts("ict_facekit", neutral.vertices, neutral.faces, mask, basis, present, std::move(regions));
+  rig.set_units("cm");
+  return rig;
 }
 
 BlendshapeRig BlendshapeRig::from_manifest(const std::string& yaml_path) {
@@ -387,6 +390,9 @@ BlendshapeRig BlendshapeRig::from_manifest(const std::string& yaml_path) {
     for (int64_t v = 0; v < V; ++v) mask_list[v] = v;
   }
   const std::optional<std::string> regions_file = root.optional<std::string>("regions");
+  const std::string units = root.get<std::string>("units", "");
+  if (units != "" && units != "mm" && units != "cm" && units != "m")
+    root.fail("units", "unknown unit " + quote(units) + " (expected mm, cm or m)");
   root.finish();
 
   const torch::Tensor mask = rig_detail::index_tensor(mask_list);
@@ -422,7 +428,24 @@ BlendshapeRig BlendshapeRig::from_manifest(const std::string& yaml_path) {
     const std::string rpath = require_file("regions", *regions_file);
     regions = parse_regions(read_file_bytes(rpath), rpath, V);
   }
-  return from_parts(name, neutral.vertices, neutral.faces, mask, basis, present, std::move(regions));
+  BlendshapeRig rig =
+      from_parts(name, neutral.vertices, neutral.faces, mask, basis, present, std::move(regions));
+  rig.set_units(units);
+  return rig;
+}
+
+double BlendshapeRig::mm_per_unit() const {
+  if (units_ == "mm") return 1.0;
+  if (units_ == "cm") return 10.0;
+  if (units_ == "m") return 1000.0;
+  return 0.0;
+}
+
+void BlendshapeRig::set_units(const std::string& units) {
+  if (units != "" && units != "mm" && units != "cm" && units != "m")
+    throw DataError("rig " + quote(name_) + ": unknown length unit " + quote(units) +
+                    " (expected mm, cm or m)");
+  units_ = units;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -81,6 +81,7 @@ class BlendshapeRig {
   ///   mask: "0-9408"                # optional; comma/space separated indices and a-b ranges;
   ///                                 # default: all vertices
   ///   regions: regions.txt          # optional regions file (format above)
+  ///   units: cm                     # optional length unit of the meshes: mm | cm | m (default: unknown)
   /// Shapes not listed are absent (zero basis rows, present=false).
   static BlendshapeRig from_manifest(const std::string& yaml_path);
 
@@ -142,12 +143,22 @@ class BlendshapeRig {
   /// The regions file content (for writing next to a corpus); parse_regions reads it back.
   std::string regions_text() const;
 
+  /// Length unit of the neutral mesh and the deltas: "cm" for ICT-FaceKit and the procedural head,
+  /// the manifest's `units` ("" when not declared). Metrics report in these units, and in mm when
+  /// mm_per_unit() > 0.
+  const std::string& units() const { return units_; }
+  /// Millimetres per unit: 1 (mm), 10 (cm), 1000 (m), 0 when unknown.
+  double mm_per_unit() const;
+  /// Declares the unit ("" | "mm" | "cm" | "m"; DataError naming the value otherwise).
+  void set_units(const std::string& units);
+
  private:
   BlendshapeRig() = default;
   std::string name_;
   torch::Tensor neutral_, faces_, mask_, basis_;
   std::vector<bool> present_;
   RegionMap regions_;
+  std::string units_;
 };
 
 }  // namespace phonemenet

@@ -17,7 +17,7 @@ PACKAGES=(
   # the reference BLAS, kept so the BLAS check can be tested (never selected by default)
   libblas3
   # reference twins and converters (/usr/bin/python3)
-  python3 python3-torch python3-numpy
+  python3 python3-torch python3-numpy python3-matplotlib
 )
 
 SUDO=""

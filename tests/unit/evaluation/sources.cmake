@@ -1,1 +1,1 @@
-list(APPEND PHONEMENET_TEST_SOURCES)
+list(APPEND PHONEMENET_TEST_SOURCES unit/evaluation/test_metrics.cpp unit/evaluation/test_evaluator.cpp)

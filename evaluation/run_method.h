@@ -1,0 +1,26 @@
+#pragma once
+/// A trained PhonemeNet run as an evaluation Method (`phonemenet evaluate --run DIR`).
+#include <memory>
+#include <string>
+
+#include "evaluation/methods.h"
+
+namespace phonemenet {
+
+struct RunMethodOptions {
+  std::string device = "cpu";
+  std::string checkpoint = "best";   ///< load_run's `which`: best | last | a file
+  std::string latent = "posterior";  ///< GenerateOptions::latent for the K samples (posterior | prior | mean)
+  double temperature = 1.0;
+};
+
+/// Loads the stage-2 run in `dir` (train/run_loader.h) and predicts each test utterance chunk by
+/// chunk (the corpus chunks the model was trained on, ≤ data.max_frames; with TTS durations the
+/// whole utterance in one pass), concatenating the chunks: deltas [K, T, D]. The method is named
+/// after the run folder. Multi-subject runs condition on the utterance's subject (DataError when
+/// the run's subject table does not contain it) and are stochastic (K samples); single-subject runs
+/// are deterministic. DataError when the run's vertex count or rig differs from the evaluated corpus.
+std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
+                                        const RunMethodOptions& options = {});
+
+}  // namespace phonemenet

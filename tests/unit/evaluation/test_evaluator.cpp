@@ -1,0 +1,259 @@
+// The evaluator on a tiny synthetic corpus: baselines, the external file contract (GT export read
+// back, GT + noise, bad folders), reports.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <memory>
+
+#include "datasets/synthetic/corpus_writer.h"
+#include "evaluation/evaluator.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/formats/npy.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace test_evaluator_detail {
+
+namespace fs = std::filesystem;
+using test::TempDir;
+
+/// One corpus (2 subjects x 10 sentences, procedural rig) and its prepared cache, for the whole suite.
+class EvaluatorTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir("evalcorpus");
+    synth::SynthOptions o;
+    o.out = dir_->file("corpus");
+    o.subjects = 2;
+    o.sentences = 10;
+    o.audio = false;
+    o.progress = false;
+    o.held_out_fraction = 0.4;
+    synth::synthesize_corpus(o);
+    const std::string yaml = "data:\n  root: " + o.out + "\n  split_file: " + o.out +
+                             "/splits.yaml\nrun:\n  dir: " + dir_->file("run") + "\n  threads: 1\n";
+    test::write_file(dir_->file("cfg.yaml"), yaml);
+    cfg_ = new ExperimentConfig(load_experiment(dir_->file("cfg.yaml"), {}));
+  }
+  static void TearDownTestSuite() {
+    delete cfg_;
+    delete dir_;
+  }
+  static EvaluateOptions options(const std::string& out) {
+    EvaluateOptions o;
+    o.out = dir_->file(out);
+    o.plot_sequences = 0;
+    return o;
+  }
+  /// Writes an external method folder from the exported GT: f(gt) per file.
+  static void derive(const std::string& gt_dir, const std::string& out, const std::string& yaml,
+                     const std::function<torch::Tensor(const torch::Tensor&)>& f) {
+    fs::create_directories(out);
+    test::write_file(out + "/method.yaml", yaml);
+    for (const auto& e : fs::directory_iterator(gt_dir))
+      if (e.path().extension() == ".npy")
+        write_npy(out + "/" + e.path().filename().string(), f(read_npy(e.path())));
+  }
+  static TempDir* dir_;
+  static ExperimentConfig* cfg_;
+};
+TempDir* EvaluatorTest::dir_ = nullptr;
+ExperimentConfig* EvaluatorTest::cfg_ = nullptr;
+
+TEST_F(EvaluatorTest, BaselinesGtRoundTripAndNoise) {
+  EvaluateOptions o = options("out1");
+  o.export_gt = dir_->file("gt");
+  o.plot_sequences = 2;
+  const EvaluationResult r = evaluate(*cfg_, o);
+  ASSERT_EQ(r.methods.size(), 2U);
+  EXPECT_GT(r.sequences, 0);
+  EXPECT_EQ(r.units, "cm");
+  const MethodMetrics& zero = r.methods[0].metrics;
+  const MethodMetrics& mean = r.methods[1].metrics;
+  EXPECT_EQ(r.methods[0].name, "zero");
+  EXPECT_GT(zero.MVE, 0);
+  EXPECT_LT(mean.MVE, zero.MVE);  // the phoneme means carry real information
+  EXPECT_LT(mean.LVE, zero.LVE);
+  EXPECT_TRUE(std::isnan(zero.MEE) && std::isnan(zero.Div));
+  for (const char* f : {"table.md", "table.csv", "results.json", "plots.json"})
+    EXPECT_TRUE(fs::exists(fs::path(o.out) / f)) << f;
+  const std::string table = test::read_file(o.out + "/table.md");
+  EXPECT_NE(table.find("| zero |"), std::string::npos);
+  EXPECT_NE(table.find("N/A"), std::string::npos);
+  EXPECT_NE(table.find("(mm)"), std::string::npos);
+  EXPECT_NE(table.find("**"), std::string::npos);
+  const auto j = nlohmann::json::parse(test::read_file(o.out + "/results.json"));
+  EXPECT_TRUE(j["methods"]["zero"]["Div"].is_null());
+  EXPECT_EQ(j["methods"]["phoneme_mean"]["per_sequence"].size(), static_cast<size_t>(r.sequences));
+  // The exported GT is a valid external method with exactly zero error.
+  EXPECT_TRUE(fs::exists(o.export_gt + "/method.yaml"));
+  EXPECT_TRUE(fs::exists(o.export_gt + "/regions.json"));
+  EXPECT_TRUE(fs::exists(o.export_gt + "/templates/S01.npy"));
+  EvaluateOptions back = options("out2");
+  back.baselines = false;
+  back.methods = {{"gt", o.export_gt}};
+  const EvaluationResult g = evaluate(*cfg_, back);
+  ASSERT_EQ(g.methods.size(), 1U);
+  EXPECT_EQ(g.methods[0].metrics.MVE, 0.0);
+  EXPECT_EQ(g.methods[0].metrics.LVE, 0.0);
+  EXPECT_EQ(g.methods[0].metrics.FDD, 0.0);
+}
+
+TEST_F(EvaluatorTest, ExternalNoisyGtAndSamples) {
+  EvaluateOptions o = options("out3");
+  o.export_gt = dir_->file("gt3");
+  o.baselines = false;
+  o.plot_sequences = 0;
+  o.methods = {};
+  // Baselines off and no method: the run still exports GT and writes an empty table.
+  evaluate(*cfg_, o);
+  const auto regions = nlohmann::json::parse(test::read_file(o.export_gt + "/regions.json"));
+  const int64_t V = regions["vertices"].get<int64_t>();
+  // GT + N(0, σ²) per coordinate: MVE ≈ σ·E‖N(0, I₃)‖ = 1.5958σ.
+  const double sigma = 1e-3;
+  torch::manual_seed(0);
+  derive(o.export_gt, dir_->file("noisy"), "kind: deltas\nvertices: " + std::to_string(V) + "\n",
+         [&](const torch::Tensor& t) { return t + sigma * torch::randn_like(t); });
+  // Ten noisy samples as [K, T, V, 3] positions (template added back): Div ≈ √2 · 1.5958σ.
+  derive(o.export_gt, dir_->file("noisy10"),
+         "kind: positions\nvertices: " + std::to_string(V) + "\nsamples: 10\n", [&](const torch::Tensor& t) {
+           const torch::Tensor tpl = read_npy(o.export_gt + "/templates/S01.npy");
+           return (t.view({1, t.size(0), V, 3}) + tpl.unsqueeze(0).unsqueeze(0)).repeat({10, 1, 1, 1}) +
+                  sigma * torch::randn({10, t.size(0), V, 3});
+         });
+  EvaluateOptions e = options("out4");
+  e.baselines = false;
+  e.methods = {{"noisy", dir_->file("noisy")}, {"noisy10", dir_->file("noisy10")}};
+  const EvaluationResult r = evaluate(*cfg_, e);
+  ASSERT_EQ(r.methods.size(), 2U);
+  const MethodMetrics& n = r.methods[0].metrics;
+  EXPECT_NEAR(n.MVE / sigma, 1.5958, 0.02);
+  EXPECT_GT(n.LVE, 0);
+  EXPECT_LT(n.LVE, 30 * sigma * sigma);  // max of |L| χ²₃ draws, far below any real lip error
+  EXPECT_TRUE(r.methods[0].deterministic);
+  const MethodMetrics& k = r.methods[1].metrics;
+  EXPECT_FALSE(r.methods[1].deterministic);
+  EXPECT_EQ(k.samples, 10);
+  EXPECT_NEAR(k.MVE / sigma, 1.5958, 0.02);  // S01 and S02 share the procedural neutral
+  EXPECT_NEAR(k.Div / sigma, 1.5958 * std::sqrt(2.0), 0.03);
+  EXPECT_NEAR(k.DivAll / sigma, 1.5958 * std::sqrt(2.0), 0.03);
+  EXPECT_LT(k.MEE, k.LVE);  // the sample mean averages the noise out
+  EXPECT_LE(k.CE, k.LVE);
+}
+
+TEST_F(EvaluatorTest, BadExternalFolders) {
+  EvaluateOptions o = options("out5");
+  o.export_gt = dir_->file("gt5");
+  o.baselines = false;
+  evaluate(*cfg_, o);
+  const auto regions = nlohmann::json::parse(test::read_file(o.export_gt + "/regions.json"));
+  const int64_t V = regions["vertices"].get<int64_t>();
+  const std::string ok_yaml = "kind: deltas\nvertices: " + std::to_string(V) + "\n";
+  std::vector<std::string> files;
+  for (const auto& f : fs::directory_iterator(o.export_gt))
+    if (f.path().extension() == ".npy") files.push_back(f.path().filename().string());
+  std::sort(files.begin(), files.end());
+  ASSERT_GE(files.size(), 2U);
+  auto run = [&](const std::string& dir) {
+    EvaluateOptions e = options("bad");
+    e.baselines = false;
+    e.methods = {{"m", dir}};
+    evaluate(*cfg_, e);
+  };
+  const auto same = [](const torch::Tensor& t) { return t; };
+  // Missing and extra files in one message.
+  derive(o.export_gt, dir_->file("b1"), ok_yaml, same);
+  fs::remove(dir_->file("b1") + "/" + files[0]);
+  fs::copy_file(dir_->file("b1") + "/" + files[1], dir_->file("b1") + "/stray__file.npy");
+  try {
+    run(dir_->file("b1"));
+    ADD_FAILURE() << "expected DataError";
+  } catch (const DataError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("missing 1: " + files[0]), std::string::npos) << m;
+    EXPECT_NE(m.find("extra 1: stray__file.npy"), std::string::npos) << m;
+  }
+  // Wrong dtype, NaN, too few frames, vertex count disagreeing with method.yaml, bad K.
+  derive(o.export_gt, dir_->file("b2"), ok_yaml,
+         [](const torch::Tensor& t) { return t.to(torch::kFloat64); });
+  PN_EXPECT_THROW_WITH(run(dir_->file("b2")), DataError, ".npy: dtype Double, expected float32");
+  derive(o.export_gt, dir_->file("b3"), ok_yaml, [](const torch::Tensor& t) {
+    torch::Tensor c = t.clone();
+    c[0][0] = NAN;
+    return c;
+  });
+  PN_EXPECT_THROW_WITH(run(dir_->file("b3")), DataError, "1 non-finite value(s)");
+  derive(o.export_gt, dir_->file("b4"), ok_yaml,
+         [](const torch::Tensor& t) { return t.narrow(0, 0, t.size(0) - 5).clone(); });
+  PN_EXPECT_THROW_WITH(run(dir_->file("b4")), DataError, "(tolerance 3)");
+  derive(o.export_gt, dir_->file("b5"), ok_yaml,
+         [](const torch::Tensor& t) { return t.narrow(1, 0, t.size(1) - 3).clone(); });
+  PN_EXPECT_THROW_WITH(run(dir_->file("b5")), DataError,
+                       "disagrees with method.yaml (vertices: " + std::to_string(V));
+  derive(o.export_gt, dir_->file("b6"), ok_yaml + "samples: 4\n", [](const torch::Tensor& t) {
+    return t.unsqueeze(0).repeat({4, 1, 1});
+  });
+  PN_EXPECT_THROW_WITH(run(dir_->file("b6")), ConfigError,
+                       "b6/method.yaml: 4 samples do not split into 5/5 pairs");
+  derive(o.export_gt, dir_->file("b7"), "kind: deltas\nvertices: 17\n", same);
+  PN_EXPECT_THROW_WITH(run(dir_->file("b7")), DataError, "method.yaml: vertices: 17 matches neither");
+  derive(o.export_gt, dir_->file("b8"), ok_yaml + "colour: red\n", same);
+  PN_EXPECT_THROW_WITH(run(dir_->file("b8")), ConfigError, "colour");
+}
+
+/// A stand-in for a trained multi-subject run: GT + a per-condition offset, K noisy samples.
+class FakeRun : public Method {
+ public:
+  explicit FakeRun(const EvalSpace& space) : space_(space) {}
+  const std::string& name() const override { return name_; }
+  bool deterministic() const override { return false; }
+  torch::Tensor predict(const TestSequence& seq, int64_t k) override {
+    const torch::Tensor gt = space_.ground_truth(seq);
+    return gt.unsqueeze(0) + 0.01 * torch::randn({k, gt.size(0), gt.size(1)});
+  }
+  std::vector<std::string> conditions() const override { return {"S01", "S02"}; }
+  torch::Tensor predict_condition(const TestSequence& seq, const std::string& c) override {
+    // Condition S02 moves every vertex by (0, 0.3, 0.4): |offset| = 0.5.
+    const torch::Tensor gt = space_.ground_truth(seq);
+    if (c == "S01") return gt;
+    return gt + torch::tensor({0.0f, 0.3f, 0.4f}).repeat({space_.vertices});
+  }
+
+ private:
+  const EvalSpace& space_;
+  std::string name_ = "fake_run";
+};
+
+TEST_F(EvaluatorTest, RunFactoryAndStyleDiversity) {
+  EvaluateOptions o = options("out6");
+  o.baselines = false;
+  o.runs = {"runs/fake"};
+  o.diversity_styles = true;
+  std::string asked;
+  o.run_factory = [&](const std::string& dir, const EvalSpace& space) -> std::unique_ptr<Method> {
+    asked = dir;
+    return std::make_unique<FakeRun>(space);
+  };
+  const EvaluationResult r = evaluate(*cfg_, o);
+  EXPECT_EQ(asked, "runs/fake");
+  ASSERT_EQ(r.methods.size(), 1U);
+  EXPECT_FALSE(r.methods[0].deterministic);
+  EXPECT_EQ(r.methods[0].metrics.samples, 10);
+  EXPECT_NEAR(r.methods[0].DivStyles, 0.5, 1e-6);
+  EXPECT_GT(r.methods[0].metrics.Div, 0);
+  const auto j = nlohmann::json::parse(test::read_file(o.out + "/results.json"));
+  EXPECT_NEAR(j["methods"]["fake_run"]["DivStyles"].get<double>(), 0.5, 1e-6);
+  // Without a factory, --run is one clear error.
+  EvaluateOptions none = options("out7");
+  none.runs = {"runs/x"};
+  PN_EXPECT_THROW_WITH(evaluate(*cfg_, none), ConfigError, "--run 'runs/x'");
+}
+
+}  // namespace test_evaluator_detail
+}  // namespace phonemenet
