@@ -55,6 +55,19 @@ double lip_error(const double* g, const double* p, int64_t n, LipError mode) {
   return std::sqrt(best);
 }
 
+/// Σ over the V vertices of ‖a_v − b_v‖₂ straight from two float rows (x0 y0 z0 x1 ...), in float64:
+/// cheaper than to_soa + sum_soa_distance when each row is used once.
+double sum_row_distance(const float* a, const float* b, int64_t v) {
+  double total = 0;
+  for (int64_t i = 0; i < v; ++i) {
+    const double dx = static_cast<double>(a[3 * i]) - b[3 * i];
+    const double dy = static_cast<double>(a[3 * i + 1]) - b[3 * i + 1];
+    const double dz = static_cast<double>(a[3 * i + 2]) - b[3 * i + 2];
+    total += std::sqrt(dx * dx + dy * dy + dz * dz);
+  }
+  return total;
+}
+
 /// Structure-of-arrays copy of one frame row (x0 y0 z0 x1 ...) as float64: x[V], y[V], z[V].
 void to_soa(const float* row, int64_t v, double* out) {
   double* x = out;
@@ -218,15 +231,15 @@ SequenceMetrics sequence_metrics(const std::string& id, const torch::Tensor& gt_
   at::parallel_for(0, T, 1, [&](int64_t b, int64_t e) {
     std::vector<double> gl(static_cast<size_t>(3 * L)), pl(static_cast<size_t>(3 * L)),
         ml(static_cast<size_t>(3 * L));
-    // Frame t of GT and of the samples that the distances need, as float64 x/y/z arrays.
-    const bool need_all = !all_pairs.empty() || !pairs.empty();
-    const int64_t rows = 1 + (need_all ? K : 1);
-    std::vector<double> soa(static_cast<size_t>(rows * D));
-    auto soa_of = [&](int64_t k) { return soa.data() + (1 + k) * D; };  // k = -1: GT
+    // For the all-pairs Diversity (each sample reused K − 1 times) frame t of every sample as
+    // float64 x/y/z arrays; otherwise the distances read the float rows directly.
+    const bool soa_needed = !all_pairs.empty();
+    std::vector<double> soa(soa_needed ? static_cast<size_t>(K * D) : 0);
+    auto soa_of = [&](int64_t k) { return soa.data() + k * D; };
+    auto row_of = [&](int64_t k, int64_t t) { return p + k * sample_stride + t * D; };
     for (int64_t t = b; t < e; ++t) {
-      metrics_detail::to_soa(g + t * D, V, soa_of(-1));
-      for (int64_t k = 0; k < (need_all ? K : 1); ++k)
-        metrics_detail::to_soa(p + k * sample_stride + t * D, V, soa_of(k));
+      if (soa_needed)
+        for (int64_t k = 0; k < K; ++k) metrics_detail::to_soa(row_of(k, t), V, soa_of(k));
       const float* gt_row = g + t * D;
       for (int64_t i = 0; i < L; ++i)
         for (int c = 0; c < 3; ++c)
@@ -246,9 +259,11 @@ SequenceMetrics sequence_metrics(const std::string& id, const torch::Tensor& gt_
       for (double& x : ml) x /= static_cast<double>(K);
       mee[static_cast<size_t>(t)] = metrics_detail::lip_error(gl.data(), ml.data(), L, options.lip_error);
       mve[static_cast<size_t>(t)] =
-          metrics_detail::sum_soa_distance(soa_of(-1), soa_of(0), V) / static_cast<double>(V);
+          metrics_detail::sum_row_distance(gt_row, row_of(0, t), V) / static_cast<double>(V);
       double dsum = 0;
-      for (const auto& [a, c] : pairs) dsum += metrics_detail::sum_soa_distance(soa_of(a), soa_of(c), V);
+      for (const auto& [a, c] : pairs)
+        dsum += soa_needed ? metrics_detail::sum_soa_distance(soa_of(a), soa_of(c), V)
+                           : metrics_detail::sum_row_distance(row_of(a, t), row_of(c, t), V);
       div[static_cast<size_t>(t)] = dsum;
       double asum = 0;
       for (const auto& [a, c] : all_pairs) asum += metrics_detail::sum_soa_distance(soa_of(a), soa_of(c), V);

@@ -57,8 +57,9 @@ struct MetricOptions {
   Averaging averaging = Averaging::kPooledFrames;
   /// Pairs of the paired Diversity: it needs K == 2 * diversity_pairs samples (ProbTalk3D: 5).
   int64_t diversity_pairs = 5;
-  /// Also compute the all-pairs Diversity (K(K−1)/2 pairs; costs ~K²/4 times the paired one).
-  bool diversity_all_pairs = true;
+  /// Also compute the all-pairs Diversity (K(K−1)/2 = 45 pairs for K = 10: several times the cost
+  /// of all the other metrics together, so it is opt-in: `evaluate --diversity-all-pairs`).
+  bool diversity_all_pairs = false;
   /// Seed of the per-sequence shuffle (each sequence derives its own stream from its id).
   uint64_t seed = 0;
 };

@@ -29,7 +29,7 @@ struct EvaluateArgs {
   std::string lve = "max_squared";
   std::string average = "frames";
   int64_t diversity_pairs = 5;
-  bool no_all_pairs = false;
+  bool all_pairs = false;
   bool diversity_styles = false;
   bool no_baselines = false;
   uint64_t seed = 0;
@@ -57,7 +57,7 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
   o.metrics.lip_error = parse_lip_error(a.lve);
   o.metrics.averaging = parse_averaging(a.average);
   o.metrics.diversity_pairs = a.diversity_pairs;
-  o.metrics.diversity_all_pairs = !a.no_all_pairs;
+  o.metrics.diversity_all_pairs = a.all_pairs;
   o.diversity_styles = a.diversity_styles;
   o.metrics.seed = a.seed;
   o.baselines = !a.no_baselines;
@@ -98,7 +98,8 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
       ->check(CLI::IsMember({"frames", "sequences"}));
   ev->add_option("--diversity-pairs", a->diversity_pairs,
                  "Pairs of the paired Diversity (K = 2 x pairs; default 5)");
-  ev->add_flag("--no-all-pairs", a->no_all_pairs, "Skip the all-pairs Diversity (K(K-1)/2 pairs)");
+  ev->add_flag("--diversity-all-pairs", a->all_pairs,
+               "Also the all-pairs Diversity (K(K-1)/2 pairs; results.json DivAll)");
   ev->add_flag("--diversity-styles", a->diversity_styles,
                "Also the Diversity across subject conditions (multi-subject runs; results.json DivStyles)");
   ev->add_flag("--no-baselines", a->no_baselines, "Do not score the zero and phoneme_mean baselines");

@@ -130,6 +130,7 @@ TEST_F(EvaluatorTest, ExternalNoisyGtAndSamples) {
   EvaluateOptions e = options("out4");
   e.baselines = false;
   e.methods = {{"noisy", dir_->file("noisy")}, {"noisy10", dir_->file("noisy10")}};
+  e.metrics.diversity_all_pairs = true;
   const EvaluationResult r = evaluate(*cfg_, e);
   ASSERT_EQ(r.methods.size(), 2U);
   const MethodMetrics& n = r.methods[0].metrics;

@@ -47,7 +47,9 @@ TEST(Metrics, ConstantOffsetGivesNormAndSquaredNorm) {
   const torch::Tensor delta = torch::tensor({0.5f, -0.25f, 1.0f}).repeat({V});
   const torch::Tensor pred = (gt + delta).unsqueeze(0).repeat({10, 1, 1});
   const double norm2 = 0.25 + 0.0625 + 1.0;  // 1.3125
-  const SequenceMetrics s = sequence_metrics("a/b", gt, pred, regions_of(V, {1, 2}, {4, 5}), {});
+  MetricOptions all;
+  all.diversity_all_pairs = true;
+  const SequenceMetrics s = sequence_metrics("a/b", gt, pred, regions_of(V, {1, 2}, {4, 5}), all);
   EXPECT_EQ(s.frames, T);
   EXPECT_EQ(s.samples, 10);
   EXPECT_NEAR(s.mve_sum / T, std::sqrt(norm2), 1e-12);
@@ -93,6 +95,7 @@ TEST(Metrics, MeeCeAndDiversityOfOpposedSamples) {
   const torch::Tensor pred = torch::stack({gt + delta, gt - delta});
   MetricOptions o;
   o.diversity_pairs = 1;
+  o.diversity_all_pairs = true;
   const SequenceMetrics s = sequence_metrics("x", gt, pred, regions_of(V, {0, 3}, {1}), o);
   EXPECT_NEAR(s.mee_sum, 0.0, 1e-15);
   EXPECT_NEAR(s.ce_sum / T, 0.5625, 1e-12);
@@ -200,6 +203,9 @@ void check_against_oracle(LipError lip) {
   MetricOptions o;
   o.lip_error = lip;
   o.seed = 5;
+  o.diversity_all_pairs = true;
+  MetricOptions paired_only = o;  // the paired Diversity without the all-pairs buffers (other code path)
+  paired_only.diversity_all_pairs = false;
   nlohmann::json seqs = nlohmann::json::array();
   std::vector<SequenceMetrics> mine;
   const std::vector<std::pair<int64_t, int64_t>> lengths = {{17, 17}, {23, 20}, {9, 14}};
@@ -210,6 +216,10 @@ void check_against_oracle(LipError lip) {
     write_npy(dir.file("gt" + std::to_string(i) + ".npy"), gt);
     write_npy(dir.file("pred" + std::to_string(i) + ".npy"), pred);
     mine.push_back(sequence_metrics(id, gt, pred, r, o));
+    const SequenceMetrics p = sequence_metrics(id, gt, pred, r, paired_only);
+    EXPECT_TRUE(std::isnan(p.div_all));
+    EXPECT_LT(rel(p.div, mine.back().div), 1e-12);
+    EXPECT_EQ(p.mve_sum, mine.back().mve_sum);
     seqs.push_back({{"gt", "gt" + std::to_string(i) + ".npy"},
                     {"pred", "pred" + std::to_string(i) + ".npy"},
                     {"order", mine.back().diversity_order}});
