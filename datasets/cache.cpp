@@ -48,6 +48,28 @@ std::string stat_line(const std::string& path) {
   return o.str();
 }
 
+/// Files a rig spec reads: every regular file under a rig folder (recursively, sorted), the manifest
+/// file and its folder's files for a .yaml spec; none for "procedural".
+std::vector<std::string> rig_files(const std::string& rig) {
+  std::vector<std::string> out;
+  std::error_code ec;
+  if (rig.empty() || rig == "procedural") return out;
+  fs::path dir(rig);
+  if (!fs::is_directory(dir, ec)) {
+    if (fs::exists(dir, ec)) out.push_back(dir.string());
+    dir = dir.parent_path();
+    if (dir.empty() || !fs::is_directory(dir, ec)) return out;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+      if (e.is_regular_file(ec)) out.push_back(e.path().string());
+  } else {
+    for (const auto& e : fs::recursive_directory_iterator(dir, ec))
+      if (e.is_regular_file(ec)) out.push_back(e.path().string());
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
 }  // namespace cache_detail
 
 std::string corpus_fingerprint(const DataConfig& d, const CorpusIndex& index) {
@@ -59,10 +81,16 @@ std::string corpus_fingerprint(const DataConfig& d, const CorpusIndex& index) {
     << d.skip_invalid << "\nframe_tolerance " << d.frame_tolerance << "\nsource_fps " << d.source_fps
     << "\ntimecode_fps " << d.timecode_fps << "\nswap_jaw_mouth_lr " << d.swap_jaw_mouth_lr << "\nsubjects";
   for (const auto& s : d.subjects) o << ' ' << s;
+  o << "\nstrict " << d.strict << "\nweight_tolerance " << d.weight_tolerance << "\nmax_gap_frames "
+    << d.max_gap_frames << "\ngap_policy " << d.gap_policy << "\nresolved_timecode_fps "
+    << index.timecode_fps;
   if (d.format == "meshes") o << "\nrig " << d.rig;
-  o << "\n";
+  o << "\nresolved_split_file " << index.split_file << "\n";
   std::string text = o.str();
-  if (!d.split_file.empty()) text += cache_detail::stat_line(d.split_file);
+  if (!index.split_file.empty()) text += cache_detail::stat_line(index.split_file);
+  // The rig's files (mesh corpora are masked by it): a changed rig folder invalidates the cache.
+  if (d.format == "meshes")
+    for (const auto& f : cache_detail::rig_files(d.rig)) text += cache_detail::stat_line(f);
   uint64_t h = fnv1a_64(text);
   for (const auto& f : index.source_files) h = fnv1a_64(cache_detail::stat_line(f), h);
   h = fnv1a_64(std::to_string(index.source_files.size()), h);
@@ -170,6 +198,25 @@ std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fing
   json psw = json::array();
   for (const auto& w : c.phone_split_words) psw.push_back({w.utterance, w.word, w.frames});
   header["phone_split_words"] = psw;
+  header["repairs"] = c.repairs;
+  json masked = json::array();  // [sample, start, length] runs of invalid frames
+  for (int64_t i = 0; i < n; ++i) {
+    const torch::Tensor& v = c.samples[static_cast<size_t>(i)].valid;
+    if (!v.defined()) continue;
+    const torch::Tensor b = v.to(torch::kBool).contiguous();
+    const bool* p = b.data_ptr<bool>();
+    for (int64_t t = 0; t < b.numel();) {
+      if (p[t]) {
+        ++t;
+        continue;
+      }
+      int64_t e = t;
+      while (e < b.numel() && !p[e]) ++e;
+      masked.push_back({i, t, e - t});
+      t = e;
+    }
+  }
+  header["masked"] = masked;
   json arr = json::object();
   size_t off = 0;
   for (const auto& a : arrays) {
@@ -235,6 +282,7 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
     for (const auto& w : h.at("phone_split_words"))
       c.phone_split_words.push_back(
           {w.at(0).get<std::string>(), w.at(1).get<std::string>(), w.at(2).get<int64_t>()});
+    c.repairs = h.at("repairs");
   } catch (const json::exception& e) {
     throw FormatError::at_offset(name, 24, std::string("bad header: ") + e.what());
   }
@@ -321,6 +369,18 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
       s.weights = m;
     else
       s.deltas = m;
+  }
+  try {
+    for (const auto& m : h.at("masked")) {
+      const int64_t i = m.at(0).get<int64_t>(), t = m.at(1).get<int64_t>(), len = m.at(2).get<int64_t>();
+      if (i < 0 || i >= n || t < 0 || len < 1 || t + len > c.samples[static_cast<size_t>(i)].num_frames())
+        throw FormatError::at_offset(name, 24, "bad masked run " + m.dump());
+      Sample& s = c.samples[static_cast<size_t>(i)];
+      if (!s.valid.defined()) s.valid = torch::ones({s.num_frames()}, torch::kBool);
+      s.valid.narrow(0, t, len).fill_(false);
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError::at_offset(name, 24, std::string("bad header: ") + e.what());
   }
   return c;
 }

@@ -4,8 +4,9 @@
 /// Layout (little endian):
 ///   "PNCACHE\0" magic, u32 version, u32 reserved, u64 header length, header JSON (format,
 ///   motion_kind, fps, dim, subjects, phone symbol table, counts, skipped, phone-split words,
-///   fingerprint), then 8-byte aligned arrays, each named in the header with offset and count:
-///   samples  [N, 12] int64 (subject, chunk, split, flags, frame offset, frames, phone offset,
+///   fingerprint, capture repairs, masked frame runs [sample, start, length]), then 8-byte aligned arrays,
+///   each named in the header with offset and count: samples  [N, 12] int64 (subject, chunk, split, flags,
+///   frame offset, frames, phone offset,
 ///            phones, word offset, words, utterance string, text string)
 ///   phones   [P] int32 symbol index, durations [P] int64
 ///   words    [W, 3] int64 (string, start, end)
@@ -19,11 +20,12 @@
 namespace phonemenet {
 
 /// Bumped whenever the layout or the meaning of any field changes (old caches are rebuilt).
-constexpr uint32_t kCorpusCacheVersion = 1;
+constexpr uint32_t kCorpusCacheVersion = 2;
 
 /// Hex fingerprint of everything the prepared corpus depends on: the cache version, the relevant
 /// data: keys (root, format, fps, max_frames, splits, tolerance, source/timecode fps, swap, subjects,
-/// rig for mesh corpora), and path + size + mtime of every source file (and the split file).
+/// the repair policy, rig for mesh corpora), and path + size + mtime of every source file, of the
+/// resolved split file and, for mesh corpora, of every file of the rig folder (or manifest folder).
 std::string corpus_fingerprint(const DataConfig& data, const CorpusIndex& index);
 
 std::string encode_corpus_cache(const PreparedCorpus& corpus, const std::string& fingerprint);

@@ -15,8 +15,19 @@
 /// motion must agree within data.frame_tolerance frames. Frame t is the linear interpolation of the
 /// source at time t / fps (held at the last sample past the end), so 60 → 30 fps is exactly [::2].
 /// Source samples are taken as uniform at their rate (Live Link Face: the rate inferred from the
-/// timecodes; the CSV reader rejects dropped or duplicated frames, so sub-frame timecode jitter is
-/// clock noise, not a sampling time).
+/// timecodes, on the reader's repaired time axis, so sub-frame timecode jitter is clock noise, not a
+/// sampling time).
+///
+/// Real captures (Live Link Face): the reader repairs clamped weights, tracking loss, dropped and
+/// duplicated frames (formats/llf_csv.h, data.strict / weight_tolerance / max_gap_frames /
+/// gap_policy). A gap longer than data.max_gap_frames either splits the take into several utterances
+/// "<subject>/<utt>#1", "#2", ... (gap_policy: split; only where the gap lies between words, else
+/// the take is invalid and listed) or stays as frames with Sample::valid false (gap_policy: mask).
+/// Every repair is counted in PreparedCorpus::repairs and the `data prepare` summary.
+///
+/// Files by job: corpus_index.cpp (layouts), corpus_alignment.cpp (TextGrids, resampling),
+/// corpus_chunking.cpp, corpus_splits.cpp, corpus_load.cpp (utterances, build_corpus),
+/// corpus_summary.cpp; inspect.h for `data inspect`.
 ///
 /// Bad input never disappears silently: every bad utterance is recorded as a CorpusProblem; with
 /// data.skip_invalid false (default) build_corpus throws one DataError listing all of them, with
@@ -31,6 +42,7 @@
 
 #include "datasets/sample.h"
 #include "phonemenet/config/experiment.h"
+#include "phonemenet/formats/llf_csv.h"
 #include "phonemenet/formats/textgrid.h"
 
 namespace phonemenet {
@@ -77,6 +89,10 @@ struct PhoneSplitWord {
   int64_t frames = 0;
 };
 
+/// Frames [begin, end) of a sample: phones clipped to the range (zero-length phones kept when they lie
+/// inside it), words that overlap it (clipped), motion and validity narrowed; chunk = `chunk`.
+Sample slice_sample(const Sample& sample, int64_t begin, int64_t end, int64_t chunk = 0);
+
 /// Splits a sample into chunks of at most `max_frames` frames: greedily as many whole words as fit
 /// (cuts only where no word is interrupted, i.e. between words or at silence phone boundaries); a
 /// single word longer than the limit is cut at phone boundaries (recorded in `phone_split`; the chunk
@@ -97,6 +113,12 @@ std::map<std::string, Split> assign_splits(const std::vector<std::string>& sente
 /// `train|val|test<whitespace>key` per line, '#' comments. Throws FormatError(file:line) on bad lines.
 std::map<std::string, Split> parse_split_file(const std::string& bytes, const std::string& name);
 std::map<std::string, Split> read_split_file(const std::string& path);
+
+/// The split file data.split_file stands for: "" for split_ratios ("" / "ratios", or "auto" without
+/// ROOT/splits.yaml), ROOT/splits.yaml for "auto", an absolute path as is; a relative path is looked
+/// up under data.root, then in data.config_dir, then in the working directory (the first that exists).
+/// Throws DataError naming every place tried when a named file exists nowhere.
+std::string resolve_split_file(const DataConfig& data);
 
 // ---------------------------------------------------------------------------------------------
 // Corpus folders
@@ -126,6 +148,8 @@ struct CorpusIndex {
   std::string neutral;                           ///< meshes: the neutral mesh file
   std::map<std::string, std::string> templates;  ///< vocaset: subject → template file
   double source_fps = 0;                         ///< from data.source_fps, corpus.yaml or the format
+  double timecode_fps = 60;                      ///< LLF timecode rate: data.timecode_fps, corpus.yaml or 60
+  std::string split_file;                        ///< resolve_split_file(data): "" = split ratios
 };
 
 /// Lists the utterances of data.root for data.format (data.subjects filters subjects).
@@ -139,9 +163,27 @@ struct VertexLayout {
   torch::Tensor mask;  ///< [Vm] int64 ascending indices, or undefined for all
 };
 
-/// Loads one utterance into a full (unchunked) Sample; subject index left 0. Throws on bad input.
-Sample load_utterance(const CorpusIndex& index, const UtteranceFiles& files, const DataConfig& data,
-                      const VertexLayout& layout = {});
+/// The layout data.format needs: the rig's vertex count and mask for mesh corpora (loads data.rig),
+/// the default (no check) for ARKit-weight corpora.
+VertexLayout vertex_layout_for(const DataConfig& data);
+
+/// LlfReadOptions from data: (strict, weight_tolerance, max_gap_frames, gap_policy, swap) at
+/// `timecode_fps`.
+LlfReadOptions llf_read_options(const DataConfig& data, double timecode_fps);
+
+/// One utterance as loaded: usually one Sample; one per segment when a long tracking gap split the
+/// take (ids "<id>#1", "#2", ...; each keeps the whole take's text, so all go to one split).
+struct LoadedUtterance {
+  std::vector<Sample> parts;
+  /// What the capture reader repaired: llf_repairs_json() plus utterance, file, fps, segments,
+  /// masked_frames (at data.fps); null when nothing was repaired.
+  nlohmann::json repairs;
+};
+
+/// Loads one utterance into full (unchunked) Samples; subject index left 0. Throws on bad input,
+/// including a long gap inside a word under gap_policy: split.
+LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& files, const DataConfig& data,
+                               const VertexLayout& layout = {});
 
 /// A prepared corpus: chunks, their splits, the subject table and what happened on the way.
 struct PreparedCorpus {
@@ -156,28 +198,33 @@ struct PreparedCorpus {
   int64_t phones_from_words = 0;       ///< utterances whose phones were distributed from words
   std::vector<CorpusProblem> skipped;  ///< bad utterances skipped (skip_invalid) or empty subjects
   std::vector<PhoneSplitWord> phone_split_words;
+  /// Capture repairs summed over the corpus (repairs_summary_json()): counts, clamped per shape, and
+  /// the list of repaired takes.
+  nlohmann::json repairs = nlohmann::json::object();
 
   /// Indices of the samples of one split.
   std::vector<int64_t> indices(Split split) const;
 };
 
 /// index_corpus + load_utterance for each + chunking + splits. Throws DataError listing every bad
-/// utterance unless data.skip_invalid. Splits: data.split_file if set (every utterance must be
-/// listed, by id, stem or sentence), else assign_splits(data.split_ratios, data.split_seed) over the
-/// normalised transcripts (vocaset without text: "sentence:<sentence>").
+/// utterance unless data.skip_invalid; logs a progress bar to stderr. Splits: the resolved split
+/// file if any (every utterance must be listed, by id, stem or sentence), else
+/// assign_splits(data.split_ratios, data.split_seed) over the normalised transcripts (vocaset without text:
+/// "sentence:<sentence>").
 PreparedCorpus build_corpus(const DataConfig& data, const VertexLayout& layout = {});
+
+/// Sums per-take repair reports (LoadedUtterance::repairs, nulls ignored) into {takes_repaired,
+/// clamped: {shape: n}, clamped_total, tracking_loss_rows, duplicate_rows, rows_removed,
+/// dropped_frames, gaps, filled_frames, invalid_frames, gaps_split, gaps_masked, masked_frames,
+/// takes_split, takes: [...]}.
+nlohmann::json repairs_summary_json(const std::vector<nlohmann::json>& takes);
 
 /// JSON summary: format, motion, subjects, utterances, chunks, frames, per split {utterances, chunks,
 /// frames, sentences}, per subject {train, val, test} chunk counts, skipped (count + list),
-/// phone_split_words, phones_from_words.
+/// phone_split_words, phones_from_words, repairs.
 nlohmann::json corpus_summary_json(const PreparedCorpus& corpus);
 
 /// Human-readable counts per split and per subject (several lines).
 std::string corpus_summary_text(const PreparedCorpus& corpus);
-
-/// `phonemenet data inspect DIR`: format, subjects, utterance counts per subject, problems
-/// (missing partners etc.), without loading motion. Detects the format from corpus.yaml `format`
-/// or the layout. Throws DataError when `dir` is no corpus.
-nlohmann::json inspect_corpus_json(const std::string& dir);
 
 }  // namespace phonemenet

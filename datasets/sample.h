@@ -43,7 +43,11 @@ struct Sample {
   bool phones_from_words = false;   ///< phones were distributed inside words (words-only TextGrid)
   torch::Tensor weights;            ///< [T, 52] float32 ARKit weights, or undefined
   torch::Tensor deltas;             ///< [T, Vm*3] float32 vertex deltas, or undefined
-  int fps = 30;                     ///< frame rate of weights/deltas/durations
+  /// [T] bool: false on frames that hold no measured motion (a tracking gap kept by
+  /// data.gap_policy: mask; their values are interpolated placeholders that losses and metrics must
+  /// skip), or undefined when every frame is valid.
+  torch::Tensor valid;
+  int fps = 30;  ///< frame rate of weights/deltas/durations
 
   /// T: rows of weights or deltas (0 when neither is set).
   int64_t num_frames() const {

@@ -6,7 +6,7 @@ data:
   rig: procedural
   fps: 30
   max_frames: 150
-  split_file: data/quickstart/splits.yaml   # the generator's held-out sentences
+  split_file: auto   # ROOT/splits.yaml (the generator's held-out sentences) when present, else ratios
 run:
   dir: runs/quickstart
   seed: 0

@@ -1,225 +1,43 @@
-// `phonemenet data inspect PATH...`: one JSON object per path (one line each) on stdout.
-//   .csv (Live Link Face take)  frames, fps, shapes found / missing, rotations
-//   .json (BEAT take)           frames, fps, shapes found / missing
-//   .TextGrid                   tiers: name, kind, interval / point counts
-//   .obj .ply .off (mesh)       vertices, faces, face size
-//   .npy                        shape, dtype;  .safetensors: tensors with shapes and dtypes
-//   .wav                        sample rate, channels, samples, seconds
-//   `procedural`, an ICT-FaceKit folder, a folder with rig.yaml, a rig manifest .yaml
-//                               vertices, masked vertices, shapes present / absent, per-shape max
-//                               displacement, regions with sizes
-//   any other folder            a corpus (inspect_corpus_json)
-// Anything else: exit 1 with one `error:` line naming the path.
+// `phonemenet data inspect PATH... [--strict]`: one JSON object per path (one line each) on stdout;
+// what each kind of path reports is documented in datasets/inspect.h. Anything else: exit 1 with one
+// `error:` line naming the path.
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
-#include <torch/torch.h>
 
-#include <algorithm>
-#include <cctype>
-#include <filesystem>
 #include <iostream>
 #include <memory>
+#include <string>
+#include <vector>
 
-#include "datasets/corpus.h"
-#include "datasets/rig.h"
+#include "datasets/inspect.h"
 #include "phonemenet/cli/cli.h"
-#include "phonemenet/core/errors.h"
-#include "phonemenet/core/strings.h"
-#include "phonemenet/formats/arkit.h"
-#include "phonemenet/formats/beat_json.h"
-#include "phonemenet/formats/llf_csv.h"
-#include "phonemenet/formats/mesh.h"
-#include "phonemenet/formats/npy.h"
-#include "phonemenet/formats/safetensors.h"
-#include "phonemenet/formats/textgrid.h"
-#include "phonemenet/formats/wav.h"
 
 namespace phonemenet::cli {
 
 namespace commands_inspect_detail {
 
-namespace fs = std::filesystem;
-
-std::string dtype_name(const torch::Tensor& t) {
-  switch (t.scalar_type()) {
-    case torch::kFloat32:
-      return "float32";
-    case torch::kFloat64:
-      return "float64";
-    case torch::kFloat16:
-      return "float16";
-    case torch::kBFloat16:
-      return "bfloat16";
-    case torch::kInt8:
-      return "int8";
-    case torch::kInt16:
-      return "int16";
-    case torch::kInt32:
-      return "int32";
-    case torch::kInt64:
-      return "int64";
-    case torch::kUInt8:
-      return "uint8";
-    case torch::kBool:
-      return "bool";
-    default:
-      return c10::toString(t.scalar_type());
-  }
-}
-
-nlohmann::json shape_names(const std::vector<bool>& present, bool want) {
-  nlohmann::json out = nlohmann::json::array();
-  for (int i = 0; i < kArkitCount; ++i)
-    if (present[i] == want) out.push_back(arkit_names()[i]);
-  return out;
-}
-
-nlohmann::json take_json(const std::string& path, const std::string& kind, const torch::Tensor& weights,
-                         const std::vector<bool>& present, double fps, const std::vector<double>& times) {
-  const int64_t frames = weights.size(0);
-  nlohmann::json j = {
-      {"path", path},
-      {"kind", kind},
-      {"frames", frames},
-      {"fps", fps},
-      {"seconds", times.empty() ? 0.0 : times.back() - times.front() + (fps > 0 ? 1.0 / fps : 0.0)},
-      {"shapes_found", shape_names(present, true)},
-      {"shapes_missing", shape_names(present, false)}};
-  return j;
-}
-
-nlohmann::json rig_json(const std::string& path, const BlendshapeRig& rig) {
-  nlohmann::json disp = nlohmann::json::object();
-  const torch::Tensor md = rig.max_displacement();
-  for (int i = 0; i < kArkitCount; ++i)
-    if (rig.present()[i]) disp[arkit_names()[i]] = static_cast<double>(md[i].item<float>());
-  nlohmann::json regions = nlohmann::json::object();
-  for (const auto& [name, list] : rig.regions()) {
-    regions[name] = {{"vertices", list.size()}, {"masked", rig.masked_region(name).numel()}};
-  }
-  return {{"path", path},
-          {"kind", "rig"},
-          {"name", rig.name()},
-          {"vertices", rig.num_vertices()},
-          {"masked_vertices", rig.num_masked_vertices()},
-          {"faces", rig.faces().size(0)},
-          {"shapes_present", shape_names(rig.present(), true)},
-          {"shapes_absent", shape_names(rig.present(), false)},
-          {"max_displacement", disp},
-          {"regions", regions}};
-}
-
-nlohmann::json mesh_json(const std::string& path, const Mesh& m) {
-  const torch::Tensor& f = m.faces;
-  nlohmann::json sizes = nlohmann::json::object();
-  if (f.size(0) > 0) {
-    const torch::Tensor per_face = (f >= 0).sum(1);
-    const torch::Tensor counts = torch::bincount(per_face);
-    for (int64_t k = 0; k < counts.size(0); ++k)
-      if (counts[k].item<int64_t>() > 0) sizes[std::to_string(k)] = counts[k].item<int64_t>();
-  }
-  const torch::Tensor lo = std::get<0>(m.vertices.min(0)), hi = std::get<0>(m.vertices.max(0));
-  auto vec3 = [](const torch::Tensor& t) {
-    return nlohmann::json::array({t[0].item<double>(), t[1].item<double>(), t[2].item<double>()});
-  };
-  return {{"path", path},         {"kind", "mesh"},         {"vertices", m.vertices.size(0)},
-          {"faces", f.size(0)},   {"face_size", f.size(1)}, {"face_sizes", sizes},
-          {"bbox_min", vec3(lo)}, {"bbox_max", vec3(hi)}};
-}
-
-nlohmann::json tensor_json(const torch::Tensor& t) {
-  return {{"shape", t.sizes().vec()}, {"dtype", dtype_name(t)}};
-}
-
-bool is_rig_dir(const fs::path& p) {
-  return fs::exists(p / "generic_neutral_mesh.obj") || fs::exists(p / "rig.yaml") ||
-         fs::exists(p / "rig.yml");
-}
-
-nlohmann::json inspect_path(const std::string& path) {
-  if (path == "procedural") return rig_json(path, BlendshapeRig::procedural());
-  std::error_code ec;
-  const fs::path p(path);
-  if (fs::is_directory(p, ec)) {
-    if (is_rig_dir(p)) return rig_json(path, BlendshapeRig::load(path));
-    nlohmann::json j = inspect_corpus_json(path);
-    if (!j.contains("path")) j["path"] = path;
-    if (!j.contains("kind")) j["kind"] = "corpus";
-    return j;
-  }
-  if (!fs::exists(p, ec)) throw DataError(path + ": no such file or directory");
-  const std::string ext = to_lower(p.extension().string());
-  if (ext == ".csv") {
-    const LlfTake t = read_llf_csv(path);
-    nlohmann::json j = take_json(path, "llf_csv", t.weights, t.present, t.fps, t.times);
-    j["timecode_fps"] = t.timecode_fps;
-    j["rotations"] = t.rotations.defined();
-    return j;
-  }
-  if (ext == ".json") {
-    const BeatTake t = read_beat_json(path);
-    return take_json(path, "beat_json", t.weights, t.present, t.fps, t.times);
-  }
-  if (ext == ".textgrid") {
-    const TextGrid tg = read_textgrid(path);
-    nlohmann::json tiers = nlohmann::json::array();
-    for (const auto& tier : tg.tiers) {
-      nlohmann::json tj = {{"name", tier.name},
-                           {"kind", tier.is_interval ? "interval" : "point"},
-                           {"xmin", tier.xmin},
-                           {"xmax", tier.xmax}};
-      if (tier.is_interval)
-        tj["intervals"] = tier.intervals.size();
-      else
-        tj["points"] = tier.points.size();
-      tiers.push_back(tj);
-    }
-    return {{"path", path}, {"kind", "textgrid"}, {"xmin", tg.xmin}, {"xmax", tg.xmax}, {"tiers", tiers}};
-  }
-  if (ext == ".obj" || ext == ".ply" || ext == ".off") return mesh_json(path, read_mesh(path));
-  if (ext == ".npy") {
-    nlohmann::json j = tensor_json(read_npy(path));
-    j["path"] = path;
-    j["kind"] = "npy";
-    return j;
-  }
-  if (ext == ".safetensors") {
-    const SafetensorsFile f = read_safetensors(path);
-    nlohmann::json tensors = nlohmann::json::array();
-    for (const auto& [name, t] : f.tensors) {
-      nlohmann::json tj = tensor_json(t);
-      tj["name"] = name;
-      tensors.push_back(tj);
-    }
-    return {{"path", path}, {"kind", "safetensors"}, {"tensors", tensors}, {"metadata", f.metadata}};
-  }
-  if (ext == ".wav") {
-    const Audio a = read_wav(path);
-    return {{"path", path},
-            {"kind", "wav"},
-            {"sample_rate", a.sample_rate},
-            {"channels", a.samples.size(0)},
-            {"samples", a.samples.size(1)},
-            {"seconds", a.sample_rate > 0 ? static_cast<double>(a.samples.size(1)) / a.sample_rate : 0.0}};
-  }
-  if (ext == ".yaml" || ext == ".yml") return rig_json(path, BlendshapeRig::from_manifest(path));
-  throw DataError(path + ": cannot inspect files of type " +
-                  quote(ext.empty() ? p.filename().string() : ext) +
-                  " (known: .csv .json .TextGrid .obj .ply .off .npy .safetensors .wav, rig .yaml, folders)");
-}
+struct InspectArgs {
+  std::vector<std::string> paths;
+  InspectOptions options;
+};
 
 }  // namespace commands_inspect_detail
 
 void add_data_inspect_command(CLI::App& data, Context& ctx) {
   CLI::App* inspect =
       data.add_subcommand("inspect", "Print one JSON object per path (file, rig dir or corpus dir)");
-  auto paths = std::make_shared<std::vector<std::string>>();
-  inspect->add_option("paths", *paths, "Files, rig folders/manifests, `procedural`, or corpus folders")
+  auto args = std::make_shared<commands_inspect_detail::InspectArgs>();
+  inspect->add_option("paths", args->paths, "Files, rig folders/manifests, `procedural`, or corpus folders")
       ->required();
-  inspect->callback([&ctx, paths] {
-    ctx.action = [paths] {
-      for (const auto& p : *paths) {
-        std::cout << commands_inspect_detail::inspect_path(p).dump() << "\n";
+  inspect->add_flag("--strict", args->options.strict,
+                    "Read captures without repairs: refuse tracking loss, dropped/duplicated frames and "
+                    "out-of-range weights as before");
+  inspect->add_option("--timecode-fps", args->options.timecode_fps,
+                      "Live Link Face timecode rate (default 60)");
+  inspect->callback([&ctx, args] {
+    ctx.action = [args] {
+      for (const auto& p : args->paths) {
+        std::cout << inspect_path(p, args->options).dump() << "\n";
         std::cout.flush();
       }
       return 0;

@@ -9,7 +9,6 @@
 
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
-#include "datasets/rig.h"
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/config/experiment.h"
 
@@ -20,18 +19,14 @@ namespace prepare_detail {
 struct PrepareArgs {
   std::string config;
   std::vector<std::string> overrides;
+  bool strict = false;
 };
 
 int run_prepare(const PrepareArgs& args) {
-  const ExperimentConfig cfg = load_experiment(args.config, args.overrides);
-  VertexLayout layout;
-  if (cfg.data.format == "meshes") {
-    const BlendshapeRig rig = BlendshapeRig::load(cfg.data.rig);
-    layout.num_vertices = rig.num_vertices();
-    layout.mask = rig.mask();
-    spdlog::info("prepare: rig {} ({} vertices, {} masked)", rig.name(), rig.num_vertices(),
-                 rig.num_masked_vertices());
-  }
+  std::vector<std::string> overrides = args.overrides;
+  if (args.strict) overrides.push_back("data.strict=true");
+  const ExperimentConfig cfg = load_experiment(args.config, overrides);
+  const VertexLayout layout = vertex_layout_for(cfg.data);
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   spdlog::info("prepare: {} corpus {} -> {}", cfg.data.format, cfg.data.root, cache);
   const PrepareResult r = prepare_corpus(cfg.data, cache, layout);
@@ -59,6 +54,8 @@ void add_data_prepare_command(CLI::App& data, Context& ctx) {
   auto args = std::make_shared<prepare_detail::PrepareArgs>();
   prepare->add_option("--config", args->config, "Experiment config (YAML)")->required();
   prepare->add_option("--set", args->overrides, "Override key.path=value (repeatable)");
+  prepare->add_flag("--strict", args->strict,
+                    "Same as --set data.strict=true: refuse captures that need repairs instead of repairing");
   prepare->callback([&ctx, args] { ctx.action = [args] { return prepare_detail::run_prepare(*args); }; });
 }
 

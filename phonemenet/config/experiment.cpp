@@ -1,5 +1,7 @@
 #include "phonemenet/config/experiment.h"
 
+#include <filesystem>
+
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -36,9 +38,18 @@ DataConfig data_config_from(ConfigReader& r) {
   if (!(c.source_fps >= 0 && c.source_fps <= 1000))
     r.fail("source_fps", "expected 0 (from the corpus) or a rate in (0, 1000]");
   c.timecode_fps = r.get<double>("timecode_fps", c.timecode_fps);
-  if (!(c.timecode_fps > 0 && c.timecode_fps <= 1000)) r.fail("timecode_fps", "expected a rate in (0, 1000]");
+  if (!(c.timecode_fps >= 0 && c.timecode_fps <= 1000))
+    r.fail("timecode_fps", "expected 0 (corpus.yaml, else 60) or a rate in (0, 1000]");
   c.swap_jaw_mouth_lr = r.get<bool>("swap_jaw_mouth_lr", c.swap_jaw_mouth_lr);
   c.subjects = r.get<std::vector<std::string>>("subjects", c.subjects);
+  c.strict = r.get<bool>("strict", c.strict);
+  c.weight_tolerance = r.get<double>("weight_tolerance", c.weight_tolerance);
+  if (!(c.weight_tolerance >= 0 && c.weight_tolerance <= 1))
+    r.fail("weight_tolerance", "expected a tolerance in [0, 1]");
+  c.max_gap_frames = r.get<int>("max_gap_frames", c.max_gap_frames);
+  if (c.max_gap_frames < 0)
+    r.fail("max_gap_frames", "expected >= 0 frames, got " + std::to_string(c.max_gap_frames));
+  c.gap_policy = r.choice("gap_policy", c.gap_policy, {"split", "mask"});
   r.finish();
   return c;
 }
@@ -66,6 +77,8 @@ ExperimentConfig experiment_from_source(const ConfigSource& source) {
   {
     ConfigReader data = root.section("data");
     cfg.data = data_config_from(data);
+    if (!source.main_file.empty())
+      cfg.data.config_dir = std::filesystem::absolute(source.main_file).parent_path().string();
   }
   {
     ConfigReader model = root.section("model");

@@ -28,15 +28,27 @@ struct DataConfig {
   int max_frames = 150;            ///< chunk length limit in frames (150 = 5 s at 30 fps)
   // Corpus preparation (datasets/corpus.h, `phonemenet data prepare`; datasets/README.md).
   std::vector<double> split_ratios = {0.85, 0.075, 0.075};  ///< train/val/test share of sentences
-  std::string split_file;             ///< explicit split (YAML or text); "" = split_ratios
+  /// Explicit split (YAML or text). "auto": ROOT/splits.yaml when it exists, else split_ratios;
+  /// "" or "ratios": split_ratios. A relative path is looked up under data.root, then beside the
+  /// config file, then in the working directory (resolve_split_file, datasets/corpus_splits.h).
+  std::string split_file = "auto";
   int64_t split_seed = 0;             ///< seed of the sentence -> split assignment
   bool skip_invalid = false;          ///< skip bad utterances (always reported) instead of failing
   int frame_tolerance = 3;            ///< frames the motion may differ from the alignment
   std::string cache_dir;              ///< prepared-corpus cache folder; "" = <run.dir>/cache
   double source_fps = 0;              ///< motion rate of mesh corpora; 0 = corpus.yaml / format default
-  double timecode_fps = 60;           ///< Live Link Face timecode frame rate
+  double timecode_fps = 0;            ///< Live Link Face timecode rate; 0 = corpus.yaml timecode_fps, else 60
   bool swap_jaw_mouth_lr = false;     ///< swap Jaw/Mouth Left/Right columns of LLF CSVs
   std::vector<std::string> subjects;  ///< only these subjects; empty = all
+  // Repair policy for real captures (formats/llf_csv.h; every repair is counted and reported).
+  bool strict = false;            ///< refuse tracking loss, dropped/duplicated frames, weights beyond 1e-3
+  double weight_tolerance = 0.1;  ///< weights this far outside [0, 1] are clamped (counted); more is an error
+  int max_gap_frames = 5;         ///< gaps up to this many samples (take rate) are interpolated
+  /// Longer gaps: "split" the take into utterances where the alignment allows it (else the take is
+  /// invalid), or "mask" (keep the take; the gap's frames are flagged in Sample::valid).
+  std::string gap_policy = "split";
+  /// Not a key: the folder of the config file, for relative split_file paths ("" = none).
+  std::string config_dir;
 };
 
 /// `train:` read by the trainers (config/train_config.h); empty until they land.

@@ -1,4 +1,4 @@
-// Live Link Face CSV (reader + writer) and BEAT JSON (reader).
+// Live Link Face CSV: reader (header mapping, row parsing, time-axis repair) and writer.
 #include "phonemenet/formats/llf_csv.h"
 
 #include <nlohmann/json.hpp>
@@ -18,12 +18,11 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
-#include "phonemenet/formats/beat_json.h"
 
 namespace phonemenet {
 namespace llf_csv_detail {
 
-/// Weights may leave [0, 1] by this much (float noise) and are clamped; more is an error.
+/// The writer accepts weights this close to [0, 1] (float noise) and clamps them.
 constexpr double kWeightTolerance = 1e-3;
 
 /// Parses the whole cell as a float (no spaces inside, no leading '+'); false when it is not a number.
@@ -129,12 +128,6 @@ std::string format_float(float v) {
   return std::string(buf, r.ptr);
 }
 
-/// A value checked as an ARKit weight: finite, within [0, 1] up to the tolerance, clamped.
-float checked_weight(float v, bool& ok) {
-  ok = std::isfinite(v) && v >= -kWeightTolerance && v <= 1.0 + kWeightTolerance;
-  return std::min(1.0f, std::max(0.0f, v));
-}
-
 /// Sample rate from the median row delta (in timecode frames): a whole number of timecode frames per
 /// row (or rows per frame) gives an exact ratio of the timecode rate (30 on 60, 29.97 on 29.97, 59.94
 /// on 29.97); otherwise the raw rate, rounded when within 0.5% of an integer (25 on 60: 2.4 frames).
@@ -151,76 +144,93 @@ double snap_fps(double timecode_fps, double median_frames) {
   return r >= 1 && std::abs(raw - r) <= 0.005 * r ? r : raw;
 }
 
-}  // namespace llf_csv_detail
+/// Weights within this distance of [0, 1] are clamped in strict mode (float noise).
+constexpr double kStrictWeightTolerance = 1e-3;
+/// Rotation columns are angles in radians: |value| <= pi.
+constexpr double kMaxRotation = 3.14159265358979323846;
+/// Samples a take may have beyond 4x its rows (timecode jumps), e.g. 10 minutes at 60 Hz.
+constexpr int64_t kMaxExtraSamples = 36000;
+/// A day of timecode, for the wrap at midnight.
+constexpr double kSecondsPerDay = 24 * 3600.0;
 
-LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const LlfReadOptions& options) {
-  namespace d = llf_csv_detail;
-  if (!(options.timecode_fps > 0) || !std::isfinite(options.timecode_fps))
-    throw FormatError(name, 0,
-                      "timecode fps must be positive, got " + quote(std::to_string(options.timecode_fps)));
-  if (bytes.empty()) throw FormatError(name, 1, "empty file, expected a Live Link Face CSV header");
-
-  // Split lines ("\n" or "\r\n"), remembering whether the last one ended with a newline.
+/// Lines of the file ("\n" or "\r\n"); trailing blank lines dropped, inner blank lines rejected.
+struct Lines {
   std::vector<std::string> lines;
-  size_t pos = 0;
   bool last_terminated = true;
+};
+
+Lines split_csv_lines(const std::string& bytes, const std::string& name) {
+  Lines out;
+  size_t pos = 0;
   while (pos < bytes.size()) {
     size_t nl = bytes.find('\n', pos);
     std::string line;
     if (nl == std::string::npos) {
       line = bytes.substr(pos);
       pos = bytes.size();
-      last_terminated = false;
+      out.last_terminated = false;
     } else {
       line = bytes.substr(pos, nl - pos);
       pos = nl + 1;
     }
     if (!line.empty() && line.back() == '\r') line.pop_back();
-    lines.push_back(std::move(line));
+    out.lines.push_back(std::move(line));
   }
-  // Blank lines are allowed only at the end.
-  size_t n_lines = lines.size();
-  while (n_lines > 0 && trim(lines[n_lines - 1]).empty()) --n_lines;
-  if (n_lines > 0 && n_lines < lines.size()) last_terminated = true;
-  for (size_t i = 0; i < n_lines; ++i)
-    if (trim(lines[i]).empty()) throw FormatError(name, static_cast<int64_t>(i + 1), "blank line");
-  if (n_lines == 0) throw FormatError(name, 1, "empty file, expected a Live Link Face CSV header");
+  size_t n = out.lines.size();
+  while (n > 0 && trim(out.lines[n - 1]).empty()) --n;
+  if (n < out.lines.size()) {
+    out.last_terminated = true;
+    out.lines.resize(n);
+  }
+  for (size_t i = 0; i < n; ++i)
+    if (trim(out.lines[i]).empty()) throw FormatError(name, static_cast<int64_t>(i + 1), "blank line");
+  if (n == 0) throw FormatError(name, 1, "empty file, expected a Live Link Face CSV header");
+  return out;
+}
 
-  // Header.
-  std::string header = lines[0];
-  if (header.size() >= 3 && header.compare(0, 3, "\xEF\xBB\xBF") == 0) header = header.substr(3);
-  const std::vector<std::string> names = d::split_cells(header);
-  std::vector<d::Column> cols;
-  std::vector<int> shape_col(kArkitCount, -1), rot_col(9, -1);
+/// The header mapped onto canonical shapes and rotations.
+struct HeaderMap {
+  std::string header;
+  std::vector<Column> cols;
+  std::vector<int> shape_col = std::vector<int>(kArkitCount, -1);
+  std::vector<int> rot_col = std::vector<int>(9, -1);
   int timecode_col = -1, count_col = -1;
+  int n_shapes = 0, n_rot = 0;
+};
+
+HeaderMap map_header(std::string header, const std::string& name) {
+  if (header.size() >= 3 && header.compare(0, 3, "\xEF\xBB\xBF") == 0) header = header.substr(3);
+  HeaderMap h;
+  h.header = header;
+  const std::vector<std::string> names = split_cells(header);
   std::vector<std::string> unknown;
   for (size_t c = 0; c < names.size(); ++c) {
     const std::string& n = names[c];
     const std::string low = to_lower(n);
-    d::Column col{d::ColumnKind::kShape, -1, n};
+    Column col{ColumnKind::kShape, -1, n};
     int* slot = nullptr;
     if (low == "timecode") {
-      col.kind = d::ColumnKind::kTimecode;
-      slot = &timecode_col;
+      col.kind = ColumnKind::kTimecode;
+      slot = &h.timecode_col;
     } else if (low == "blendshapecount") {
-      col.kind = d::ColumnKind::kCount;
-      slot = &count_col;
+      col.kind = ColumnKind::kCount;
+      slot = &h.count_col;
     } else {
       const auto& rots = llf_rotation_names();
       for (size_t r = 0; r < rots.size(); ++r)
         if (to_lower(rots[r]) == low) {
-          col.kind = d::ColumnKind::kRotation;
+          col.kind = ColumnKind::kRotation;
           col.index = static_cast<int>(r);
-          slot = &rot_col[r];
+          slot = &h.rot_col[r];
         }
       if (!slot) {
         col.index = arkit_index(n);
         if (col.index < 0) {
           unknown.push_back(quote(n));
-          cols.push_back(col);
+          h.cols.push_back(col);
           continue;
         }
-        slot = &shape_col[static_cast<size_t>(col.index)];
+        slot = &h.shape_col[static_cast<size_t>(col.index)];
       }
     }
     if (*slot >= 0)
@@ -228,7 +238,7 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
                         "duplicate column " + quote(n) + " (same as column " +
                             quote(names[static_cast<size_t>(*slot)]) + ")");
     *slot = static_cast<int>(c);
-    cols.push_back(col);
+    h.cols.push_back(col);
   }
   if (!unknown.empty()) {
     std::string list;
@@ -237,148 +247,410 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
                       "unknown column(s) " + list +
                           "; expected Timecode, BlendShapeCount, ARKit shapes and " + "head/eye rotations");
   }
-  if (timecode_col < 0) throw FormatError(name, 1, "no 'Timecode' column in header " + quote(header));
-  int n_shapes = 0, n_rot = 0;
-  for (int c : shape_col) n_shapes += c >= 0;
-  for (int c : rot_col) n_rot += c >= 0;
-  if (n_shapes == 0) throw FormatError(name, 1, "no ARKit blendshape columns in header");
-  if (n_rot != 0 && n_rot != 9) {
+  if (h.timecode_col < 0) throw FormatError(name, 1, "no 'Timecode' column in header " + quote(header));
+  for (int c : h.shape_col) h.n_shapes += c >= 0;
+  for (int c : h.rot_col) h.n_rot += c >= 0;
+  if (h.n_shapes == 0) throw FormatError(name, 1, "no ARKit blendshape columns in header");
+  if (h.n_rot != 0 && h.n_rot != 9) {
     std::string missing;
     for (size_t r = 0; r < 9; ++r)
-      if (rot_col[r] < 0) missing += (missing.empty() ? "" : ", ") + quote(llf_rotation_names()[r]);
+      if (h.rot_col[r] < 0) missing += (missing.empty() ? "" : ", ") + quote(llf_rotation_names()[r]);
     throw FormatError(name, 1, "rotation columns incomplete: missing " + missing);
   }
-  if (n_lines < 2) throw FormatError(name, 1, "header only, no data rows");
+  return h;
+}
 
-  const int64_t T = static_cast<int64_t>(n_lines) - 1;
-  torch::Tensor weights = torch::zeros({T, kArkitCount}, torch::kFloat32);
-  torch::Tensor rotations = n_rot ? torch::zeros({T, 9}, torch::kFloat32) : torch::Tensor();
-  float* w = weights.data_ptr<float>();
-  float* rp = n_rot ? rotations.data_ptr<float>() : nullptr;
-  std::vector<double> frames(static_cast<size_t>(T));
+/// The data rows as read, in file order: position in timecode frames, and values unless the row is a
+/// tracking-loss row.
+struct RawRows {
+  std::vector<double> pos;            ///< timecode frames (midnight wraps unrolled)
+  std::vector<int64_t> line;          ///< file line
+  std::vector<std::string> timecode;  ///< the cell as written
+  std::vector<bool> lost;             ///< tracking-loss row (no values)
+  std::vector<float> w;               ///< rows * 52 (0 where absent or lost)
+  std::vector<float> r;               ///< rows * 9 when the file has rotations
+};
 
-  for (int64_t t = 0; t < T; ++t) {
-    const int64_t line_no = t + 2;
-    const std::string& line = lines[static_cast<size_t>(t + 1)];
-    const std::vector<std::string> cells = d::split_cells(line);
-    if (cells.size() != cols.size()) {
-      const bool truncated = t == T - 1 && !last_terminated && cells.size() < cols.size();
+/// True for a tracking-loss row: BlendShapeCount 0 and no values, written as 2 cells (Timecode,
+/// BlendShapeCount: what Live Link Face exports) or as a full row whose other cells are empty or 0.
+bool is_tracking_loss(const std::vector<std::string>& cells, const HeaderMap& h) {
+  if (h.count_col < 0 || h.cols.size() <= 2) return false;
+  const bool short_row = cells.size() == 2 && ((h.timecode_col == 0 && h.count_col == 1) ||
+                                               (h.timecode_col == 1 && h.count_col == 0));
+  if (!short_row && cells.size() != h.cols.size()) return false;
+  long long v = -1;
+  if (!parse_int_cell(cells[static_cast<size_t>(h.count_col)], v) || v != 0) return false;
+  if (short_row) return true;
+  for (size_t c = 0; c < cells.size(); ++c) {
+    if (static_cast<int>(c) == h.timecode_col || static_cast<int>(c) == h.count_col || cells[c].empty())
+      continue;
+    float x = 1;
+    if (!parse_float_cell(cells[c], x) || x != 0.0f) return false;
+  }
+  return true;
+}
+
+RawRows parse_rows(const Lines& in, const HeaderMap& h, const std::string& name,
+                   const LlfReadOptions& options, LlfRepairs& repairs) {
+  const size_t T = in.lines.size() - 1;
+  const double tolerance = options.strict ? kStrictWeightTolerance : options.weight_tolerance;
+  RawRows rows;
+  rows.pos.resize(T);
+  rows.line.resize(T);
+  rows.timecode.resize(T);
+  rows.lost.assign(T, false);
+  rows.w.assign(T * kArkitCount, 0.0f);
+  if (h.n_rot) rows.r.assign(T * 9, 0.0f);
+  for (size_t t = 0; t < T; ++t) {
+    const int64_t line_no = static_cast<int64_t>(t) + 2;
+    const std::string& line = in.lines[t + 1];
+    const std::vector<std::string> cells = split_cells(line);
+    rows.line[t] = line_no;
+    const bool lost = !options.strict && is_tracking_loss(cells, h);
+    if (cells.size() != h.cols.size() && !lost) {
+      const bool truncated = t + 1 == T && !in.last_terminated && cells.size() < h.cols.size();
       throw FormatError(name, line_no,
                         std::string(truncated ? "truncated last line: " : "wrong number of cells: ") +
                             std::to_string(cells.size()) + " cells, header has " +
-                            std::to_string(cols.size()) + " (row " + quote(line) + ")");
+                            std::to_string(h.cols.size()) + " (row " + quote(line) + ")");
     }
-    for (size_t c = 0; c < cols.size(); ++c) {
-      const d::Column& col = cols[c];
+    rows.lost[t] = lost;
+    for (size_t c = 0; c < cells.size(); ++c) {
+      const Column& col = h.cols[c];  // a short tracking-loss row holds the first two columns
+      if (lost && col.kind != ColumnKind::kTimecode) continue;
       const std::string& cell = cells[c];
       auto bad = [&](const std::string& what) {
         return FormatError(name, line_no, "column " + quote(col.name) + ": " + what + ", got " + quote(cell));
       };
       switch (col.kind) {
-        case d::ColumnKind::kTimecode: {
+        case ColumnKind::kTimecode: {
           std::string why;
-          if (!d::parse_timecode(cell, options.timecode_fps, frames[static_cast<size_t>(t)], why))
+          if (!parse_timecode(cell, options.timecode_fps, rows.pos[t], why))
             throw bad("malformed timecode (" + why + ")");
+          rows.timecode[t] = cell;
           break;
         }
-        case d::ColumnKind::kCount: {
+        case ColumnKind::kCount: {
           long long v = 0;
-          if (!d::parse_int_cell(cell, v)) throw bad("expected an integer");
-          if (v != n_shapes + n_rot)
-            throw bad("BlendShapeCount should equal the " + std::to_string(n_shapes) + " shape + " +
-                      std::to_string(n_rot) + " rotation columns present (" +
-                      std::to_string(n_shapes + n_rot) + ")");
+          if (!parse_int_cell(cell, v)) throw bad("expected an integer");
+          if (!lost && v != h.n_shapes + h.n_rot)
+            throw bad("BlendShapeCount should equal the " + std::to_string(h.n_shapes) + " shape + " +
+                      std::to_string(h.n_rot) + " rotation columns present (" +
+                      std::to_string(h.n_shapes + h.n_rot) + ")");
           break;
         }
-        case d::ColumnKind::kShape: {
+        case ColumnKind::kShape: {
           float v = 0;
-          if (!d::parse_float_cell(cell, v)) throw bad("expected a number");
-          bool ok = false;
-          float clamped = d::checked_weight(v, ok);
+          if (!parse_float_cell(cell, v)) throw bad("expected a number");
           if (!std::isfinite(v)) throw bad("expected a finite number");
-          if (!ok) throw bad("ARKit weight outside [0, 1]");
-          w[t * kArkitCount + col.index] = clamped;
+          if (v < -tolerance || v > 1.0 + tolerance) {
+            char tol[32];
+            std::snprintf(tol, sizeof(tol), "%g", tolerance);
+            throw bad(options.strict ? std::string("ARKit weight outside [0, 1]")
+                                     : "ARKit weight outside [0, 1] by more than the tolerance " +
+                                           std::string(tol) + " (data.weight_tolerance)");
+          }
+          if (v < 0.0f || v > 1.0f) {
+            ++repairs.clamped[static_cast<size_t>(col.index)];
+            v = std::min(1.0f, std::max(0.0f, v));
+          }
+          rows.w[t * kArkitCount + static_cast<size_t>(col.index)] = v;
           break;
         }
-        case d::ColumnKind::kRotation: {
+        case ColumnKind::kRotation: {
           float v = 0;
-          if (!d::parse_float_cell(cell, v)) throw bad("expected a number");
+          if (!parse_float_cell(cell, v)) throw bad("expected a number");
           if (!std::isfinite(v)) throw bad("expected a finite number");
-          rp[t * 9 + col.index] = v;
+          if (std::abs(v) > kMaxRotation) throw bad("rotation outside [-pi, pi] radians");
+          rows.r[t * 9 + static_cast<size_t>(col.index)] = v;
           break;
         }
       }
     }
   }
-
-  // Timecode deltas: strictly increasing, consistent with the median delta.
-  double fps = options.timecode_fps;
-  if (T >= 2) {
-    std::vector<double> deltas(static_cast<size_t>(T - 1));
-    for (int64_t t = 1; t < T; ++t) {
-      const double dlt = frames[static_cast<size_t>(t)] - frames[static_cast<size_t>(t - 1)];
-      if (!(dlt > 0)) {
-        const std::string tc =
-            d::split_cells(lines[static_cast<size_t>(t + 1)])[static_cast<size_t>(timecode_col)];
-        const std::string prev =
-            d::split_cells(lines[static_cast<size_t>(t)])[static_cast<size_t>(timecode_col)];
-        throw FormatError(name, t + 2,
-                          "column 'Timecode': timecode " + quote(tc) +
-                              (dlt < 0 ? " goes backwards" : " repeats") + " (previous row " + quote(prev) +
-                              ")");
-      }
-      deltas[static_cast<size_t>(t - 1)] = dlt;
-    }
-    std::vector<double> sorted = deltas;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>((sorted.size() - 1) / 2),
-                     sorted.end());
-    const double median = sorted[(sorted.size() - 1) / 2];
-    for (int64_t t = 1; t < T; ++t) {
-      const double dlt = deltas[static_cast<size_t>(t - 1)];
-      if (std::abs(dlt - median) > 0.5 * median) {
-        const std::string tc =
-            d::split_cells(lines[static_cast<size_t>(t + 1)])[static_cast<size_t>(timecode_col)];
-        const std::string prev =
-            d::split_cells(lines[static_cast<size_t>(t)])[static_cast<size_t>(timecode_col)];
-        char buf[160];
-        std::snprintf(buf, sizeof(buf), "%.3f timecode frames after %s, but the take advances %.3f per row",
-                      dlt, quote(prev).c_str(), median);
-        throw FormatError(name, t + 2,
-                          "column 'Timecode': inconsistent timecode delta at " + quote(tc) + ": " + buf +
-                              " (dropped or duplicated frames)");
-      }
-    }
-    fps = d::snap_fps(options.timecode_fps, median);
+  // Unroll wraps at midnight (23:59:59:FF -> 00:00:00:FF): a drop of almost a day is a wrap.
+  const double day = kSecondsPerDay * options.timecode_fps;
+  double offset = 0;
+  for (size_t t = 1; t < T; ++t) {
+    if (rows.pos[t] + offset < rows.pos[t - 1] - 0.5 * day) offset += day;
+    rows.pos[t] += offset;
   }
+  return rows;
+}
 
+/// Median of the positive deltas between consecutive rows (timecode frames per sample); 0 if none.
+double median_period(const RawRows& rows) {
+  std::vector<double> deltas;
+  for (size_t t = 1; t < rows.pos.size(); ++t) {
+    const double d = rows.pos[t] - rows.pos[t - 1];
+    if (d > 0) deltas.push_back(d);
+  }
+  if (deltas.empty()) return 0;
+  std::nth_element(deltas.begin(), deltas.begin() + static_cast<std::ptrdiff_t>((deltas.size() - 1) / 2),
+                   deltas.end());
+  return deltas[(deltas.size() - 1) / 2];
+}
+
+/// Today's strict checks of the time axis: increasing, every delta within half a sample of the median.
+void check_strict_axis(const RawRows& rows, double median, const std::string& name) {
+  for (size_t t = 1; t < rows.pos.size(); ++t) {
+    const double dlt = rows.pos[t] - rows.pos[t - 1];
+    if (!(dlt > 0))
+      throw FormatError(name, rows.line[t],
+                        "column 'Timecode': timecode " + quote(rows.timecode[t]) +
+                            (dlt < 0 ? " goes backwards" : " repeats") + " (previous row " +
+                            quote(rows.timecode[t - 1]) + ")");
+  }
+  for (size_t t = 1; t < rows.pos.size(); ++t) {
+    const double dlt = rows.pos[t] - rows.pos[t - 1];
+    if (std::abs(dlt - median) > 0.5 * median) {
+      char buf[160];
+      std::snprintf(buf, sizeof(buf), "%.3f timecode frames after %s, but the take advances %.3f per row",
+                    dlt, quote(rows.timecode[t - 1]).c_str(), median);
+      throw FormatError(name, rows.line[t],
+                        "column 'Timecode': inconsistent timecode delta at " + quote(rows.timecode[t]) +
+                            ": " + buf + " (dropped or duplicated frames)");
+    }
+  }
+}
+
+/// Fills samples [a + 1, b - 1] of `v` (row stride `d`) between the tracked samples a and b: cubic
+/// Catmull-Rom through a-1, a, b, b+1 (when those are tracked) where every filled value stays in
+/// [lo, hi], else linear. Returns true when cubic was used for every channel.
+bool fill_gap(std::vector<float>& v, size_t d, int64_t a, int64_t b, const std::vector<bool>& tracked,
+              float lo, float hi) {
+  const int64_t n = static_cast<int64_t>(tracked.size());
+  const bool cubic_ok =
+      a - 1 >= 0 && b + 1 < n && tracked[static_cast<size_t>(a - 1)] && tracked[static_cast<size_t>(b + 1)];
+  bool all_cubic = cubic_ok;
+  const double span = static_cast<double>(b - a);
+  for (size_t c = 0; c < d; ++c) {
+    const auto at = [&](int64_t k) { return static_cast<double>(v[static_cast<size_t>(k) * d + c]); };
+    const double p1 = at(a), p2 = at(b);
+    bool use_cubic = cubic_ok;
+    std::vector<double> cubic;
+    if (cubic_ok) {
+      // Tangents from the neighbours, scaled to the gap's parameterisation (u in [0, 1] over span).
+      const double m1 = (p2 - at(a - 1)) / (span + 1) * span, m2 = (at(b + 1) - p1) / (span + 1) * span;
+      for (int64_t k = a + 1; k < b; ++k) {
+        const double u = static_cast<double>(k - a) / span, u2 = u * u, u3 = u2 * u;
+        const double x =
+            (2 * u3 - 3 * u2 + 1) * p1 + (u3 - 2 * u2 + u) * m1 + (-2 * u3 + 3 * u2) * p2 + (u3 - u2) * m2;
+        if (!(x >= lo && x <= hi)) use_cubic = false;
+        cubic.push_back(x);
+      }
+    }
+    all_cubic = all_cubic && use_cubic;
+    for (int64_t k = a + 1; k < b; ++k) {
+      const double u = static_cast<double>(k - a) / span;
+      const double x = use_cubic ? cubic[static_cast<size_t>(k - a - 1)] : p1 + (p2 - p1) * u;
+      v[static_cast<size_t>(k) * d + c] = static_cast<float>(x);
+    }
+  }
+  return all_cubic;
+}
+
+/// Places the rows on the true time axis, drops duplicates, finds and repairs gaps (see the header).
+LlfTake repair_time_axis(RawRows& rows, const HeaderMap& h, const std::string& name,
+                         const LlfReadOptions& options, LlfRepairs& repairs) {
+  const size_t R = rows.pos.size();
+  const double median = median_period(rows);
   LlfTake take;
+  take.timecode_fps = options.timecode_fps;
+  take.fps = median > 0 ? snap_fps(options.timecode_fps, median) : options.timecode_fps;
+  if (options.strict) check_strict_axis(rows, median, name);
+
+  // Sample index of every row; drop rows that repeat a sample; backwards is an error.
+  std::vector<int64_t> k(R, 0);
+  std::vector<bool> keep(R, true);
+  int64_t last_k = -1;
+  size_t last_row = 0;
+  for (size_t t = 0; t < R; ++t) {
+    // Backwards by more than half a sample is an error; less is a repeated sample (jitter).
+    if (t > 0 && rows.pos[t] < rows.pos[last_row] - 0.5 * median)
+      throw FormatError(name, rows.line[t],
+                        "column 'Timecode': timecode " + quote(rows.timecode[t]) +
+                            " goes backwards (previous row " + quote(rows.timecode[last_row]) + ")");
+    // Strict: the checks above passed, every row is the next sample (the reader's original model).
+    k[t] = options.strict ? static_cast<int64_t>(t)
+           : median > 0   ? static_cast<int64_t>(std::llround((rows.pos[t] - rows.pos[0]) / median))
+                          : 0;
+    if (t > 0 && k[t] <= last_k) {
+      keep[t] = false;
+      if (rows.lost[t])
+        ++repairs.tracking_loss_rows;
+      else if (rows.lost[last_row])  // a tracked row replaces a tracking-loss row on the same sample
+        keep[last_row] = false, keep[t] = true, ++repairs.tracking_loss_rows;
+      else
+        ++repairs.duplicate_rows;
+      if (keep[t]) last_row = t;
+      continue;
+    }
+    last_k = k[t];
+    last_row = t;
+  }
+  const int64_t N = last_k + 1;
+  // Missing samples come from dropped frames (a few per jump); a jump that adds more than this is
+  // not one take (and would need unbounded memory).
+  const int64_t max_samples = 4 * static_cast<int64_t>(R) + kMaxExtraSamples;
+  if (N > max_samples)
+    throw FormatError(
+        name, rows.line[R - 1],
+        "column 'Timecode': timecode " + quote(rows.timecode[R - 1]) + " is " + std::to_string(N - 1) +
+            " samples after the first row " + quote(rows.timecode[0]) + " but the file has only " +
+            std::to_string(R) +
+            " rows: timecode jumps this large are not dropped frames (several takes in one file?)");
+  std::vector<bool> tracked(static_cast<size_t>(N), false);
+  std::vector<int64_t> line_of(static_cast<size_t>(N), 0);
+  std::vector<float> w(static_cast<size_t>(N) * kArkitCount, 0.0f), r;
+  if (h.n_rot) r.assign(static_cast<size_t>(N) * 9, 0.0f);
+  std::vector<double> times(static_cast<size_t>(N), 0.0);
+  std::vector<bool> lost_at(static_cast<size_t>(N), false);
+  for (size_t t = 0; t < R; ++t) {
+    if (!keep[t]) continue;
+    const size_t s = static_cast<size_t>(k[t]);
+    times[s] = rows.pos[t] / options.timecode_fps;
+    line_of[s] = rows.line[t];
+    if (rows.lost[t]) {
+      lost_at[s] = true;
+      ++repairs.tracking_loss_rows;
+      continue;
+    }
+    tracked[s] = true;
+    std::copy_n(rows.w.begin() + static_cast<std::ptrdiff_t>(t * kArkitCount), kArkitCount,
+                w.begin() + static_cast<std::ptrdiff_t>(s * kArkitCount));
+    if (h.n_rot)
+      std::copy_n(rows.r.begin() + static_cast<std::ptrdiff_t>(t * 9), 9,
+                  r.begin() + static_cast<std::ptrdiff_t>(s * 9));
+  }
+  if (std::find(tracked.begin(), tracked.end(), true) == tracked.end())
+    throw FormatError(name, rows.line[0], "no tracked rows (every row is a tracking-loss row)");
+
+  // Gaps: maximal runs of untracked samples.
+  take.valid.assign(static_cast<size_t>(N), true);
+  int64_t seg_begin = 0;
+  for (int64_t s = 0; s < N;) {
+    if (tracked[static_cast<size_t>(s)]) {
+      ++s;
+      continue;
+    }
+    int64_t e = s;
+    while (e < N && !tracked[static_cast<size_t>(e)]) ++e;
+    LlfGap g;
+    g.frame = s;
+    g.frames = e - s;
+    g.line = e < N ? line_of[static_cast<size_t>(e)] : 0;
+    for (int64_t q = s; q < e; ++q) g.tracking_loss_rows += lost_at[static_cast<size_t>(q)] ? 1 : 0;
+    repairs.dropped_frames += g.frames - g.tracking_loss_rows;
+    const int64_t a = s - 1, b = e;  // tracked neighbours (a < 0 or b == N at the ends)
+    for (int64_t q = s; q < e; ++q)
+      times[static_cast<size_t>(q)] =
+          a >= 0 ? times[static_cast<size_t>(a)] + (q - a) * median / options.timecode_fps
+                 : times[static_cast<size_t>(b)] - (b - q) * median / options.timecode_fps;
+    if (a < 0 || b >= N) {  // leading/trailing: hold the nearest tracked sample
+      const int64_t src = a < 0 ? b : a;
+      for (int64_t q = s; q < e; ++q) {
+        std::copy_n(w.begin() + src * kArkitCount, kArkitCount, w.begin() + q * kArkitCount);
+        if (h.n_rot) std::copy_n(r.begin() + src * 9, 9, r.begin() + q * 9);
+      }
+    } else {
+      const bool cubic = fill_gap(w, kArkitCount, a, b, tracked, 0.0f, 1.0f);
+      if (h.n_rot)
+        fill_gap(r, 9, a, b, tracked, static_cast<float>(-kMaxRotation), static_cast<float>(kMaxRotation));
+      g.action = cubic ? "cubic" : "linear";
+    }
+    if (g.frames <= options.max_gap_frames) {
+      if (a < 0 || b >= N) g.action = "held";
+      repairs.filled_frames += g.frames;
+    } else {
+      g.action = options.mask_gaps ? "masked" : "split";
+      repairs.invalid_frames += g.frames;
+      for (int64_t q = s; q < e; ++q) take.valid[static_cast<size_t>(q)] = false;
+      if (!options.mask_gaps) {
+        if (s > seg_begin) take.segments.push_back({seg_begin, s});
+        seg_begin = e;
+      }
+    }
+    repairs.gaps.push_back(g);
+    s = e;
+  }
+  if (N > seg_begin) take.segments.push_back({seg_begin, N});
+
+  take.weights = torch::from_blob(w.data(), {N, kArkitCount}, torch::kFloat32).clone();
+  if (h.n_rot) take.rotations = torch::from_blob(r.data(), {N, 9}, torch::kFloat32).clone();
+  take.times = std::move(times);
+  return take;
+}
+
+}  // namespace llf_csv_detail
+
+int64_t LlfRepairs::clamped_total() const {
+  int64_t n = 0;
+  for (int64_t c : clamped) n += c;
+  return n;
+}
+
+bool LlfRepairs::empty() const {
+  return clamped_total() == 0 && tracking_loss_rows == 0 && duplicate_rows == 0 && gaps.empty();
+}
+
+nlohmann::json llf_repairs_json(const LlfRepairs& r, double fps) {
+  nlohmann::json clamped = nlohmann::json::object();
+  for (size_t i = 0; i < r.clamped.size() && i < arkit_names().size(); ++i)
+    if (r.clamped[i] > 0) clamped[arkit_names()[i]] = r.clamped[i];
+  nlohmann::json gaps = nlohmann::json::array();
+  for (const auto& g : r.gaps)
+    gaps.push_back({{"frame", g.frame},
+                    {"frames", g.frames},
+                    {"seconds", fps > 0 ? static_cast<double>(g.frame) / fps : 0.0},
+                    {"line", g.line},
+                    {"tracking_loss_rows", g.tracking_loss_rows},
+                    {"action", g.action}});
+  return {{"clamped", clamped},
+          {"clamped_total", r.clamped_total()},
+          {"tracking_loss_rows", r.tracking_loss_rows},
+          {"duplicate_rows", r.duplicate_rows},
+          {"rows_removed", r.rows_removed()},
+          {"dropped_frames", r.dropped_frames},
+          {"filled_frames", r.filled_frames},
+          {"invalid_frames", r.invalid_frames},
+          {"gaps", gaps}};
+}
+
+LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const LlfReadOptions& options) {
+  namespace d = llf_csv_detail;
+  if (!(options.timecode_fps > 0) || !std::isfinite(options.timecode_fps))
+    throw FormatError(name, 0,
+                      "timecode fps must be positive, got " + quote(std::to_string(options.timecode_fps)));
+  if (!(options.weight_tolerance >= 0) || options.max_gap_frames < 0)
+    throw FormatError(name, 0, "weight tolerance and max gap frames must be >= 0");
+  if (bytes.empty()) throw FormatError(name, 1, "empty file, expected a Live Link Face CSV header");
+  const d::Lines lines = d::split_csv_lines(bytes, name);
+  const d::HeaderMap header = d::map_header(lines.lines[0], name);
+  if (lines.lines.size() < 2) throw FormatError(name, 1, "header only, no data rows");
+  LlfRepairs repairs;
+  d::RawRows rows = d::parse_rows(lines, header, name, options, repairs);
+  LlfTake take = d::repair_time_axis(rows, header, name, options, repairs);
+
   take.present.assign(kArkitCount, false);
   for (int i = 0; i < kArkitCount; ++i)
-    take.present[static_cast<size_t>(i)] = shape_col[static_cast<size_t>(i)] >= 0;
+    take.present[static_cast<size_t>(i)] = header.shape_col[static_cast<size_t>(i)] >= 0;
   if (options.swap_jaw_mouth_lr) {
-    const int jl = arkit_index("jawLeft"), jr = arkit_index("jawRight");
-    const int ml = arkit_index("mouthLeft"), mr = arkit_index("mouthRight");
-    weights = weights.index_select(1, [&] {
-      std::vector<int64_t> perm(kArkitCount);
-      for (int i = 0; i < kArkitCount; ++i) perm[static_cast<size_t>(i)] = i;
-      std::swap(perm[static_cast<size_t>(jl)], perm[static_cast<size_t>(jr)]);
-      std::swap(perm[static_cast<size_t>(ml)], perm[static_cast<size_t>(mr)]);
-      return torch::tensor(perm, torch::kInt64);
-    }());
-    bool tmp = take.present[static_cast<size_t>(jl)];
-    take.present[static_cast<size_t>(jl)] = take.present[static_cast<size_t>(jr)];
-    take.present[static_cast<size_t>(jr)] = tmp;
-    tmp = take.present[static_cast<size_t>(ml)];
-    take.present[static_cast<size_t>(ml)] = take.present[static_cast<size_t>(mr)];
-    take.present[static_cast<size_t>(mr)] = tmp;
+    std::vector<int64_t> perm(kArkitCount);
+    for (int i = 0; i < kArkitCount; ++i) perm[static_cast<size_t>(i)] = i;
+    for (const auto& [l, r] :
+         {std::pair<const char*, const char*>{"jawLeft", "jawRight"}, {"mouthLeft", "mouthRight"}}) {
+      const size_t a = static_cast<size_t>(arkit_index(l)), b = static_cast<size_t>(arkit_index(r));
+      std::swap(perm[a], perm[b]);
+      const bool tmp = take.present[a];
+      take.present[a] = take.present[b];
+      take.present[b] = tmp;
+      std::swap(repairs.clamped[a], repairs.clamped[b]);
+    }
+    take.weights = take.weights.index_select(1, torch::tensor(perm, torch::kInt64));
   }
-  take.weights = weights.contiguous();
-  take.rotations = rotations;
-  take.times.resize(static_cast<size_t>(T));
-  for (int64_t t = 0; t < T; ++t)
-    take.times[static_cast<size_t>(t)] = frames[static_cast<size_t>(t)] / options.timecode_fps;
-  take.fps = fps;
-  take.timecode_fps = options.timecode_fps;
+  take.weights = take.weights.contiguous();
+  take.repairs = std::move(repairs);
   return take;
 }
 
@@ -461,124 +733,6 @@ std::string encode_llf_csv(const torch::Tensor& weights, double fps, const torch
 void write_llf_csv(const std::string& path, const torch::Tensor& weights, double fps,
                    const torch::Tensor& rotations, double timecode_fps, double start_seconds) {
   write_file_bytes(path, encode_llf_csv(weights, fps, rotations, timecode_fps, start_seconds));
-}
-
-// ---------------------------------------------------------------------------------------------
-// BEAT JSON
-
-BeatTake parse_beat_json(const std::string& bytes, const std::string& name, double fps) {
-  namespace d = llf_csv_detail;
-  using nlohmann::json;
-  if (!(fps > 0) || !std::isfinite(fps))
-    throw FormatError(name, 0, "fps must be positive, got " + std::to_string(fps));
-  json doc;
-  try {
-    doc = json::parse(bytes);
-  } catch (const json::parse_error& e) {
-    throw FormatError::at_offset(name, static_cast<int64_t>(e.byte),
-                                 std::string("invalid JSON: ") + e.what());
-  } catch (const json::exception& e) {  // e.g. number overflow
-    throw FormatError(name, 0, std::string("invalid JSON: ") + e.what());
-  }
-  if (!doc.is_object())
-    throw FormatError(name, 0, "expected a JSON object with \"frames\", got " + quote(doc.dump()));
-  auto fr = doc.find("frames");
-  if (fr == doc.end() || !fr->is_array()) throw FormatError(name, 0, "missing \"frames\" array");
-  const json& frames = *fr;
-
-  std::vector<int> order;  // canonical index per weight position; empty until known
-  auto nm = doc.find("names");
-  if (nm != doc.end()) {
-    if (!nm->is_array())
-      throw FormatError(name, 0, "\"names\" must be an array of strings, got " + quote(nm->dump()));
-    std::vector<bool> seen(kArkitCount, false);
-    for (size_t k = 0; k < nm->size(); ++k) {
-      const json& n = (*nm)[k];
-      if (!n.is_string())
-        throw FormatError(name, 0,
-                          "names[" + std::to_string(k) + "]: expected a string, got " + quote(n.dump()));
-      const int idx = arkit_index(n.get<std::string>());
-      if (idx < 0)
-        throw FormatError(
-            name, 0, "names[" + std::to_string(k) + "]: unknown ARKit name " + quote(n.get<std::string>()));
-      if (seen[static_cast<size_t>(idx)])
-        throw FormatError(
-            name, 0, "names[" + std::to_string(k) + "]: duplicate ARKit name " + quote(n.get<std::string>()));
-      seen[static_cast<size_t>(idx)] = true;
-      order.push_back(idx);
-    }
-    if (order.empty()) throw FormatError(name, 0, "\"names\" is empty");
-  }
-
-  const int64_t T = static_cast<int64_t>(frames.size());
-  if (T == 0) throw FormatError(name, 0, "\"frames\" is empty");
-  torch::Tensor weights = torch::zeros({T, kArkitCount}, torch::kFloat32);
-  float* w = weights.data_ptr<float>();
-  std::vector<double> times(static_cast<size_t>(T));
-  bool have_time = false;
-  for (int64_t t = 0; t < T; ++t) {
-    const std::string where = "frames[" + std::to_string(t) + "]";
-    const json& f = frames[static_cast<size_t>(t)];
-    if (!f.is_object()) throw FormatError(name, 0, where + ": expected an object, got " + quote(f.dump()));
-    auto wt = f.find("weights");
-    if (wt == f.end() || !wt->is_array()) throw FormatError(name, 0, where + ": missing \"weights\" array");
-    const size_t n = wt->size();
-    if (order.empty()) {
-      const auto* names = n == 51 ? &arkit_beat_order() : n == 52 ? &arkit_alphabetical_order() : nullptr;
-      if (!names) throw FormatError(name, 0, where + ": expected 51 or 52 weights, got " + std::to_string(n));
-      for (const auto& s : *names) order.push_back(arkit_index(s));
-    }
-    if (n != order.size())
-      throw FormatError(
-          name, 0,
-          where + ": expected " + std::to_string(order.size()) + " weights, got " + std::to_string(n));
-    for (size_t k = 0; k < n; ++k) {
-      const json& v = (*wt)[k];
-      if (!v.is_number())
-        throw FormatError(
-            name, 0,
-            where + ".weights[" + std::to_string(k) + "]: expected a number, got " + quote(v.dump()));
-      const double x = v.get<double>();
-      bool ok = false;
-      const float c = d::checked_weight(static_cast<float>(x), ok);
-      if (!std::isfinite(x))
-        throw FormatError(
-            name, 0,
-            where + ".weights[" + std::to_string(k) + "]: expected a finite number, got " + quote(v.dump()));
-      if (!ok)
-        throw FormatError(name, 0,
-                          where + ".weights[" + std::to_string(k) + "] (" +
-                              arkit_names()[static_cast<size_t>(order[k])] +
-                              "): ARKit weight outside [0, 1], got " + quote(v.dump()));
-      w[t * kArkitCount + order[k]] = c;
-    }
-    auto tm = f.find("time");
-    if (tm != f.end()) {
-      if (!tm->is_number() || !std::isfinite(tm->get<double>()))
-        throw FormatError(name, 0, where + ".time: expected a finite number, got " + quote(tm->dump()));
-      if (t > 0 && !have_time) throw FormatError(name, 0, where + ": has \"time\" but earlier frames do not");
-      have_time = true;
-      times[static_cast<size_t>(t)] = tm->get<double>();
-      if (t > 0 && !(times[static_cast<size_t>(t)] > times[static_cast<size_t>(t - 1)]))
-        throw FormatError(name, 0,
-                          where + ".time: " + quote(tm->dump()) + " does not increase (previous " +
-                              quote(frames[static_cast<size_t>(t - 1)]["time"].dump()) + ")");
-    } else {
-      if (have_time) throw FormatError(name, 0, where + ": missing \"time\" (earlier frames have it)");
-      times[static_cast<size_t>(t)] = static_cast<double>(t) / fps;
-    }
-  }
-  BeatTake take;
-  take.weights = weights;
-  take.present.assign(kArkitCount, false);
-  for (int i : order) take.present[static_cast<size_t>(i)] = true;
-  take.times = std::move(times);
-  take.fps = fps;
-  return take;
-}
-
-BeatTake read_beat_json(const std::string& path, double fps) {
-  return parse_beat_json(read_file_bytes(path), path, fps);
 }
 
 }  // namespace phonemenet

@@ -1,1 +1,1 @@
-target_sources(phonemenet PRIVATE formats/llf_csv.cpp formats/textgrid.cpp)
+target_sources(phonemenet PRIVATE formats/llf_csv.cpp formats/beat_json.cpp formats/textgrid.cpp)

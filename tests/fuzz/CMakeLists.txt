@@ -10,11 +10,13 @@ set(_pn_fuzz_flags -fsanitize=address,undefined -fno-sanitize-recover=undefined)
 add_library(phonemenet_codecs_fuzz STATIC
   ${PROJECT_SOURCE_DIR}/phonemenet/core/bytes.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/errors.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/core/strings.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/arkit.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/tensor_io.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/mesh_io.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/wav.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/llf_csv.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/formats/beat_json.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/textgrid.cpp)
 set_target_properties(phonemenet_codecs_fuzz PROPERTIES UNITY_BUILD OFF)
 target_include_directories(phonemenet_codecs_fuzz PUBLIC ${PROJECT_SOURCE_DIR})

@@ -9,6 +9,7 @@
 
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
+#include "datasets/inspect.h"
 #include "datasets/rig.h"
 #include "datasets/synthetic/corpus_writer.h"
 #include "datasets/torch_dataset.h"

@@ -1,1 +1,2 @@
-list(APPEND PHONEMENET_TEST_SOURCES unit/formats/test_llf_csv.cpp unit/formats/test_textgrid.cpp)
+list(APPEND PHONEMENET_TEST_SOURCES unit/formats/test_llf_csv.cpp unit/formats/test_llf_repairs.cpp
+     unit/formats/test_textgrid.cpp)

@@ -1,4 +1,5 @@
-// Live Link Face CSV reader/writer and BEAT JSON reader: fixtures, round trips, strict errors.
+// Live Link Face CSV reader/writer and BEAT JSON reader: fixtures, round trips, errors (repairs of real
+// captures: test_llf_repairs.cpp).
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -234,8 +235,10 @@ TEST(LlfCsv, BadInputNamesFileLineColumnAndCell) {
                        "t.csv:3: column 'MouthClose': expected a finite number, got 'inf'");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "1.5,0.25"), "t.csv"), FormatError,
                        "t.csv:3: column 'JawOpen': ARKit weight outside [0, 1], got '1.5'");
-  PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "-0.01,0.25"), "t.csv"), FormatError,
-                       "got '-0.01'");
+  LlfReadOptions strict;
+  strict.strict = true;
+  PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "-0.01,0.25"), "t.csv", strict),
+                       FormatError, "got '-0.01'");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "MouthClose", "jawOpen"), "t.csv"), FormatError,
                        "t.csv:1: duplicate column 'jawOpen' (same as column 'JawOpen')");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "Timecode,", "Timecode,timecode,"), "t.csv"),
@@ -269,7 +272,7 @@ TEST(LlfCsv, BadInputNamesFileLineColumnAndCell) {
                        FormatError,
                        "t.csv:4: column 'Timecode': timecode '00:00:00:59.000' goes backwards (previous row "
                        "'00:00:01:02.000')");
-  PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "00:00:01:04.000", "00:00:01:02.000"), "t.csv"),
+  PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "00:00:01:04.000", "00:00:01:02.000"), "t.csv", strict),
                        FormatError, "t.csv:4: column 'Timecode': timecode '00:00:01:02.000' repeats");
   // A 30 Hz take (FF +2 per row) with a 10-frame jump: dropped frames.
   std::string jump = "Timecode,BlendShapeCount,JawOpen,MouthClose\n";
@@ -278,7 +281,7 @@ TEST(LlfCsv, BadInputNamesFileLineColumnAndCell) {
     std::snprintf(buf, sizeof(buf), "00:00:03:%02d.000,2,0.5,0.5\n", f);
     jump += buf;
   }
-  PN_EXPECT_THROW_WITH(parse_llf_csv(jump, "j.csv"), FormatError,
+  PN_EXPECT_THROW_WITH(parse_llf_csv(jump, "j.csv", strict), FormatError,
                        "j.csv:6: column 'Timecode': inconsistent timecode delta at '00:00:03:16.000': 10.000 "
                        "timecode frames after '00:00:03:06.000', but the take advances 2.000 per row");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25\n", "0.1,0.25\n\n"), "t.csv"), FormatError,

@@ -1,0 +1,124 @@
+// Corpus folders on disk: listing, corpus.yaml, vertex files.
+#include "datasets/corpus_files.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/formats/mesh.h"
+#include "phonemenet/formats/npy.h"
+
+namespace phonemenet::corpus_detail {
+
+namespace fs = std::filesystem;
+
+bool has_ext(const fs::path& p, const std::string& ext) {
+  return to_lower(p.extension().string()) == ext;
+}
+
+bool is_mesh_file(const fs::path& p) {
+  return has_ext(p, ".obj") || has_ext(p, ".ply") || has_ext(p, ".off");
+}
+
+std::vector<fs::path> list_dir(const fs::path& dir, bool folders) {
+  std::vector<fs::path> out;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (name.empty() || name[0] == '.') continue;
+    if (folders ? e.is_directory() : e.is_regular_file()) out.push_back(e.path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+bool frame_less(const fs::path& a, const fs::path& b) {
+  auto number = [](const std::string& s) -> long long {
+    size_t e = s.find_last_of("0123456789");
+    if (e == std::string::npos) return -1;
+    size_t b = s.find_last_not_of("0123456789", e);
+    b = b == std::string::npos ? 0 : b + 1;
+    return std::stoll(s.substr(b, e - b + 1));
+  };
+  const long long na = number(a.stem().string()), nb = number(b.stem().string());
+  if (na >= 0 && nb >= 0 && na != nb) return na < nb;
+  return a.filename() < b.filename();
+}
+
+CorpusYaml read_corpus_yaml(const fs::path& root) {
+  CorpusYaml c;
+  const fs::path p = root / "corpus.yaml";
+  if (!fs::exists(p)) return c;
+  c.file = p.string();
+  YAML::Node n;
+  try {
+    n = YAML::LoadFile(c.file);
+  } catch (const YAML::Exception& e) {
+    throw FormatError(c.file, e.mark.line + 1, e.msg);
+  }
+  if (!n.IsMap()) return c;
+  auto num = [&](const char* key, double& out) {
+    if (!n[key]) return;
+    try {
+      out = n[key].as<double>();
+    } catch (const YAML::Exception&) {
+      throw FormatError(c.file, n[key].Mark().line + 1,
+                        std::string(key) + ": expected a number, got " + quote(n[key].Scalar()));
+    }
+    if (!(out > 0 && out <= 1000))
+      throw FormatError(c.file, n[key].Mark().line + 1, std::string(key) + ": expected a rate in (0, 1000]");
+  };
+  num("fps", c.fps);
+  if (c.fps == 0) num("source_fps", c.fps);
+  num("timecode_fps", c.timecode_fps);
+  if (n["format"] && n["format"].IsScalar()) c.format = n["format"].Scalar();
+  if (n["subject"] && n["subject"].IsScalar()) c.subject = n["subject"].Scalar();
+  return c;
+}
+
+/// Snaps a time to the frame of the closest phone boundary.
+torch::Tensor read_vertices(const std::string& path) {
+  if (has_ext(path, ".npy")) {
+    torch::Tensor t = read_npy(path).to(torch::kFloat);
+    if (t.dim() == 1 && t.size(0) % 3 == 0) t = t.view({-1, 3});
+    if (t.dim() != 2 || t.size(1) != 3)
+      throw DataError(path + ": expected a template of shape [V, 3] or [V*3], got " +
+                      quote(c10::str(t.sizes())));
+    return t.contiguous();
+  }
+  return read_mesh(path).vertices.to(torch::kFloat);
+}
+
+torch::Tensor read_vertex_frames(const std::string& path) {
+  if (fs::is_directory(path)) {
+    std::vector<fs::path> files;
+    for (const auto& f : list_dir(path, false))
+      if (is_mesh_file(f)) files.push_back(f);
+    std::sort(files.begin(), files.end(), frame_less);
+    if (files.empty()) throw DataError(path + ": no .obj/.ply frames in the folder");
+    std::vector<torch::Tensor> frames;
+    frames.reserve(files.size());
+    for (const auto& f : files) {
+      torch::Tensor v = read_mesh(f.string()).vertices.to(torch::kFloat);
+      if (!frames.empty() && v.size(0) != frames[0].size(0))
+        throw DataError(f.string() + ": frame has " + std::to_string(v.size(0)) +
+                        " vertices, the first frame " + std::to_string(frames[0].size(0)));
+      frames.push_back(v);
+    }
+    return torch::stack(frames);
+  }
+  torch::Tensor t = read_npy(path).to(torch::kFloat);
+  if (t.dim() == 2 && t.size(1) % 3 == 0) t = t.view({t.size(0), -1, 3});
+  if (t.dim() != 3 || t.size(2) != 3)
+    throw DataError(path + ": expected vertices of shape [F, V, 3] or [F, V*3], got " +
+                    quote(c10::str(t.sizes())));
+  return t.contiguous();
+}
+
+const std::vector<std::string>& motion_exts(const std::string& format) {
+  static const std::vector<std::string> csv{".csv"}, json{".json"};
+  return format == "beat" ? json : csv;
+}
+
+}  // namespace phonemenet::corpus_detail

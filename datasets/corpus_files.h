@@ -1,0 +1,44 @@
+#pragma once
+/// Helpers shared by the corpus files (datasets/corpus_*.cpp, inspect.cpp): folder listing, corpus.yaml,
+/// vertex files, sentence keys. Internal to phonemenet_datasets; the public API is datasets/corpus.h.
+#include <torch/types.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "datasets/sample.h"
+
+namespace phonemenet::corpus_detail {
+
+bool has_ext(const std::filesystem::path& p, const std::string& ext);
+bool is_mesh_file(const std::filesystem::path& p);
+/// Sorted regular files (folders = false) or folders of a directory (hidden entries skipped).
+std::vector<std::filesystem::path> list_dir(const std::filesystem::path& dir, bool folders);
+/// Natural order for frame files: by the number in the stem when both have one, else by name.
+bool frame_less(const std::filesystem::path& a, const std::filesystem::path& b);
+
+/// The optional ROOT/corpus.yaml (format, fps / source_fps, timecode_fps, subject).
+struct CorpusYaml {
+  double fps = 0, timecode_fps = 0;
+  std::string format, subject;
+  std::string file;  ///< "" when there is none
+};
+CorpusYaml read_corpus_yaml(const std::filesystem::path& root);
+
+/// Vertices [V, 3] of a template / neutral file (.obj/.ply/.off or .npy [V, 3] / [V*3]).
+torch::Tensor read_vertices(const std::string& path);
+/// Frames [F, V, 3] from an .npy ([F, V, 3] or [F, V*3]) or a folder of mesh files.
+torch::Tensor read_vertex_frames(const std::string& path);
+/// Motion file extensions of a take format (".csv" for arkit, ".json" for beat).
+const std::vector<std::string>& motion_exts(const std::string& format);
+
+/// Snaps a time to the frame of the closest phone boundary.
+int64_t snap_to_boundary(double t, const std::vector<double>& times, const std::vector<int64_t>& frames);
+/// Words joined by single spaces.
+std::string join_words(const std::vector<WordSpan>& words);
+
+/// The split key of a sample: its transcript, or "sentence:<name>" without one (vocaset).
+std::string sentence_key(const Sample& s);
+
+}  // namespace phonemenet::corpus_detail
