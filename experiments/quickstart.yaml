@@ -11,6 +11,7 @@ data:
   rig: procedural
   fps: 30
   max_frames: 150
+  split_file: auto   # ROOT/splits.yaml (the generator's held-out sentences) when present, else ratios
   split_ratios: [0.75, 0.125, 0.125]   # 12 sentences: 9 train, 2 val, 1 test
 model:
   mode: multi                  # subject modulation on (4 synthetic speakers)
