@@ -92,42 +92,111 @@ double round4(double x) {
   return std::round(x * 1e4) / 1e4;
 }
 
+/// Canonical index of an ARKit name (logic_error for a typo in this file).
+int shape_index(const char* n) {
+  int i = arkit_index(n);
+  if (i < 0) throw std::logic_error(std::string("unknown ARKit name ") + n);
+  return i;
+}
+
+/// Raised ramp 0 -> 1 over [a, b] (a step at b when the span is empty).
+double ramp(double t, double a, double b) {
+  if (b - a <= 1e-9) return t >= b ? 1.0 : 0.0;
+  return smoothstep((t - a) / (b - a));
+}
+
 struct Segment {
-  double centre = 0;    // visual centre, seconds
-  double acoustic = 0;  // acoustic centre
+  double centre = 0;  // visual centre, seconds
   double alpha = 1, theta_a = 15, theta_c = 15;
   double gain = 1;  // stress factor
+  double jaw_gain = 1;
+  double jaw_dominance = 1;  // stressed vowels lead the jaw, unstressed ones barely move it
   const VisemeTarget* target = nullptr;
   const std::array<float, 52>* factors = nullptr;  // subject's per-shape factors for this row
 };
 
+/// One bilabial closure: closed on [closed0, closed1], ramps from ramp0 and until ramp1.
+struct Closure {
+  double ramp0, closed0, closed1, ramp1;
+};
+
+/// A brow raise: onset, plateau end, amplitude.
+struct BrowRaise {
+  double start, hold_end, amp;
+};
+
+struct Blink {
+  double start, amp, right_delay;
+};
+
+struct Fixation {
+  double start, x, y;
+};
+
+/// Inner-lip gap model (cm): gap = kLipGapRest + sum_k kLipGap[k] * w_k, measured on ICT-FaceKit
+/// (landmarks 62 and 66 of vertex_indices.json, y of the upper minus y of the lower inner lip, each
+/// target at weight 1; browInnerUp and cheekPuff drive both halves). scripts/corpus_stats.py
+/// measures the same quantity from the OBJs.
+constexpr double kLipGapRest = 0.0763;
+const std::array<double, 52>& lip_gap_coefficients() {
+  static const std::array<double, 52> c = [] {
+    std::array<double, 52> a{};
+    const std::vector<std::pair<const char*, double>> v = {
+        {"jawOpen", 3.276},           {"mouthClose", -3.894},        {"mouthFunnel", 1.373},
+        {"mouthPucker", -0.052},      {"mouthLowerDownLeft", 0.338}, {"mouthLowerDownRight", 0.338},
+        {"mouthUpperUpLeft", 0.355},  {"mouthUpperUpRight", 0.355},  {"mouthPressLeft", -0.127},
+        {"mouthPressRight", -0.127},  {"mouthRollLower", -0.375},    {"mouthRollUpper", 0.182},
+        {"mouthShrugLower", -0.687},  {"mouthShrugUpper", 0.526},    {"noseSneerLeft", 0.311},
+        {"noseSneerRight", 0.311},    {"jawForward", 0.129},         {"cheekPuff", -0.044},
+        {"cheekSquintLeft", 0.019},   {"cheekSquintRight", 0.019},   {"mouthDimpleLeft", -0.036},
+        {"mouthDimpleRight", -0.036}, {"mouthLeft", -0.066},         {"mouthRight", -0.066},
+        {"jawLeft", -0.023},          {"jawRight", -0.023},          {"mouthFrownLeft", -0.012},
+        {"mouthFrownRight", -0.012},  {"mouthStretchLeft", -0.015},  {"mouthStretchRight", -0.015}};
+    for (const auto& [n, x] : v) a[static_cast<size_t>(shape_index(n))] = x;
+    return a;
+  }();
+  return c;
+}
+
+double lip_gap(const std::array<double, 52>& w) {
+  const auto& c = lip_gap_coefficients();
+  double g = kLipGapRest;
+  for (size_t k = 0; k < 52; ++k) g += c[k] * w[k];
+  return g;
+}
+
+/// Shapes the model treats specially.
 struct ShapeGroups {
-  int jaw_open, mouth_close, pucker, funnel;
-  std::vector<int> jaw, closure, rounding, spread, left, right, noisy;
+  int jaw_open, mouth_close, pucker, funnel, cheek_puff, tongue;
   int smile_l, smile_r, cheek_squint_l, cheek_squint_r, eye_squint_l, eye_squint_r;
   int frown_l, frown_r, shrug_lower, brow_down_l, brow_down_r, brow_inner, brow_outer_l, brow_outer_r;
-  int blink_l, blink_r, press_l, press_r;
+  int blink_l, blink_r, press_l, press_r, roll_lower, roll_upper;
   int eye_wide_l, eye_wide_r, mouth_left, mouth_right, jaw_left, jaw_right;
   int look_in_l, look_out_l, look_up_l, look_down_l, look_in_r, look_out_r, look_up_r, look_down_r;
+  std::vector<int> jaw, rounding, spread, left, right;
+  std::vector<int> opening;  // shapes that part the lips: released during a bilabial closure
+  /// Smooth noise per shape: sd factor on style.noise (articulated shapes) or on style.idle_motion
+  /// (shapes real captures move a little all the time), and whether it rides on an offset.
+  std::array<double, 52> noise_sd{}, idle_sd{};
 };
 
 const ShapeGroups& shape_groups() {
   static const ShapeGroups g = [] {
     ShapeGroups s{};
-    auto idx = [](const char* n) {
-      int i = arkit_index(n);
-      if (i < 0) throw std::logic_error(std::string("unknown ARKit name ") + n);
-      return i;
-    };
+    auto idx = shape_index;
     s.jaw_open = idx("jawOpen");
     s.mouth_close = idx("mouthClose");
     s.pucker = idx("mouthPucker");
     s.funnel = idx("mouthFunnel");
+    s.cheek_puff = idx("cheekPuff");
+    s.tongue = idx("tongueOut");
     s.jaw = {idx("jawOpen"), idx("mouthLowerDownLeft"), idx("mouthLowerDownRight")};
-    s.closure = {idx("mouthClose"), idx("mouthPressLeft"), idx("mouthPressRight")};
     s.rounding = {idx("mouthPucker"), idx("mouthFunnel")};
     s.spread = {idx("mouthStretchLeft"), idx("mouthStretchRight"), idx("mouthSmileLeft"),
                 idx("mouthSmileRight")};
+    s.opening = {idx("mouthLowerDownLeft"), idx("mouthLowerDownRight"), idx("mouthUpperUpLeft"),
+                 idx("mouthUpperUpRight"),  idx("mouthFunnel"),         idx("mouthShrugUpper"),
+                 idx("tongueOut"),          idx("noseSneerLeft"),       idx("noseSneerRight")};
     s.smile_l = idx("mouthSmileLeft");
     s.smile_r = idx("mouthSmileRight");
     s.cheek_squint_l = idx("cheekSquintLeft");
@@ -146,6 +215,8 @@ const ShapeGroups& shape_groups() {
     s.blink_r = idx("eyeBlinkRight");
     s.press_l = idx("mouthPressLeft");
     s.press_r = idx("mouthPressRight");
+    s.roll_lower = idx("mouthRollLower");
+    s.roll_upper = idx("mouthRollUpper");
     s.eye_wide_l = idx("eyeWideLeft");
     s.eye_wide_r = idx("eyeWideRight");
     s.mouth_left = idx("mouthLeft");
@@ -169,11 +240,51 @@ const ShapeGroups& shape_groups() {
       };
       if (face && ends_with("Left")) s.left.push_back(i);
       if (face && ends_with("Right")) s.right.push_back(i);
-      if (face) s.noisy.push_back(i);
+      if (face) s.noise_sd[static_cast<size_t>(i)] = 1;
     }
+    s.noise_sd[static_cast<size_t>(s.mouth_close)] = 0;  // follows the jaw
+    s.noise_sd[static_cast<size_t>(s.cheek_puff)] = 0;
+    // Idle motion: the channels real captures move a little on every frame.
+    for (const char* n : {"eyeWideLeft",        "eyeWideRight",
+                          "eyeSquintLeft",      "eyeSquintRight",
+                          "jawForward",         "jawLeft",
+                          "jawRight",           "mouthLeft",
+                          "mouthRight",         "mouthDimpleLeft",
+                          "mouthDimpleRight",   "mouthFrownLeft",
+                          "mouthFrownRight",    "mouthShrugLower",
+                          "mouthShrugUpper",    "mouthRollUpper",
+                          "mouthRollLower",     "mouthStretchLeft",
+                          "mouthStretchRight",  "mouthSmileLeft",
+                          "mouthSmileRight",    "browDownLeft",
+                          "browDownRight",      "browInnerUp",
+                          "browOuterUpLeft",    "browOuterUpRight",
+                          "cheekSquintLeft",    "cheekSquintRight",
+                          "noseSneerLeft",      "noseSneerRight",
+                          "mouthUpperUpLeft",   "mouthUpperUpRight",
+                          "mouthLowerDownLeft", "mouthLowerDownRight",
+                          "mouthPucker",        "mouthFunnel"}) {
+      s.idle_sd[static_cast<size_t>(idx(n))] = 1;
+    }
+    for (const char* n : {"eyeBlinkLeft", "eyeBlinkRight", "mouthPressLeft", "mouthPressRight"})
+      s.idle_sd[static_cast<size_t>(idx(n))] = 0.6;
     return s;
   }();
   return g;
+}
+
+/// Blink start times: a stationary renewal process (log-normal intervals of mean 60 / rate seconds,
+/// at least 0.25 s apart) run from 30 s before the take, so a take sees the subject's own rate.
+std::vector<double> blink_times(double rate_per_min, double duration, SynthRng& rng) {
+  std::vector<double> out;
+  if (!(rate_per_min > 0)) return out;
+  constexpr double kSigma = 0.65;
+  const double mean = 60.0 / rate_per_min;
+  const double mu = std::log(mean) - 0.5 * kSigma * kSigma;
+  for (double t = -30.0; t < duration;) {
+    t += std::max(0.25, std::exp(mu + kSigma * rng.normal()));
+    if (t > -0.3 && t < duration) out.push_back(t);
+  }
+  return out;
 }
 
 }  // namespace articulation_detail
@@ -250,13 +361,25 @@ VisemeTable parse_viseme_table(const std::string& text, const std::string& name)
       std::string shape = fields[i].substr(0, eq);
       std::vector<int> idx = shape_indices(shape);
       if (idx.empty()) throw FormatError(name, line_no, "unknown ARKit shape " + quote(shape));
-      double value = parse_number(fields[i].substr(eq + 1), name, line_no, "value of " + shape);
+      std::string value_text = fields[i].substr(eq + 1);
+      double factor = 1;
+      size_t at = value_text.find('@');
+      if (at != std::string::npos) {
+        factor = parse_number(value_text.substr(at + 1), name, line_no, "dominance factor of " + shape);
+        if (factor <= 0) {
+          throw FormatError(name, line_no,
+                            "dominance factor of " + shape + " must be > 0, got " + quote(fields[i]));
+        }
+        value_text = value_text.substr(0, at);
+      }
+      double value = parse_number(value_text, name, line_no, "value of " + shape);
       if (value < 0 || value > 1) {
         throw FormatError(name, line_no, "value of " + shape + " must be in [0, 1], got " + quote(fields[i]));
       }
       for (int k : idx) {
         v.targets.back().weights[static_cast<size_t>(k)] = static_cast<float>(value);
         v.targets.back().specified[static_cast<size_t>(k)] = true;
+        v.targets.back().dominance[static_cast<size_t>(k)] = static_cast<float>(factor);
       }
     }
     table.add(std::move(v));
@@ -288,33 +411,37 @@ SubjectStyle sample_subject_style(const std::string& id, uint64_t seed) {
   s.pause_scale = round4(rng.uniform(0.6, 1.6));
   s.articulation_gain = round4(rng.uniform(0.75, 1.25));
   s.jaw_gain = round4(rng.uniform(0.8, 1.2));
-  s.rounding_gain = round4(rng.uniform(0.75, 1.3));
+  s.rounding_gain = round4(rng.uniform(0.8, 1.15));
   s.spread_gain = round4(rng.uniform(0.75, 1.3));
   double kind = rng.uniform();
   double amount = rng.uniform();
-  if (kind < 0.4) {
-    s.smile = round4(0.08 + 0.22 * amount);  // smiler
-  } else if (kind < 0.7) {
-    s.smile = round4(-0.06 - 0.19 * amount);  // frowner
+  if (kind < 0.35) {
+    s.smile = round4(0.03 + 0.09 * amount);  // smiler
+  } else if (kind < 0.6) {
+    s.smile = round4(-0.03 - 0.07 * amount);  // frowner
   } else {
-    s.smile = round4(-0.04 + 0.1 * amount);  // neutral
+    s.smile = round4(-0.02 + 0.04 * amount);  // neutral
   }
   s.asymmetry = round4(rng.uniform(-0.25, 0.25));
-  s.brow_activity = round4(rng.uniform(0.0, 0.45));
-  s.blink_rate = round4(rng.uniform(8, 26));
+  s.brow_activity = round4(rng.uniform(0.15, 0.4));
+  s.blink_rate = round4(rng.uniform(7, 19));
   s.tension = round4(rng.uniform(0.0, 1.0));
   s.anticipation = round4(rng.uniform(0.015, 0.065));
-  s.noise = round4(rng.uniform(0.003, 0.012));
+  s.noise = round4(rng.uniform(0.003, 0.008));
   s.vowel_length = round4(rng.uniform(0.8, 1.25));
   s.consonant_length = round4(rng.uniform(0.85, 1.15));
-  s.lips_parted = round4(rng.uniform(0.0, 0.08));
-  s.brow_rest = round4(rng.uniform(-0.15, 0.2));
-  s.eye_rest = round4(rng.uniform(-0.2, 0.2));
-  s.mouth_shift = round4(rng.uniform(-0.12, 0.12));
+  s.lips_parted = round4(rng.uniform(0.0, 0.05));
+  s.brow_rest = round4(rng.uniform(-0.1, 0.12));
+  s.eye_rest = round4(rng.uniform(-0.12, 0.12));
+  s.mouth_shift = round4(rng.uniform(-0.08, 0.08));
   s.idiosyncrasy = round4(rng.uniform(0.1, 0.3));
   s.lead_silence = round4(rng.uniform(0.15, 0.35));
-  s.gaze_range = round4(rng.uniform(0.04, 0.2));
+  s.gaze_range = round4(rng.uniform(0.08, 0.22));
   s.viseme_seed = rng.next() >> 12;  // 52 bits: exact in YAML readers that use doubles
+  s.brow_rate = round4(rng.uniform(2, 10));
+  s.mouth_close_ratio = round4(rng.uniform(0.1, 0.3));
+  s.idle_motion = round4(rng.uniform(0.015, 0.03));
+  s.fixation = round4(rng.uniform(0.6, 1.6));
   return s;
 }
 
@@ -329,15 +456,15 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
   if (!(options.fps > 0)) throw DataError("articulate: fps must be > 0");
   const ShapeGroups& g = shape_groups();
   const double fps = options.fps;
+  auto at = [](int k) { return static_cast<size_t>(k); };
 
   // Per-shape target gains of this subject.
   std::array<double, 52> gain{};
   gain.fill(style.articulation_gain);
-  for (int k : g.jaw)
-    gain[static_cast<size_t>(k)] = style.articulation_gain * style.jaw_gain * (1 - 0.25 * style.tension);
-  for (int k : g.rounding) gain[static_cast<size_t>(k)] = style.articulation_gain * style.rounding_gain;
-  for (int k : g.spread) gain[static_cast<size_t>(k)] = style.articulation_gain * style.spread_gain;
-  for (int k : g.closure) gain[static_cast<size_t>(k)] = 1 + 0.25 * style.tension;
+  for (int k : g.jaw) gain[at(k)] = style.articulation_gain * style.jaw_gain * (1 - 0.25 * style.tension);
+  // Rounding reads on the rig for every subject: articulation_gain only partly scales it.
+  for (int k : g.rounding) gain[at(k)] = (0.6 + 0.4 * style.articulation_gain) * style.rounding_gain;
+  for (int k : g.spread) gain[at(k)] = style.articulation_gain * style.spread_gain;
   const double theta_scale = 1 + 0.5 * style.tension;
 
   // This subject's fixed factors on each (table row, shape) target.
@@ -348,13 +475,15 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
       double f = std::exp(style.idiosyncrasy * row_rng.normal());
       idio[r][k] = static_cast<float>(std::clamp(f, 0.5, 2.0));
     }
-    for (int k : g.closure) idio[r][static_cast<size_t>(k)] = 1.0f;
   }
 
-  // Segments (diphthongs split in two halves).
+  // Segments (diphthongs split in two halves) and bilabial closures.
   std::vector<Segment> segs;
+  std::vector<Closure> closures;
+  std::vector<double> stressed_centres;
   double prev_start = -1e300;
-  for (const TimedPhone& p : phones) {
+  for (size_t pi = 0; pi < phones.size(); ++pi) {
+    const TimedPhone& p = phones[pi];
     if (!(p.end >= p.start) || p.start < prev_start || !std::isfinite(p.start) || !std::isfinite(p.end)) {
       throw DataError("articulate: phone " + quote(p.phone) + " has a bad time span [" +
                       std::to_string(p.start) + ", " + std::to_string(p.end) + "]");
@@ -362,161 +491,230 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
     prev_start = p.start;
     const Viseme& v = table.find(p.phone);
     const size_t row = static_cast<size_t>(&v - table.rows().data());
-    int stress = stress_digit(p.phone);
-    double stress_gain = stress == 1 ? 1.1 : stress == 0 ? 0.85 : 1.0;
-    size_t n = v.targets.size();
-    double part = (p.end - p.start) / static_cast<double>(n);
+    const double dur = p.end - p.start;
+    const int stress = stress_digit(p.phone);
+    if (stress == 1) stressed_centres.push_back(0.5 * (p.start + p.end));
+    const double stress_gain = stress == 1 ? 1.1 : stress == 0 ? 0.85 : 1.0;
+    const double stress_jaw = stress == 1 ? 1.15 : stress == 0 ? 0.7 : 1.0;
+    const double jaw_dominance = stress == 1 ? 1.5 : stress == 0 ? 0.3 : stress == 2 ? 0.8 : 1.0;
+    const double lead = std::min(style.anticipation, 0.3 * dur);
+    const size_t n = v.targets.size();
+    const double part = dur / static_cast<double>(n);
     for (size_t i = 0; i < n; ++i) {
       Segment s;
-      s.acoustic = p.start + part * (static_cast<double>(i) + 0.5);
-      s.centre = s.acoustic - std::min(style.anticipation, 0.3 * (p.end - p.start));
+      s.centre = p.start + part * (static_cast<double>(i) + 0.5) - lead;
       s.alpha = v.dominance;
       s.theta_a = v.anticipation_rate * theta_scale;
       s.theta_c = v.carryover_rate * theta_scale;
       s.gain = stress_gain;
+      s.jaw_gain = stress_jaw;
+      s.jaw_dominance = jaw_dominance;
       s.target = &v.targets[i];
       s.factors = &idio[row];
       segs.push_back(s);
     }
+    if (v.phone == "P" || v.phone == "B" || v.phone == "M") {
+      // Lips meet at the acoustic closure (a little earlier, at most a quarter of the phone) and part
+      // at the release; the ramps never reach the centres of the neighbouring phones.
+      const double shift = std::min(0.5 * style.anticipation, 0.25 * dur);
+      Closure c;
+      c.closed0 = p.start - shift;
+      c.closed1 = std::max(c.closed0, p.end - shift - 0.01);
+      const double prev_c = pi > 0 ? 0.5 * (phones[pi - 1].start + phones[pi - 1].end) : -1e9;
+      const double next_c = pi + 1 < phones.size() ? 0.5 * (phones[pi + 1].start + phones[pi + 1].end) : 1e9;
+      c.ramp0 = std::min(c.closed0, std::max(c.closed0 - 0.07, prev_c + 0.3 * (c.closed0 - prev_c)));
+      c.ramp1 = std::max(c.closed1, std::min(c.closed1 + 0.05, next_c - 0.3 * (next_c - c.closed1)));
+      closures.push_back(c);
+    }
   }
+
+  // Habitual (per-subject) levels of the idle channels and gaze centre, from the subject's seed.
+  SynthRng habit(derive_seed(style.viseme_seed, {1000}));
+  std::array<double, 52> idle_offset{};
+  for (size_t k = 0; k < 52; ++k) idle_offset[k] = g.idle_sd[k] * style.idle_motion * habit.uniform(0.0, 3.0);
+  const double gaze_x0 = 0.4 * style.gaze_range * habit.normal();
+  const double gaze_y0 = -0.3 * style.gaze_range + 0.3 * style.gaze_range * habit.normal();
 
   SynthRng rng(noise_seed);
   const double duration = static_cast<double>(num_frames) / fps;
 
-  // Brow pulses on stressed vowels.
-  struct Pulse {
-    double centre, amp;
-  };
-  std::vector<Pulse> pulses;
-  for (const TimedPhone& p : phones) {
-    if (stress_digit(p.phone) != 1) continue;
-    double take = rng.uniform();
-    double amp = style.brow_activity * rng.uniform(0.7, 1.0);
-    if (take < 0.8) pulses.push_back({0.5 * (p.start + p.end), amp});
-  }
-  // Blinks: Poisson arrivals, at least 0.8 s apart.
-  struct Blink {
-    double start, amp, right_delay;
-  };
-  std::vector<Blink> blinks;
-  if (style.blink_rate > 0) {
-    double rate = style.blink_rate / 60.0;
-    double t = -std::log(1 - rng.uniform()) / rate * 0.5;
-    while (t < duration) {
-      blinks.push_back({t, rng.uniform(0.85, 1.0), rng.uniform(0.0, 0.012)});
-      t += std::max(0.8, -std::log(1 - rng.uniform()) / rate);
+  // Brow raises: sparse emphasis events (Poisson, brow_rate per minute of speech) on stressed vowels.
+  std::vector<BrowRaise> brows;
+  {
+    const double expected = style.brow_rate / 60.0 * duration;
+    // Poisson count by inversion.
+    double u = rng.uniform(), pk = std::exp(-expected), cum = pk;
+    int count = 0;
+    while (u > cum && count < 20) {
+      ++count;
+      pk *= expected / count;
+      cum += pk;
+    }
+    for (int i = 0; i < count && !stressed_centres.empty(); ++i) {
+      double c = stressed_centres[static_cast<size_t>(rng.next() % stressed_centres.size())];
+      double hold = rng.uniform(0.12, 0.45);
+      brows.push_back({c - 0.15, c + hold, style.brow_activity * rng.uniform(0.7, 1.0)});
     }
   }
-  // Gaze fixations (x > 0: toward the subject's left, y > 0: up).
-  struct Fixation {
-    double start, x, y;
-  };
+  // Blinks.
+  std::vector<Blink> blinks;
+  for (double t : blink_times(style.blink_rate, duration, rng))
+    blinks.push_back({t, rng.uniform(0.85, 1.0), rng.uniform(0.0, 0.012)});
+  // Gaze: fixations of log-normal length (mean style.fixation s); most near the listener, some averted.
   std::vector<Fixation> fixations;
-  for (double ft = 0; ft < duration;) {
-    double x = style.gaze_range * rng.uniform(-1.0, 1.0);
-    double y = style.gaze_range * rng.uniform(-1.0, 1.0);
+  for (double ft = -rng.uniform(0.0, style.fixation); ft < duration;) {
+    const bool averted = rng.uniform() < 0.35;
+    const double r = averted ? style.gaze_range * 1.6 : style.gaze_range * 0.5;
+    double x = gaze_x0 + r * rng.normal(), y = gaze_y0 + 0.6 * r * rng.normal();
     fixations.push_back({ft, x, y});
-    ft += rng.uniform(0.4, 2.0);
+    ft += std::clamp(std::exp(std::log(style.fixation) - 0.18 + 0.6 * rng.normal()), 0.15, 6.0);
   }
-  // Smooth noise knots per noisy shape.
+  // Smooth noise knots: one row per shape with an articulation or idle noise, plus gaze drift (2 rows).
   const double spacing = options.noise_knot_spacing;
-  size_t n_knots = static_cast<size_t>(std::ceil(duration / spacing)) + 4;
-  std::vector<std::vector<double>> knots(g.noisy.size(), std::vector<double>(n_knots));
+  const size_t n_knots = static_cast<size_t>(std::ceil(duration / spacing)) + 4;
+  std::vector<std::vector<double>> knots(54, std::vector<double>(n_knots));
   for (auto& row : knots) {
     for (double& x : row) x = rng.normal();
   }
+
+  const auto& gap_coef = lip_gap_coefficients();
+  constexpr double kClosedJawMax = 0.08;  // the jaw rises to at most this during a bilabial closure
+  constexpr double kSealGap = 0.0;        // target inner-lip gap of a closure (cm, ICT scale)
+  constexpr double kMinGap = -0.1;        // the lips never pass through each other by more than 1 mm
+  const double press_amp = 0.1 + 0.22 * style.tension;
 
   torch::Tensor out = torch::zeros({num_frames, kArkitCount}, torch::kFloat32);
   float* o = out.data_ptr<float>();
   const double u = options.unspecified_dominance;
   std::array<double, 52> num{}, den{}, w{};
+  double jaw_held = 0;
   for (int64_t f = 0; f < num_frames; ++f) {
     const double t = static_cast<double>(f) / fps;
     num.fill(0);
     den.fill(0);
     for (const Segment& s : segs) {
-      double tau = t - s.centre;
-      double d = s.alpha * std::exp(-(tau < 0 ? s.theta_a * -tau : s.theta_c * tau));
-      if (d < 1e-9) continue;
+      const double tau = t - s.centre;
+      const double x = tau < 0 ? s.theta_a * -tau : s.theta_c * tau;
+      const double d = s.alpha * std::exp(-x);
+      // The jaw's dominance decays faster: it holds a pose and moves between them.
+      const double d_jaw = s.alpha * s.jaw_dominance * std::exp(-options.jaw_rate_scale * x);
+      if (d < 1e-9 && d_jaw < 1e-9) continue;
       const VisemeTarget& tg = *s.target;
       for (size_t k = 0; k < 52; ++k) {
+        const double dd = static_cast<int>(k) == g.jaw_open ? d_jaw : d;
         if (tg.specified[k]) {
-          num[k] += d * tg.weights[k] * gain[k] * s.gain * (*s.factors)[k];
-          den[k] += d;
+          const double dk = dd * tg.dominance[k];
+          const double sg = static_cast<int>(k) == g.jaw_open ? s.jaw_gain : s.gain;
+          num[k] += dk * tg.weights[k] * gain[k] * sg * (*s.factors)[k];
+          den[k] += dk;
         } else {
-          den[k] += d * u;
+          den[k] += dd * u;
         }
       }
     }
     for (size_t k = 0; k < 52; ++k) w[k] = num[k] / (den[k] + 1e-6);
+    w[at(g.mouth_close)] = 0;  // derived below from the jaw and the closures
+    // The jaw holds a pose until the articulation pushes it more than jaw_hold away (a play
+    // operator: rate independent, small wobbles of the blend do not move the jaw).
+    jaw_held = f == 0 ? w[at(g.jaw_open)]
+                      : std::clamp(jaw_held, w[at(g.jaw_open)] - options.jaw_hold,
+                                   w[at(g.jaw_open)] + options.jaw_hold);
+    w[at(g.jaw_open)] = jaw_held;
 
-    // Habitual smile / frown (faded while the lips are rounded), tension.
-    double rounding =
-        std::clamp(w[static_cast<size_t>(g.pucker)] + w[static_cast<size_t>(g.funnel)], 0.0, 1.0);
-    if (style.smile > 0) {
-      double s = style.smile * (1 - rounding);
-      w[static_cast<size_t>(g.smile_l)] += s;
-      w[static_cast<size_t>(g.smile_r)] += s;
-      w[static_cast<size_t>(g.cheek_squint_l)] += 0.5 * s;
-      w[static_cast<size_t>(g.cheek_squint_r)] += 0.5 * s;
-      w[static_cast<size_t>(g.eye_squint_l)] += 0.15 * style.smile;
-      w[static_cast<size_t>(g.eye_squint_r)] += 0.15 * style.smile;
-    } else if (style.smile < 0) {
-      double fr = -style.smile;
-      w[static_cast<size_t>(g.frown_l)] += fr * (1 - 0.5 * rounding);
-      w[static_cast<size_t>(g.frown_r)] += fr * (1 - 0.5 * rounding);
-      w[static_cast<size_t>(g.shrug_lower)] += 0.4 * fr;
-      w[static_cast<size_t>(g.brow_down_l)] += 0.3 * fr;
-      w[static_cast<size_t>(g.brow_down_r)] += 0.3 * fr;
+    // Bilabial closure level.
+    double closed = 0;
+    for (const Closure& c : closures) {
+      if (t < c.ramp0 || t > c.ramp1) continue;
+      double l = t < c.closed0   ? ramp(t, c.ramp0, c.closed0)
+                 : t > c.closed1 ? 1 - ramp(t, c.closed1, c.ramp1)
+                                 : 1;
+      closed = std::max(closed, l);
     }
-    w[static_cast<size_t>(g.press_l)] += 0.08 * style.tension;
-    w[static_cast<size_t>(g.press_r)] += 0.08 * style.tension;
 
-    // Resting pose; the lip parting gives way to bilabial closure.
-    double open = 1 - std::clamp(w[static_cast<size_t>(g.mouth_close)] / 0.3, 0.0, 1.0);
-    w[static_cast<size_t>(g.jaw_open)] += style.lips_parted * open;
-    for (int k : {g.jaw[1], g.jaw[2]}) w[static_cast<size_t>(k)] += 0.6 * style.lips_parted * open;
+    // Resting lip parting (gives way to closure), habitual smile / frown (faded while rounded).
+    w[at(g.jaw_open)] += style.lips_parted * (1 - closed);
+    const double rounding = std::clamp(w[at(g.pucker)] + w[at(g.funnel)], 0.0, 1.0);
+    if (style.smile > 0) {
+      const double s = style.smile * (1 - rounding);
+      w[at(g.smile_l)] += s;
+      w[at(g.smile_r)] += s;
+      w[at(g.cheek_squint_l)] += 0.5 * s;
+      w[at(g.cheek_squint_r)] += 0.5 * s;
+      w[at(g.eye_squint_l)] += 0.15 * style.smile;
+      w[at(g.eye_squint_r)] += 0.15 * style.smile;
+    } else if (style.smile < 0) {
+      const double fr = -style.smile;
+      w[at(g.frown_l)] += fr * (1 - 0.5 * rounding);
+      w[at(g.frown_r)] += fr * (1 - 0.5 * rounding);
+      w[at(g.shrug_lower)] += 0.3 * fr;
+      w[at(g.brow_down_l)] += 0.3 * fr;
+      w[at(g.brow_down_r)] += 0.3 * fr;
+    }
     if (style.brow_rest > 0) {
-      w[static_cast<size_t>(g.brow_inner)] += style.brow_rest;
-      w[static_cast<size_t>(g.brow_outer_l)] += 0.5 * style.brow_rest;
-      w[static_cast<size_t>(g.brow_outer_r)] += 0.5 * style.brow_rest;
+      w[at(g.brow_inner)] += style.brow_rest;
+      w[at(g.brow_outer_l)] += 0.5 * style.brow_rest;
+      w[at(g.brow_outer_r)] += 0.5 * style.brow_rest;
     } else {
-      w[static_cast<size_t>(g.brow_down_l)] -= style.brow_rest;
-      w[static_cast<size_t>(g.brow_down_r)] -= style.brow_rest;
+      w[at(g.brow_down_l)] -= style.brow_rest;
+      w[at(g.brow_down_r)] -= style.brow_rest;
     }
     if (style.eye_rest > 0) {
-      w[static_cast<size_t>(g.eye_wide_l)] += style.eye_rest;
-      w[static_cast<size_t>(g.eye_wide_r)] += style.eye_rest;
+      w[at(g.eye_wide_l)] += style.eye_rest;
+      w[at(g.eye_wide_r)] += style.eye_rest;
     } else {
-      w[static_cast<size_t>(g.eye_squint_l)] -= style.eye_rest;
-      w[static_cast<size_t>(g.eye_squint_r)] -= style.eye_rest;
+      w[at(g.eye_squint_l)] -= style.eye_rest;
+      w[at(g.eye_squint_r)] -= style.eye_rest;
     }
     if (style.mouth_shift > 0) {
-      w[static_cast<size_t>(g.mouth_left)] += style.mouth_shift;
-      w[static_cast<size_t>(g.jaw_left)] += 0.3 * style.mouth_shift;
+      w[at(g.mouth_left)] += style.mouth_shift;
+      w[at(g.jaw_left)] += 0.3 * style.mouth_shift;
     } else {
-      w[static_cast<size_t>(g.mouth_right)] -= style.mouth_shift;
-      w[static_cast<size_t>(g.jaw_right)] -= 0.3 * style.mouth_shift;
+      w[at(g.mouth_right)] -= style.mouth_shift;
+      w[at(g.jaw_right)] -= 0.3 * style.mouth_shift;
     }
 
-    // Brows: the strongest pulse covering t (raised cosine, half-width 0.18 s).
+    // Brow raises (smooth rise 0.15 s, plateau, fall 0.35 s), with a little eye widening.
     double brow = 0;
-    for (const Pulse& p : pulses) {
-      double x = (t - p.centre) / 0.18;
-      if (std::abs(x) < 1) brow = std::max(brow, p.amp * 0.5 * (1 + std::cos(kPi * x)));
+    for (const BrowRaise& b : brows) {
+      const double rise = ramp(t, b.start, b.start + 0.15), fall = 1 - ramp(t, b.hold_end, b.hold_end + 0.35);
+      brow = std::max(brow, b.amp * std::min(rise, fall));
     }
-    w[static_cast<size_t>(g.brow_inner)] += brow;
-    w[static_cast<size_t>(g.brow_outer_l)] += 0.7 * brow;
-    w[static_cast<size_t>(g.brow_outer_r)] += 0.7 * brow;
+    w[at(g.brow_inner)] += brow;
+    w[at(g.brow_outer_l)] += 0.7 * brow;
+    w[at(g.brow_outer_r)] += 0.7 * brow;
+    w[at(g.eye_wide_l)] += 0.15 * brow;
+    w[at(g.eye_wide_r)] += 0.15 * brow;
 
     // Left/right asymmetry on the lower and mid face and brows.
-    for (int k : g.left) w[static_cast<size_t>(k)] *= 1 + style.asymmetry;
-    for (int k : g.right) w[static_cast<size_t>(k)] *= 1 - style.asymmetry;
+    for (int k : g.left) w[at(k)] *= 1 + style.asymmetry;
+    for (int k : g.right) w[at(k)] *= 1 - style.asymmetry;
 
-    // Smooth noise.
-    for (size_t j = 0; j < g.noisy.size(); ++j) {
-      w[static_cast<size_t>(g.noisy[j])] += style.noise * smooth_noise(knots[j], t, spacing);
+    // Smooth noise: articulation noise and idle motion on an offset.
+    for (size_t k = 0; k < 52; ++k) {
+      const double sd = g.noise_sd[k] * style.noise + 0.6 * g.idle_sd[k] * style.idle_motion;
+      if (sd > 0) w[k] += idle_offset[k] + sd * smooth_noise(knots[k], t, spacing);
     }
+    // Rounded lips do not spread: smile / stretch (habit, idle motion) give way to rounding.
+    for (int k : g.spread) w[at(k)] *= 1 - 0.8 * rounding;
+    for (size_t k = 0; k < 52; ++k) w[k] = std::clamp(w[k], 0.0, 1.0);
+
+    // Bilabial closure: the jaw rises, the lips seal (mouthClose with the jaw, lips pressed and
+    // rolled a little, chin raised), and the shapes that part the lips give way.
+    double jaw = w[at(g.jaw_open)];
+    jaw -= closed * std::max(0.0, jaw - kClosedJawMax);
+    w[at(g.jaw_open)] = jaw;
+    for (int k : g.opening) w[at(k)] *= 1 - closed;
+    w[at(g.press_l)] += closed * press_amp * (1 + style.asymmetry);
+    w[at(g.press_r)] += closed * press_amp * (1 - style.asymmetry);
+    w[at(g.roll_lower)] += closed * (0.06 + 0.08 * style.tension);
+    w[at(g.roll_upper)] += closed * 0.04;
+    w[at(g.shrug_lower)] += closed * 0.05;
+    // mouthClose: a share of the jaw opening (larger while rounded) in open speech; at a closure,
+    // the amount that brings the inner lips together, never more than the jaw.
+    const double open_close = jaw * std::clamp(style.mouth_close_ratio + 0.8 * rounding, 0.0, 0.9);
+    w[at(g.mouth_close)] = 0;
+    const double seal = std::clamp((lip_gap(w) - kSealGap) / -gap_coef[at(g.mouth_close)], 0.0, jaw);
+    w[at(g.mouth_close)] = (1 - closed) * open_close + closed * seal;
 
     // Blinks (symmetric apart from a few ms of delay).
     double bl = 0, br = 0;
@@ -524,35 +722,80 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
       bl = std::max(bl, b.amp * blink_profile(t - b.start));
       br = std::max(br, b.amp * blink_profile(t - b.start - b.right_delay));
     }
-    w[static_cast<size_t>(g.blink_l)] += bl;
-    w[static_cast<size_t>(g.blink_r)] += br;
-    w[static_cast<size_t>(g.eye_squint_l)] += 0.12 * bl;
-    w[static_cast<size_t>(g.eye_squint_r)] += 0.12 * br;
+    w[at(g.blink_l)] += bl;
+    w[at(g.blink_r)] += br;
+    w[at(g.eye_squint_l)] += 0.12 * bl;
+    w[at(g.eye_squint_r)] += 0.12 * br;
 
-    // Gaze: hold the current fixation, 40 ms saccade from the previous one.
+    // Gaze: hold the fixation (with a small drift), 40 ms saccade from the previous one.
     size_t fi = 0;
     while (fi + 1 < fixations.size() && fixations[fi + 1].start <= t) ++fi;
     double gx = fixations[fi].x, gy = fixations[fi].y;
     if (fi > 0) {
-      double a = smoothstep((t - fixations[fi].start) / 0.04);
+      const double a = smoothstep((t - fixations[fi].start) / 0.04);
       gx = fixations[fi - 1].x + a * (gx - fixations[fi - 1].x);
       gy = fixations[fi - 1].y + a * (gy - fixations[fi - 1].y);
     }
+    gx += 0.012 * smooth_noise(knots[52], t, spacing);
+    gy += 0.012 * smooth_noise(knots[53], t, spacing);
     if (gx > 0) {
-      w[static_cast<size_t>(g.look_out_l)] += gx;
-      w[static_cast<size_t>(g.look_in_r)] += gx;
+      w[at(g.look_out_l)] += gx;
+      w[at(g.look_in_r)] += gx;
     } else {
-      w[static_cast<size_t>(g.look_in_l)] -= gx;
-      w[static_cast<size_t>(g.look_out_r)] -= gx;
+      w[at(g.look_in_l)] -= gx;
+      w[at(g.look_out_r)] -= gx;
     }
     for (int k : {gy > 0 ? g.look_up_l : g.look_down_l, gy > 0 ? g.look_up_r : g.look_down_r}) {
-      w[static_cast<size_t>(k)] += std::abs(gy);
+      w[at(k)] += std::abs(gy);
     }
 
-    for (size_t k = 0; k < 52; ++k)
-      o[f * kArkitCount + static_cast<int64_t>(k)] = static_cast<float>(std::clamp(w[k], 0.0, 1.0));
+    // Final limits: [0, 1], mouthClose <= jawOpen, and the lips never pass through each other.
+    for (size_t k = 0; k < 52; ++k) w[k] = std::clamp(w[k], 0.0, 1.0);
+    w[at(g.mouth_close)] = std::min(w[at(g.mouth_close)], w[at(g.jaw_open)]);
+    double gap = lip_gap(w);
+    if (gap < kMinGap) {
+      const double dc = std::min(w[at(g.mouth_close)], (kMinGap - gap) / -gap_coef[at(g.mouth_close)]);
+      w[at(g.mouth_close)] -= dc;
+      gap = lip_gap(w);
+    }
+    if (gap < kMinGap) {
+      double closing = 0;  // negative contribution of the other closing shapes
+      for (size_t k = 0; k < 52; ++k) {
+        if (gap_coef[k] < 0 && static_cast<int>(k) != g.mouth_close) closing += gap_coef[k] * w[k];
+      }
+      const double keep = closing < 0 ? std::max(0.0, 1 - (kMinGap - gap) / -closing) : 1.0;
+      for (size_t k = 0; k < 52; ++k) {
+        if (gap_coef[k] < 0 && static_cast<int>(k) != g.mouth_close) w[k] *= keep;
+      }
+    }
+    for (size_t k = 0; k < 52; ++k) o[f * kArkitCount + static_cast<int64_t>(k)] = static_cast<float>(w[k]);
   }
   return out;
+}
+
+torch::Tensor inner_lip_gap(const torch::Tensor& weights) {
+  if (weights.dim() != 2 || weights.size(1) != kArkitCount) {
+    throw DataError("inner_lip_gap: expected weights [T, 52]");
+  }
+  const auto& c = articulation_detail::lip_gap_coefficients();
+  torch::Tensor coef = torch::empty({kArkitCount}, torch::kFloat64);
+  for (int64_t k = 0; k < kArkitCount; ++k) coef[k] = c[static_cast<size_t>(k)];
+  return articulation_detail::kLipGapRest + torch::mv(weights.to(torch::kFloat64), coef);
+}
+
+torch::Tensor eye_rotations(const torch::Tensor& weights) {
+  using articulation_detail::shape_index;
+  if (weights.dim() != 2 || weights.size(1) != kArkitCount) {
+    throw DataError("eye_rotations: expected weights [T, 52]");
+  }
+  const torch::Tensor w = weights.to(torch::kFloat32).contiguous();
+  auto col = [&](const char* n) { return w.select(1, shape_index(n)); };
+  torch::Tensor rot = torch::zeros({w.size(0), 9}, torch::kFloat32);
+  rot.select(1, 3).copy_(kEyeYawPerWeight * (col("eyeLookOutLeft") - col("eyeLookInLeft")));
+  rot.select(1, 4).copy_(kEyePitchPerWeight * (col("eyeLookUpLeft") - col("eyeLookDownLeft")));
+  rot.select(1, 6).copy_(kEyeYawPerWeight * (col("eyeLookInRight") - col("eyeLookOutRight")));
+  rot.select(1, 7).copy_(kEyePitchPerWeight * (col("eyeLookUpRight") - col("eyeLookDownRight")));
+  return rot;
 }
 
 }  // namespace phonemenet::synth

@@ -19,6 +19,7 @@
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/llf_csv.h"
 #include "phonemenet/formats/mesh.h"
+#include "phonemenet/formats/npy.h"
 #include "phonemenet/formats/wav.h"
 #include "phonemenet/text/phones.h"
 #include "phonemenet/text/speech.h"
@@ -143,6 +144,10 @@ void emit_style(YAML::Emitter& y, const SubjectStyle& s) {
   y << YAML::Key << "gaze_range" << YAML::Value << s.gaze_range;
   y << YAML::Key << "lead_silence" << YAML::Value << s.lead_silence;
   y << YAML::Key << "noise" << YAML::Value << s.noise;
+  y << YAML::Key << "brow_rate" << YAML::Value << s.brow_rate;
+  y << YAML::Key << "mouth_close_ratio" << YAML::Value << s.mouth_close_ratio;
+  y << YAML::Key << "idle_motion" << YAML::Value << s.idle_motion;
+  y << YAML::Key << "fixation" << YAML::Value << s.fixation;
   y << YAML::EndMap;
 }
 
@@ -168,7 +173,12 @@ std::string corpus_yaml(const CorpusPlan& cp, bool complete, const SynthSummary*
   y << YAML::Key << "layout" << YAML::Value
     << (o.kind == CorpusKind::kMulti
             ? "subjects/<subject>/<utt>.{csv,TextGrid,txt,wav}"
-            : "<utt>/frame_NNNNN.obj, <utt>.{TextGrid,txt,wav}, neutral.obj, regions.txt");
+            : (o.mesh_format == "npy"
+                   ? "<utt>.npy [frames, vertices, 3], <utt>.{TextGrid,txt,wav}, neutral.obj, regions.txt"
+                   : "<utt>/frame_NNNNN." + o.mesh_format +
+                         ", <utt>.{TextGrid,txt,wav}, neutral.obj, regions.txt"));
+  if (o.kind == CorpusKind::kSingle) y << YAML::Key << "mesh_format" << YAML::Value << o.mesh_format;
+  y << YAML::Key << "defects" << YAML::Value << o.defects;
   y << YAML::Key << "fps" << YAML::Value << o.fps;
   y << YAML::Key << "source_fps" << YAML::Value << o.fps;
   y << YAML::Key << "timecode_fps" << YAML::Value << 60;
@@ -505,6 +515,7 @@ SynthUtterance synthesize_utterance(const std::string& text, const SubjectStyle&
   ao.fps = fps;
   u.weights =
       articulate(phones, u.timing.num_frames, style, derive_seed(seed, {2}), default_viseme_table(), ao);
+  u.rotations = eye_rotations(u.weights);
   return u;
 }
 
@@ -516,6 +527,76 @@ std::vector<std::string> phones_covered(const std::vector<std::string>& sentence
     }
   }
   return {seen.begin(), seen.end()};
+}
+
+// ---------------------------------------------------------------------------------------------
+// Capture defects
+
+CaptureDefects add_capture_defects(const std::string& csv, uint64_t seed) {
+  std::vector<std::string> lines = split_lines(csv);
+  while (!lines.empty() && lines.back().empty()) lines.pop_back();
+  CaptureDefects d;
+  if (lines.size() < 12) {
+    d.csv = csv;
+    return d;
+  }
+  const std::vector<std::string> header = split(lines[0], ',');
+  std::vector<size_t> blink_cols, shape_cols, rot_cols;
+  for (size_t c = 2; c < header.size(); ++c) {
+    const std::string h = to_lower(header[c]);
+    const bool rot = h.find("yaw") != std::string::npos || h.find("pitch") != std::string::npos ||
+                     h.find("roll") != std::string::npos;
+    (rot ? rot_cols : shape_cols).push_back(c);
+    if (h.rfind("eyeblink", 0) == 0) blink_cols.push_back(c);
+  }
+  std::vector<std::vector<std::string>> rows;
+  for (size_t i = 1; i < lines.size(); ++i) rows.push_back(split(lines[i], ','));
+  SynthRng rng(seed);
+  const size_t n = rows.size();
+  std::vector<bool> drop(n, false), lost(n, false);
+  // Tracking loss: a run of rows with every shape and rotation at 0 (timecodes kept).
+  if (rng.uniform() < 0.6) {
+    const size_t len = 2 + static_cast<size_t>(rng.next() % 7);
+    const size_t start = 1 + static_cast<size_t>(rng.next() % std::max<size_t>(1, n - len - 2));
+    for (size_t r = start; r < std::min(n - 1, start + len); ++r) {
+      for (size_t c : shape_cols) rows[r][c] = "0";
+      for (size_t c : rot_cols) rows[r][c] = "0";
+      lost[r] = true;
+      ++d.tracking_loss_rows;
+    }
+  }
+  // Values slightly above 1: closed eyelids overshoot (at most 1e-3, what exporters write).
+  for (size_t r = 0; r < n; ++r) {
+    for (size_t c : blink_cols) {
+      if (rows[r][c] != "0" && std::stod(rows[r][c]) >= 0.97 && rng.uniform() < 0.5) {
+        const double v = 1.0 + rng.uniform(0.0001, 0.0009);
+        char buf[32];
+        std::snprintf(buf, sizeof(buf), "%.6f", v);
+        rows[r][c] = buf;
+        ++d.values_above_one;
+      }
+    }
+  }
+  // Dropped frames: one or two rows missing (their neighbours' timecodes show the gap).
+  const int drops = rng.uniform() < 0.5 ? 1 + static_cast<int>(rng.next() % 2) : 0;
+  for (int k = 0; k < drops; ++k) {
+    const size_t r = 2 + static_cast<size_t>(rng.next() % (n - 4));
+    if (!drop[r] && !lost[r]) {
+      drop[r] = true;
+      ++d.dropped_frames;
+    }
+  }
+  std::string out = lines[0] + "\n";
+  for (size_t r = 0; r < n; ++r) {
+    if (drop[r]) continue;
+    for (size_t c = 0; c < rows[r].size(); ++c) {
+      if (c) out += ',';
+      out += rows[r][c];
+    }
+    out += '\n';
+  }
+  d.csv = std::move(out);
+  return d;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -538,6 +619,9 @@ SynthPlan plan_corpus(const SynthOptions& o) {
   if (o.sentences < 0)
     throw ConfigError("synth: --sentences must be >= 1, got " + std::to_string(o.sentences));
   if (!(o.fps > 0) || std::round(o.fps) != o.fps) throw ConfigError("synth: fps must be a positive integer");
+  if (o.mesh_format != "npy" && o.mesh_format != "obj" && o.mesh_format != "ply") {
+    throw ConfigError("synth: --mesh-format must be npy, obj or ply, got " + quote(o.mesh_format));
+  }
   const int n_sent = o.sentences == 0 ? (multi ? 60 : 8) : o.sentences;
   const int n_subj = multi ? o.subjects : 1;
   SynthPlan plan;
@@ -610,9 +694,13 @@ SynthSummary synthesize_corpus(const SynthOptions& o) {
       write_textgrid(base.string() + ".TextGrid", timing_to_textgrid(u.timing));
       write_text(base.string() + ".txt", text + "\n");
       if (multi) {
-        write_llf_csv(base.string() + ".csv", u.weights, o.fps, torch::zeros({u.weights.size(0), 9}), 60, 0);
+        std::string csv = encode_llf_csv(u.weights, o.fps, u.rotations, 60, 0);
+        if (o.defects) csv = add_capture_defects(csv, derive_seed(plan.utterance_seed(i, j), {3})).csv;
+        write_text(base.string() + ".csv", csv);
+      } else if (o.mesh_format == "npy") {
+        write_npy(base.string() + ".npy", rig.apply(u.weights));
       } else {
-        write_mesh_sequence(base.string(), rig.apply(u.weights), rig.faces(), "obj");
+        write_mesh_sequence(base.string(), rig.apply(u.weights), rig.faces(), o.mesh_format);
       }
       if (o.audio) write_wav(base.string() + ".wav", synthesize_speech(u.timing.timing));
       sum.utterances += 1;

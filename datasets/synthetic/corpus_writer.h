@@ -19,9 +19,11 @@
 /// Every subject speaks every sentence; stems are shared across subjects (same stem = same text).
 ///
 /// Single-subject layout (`--kind single`): DIR/corpus.yaml, DIR/subjects.yaml, DIR/splits.yaml,
-/// DIR/neutral.obj, DIR/regions.txt (the rig's regions), DIR/<sent_0001>/frame_00000.obj ...
-/// (the rig applied to the weights, full head, 60 fps, no head motion), DIR/<sent_0001>.TextGrid,
-/// .txt and .wav.
+/// DIR/neutral.obj, DIR/regions.txt (the rig's regions), DIR/<sent_0001>.npy ([frames, vertices, 3]
+/// float32: the rig applied to the weights, full head, no head motion; `mesh_format` obj|ply writes
+/// DIR/<sent_0001>/frame_00000.obj ... instead), DIR/<sent_0001>.TextGrid, .txt and .wav.
+/// Frame rate: `fps` (60 by default; 30 allowed), on a 60 fps timecode. The CSVs carry the eye
+/// rotation columns (eye_rotations); `defects` adds capture defects (add_capture_defects).
 ///
 /// Timing of an utterance (time_utterance): flite's phone durations at the subject's speaking
 /// rate, times the subject's habitual vowel_length / consonant_length factors, then per-phone
@@ -44,7 +46,7 @@
 namespace phonemenet::synth {
 
 /// Version written to corpus.yaml; bump when the output for a given seed changes.
-constexpr int kGeneratorVersion = 1;
+constexpr int kGeneratorVersion = 2;
 
 enum class CorpusKind { kMulti, kSingle };
 
@@ -58,8 +60,11 @@ struct SynthOptions {
   bool force = false;              ///< write into a non-empty folder that is not a synth output
   bool audio = true;               ///< write the .wav files
   double held_out_fraction = 0.2;  ///< share of sentences held out (half val, half test), [0, 0.9]
-  double fps = 60;                 ///< motion frame rate
-  bool progress = true;            ///< show a progress bar on stderr
+  double fps = 60;                 ///< motion frame rate (`--rate`: 60 like COMOCAP's source, or 30)
+  std::string mesh_format =
+      "npy";             ///< single: "npy" (one <utt>.npy [F, V, 3]) | "obj" | "ply" (frame folders)
+  bool defects = false;  ///< multi: write capture defects into the CSVs (add_capture_defects)
+  bool progress = true;  ///< show a progress bar on stderr
 };
 
 struct SynthSummary {
@@ -143,11 +148,28 @@ TextGrid timing_to_textgrid(const UtteranceTiming& timing);
 struct SynthUtterance {
   UtteranceTiming timing;
   torch::Tensor weights;
+  torch::Tensor rotations;  ///< [T, 9] float32 LLF rotation columns (eye_rotations(weights))
 };
 
 /// time_utterance(text, style, derive_seed(seed, {1})) + articulate(..., derive_seed(seed, {2})).
 SynthUtterance synthesize_utterance(const std::string& text, const SubjectStyle& style, uint64_t seed,
                                     double fps = 60);
+
+/// What add_capture_defects changed.
+struct CaptureDefects {
+  std::string csv;                 ///< the take with its defects
+  int64_t tracking_loss_rows = 0;  ///< rows whose shapes and rotations were all set to 0
+  int64_t dropped_frames = 0;      ///< rows removed (the timecode jumps by two frames there)
+  int64_t values_above_one = 0;    ///< eyeBlink cells written as 1.0001..1.0009
+};
+
+/// The defects real Live Link Face exports have, written into an encoded take (encode_llf_csv text),
+/// drawn with `seed`: with probability 0.6 a run of 2-8 tracking-loss rows (every shape and rotation
+/// 0, timecodes kept), with probability 0.5 one or two dropped rows (never the first two or last
+/// two, nor a tracking-loss row), and about half of the eyeBlink cells >= 0.97 written slightly above 1 (by <
+/// 1e-3). Takes of fewer than 11 rows are returned unchanged. Used by `data synth --defects` (off by
+/// default).
+CaptureDefects add_capture_defects(const std::string& csv, uint64_t seed);
 
 /// Distinct ARPAbet base phones (no stress, no silence) of the sentences, via text_to_phones.
 std::vector<std::string> phones_covered(const std::vector<std::string>& sentences);

@@ -17,6 +17,7 @@ struct SynthArgs {
   std::string kind = "multi";
   synth::SynthOptions options;
   bool no_audio = false;
+  int rate = 60;
 };
 
 }  // namespace commands_synth_detail
@@ -43,6 +44,18 @@ void add_data_synth_command(CLI::App& data, Context& ctx) {
   synth->add_option("--held-out", o.held_out_fraction, "Share of sentences held out for val + test")
       ->check(CLI::Range(0.0, 0.9))
       ->capture_default_str();
+  synth->add_option("--rate", args->rate, "Motion frame rate in Hz: 60 (like COMOCAP's source) or 30")
+      ->check(CLI::IsMember({60, 30}))
+      ->capture_default_str();
+  synth
+      ->add_option(
+          "--mesh-format", o.mesh_format,
+          "single: npy (one <utt>.npy [F, V, 3]) | obj | ply (a folder of frame files per utterance)")
+      ->check(CLI::IsMember({"npy", "obj", "ply"}))
+      ->capture_default_str();
+  synth->add_flag(
+      "--defects", o.defects,
+      "multi: write capture defects (tracking-loss rows, dropped frames, values slightly above 1)");
   synth->add_flag("--force", o.force, "Write into a non-empty folder that is not a synth output");
   synth->add_flag("--no-audio", args->no_audio, "Do not write the .wav files");
   synth->callback([&ctx, args, subjects] {
@@ -52,6 +65,7 @@ void add_data_synth_command(CLI::App& data, Context& ctx) {
       if (args->kind == "single" && !subjects_given) options.subjects = 1;
       options.kind = args->kind == "single" ? synth::CorpusKind::kSingle : synth::CorpusKind::kMulti;
       options.audio = !args->no_audio;
+      options.fps = args->rate;
       const synth::SynthSummary summary = synth::synthesize_corpus(options);
       std::cout << summary.to_json().dump() << "\n";
       std::cout.flush();

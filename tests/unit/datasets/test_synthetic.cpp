@@ -43,8 +43,14 @@ torch::Tensor time_normalise(const torch::Tensor& w, int64_t length) {
   return y.squeeze(0).t();
 }
 
+/// Mean |difference| after time normalisation, over the articulation channels (jaw, mouth, cheeks,
+/// nose, tongue): the text-driven part. Blinks, gaze and brow events are drawn per take, as in real
+/// captures, and are not what one-to-many is about.
 double mean_abs_diff(const torch::Tensor& a, const torch::Tensor& b) {
-  return (time_normalise(a, 200) - time_normalise(b, 200)).abs().mean().item<double>();
+  const torch::Tensor d = (time_normalise(a, 200) - time_normalise(b, 200)).abs();
+  const int64_t jaw = arkit_index("jawForward"), mouth_end = arkit_index("mouthUpperUpRight") + 1;
+  const int64_t cheek = arkit_index("cheekPuff");
+  return torch::cat({d.slice(1, jaw, mouth_end), d.slice(1, cheek, kArkitCount)}, 1).mean().item<double>();
 }
 
 /// Relative path -> bytes of every file under dir.
@@ -66,14 +72,17 @@ synth::SynthOptions tiny_options(const std::string& out) {
   return o;
 }
 
-/// True when some frame inside [start, end) shows lip closure.
+/// True when some frame inside [start, end) shows lip closure: the model's inner-lip gap (ICT scale,
+/// checked against the rig in test_synthetic_lips.cpp) at most 1 mm, with the jaw raised.
 bool closure_in(const torch::Tensor& w, double fps, double start, double end) {
+  const torch::Tensor gap = synth::inner_lip_gap(w);
   auto a = w.accessor<float, 2>();
   for (int64_t f = 0; f < w.size(0); ++f) {
     double t = static_cast<double>(f) / fps;
     if (t < start - 1e-9 || t >= end) continue;
-    bool closed = std::max(a[f][synth_shape("mouthClose")], a[f][synth_shape("mouthPressLeft")]) >= 0.3;
-    if (closed && a[f][synth_shape("jawOpen")] <= 0.12) return true;
+    if (gap[f].item<double>() <= 0.1 && a[f][synth_shape("jawOpen")] <= 0.12f &&
+        a[f][synth_shape("mouthClose")] <= a[f][synth_shape("jawOpen")])
+      return true;
   }
   return false;
 }
@@ -111,9 +120,13 @@ TEST(SynthVisemes, DefaultTableHasEveryPhone) {
   EXPECT_GT(jaw("EH"), jaw("IH"));
   EXPECT_GT(jaw("IH"), jaw("IY"));
   EXPECT_EQ(t.find("AW").targets.size(), 2u);  // diphthong
+  // Bilabial closure is the model's (mouthClose with the jaw), not a table target.
   const auto& p = t.find("P").targets[0];
-  EXPECT_TRUE(p.specified[static_cast<size_t>(synth_shape("mouthPressLeft"))]);
-  EXPECT_TRUE(p.specified[static_cast<size_t>(synth_shape("mouthPressRight"))]);
+  EXPECT_FALSE(p.specified[static_cast<size_t>(synth_shape("mouthClose"))]);
+  EXPECT_TRUE(p.specified[static_cast<size_t>(synth_shape("jawOpen"))]);
+  // Per-shape dominance factors: consonants set the jaw weakly.
+  EXPECT_FLOAT_EQ(t.find("T").targets[0].dominance[static_cast<size_t>(synth_shape("jawOpen"))], 0.25f);
+  EXPECT_FLOAT_EQ(t.find("AA").targets[0].dominance[static_cast<size_t>(synth_shape("jawOpen"))], 1.0f);
 }
 
 TEST(SynthVisemes, BadTablesNameLineAndValue) {
@@ -130,6 +143,10 @@ TEST(SynthVisemes, BadTablesNameLineAndValue) {
                        "duplicate phone 'AA'");
   PN_EXPECT_THROW_WITH(synth::parse_viseme_table("AA 1 2 3 jawOpen=0.5\n", "v.tsv"), FormatError,
                        "no row for phone");
+  PN_EXPECT_THROW_WITH(synth::parse_viseme_table("AA 1 2 3 jawOpen=0.5@0\n", "v.tsv"), FormatError,
+                       "v.tsv:1: dominance factor of jawOpen must be > 0");
+  PN_EXPECT_THROW_WITH(synth::parse_viseme_table("AA 1 2 3 jawOpen=0.5@x\n", "v.tsv"), FormatError,
+                       "dominance factor of jawOpen: expected a number, got 'x'");
 }
 
 TEST(SynthArticulation, ClosureRoundingAndRange) {
@@ -145,8 +162,12 @@ TEST(SynthArticulation, ClosureRoundingAndRange) {
   EXPECT_LE(w.max().item<float>(), 1.f);
   EXPECT_TRUE(test_synthetic_detail::closure_in(w, 60, 0.4, 0.45));
   // Open jaw in the middle of the first AA, rounded lips in UW.
-  EXPECT_GT(w[18][synth_shape("jawOpen")].item<float>(), 0.35);
-  EXPECT_GT(w[46][synth_shape("mouthPucker")].item<float>(), 0.4);
+  EXPECT_GT(w[18][synth_shape("jawOpen")].item<float>(), 0.2);
+  EXPECT_GT(w[46][synth_shape("mouthPucker")].item<float>(), 0.25);
+  // mouthClose never exceeds jawOpen.
+  EXPECT_LE(
+      (w.select(1, synth_shape("mouthClose")) - w.select(1, synth_shape("jawOpen"))).max().item<float>(),
+      0.f);
   // Anticipation: rounding is on its way before the UW starts (t = 0.65 s = frame 39).
   EXPECT_GT(w[38][synth_shape("mouthPucker")].item<float>(),
             w[30][synth_shape("mouthPucker")].item<float>() + 0.05);
@@ -278,6 +299,8 @@ TEST(SynthCorpus, ReadsBackExactlyWithClosureOnEveryBilabial) {
                                       plan.styles[static_cast<size_t>(i)], plan.utterance_seed(i, j));
       LlfTake take = read_llf_csv(base.string() + ".csv");
       EXPECT_TRUE(torch::equal(take.weights, u.weights)) << base;
+      ASSERT_TRUE(take.rotations.defined());
+      EXPECT_TRUE(torch::equal(take.rotations, u.rotations)) << base;
       EXPECT_EQ(take.fps, 60);
       EXPECT_EQ(take.times.size(), static_cast<size_t>(u.timing.num_frames));
       EXPECT_EQ(std::count(take.present.begin(), take.present.end(), true), 52);
@@ -427,10 +450,13 @@ TEST(SynthCorpus, SingleSubjectMeshes) {
   EXPECT_EQ(neutral.vertices.size(0), rig.num_vertices());
   EXPECT_NO_THROW(
       parse_regions(test::read_file(dir.file("single/regions.txt")), "regions.txt", rig.num_vertices()));
+  o.mesh_format = "obj";
+  synth::synthesize_corpus(o);
   int64_t frames = 0;
   for (const auto& e : fs::directory_iterator(dir.file("single/sent_0001")))
     frames += e.path().extension() == ".obj";
   EXPECT_EQ(frames, s.frames);
+  EXPECT_FALSE(fs::exists(dir.file("single/sent_0001.npy")));  // the previous output was replaced
   synth::SynthPlan plan = synth::plan_corpus(o);
   synth::SynthUtterance u =
       synth::synthesize_utterance(plan.sentences[0], plan.styles[0], plan.utterance_seed(0, 0));
