@@ -1,21 +1,123 @@
 #!/usr/bin/env bash
-# The main job, as far as it exists today: text -> phones and durations, a synthetic
-# multi-subject corpus in real formats, inspection, and a prepared (chunked, split,
-# cached) dataset. Text-to-animation synthesis arrives with the model issues.
+# The main job: a synthetic multi-subject corpus (ICT-FaceKit rig when available, else the built-in
+# procedural head), the quickstart model trained in two stages, evaluation against the baselines, a
+# demo sentence synthesised for two subjects, and MP4 + contact-sheet renders. Prints where
+# everything is and how long each step took.
+#
+#   scripts/demo.sh            # reuses build/ci (from scripts/test.sh), else build/release
+#   scripts/demo.sh --fresh    # redo every step (otherwise finished steps are reused)
+#
+# Rig: $PHONEMENET_ICT_DIR, else ../shared/ict-facekit, when it holds generic_neutral_mesh.obj
+# (scripts/get_ict_facekit.sh downloads it); otherwise `procedural`. Outputs go to demo/ (git-ignored
+# data/ and runs/ hold the corpus and the run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ ! -x build/release/bin/phonemenet ]; then
+fresh=0
+[ "${1:-}" = "--fresh" ] && fresh=1
+
+if [ -x build/ci/bin/phonemenet ]; then
+  bin=build/ci/bin/phonemenet
+elif [ -x build/release/bin/phonemenet ]; then
+  bin=build/release/bin/phonemenet
+else
   cmake --preset release >/dev/null
-  cmake --build --preset release --target phonemenet_exe
+  cmake --build --preset release -j"$(nproc)" --target phonemenet_exe
+  bin=build/release/bin/phonemenet
 fi
-bin=build/release/bin/phonemenet
+
+ict="${PHONEMENET_ICT_DIR:-../shared/ict-facekit}"
+if [ -f "$ict/generic_neutral_mesh.obj" ]; then
+  rig="$(cd "$ict" && pwd)"
+  tag=ict
+else
+  rig=procedural
+  tag=procedural
+fi
+corpus="data/demo_$tag"
+run="runs/demo_$tag"
+out="demo/$tag"
+mkdir -p "$out"
+text="Bob paid me a visit. Move the map over a bit."
+cfg=(--config experiments/quickstart.yaml --set "data.root=$corpus" --set "data.rig=$rig"
+     --set "data.split_file=$corpus/splits.yaml" --set "run.dir=$run")
+
+timings=()
+# step NAME DONE_FILE COMMAND...: runs COMMAND unless DONE_FILE exists (and --fresh was not given).
+step() {
+  local name="$1" done_file="$2"
+  shift 2
+  if [ "$fresh" = 0 ] && [ -e "$done_file" ]; then
+    echo "== $name: done before ($done_file), reused"
+    timings+=("$(printf '%-28s reused' "$name")")
+    return 0
+  fi
+  echo "== $name"
+  local t0 t1 rc=0
+  t0=$(date +%s.%N)
+  "$@" || rc=$?
+  t1=$(date +%s.%N)
+  timings+=("$(printf '%-28s %7.1f s%s' "$name" "$(echo "$t1 - $t0" | bc)" "$([ $rc = 0 ] || echo "  (failed: exit $rc)")")")
+  return $rc
+}
+# True when the command exists in this build (not the "not implemented yet" placeholder).
+implemented() {
+  local err
+  err="$("$bin" "$@" 2>&1 >/dev/null || true)"
+  ! grep -q "is not implemented yet" <<<"$err"
+}
+
+# JSON-printing steps write to a temporary file first, so a failed step is not taken as done.
+to_file() {
+  local file="$1"
+  shift
+  "$@" >"$file.tmp" && mv "$file.tmp" "$file"
+}
+do_train() {  # do_train STAGE MARKER
+  "$bin" train "${cfg[@]}" --stage "$1" && touch "$2"
+}
+
 "$bin" --version
-echo "== g2p: text -> ARPAbet phones with stress and 30 fps frame durations"
-"$bin" g2p "The quick brown fox, 42 times."
-echo "== data synth: a small synthetic COMOCAP-style corpus (4 subjects x 12 sentences)"
-"$bin" data synth --out data/quickstart --kind multi --subjects 4 --sentences 12 --seed 0
-echo "== data inspect"
-"$bin" data inspect data/quickstart/subjects/S01/sent_0001.csv data/quickstart/subjects/S01/sent_0001.TextGrid procedural
-echo "== data prepare (chunks, sentence-disjoint splits, cache)"
-"$bin" data prepare --config experiments/quickstart.yaml
-echo "demo: text-to-animation synthesis (train/synthesize) is not yet available; see the open issues."
+echo "rig: $rig"
+step "g2p" "$out/g2p.json" to_file "$out/g2p.json" "$bin" g2p "$text" --json
+step "data synth ($tag)" "$corpus/corpus.yaml" \
+  "$bin" data synth --out "$corpus" --kind multi --subjects 4 --sentences 12 --seed 0 --rig "$rig"
+step "data prepare" "$out/prepare.json" to_file "$out/prepare.json" "$bin" data prepare "${cfg[@]}"
+# Ground truth of the corpus: two subjects saying the same sentence, side by side (one-to-many).
+step "render corpus take" "$out/corpus_S01_vs_S02.mp4" \
+  "$bin" render "$corpus/subjects/S01/sent_0001.csv" "$corpus/subjects/S02/sent_0001.csv" \
+  --rig "$rig" --label "S01 (data)" --label "S02 (data)" --out "$out/corpus_S01_vs_S02.mp4"
+
+model_steps=1
+if ! implemented train --config /nonexistent.yaml --stage vqvae; then
+  echo "== train: not in this build yet; the model steps are skipped"
+  model_steps=0
+fi
+if [ "$model_steps" = 1 ]; then
+  step "train stage 1 (VQ-VAE)" "$run/stage1.done" do_train vqvae "$run/stage1.done"
+  step "train stage 2 (PhonemeNet)" "$run/stage2.done" do_train phonemenet "$run/stage2.done"
+  step "evaluate" "$out/eval/report.json" "$bin" evaluate "${cfg[@]}" --run "$run" --out "$out/eval"
+  for subject in S01 S02; do
+    step "synthesize $subject" "$out/$subject/video.mp4" \
+      "$bin" synthesize --run "$run" --text "$text" --subject "$subject" --out "$out/$subject" \
+      --formats npy,csv,wav,glb,mp4
+  done
+  if [ -e "$out/S01/vertices.npy" ] && [ -e "$out/S02/vertices.npy" ]; then
+    step "render S01 vs S02" "$out/synth_S01_vs_S02.mp4" \
+      "$bin" render "$out/S01" "$out/S02" --label "S01" --label "S02" --out "$out/synth_S01_vs_S02.mp4"
+  fi
+fi
+
+echo
+echo "demo: step times"
+printf '  %s\n' "${timings[@]}"
+echo "demo: outputs"
+echo "  corpus            $corpus  (Live Link Face CSV, TextGrid, WAV per take)"
+echo "  corpus render     $out/corpus_S01_vs_S02.mp4 and $out/corpus_S01_vs_S02_sheet.png"
+if [ "$model_steps" = 1 ]; then
+  echo "  run               $run"
+  echo "  evaluation        $out/eval"
+  echo "  synthesis         $out/S01 $out/S02  (deltas/vertices .npy, arkit.csv, speech.wav, animation.glb, video.mp4, contact_sheet.png)"
+  echo "  side by side      $out/synth_S01_vs_S02.mp4"
+else
+  echo "  (training, evaluation and synthesis need the model issues; this build does not have them yet)"
+fi

@@ -14,6 +14,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # fast BLAS: Debian's libtorch uses whatever libblas.so.3 is selected
   libopenblas0-openmp
+  # rendering (phonemenet render, --formats mp4) and PNG
+  libosmesa6-dev ffmpeg zlib1g-dev
   # the reference BLAS, kept so the BLAS check can be tested (never selected by default)
   libblas3
   # reference twins and converters (/usr/bin/python3)

@@ -1,1 +1,1 @@
-list(APPEND PHONEMENET_TEST_SOURCES)
+list(APPEND PHONEMENET_TEST_SOURCES unit/train/test_export.cpp)
