@@ -212,6 +212,11 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
     if (has_faces) {
       write_npy((root / "faces.npy").string(), rig.faces().to(torch::kInt64));
       add(root / "faces.npy");
+      torch::Tensor drawn = rig_render_faces(rig);
+      if (drawn.size(0) != rig.faces().size(0)) {
+        write_npy((root / "render_faces.npy").string(), drawn.to(torch::kInt64));
+        add(root / "render_faces.npy");
+      }
     }
   }
   for (const char* ext : {"obj", "ply"}) {
@@ -246,7 +251,7 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
     add(root / "animation.glb");
   }
   if (exporters_detail::has(formats, "mp4")) {
-    RenderTrack track{vertices, rig.faces(), rig_framing(rig), anim.label};
+    RenderTrack track{vertices, rig_render_faces(rig), rig_framing(rig), anim.label};
     RenderOptions ro = options.render;
     ro.fps = options.fps;
     const std::vector<PhoneSpan> phones =
@@ -258,6 +263,14 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
     add(root / "contact_sheet.png");
   }
   return report;
+}
+
+torch::Tensor rig_render_faces(const BlendshapeRig& rig) {
+  torch::Tensor faces = rig.faces();
+  if (rig.name() != "ict_facekit" || !faces.defined() || faces.numel() == 0) return faces;
+  constexpr int64_t kFirstTransparentVertex = 24591;  // ICT-FaceKit README: eyeballs end at 24590
+  torch::Tensor keep = (faces < kFirstTransparentVertex).all(1);
+  return faces.index({keep});
 }
 
 torch::Tensor rig_framing_indices(const BlendshapeRig& rig) {
@@ -281,7 +294,7 @@ RenderInput load_render_input(const std::string& path, const BlendshapeRig* rig,
     LlfTake take = read_llf_csv(path);
     torch::Tensor w = exporters_detail::resample(take.weights, take.fps, fps);
     in.track.vertices = rig->apply(w);
-    in.track.faces = rig->faces();
+    in.track.faces = rig_render_faces(*rig);
     in.track.framing = rig_framing(*rig);
     in.track.label = p.stem().string();
     fs::path stem = p;
@@ -299,10 +312,11 @@ RenderInput load_render_input(const std::string& path, const BlendshapeRig* rig,
   }
   if (fs::exists(p / "vertices.npy") && fs::exists(p / "faces.npy")) {
     in.track.vertices = read_npy((p / "vertices.npy").string()).to(torch::kFloat32);
-    in.track.faces = read_npy((p / "faces.npy").string()).to(torch::kInt64);
+    const fs::path faces = fs::exists(p / "render_faces.npy") ? p / "render_faces.npy" : p / "faces.npy";
+    in.track.faces = read_npy(faces.string()).to(torch::kInt64);
   } else if (fs::exists(p / "deltas.npy") && rig) {
     in.track.vertices = rig->apply_deltas(read_npy((p / "deltas.npy").string()).to(torch::kFloat32));
-    in.track.faces = rig->faces();
+    in.track.faces = rig_render_faces(*rig);
     in.track.framing = rig_framing(*rig);
   } else {
     for (const fs::path& d : {p / "obj", p / "ply", p}) {

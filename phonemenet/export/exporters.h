@@ -6,6 +6,7 @@
 ///   deltas.npy       [T, Vm*3] float32 masked vertex offsets (format npy)
 ///   vertices.npy     [T, V, 3] float32 absolute positions on the full mesh (npy)
 ///   faces.npy        [F, k] int64 (npy; with vertices.npy it is all `phonemenet render` needs)
+///   render_faces.npy the faces `render` draws, when they differ (rig_render_faces; ICT-FaceKit)
 ///   mask.npy         [Vm] int64 full-mesh indices of the animated vertices (npy)
 ///   framing.npy      [N] int64 full-mesh indices the camera frames (npy; rig_framing_indices)
 ///   obj/frame_00000.obj ...   one mesh per frame with the rig's faces (obj); ply/ likewise (ply)
@@ -73,6 +74,11 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
 /// sum(frames[0..i)) / fps; the last phone is stretched or cut so the total is `num_frames` / fps;
 /// words follow their phones. frames is rewritten to match (sum = num_frames).
 G2pResult retime_to_frames(const G2pResult& timing, int64_t num_frames, double fps);
+
+/// The faces to draw for `rig` [F, k] int64: all of them, except on ICT-FaceKit, where the faces
+/// touching vertices 24591.. (lacrimal fluid, eye blend/occlusion shells and eyelashes: transparent
+/// layers in the upstream renders that an opaque shader draws as dark crescents) are left out.
+torch::Tensor rig_render_faces(const BlendshapeRig& rig);
 
 /// Full-mesh indices [N] int64 of the vertices the camera frames (see rig_framing).
 torch::Tensor rig_framing_indices(const BlendshapeRig& rig);
