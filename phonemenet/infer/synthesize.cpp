@@ -1,0 +1,140 @@
+#include "phonemenet/infer/synthesize.h"
+
+#include <torch/nn/utils.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <numeric>
+
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/text/tokenizer.h"
+
+namespace phonemenet {
+
+namespace synthesize_detail {
+
+torch::Device model_device(const LoadedRun& run) {
+  for (const auto& p : run.model->parameters()) return p.device();
+  return torch::kCPU;
+}
+
+int64_t subject_index(const LoadedRun& run, const std::string& name) {
+  if (run.subjects.empty()) return 0;
+  if (name.empty()) return 0;
+  for (size_t i = 0; i < run.subjects.size(); ++i)
+    if (run.subjects[i] == name) return static_cast<int64_t>(i);
+  throw DataError("unknown subject " + quote(name) + "; the run knows " + subject_list(run));
+}
+
+// Phone indices where a piece may start: the first phone of a word or a pause.
+std::vector<int64_t> piece_starts(const G2pResult& t) {
+  std::vector<int64_t> starts;
+  for (size_t i = 1; i < t.phones.size(); ++i) {
+    const bool pause = t.phones[i].word < 0;
+    const bool word_start = !pause && t.phones[i].word != t.phones[i - 1].word;
+    if (pause || word_start) starts.push_back(static_cast<int64_t>(i));
+  }
+  return starts;
+}
+
+}  // namespace synthesize_detail
+
+std::string subject_list(const LoadedRun& run) {
+  if (run.subjects.empty()) return "(none: single-subject run)";
+  return join(run.subjects, ", ");
+}
+
+torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::string>& phones,
+                              const std::vector<int64_t>& frames, int64_t subject,
+                              const SynthesisOptions& options) {
+  TORCH_CHECK(phones.size() == frames.size() && !phones.empty(), "generate_timing: ", phones.size(),
+              " phones for ", frames.size(), " durations");
+  const torch::Device device = synthesize_detail::model_device(run);
+  const Tokenizer tokenizer(run.symbols);
+  const std::vector<int64_t> ids = tokenizer.encode(phones);
+  const auto S = static_cast<int64_t>(ids.size());
+  torch::Tensor id_t = torch::tensor(ids, torch::kLong).view({1, S}).to(device);
+  torch::Tensor dur_t = torch::tensor(frames, torch::kLong).view({1, S}).to(device);
+  torch::Tensor len_t = torch::full({1}, S, torch::kLong).to(device);
+  torch::Tensor subj_t = torch::full({1}, subject, torch::kLong).to(device);
+  torch::manual_seed(options.seed());
+  torch::NoGradGuard no_grad;
+  run.model->eval();
+  GenerateOutput g = run.model->generate(
+      id_t, len_t, dur_t, subj_t,
+      GenerateOptions().latent(options.latent()).temperature(options.temperature()).samples(options.samples()));
+  return g.deltas.select(1, 0).to(torch::kCPU, torch::kFloat).contiguous();
+}
+
+SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text, const SynthesisOptions& options) {
+  if (options.samples() < 1) throw DataError("samples must be >= 1, got " + std::to_string(options.samples()));
+  if (options.overlap_words() < 0) throw DataError("overlap_words must be >= 0");
+  SynthesisResult r;
+  r.subject = synthesize_detail::subject_index(run, options.subject());
+  G2pOptions g2p;
+  g2p.fps = run.fps;
+  g2p.speaking_rate = options.speaking_rate();
+  r.timing = text_to_phones(text, g2p);
+  const std::vector<std::string> phones = r.timing.phone_symbols();
+  const std::vector<int64_t>& frames = r.timing.frames;
+  const int64_t T = std::accumulate(frames.begin(), frames.end(), int64_t{0});
+  if (T < 1) throw DataError("text " + quote(text) + " gives no frames");
+  const int64_t max_frames = options.max_frames() > 0 ? options.max_frames() : run.config.data.max_frames;
+  const auto t0 = std::chrono::steady_clock::now();
+
+  std::vector<int64_t> cum(frames.size() + 1, 0);  // cum[i] = first frame of phone i
+  for (size_t i = 0; i < frames.size(); ++i) cum[i + 1] = cum[i] + frames[i];
+  const auto P = static_cast<int64_t>(phones.size());
+  if (T <= max_frames) {
+    r.deltas = generate_timing(run, phones, frames, r.subject, options);
+  } else {
+    const std::vector<int64_t> starts = synthesize_detail::piece_starts(r.timing);
+    torch::Tensor out;
+    int64_t begin = 0;  // first phone this piece owns
+    int64_t pieces = 0;
+    while (begin < P) {
+      // Left context: `overlap_words` piece starts before `begin` (none for the first piece).
+      int64_t ctx = begin;
+      if (begin > 0) {
+        auto it = std::lower_bound(starts.begin(), starts.end(), begin);
+        const int64_t back = std::min<int64_t>(options.overlap_words(), it - starts.begin());
+        ctx = back > 0 ? *(it - back) : 0;
+        while (ctx < begin && cum[begin] - cum[ctx] > max_frames / 2) ++ctx;  // context ≤ half a window
+      }
+      // The farthest end (a piece start or the end) that fits the window.
+      int64_t end = begin + 1;
+      for (int64_t s : starts)
+        if (s > begin && cum[s] - cum[ctx] <= max_frames) end = s;
+      if (cum[P] - cum[ctx] <= max_frames) end = P;
+      if (cum[end] - cum[ctx] > max_frames) {
+        throw DataError("phone " + quote(phones[static_cast<size_t>(begin)]) + " at " +
+                        std::to_string(cum[begin]) + " frames cannot fit a window of " +
+                        std::to_string(max_frames) + " frames");
+      }
+      const std::vector<std::string> ph(phones.begin() + ctx, phones.begin() + end);
+      const std::vector<int64_t> fr(frames.begin() + ctx, frames.begin() + end);
+      torch::Tensor piece = generate_timing(run, ph, fr, r.subject, options);  // [K, F, D]
+      if (!out.defined()) {
+        out = torch::zeros({piece.size(0), T, piece.size(2)}, torch::kFloat);
+      }
+      const int64_t overlap = cum[begin] - cum[ctx];
+      if (overlap > 0) {
+        torch::Tensor w = torch::arange(1, overlap + 1, torch::kFloat).div_(static_cast<double>(overlap + 1));
+        w = w.view({1, overlap, 1});
+        torch::Tensor prev = out.narrow(1, cum[ctx], overlap);
+        prev.copy_(prev * (1 - w) + piece.narrow(1, 0, overlap) * w);
+      }
+      out.narrow(1, cum[begin], cum[end] - cum[begin]).copy_(piece.narrow(1, overlap, cum[end] - cum[begin]));
+      begin = end;
+      ++pieces;
+    }
+    r.deltas = out;
+    r.pieces = pieces;
+  }
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+}  // namespace phonemenet

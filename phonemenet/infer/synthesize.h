@@ -1,0 +1,68 @@
+#pragma once
+/// Text -> facial animation with a trained run (`phonemenet synthesize`).
+///
+///   LoadedRun run = load_run("runs/quickstart");
+///   SynthesisResult r = synthesize_text(run, "Bob met Pam.", SynthesisOptions().subject("S01"));
+///   // r.deltas [K, T, Vm*3] on the masked vertices of run.rig; r.timing = the phones and frames
+///
+/// Pipeline: flite G2P + durations (frames at the run's fps) -> tokens of the run's symbol table ->
+/// text encoder -> duration adapter -> modulation (K samples, batched) -> autoregressive aligner
+/// with its KV cache -> VQ decoder.
+///
+/// Long texts: an utterance longer than `max_frames` is split at word boundaries (preferring
+/// pauses) into pieces of at most `max_frames` frames. Each piece is generated with `overlap_words`
+/// extra words of context on its left; the overlapping frames of the two generations are cross-faded
+/// linearly (weight of the new piece rising from 0 to 1 over the overlap), then the piece continues
+/// alone. Frames are never duplicated or dropped: the output has exactly Σ durations frames.
+#include <torch/types.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "phonemenet/modules/modulation.h"
+#include "phonemenet/text/g2p.h"
+#include "phonemenet/train/run_loader.h"
+
+namespace phonemenet {
+
+struct SynthesisOptions {
+  /// Subject name (multi-subject runs; "" = the first subject of the run's table).
+  TORCH_ARG(std::string, subject) = "";
+  /// K stochastic samples (batched through the model in one pass).
+  TORCH_ARG(int64_t, samples) = 1;
+  /// Seed of torch's generator for the latent samples.
+  TORCH_ARG(uint64_t, seed) = 0;
+  /// posterior (paper) | prior | mean, and the sampling temperature.
+  TORCH_ARG(LatentMode, latent) = LatentMode::kPosterior;
+  TORCH_ARG(double, temperature) = 1.0;
+  /// Speaking rate for flite's durations (> 1 faster).
+  TORCH_ARG(double, speaking_rate) = 1.0;
+  /// Longest piece generated in one pass (frames); 0 = the model's data.max_frames.
+  TORCH_ARG(int64_t, max_frames) = 0;
+  /// Words of left context a piece re-generates and cross-fades with the previous one.
+  TORCH_ARG(int64_t, overlap_words) = 2;
+};
+
+struct SynthesisResult {
+  G2pResult timing;       ///< phones, words, frames (sum = T) at the run's fps
+  torch::Tensor deltas;   ///< [K, T, Vm*3] float32 on the CPU
+  int64_t subject = 0;    ///< row of the subject table used
+  int64_t pieces = 1;     ///< generation passes (1 unless the text was split)
+  double seconds = 0;     ///< wall time of the model part
+};
+
+/// The valid subject names of a run, for messages.
+std::string subject_list(const LoadedRun& run);
+
+/// Animates `text`. DataError for empty/unpronounceable text (from G2P), an unknown subject (listing
+/// the valid ones) or samples < 1.
+SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
+                                const SynthesisOptions& options = SynthesisOptions());
+
+/// Generates one timing (phones + frames) directly; no splitting. deltas [K, T, Vm*3].
+torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::string>& phones,
+                              const std::vector<int64_t>& frames, int64_t subject,
+                              const SynthesisOptions& options);
+
+}  // namespace phonemenet
