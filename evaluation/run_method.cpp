@@ -72,7 +72,7 @@ class RunMethod : public Method {
     const int64_t K = deterministic() ? 1 : k;
     GenerateOptions go;
     go.latent(latent_).temperature(options_.temperature).samples(K);
-    const torch::Device device(run_.config.run.device);
+    const torch::Device device(options_.device);
     std::vector<torch::Tensor> parts;
     for (const auto& [phones, durations] : pieces) {
       const std::vector<int64_t> ids = tokenizer_.encode(phones);
