@@ -1,6 +1,3 @@
-// NOT BUILT YET: added to evaluation/sources.cmake (and wired into `evaluate --run`) once
-// phonemenet/train/run_loader.h (train branch) and PhonemeNet::generate (models branch) land.
-// Written against their documented interfaces.
 #include "evaluation/run_method.h"
 
 #include <torch/torch.h>

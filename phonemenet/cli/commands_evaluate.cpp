@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "evaluation/evaluator.h"
+#include "evaluation/run_method.h"
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
@@ -45,6 +46,12 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
   EvaluateOptions o;
   o.out = a.out;
   o.runs = a.runs;
+  const std::string device = cfg.run.device;
+  o.run_factory = [device](const std::string& dir, const EvalSpace& space) {
+    RunMethodOptions r;
+    r.device = device;
+    return make_run_method(dir, space, r);
+  };
   for (const auto& m : a.methods) {
     const size_t eq = m.find('=');
     if (eq == std::string::npos || eq == 0 || eq + 1 == m.size())

@@ -3,16 +3,22 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 #include <memory>
 
 #include "datasets/rig.h"
 #include "phonemenet/cli/cli.h"
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/export/exporters.h"
 #include "phonemenet/export/image.h"
 #include "phonemenet/export/render.h"
+#include "phonemenet/infer/synthesize.h"
+#include "phonemenet/train/run_loader.h"
 
 namespace phonemenet::cli {
 
@@ -77,17 +83,111 @@ int run_render(const RenderArgs& a) {
   return 0;
 }
 
+struct SynthArgs {
+  std::string run, text, text_file, subject, out, which = "best", latent = "posterior";
+  std::string formats = "npy,wav";
+  int64_t samples = 1;
+  uint64_t seed = 0;
+  double temperature = 1.0;
+};
+
+int run_synthesize(const SynthArgs& a, const Context& ctx) {
+  namespace fs = std::filesystem;
+  if (a.text.empty() && a.text_file.empty()) throw DataError("synthesize: give --text or --text-file");
+  std::vector<std::string> texts;
+  if (!a.text.empty()) {
+    texts.push_back(a.text);
+  } else {
+    for (const std::string& line : split_lines(read_file_bytes(a.text_file)))
+      if (!trim(line).empty()) texts.push_back(trim(line));
+    if (texts.empty()) throw DataError(a.text_file + ": no text (every line is empty)");
+  }
+  ExportOptions eo;
+  eo.formats = parse_export_formats(a.formats);
+  const bool video = std::find(eo.formats.begin(), eo.formats.end(), "mp4") != eo.formats.end();
+  if (video) {
+    find_ffmpeg();
+    check_osmesa_available();
+  }
+  RunConfig rc;
+  rc.threads = ctx.threads;
+  rc.seed = static_cast<int64_t>(a.seed);
+  setup_runtime(rc);
+  LoadedRun run = load_run(a.run, "cpu", a.which);
+  if (!run.rig) throw DataError(a.run + ": the run has no rig to export onto");
+  eo.fps = run.fps;
+  SynthesisOptions so;
+  so.subject(a.subject)
+      .samples(a.samples)
+      .seed(a.seed)
+      .temperature(a.temperature)
+      .latent(parse_latent_mode(a.latent));
+  nlohmann::json items = nlohmann::json::array();
+  double total_seconds = 0, total_compute = 0;
+  int64_t total_frames = 0, subject_row = 0;
+  for (size_t u = 0; u < texts.size(); ++u) {
+    SynthesisResult r = synthesize_text(run, texts[u], so);
+    total_compute += r.seconds;
+    subject_row = r.subject;
+    for (int64_t k = 0; k < r.deltas.size(0); ++k) {
+      std::string dir = a.out;
+      if (texts.size() > 1) dir = (fs::path(dir) / ("utt" + std::to_string(u + 1))).string();
+      if (r.deltas.size(0) > 1) dir = (fs::path(dir) / ("sample" + std::to_string(k))).string();
+      AnimationExport anim;
+      anim.deltas = r.deltas[k];
+      anim.timing = r.timing;
+      anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
+      const ExportReport rep = export_animation(dir, *run.rig, anim, eo);
+      nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", dir},
+                             {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};
+      if (rep.solved) item["arkit_residual_rms"] = rep.solve.rms_error;
+      items.push_back(item);
+    }
+    total_frames += r.deltas.size(1);
+    total_seconds += static_cast<double>(r.deltas.size(1)) / run.fps;
+  }
+  const std::string subject = run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject_row)];
+  nlohmann::json out = {{"run", run.dir},
+                        {"subject", subject},
+                        {"samples", a.samples},
+                        {"utterances", items},
+                        {"frames", total_frames},
+                        {"seconds", total_seconds},
+                        {"compute_seconds", total_compute},
+                        {"real_time_factor", total_seconds > 0 ? total_compute / total_seconds : 0.0}};
+  std::cout << out.dump() << "\n";
+  std::cout.flush();
+  return 0;
+}
+
 }  // namespace commands_synthesize_detail
 
 void add_synthesize_command(CLI::App& app, Context& ctx) {
+  auto args = std::make_shared<commands_synthesize_detail::SynthArgs>();
   CLI::App* synthesize = app.add_subcommand("synthesize", "Text to facial animation with a trained run");
-  synthesize->add_option("--run", "Run directory")->required();
-  synthesize->add_option("--text", "Text to animate")->required();
-  synthesize->add_option("--subject", "Subject id (multi-subject models)");
-  synthesize->add_option("--samples", "Number of stochastic samples (K)");
-  synthesize->add_option("--out", "Output directory")->required();
-  synthesize->add_option("--formats", "Comma list: npy,obj,ply,csv,wav,mp4,glb");
-  synthesize->callback([&ctx] { ctx.action = not_implemented("synthesize"); });
+  synthesize->add_option("--run", args->run, "Run directory (with a stage-2 `phonemenet/` folder)")
+      ->required();
+  auto* text = synthesize->add_option("--text", args->text, "Text to animate");
+  auto* file = synthesize->add_option("--text-file", args->text_file, "One utterance per line");
+  text->excludes(file);
+  synthesize->add_option("--subject", args->subject, "Subject name (multi-subject runs; default: the first)");
+  synthesize->add_option("--samples", args->samples, "Stochastic samples K (batched)")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  synthesize->add_option("--seed", args->seed, "Seed of the latent samples")->capture_default_str();
+  synthesize->add_option("--latent", args->latent, "posterior | prior | mean")
+      ->check(CLI::IsMember({"posterior", "prior", "mean"}))
+      ->capture_default_str();
+  synthesize->add_option("--temperature", args->temperature, "Latent sampling temperature")
+      ->capture_default_str();
+  synthesize->add_option("--checkpoint", args->which, "best | last | a checkpoint file")
+      ->capture_default_str();
+  synthesize->add_option("--out", args->out, "Output directory")->required();
+  synthesize->add_option("--formats", args->formats, "Comma list: npy,obj,ply,csv,wav,mp4,glb")
+      ->capture_default_str();
+  synthesize->callback([&ctx, args] {
+    ctx.action = [args, &ctx] { return commands_synthesize_detail::run_synthesize(*args, ctx); };
+  });
 }
 
 void add_render_command(CLI::App& app, Context& ctx) {

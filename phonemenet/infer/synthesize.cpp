@@ -62,14 +62,18 @@ torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::strin
   torch::manual_seed(options.seed());
   torch::NoGradGuard no_grad;
   run.model->eval();
-  GenerateOutput g = run.model->generate(
-      id_t, len_t, dur_t, subj_t,
-      GenerateOptions().latent(options.latent()).temperature(options.temperature()).samples(options.samples()));
+  GenerateOutput g = run.model->generate(id_t, len_t, dur_t, subj_t,
+                                         GenerateOptions()
+                                             .latent(options.latent())
+                                             .temperature(options.temperature())
+                                             .samples(options.samples()));
   return g.deltas.select(1, 0).to(torch::kCPU, torch::kFloat).contiguous();
 }
 
-SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text, const SynthesisOptions& options) {
-  if (options.samples() < 1) throw DataError("samples must be >= 1, got " + std::to_string(options.samples()));
+SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
+                                const SynthesisOptions& options) {
+  if (options.samples() < 1)
+    throw DataError("samples must be >= 1, got " + std::to_string(options.samples()));
   if (options.overlap_words() < 0) throw DataError("overlap_words must be >= 0");
   SynthesisResult r;
   r.subject = synthesize_detail::subject_index(run, options.subject());

@@ -45,11 +45,11 @@ struct SynthesisOptions {
 };
 
 struct SynthesisResult {
-  G2pResult timing;       ///< phones, words, frames (sum = T) at the run's fps
-  torch::Tensor deltas;   ///< [K, T, Vm*3] float32 on the CPU
-  int64_t subject = 0;    ///< row of the subject table used
-  int64_t pieces = 1;     ///< generation passes (1 unless the text was split)
-  double seconds = 0;     ///< wall time of the model part
+  G2pResult timing;      ///< phones, words, frames (sum = T) at the run's fps
+  torch::Tensor deltas;  ///< [K, T, Vm*3] float32 on the CPU
+  int64_t subject = 0;   ///< row of the subject table used
+  int64_t pieces = 1;    ///< generation passes (1 unless the text was split)
+  double seconds = 0;    ///< wall time of the model part
 };
 
 /// The valid subject names of a run, for messages.
