@@ -113,9 +113,14 @@ TEST(CorpusConfig, DefaultsAndKeys) {
   EXPECT_EQ(c.data.frame_tolerance, 3);
   EXPECT_EQ(c.data.cache_dir, "");
   EXPECT_EQ(c.data.source_fps, 0);
-  EXPECT_EQ(c.data.timecode_fps, 60);
+  EXPECT_EQ(c.data.timecode_fps, 0);  // corpus.yaml timecode_fps, else 60
   EXPECT_FALSE(c.data.swap_jaw_mouth_lr);
   EXPECT_TRUE(c.data.subjects.empty());
+  EXPECT_EQ(c.data.split_file, "auto");
+  EXPECT_FALSE(c.data.strict);
+  EXPECT_DOUBLE_EQ(c.data.weight_tolerance, 0.1);
+  EXPECT_EQ(c.data.max_gap_frames, 5);
+  EXPECT_EQ(c.data.gap_policy, "split");
   EXPECT_NE(c.resolved_yaml.find("frame_tolerance: 3"), std::string::npos) << c.resolved_yaml;
   // The resolved config (written next to runs) reads back to the same values.
   EXPECT_EQ(from_text(c.resolved_yaml).resolved_yaml, c.resolved_yaml);

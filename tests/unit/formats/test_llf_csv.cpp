@@ -233,10 +233,14 @@ TEST(LlfCsv, BadInputNamesFileLineColumnAndCell) {
                        "t.csv:3: column 'JawOpen': expected a finite number, got 'nan'");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "0.1,inf"), "t.csv"), FormatError,
                        "t.csv:3: column 'MouthClose': expected a finite number, got 'inf'");
-  PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "1.5,0.25"), "t.csv"), FormatError,
-                       "t.csv:3: column 'JawOpen': ARKit weight outside [0, 1], got '1.5'");
+  PN_EXPECT_THROW_WITH(
+      parse_llf_csv(replace_once(ok, "0.1,0.25", "1.5,0.25"), "t.csv"), FormatError,
+      "t.csv:3: column 'JawOpen': ARKit weight outside [0, 1] by more than the tolerance 0.1 "
+      "(data.weight_tolerance), got '1.5'");
   LlfReadOptions strict;
   strict.strict = true;
+  PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "1.5,0.25"), "t.csv", strict), FormatError,
+                       "t.csv:3: column 'JawOpen': ARKit weight outside [0, 1], got '1.5'");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "0.1,0.25", "-0.01,0.25"), "t.csv", strict),
                        FormatError, "got '-0.01'");
   PN_EXPECT_THROW_WITH(parse_llf_csv(replace_once(ok, "MouthClose", "jawOpen"), "t.csv"), FormatError,
