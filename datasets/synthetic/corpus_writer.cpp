@@ -541,35 +541,31 @@ CaptureDefects add_capture_defects(const std::string& csv, uint64_t seed) {
     return d;
   }
   const std::vector<std::string> header = split(lines[0], ',');
-  std::vector<size_t> blink_cols, shape_cols, rot_cols;
-  for (size_t c = 2; c < header.size(); ++c) {
-    const std::string h = to_lower(header[c]);
-    const bool rot = h.find("yaw") != std::string::npos || h.find("pitch") != std::string::npos ||
-                     h.find("roll") != std::string::npos;
-    (rot ? rot_cols : shape_cols).push_back(c);
-    if (h.rfind("eyeblink", 0) == 0) blink_cols.push_back(c);
-  }
+  std::vector<size_t> blink_cols;
+  for (size_t c = 2; c < header.size(); ++c)
+    if (starts_with(to_lower(header[c]), "eyeblink")) blink_cols.push_back(c);
   std::vector<std::vector<std::string>> rows;
   for (size_t i = 1; i < lines.size(); ++i) rows.push_back(split(lines[i], ','));
   SynthRng rng(seed);
   const size_t n = rows.size();
   std::vector<bool> drop(n, false), lost(n, false);
-  // Tracking loss: a run of rows with every shape and rotation at 0 (timecodes kept).
+  // Tracking loss: a run of rows that hold only the timecode and BlendShapeCount 0, as Live Link
+  // Face writes them when the face leaves the camera's view.
   if (rng.uniform() < 0.6) {
     const size_t len = 2 + static_cast<size_t>(rng.next() % 7);
     const size_t start = 1 + static_cast<size_t>(rng.next() % std::max<size_t>(1, n - len - 2));
     for (size_t r = start; r < std::min(n - 1, start + len); ++r) {
-      for (size_t c : shape_cols) rows[r][c] = "0";
-      for (size_t c : rot_cols) rows[r][c] = "0";
+      rows[r] = {rows[r][0], "0"};
       lost[r] = true;
       ++d.tracking_loss_rows;
     }
   }
-  // Values slightly above 1: closed eyelids overshoot (at most 1e-3, what exporters write).
+  // Values slightly above 1: closed eyelids overshoot as ARKit's do (1.003-1.06).
   for (size_t r = 0; r < n; ++r) {
+    if (lost[r]) continue;
     for (size_t c : blink_cols) {
       if (rows[r][c] != "0" && std::stod(rows[r][c]) >= 0.97 && rng.uniform() < 0.5) {
-        const double v = 1.0 + rng.uniform(0.0001, 0.0009);
+        const double v = 1.0 + rng.uniform(0.003, 0.06);
         char buf[32];
         std::snprintf(buf, sizeof(buf), "%.6f", v);
         rows[r][c] = buf;

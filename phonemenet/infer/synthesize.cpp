@@ -61,12 +61,13 @@ torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::strin
   torch::Tensor subj_t = torch::full({1}, subject, torch::kLong).to(device);
   torch::manual_seed(options.seed());
   torch::NoGradGuard no_grad;
-  run.model->eval();
-  GenerateOutput g = run.model->generate(id_t, len_t, dur_t, subj_t,
-                                         GenerateOptions()
-                                             .latent(options.latent())
-                                             .temperature(options.temperature())
-                                             .samples(options.samples()));
+  PhonemeNet model = run.model;  // shares the module; generate() is not const
+  model->eval();
+  GenerateOutput g = model->generate(id_t, len_t, dur_t, subj_t,
+                                     GenerateOptions()
+                                         .latent(options.latent())
+                                         .temperature(options.temperature())
+                                         .samples(options.samples()));
   return g.deltas.select(1, 0).to(torch::kCPU, torch::kFloat).contiguous();
 }
 

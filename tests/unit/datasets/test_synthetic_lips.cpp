@@ -274,19 +274,21 @@ TEST(SynthDefects, CaptureDefectsAreDrawnAndOffByDefault) {
     const synth::CaptureDefects d = synth::add_capture_defects(clean, seed);
     EXPECT_EQ(d.csv, synth::add_capture_defects(clean, seed).csv);  // deterministic
     const auto lines = split_lines(d.csv);
-    int64_t rows = 0, zero_rows = 0;
+    int64_t rows = 0, lost_rows = 0;
     for (size_t i = 1; i < lines.size(); ++i) {
       if (lines[i].empty()) continue;
       ++rows;
       const auto cells = split(lines[i], ',');
+      if (cells.size() == 2) {  // tracking loss, as Live Link Face writes it: "timecode,0"
+        EXPECT_EQ(cells[1], "0");
+        ++lost_rows;
+        continue;
+      }
       ASSERT_EQ(cells.size(), 63u);
-      bool zero = true;
-      for (size_t c = 2; c < cells.size(); ++c) zero = zero && cells[c] == "0";
-      zero_rows += zero;
-      for (size_t c = 2; c < 54; ++c) EXPECT_LE(std::stod(cells[c]), 1.001);
+      for (size_t c = 2; c < 54; ++c) EXPECT_LE(std::stod(cells[c]), 1.06);  // ARKit-like overshoot
     }
     EXPECT_EQ(rows, u.weights.size(0) - d.dropped_frames);
-    EXPECT_EQ(zero_rows, d.tracking_loss_rows);
+    EXPECT_EQ(lost_rows, d.tracking_loss_rows);
     loss += d.tracking_loss_rows;
     dropped += d.dropped_frames;
     above += d.values_above_one;

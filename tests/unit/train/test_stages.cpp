@@ -75,8 +75,10 @@ void expect_batch1_equivalence(TrainStage& stage) {
   double biggest = 0;
   for (size_t i = 0; i < both.size(); ++i) {
     const auto mean = (a[i] + b[i]) / 2;
-    EXPECT_TRUE(torch::allclose(both[i], mean, 1e-4, 1e-6))
-        << "parameter " << i << " max diff " << (both[i] - mean).abs().max().item<double>();
+    // float32 sums in another order: compare against the tensor's own scale, not elementwise.
+    const double diff = (both[i] - mean).abs().max().item<double>();
+    const double scale = mean.abs().max().item<double>();
+    EXPECT_LE(diff, 1e-4 * scale + 1e-7) << "parameter " << i << " max diff " << diff << " scale " << scale;
     biggest = std::max(biggest, mean.abs().max().item<double>());
   }
   EXPECT_GT(biggest, 0.0);  // the test would pass trivially on zero gradients
