@@ -39,7 +39,7 @@ out="demo/$tag"
 mkdir -p "$out"
 text="Bob paid me a visit. Move the map over a bit."
 cfg=(--config experiments/quickstart.yaml --set "data.root=$corpus" --set "data.rig=$rig"
-     --set "data.split_file=$corpus/splits.yaml" --set "run.dir=$run")
+     --set "run.dir=$run")
 
 timings=()
 # step NAME DONE_FILE COMMAND...: runs COMMAND unless DONE_FILE exists (and --fresh was not given).
@@ -95,7 +95,7 @@ fi
 if [ "$model_steps" = 1 ]; then
   step "train stage 1 (VQ-VAE)" "$run/stage1.done" do_train vqvae "$run/stage1.done"
   step "train stage 2 (PhonemeNet)" "$run/stage2.done" do_train phonemenet "$run/stage2.done"
-  step "evaluate" "$out/eval/report.json" "$bin" evaluate "${cfg[@]}" --run "$run" --out "$out/eval"
+  step "evaluate" "$out/eval/table.md" "$bin" evaluate "${cfg[@]}" --run "$run" --out "$out/eval"
   for subject in S01 S02; do
     step "synthesize $subject" "$out/$subject/video.mp4" \
       "$bin" synthesize --run "$run" --text "$text" --subject "$subject" --out "$out/$subject" \
