@@ -1,5 +1,5 @@
 #pragma once
-// Shared test helpers: seeded fixture, temp dirs, paths to test data and the shared rig.
+// Shared test helpers: temp dirs, paths to test data and the shared rig.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -7,12 +7,6 @@
 #include <string>
 
 namespace phonemenet::test {
-
-/// Re-seeds torch before every test (PyTorch's SeedingFixture idea).
-class SeededTest : public ::testing::Test {
- protected:
-  void SetUp() override;
-};
 
 /// A fresh empty directory under the gtest temp dir, removed at destruction.
 class TempDir {

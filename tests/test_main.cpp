@@ -14,10 +14,6 @@
 
 namespace phonemenet::test {
 
-void SeededTest::SetUp() {
-  torch::manual_seed(0);
-}
-
 TempDir::TempDir(const std::string& name) {
   static int counter = 0;
   std::filesystem::path base(::testing::TempDir());

@@ -9,6 +9,7 @@
 #include <limits>
 #include <sstream>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 
 namespace fs = std::filesystem;
@@ -33,6 +34,15 @@ ConfigLocation ConfigSource::locate(const std::string& key_path) const {
 }
 
 namespace config_detail {
+
+// Whole file through core/bytes; a missing or unreadable file is a ConfigError with `message`.
+std::string read_config_text(const std::string& path, const std::string& message) {
+  try {
+    return read_file_bytes(path);
+  } catch (const DataError& e) {
+    throw ConfigError(message + " (" + e.what() + ")");
+  }
+}
 
 std::string join_path(const std::string& prefix, const std::string& key) {
   return prefix.empty() ? key : prefix + "." + key;
@@ -136,12 +146,10 @@ ConfigSource load_rec(const std::string& text, const std::string& name, const fs
       if (std::find(stack.begin(), stack.end(), key) != stack.end()) {
         throw ConfigError(where + ": include cycle through " + quote(p.string()));
       }
-      std::ifstream in(p, std::ios::binary);
-      if (!in) throw ConfigError(where + ": cannot read included file " + quote(p.string()));
-      std::stringstream ss;
-      ss << in.rdbuf();
+      const std::string text =
+          read_config_text(p.string(), where + ": cannot read included file " + quote(p.string()));
       stack.push_back(key);
-      ConfigSource inc = load_rec(ss.str(), p.string(), p.parent_path(), stack);
+      ConfigSource inc = load_rec(text, p.string(), p.parent_path(), stack);
       stack.pop_back();
       merged.root = merge(merged.root, inc.root);
       for (auto& kv : inc.locations) merged.locations[kv.first] = kv.second;
@@ -162,15 +170,12 @@ ConfigSource load_rec(const std::string& text, const std::string& name, const fs
 }  // namespace config_detail
 
 ConfigSource load_config_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw ConfigError(path + ": cannot read config file");
-  std::stringstream ss;
-  ss << in.rdbuf();
+  const std::string text = config_detail::read_config_text(path, path + ": cannot read config file");
   std::vector<std::string> stack;
   std::error_code ec;
   fs::path canon = fs::weakly_canonical(path, ec);
   stack.push_back(ec ? path : canon.string());
-  ConfigSource src = config_detail::load_rec(ss.str(), path, fs::path(path).parent_path(), stack);
+  ConfigSource src = config_detail::load_rec(text, path, fs::path(path).parent_path(), stack);
   src.main_file = path;
   return src;
 }

@@ -1,5 +1,7 @@
 # formats-binary: NPY, safetensors, meshes (OpenMesh), WAV (libsndfile).
 target_sources(phonemenet PRIVATE
-  formats/tensor_io.cpp
+  formats/tensor_bytes.cpp
+  formats/npy.cpp
+  formats/safetensors.cpp
   formats/mesh_io.cpp
   formats/wav.cpp)

@@ -12,7 +12,9 @@ add_library(phonemenet_codecs_fuzz STATIC
   ${PROJECT_SOURCE_DIR}/phonemenet/core/errors.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/strings.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/arkit.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/tensor_io.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/formats/tensor_bytes.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/formats/npy.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/formats/safetensors.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/mesh_io.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/wav.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/llf_csv.cpp
