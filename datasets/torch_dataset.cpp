@@ -81,6 +81,11 @@ CorpusBatch CorpusDataset::get_batch(std::vector<size_t> indices) {
     b.frame_mask[k].narrow(0, 0, s.num_frames()).fill_(true);
     motions.push_back(s.motion());
   }
+  b.loss_mask = b.frame_mask.clone();
+  for (int64_t k = 0; k < B; ++k) {
+    const Sample& s = sample(indices[static_cast<size_t>(k)]);
+    if (s.valid.defined()) b.loss_mask[k].narrow(0, 0, s.num_frames()).logical_and_(s.valid.to(torch::kBool));
+  }
   // Pad the compact motion first; for weights one GEMM then maps the padded batch to deltas (zero
   // weights give zero deltas, so padding stays zero without a second copy).
   const int64_t D = motions[0].size(1);

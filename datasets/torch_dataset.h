@@ -36,7 +36,11 @@ struct CorpusBatch {
   torch::Tensor motion;          ///< [B, T, D] float32, 0 past the end: vertex deltas [.., Vm*3] (or
                                  ///< ARKit weights [.., 52] when the dataset has no rig)
   torch::Tensor frame_mask;      ///< [B, T] bool, true on real frames
-  torch::Tensor frame_lengths;   ///< [B] int64 frames per sample
+  /// [B, T] bool: frame_mask without the frames that hold no measured motion (Sample::valid
+  /// false: tracking gaps kept by data.gap_policy: mask). Losses average over it; the model still
+  /// sees those frames (interpolated placeholders) so attention and convolutions keep their context.
+  torch::Tensor loss_mask;
+  torch::Tensor frame_lengths;  ///< [B] int64 frames per sample
 };
 
 /// One split of a prepared corpus as a torch BatchDataset. Copies are cheap (shared pointers) and

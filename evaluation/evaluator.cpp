@@ -156,6 +156,10 @@ std::string results_table_markdown(const EvaluationResult& r) {
       << "test"
       << " split: " << r.sequences << " utterances, " << r.frames << " frames at " << r.fps
       << " fps; phone durations from the " << r.durations << ".\n\n";
+  if (r.masked_frames > 0)
+    m << r.masked_frames
+      << " ground-truth frames hold no measured motion (tracking gaps kept as masked frames) and are"
+      << " left out of every metric.\n\n";
   m << "Units: MVE and Div in " << u.length_name << "; LVE, MEE, CE in " << u.lip_name << "; FDD in "
     << u.squared_name;
   if (r.mm_per_unit > 0)
@@ -262,6 +266,7 @@ nlohmann::json results_json(const EvaluationResult& r) {
                    {"seed", r.metrics.seed}};
   j["sequences"] = r.sequences;
   j["frames"] = r.frames;
+  j["masked_frames"] = r.masked_frames;
   j["seconds"] = r.seconds;
   nlohmann::json methods = nlohmann::json::object();
   for (const auto& mr : r.methods) {
@@ -371,6 +376,14 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     const TestSequence& seq = seqs[s];
     const torch::Tensor gt = space.ground_truth(seq);
     if (gt_writer) gt_writer->write(seq, gt);
+    // Unmeasured ground-truth frames (masked tracking gaps) are left out of the metrics: the
+    // frame indices that stay, within the ground-truth length.
+    const torch::Tensor measured = space.measured_frames(seq);
+    torch::Tensor keep;
+    if (measured.defined() && !measured.all().item<bool>()) {
+      keep = measured.nonzero().squeeze(1);
+      result.masked_frames += measured.numel() - keep.numel();
+    }
     const bool plotted = static_cast<int64_t>(s) < options.plot_sequences;
     nlohmann::json pj;
     LipPair lips;
@@ -389,7 +402,15 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
       TORCH_CHECK(pred.dim() == 3 && pred.size(0) == k && pred.size(2) == space.dim(), "method ",
                   methods[i]->name(), " returned ", pred.sizes(), " for ", seq.id, ", expected [", k, ", T, ",
                   space.dim(), "]");
-      SequenceMetrics sm = sequence_metrics(seq.id, gt, pred, space.regions, options.metrics);
+      SequenceMetrics sm;
+      if (keep.defined()) {
+        // Frames past the prediction's end are not kept (sequence_metrics truncates to the shorter).
+        const torch::Tensor k_in = keep.masked_select(keep < pred.size(1));
+        sm = sequence_metrics(seq.id, gt.index_select(0, k_in), pred.index_select(1, k_in), space.regions,
+                              options.metrics);
+      } else {
+        sm = sequence_metrics(seq.id, gt, pred, space.regions, options.metrics);
+      }
       acc[i].add(sm);
       if (plotted) {
         const double scale = options.metrics.lip_error == LipError::kMaxSquared
@@ -477,6 +498,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   if (gt_writer) sum["export_gt"] = options.export_gt;
   sum["sequences"] = result.sequences;
   sum["frames"] = result.frames;
+  sum["masked_frames"] = result.masked_frames;
   sum["seconds"] = result.seconds;
   nlohmann::json ms = nlohmann::json::object();
   for (auto it = rj["methods"].begin(); it != rj["methods"].end(); ++it) {

@@ -361,6 +361,19 @@ torch::Tensor EvalSpace::ground_truth(const TestSequence& seq) const {
   return m.contiguous();
 }
 
+torch::Tensor EvalSpace::measured_frames(const TestSequence& seq) const {
+  bool any_mask = false;
+  for (int64_t i : seq.chunks) any_mask = any_mask || corpus->samples[static_cast<size_t>(i)].valid.defined();
+  if (!any_mask) return {};
+  std::vector<torch::Tensor> parts;
+  for (int64_t i : seq.chunks) {
+    const Sample& s = corpus->samples[static_cast<size_t>(i)];
+    parts.push_back(s.valid.defined() ? s.valid.to(torch::kBool)
+                                      : torch::ones({s.num_frames()}, torch::kBool));
+  }
+  return torch::cat(parts, 0);
+}
+
 torch::Tensor EvalSpace::delta_template(int64_t subject) const {
   return templates.at(static_cast<size_t>(subject)).index_select(0, vertex_map).contiguous();
 }

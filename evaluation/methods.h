@@ -59,6 +59,10 @@ struct EvalSpace {
   /// Ground-truth deltas [T, D] float32 of a sequence (chunks concatenated, ARKit weights
   /// expanded by the rig).
   torch::Tensor ground_truth(const TestSequence& seq) const;
+  /// [T] bool: false on ground-truth frames that hold no measured motion (tracking gaps kept as
+  /// masked frames, Sample::valid), or undefined when every frame is measured. The evaluator
+  /// computes the metrics over the measured frames only.
+  torch::Tensor measured_frames(const TestSequence& seq) const;
   /// The subject's template on the delta vertices: [V, 3] float32.
   torch::Tensor delta_template(int64_t subject) const;
 };

@@ -59,13 +59,6 @@ step() {
   timings+=("$(printf '%-28s %7.1f s%s' "$name" "$(echo "$t1 - $t0" | bc)" "$([ $rc = 0 ] || echo "  (failed: exit $rc)")")")
   return $rc
 }
-# True when the command exists in this build (not the "not implemented yet" placeholder).
-implemented() {
-  local err
-  err="$("$bin" "$@" 2>&1 >/dev/null || true)"
-  ! grep -q "is not implemented yet" <<<"$err"
-}
-
 # JSON-printing steps write to a temporary file first, so a failed step is not taken as done.
 to_file() {
   local file="$1"
@@ -87,24 +80,17 @@ step "render corpus take" "$out/corpus_S01_vs_S02.mp4" \
   "$bin" render "$corpus/subjects/S01/sent_0001.csv" "$corpus/subjects/S02/sent_0001.csv" \
   --rig "$rig" --label "S01 (data)" --label "S02 (data)" --out "$out/corpus_S01_vs_S02.mp4"
 
-model_steps=1
-if ! implemented train --config /nonexistent.yaml --stage vqvae; then
-  echo "== train: not in this build yet; the model steps are skipped"
-  model_steps=0
-fi
-if [ "$model_steps" = 1 ]; then
-  step "train stage 1 (VQ-VAE)" "$run/stage1.done" do_train vqvae "$run/stage1.done"
-  step "train stage 2 (PhonemeNet)" "$run/stage2.done" do_train phonemenet "$run/stage2.done"
-  step "evaluate" "$out/eval/table.md" "$bin" evaluate "${cfg[@]}" --run "$run" --out "$out/eval"
-  for subject in S01 S02; do
-    step "synthesize $subject" "$out/$subject/video.mp4" \
-      "$bin" synthesize --run "$run" --text "$text" --subject "$subject" --out "$out/$subject" \
-      --formats npy,csv,wav,glb,mp4
-  done
-  if [ -e "$out/S01/vertices.npy" ] && [ -e "$out/S02/vertices.npy" ]; then
-    step "render S01 vs S02" "$out/synth_S01_vs_S02.mp4" \
-      "$bin" render "$out/S01" "$out/S02" --label "S01" --label "S02" --out "$out/synth_S01_vs_S02.mp4"
-  fi
+step "train stage 1 (VQ-VAE)" "$run/stage1.done" do_train vqvae "$run/stage1.done"
+step "train stage 2 (PhonemeNet)" "$run/stage2.done" do_train phonemenet "$run/stage2.done"
+step "evaluate" "$out/eval/table.md" "$bin" evaluate "${cfg[@]}" --run "$run" --out "$out/eval"
+for subject in S01 S02; do
+  step "synthesize $subject" "$out/$subject/video.mp4" \
+    "$bin" synthesize --run "$run" --text "$text" --subject "$subject" --out "$out/$subject" \
+    --formats npy,csv,wav,glb,mp4
+done
+if [ -e "$out/S01/vertices.npy" ] && [ -e "$out/S02/vertices.npy" ]; then
+  step "render S01 vs S02" "$out/synth_S01_vs_S02.mp4" \
+    "$bin" render "$out/S01" "$out/S02" --label "S01" --label "S02" --out "$out/synth_S01_vs_S02.mp4"
 fi
 
 echo
@@ -113,11 +99,7 @@ printf '  %s\n' "${timings[@]}"
 echo "demo: outputs"
 echo "  corpus            $corpus  (Live Link Face CSV, TextGrid, WAV per take)"
 echo "  corpus render     $out/corpus_S01_vs_S02.mp4 and $out/corpus_S01_vs_S02_sheet.png"
-if [ "$model_steps" = 1 ]; then
-  echo "  run               $run"
-  echo "  evaluation        $out/eval"
-  echo "  synthesis         $out/S01 $out/S02  (deltas/vertices .npy, arkit.csv, speech.wav, animation.glb, video.mp4, contact_sheet.png)"
-  echo "  side by side      $out/synth_S01_vs_S02.mp4"
-else
-  echo "  (training, evaluation and synthesis need the model issues; this build does not have them yet)"
-fi
+echo "  run               $run"
+echo "  evaluation        $out/eval  (table.md, table.csv, results.json, plots)"
+echo "  synthesis         $out/S01 $out/S02  (deltas/vertices .npy, arkit.csv, speech.wav, animation.glb, video.mp4, contact_sheet.png)"
+echo "  side by side      $out/synth_S01_vs_S02.mp4"

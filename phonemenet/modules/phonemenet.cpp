@@ -35,6 +35,13 @@ torch::Tensor frame_mask(const torch::Tensor& frame_lengths, int64_t batch, int6
   return lengths_to_mask(frame_lengths, frames).to(device);
 }
 
+// mask ∧ loss_mask, both [B, T] bool (TORCH_CHECK on the shape).
+torch::Tensor restrict_mask(const torch::Tensor& mask, const torch::Tensor& loss_mask) {
+  TORCH_CHECK(loss_mask.sizes() == mask.sizes(), "loss: loss_mask ", loss_mask.sizes(),
+              " does not match the frames ", mask.sizes());
+  return mask.logical_and(loss_mask.to(mask.device()).to(torch::kBool));
+}
+
 // Σ of masked squared errors of x [B, T, W] (mask [B, T]) reduced by `r`.
 torch::Tensor reduce_squared(const torch::Tensor& diff2, const torch::Tensor& mask, LossReduction r) {
   torch::Tensor m = mask.to(diff2.dtype()).unsqueeze(2);
@@ -62,12 +69,14 @@ std::vector<std::pair<std::string, torch::Tensor>> VqVaeLosses::named() const {
 }
 
 PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tensor& target,
-                                 const torch::Tensor& frame_lengths, const PhonemeNetOptions& options) {
+                                 const torch::Tensor& frame_lengths, const PhonemeNetOptions& options,
+                                 const torch::Tensor& loss_mask) {
   TORCH_CHECK(out.deltas_pred.defined() && target.sizes() == out.deltas_pred.sizes(), "loss: target ",
               target.sizes(), " does not match the prediction ",
               out.deltas_pred.defined() ? out.deltas_pred.sizes() : c10::IntArrayRef{});
   const int64_t batch = target.size(0), frames = target.size(1);
   torch::Tensor mask = phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device());
+  if (loss_mask.defined()) mask = phonemenet_detail::restrict_mask(mask, loss_mask);
   PhonemeNetLosses l;
   l.motion = phonemenet_detail::reduce_squared((out.deltas_pred - target).pow(2), mask, options.reduction());
   if (out.feat_pred.defined() && out.feat_gt_q.defined()) {
@@ -87,13 +96,14 @@ PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tenso
 }
 
 VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target,
-                       const torch::Tensor& frame_lengths, double quant_weight) {
+                       const torch::Tensor& frame_lengths, double quant_weight,
+                       const torch::Tensor& loss_mask) {
   TORCH_CHECK(out.recon.defined() && target.sizes() == out.recon.sizes(), "vqvae_loss: target ",
               target.sizes(), " does not match the reconstruction");
   const int64_t batch = target.size(0), frames = target.size(1);
-  torch::Tensor mask = phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device())
-                           .to(target.dtype())
-                           .unsqueeze(2);
+  torch::Tensor mask = phonemenet_detail::frame_mask(frame_lengths, batch, frames, target.device());
+  if (loss_mask.defined()) mask = phonemenet_detail::restrict_mask(mask, loss_mask);
+  mask = mask.to(target.dtype()).unsqueeze(2);
   VqVaeLosses l;
   l.recon = ((out.recon - target).abs() * mask).sum() /
             (mask.sum() * static_cast<double>(target.size(2))).clamp_min(1.0);

@@ -86,9 +86,12 @@ struct PhonemeNetLosses {
   std::vector<std::pair<std::string, torch::Tensor>> named() const;
 };
 
-/// Eq. 7–10. target [B, T, V·3]; frame_lengths [B] (undefined = all T).
+/// Eq. 7–10. target [B, T, V·3]; frame_lengths [B] (undefined = all T). loss_mask [B, T] bool
+/// (undefined = every frame inside frame_lengths) further restricts the frames the losses average
+/// over (CorpusBatch::loss_mask: unmeasured tracking-gap frames are skipped).
 PhonemeNetLosses phonemenet_loss(const PhonemeNetOutput& out, const torch::Tensor& target,
-                                 const torch::Tensor& frame_lengths, const PhonemeNetOptions& options);
+                                 const torch::Tensor& frame_lengths, const PhonemeNetOptions& options,
+                                 const torch::Tensor& loss_mask = {});
 
 /// Stage-1 loss terms (CodeTalker: L1 + quant_weight · VQ).
 struct VqVaeLosses {
@@ -100,8 +103,11 @@ struct VqVaeLosses {
   torch::Tensor perplexity;  ///< no grad, for logging
   std::vector<std::pair<std::string, torch::Tensor>> named() const;
 };
+/// loss_mask as for phonemenet_loss (the reconstruction term skips its false frames; the VQ terms
+/// cover every token, since a token spans several frames).
 VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target,
-                       const torch::Tensor& frame_lengths, double quant_weight = 1.0);
+                       const torch::Tensor& frame_lengths, double quant_weight = 1.0,
+                       const torch::Tensor& loss_mask = {});
 
 /// Inference settings.
 struct GenerateOptions {

@@ -27,12 +27,13 @@ std::vector<torch::Tensor> VqVaeStage::trainable_parameters() {
 
 LossTerms VqVaeStage::loss(const CorpusBatch& b) {
   const VqVaeOutput out = model_->forward(b.motion, b.frame_lengths);
-  const VqVaeLosses l = vqvae_loss(out, b.motion, b.frame_lengths, train_.quant_loss_weight);
+  const VqVaeLosses l = vqvae_loss(out, b.motion, b.frame_lengths, train_.quant_loss_weight, b.loss_mask);
   LossTerms t;
   torch::Tensor recon = l.recon;
   if (train_.recon_loss == "mse") {
-    const auto mask = b.frame_mask.unsqueeze(-1).to(b.motion.scalar_type());
-    recon = ((out.recon - b.motion).pow(2) * mask).sum() / (mask.sum() * b.motion.size(2));
+    const auto& frames = b.loss_mask.defined() ? b.loss_mask : b.frame_mask;
+    const auto mask = frames.unsqueeze(-1).to(b.motion.scalar_type());
+    recon = ((out.recon - b.motion).pow(2) * mask).sum() / (mask.sum() * b.motion.size(2)).clamp_min(1.0);
   }
   t.total = recon + train_.quant_loss_weight * l.vq;
   t.terms = {{"recon", recon.detach()},
@@ -90,7 +91,7 @@ LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
   const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
   const PhonemeNetOutput out =
       model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
-  const PhonemeNetLosses l = phonemenet_loss(out, b.motion, b.frame_lengths, model_->options);
+  const PhonemeNetLosses l = phonemenet_loss(out, b.motion, b.frame_lengths, model_->options, b.loss_mask);
   LossTerms t;
   t.total = l.total;  // motion + feature_weight·feature + kl_weight·kl (the model options)
   t.terms = {{"motion", l.motion.detach()},

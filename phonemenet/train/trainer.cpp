@@ -169,6 +169,7 @@ CorpusBatch batch_to(const CorpusBatch& b, const torch::Device& device) {
   mv(o.phone_mask);
   mv(o.motion);
   mv(o.frame_mask);
+  mv(o.loss_mask);
   mv(o.frame_lengths);
   return o;
 }

@@ -4,11 +4,14 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
+#include "phonemenet/infer/synthesize.h"
 #include "phonemenet/text/g2p.h"
 #include "phonemenet/text/tokenizer.h"
 #include "phonemenet/train/checkpoint.h"
@@ -102,6 +105,12 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
   }
   EXPECT_TRUE(stats);
 
+  // Synthesis before stage 2 exists: one error naming the missing stage.
+  const auto no_stage2 =
+      test::run_cli({"-q", "synthesize", "--run", run, "--text", "Bob.", "--out", dir.file("syn0")});
+  EXPECT_EQ(no_stage2.code, 1);
+  EXPECT_NE(no_stage2.err.find("no phonemenet run here"), std::string::npos) << no_stage2.err;
+
   // Stage 2 with another code layout than the stage-1 run: one error naming it.
   const auto bad = train("phonemenet", sets, {"--set", "model.vqvae.n_embed=32"});
   EXPECT_EQ(bad.code, 1);
@@ -132,6 +141,32 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
   EXPECT_EQ(g.deltas.size(2), 15);
   EXPECT_EQ(g.deltas.size(3), loaded.vertices * 3);
   EXPECT_TRUE(torch::isfinite(g.deltas).all().item<bool>());
+
+  // Text synthesis, whole and split into pieces at word boundaries (a window far shorter than the
+  // sentence): the same frame count, every frame written.
+  const std::string text = "Bob paid me a visit, then we moved the map over a bit.";
+  const SynthesisResult whole = synthesize_text(loaded, text, SynthesisOptions().subject("S02"));
+  EXPECT_EQ(whole.pieces, 1);
+  const int64_t T = whole.deltas.size(1);
+  ASSERT_GT(T, 90);
+  const SynthesisResult split =
+      synthesize_text(loaded, text, SynthesisOptions().subject("S02").max_frames(40));
+  EXPECT_GE(split.pieces, 3);
+  ASSERT_EQ(split.deltas.sizes(), whole.deltas.sizes());
+  EXPECT_TRUE(torch::isfinite(split.deltas).all().item<bool>());
+  EXPECT_GT(split.deltas.abs().sum(2).min().item<float>(), 0.f);  // no frame left unwritten (zero)
+  PN_EXPECT_THROW_WITH(synthesize_text(loaded, text, SynthesisOptions().subject("S09")), DataError,
+                       "unknown subject 'S09'; the run knows S01, S02");
+  PN_EXPECT_THROW_WITH(synthesize_text(loaded, text, SynthesisOptions().max_frames(3)), DataError,
+                       "cannot fit a window of 3 frames");
+  // Bad text through the CLI: empty, and characters G2P cannot pronounce.
+  for (const std::string& bad : {std::string("   "), std::string("\xE2\x98\x83 \xE2\x98\x83")}) {
+    const auto r =
+        test::run_cli({"-q", "synthesize", "--run", run, "--text", bad, "--out", dir.file("syn1")});
+    EXPECT_EQ(r.code, 1) << bad;
+    EXPECT_NE(r.err.find("error: "), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "one line: " << r.err;
+  }
 
   // Plot both stages.
   const auto plot = test::run_cli({"-q", "plot", run, "--out", dir.file("curves.png")});

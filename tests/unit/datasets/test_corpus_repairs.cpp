@@ -13,6 +13,7 @@
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
 #include "datasets/inspect.h"
+#include "datasets/torch_dataset.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/arkit.h"
@@ -122,6 +123,26 @@ TEST(CaptureRepairs, MaskPolicyKeepsTheTakeWithInvalidFrames) {
   const Sample* b2 = find(back, "R01/take2");
   ASSERT_TRUE(b2 && b2->valid.defined());
   EXPECT_TRUE(torch::equal(b2->valid, t2->valid));
+
+  // Batches carry the mask as loss_mask (frame_mask stays the padding mask).
+  auto shared = std::make_shared<const PreparedCorpus>(pc);
+  CorpusDataset ds(
+      shared, Split::kTrain, nullptr,
+      [](const std::vector<std::string>& phones) { return std::vector<int64_t>(phones.size(), 1); }, 0,
+      /*keep_weights=*/true);
+  size_t k2 = 0;
+  for (size_t i = 0; i < *ds.size(); ++i)
+    if (ds.sample(i).utterance == "R01/take2") k2 = i;
+  const CorpusBatch b = ds.get_batch({0, 1});
+  ASSERT_TRUE(b.loss_mask.defined());
+  ASSERT_EQ(b.loss_mask.sizes(), b.frame_mask.sizes());
+  const int64_t row = static_cast<int64_t>(k2);
+  EXPECT_EQ(b.frame_mask[row].sum().item<int64_t>(), 39);
+  EXPECT_EQ(b.loss_mask[row].sum().item<int64_t>(), 31);  // 39 frames − 8 unmeasured
+  EXPECT_FALSE(b.loss_mask[row][26].item<bool>());
+  EXPECT_TRUE(b.loss_mask[row][25].item<bool>());
+  // The other take (its own tracking-loss run masked): 17 unmeasured frames in all.
+  EXPECT_EQ((b.frame_mask.logical_and(b.loss_mask.logical_not())).sum().item<int64_t>(), 17);
 }
 
 TEST(CaptureRepairs, StrictRefusesWithTheReaderMessages) {

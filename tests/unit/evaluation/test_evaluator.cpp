@@ -8,8 +8,10 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <memory>
 
+#include "datasets/cache.h"
 #include "datasets/synthetic/corpus_writer.h"
 #include "evaluation/evaluator.h"
 #include "phonemenet/config/experiment.h"
@@ -103,6 +105,77 @@ TEST_F(EvaluatorTest, BaselinesGtRoundTripAndNoise) {
   EXPECT_EQ(g.methods[0].metrics.MVE, 0.0);
   EXPECT_EQ(g.methods[0].metrics.LVE, 0.0);
   EXPECT_EQ(g.methods[0].metrics.FDD, 0.0);
+}
+
+// Masked tracking gaps (data.gap_policy: mask) are left out of every metric: a method that is
+// exact on the measured frames scores 0 whatever it predicts on the unmeasured ones, and the
+// report counts the frames left out.
+TEST(EvaluatorMasked, UnmeasuredFramesAreLeftOut) {
+  TempDir dir("evalmasked");
+  synth::SynthOptions so;
+  so.out = dir.file("corpus");
+  so.subjects = 2;
+  so.sentences = 6;
+  so.audio = false;
+  so.progress = false;
+  so.defects = true;  // tracking-loss runs of 2-8 rows
+  so.held_out_fraction = 0.5;
+  synth::synthesize_corpus(so);
+  test::write_file(dir.file("cfg.yaml"), "data:\n  root: " + so.out +
+                                             "\n  gap_policy: mask\n  max_gap_frames: 1\nrun:\n  dir: " +
+                                             dir.file("run") + "\n  threads: 1\n");
+  const ExperimentConfig cfg = load_experiment(dir.file("cfg.yaml"), {});
+  EvaluateOptions o;
+  o.out = dir.file("out");
+  o.plot_sequences = 0;
+  o.export_gt = dir.file("gt");
+  const EvaluationResult r = evaluate(cfg, o);
+  ASSERT_GT(r.masked_frames, 0) << "the synthetic defects made no masked gap in the test split";
+  EXPECT_NE(test::read_file(o.out + "/table.md").find("left out of every metric"), std::string::npos);
+
+  // The unmeasured frames of each test utterance, from the prepared corpus.
+  auto rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(cfg.data.rig));
+  auto corpus = std::make_shared<const PreparedCorpus>(
+      prepare_corpus(cfg.data, corpus_cache_path(cfg.data, cfg.run.dir), VertexLayout{}).corpus);
+  const EvalSpace space = make_eval_space(corpus, rig, cfg.data, "lips", "upper_face");
+  std::map<std::string, torch::Tensor> unmeasured;  // file stem -> [T] bool
+  int64_t total = 0;
+  for (const TestSequence& s : test_sequences(*corpus, Split::kTest)) {
+    const torch::Tensor m = space.measured_frames(s);
+    if (!m.defined()) continue;
+    unmeasured[s.file_stem] = ~m;
+    total += (~m).sum().item<int64_t>();
+  }
+  EXPECT_EQ(total, r.masked_frames);
+
+  // GT with garbage on the unmeasured frames (exact elsewhere), and GT with garbage on one measured frame.
+  auto derive = [&](const std::string& out, bool on_measured) {
+    fs::create_directories(out);
+    fs::copy_file(o.export_gt + "/method.yaml", out + "/method.yaml");
+    for (const auto& e : fs::directory_iterator(o.export_gt)) {
+      if (e.path().extension() != ".npy") continue;
+      torch::Tensor t = read_npy(e.path()).clone();
+      const auto it = unmeasured.find(e.path().stem().string());
+      if (it != unmeasured.end()) {
+        const torch::Tensor rows = on_measured ? (~it->second).nonzero().squeeze(1).narrow(0, 0, 1)
+                                               : it->second.nonzero().squeeze(1);
+        t.index_fill_(0, rows, 5.0);
+      }
+      write_npy(out + "/" + e.path().filename().string(), t);
+    }
+  };
+  derive(dir.file("garbage_unmeasured"), false);
+  derive(dir.file("garbage_measured"), true);
+  EvaluateOptions e;
+  e.out = dir.file("out2");
+  e.plot_sequences = 0;
+  e.baselines = false;
+  e.methods = {{"unmeasured", dir.file("garbage_unmeasured")}, {"measured", dir.file("garbage_measured")}};
+  const EvaluationResult g = evaluate(cfg, e);
+  ASSERT_EQ(g.methods.size(), 2U);
+  EXPECT_EQ(g.methods[0].metrics.MVE, 0.0);
+  EXPECT_EQ(g.methods[0].metrics.LVE, 0.0);
+  EXPECT_GT(g.methods[1].metrics.MVE, 0.0);
 }
 
 TEST_F(EvaluatorTest, ExternalNoisyGtAndSamples) {

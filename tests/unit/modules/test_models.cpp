@@ -118,6 +118,40 @@ TEST(VqVae, PaddedBatchEqualsSingleSequences) {
   EXPECT_EQ(ob.recon[1].slice(0, 5).abs().max().item<float>(), 0.f);
 }
 
+// Unmeasured frames (CorpusBatch::loss_mask false) do not count: whatever the target holds there,
+// both losses equal the loss over the measured frames alone.
+TEST(Losses, LossMaskSkipsUnmeasuredFrames) {
+  torch::manual_seed(4);
+  const torch::Tensor pred = torch::randn({2, 6, 9});
+  torch::Tensor target = torch::randn({2, 6, 9});
+  const torch::Tensor lengths = torch::tensor({6, 4}, torch::kLong);
+  torch::Tensor mask = torch::ones({2, 6}, torch::kBool);
+  mask[0][2] = false;
+  mask[1][1] = false;
+  VqVaeOutput vo;
+  vo.recon = pred;
+  vo.quant.loss = vo.quant.commit_loss = vo.quant.codebook_loss = vo.quant.perplexity = torch::zeros({});
+  PhonemeNetOutput po;
+  po.deltas_pred = pred;
+  const PhonemeNetOptions opts;
+  const double v1 = vqvae_loss(vo, target, lengths, 1.0, mask).recon.item<double>();
+  const double p1 = phonemenet_loss(po, target, lengths, opts, mask).motion.item<double>();
+  target[0][2].fill_(1e3);  // garbage on the unmeasured frames
+  target[1][1].fill_(-1e3);
+  EXPECT_DOUBLE_EQ(vqvae_loss(vo, target, lengths, 1.0, mask).recon.item<double>(), v1);
+  EXPECT_DOUBLE_EQ(phonemenet_loss(po, target, lengths, opts, mask).motion.item<double>(), p1);
+  // Without the mask the garbage counts: the test can fail.
+  EXPECT_GT(vqvae_loss(vo, target, lengths, 1.0).recon.item<double>(), 10 * v1);
+  // By hand: frames 0..5 of item 0 except 2, frames 0..3 of item 1 except 1 (8 frames, 9 values each).
+  torch::Tensor keep = torch::zeros({2, 6});
+  keep[0].fill_(1);
+  keep[0][2] = 0;
+  keep[1].narrow(0, 0, 4).fill_(1);
+  keep[1][1] = 0;
+  const double l1 = ((pred - target).abs() * keep.unsqueeze(2)).sum().item<double>() / (8 * 9);
+  EXPECT_NEAR(v1, l1, 1e-5);
+}
+
 TEST(VqVae, GradientsStraightThroughAndFrozen) {
   torch::manual_seed(2);
   VqVae vq(tiny_vq(false));

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Builds every libFuzzer target (clang, ASan + UBSan) and runs each to a number of executions,
+# seeded with the hand-written fixtures in tests/data. Prints one line per target:
+#   target  executions  seconds  exec/s  result
+# and exits non-zero when any target crashed (the crash input is kept in build/fuzz/crashes/).
+#
+#   scripts/fuzz_all.sh                 # 1,000,000 executions per target
+#   scripts/fuzz_all.sh 100000 npy wav  # fewer executions, some targets
+set -euo pipefail
+cd "$(dirname "$0")/.."
+runs="${1:-1000000}"
+shift || true
+targets=("$@")
+[ ${#targets[@]} -eq 0 ] && targets=(llf_csv beat_json textgrid npy safetensors mesh wav)
+
+if [ ! -f build/fuzz/build.ninja ]; then
+  CC=clang CXX=clang++ cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=Release \
+    -DPHONEMENET_BUILD_FUZZERS=ON >/dev/null
+fi
+cmake --build build/fuzz --target "${targets[@]/#/fuzz_}"
+
+seeds_for() {
+  case "$1" in
+    llf_csv) echo tests/data/llf tests/data/corpus/llf_real/subjects/R01 tests/data/corpus/llf/subjects/A01 ;;
+    beat_json) echo tests/data/corpus/beat/subjects/2_scott ;;
+    textgrid) echo tests/data/textgrid ;;
+    mesh) echo tests/data/mesh ;;
+    *) echo "" ;;
+  esac
+}
+
+status=0
+mkdir -p build/fuzz/crashes
+printf '%-18s %12s %9s %9s  %s\n' target executions seconds exec/s result
+for t in "${targets[@]}"; do
+  work="build/fuzz/corpus/$t"
+  mkdir -p "$work"
+  log="build/fuzz/$t.log"
+  t0=$(date +%s.%N)
+  rc=0
+  # shellcheck disable=SC2046
+  "build/fuzz/bin/fuzz_$t" -runs="$runs" -max_len=65536 -artifact_prefix="build/fuzz/crashes/${t}_" \
+    -print_final_stats=1 "$work" $(seeds_for "$t") >"$log" 2>&1 || rc=$?
+  t1=$(date +%s.%N)
+  execs="$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo '?')"
+  secs="$(echo "$t1 - $t0" | bc)"
+  rate="$( [ "$execs" != '?' ] && echo "$execs / $secs" | bc || echo '?')"
+  result="ok (0 crashes)"
+  if [ $rc -ne 0 ]; then
+    result="CRASH (exit $rc, see $log)"
+    status=1
+  fi
+  printf '%-18s %12s %9.1f %9s  %s\n' "$t" "$execs" "$secs" "$rate" "$result"
+done
+exit $status
