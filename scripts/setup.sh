@@ -20,6 +20,8 @@ PACKAGES=(
   libblas3
   # reference twins and converters (/usr/bin/python3)
   python3 python3-torch python3-numpy python3-matplotlib
+  # wav2vec 2.0 parity reference (tests/reference/make_wav2vec2_fixture.py, scripts/convert_wav2vec2.py)
+  python3-torchaudio
 )
 
 SUDO=""
