@@ -8,4 +8,5 @@ list(APPEND PHONEMENET_DATASETS_SOURCES
   corpus_load.cpp        # one utterance (with capture repairs), build_corpus
   corpus_summary.cpp     # JSON/text summaries
   inspect.cpp            # `data inspect`: files, rigs, corpora
+  corpus_audio.cpp       # the speech of every chunk (audio-driven baselines)
   cache.cpp torch_dataset.cpp)

@@ -3,9 +3,12 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <algorithm>
 #include <map>
 
+#include "datasets/corpus_audio.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/train/baseline_run.h"
 #include "phonemenet/train/run_loader.h"
 
 namespace phonemenet {
@@ -95,10 +98,89 @@ class RunMethod : public Method {
   std::map<std::string, int64_t> subject_ids_;
 };
 
+std::string canonical(const std::string& p) {
+  std::error_code ec;
+  const auto c = std::filesystem::weakly_canonical(p, ec);
+  return ec ? p : c.string();
+}
+
+/// A FaceFormer / CodeTalker run driven by the test utterances' speech.
+class BaselineRunMethod : public Method {
+ public:
+  BaselineRunMethod(const std::string& dir, const EvalSpace& space, const RunMethodOptions& o)
+      : space_(space), run_(load_baseline_run(dir, o.device, o.checkpoint)) {
+    namespace fs = std::filesystem;
+    fs::path p = fs::path(dir).lexically_normal();
+    if (p.filename().empty()) p = p.parent_path();
+    name_ = p.filename().string();
+    // DIR/faceformer given as the stage folder itself: name it after DIR.
+    if (name_ == run_.family && canonical(run_.dir) == canonical(p.string()) && !p.parent_path().filename().empty())
+      name_ = p.parent_path().filename().string();
+    std::vector<std::string> problems;
+    const std::string run_root = run_.info.value("data_root", std::string());
+    if (canonical(run_root) != canonical(o.data.root))
+      problems.push_back("corpus " + quote(run_root) + " vs " + quote(o.data.root));
+    if (run_.info.value("format", std::string()) != o.data.format)
+      problems.push_back("format " + quote(run_.info.value("format", std::string())) + " vs " + quote(o.data.format));
+    if (run_.info.value("rig", std::string()) != o.data.rig)
+      problems.push_back("rig " + quote(run_.info.value("rig", std::string())) + " vs " + quote(o.data.rig));
+    if (run_.vertices != space.vertices)
+      problems.push_back("vertices " + std::to_string(run_.vertices) + " vs " + std::to_string(space.vertices));
+    if (!problems.empty()) {
+      std::string msg = run_.dir + ": this " + run_.family + " run was trained on another corpus or rig than the one "
+                        "evaluated (run vs evaluation config): ";
+      for (size_t i = 0; i < problems.size(); ++i) msg += (i ? "; " : "") + problems[i];
+      throw DataError(msg);
+    }
+    ChunkAudio audio = load_chunk_audio(*space.corpus, o.data, {Split::kTest}, o.data.frame_tolerance);
+    audio_ = std::move(audio.samples);
+    for (const auto& m : audio.missing) missing_[m.file] = m.reason;
+  }
+  const std::string& name() const override { return name_; }
+  bool deterministic() const override { return true; }
+  std::string source() const override { return run_.checkpoint; }
+  std::vector<std::string> conditions() const override { return run_.subjects; }
+
+  torch::Tensor predict(const TestSequence& seq, int64_t) override {
+    return predict_condition(seq, seq.subject_name).unsqueeze(0);
+  }
+
+  torch::Tensor predict_condition(const TestSequence& seq, const std::string& condition) override {
+    std::vector<torch::Tensor> parts;
+    for (int64_t i : seq.chunks) {
+      const torch::Tensor& a = audio_.at(static_cast<size_t>(i));
+      if (!a.defined())
+        throw DataError(run_.dir + ": test utterance " + seq.id + " has no audio (" + missing_reason(seq.id) +
+                        "); audio-driven baselines need the speech of every test utterance");
+      parts.push_back(a);
+    }
+    auto it = std::find(run_.subjects.begin(), run_.subjects.end(), condition);
+    if (it == run_.subjects.end())
+      throw DataError(run_.dir + ": subject " + quote(condition) + " of " + seq.id +
+                      " is not in the run's subject table");
+    const int64_t subject = it - run_.subjects.begin();
+    return run_.predict(torch::cat(parts), seq.frames, subject);
+  }
+
+ private:
+  std::string missing_reason(const std::string& id) const {
+    for (const auto& [file, reason] : missing_)
+      if (file.find(id) != std::string::npos || reason.find(id) != std::string::npos) return reason;
+    return "no audio file";
+  }
+  const EvalSpace& space_;
+  LoadedBaselineRun run_;
+  std::string name_;
+  std::vector<torch::Tensor> audio_;
+  std::map<std::string, std::string> missing_;
+};
+
 }  // namespace run_method_detail
 
 std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
                                         const RunMethodOptions& options) {
+  if (is_baseline_stage(run_family(dir)))
+    return std::make_unique<run_method_detail::BaselineRunMethod>(dir, space, options);
   return std::make_unique<run_method_detail::RunMethod>(dir, space, options);
 }
 

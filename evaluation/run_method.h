@@ -4,6 +4,7 @@
 #include <string>
 
 #include "evaluation/methods.h"
+#include "phonemenet/config/experiment.h"
 
 namespace phonemenet {
 
@@ -12,6 +13,10 @@ struct RunMethodOptions {
   std::string checkpoint = "best";   ///< load_run's `which`: best | last | a file
   std::string latent = "posterior";  ///< GenerateOptions::latent for the K samples (posterior | prior | mean)
   double temperature = 1.0;
+  /// The evaluated corpus (audio-driven baseline runs read the test utterances' speech through it and
+  /// must have been trained on the same corpus and rig); data.frame_tolerance bounds audio/motion
+  /// length disagreements.
+  DataConfig data;
 };
 
 /// Loads the stage-2 run in `dir` (train/run_loader.h) and predicts each test utterance chunk by
@@ -20,6 +25,13 @@ struct RunMethodOptions {
 /// after the run folder. Multi-subject runs condition on the utterance's subject (DataError when
 /// the run's subject table does not contain it) and are stochastic (K samples); single-subject runs
 /// are deterministic. DataError when the run's vertex count or rig differs from the evaluated corpus.
+///
+/// Audio-driven baseline runs (run.json stage faceformer | codetalker, train/baseline_run.h) are
+/// loaded by their family: each test utterance is predicted in one autoregressive pass from its speech
+/// (the chunks' audio concatenated, formats/audio_input.h) for seq.frames frames, conditioned on the
+/// utterance's subject; deterministic; conditions() = the run's subjects. DataError when the run was
+/// trained on another corpus (data.root / format) or rig than the evaluated one, or when a test
+/// utterance has no audio.
 std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
                                         const RunMethodOptions& options = {});
 

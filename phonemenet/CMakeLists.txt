@@ -23,6 +23,6 @@ target_include_directories(phonemenet PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(phonemenet
   PUBLIC torch yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json
-  PRIVATE OpenMeshCore SndFile::sndfile Flite::Flite ${CMAKE_DL_LIBS})
+  PRIVATE OpenMeshCore SndFile::sndfile SampleRate::samplerate Flite::Flite ${CMAKE_DL_LIBS})
 phonemenet_warnings(phonemenet)
 phonemenet_pch(phonemenet)

@@ -9,7 +9,7 @@ PACKAGES=(
   build-essential cmake ninja-build ccache git pkg-config clang-format
   # core libraries
   libtorch-dev libopenmesh-dev libyaml-cpp-dev libspdlog-dev libfmt-dev
-  nlohmann-json3-dev libcli11-dev flite1-dev libsndfile1-dev
+  nlohmann-json3-dev libcli11-dev flite1-dev libsndfile1-dev libsamplerate0-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # fast BLAS: Debian's libtorch uses whatever libblas.so.3 is selected

@@ -47,9 +47,11 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
   o.out = a.out;
   o.runs = a.runs;
   const std::string device = cfg.run.device;
-  o.run_factory = [device](const std::string& dir, const EvalSpace& space) {
+  const DataConfig data = cfg.data;
+  o.run_factory = [device, data](const std::string& dir, const EvalSpace& space) {
     RunMethodOptions r;
     r.device = device;
+    r.data = data;
     return make_run_method(dir, space, r);
   };
   for (const auto& m : a.methods) {
@@ -92,7 +94,8 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<evaluate_detail::EvaluateArgs>();
   ev->add_option("--config", a->config, "Experiment config (YAML)")->required();
   ev->add_option("--set", a->overrides, "Override key.path=value (repeatable)");
-  ev->add_option("--run", a->runs, "Trained PhonemeNet run directory (repeatable; ablations included)");
+  ev->add_option("--run", a->runs, "Trained run directory (repeatable): PhonemeNet (ablations included) or an audio-driven "
+                 "baseline (faceformer / codetalker, by the family in run.json)");
   ev->add_option("--samples", a->samples, "Samples per utterance K for stochastic methods (default 10)");
   ev->add_option("--method", a->methods,
                  "NAME=PRED_DIR external predictions (repeatable; see evaluation/README.md)");

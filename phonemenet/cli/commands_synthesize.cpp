@@ -3,7 +3,11 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -17,7 +21,9 @@
 #include "phonemenet/export/exporters.h"
 #include "phonemenet/export/image.h"
 #include "phonemenet/export/render.h"
+#include "phonemenet/formats/audio_input.h"
 #include "phonemenet/infer/synthesize.h"
+#include "phonemenet/train/baseline_run.h"
 #include "phonemenet/train/run_loader.h"
 
 namespace phonemenet::cli {
@@ -84,16 +90,72 @@ int run_render(const RenderArgs& a) {
 }
 
 struct SynthArgs {
-  std::string run, text, text_file, subject, out, which = "best", latent = "posterior";
+  std::string run, text, text_file, audio, subject, out, which = "best", latent = "posterior";
   std::string formats = "npy,wav";
   int64_t samples = 1;
   uint64_t seed = 0;
   double temperature = 1.0;
 };
 
+/// Speech → animation with an audio-driven baseline run (FaceFormer / CodeTalker).
+int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
+  ExportOptions eo;
+  eo.formats = parse_export_formats(a.formats);
+  if (std::find(eo.formats.begin(), eo.formats.end(), "mp4") != eo.formats.end()) {
+    find_ffmpeg();
+    check_osmesa_available();
+  }
+  RunConfig rc;
+  rc.threads = ctx.threads;
+  rc.seed = static_cast<int64_t>(a.seed);
+  setup_runtime(rc);
+  const LoadedBaselineRun run = load_baseline_run(a.run, "cpu", a.which);
+  const int64_t subject = run.subject_row(a.subject);
+  const SpeechAudio speech = load_speech(a.audio, kSpeechSampleRate, true);
+  if (speech.mixed_down || speech.resampled) spdlog::info("synthesize: {}", speech.describe());
+  const auto frames = std::max<int64_t>(1, std::llround(speech.seconds() * run.fps));
+  const auto t0 = std::chrono::steady_clock::now();
+  const torch::Tensor deltas = run.predict(speech.samples, frames, subject);
+  const double compute = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  eo.fps = run.fps;
+  AnimationExport anim;
+  anim.deltas = deltas;
+  anim.label = run.family + (run.subjects.empty() ? "" : " " + run.subjects[static_cast<size_t>(subject)]);
+  const SpeechAudio raw = load_speech(a.audio, kSpeechSampleRate, false);  // the speech as heard
+  anim.speech.samples = raw.samples.unsqueeze(0);
+  anim.speech.sample_rate = kSpeechSampleRate;
+  const ExportReport rep = export_animation(a.out, *run.rig, anim, eo);
+  const double seconds = static_cast<double>(frames) / run.fps;
+  nlohmann::json out = {{"run", run.dir},
+                        {"family", run.family},
+                        {"audio", a.audio},
+                        {"audio_conversion", speech.describe()},
+                        {"subject", run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject)]},
+                        {"dir", a.out},
+                        {"files", rep.files},
+                        {"frames", frames},
+                        {"seconds", seconds},
+                        {"compute_seconds", compute},
+                        {"real_time_factor", seconds > 0 ? compute / seconds : 0.0}};
+  if (rep.solved) out["arkit_residual_rms"] = rep.solve.rms_error;
+  std::cout << out.dump() << "\n";
+  std::cout.flush();
+  return 0;
+}
+
 int run_synthesize(const SynthArgs& a, const Context& ctx) {
   namespace fs = std::filesystem;
-  if (a.text.empty() && a.text_file.empty()) throw DataError("synthesize: give --text or --text-file");
+  const bool baseline = is_baseline_stage(run_family(a.run));
+  if (!a.audio.empty()) {
+    if (!baseline)
+      throw DataError("synthesize: --audio drives the audio-driven baselines (faceformer / codetalker runs); " +
+                      a.run + " is not one (PhonemeNet runs take --text or --text-file)");
+    return run_synthesize_audio(a, ctx);
+  }
+  if (baseline)
+    throw DataError("synthesize: " + a.run + " is an audio-driven " + run_family(a.run) +
+                    " run: give --audio SPEECH.wav (not --text)");
+  if (a.text.empty() && a.text_file.empty()) throw DataError("synthesize: give --text, --text-file or --audio");
   std::vector<std::string> texts;
   if (!a.text.empty()) {
     texts.push_back(a.text);
@@ -165,11 +227,16 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
 void add_synthesize_command(CLI::App& app, Context& ctx) {
   auto args = std::make_shared<commands_synthesize_detail::SynthArgs>();
   CLI::App* synthesize = app.add_subcommand("synthesize", "Text to facial animation with a trained run");
-  synthesize->add_option("--run", args->run, "Run directory (with a stage-2 `phonemenet/` folder)")
+  synthesize->add_option("--run", args->run,
+                         "Run directory (a stage-2 `phonemenet/` folder, or a faceformer/codetalker run for --audio)")
       ->required();
   auto* text = synthesize->add_option("--text", args->text, "Text to animate");
   auto* file = synthesize->add_option("--text-file", args->text_file, "One utterance per line");
+  auto* audio = synthesize->add_option(
+      "--audio", args->audio, "Speech (WAV/FLAC; any rate, mixed to mono) driving a faceformer/codetalker run");
   text->excludes(file);
+  audio->excludes(text);
+  audio->excludes(file);
   synthesize->add_option("--subject", args->subject, "Subject name (multi-subject runs; default: the first)");
   synthesize->add_option("--samples", args->samples, "Stochastic samples K (batched)")
       ->check(CLI::Range(1, 64))

@@ -32,6 +32,16 @@ StageTrainConfig default_phonemenet_train_config() {
   return c;
 }
 
+StageTrainConfig default_baseline_train_config() {
+  StageTrainConfig c;
+  c.epochs = 100;
+  c.optimizer = "adam";
+  c.lr = 1e-4;
+  c.schedule = "constant";
+  c.val_every = 10;
+  return c;
+}
+
 StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig& d,
                                          const std::string& stage) {
   StageTrainConfig c = d;
@@ -96,6 +106,11 @@ TrainConfig train_config_from(ConfigReader& r) {
     ConfigReader s = r.section("phonemenet");
     c.phonemenet = stage_train_config_from(s, default_phonemenet_train_config(), "phonemenet");
   }
+  for (const char* stage : {"faceformer", "codetalker"}) {
+    ConfigReader s = r.section(stage);
+    (std::string(stage) == "faceformer" ? c.faceformer : c.codetalker) =
+        stage_train_config_from(s, default_baseline_train_config(), stage);
+  }
   r.finish();
   return c;
 }
@@ -113,6 +128,18 @@ const std::vector<std::string>& safe_resume_keys() {
                                                 "train.phonemenet.val_every",
                                                 "train.phonemenet.checkpoint_every",
                                                 "train.phonemenet.checkpoint_steps",
+                                                "train.faceformer.epochs",
+                                                "train.faceformer.max_steps",
+                                                "train.faceformer.log_every",
+                                                "train.faceformer.val_every",
+                                                "train.faceformer.checkpoint_every",
+                                                "train.faceformer.checkpoint_steps",
+                                                "train.codetalker.epochs",
+                                                "train.codetalker.max_steps",
+                                                "train.codetalker.log_every",
+                                                "train.codetalker.val_every",
+                                                "train.codetalker.checkpoint_every",
+                                                "train.codetalker.checkpoint_steps",
                                                 "train.workers",
                                                 "run.threads",
                                                 "run.device",

@@ -5,3 +5,5 @@ target_sources(phonemenet PRIVATE
   formats/safetensors.cpp
   formats/mesh_io.cpp
   formats/wav.cpp)
+# formats-audio: speech input (any libsndfile container, mono, libsamplerate to 16 kHz, normalised).
+target_sources(phonemenet PRIVATE formats/audio_input.cpp)

@@ -1,3 +1,5 @@
 target_sources(phonemenet PRIVATE modules/text_encoder.cpp modules/duration_adapter.cpp modules/weights.cpp
                modules/functional.cpp modules/transformer.cpp modules/vqvae.cpp modules/aligner.cpp
                modules/modulation.cpp modules/phonemenet.cpp)
+# Audio-driven baselines (issue 15): audio front ends, FaceFormer, CodeTalker stage 2.
+target_sources(phonemenet PRIVATE modules/audio_frontend.cpp modules/faceformer.cpp modules/codetalker.cpp)

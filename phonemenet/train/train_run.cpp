@@ -12,6 +12,7 @@
 #include "phonemenet/core/log.h"
 #include "phonemenet/formats/safetensors.h"
 #include "phonemenet/modules/weights.h"
+#include "phonemenet/train/baseline_run.h"
 #include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/stages.h"
 
@@ -58,9 +59,10 @@ std::string vqvae_run_dir(const ExperimentConfig& cfg) {
 
 TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
   namespace fs = std::filesystem;
+  if (is_baseline_stage(o.stage)) return train_baseline_experiment(cfg, o, log_file);  // audio baselines
   const bool stage1 = o.stage == "vqvae";
   if (!stage1 && o.stage != "phonemenet")
-    throw ConfigError("--stage: expected vqvae or phonemenet, got " + quote(o.stage));
+    throw ConfigError("--stage: expected vqvae, phonemenet, faceformer or codetalker, got " + quote(o.stage));
   const StageTrainConfig& tc = stage1 ? cfg.train.vqvae : cfg.train.phonemenet;
   const std::string dir = stage_run_dir(cfg, o.stage);
   const torch::Device device(cfg.run.device);
