@@ -47,8 +47,8 @@ std::vector<int64_t> chunk_start_frames(const PreparedCorpus& corpus) {
   return starts;
 }
 
-ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data, const std::vector<Split>& splits,
-                            int64_t tolerance_frames) {
+ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data,
+                            const std::vector<Split>& splits, int64_t tolerance_frames) {
   ChunkAudio out;
   out.sample_rate = kSpeechSampleRate;
   out.samples.resize(corpus.samples.size());
@@ -76,7 +76,8 @@ ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data
   std::vector<std::string> mismatches;
   for (const std::string& id : order) {
     if (id.find('#') != std::string::npos) {
-      out.missing.push_back({id, "a segment of a take split at a tracking gap (its audio offset is unknown)"});
+      out.missing.push_back(
+          {id, "a segment of a take split at a tracking gap (its audio offset is unknown)"});
       continue;
     }
     auto it = files.find(id);
@@ -92,7 +93,8 @@ ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data
     const double audio_frames = a.seconds() * fps;
     if (std::abs(audio_frames - static_cast<double>(frames)) > static_cast<double>(tolerance_frames)) {
       char buf[256];
-      std::snprintf(buf, sizeof buf, "%s: the audio lasts %.3f s (%.1f frames at %d fps) but the motion has %lld frames",
+      std::snprintf(buf, sizeof buf,
+                    "%s: the audio lasts %.3f s (%.1f frames at %d fps) but the motion has %lld frames",
                     id.c_str(), a.seconds(), audio_frames, fps, static_cast<long long>(frames));
       mismatches.push_back(std::string(buf) + " (" + path + ")");
       continue;
@@ -102,7 +104,8 @@ ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data
     const int64_t total = a.samples.size(0);
     for (size_t i : members[id]) {
       const int64_t s0 = std::llround(static_cast<double>(starts[i]) * per_frame);
-      const int64_t s1 = std::llround(static_cast<double>(starts[i] + corpus.samples[i].num_frames()) * per_frame);
+      const int64_t s1 =
+          std::llround(static_cast<double>(starts[i] + corpus.samples[i].num_frames()) * per_frame);
       torch::Tensor chunk = torch::zeros({s1 - s0}, torch::kFloat32);
       const int64_t have = std::max<int64_t>(0, std::min(s1, total) - s0);
       if (have > 0) chunk.narrow(0, 0, have).copy_(a.samples.narrow(0, s0, have));
@@ -110,9 +113,10 @@ ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data
     }
   }
   if (!mismatches.empty()) {
-    std::string msg = std::to_string(mismatches.size()) +
-                      " utterance(s) whose audio disagrees with the motion by more than data.frame_tolerance = " +
-                      std::to_string(tolerance_frames) + " frames: ";
+    std::string msg =
+        std::to_string(mismatches.size()) +
+        " utterance(s) whose audio disagrees with the motion by more than data.frame_tolerance = " +
+        std::to_string(tolerance_frames) + " frames: ";
     for (size_t i = 0; i < mismatches.size(); ++i) msg += (i ? "; " : "") + mismatches[i];
     throw DataError(msg);
   }

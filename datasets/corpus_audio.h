@@ -39,8 +39,8 @@ std::string utterance_audio_file(const CorpusIndex& index, const UtteranceFiles&
 
 /// Audio of the chunks of `splits` (other samples stay undefined). Throws DataError for the length
 /// mismatches described above.
-ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data, const std::vector<Split>& splits,
-                            int64_t tolerance_frames);
+ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data,
+                            const std::vector<Split>& splits, int64_t tolerance_frames);
 
 /// First frame of every sample within its utterance (chunks of an utterance are consecutive).
 std::vector<int64_t> chunk_start_frames(const PreparedCorpus& corpus);

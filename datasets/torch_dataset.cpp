@@ -48,7 +48,8 @@ int64_t CorpusDataset::motion_dim() const {
 }
 
 int64_t CorpusDataset::attach_audio(std::shared_ptr<const std::vector<torch::Tensor>> audio) {
-  TORCH_CHECK(audio && audio->size() == corpus_->samples.size(), "attach_audio: expected one entry per corpus sample");
+  TORCH_CHECK(audio && audio->size() == corpus_->samples.size(),
+              "attach_audio: expected one entry per corpus sample");
   std::vector<int64_t> members;
   std::vector<std::vector<int64_t>> ids;
   for (size_t k = 0; k < members_.size(); ++k) {

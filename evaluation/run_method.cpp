@@ -2,8 +2,8 @@
 
 #include <torch/torch.h>
 
-#include <filesystem>
 #include <algorithm>
+#include <filesystem>
 #include <map>
 
 #include "datasets/corpus_audio.h"
@@ -114,20 +114,24 @@ class BaselineRunMethod : public Method {
     if (p.filename().empty()) p = p.parent_path();
     name_ = p.filename().string();
     // DIR/faceformer given as the stage folder itself: name it after DIR.
-    if (name_ == run_.family && canonical(run_.dir) == canonical(p.string()) && !p.parent_path().filename().empty())
+    if (name_ == run_.family && canonical(run_.dir) == canonical(p.string()) &&
+        !p.parent_path().filename().empty())
       name_ = p.parent_path().filename().string();
     std::vector<std::string> problems;
     const std::string run_root = run_.info.value("data_root", std::string());
     if (canonical(run_root) != canonical(o.data.root))
       problems.push_back("corpus " + quote(run_root) + " vs " + quote(o.data.root));
     if (run_.info.value("format", std::string()) != o.data.format)
-      problems.push_back("format " + quote(run_.info.value("format", std::string())) + " vs " + quote(o.data.format));
+      problems.push_back("format " + quote(run_.info.value("format", std::string())) + " vs " +
+                         quote(o.data.format));
     if (run_.info.value("rig", std::string()) != o.data.rig)
       problems.push_back("rig " + quote(run_.info.value("rig", std::string())) + " vs " + quote(o.data.rig));
     if (run_.vertices != space.vertices)
-      problems.push_back("vertices " + std::to_string(run_.vertices) + " vs " + std::to_string(space.vertices));
+      problems.push_back("vertices " + std::to_string(run_.vertices) + " vs " +
+                         std::to_string(space.vertices));
     if (!problems.empty()) {
-      std::string msg = run_.dir + ": this " + run_.family + " run was trained on another corpus or rig than the one "
+      std::string msg = run_.dir + ": this " + run_.family +
+                        " run was trained on another corpus or rig than the one "
                         "evaluated (run vs evaluation config): ";
       for (size_t i = 0; i < problems.size(); ++i) msg += (i ? "; " : "") + problems[i];
       throw DataError(msg);

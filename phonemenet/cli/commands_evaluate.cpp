@@ -94,7 +94,8 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<evaluate_detail::EvaluateArgs>();
   ev->add_option("--config", a->config, "Experiment config (YAML)")->required();
   ev->add_option("--set", a->overrides, "Override key.path=value (repeatable)");
-  ev->add_option("--run", a->runs, "Trained run directory (repeatable): PhonemeNet (ablations included) or an audio-driven "
+  ev->add_option("--run", a->runs,
+                 "Trained run directory (repeatable): PhonemeNet (ablations included) or an audio-driven "
                  "baseline (faceformer / codetalker, by the family in run.json)");
   ev->add_option("--samples", a->samples, "Samples per utterance K for stochastic methods (default 10)");
   ev->add_option("--method", a->methods,

@@ -2,7 +2,6 @@
 // sequences or corpus takes -> MP4 + contact sheet; export/render.h).
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
-
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -148,14 +147,16 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   const bool baseline = is_baseline_stage(run_family(a.run));
   if (!a.audio.empty()) {
     if (!baseline)
-      throw DataError("synthesize: --audio drives the audio-driven baselines (faceformer / codetalker runs); " +
-                      a.run + " is not one (PhonemeNet runs take --text or --text-file)");
+      throw DataError(
+          "synthesize: --audio drives the audio-driven baselines (faceformer / codetalker runs); " + a.run +
+          " is not one (PhonemeNet runs take --text or --text-file)");
     return run_synthesize_audio(a, ctx);
   }
   if (baseline)
     throw DataError("synthesize: " + a.run + " is an audio-driven " + run_family(a.run) +
                     " run: give --audio SPEECH.wav (not --text)");
-  if (a.text.empty() && a.text_file.empty()) throw DataError("synthesize: give --text, --text-file or --audio");
+  if (a.text.empty() && a.text_file.empty())
+    throw DataError("synthesize: give --text, --text-file or --audio");
   std::vector<std::string> texts;
   if (!a.text.empty()) {
     texts.push_back(a.text);
@@ -227,13 +228,16 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
 void add_synthesize_command(CLI::App& app, Context& ctx) {
   auto args = std::make_shared<commands_synthesize_detail::SynthArgs>();
   CLI::App* synthesize = app.add_subcommand("synthesize", "Text to facial animation with a trained run");
-  synthesize->add_option("--run", args->run,
-                         "Run directory (a stage-2 `phonemenet/` folder, or a faceformer/codetalker run for --audio)")
+  synthesize
+      ->add_option(
+          "--run", args->run,
+          "Run directory (a stage-2 `phonemenet/` folder, or a faceformer/codetalker run for --audio)")
       ->required();
   auto* text = synthesize->add_option("--text", args->text, "Text to animate");
   auto* file = synthesize->add_option("--text-file", args->text_file, "One utterance per line");
   auto* audio = synthesize->add_option(
-      "--audio", args->audio, "Speech (WAV/FLAC; any rate, mixed to mono) driving a faceformer/codetalker run");
+      "--audio", args->audio,
+      "Speech (WAV/FLAC; any rate, mixed to mono) driving a faceformer/codetalker run");
   text->excludes(file);
   audio->excludes(text);
   audio->excludes(file);

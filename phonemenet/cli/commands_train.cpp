@@ -92,8 +92,9 @@ void add_train_command(CLI::App& app, Context& ctx) {
   CLI::App* train = app.add_subcommand("train", "Train stage 1 (VQ-VAE) or stage 2 (PhonemeNet)");
   auto args = std::make_shared<train_detail::TrainArgs>();
   train->add_option("--config", args->config, "Experiment config (YAML)")->required();
-  train->add_option("--stage", args->stage,
-                    "vqvae | phonemenet | faceformer | codetalker (the audio-driven baselines)")
+  train
+      ->add_option("--stage", args->stage,
+                   "vqvae | phonemenet | faceformer | codetalker (the audio-driven baselines)")
       ->required()
       ->check(CLI::IsMember({"vqvae", "phonemenet", "faceformer", "codetalker"}));
   train->add_option("--set", args->overrides, "Override key.path=value (repeatable)");

@@ -99,8 +99,7 @@ torch::Tensor decode_audio(const std::string& bytes, const std::string& name, in
                           std::to_string(got) + " (libsndfile: " + sf_strerror(f) + ")");
   torch::Tensor out = torch::empty({channels, frames}, torch::kFloat32);
   out.copy_(torch::from_blob(inter.data(), {frames, channels}, torch::kFloat32).t());
-  if (!torch::isfinite(out).all().item<bool>())
-    throw FormatError(name, 0, "audio holds NaN or Inf samples");
+  if (!torch::isfinite(out).all().item<bool>()) throw FormatError(name, 0, "audio holds NaN or Inf samples");
   if (sample_rate != nullptr) *sample_rate = info.samplerate;
   return out;
 }

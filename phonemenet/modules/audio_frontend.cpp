@@ -19,7 +19,8 @@ const std::vector<std::string>& audio_frontend_kinds() {
   return kinds;
 }
 
-torch::Tensor mel_filterbank(int64_t n_freqs, double f_min, double f_max, int64_t n_mels, int64_t sample_rate) {
+torch::Tensor mel_filterbank(int64_t n_freqs, double f_min, double f_max, int64_t n_mels,
+                             int64_t sample_rate) {
   TORCH_CHECK(n_freqs >= 2 && n_mels >= 1 && f_max > f_min && f_min >= 0, "mel_filterbank: bad sizes");
   auto hz_to_mel = [](double f) { return 2595.0 * std::log10(1.0 + f / 700.0); };
   const auto dopt = torch::TensorOptions().dtype(torch::kFloat64);
@@ -27,7 +28,7 @@ torch::Tensor mel_filterbank(int64_t n_freqs, double f_min, double f_max, int64_
   const torch::Tensor mels = torch::linspace(hz_to_mel(f_min), hz_to_mel(f_max), n_mels + 2, dopt);
   const torch::Tensor pts = 700.0 * (torch::pow(10.0, mels / 2595.0) - 1.0);  // [n_mels + 2] Hz
   const torch::Tensor diff = pts.slice(0, 1) - pts.slice(0, 0, n_mels + 1);   // [n_mels + 1]
-  const torch::Tensor slopes = pts.unsqueeze(0) - freqs.unsqueeze(1);          // [n_freqs, n_mels + 2]
+  const torch::Tensor slopes = pts.unsqueeze(0) - freqs.unsqueeze(1);         // [n_freqs, n_mels + 2]
   const torch::Tensor down = -slopes.slice(1, 0, n_mels) / diff.slice(0, 0, n_mels);
   const torch::Tensor up = slopes.slice(1, 2) / diff.slice(0, 1);
   return torch::clamp_min(torch::min(down, up), 0.0).to(torch::kFloat32);
@@ -51,7 +52,8 @@ void LogMelImpl::reset() {
   dft_real = register_buffer("dft_real", (window.unsqueeze(1) * torch::cos(angle)).to(torch::kFloat32));
   dft_imag = register_buffer("dft_imag", (-window.unsqueeze(1) * torch::sin(angle)).to(torch::kFloat32));
   const double f_max = o.f_max() > 0 ? o.f_max() : static_cast<double>(o.sample_rate()) / 2;
-  filterbank = register_buffer("filterbank", mel_filterbank(bins, o.f_min(), f_max, o.n_mels(), o.sample_rate()));
+  filterbank =
+      register_buffer("filterbank", mel_filterbank(bins, o.f_min(), f_max, o.n_mels(), o.sample_rate()));
 }
 
 torch::Tensor LogMelImpl::forward(const torch::Tensor& wave) {
@@ -61,8 +63,8 @@ torch::Tensor LogMelImpl::forward(const torch::Tensor& wave) {
   const torch::Tensor x = wave.to(torch::kFloat32).unsqueeze(1);  // [B, 1, S]
   const bool reflect = wave.size(1) > pad;
   const torch::Tensor padded = (reflect ? F::pad(x, F::PadFuncOptions({pad, pad}).mode(torch::kReflect))
-                                         : F::pad(x, F::PadFuncOptions({pad, pad}).mode(torch::kConstant)))
-                                    .squeeze(1);
+                                        : F::pad(x, F::PadFuncOptions({pad, pad}).mode(torch::kConstant)))
+                                   .squeeze(1);
   const torch::Tensor frames = padded.unfold(1, n, options.hop());  // [B, 1 + S / hop, n_fft]
   const torch::Tensor re = torch::matmul(frames, dft_real), im = torch::matmul(frames, dft_imag);
   const torch::Tensor power = re * re + im * im;  // [B, F, bins]
@@ -91,7 +93,8 @@ void AudioFrontendImpl::reset() {
   convs = register_module("convs", torch::nn::ModuleList());
   for (int64_t i = 0; i < o.conv_layers(); ++i)
     convs->push_back(torch::nn::Conv1d(
-        torch::nn::Conv1dOptions(i == 0 ? o.n_mels() : o.channels(), o.channels(), o.kernel()).padding(o.kernel() / 2)));
+        torch::nn::Conv1dOptions(i == 0 ? o.n_mels() : o.channels(), o.channels(), o.kernel())
+            .padding(o.kernel() / 2)));
 }
 
 int64_t AudioFrontendImpl::out_dim() const {

@@ -57,7 +57,8 @@ const std::vector<std::string>& audio_frontend_kinds();
 
 /// HTK mel filterbank [n_freqs, n_mels] float32 (triangles on the HTK mel scale 2595·log10(1 + f/700),
 /// no area normalisation; torchaudio's melscale_fbanks with norm=None, mel_scale="htk").
-torch::Tensor mel_filterbank(int64_t n_freqs, double f_min, double f_max, int64_t n_mels, int64_t sample_rate);
+torch::Tensor mel_filterbank(int64_t n_freqs, double f_min, double f_max, int64_t n_mels,
+                             int64_t sample_rate);
 
 /// The log-mel spectrogram alone: wave [B, S] float32 → [B, 1 + S / hop, n_mels] float32
 /// (centered frames, reflect padding of n_fft / 2; zero padding for waves shorter than that),

@@ -19,17 +19,20 @@ void CodeTalkerImpl::reset() {
   TORCH_CHECK(o.vqvae.vertices() >= 1 && o.subjects() >= 1, "codetalker: vertices and subjects must be >= 1");
   TORCH_CHECK(o.d_model() >= 2 && o.d_model() % 2 == 0 && o.heads() >= 1 && o.d_model() % o.heads() == 0,
               "codetalker: ", o.heads(), " heads do not divide the even width ", o.d_model());
-  TORCH_CHECK(o.layers() >= 1 && o.period() >= 1 && o.max_frames() >= 1, "codetalker: bad layers/period/max_frames");
+  TORCH_CHECK(o.layers() >= 1 && o.period() >= 1 && o.max_frames() >= 1,
+              "codetalker: bad layers/period/max_frames");
   frontend = register_module("frontend", AudioFrontend(o.frontend));
-  audio_feature_map = register_module("audio_feature_map", torch::nn::Linear(frontend->out_dim(), o.d_model()));
+  audio_feature_map =
+      register_module("audio_feature_map", torch::nn::Linear(frontend->out_dim(), o.d_model()));
   vertice_map = register_module("vertice_map", torch::nn::Linear(o.motion_dim(), o.d_model()));
-  learnable_style_emb = register_module("learnable_style_emb", torch::nn::Embedding(o.subjects(), o.d_model()));
+  learnable_style_emb =
+      register_module("learnable_style_emb", torch::nn::Embedding(o.subjects(), o.d_model()));
   layers = register_module("layers", torch::nn::ModuleList());
   for (int64_t i = 0; i < o.layers(); ++i)
     layers->push_back(TransformerDecoderLayer(o.d_model(), o.heads(), o.resolved_ffn(), o.dropout()));
   const int64_t code_width = o.vqvae.face_quan_num() * o.vqvae.resolved_code_dim();
-  feat_map = register_module("feat_map",
-                             torch::nn::Linear(torch::nn::LinearOptions(o.d_model(), code_width).bias(false)));
+  feat_map = register_module(
+      "feat_map", torch::nn::Linear(torch::nn::LinearOptions(o.d_model(), code_width).bias(false)));
   {
     torch::NoGradGuard no_grad;
     feat_map->weight.zero_();
@@ -43,9 +46,9 @@ void CodeTalkerImpl::load_vqvae(const VqVae& stage1) {
                   stage1->options.face_quan_num() == options.vqvae.face_quan_num() &&
                   stage1->options.resolved_code_dim() == options.vqvae.resolved_code_dim() &&
                   stage1->options.n_embed() == options.vqvae.n_embed(),
-              "codetalker load_vqvae: the stage-1 model's layout (vertices ", stage1->options.vertices(), ", F ",
-              stage1->options.face_quan_num(), ", code_dim ", stage1->options.resolved_code_dim(), ", n_embed ",
-              stage1->options.n_embed(), ") differs from this model's");
+              "codetalker load_vqvae: the stage-1 model's layout (vertices ", stage1->options.vertices(),
+              ", F ", stage1->options.face_quan_num(), ", code_dim ", stage1->options.resolved_code_dim(),
+              ", n_embed ", stage1->options.n_embed(), ") differs from this model's");
   torch::NoGradGuard no_grad;
   auto mine = autoencoder->named_parameters(true);
   for (const auto& p : stage1->named_parameters(true)) {
@@ -84,8 +87,8 @@ CodeTalkerOutput CodeTalkerImpl::forward(const torch::Tensor& wave, const torch:
   const CodeTalkerOptions& o = options;
   TORCH_CHECK(motion.dim() == 3 && motion.size(2) == o.motion_dim() && wave.dim() == 2 &&
                   wave.size(0) == motion.size(0),
-              "codetalker expects wave [B, S] and motion [B, T, ", o.motion_dim(), "], got ", wave.sizes(), " and ",
-              motion.sizes());
+              "codetalker expects wave [B, S] and motion [B, T, ", o.motion_dim(), "], got ", wave.sizes(),
+              " and ", motion.sizes());
   const int64_t batch = motion.size(0), frames = motion.size(1);
   torch::Tensor padding;
   if (frame_lengths.defined()) {
@@ -95,14 +98,16 @@ CodeTalkerOutput CodeTalkerImpl::forward(const torch::Tensor& wave, const torch:
   CodeTalkerOutput out;
   {
     torch::NoGradGuard no_grad;
-    out.feat_gt_q = autoencoder->quantize(autoencoder->encode(motion, frame_lengths), frame_lengths).z_q.detach();
+    out.feat_gt_q =
+        autoencoder->quantize(autoencoder->encode(motion, frame_lengths), frame_lengths).z_q.detach();
   }
   const torch::Tensor mem = memory(wave, frames);
   const torch::Tensor prev =
       torch::cat({torch::zeros_like(motion.slice(1, 0, 1)), motion.slice(1, 0, frames - 1)}, 1);
   torch::Tensor x = vertice_map(prev) + style(subject) +
                     periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
+  if (o.dropout() > 0 && is_training())
+    x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
   const torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
   const torch::Tensor blocked = alignment_mask(frames, frames, x.device());
   for (size_t i = 0; i < layers->size(); ++i)
@@ -114,7 +119,8 @@ CodeTalkerOutput CodeTalkerImpl::forward(const torch::Tensor& wave, const torch:
   return out;
 }
 
-torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject) {
+torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames,
+                                       const torch::Tensor& subject) {
   namespace F = torch::nn::functional;
   const CodeTalkerOptions& o = options;
   const torch::Tensor mem = memory(wave, frames);
@@ -124,22 +130,27 @@ torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames
   for (size_t i = 0; i < layers->size(); ++i)
     caches.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
   const torch::Tensor pe = periodic_positions(frames, o.d_model(), o.period(), mem.device());
-  const torch::Tensor slopes = torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
+  const torch::Tensor slopes =
+      torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(mem.device());
   torch::Tensor prev = torch::zeros({batch, o.motion_dim()}, mem.options());
   std::vector<torch::Tensor> feats;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
-    if (o.dropout() > 0 && is_training()) x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
-    const torch::Tensor steps = torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
+    if (o.dropout() > 0 && is_training())
+      x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
+    const torch::Tensor steps =
+        torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
     const torch::Tensor self_bias = -slopes.view({o.heads(), 1, 1}) * steps.view({1, 1, t + 1});
     const torch::Tensor blocked = (torch::arange(frames, lopt) != t).view({1, frames});
     for (size_t i = 0; i < layers->size(); ++i)
-      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], self_bias, blocked, torch::Tensor());
+      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], self_bias, blocked,
+                                                             torch::Tensor());
     feats.push_back(feat_map(x));  // [B, 1, F·c]
     if (t + 1 < frames) {
       const torch::Tensor prefix = torch::cat(feats, 1).reshape({batch, (t + 1) * fq, c});
-      const torch::Tensor decoded = autoencoder->decode(autoencoder->quantize(prefix, torch::Tensor()).z_q, torch::Tensor());
+      const torch::Tensor decoded =
+          autoencoder->decode(autoencoder->quantize(prefix, torch::Tensor()).z_q, torch::Tensor());
       prev = decoded.select(1, t);
     }
   }
@@ -150,9 +161,9 @@ torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames
 void CodeTalkerImpl::pretty_print(std::ostream& s) const {
   const CodeTalkerOptions& o = options;
   s << "phonemenet::CodeTalker(frontend=" << o.frontend.kind() << ", motion=" << o.motion_dim()
-    << ", subjects=" << o.subjects() << ", d=" << o.d_model() << ", layers=" << o.layers() << ", heads=" << o.heads()
-    << ", ffn=" << o.resolved_ffn() << ", period=" << o.period() << ", codes=" << o.vqvae.face_quan_num() << "x"
-    << o.vqvae.resolved_code_dim() << ")";
+    << ", subjects=" << o.subjects() << ", d=" << o.d_model() << ", layers=" << o.layers()
+    << ", heads=" << o.heads() << ", ffn=" << o.resolved_ffn() << ", period=" << o.period()
+    << ", codes=" << o.vqvae.face_quan_num() << "x" << o.vqvae.resolved_code_dim() << ")";
 }
 
 CodeTalkerLosses codetalker_loss(const CodeTalkerOutput& out, const torch::Tensor& target,

@@ -79,8 +79,8 @@ class CodeTalkerImpl : public torch::nn::Cloneable<CodeTalkerImpl> {
 
   /// Teacher-forced training forward: wave [B, S], motion [B, T, M], subject [B], frame_lengths [B]
   /// (undefined = all T).
-  CodeTalkerOutput forward(const torch::Tensor& wave, const torch::Tensor& motion, const torch::Tensor& subject,
-                           const torch::Tensor& frame_lengths);
+  CodeTalkerOutput forward(const torch::Tensor& wave, const torch::Tensor& motion,
+                           const torch::Tensor& subject, const torch::Tensor& frame_lengths);
   /// Autoregressive inference: wave [B, S], frames T, subject [B] → deltas [B, T, M].
   torch::Tensor generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject);
 

@@ -9,7 +9,8 @@
 
 namespace phonemenet {
 
-torch::Tensor masked_mse(const torch::Tensor& pred, const torch::Tensor& target, const torch::Tensor& frame_lengths) {
+torch::Tensor masked_mse(const torch::Tensor& pred, const torch::Tensor& target,
+                         const torch::Tensor& frame_lengths) {
   TORCH_CHECK(pred.sizes() == target.sizes() && pred.dim() == 3, "masked_mse: prediction ", pred.sizes(),
               " vs target ", target.sizes());
   if (!frame_lengths.defined()) return (pred - target).pow(2).mean();
@@ -24,16 +25,18 @@ FaceFormerImpl::FaceFormerImpl(FaceFormerOptions o) : options(std::move(o)) {
 
 void FaceFormerImpl::reset() {
   const FaceFormerOptions& o = options;
-  TORCH_CHECK(o.motion_dim() >= 1 && o.subjects() >= 1, "faceformer: motion_dim and subjects must be >= 1, got ",
-              o.motion_dim(), ", ", o.subjects());
+  TORCH_CHECK(o.motion_dim() >= 1 && o.subjects() >= 1,
+              "faceformer: motion_dim and subjects must be >= 1, got ", o.motion_dim(), ", ", o.subjects());
   TORCH_CHECK(o.d_model() >= 2 && o.d_model() % 2 == 0 && o.heads() >= 1 && o.d_model() % o.heads() == 0,
               "faceformer: ", o.heads(), " heads do not divide the even width ", o.d_model());
-  TORCH_CHECK(o.layers() >= 1 && o.period() >= 1 && o.max_frames() >= 1, "faceformer: bad layers/period/max_frames");
+  TORCH_CHECK(o.layers() >= 1 && o.period() >= 1 && o.max_frames() >= 1,
+              "faceformer: bad layers/period/max_frames");
   frontend = register_module("frontend", AudioFrontend(o.frontend));
-  audio_feature_map = register_module("audio_feature_map", torch::nn::Linear(frontend->out_dim(), o.d_model()));
+  audio_feature_map =
+      register_module("audio_feature_map", torch::nn::Linear(frontend->out_dim(), o.d_model()));
   vertice_map = register_module("vertice_map", torch::nn::Linear(o.motion_dim(), o.d_model()));
-  obj_vector = register_module("obj_vector",
-                               torch::nn::Linear(torch::nn::LinearOptions(o.subjects(), o.d_model()).bias(false)));
+  obj_vector = register_module(
+      "obj_vector", torch::nn::Linear(torch::nn::LinearOptions(o.subjects(), o.d_model()).bias(false)));
   layers = register_module("layers", torch::nn::ModuleList());
   for (int64_t i = 0; i < o.layers(); ++i)
     layers->push_back(TransformerDecoderLayer(o.d_model(), o.heads(), o.resolved_ffn(), o.dropout()));
@@ -65,8 +68,8 @@ torch::Tensor FaceFormerImpl::forward(const torch::Tensor& wave, const torch::Te
   const FaceFormerOptions& o = options;
   TORCH_CHECK(motion.dim() == 3 && motion.size(2) == o.motion_dim() && wave.dim() == 2 &&
                   wave.size(0) == motion.size(0),
-              "faceformer expects wave [B, S] and motion [B, T, ", o.motion_dim(), "], got ", wave.sizes(), " and ",
-              motion.sizes());
+              "faceformer expects wave [B, S] and motion [B, T, ", o.motion_dim(), "], got ", wave.sizes(),
+              " and ", motion.sizes());
   const int64_t batch = motion.size(0), frames = motion.size(1);
   const torch::Tensor mem = memory(wave, frames);
   const torch::Tensor st = style(subject);
@@ -78,9 +81,10 @@ torch::Tensor FaceFormerImpl::forward(const torch::Tensor& wave, const torch::Te
   }
   const torch::Tensor prev =
       torch::cat({torch::zeros_like(motion.slice(1, 0, 1)), motion.slice(1, 0, frames - 1)}, 1);
-  torch::Tensor x =
-      vertice_map(prev) + st + periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
+  torch::Tensor x = vertice_map(prev) + st +
+                    periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
+  if (o.dropout() > 0 && is_training())
+    x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
   const torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
   const torch::Tensor blocked = alignment_mask(frames, frames, x.device());
   for (size_t i = 0; i < layers->size(); ++i)
@@ -96,18 +100,22 @@ torch::Tensor FaceFormerImpl::rollout(const torch::Tensor& mem, const torch::Ten
   for (size_t i = 0; i < layers->size(); ++i)
     caches.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
   const torch::Tensor pe = periodic_positions(frames, o.d_model(), o.period(), mem.device());
-  const torch::Tensor slopes = torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
+  const torch::Tensor slopes =
+      torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(mem.device());
   torch::Tensor prev = torch::zeros({batch, o.motion_dim()}, mem.options());
   std::vector<torch::Tensor> outs;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
-    if (o.dropout() > 0 && is_training()) x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
-    const torch::Tensor steps = torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
+    if (o.dropout() > 0 && is_training())
+      x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
+    const torch::Tensor steps =
+        torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
     const torch::Tensor self_bias = -slopes.view({o.heads(), 1, 1}) * steps.view({1, 1, t + 1});
     const torch::Tensor blocked = (torch::arange(frames, lopt) != t).view({1, frames});
     for (size_t i = 0; i < layers->size(); ++i)
-      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], self_bias, blocked, torch::Tensor());
+      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], self_bias, blocked,
+                                                             torch::Tensor());
     const torch::Tensor out = vertice_map_r(x).squeeze(1);  // [B, M]
     outs.push_back(out);
     prev = out;
@@ -115,15 +123,16 @@ torch::Tensor FaceFormerImpl::rollout(const torch::Tensor& mem, const torch::Ten
   return torch::stack(outs, 1);
 }
 
-torch::Tensor FaceFormerImpl::generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject) {
+torch::Tensor FaceFormerImpl::generate(const torch::Tensor& wave, int64_t frames,
+                                       const torch::Tensor& subject) {
   return rollout(memory(wave, frames), style(subject), frames);
 }
 
 void FaceFormerImpl::pretty_print(std::ostream& s) const {
   const FaceFormerOptions& o = options;
   s << "phonemenet::FaceFormer(frontend=" << o.frontend.kind() << ", motion=" << o.motion_dim()
-    << ", subjects=" << o.subjects() << ", d=" << o.d_model() << ", layers=" << o.layers() << ", heads=" << o.heads()
-    << ", ffn=" << o.resolved_ffn() << ", period=" << o.period()
+    << ", subjects=" << o.subjects() << ", d=" << o.d_model() << ", layers=" << o.layers()
+    << ", heads=" << o.heads() << ", ffn=" << o.resolved_ffn() << ", period=" << o.period()
     << ", teacher_forcing=" << (o.teacher_forcing() ? "true" : "false") << ")";
 }
 

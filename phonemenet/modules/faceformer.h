@@ -32,7 +32,8 @@
 namespace phonemenet {
 
 struct FaceFormerOptions {
-  FaceFormerOptions(int64_t motion_dim = 0, int64_t subjects = 1) : motion_dim_(motion_dim), subjects_(subjects) {}
+  FaceFormerOptions(int64_t motion_dim = 0, int64_t subjects = 1)
+      : motion_dim_(motion_dim), subjects_(subjects) {}
   /// Feed-forward width: ffn, or 2·d_model when ffn is 0.
   int64_t resolved_ffn() const { return ffn_ > 0 ? ffn_ : 2 * d_model_; }
   AudioFrontendOptions frontend;
@@ -77,7 +78,8 @@ class FaceFormerImpl : public torch::nn::Cloneable<FaceFormerImpl> {
 
   FaceFormerOptions options;
   AudioFrontend frontend{nullptr};
-  torch::nn::Linear audio_feature_map{nullptr}, vertice_map{nullptr}, obj_vector{nullptr}, vertice_map_r{nullptr};
+  torch::nn::Linear audio_feature_map{nullptr}, vertice_map{nullptr}, obj_vector{nullptr},
+      vertice_map_r{nullptr};
   torch::nn::ModuleList layers{nullptr};  // TransformerDecoderLayer
 
  private:
@@ -86,6 +88,7 @@ class FaceFormerImpl : public torch::nn::Cloneable<FaceFormerImpl> {
 TORCH_MODULE(FaceFormer);
 
 /// MSE over the real frames: pred/target [B, T, M], frame_lengths [B] (undefined = all) → scalar.
-torch::Tensor masked_mse(const torch::Tensor& pred, const torch::Tensor& target, const torch::Tensor& frame_lengths);
+torch::Tensor masked_mse(const torch::Tensor& pred, const torch::Tensor& target,
+                         const torch::Tensor& frame_lengths);
 
 }  // namespace phonemenet

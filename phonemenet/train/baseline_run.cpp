@@ -85,8 +85,9 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   if (!ff) {
     vq_dir = vqvae_run_dir(cfg);
     if (!fs::is_directory(vq_dir))
-      throw DataError(vq_dir + ": stage-1 run directory not found (CodeTalker uses the stage-1 VQ-VAE of "
-                               "PhonemeNet: train it with --stage vqvae, or set model.vqvae_run)");
+      throw DataError(vq_dir +
+                      ": stage-1 run directory not found (CodeTalker uses the stage-1 VQ-VAE of "
+                      "PhonemeNet: train it with --stage vqvae, or set model.vqvae_run)");
     vq_dir = resolve_stage_dir(vq_dir, "vqvae");
   }
 
@@ -103,7 +104,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   CorpusDataset train(corpus, Split::kTrain, rig, tokenizer);
   CorpusDataset val(corpus, Split::kVal, rig, tokenizer);
 
-  ChunkAudio audio = load_chunk_audio(*corpus, cfg.data, {Split::kTrain, Split::kVal}, cfg.data.frame_tolerance);
+  ChunkAudio audio =
+      load_chunk_audio(*corpus, cfg.data, {Split::kTrain, Split::kVal}, cfg.data.frame_tolerance);
   for (const auto& c : audio.conversions) spdlog::info("{}: audio {}", o.stage, c);
   nlohmann::json missing = nlohmann::json::array();
   for (const auto& m : audio.missing) {
@@ -114,7 +116,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   const int64_t train_total = static_cast<int64_t>(train.size().value());
   const int64_t skipped = train.attach_audio(per_sample) + val.attach_audio(per_sample);
   if (skipped > 0)
-    spdlog::warn("{}: {} chunk(s) of {} utterance(s) without audio skipped", o.stage, skipped, audio.missing.size());
+    spdlog::warn("{}: {} chunk(s) of {} utterance(s) without audio skipped", o.stage, skipped,
+                 audio.missing.size());
   if (train.size().value() == 0)
     throw DataError(cfg.data.root + ": zero training chunks with audio (" + std::to_string(train_total) +
                     " training chunks, " + std::to_string(audio.missing.size()) +
@@ -138,14 +141,16 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
                          {"audio_skipped_chunks", skipped},
                          {"audio_missing", missing}};
   nlohmann::json subjects = nlohmann::json::array();
-  for (size_t i = 0; i < corpus->subjects.size(); ++i) subjects.push_back({{"id", i}, {"name", corpus->subjects[i]}});
+  for (size_t i = 0; i < corpus->subjects.size(); ++i)
+    subjects.push_back({{"id", i}, {"name", corpus->subjects[i]}});
   info["subjects"] = subjects;
   const auto n_subjects = static_cast<int64_t>(corpus->subjects.size());
 
   fs::create_directories(dir);
   if (log_file) add_log_file(dir + "/train.log");
-  spdlog::info("train {}: {} -> {} ({} training chunks with audio, {} vertices, {} subjects, front end {})", o.stage,
-               cfg.data.root, dir, train.size().value(), vertices, n_subjects, cfg.model.frontend.kind());
+  spdlog::info("train {}: {} -> {} ({} training chunks with audio, {} vertices, {} subjects, front end {})",
+               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects,
+               cfg.model.frontend.kind());
 
   TrainerOptions to;
   to.train = tc;
@@ -170,12 +175,13 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   VqVae vq = load_vqvae_run(vq_dir, &vq_cfg, &vq_info);
   std::string problems;
   if (vq_info.value("vertices", nlohmann::json()) != info["vertices"])
-    problems += " vertices " + vq_info.value("vertices", nlohmann::json()).dump() + " vs " + info["vertices"].dump();
+    problems +=
+        " vertices " + vq_info.value("vertices", nlohmann::json()).dump() + " vs " + info["vertices"].dump();
   if (vq_info.value("rig", nlohmann::json()) != info["rig"])
     problems += " rig " + vq_info.value("rig", nlohmann::json()).dump() + " vs " + info["rig"].dump();
   if (!problems.empty())
-    throw DataError(vq_dir + ": the stage-1 run does not fit this corpus (stage-1 run vs this config):" + problems +
-                    " (model.vqvae_run)");
+    throw DataError(vq_dir + ": the stage-1 run does not fit this corpus (stage-1 run vs this config):" +
+                    problems + " (model.vqvae_run)");
   info["vqvae_run"] = vq_dir;
   info["vqvae_config"] = vq_cfg.resolved_yaml;
   to.run_info = info;
@@ -204,12 +210,14 @@ std::string run_family(const std::string& dir) {
   return "";
 }
 
-LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& device, const std::string& which) {
+LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& device,
+                                    const std::string& which) {
   LoadedBaselineRun run;
   run.family = run_family(dir);
   if (!is_baseline_stage(run.family))
-    throw DataError(dir + ": no faceformer or codetalker run here (run.json with stage 'faceformer' or "
-                          "'codetalker', in the folder or in DIR/faceformer, DIR/codetalker)");
+    throw DataError(dir +
+                    ": no faceformer or codetalker run here (run.json with stage 'faceformer' or "
+                    "'codetalker', in the folder or in DIR/faceformer, DIR/codetalker)");
   run.dir = resolve_stage_dir(dir, run.family);
   run.info = baseline_run_detail::read_json(run.dir + "/run.json");
   {
@@ -256,7 +264,8 @@ torch::Tensor LoadedBaselineRun::predict(const torch::Tensor& wave, int64_t fram
   torch::NoGradGuard ng;
   const torch::Tensor w = wave.to(device, torch::kFloat).unsqueeze(0);
   const torch::Tensor s = torch::tensor({subject}, torch::kInt64).to(device);
-  const torch::Tensor d = faceformer ? faceformer->generate(w, frames, s) : codetalker->generate(w, frames, s);
+  const torch::Tensor d =
+      faceformer ? faceformer->generate(w, frames, s) : codetalker->generate(w, frames, s);
   return d[0].to(torch::kCPU, torch::kFloat).contiguous();
 }
 

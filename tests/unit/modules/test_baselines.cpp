@@ -79,7 +79,8 @@ TEST(FaceFormer, ZeroInitThenCausalAndAligned) {
   const torch::Tensor motion = torch::randn({1, 15, 12});
   const torch::Tensor subj = torch::tensor({1}, torch::kLong);
   torch::NoGradGuard ng;
-  EXPECT_EQ(m->forward(wave, motion, subj, torch::Tensor()).abs().max().item<double>(), 0.0);  // zero-init head
+  EXPECT_EQ(m->forward(wave, motion, subj, torch::Tensor()).abs().max().item<double>(),
+            0.0);  // zero-init head
   randomize_head(m->vertice_map_r);
   const torch::Tensor y = m->forward(wave, motion, subj, torch::Tensor());
   ASSERT_EQ(y.sizes(), motion.sizes());
@@ -139,7 +140,8 @@ TEST(FaceFormer, TinyTrainLossFalls) {
   for (int step = 0; step < 60; ++step) {
     const ToyData& d = data[static_cast<size_t>(step) % data.size()];
     opt.zero_grad();
-    const torch::Tensor loss = masked_mse(m->forward(d.wave, d.motion, subj, torch::Tensor()), d.motion, torch::Tensor());
+    const torch::Tensor loss =
+        masked_mse(m->forward(d.wave, d.motion, subj, torch::Tensor()), d.motion, torch::Tensor());
     loss.backward();
     opt.step();
     if (step < 4) first += loss.item<double>() / 4;
@@ -156,11 +158,13 @@ TEST(FaceFormer, AutoregressiveTrainingHasGradients) {
   m->train();
   randomize_head(m->vertice_map_r);
   const ToyData d = toy(8, 1, 12);
-  const torch::Tensor loss = masked_mse(m->forward(d.wave, d.motion, torch::tensor({0}, torch::kLong), torch::Tensor()),
-                                        d.motion, torch::Tensor());
+  const torch::Tensor loss =
+      masked_mse(m->forward(d.wave, d.motion, torch::tensor({0}, torch::kLong), torch::Tensor()), d.motion,
+                 torch::Tensor());
   loss.backward();
   EXPECT_GT(m->vertice_map->weight.grad().abs().sum().item<double>(), 0.0);  // through the rollout
-  EXPECT_GT(m->frontend->convs[0]->as<torch::nn::Conv1dImpl>()->weight.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_GT(m->frontend->convs[0]->as<torch::nn::Conv1dImpl>()->weight.grad().abs().sum().item<double>(),
+            0.0);
 }
 
 CodeTalkerOptions tiny_ct() {
@@ -180,7 +184,8 @@ TEST(CodeTalker, ShapesFrozenStageOneAndLoss) {
   EXPECT_FALSE(m->autoencoder->is_training());
   for (const auto& p : m->autoencoder->parameters()) EXPECT_FALSE(p.requires_grad());
   const ToyData d = toy(10, 2, 12);
-  const CodeTalkerOutput out = m->forward(d.wave, d.motion, torch::tensor({1}, torch::kLong), torch::Tensor());
+  const CodeTalkerOutput out =
+      m->forward(d.wave, d.motion, torch::tensor({1}, torch::kLong), torch::Tensor());
   EXPECT_EQ(out.deltas.sizes(), d.motion.sizes());
   EXPECT_EQ(out.feat_pred.sizes(), (std::vector<int64_t>{1, 40, 4}));
   EXPECT_EQ(out.feat_gt_q.sizes(), out.feat_pred.sizes());
@@ -188,7 +193,8 @@ TEST(CodeTalker, ShapesFrozenStageOneAndLoss) {
   const CodeTalkerLosses l = codetalker_loss(out, d.motion, torch::Tensor(), m->options);
   EXPECT_NEAR(l.total.item<double>(), l.motion.item<double>() + l.reg.item<double>(), 1e-6);
   // The stage-1 weights were copied.
-  EXPECT_TRUE(torch::equal(m->autoencoder->quantize_->embedding->weight, stage1->quantize_->embedding->weight));
+  EXPECT_TRUE(
+      torch::equal(m->autoencoder->quantize_->embedding->weight, stage1->quantize_->embedding->weight));
   m->eval();
   torch::NoGradGuard ng;
   EXPECT_EQ(m->generate(d.wave, 10, torch::tensor({0}, torch::kLong)).sizes(), d.motion.sizes());
@@ -208,7 +214,8 @@ TEST(CodeTalker, TinyTrainLossFalls) {
   for (int step = 0; step < 60; ++step) {
     const ToyData& d = data[static_cast<size_t>(step) % data.size()];
     opt.zero_grad();
-    const CodeTalkerOutput out = m->forward(d.wave, d.motion, torch::tensor({0}, torch::kLong), torch::Tensor());
+    const CodeTalkerOutput out =
+        m->forward(d.wave, d.motion, torch::tensor({0}, torch::kLong), torch::Tensor());
     const torch::Tensor loss = codetalker_loss(out, d.motion, torch::Tensor(), m->options).total;
     loss.backward();
     opt.step();

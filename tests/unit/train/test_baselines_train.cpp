@@ -1,0 +1,177 @@
+// The audio-driven baselines end to end on a tiny synthetic corpus: chunk audio aligned with the
+// frames, takes without audio skipped with a count, the WAV/motion length-mismatch error, a few
+// training steps of each stage through `train_experiment` (loss falls), and loading the run back.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "datasets/cache.h"
+#include "datasets/corpus_audio.h"
+#include "datasets/synthetic/corpus_writer.h"
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/config.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/formats/audio_input.h"
+#include "phonemenet/formats/wav.h"
+#include "phonemenet/train/baseline_run.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// A 2-subject, 4-sentence corpus (written once per test binary run).
+const std::string& tiny_corpus() {
+  static const std::string dir = [] {
+    const std::string d =
+        (fs::temp_directory_path() / ("pn_audio_corpus_" + std::to_string(::getpid()))).string();
+    SynthOptions o;
+    o.out = d;
+    o.subjects = 2;
+    o.sentences = 4;
+    o.held_out_fraction = 0.5;
+    o.progress = false;
+    synthesize_corpus(o);
+    return d;
+  }();
+  return dir;
+}
+
+ExperimentConfig tiny_config(const std::string& run_dir, const std::string& corpus) {
+  const std::string yaml = R"(
+data: {root: )" + corpus + R"(, format: arkit, rig: procedural, max_frames: 60}
+model:
+  mode: multi
+  text_encoder: {d_model: 16, layers: 1, heads: 2, ffn: 32}
+  vqvae: {hidden: 16, layers: 1, heads: 2, mlp: 32, face_quan_num: 2, n_embed: 16, dropout: 0.0}
+  frontend: {channels: 16, conv_layers: 1, dropout: 0.0}
+  faceformer: {d_model: 16, layers: 1, heads: 4, dropout: 0.0}
+  codetalker: {d_model: 16, layers: 1, heads: 4, dropout: 0.0}
+train:
+  vqvae: {epochs: 2, lr: 1.0e-3, schedule: constant, val_every: 1}
+  faceformer: {epochs: 4, lr: 3.0e-3, val_every: 4, log_every: 1}
+  codetalker: {epochs: 4, lr: 3.0e-3, val_every: 4, log_every: 1}
+run: {dir: )" + run_dir + R"(, seed: 0, threads: 1}
+)";
+  return experiment_from_source(load_config_string(yaml, "tiny.yaml"));
+}
+
+/// Mean training loss of every epoch (metrics.jsonl "epoch" lines).
+std::vector<double> epoch_losses(const std::string& stage_dir) {
+  std::vector<double> out;
+  std::ifstream in(stage_dir + "/metrics.jsonl");
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto j = nlohmann::json::parse(line);
+    if (j.value("kind", "") == "epoch") out.push_back(j.at("train").at("loss").get<double>());
+  }
+  return out;
+}
+
+TEST(BaselineAudio, ChunksConcatenateToTheUtteranceAudio) {
+  test::TempDir run("ba_chunks");
+  const ExperimentConfig cfg = tiny_config(run.path().string(), tiny_corpus());
+  const PreparedCorpus corpus = prepare_corpus(cfg.data, corpus_cache_path(cfg.data, cfg.run.dir)).corpus;
+  const ChunkAudio a = load_chunk_audio(corpus, cfg.data, {Split::kTrain, Split::kVal, Split::kTest}, 3);
+  EXPECT_TRUE(a.missing.empty());
+  ASSERT_GT(a.utterances, 0);
+  // Each chunk holds T · 16000 / 30 samples (± 1), and the chunks of the first utterance concatenate to
+  // its whole (normalised, resampled) file.
+  const std::string first = corpus.samples[0].utterance;
+  std::vector<torch::Tensor> parts;
+  for (size_t i = 0; i < corpus.samples.size(); ++i) {
+    ASSERT_TRUE(a.samples[i].defined());
+    EXPECT_NEAR(static_cast<double>(a.samples[i].size(0)), corpus.samples[i].num_frames() * 16000.0 / 30,
+                1.0);
+    if (corpus.samples[i].utterance == first) parts.push_back(a.samples[i]);
+  }
+  const std::string wav = tiny_corpus() + "/subjects/" + first.substr(0, first.find('/')) + "/" +
+                          first.substr(first.find('/') + 1) + ".wav";
+  const SpeechAudio whole = load_speech(wav);
+  const torch::Tensor cat = torch::cat(parts);
+  const int64_t n = std::min(cat.size(0), whole.samples.size(0));
+  EXPECT_LT((cat.slice(0, 0, n) - whole.samples.slice(0, 0, n)).abs().max().item<double>(), 1e-6);
+}
+
+TEST(BaselineAudio, LengthMismatchNamesTheUtteranceAndBothLengths) {
+  test::TempDir copy("ba_mismatch");
+  fs::copy(tiny_corpus(), copy.path(), fs::copy_options::recursive);
+  const std::string wav = (copy.path() / "subjects" / "S01" / "sent_0001.wav").string();
+  Audio a = read_wav(wav);
+  a.samples = a.samples.narrow(1, 0, a.samples.size(1) / 2);  // half the speech
+  write_wav(wav, a);
+  const ExperimentConfig cfg = tiny_config((copy.path() / "run").string(), copy.path().string());
+  const PreparedCorpus corpus = prepare_corpus(cfg.data, corpus_cache_path(cfg.data, cfg.run.dir)).corpus;
+  try {
+    load_chunk_audio(corpus, cfg.data, {Split::kTrain, Split::kVal, Split::kTest}, 3);
+    ADD_FAILURE() << "expected a DataError";
+  } catch (const DataError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("S01/sent_0001"), std::string::npos) << m;
+    EXPECT_NE(m.find("the audio lasts"), std::string::npos) << m;
+    EXPECT_NE(m.find("but the motion has"), std::string::npos) << m;
+    EXPECT_EQ(m.find("S02/"), std::string::npos) << m;  // only the bad one is listed
+  }
+}
+
+TEST(BaselineAudio, TakeWithoutAudioIsListedAndSkipped) {
+  test::TempDir copy("ba_missing");
+  fs::copy(tiny_corpus(), copy.path(), fs::copy_options::recursive);
+  fs::remove(copy.path() / "subjects" / "S02" / "sent_0001.wav");
+  const ExperimentConfig cfg = tiny_config((copy.path() / "run").string(), copy.path().string());
+  const PreparedCorpus corpus = prepare_corpus(cfg.data, corpus_cache_path(cfg.data, cfg.run.dir)).corpus;
+  const ChunkAudio a = load_chunk_audio(corpus, cfg.data, {Split::kTrain, Split::kVal, Split::kTest}, 3);
+  ASSERT_EQ(a.missing.size(), 1u);
+  EXPECT_NE(a.missing[0].reason.find("S02/sent_0001"), std::string::npos) << a.missing[0].reason;
+  int64_t without = 0;
+  for (size_t i = 0; i < corpus.samples.size(); ++i) {
+    const bool bad = corpus.samples[i].utterance == "S02/sent_0001";
+    EXPECT_EQ(a.samples[i].defined(), !bad);
+    without += bad;
+  }
+  EXPECT_GT(without, 0);
+}
+
+TEST(BaselineTrain, FaceFormerAndCodeTalkerTrainAndLoadBack) {
+  test::TempDir run("ba_train");
+  const ExperimentConfig cfg = tiny_config(run.path().string(), tiny_corpus());
+  TrainRunOptions o;
+  o.progress = false;
+  o.handle_signals = false;
+  o.stage = "faceformer";
+  const TrainResult ff = train_experiment(cfg, o, false);
+  EXPECT_GT(ff.steps, 0);
+  const auto ff_losses = epoch_losses(run.file("faceformer"));
+  ASSERT_EQ(ff_losses.size(), 4u);
+  EXPECT_LT(ff_losses.back(), 0.7 * ff_losses.front()) << ff_losses.front() << " -> " << ff_losses.back();
+
+  EXPECT_EQ(run_family(run.path().string()), "faceformer");
+  const LoadedBaselineRun loaded = load_baseline_run(run.path().string());
+  EXPECT_EQ(loaded.family, "faceformer");
+  EXPECT_EQ(loaded.subjects.size(), 2u);
+  const torch::Tensor d = loaded.predict(torch::randn({16000}), 30, 1);
+  EXPECT_EQ(d.sizes(), (std::vector<int64_t>{30, 3 * loaded.vertices}));
+  PN_EXPECT_THROW_WITH(loaded.subject_row("S99"), DataError, "S01, S02");
+
+  // CodeTalker needs its stage-1 run first.
+  o.stage = "codetalker";
+  PN_EXPECT_THROW_WITH(train_experiment(cfg, o, false), DataError, "stage-1 run directory not found");
+  o.stage = "vqvae";
+  train_experiment(cfg, o, false);
+  o.stage = "codetalker";
+  const TrainResult ct = train_experiment(cfg, o, false);
+  EXPECT_GT(ct.steps, 0);
+  const auto ct_losses = epoch_losses(run.file("codetalker"));
+  ASSERT_EQ(ct_losses.size(), 4u);
+  EXPECT_LT(ct_losses.back(), ct_losses.front()) << ct_losses.front() << " -> " << ct_losses.back();
+  const LoadedBaselineRun ct_run = load_baseline_run(run.file("codetalker"));
+  EXPECT_EQ(ct_run.family, "codetalker");
+  EXPECT_EQ(ct_run.predict(torch::randn({8000}), 15, 0).size(0), 15);
+}
+
+}  // namespace
+}  // namespace phonemenet
