@@ -47,23 +47,6 @@ int64_t CorpusDataset::motion_dim() const {
   return 0;
 }
 
-int64_t CorpusDataset::attach_audio(std::shared_ptr<const std::vector<torch::Tensor>> audio) {
-  TORCH_CHECK(audio && audio->size() == corpus_->samples.size(),
-              "attach_audio: expected one entry per corpus sample");
-  std::vector<int64_t> members;
-  std::vector<std::vector<int64_t>> ids;
-  for (size_t k = 0; k < members_.size(); ++k) {
-    if (!(*audio)[static_cast<size_t>(members_[k])].defined()) continue;
-    members.push_back(members_[k]);
-    ids.push_back(std::move(phone_ids_[k]));
-  }
-  const auto dropped = static_cast<int64_t>(members_.size() - members.size());
-  members_ = std::move(members);
-  phone_ids_ = std::move(ids);
-  audio_ = std::move(audio);
-  return dropped;
-}
-
 CorpusBatch CorpusDataset::get_batch(std::vector<size_t> indices) {
   TORCH_CHECK(!indices.empty(), "CorpusDataset: empty batch request");
   const int64_t B = static_cast<int64_t>(indices.size());
@@ -107,17 +90,6 @@ CorpusBatch CorpusDataset::get_batch(std::vector<size_t> indices) {
     padded[k].narrow(0, 0, m.size(0)).copy_(m);
   }
   b.motion = expand_ ? rig_->deltas(padded.view({B * T, D})).view({B, T, -1}) : padded;
-  if (audio_) {
-    int64_t A = 1;
-    for (int64_t i : b.indices) A = std::max<int64_t>(A, (*audio_)[static_cast<size_t>(i)].size(0));
-    b.audio = torch::zeros({B, A}, torch::kFloat);
-    b.audio_lengths = torch::empty({B}, i64);
-    for (int64_t k = 0; k < B; ++k) {
-      const torch::Tensor& a = (*audio_)[static_cast<size_t>(b.indices[static_cast<size_t>(k)])];
-      b.audio[k].narrow(0, 0, a.size(0)).copy_(a);
-      b.audio_lengths[k] = a.size(0);
-    }
-  }
   return b;
 }
 

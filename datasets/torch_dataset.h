@@ -37,10 +37,6 @@ struct CorpusBatch {
                                  ///< ARKit weights [.., 52] when the dataset has no rig)
   torch::Tensor frame_mask;      ///< [B, T] bool, true on real frames
   torch::Tensor frame_lengths;   ///< [B] int64 frames per sample
-  /// [B, A] float32 speech of each chunk at 16 kHz (normalised per utterance), 0 past each row's
-  /// samples; undefined unless the dataset has audio attached (attach_audio).
-  torch::Tensor audio;
-  torch::Tensor audio_lengths;  ///< [B] int64 samples per row (undefined without audio)
 };
 
 /// One split of a prepared corpus as a torch BatchDataset. Copies are cheap (shared pointers) and
@@ -75,10 +71,6 @@ class CorpusDataset
   /// Motion dimension D of batches.
   int64_t motion_dim() const;
 
-  /// Attaches the speech of every chunk (indexed by corpus sample, datasets/corpus_audio.h): batches
-  /// then carry `audio`. Members without audio are dropped; returns how many were.
-  int64_t attach_audio(std::shared_ptr<const std::vector<torch::Tensor>> audio);
-
  private:
   std::shared_ptr<const PreparedCorpus> corpus_;
   std::shared_ptr<const BlendshapeRig> rig_;
@@ -86,7 +78,6 @@ class CorpusDataset
   std::vector<std::vector<int64_t>> phone_ids_;  // per member
   int64_t pad_id_ = 0;
   bool expand_ = false;
-  std::shared_ptr<const std::vector<torch::Tensor>> audio_;  // per corpus sample, or null
 };
 
 /// Order of `n` items in `epoch`: a permutation from a generator seeded by (seed, epoch) alone

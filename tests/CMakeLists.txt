@@ -33,7 +33,7 @@ function(phonemenet_add_test name)
                        TIMEOUT 900)
 endfunction()
 
-foreach(area core formats text datasets modules train evaluation)
+foreach(area core formats text datasets modules train evaluation baselines)
   set(PHONEMENET_TEST_SOURCES)
   set(PHONEMENET_TEST_LIBS)
   include(unit/${area}/sources.cmake)

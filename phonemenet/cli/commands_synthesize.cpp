@@ -21,6 +21,7 @@
 #include "phonemenet/export/image.h"
 #include "phonemenet/export/render.h"
 #include "phonemenet/formats/audio_input.h"
+#include "phonemenet/formats/wav.h"
 #include "phonemenet/infer/synthesize.h"
 #include "phonemenet/train/baseline_run.h"
 #include "phonemenet/train/run_loader.h"
@@ -104,6 +105,11 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
     find_ffmpeg();
     check_osmesa_available();
   }
+  // The exporters synthesise speech from a phone timing; here the speech is the input recording,
+  // written as speech.wav by this command instead.
+  const auto wav_it = std::find(eo.formats.begin(), eo.formats.end(), "wav");
+  const bool want_wav = wav_it != eo.formats.end();
+  if (want_wav) eo.formats.erase(wav_it);
   RunConfig rc;
   rc.threads = ctx.threads;
   rc.seed = static_cast<int64_t>(a.seed);
@@ -120,10 +126,16 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   AnimationExport anim;
   anim.deltas = deltas;
   anim.label = run.family + (run.subjects.empty() ? "" : " " + run.subjects[static_cast<size_t>(subject)]);
-  const SpeechAudio raw = load_speech(a.audio, kSpeechSampleRate, false);  // the speech as heard
-  anim.speech.samples = raw.samples.unsqueeze(0);
-  anim.speech.sample_rate = kSpeechSampleRate;
-  const ExportReport rep = export_animation(a.out, *run.rig, anim, eo);
+  ExportReport rep = export_animation(a.out, *run.rig, anim, eo);
+  if (want_wav) {
+    const SpeechAudio raw = load_speech(a.audio, kSpeechSampleRate, false);  // the speech as heard
+    Audio out_audio;
+    out_audio.samples = raw.samples.unsqueeze(0);
+    out_audio.sample_rate = kSpeechSampleRate;
+    const std::string wav = (std::filesystem::path(a.out) / "speech.wav").string();
+    write_wav(wav, out_audio);
+    rep.files.push_back(wav);
+  }
   const double seconds = static_cast<double>(frames) / run.fps;
   nlohmann::json out = {{"run", run.dir},
                         {"family", run.family},

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <string>
 
+#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -146,84 +147,6 @@ ModulationSection modulation_from(ConfigReader& r) {
   return c;
 }
 
-AudioFrontendOptions audio_frontend_from(ConfigReader& r) {
-  using namespace model_config_detail;  // NOLINT: function scope
-  AudioFrontendOptions o;
-  o.kind(r.choice("kind", o.kind(), audio_frontend_kinds()));
-  o.n_fft(positive(r, "n_fft", o.n_fft(), 2));
-  o.hop(positive(r, "hop", o.hop()));
-  o.n_mels(positive(r, "n_mels", o.n_mels()));
-  o.f_min(non_negative(r, "f_min", o.f_min()));
-  o.f_max(non_negative(r, "f_max", o.f_max()));
-  if (o.f_max() > 0 && o.f_max() <= o.f_min())
-    r.fail("f_max", "expected 0 (Nyquist) or a frequency above f_min " + std::to_string(o.f_min()));
-  if (o.f_max() > o.sample_rate() / 2.0)
-    r.fail("f_max", "expected at most the Nyquist frequency " + std::to_string(o.sample_rate() / 2));
-  o.channels(positive(r, "channels", o.channels()));
-  o.conv_layers(positive(r, "conv_layers", o.conv_layers()));
-  o.kernel(positive(r, "kernel", o.kernel()));
-  if (o.kernel() % 2 == 0) r.fail("kernel", "expected an odd kernel size, got " + std::to_string(o.kernel()));
-  o.dropout(probability(r, "dropout", o.dropout()));
-  r.finish();
-  return o;
-}
-
-FaceFormerOptions faceformer_from(ConfigReader& r) {
-  using namespace model_config_detail;  // NOLINT: function scope
-  FaceFormerOptions o;
-  const std::string preset = r.choice("preset", "none", {"none", "vocaset", "biwi"});
-  if (preset == "vocaset") o.d_model(64).period(30);
-  if (preset == "biwi") o.d_model(128).period(25);
-  o.d_model(positive(r, "d_model", o.d_model(), 2));
-  if (o.d_model() % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(o.d_model()));
-  o.layers(positive(r, "layers", o.layers()));
-  o.heads(positive(r, "heads", o.heads()));
-  divides(r, "heads", o.heads(), o.d_model(), "d_model");
-  o.ffn(positive(r, "ffn", o.ffn(), 0));
-  o.dropout(probability(r, "dropout", o.dropout()));
-  o.period(positive(r, "period", o.period()));
-  o.max_frames(positive(r, "max_frames", o.max_frames()));
-  o.teacher_forcing(r.get<bool>("teacher_forcing", o.teacher_forcing()));
-  r.finish();
-  return o;
-}
-
-CodeTalkerOptions codetalker_from(ConfigReader& r) {
-  using namespace model_config_detail;  // NOLINT: function scope
-  CodeTalkerOptions o;
-  const std::string preset = r.choice("preset", "none", {"none", "vocaset", "biwi"});
-  if (preset == "vocaset") o.d_model(1024).layers(6).period(30);
-  if (preset == "biwi") o.d_model(1024).layers(12).period(25);
-  o.d_model(positive(r, "d_model", o.d_model(), 2));
-  if (o.d_model() % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(o.d_model()));
-  o.layers(positive(r, "layers", o.layers()));
-  o.heads(positive(r, "heads", o.heads()));
-  divides(r, "heads", o.heads(), o.d_model(), "d_model");
-  o.ffn(positive(r, "ffn", o.ffn(), 0));
-  o.dropout(probability(r, "dropout", o.dropout()));
-  o.period(positive(r, "period", o.period()));
-  o.max_frames(positive(r, "max_frames", o.max_frames()));
-  o.motion_weight(non_negative(r, "motion_weight", o.motion_weight()));
-  o.reg_weight(non_negative(r, "reg_weight", o.reg_weight()));
-  r.finish();
-  return o;
-}
-
-FaceFormerOptions faceformer_options(const ModelConfig& c, int64_t motion_dim, int64_t subjects) {
-  FaceFormerOptions o = c.faceformer;
-  o.frontend = c.frontend;
-  o.motion_dim(motion_dim).subjects(std::max<int64_t>(subjects, 1));
-  return o;
-}
-
-CodeTalkerOptions codetalker_options(const ModelConfig& c, const VqVaeOptions& stage1, int64_t subjects) {
-  CodeTalkerOptions o = c.codetalker;
-  o.frontend = c.frontend;
-  o.vqvae = stage1;
-  o.subjects(std::max<int64_t>(subjects, 1));
-  return o;
-}
-
 VqVaeOptions vqvae_options(const ModelConfig& config, int64_t vertices) {
   VqVaeOptions o = config.vqvae.options;
   if (o.vertices() != 0 && o.vertices() != vertices)
@@ -274,16 +197,18 @@ ModelConfig model_config_from(ConfigReader& r) {
     c.modulation = modulation_from(s);
   }
   {
+    // The audio-driven baselines' sections (config/baseline_config.h): checked strictly here, read
+    // into their options from the resolved YAML by baseline_config().
     ConfigReader s = r.section("frontend");
-    c.frontend = audio_frontend_from(s);
+    audio_frontend_from(s);
   }
   {
     ConfigReader s = r.section("faceformer");
-    c.faceformer = faceformer_from(s);
+    faceformer_from(s);
   }
   {
     ConfigReader s = r.section("codetalker");
-    c.codetalker = codetalker_from(s);
+    codetalker_from(s);
   }
   c.mode = parse_subject_mode(r.choice("mode", "single", {"single", "multi"}));
   c.use_vq_prior = r.get<bool>("use_vq_prior", c.use_vq_prior);

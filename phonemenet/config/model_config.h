@@ -5,10 +5,7 @@
 #include <string>
 
 #include "phonemenet/core/config.h"
-#include "phonemenet/modules/audio_frontend.h"
-#include "phonemenet/modules/codetalker.h"
 #include "phonemenet/modules/duration_adapter.h"
-#include "phonemenet/modules/faceformer.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/modules/text_encoder.h"
 #include "phonemenet/text/tokenizer.h"
@@ -37,19 +34,6 @@ struct ModulationSection {
   ModulationOptions options;
 };
 
-/// `model.faceformer:` the FaceFormer baseline (modules/faceformer.h). Keys: preset (none | vocaset |
-/// biwi: the reference's sizes as defaults for the other keys), d_model layers heads ffn dropout period
-/// max_frames teacher_forcing. motion_dim and subjects come from the data; the front end from
-/// model.frontend.
-FaceFormerOptions faceformer_from(ConfigReader& reader);
-/// `model.codetalker:` CodeTalker stage 2 (modules/codetalker.h). Keys: preset (none | vocaset | biwi),
-/// d_model layers heads ffn dropout period max_frames motion_weight reg_weight. The VQ-VAE comes from
-/// the stage-1 run (model.vqvae_run).
-CodeTalkerOptions codetalker_from(ConfigReader& reader);
-/// `model.frontend:` the audio front end (modules/audio_frontend.h). Keys: kind (logmel) n_fft hop
-/// n_mels f_min f_max channels conv_layers kernel dropout.
-AudioFrontendOptions audio_frontend_from(ConfigReader& reader);
-
 /// `model:` every model section, plus the top-level keys `mode` (single|multi), `use_vq_prior`,
 /// `kl_weight`, `feature_weight`, `reduction` (frame_sum|element_mean).
 struct ModelConfig {
@@ -58,9 +42,6 @@ struct ModelConfig {
   VqVaeSection vqvae;               ///< model.vqvae
   AlignerOptions aligner;           ///< model.aligner {d_model layers heads ffn dropout period max_frames}
   ModulationSection modulation;     ///< model.modulation
-  AudioFrontendOptions frontend;    ///< model.frontend (audio-driven baselines)
-  FaceFormerOptions faceformer;     ///< model.faceformer
-  CodeTalkerOptions codetalker;     ///< model.codetalker
   SubjectMode mode = SubjectMode::kSingle;
   bool use_vq_prior = true;
   double kl_weight = 0.001;
@@ -74,11 +55,6 @@ struct ModelConfig {
 PhonemeNetOptions phonemenet_options(const ModelConfig& config, int64_t vertices, int64_t subjects);
 /// The stage-1 options alone (same vertex rule).
 VqVaeOptions vqvae_options(const ModelConfig& config, int64_t vertices);
-
-/// Options of the audio-driven baselines from a model config and the data (`motion_dim` = V·3,
-/// `subjects` rows of the style table; CodeTalker's vqvae comes from its stage-1 run).
-FaceFormerOptions faceformer_options(const ModelConfig& config, int64_t motion_dim, int64_t subjects);
-CodeTalkerOptions codetalker_options(const ModelConfig& config, const VqVaeOptions& stage1, int64_t subjects);
 
 /// Converters, one per family (each calls reader.finish()).
 ModelConfig model_config_from(ConfigReader& reader);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -28,16 +29,6 @@ StageTrainConfig default_phonemenet_train_config() {
   c.schedule = "cosine";
   c.warmup_steps = 1000;
   c.clip = 1.0;
-  c.val_every = 10;
-  return c;
-}
-
-StageTrainConfig default_baseline_train_config() {
-  StageTrainConfig c;
-  c.epochs = 100;
-  c.optimizer = "adam";
-  c.lr = 1e-4;
-  c.schedule = "constant";
   c.val_every = 10;
   return c;
 }
@@ -107,9 +98,9 @@ TrainConfig train_config_from(ConfigReader& r) {
     c.phonemenet = stage_train_config_from(s, default_phonemenet_train_config(), "phonemenet");
   }
   for (const char* stage : {"faceformer", "codetalker"}) {
+    // The audio-driven baselines (config/baseline_config.h): checked here, read by baseline_config().
     ConfigReader s = r.section(stage);
-    (std::string(stage) == "faceformer" ? c.faceformer : c.codetalker) =
-        stage_train_config_from(s, default_baseline_train_config(), stage);
+    stage_train_config_from(s, default_baseline_train_config(), stage);
   }
   r.finish();
   return c;

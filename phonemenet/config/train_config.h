@@ -69,8 +69,6 @@ struct StageTrainConfig {
 struct TrainConfig {
   StageTrainConfig vqvae;       ///< stage 1
   StageTrainConfig phonemenet;  ///< stage 2
-  StageTrainConfig faceformer;  ///< audio-driven baseline (FaceFormer: Adam 1e-4, constant)
-  StageTrainConfig codetalker;  ///< audio-driven baseline (CodeTalker stage 2: Adam 1e-4, constant)
   int workers = 0;              ///< reserved: background loading threads
   std::string vqvae_run;        ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
 };
@@ -79,9 +77,6 @@ struct TrainConfig {
 StageTrainConfig default_vqvae_train_config();
 /// Default stage-2 settings (paper §3.7, multi-subject).
 StageTrainConfig default_phonemenet_train_config();
-
-/// Default settings of the audio-driven baselines (reference: Adam 1e-4, no schedule, batch 1).
-StageTrainConfig default_baseline_train_config();
 
 /// Reads `train:` strictly (calls reader.finish()). `vqvae_run` is not read here (model section).
 TrainConfig train_config_from(ConfigReader& reader);

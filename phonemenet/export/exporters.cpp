@@ -178,9 +178,8 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
                     "' has none (use npy or csv)");
   }
   const bool has_timing = !anim.timing.phones.empty();
-  const bool has_speech = anim.speech.samples.defined() && anim.speech.samples.numel() > 0;
-  if (exporters_detail::has(formats, "wav") && !has_timing && !has_speech) {
-    throw DataError("export: format wav needs a phone timing or recorded speech");
+  if (exporters_detail::has(formats, "wav") && !has_timing) {
+    throw DataError("export: format wav needs a phone timing");
   }
   if (exporters_detail::has(formats, "mp4")) {  // fail before writing anything
     find_ffmpeg(options.render.ffmpeg);
@@ -240,10 +239,9 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
     add(root / "arkit.csv");
   }
   std::string wav;
-  if (exporters_detail::has(formats, "wav") ||
-      (exporters_detail::has(formats, "mp4") && (has_timing || has_speech))) {
+  if (exporters_detail::has(formats, "wav") || (exporters_detail::has(formats, "mp4") && has_timing)) {
     wav = (root / "speech.wav").string();
-    write_wav(wav, has_speech ? anim.speech : synthesize_speech(timing));
+    write_wav(wav, synthesize_speech(timing));
     if (exporters_detail::has(formats, "wav")) add(wav);
   }
   if (exporters_detail::has(formats, "glb")) {

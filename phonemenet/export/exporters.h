@@ -22,7 +22,6 @@
 
 #include "phonemenet/export/arkit_solve.h"
 #include "phonemenet/export/render.h"
-#include "phonemenet/formats/wav.h"
 #include "phonemenet/text/g2p.h"
 
 namespace phonemenet {
@@ -45,9 +44,6 @@ struct AnimationExport {
   G2pResult timing;
   /// Panel label of the video.
   std::string label = "PhonemeNet";
-  /// Recorded speech (optional; audio-driven runs): written as speech.wav for wav/mp4 instead of
-  /// the speech synthesised from `timing` (which is then not needed).
-  Audio speech;
 };
 
 struct ExportOptions {

@@ -4,15 +4,18 @@
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
 #include "datasets/corpus_audio.h"
+#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
+#include "phonemenet/formats/audio_input.h"
 #include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/run_loader.h"
 
@@ -27,8 +30,22 @@ std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m) {
   return out;
 }
 
-void check_audio(const CorpusBatch& b, const char* stage) {
-  TORCH_CHECK(b.audio.defined(), stage, ": the batch carries no audio (attach_audio was not called)");
+/// The speech of a batch: [B, A] float32 (rows zero-padded), from the per-sample table.
+torch::Tensor batch_audio(const ChunkAudioTable& audio, const CorpusBatch& b, const torch::Device& device,
+                          const char* stage) {
+  TORCH_CHECK(audio, stage, ": no audio table");
+  int64_t n = 1;
+  for (int64_t i : b.indices) {
+    const torch::Tensor& a = audio->at(static_cast<size_t>(i));
+    TORCH_CHECK(a.defined(), stage, ": corpus sample ", i, " has no audio");
+    n = std::max<int64_t>(n, a.size(0));
+  }
+  torch::Tensor out = torch::zeros({static_cast<int64_t>(b.indices.size()), n}, torch::kFloat);
+  for (size_t k = 0; k < b.indices.size(); ++k) {
+    const torch::Tensor& a = (*audio)[static_cast<size_t>(b.indices[k])];
+    out[static_cast<int64_t>(k)].narrow(0, 0, a.size(0)).copy_(a);
+  }
+  return out.to(device);
 }
 
 nlohmann::json read_json(const std::string& path) {
@@ -50,8 +67,8 @@ std::vector<torch::Tensor> FaceFormerStage::trainable_parameters() {
 }
 
 LossTerms FaceFormerStage::loss(const CorpusBatch& b) {
-  baseline_run_detail::check_audio(b, "faceformer");
-  const torch::Tensor pred = model_->forward(b.audio, b.motion, b.subject, b.frame_lengths);
+  const torch::Tensor wave = baseline_run_detail::batch_audio(audio_, b, b.motion.device(), "faceformer");
+  const torch::Tensor pred = model_->forward(wave, b.motion, b.subject, b.frame_lengths);
   LossTerms t;
   t.total = masked_mse(pred, b.motion, b.frame_lengths);
   t.terms = {{"motion", t.total.detach()}};
@@ -63,8 +80,8 @@ std::vector<torch::Tensor> CodeTalkerStage::trainable_parameters() {
 }
 
 LossTerms CodeTalkerStage::loss(const CorpusBatch& b) {
-  baseline_run_detail::check_audio(b, "codetalker");
-  const CodeTalkerOutput out = model_->forward(b.audio, b.motion, b.subject, b.frame_lengths);
+  const torch::Tensor wave = baseline_run_detail::batch_audio(audio_, b, b.motion.device(), "codetalker");
+  const CodeTalkerOutput out = model_->forward(wave, b.motion, b.subject, b.frame_lengths);
   const CodeTalkerLosses l = codetalker_loss(out, b.motion, b.frame_lengths, model_->options);
   LossTerms t;
   t.total = l.total;
@@ -77,7 +94,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   if (!is_baseline_stage(o.stage))
     throw ConfigError("--stage: expected faceformer or codetalker, got " + quote(o.stage));
   const bool ff = o.stage == "faceformer";
-  const StageTrainConfig& tc = ff ? cfg.train.faceformer : cfg.train.codetalker;
+  const BaselineConfig bc = baseline_config(cfg);
+  const StageTrainConfig& tc = ff ? bc.train_faceformer : bc.train_codetalker;
   const std::string dir = stage_run_dir(cfg, o.stage);
   const torch::Device device(cfg.run.device);
 
@@ -99,25 +117,40 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   }
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
-  auto corpus = std::make_shared<const PreparedCorpus>(std::move(prepared.corpus));
-  auto tokenizer = std::make_shared<const Tokenizer>(cfg.model.text_encoder.symbols);
-  CorpusDataset train(corpus, Split::kTrain, rig, tokenizer);
-  CorpusDataset val(corpus, Split::kVal, rig, tokenizer);
-
-  ChunkAudio audio =
-      load_chunk_audio(*corpus, cfg.data, {Split::kTrain, Split::kVal}, cfg.data.frame_tolerance);
+  const PreparedCorpus& full = prepared.corpus;
+  ChunkAudio audio = load_chunk_audio(full, cfg.data, {Split::kTrain, Split::kVal}, cfg.data.frame_tolerance);
   for (const auto& c : audio.conversions) spdlog::info("{}: audio {}", o.stage, c);
   nlohmann::json missing = nlohmann::json::array();
   for (const auto& m : audio.missing) {
     spdlog::warn("{}: skipped (no audio): {}: {}", o.stage, m.file, m.reason);
     missing.push_back({{"file", m.file}, {"reason", m.reason}});
   }
-  auto per_sample = std::make_shared<const std::vector<torch::Tensor>>(std::move(audio.samples));
-  const int64_t train_total = static_cast<int64_t>(train.size().value());
-  const int64_t skipped = train.attach_audio(per_sample) + val.attach_audio(per_sample);
+  // The corpus without the training/validation chunks that have no audio (test chunks are kept:
+  // the evaluator reads their speech itself); the audio table follows the new sample indices.
+  auto kept = std::make_shared<PreparedCorpus>();
+  *kept = full;
+  kept->samples.clear();
+  kept->splits.clear();
+  auto table = std::make_shared<std::vector<torch::Tensor>>();
+  int64_t skipped = 0, train_total = 0;
+  for (size_t i = 0; i < full.samples.size(); ++i) {
+    const bool used = full.splits[i] == Split::kTrain || full.splits[i] == Split::kVal;
+    train_total += full.splits[i] == Split::kTrain;
+    if (used && !audio.samples[i].defined()) {
+      ++skipped;
+      continue;
+    }
+    kept->samples.push_back(full.samples[i]);
+    kept->splits.push_back(full.splits[i]);
+    table->push_back(audio.samples[i]);
+  }
   if (skipped > 0)
     spdlog::warn("{}: {} chunk(s) of {} utterance(s) without audio skipped", o.stage, skipped,
                  audio.missing.size());
+  std::shared_ptr<const PreparedCorpus> corpus = kept;
+  auto tokenizer = std::make_shared<const Tokenizer>(cfg.model.text_encoder.symbols);
+  CorpusDataset train(corpus, Split::kTrain, rig, tokenizer);
+  CorpusDataset val(corpus, Split::kVal, rig, tokenizer);
   if (train.size().value() == 0)
     throw DataError(cfg.data.root + ": zero training chunks with audio (" + std::to_string(train_total) +
                     " training chunks, " + std::to_string(audio.missing.size()) +
@@ -135,7 +168,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
                          {"fps", cfg.data.fps},
                          {"data_root", cfg.data.root},
                          {"format", cfg.data.format},
-                         {"frontend", cfg.model.frontend.kind()},
+                         {"frontend", bc.frontend.kind()},
                          {"audio_rate", kSpeechSampleRate},
                          {"audio_utterances", audio.utterances},
                          {"audio_skipped_chunks", skipped},
@@ -164,9 +197,9 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
 
   if (ff) {
     to.run_info = info;
-    FaceFormer model(faceformer_options(cfg.model, motion_dim, n_subjects));
+    FaceFormer model(faceformer_options(bc, motion_dim, n_subjects));
     model->to(device);
-    FaceFormerStage stage(model);
+    FaceFormerStage stage(model, table);
     Trainer trainer(stage, train, val, to);
     return trainer.run();
   }
@@ -185,10 +218,10 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   info["vqvae_run"] = vq_dir;
   info["vqvae_config"] = vq_cfg.resolved_yaml;
   to.run_info = info;
-  CodeTalker model(codetalker_options(cfg.model, vq->options, n_subjects));
+  CodeTalker model(codetalker_options(bc, vq->options, n_subjects));
   model->load_vqvae(vq);
   model->to(device);
-  CodeTalkerStage stage(model);
+  CodeTalkerStage stage(model, table);
   Trainer trainer(stage, train, val, to);
   return trainer.run();
 }
@@ -232,7 +265,8 @@ LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& d
   run.checkpoint = resolve_checkpoint(run.dir, which);
   const auto n_subjects = static_cast<int64_t>(run.subjects.size());
   if (run.family == "faceformer") {
-    run.faceformer = FaceFormer(faceformer_options(run.config.model, 3 * run.vertices, n_subjects));
+    run.faceformer =
+        FaceFormer(faceformer_options(baseline_config(run.config), 3 * run.vertices, n_subjects));
     load_checkpoint(run.checkpoint, *run.faceformer, nullptr);
     run.faceformer->to(run.device);
     run.faceformer->eval();
@@ -242,7 +276,7 @@ LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& d
     const ConfigSource src =
         load_config_string(run.info["vqvae_config"].get<std::string>(), run.dir + "/run.json:vqvae_config");
     const VqVaeOptions vo = vqvae_options(experiment_from_source(src).model, run.vertices);
-    run.codetalker = CodeTalker(codetalker_options(run.config.model, vo, n_subjects));
+    run.codetalker = CodeTalker(codetalker_options(baseline_config(run.config), vo, n_subjects));
     load_checkpoint(run.checkpoint, *run.codetalker, nullptr);
     run.codetalker->to(run.device);
     run.codetalker->eval();
@@ -264,8 +298,9 @@ torch::Tensor LoadedBaselineRun::predict(const torch::Tensor& wave, int64_t fram
   torch::NoGradGuard ng;
   const torch::Tensor w = wave.to(device, torch::kFloat).unsqueeze(0);
   const torch::Tensor s = torch::tensor({subject}, torch::kInt64).to(device);
-  const torch::Tensor d =
-      faceformer ? faceformer->generate(w, frames, s) : codetalker->generate(w, frames, s);
+  FaceFormer ff = faceformer;  // non-const holders (generate is not const)
+  CodeTalker ct = codetalker;
+  const torch::Tensor d = ff ? ff->generate(w, frames, s) : ct->generate(w, frames, s);
   return d[0].to(torch::kCPU, torch::kFloat).contiguous();
 }
 

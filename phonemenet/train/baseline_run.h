@@ -24,13 +24,18 @@
 
 namespace phonemenet {
 
+/// The speech of every corpus sample (index = PreparedCorpus::samples index; undefined = none).
+using ChunkAudioTable = std::shared_ptr<const std::vector<torch::Tensor>>;
+
 /// "faceformer" | "codetalker".
 bool is_baseline_stage(const std::string& stage);
 
 /// FaceFormer: MSE of the deltas (teacher forcing, or the autoregressive rollout). Term: motion.
 class FaceFormerStage : public TrainStage {
  public:
-  explicit FaceFormerStage(FaceFormer model) : model_(std::move(model)) {}
+  /// `audio`: the speech of the corpus' samples (batches carry corpus indices).
+  FaceFormerStage(FaceFormer model, ChunkAudioTable audio)
+      : model_(std::move(model)), audio_(std::move(audio)) {}
   std::string name() const override { return "faceformer"; }
   torch::nn::Module& module() override { return *model_; }
   std::vector<torch::Tensor> trainable_parameters() override;
@@ -39,12 +44,14 @@ class FaceFormerStage : public TrainStage {
 
  private:
   FaceFormer model_;
+  ChunkAudioTable audio_;
 };
 
 /// CodeTalker stage 2: motion MSE + reg_weight · feature regularisation. Terms: motion, reg.
 class CodeTalkerStage : public TrainStage {
  public:
-  explicit CodeTalkerStage(CodeTalker model) : model_(std::move(model)) {}
+  CodeTalkerStage(CodeTalker model, ChunkAudioTable audio)
+      : model_(std::move(model)), audio_(std::move(audio)) {}
   std::string name() const override { return "codetalker"; }
   torch::nn::Module& module() override { return *model_; }
   std::vector<torch::Tensor> trainable_parameters() override;
@@ -53,6 +60,7 @@ class CodeTalkerStage : public TrainStage {
 
  private:
   CodeTalker model_;
+  ChunkAudioTable audio_;
 };
 
 /// `phonemenet train --stage faceformer|codetalker` (see the file comment). Throws ConfigError /

@@ -170,8 +170,6 @@ CorpusBatch batch_to(const CorpusBatch& b, const torch::Device& device) {
   mv(o.motion);
   mv(o.frame_mask);
   mv(o.frame_lengths);
-  mv(o.audio);
-  mv(o.audio_lengths);
   return o;
 }
 

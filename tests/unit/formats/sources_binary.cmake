@@ -1,2 +1,1 @@
-list(APPEND PHONEMENET_TEST_SOURCES unit/formats/test_tensor_io.cpp unit/formats/test_mesh_wav.cpp
-     unit/formats/test_audio_input.cpp)
+list(APPEND PHONEMENET_TEST_SOURCES unit/formats/test_tensor_io.cpp unit/formats/test_mesh_wav.cpp)

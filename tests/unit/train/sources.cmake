@@ -3,5 +3,4 @@ list(APPEND PHONEMENET_TEST_SOURCES
   unit/train/test_trainer.cpp
   unit/train/test_stages.cpp
   unit/train/test_experiments.cpp
-  unit/train/test_export.cpp
-  unit/train/test_baselines_train.cpp)
+  unit/train/test_export.cpp)

@@ -20,7 +20,7 @@ std::string experiments_dir() {
 
 std::vector<std::string> all_configs() {
   std::vector<std::string> out;
-  for (const auto& sub : {std::string(), std::string("/ablations"), std::string("/baselines")})
+  for (const auto& sub : {std::string(), std::string("/ablations")})
     for (const auto& e : fs::directory_iterator(experiments_dir() + sub))
       if (e.path().extension() == ".yaml") out.push_back(e.path().string());
   std::sort(out.begin(), out.end());
@@ -41,30 +41,6 @@ TEST(Experiments, EveryConfigLoadsAndBuildsItsModels) {
     PhonemeNet net(phonemenet_options(cfg.model, vertices, 4));
     EXPECT_GT(net->parameters().size(), 0u);
   }
-}
-
-TEST(Experiments, BaselineConfigsBuildTheirModelsAndPresetsApply) {
-  const ExperimentConfig ff = load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {});
-  const ExperimentConfig ct = load_experiment(experiments_dir() + "/baselines/codetalker.yaml", {});
-  FaceFormer f(faceformer_options(ff.model, 24, 4));
-  EXPECT_EQ(f->options.d_model(), 64);  // preset vocaset
-  EXPECT_EQ(f->options.period(), 30);
-  EXPECT_EQ(f->options.frontend.kind(), "logmel");
-  EXPECT_EQ(ff.train.faceformer.batch_size, 1);
-  CodeTalker c(codetalker_options(ct.model, vqvae_options(ct.model, 8), 4));
-  EXPECT_EQ(c->options.reg_weight(), 1.0);
-  EXPECT_EQ(ct.train.vqvae_run, "runs/quickstart/vqvae");
-  const ExperimentConfig biwi =
-      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.faceformer.preset=biwi"});
-  EXPECT_EQ(biwi.model.faceformer.d_model(), 128);
-  EXPECT_EQ(biwi.model.faceformer.period(), 25);
-  const ExperimentConfig ct_biwi = load_experiment(
-      experiments_dir() + "/baselines/codetalker.yaml",
-      {"model.codetalker.preset=biwi", "model.codetalker.d_model=1024", "model.codetalker.layers=12"});
-  EXPECT_EQ(ct_biwi.model.codetalker.layers(), 12);
-  PN_EXPECT_THROW_WITH(
-      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.frontend.kind=mfcc"}),
-      ConfigError, "logmel");
 }
 
 TEST(Experiments, Table1Values) {

@@ -11,6 +11,7 @@
 #include "datasets/cache.h"
 #include "datasets/corpus_audio.h"
 #include "datasets/synthetic/corpus_writer.h"
+#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
@@ -171,6 +172,43 @@ TEST(BaselineTrain, FaceFormerAndCodeTalkerTrainAndLoadBack) {
   const LoadedBaselineRun ct_run = load_baseline_run(run.file("codetalker"));
   EXPECT_EQ(ct_run.family, "codetalker");
   EXPECT_EQ(ct_run.predict(torch::randn({8000}), 15, 0).size(0), 15);
+}
+
+std::string experiments_dir() {
+  return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments";
+}
+
+TEST(BaselineConfig, ShippedConfigsBuildTheirModelsAndPresetsApply) {
+  const ExperimentConfig ff = load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {});
+  const ExperimentConfig ct = load_experiment(experiments_dir() + "/baselines/codetalker.yaml", {});
+  const BaselineConfig fb = baseline_config(ff), cb = baseline_config(ct);
+  FaceFormer f(faceformer_options(fb, 24, 4));
+  EXPECT_EQ(f->options.d_model(), 64);  // preset vocaset
+  EXPECT_EQ(f->options.period(), 30);
+  EXPECT_EQ(f->options.frontend.kind(), "logmel");
+  EXPECT_EQ(f->options.frontend.channels(), 64);
+  EXPECT_EQ(fb.train_faceformer.batch_size, 1);
+  EXPECT_EQ(fb.train_faceformer.epochs, 15);
+  CodeTalker c(codetalker_options(cb, vqvae_options(ct.model, 8), 4));
+  EXPECT_EQ(c->options.reg_weight(), 1.0);
+  EXPECT_EQ(c->options.d_model(), 96);
+  EXPECT_EQ(ct.train.vqvae_run, "runs/quickstart/vqvae");
+  const BaselineConfig biwi = baseline_config(
+      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.faceformer.preset=biwi"}));
+  EXPECT_EQ(biwi.faceformer.d_model(), 128);
+  EXPECT_EQ(biwi.faceformer.period(), 25);
+  // The resolved YAML of a run reads back to the same options.
+  ExperimentConfig again = experiment_from_source(load_config_string(ff.resolved_yaml, "resolved.yaml"));
+  EXPECT_EQ(baseline_config(again).faceformer.d_model(), 64);
+  PN_EXPECT_THROW_WITH(
+      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.frontend.kind=mfcc"}),
+      ConfigError, "logmel");
+  PN_EXPECT_THROW_WITH(
+      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.faceformer.d_modle=8"}),
+      ConfigError, "d_modle");
+  PN_EXPECT_THROW_WITH(
+      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"train.faceformer.lr=-1"}),
+      ConfigError, "lr");
 }
 
 }  // namespace

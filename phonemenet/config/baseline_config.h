@@ -1,0 +1,52 @@
+#pragma once
+/// Config of the audio-driven baselines (FaceFormer, CodeTalker stage 2; docs/baselines.md):
+///
+///   model:
+///     frontend:   {kind: logmel, n_fft: 400, hop: 160, n_mels: 80, f_min: 0, f_max: 0, channels: 128,
+///                  conv_layers: 2, kernel: 3, dropout: 0.1}
+///     faceformer: {preset: none|vocaset|biwi, d_model, layers, heads, ffn, dropout, period, max_frames,
+///                  teacher_forcing}
+///     codetalker: {preset: none|vocaset|biwi, d_model, layers, heads, ffn, dropout, period, max_frames,
+///                  motion_weight, reg_weight}
+///   train:
+///     faceformer: {...stage keys...}   # defaults: Adam 1e-4, constant, batch 1 (the references)
+///     codetalker: {...}
+///
+/// The sections are checked strictly with the rest of the experiment (model_config_from and
+/// train_config_from call these converters), and read into options from the experiment's resolved
+/// YAML by baseline_config() (so ModelConfig / TrainConfig stay as they are).
+#include <cstdint>
+
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/config.h"
+#include "phonemenet/modules/audio_frontend.h"
+#include "phonemenet/modules/codetalker.h"
+#include "phonemenet/modules/faceformer.h"
+
+namespace phonemenet {
+
+struct BaselineConfig {
+  AudioFrontendOptions frontend;      ///< model.frontend
+  FaceFormerOptions faceformer;       ///< model.faceformer (motion_dim, subjects from the data)
+  CodeTalkerOptions codetalker;       ///< model.codetalker (vqvae from the stage-1 run)
+  StageTrainConfig train_faceformer;  ///< train.faceformer
+  StageTrainConfig train_codetalker;  ///< train.codetalker
+};
+
+/// The baselines' sections of an experiment (from cfg.resolved_yaml).
+BaselineConfig baseline_config(const ExperimentConfig& cfg);
+
+/// Options with the data filled in: `motion_dim` = V·3, `subjects` rows of the style table.
+FaceFormerOptions faceformer_options(const BaselineConfig& config, int64_t motion_dim, int64_t subjects);
+CodeTalkerOptions codetalker_options(const BaselineConfig& config, const VqVaeOptions& stage1,
+                                     int64_t subjects);
+
+/// Section converters (each calls reader.finish()).
+AudioFrontendOptions audio_frontend_from(ConfigReader& reader);
+FaceFormerOptions faceformer_from(ConfigReader& reader);
+CodeTalkerOptions codetalker_from(ConfigReader& reader);
+
+/// Default train settings of both baselines (reference: Adam 1e-4, no schedule, batch 1).
+StageTrainConfig default_baseline_train_config();
+
+}  // namespace phonemenet
