@@ -3,7 +3,10 @@
 ///
 ///   model:
 ///     frontend:   {kind: logmel, n_fft: 400, hop: 160, n_mels: 80, f_min: 0, f_max: 0, channels: 128,
-///                  conv_layers: 2, kernel: 3, dropout: 0.1}
+///                  conv_layers: 2, kernel: 3, dropout: 0.1,
+///                  # kind: wav2vec2 (base sizes, CNN frozen):
+///                  wav2vec2_weights: FILE.safetensors, wav2vec2_init: weights|random,
+///                  wav2vec2_mask_time_prob: 0.05, wav2vec2_layerdrop: 0.1}
 ///     faceformer: {preset: none|vocaset|biwi, d_model, layers, heads, ffn, dropout, period, max_frames,
 ///                  teacher_forcing}
 ///     codetalker: {preset: none|vocaset|biwi, d_model, layers, heads, ffn, dropout, period, max_frames,

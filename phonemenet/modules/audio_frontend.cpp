@@ -15,7 +15,7 @@
 namespace phonemenet {
 
 const std::vector<std::string>& audio_frontend_kinds() {
-  static const std::vector<std::string> kinds = {"logmel"};
+  static const std::vector<std::string> kinds = {"logmel", "wav2vec2"};
   return kinds;
 }
 
@@ -84,7 +84,11 @@ AudioFrontendImpl::AudioFrontendImpl(AudioFrontendOptions o) : options(std::move
 
 void AudioFrontendImpl::reset() {
   const AudioFrontendOptions& o = options;
-  // kind == "logmel" (the only kind of this branch; wav2vec2 registers its encoder here instead).
+  if (o.kind() == "wav2vec2") {
+    wav2vec2 = register_module("wav2vec2", Wav2Vec2(o.wav2vec2()));
+    wav2vec2->freeze_feature_extractor();
+    return;
+  }
   TORCH_CHECK(o.channels() >= 1 && o.conv_layers() >= 1 && o.kernel() >= 1 && o.kernel() % 2 == 1,
               "audio front end: channels and conv_layers must be >= 1 and the kernel odd, got ", o.channels(),
               ", ", o.conv_layers(), ", ", o.kernel());
@@ -98,12 +102,14 @@ void AudioFrontendImpl::reset() {
 }
 
 int64_t AudioFrontendImpl::out_dim() const {
+  if (wav2vec2) return options.wav2vec2().hidden();
   return options.channels();
 }
 
 torch::Tensor AudioFrontendImpl::forward(const torch::Tensor& wave, int64_t frames) {
   namespace F = torch::nn::functional;
   TORCH_CHECK(frames >= 1, "audio front end: frames must be >= 1, got ", frames);
+  if (wav2vec2) return wav2vec2->forward(wave.to(torch::kFloat32), frames);
   torch::Tensor x = norm(logmel(wave)).transpose(1, 2);  // [B, n_mels, F]
   for (size_t i = 0; i < convs->size(); ++i) {
     x = F::gelu(convs[i]->as<torch::nn::Conv1dImpl>()->forward(x));

@@ -12,8 +12,12 @@
 ///            small trainable Conv1d + GELU stack, then linear re-timing (interpolation with aligned
 ///            corners, as the references re-time wav2vec 2.0 features) to the motion frame count.
 ///            Trainable from scratch: the in-repo baselines use it (no pretrained weights here).
-///   (wav2vec2: the HF-layout encoder of modules/wav2vec2.h, dispatched here with the same
-///    forward(wave, frames) → [B, frames, 768]; added by its own branch.)
+///   wav2vec2 wav2vec 2.0 (modules/wav2vec2.h, Hugging Face layout, base sizes by default) with the
+///            baselines' re-timing between the CNN and the feature projection: forward(wave, frames)
+///            → [B, frames, 768]. The CNN is frozen, projection + transformer are trainable (as both
+///            baselines do). The module starts from random weights; the caller loads converted
+///            weights (`wav2vec2_weights`, scripts/convert_wav2vec2.py) with load_wav2vec2_weights()
+///            unless `wav2vec2_init` is "random" (train/baseline_run.cpp does both, modules read no files).
 ///
 /// Batches: wave rows are padded with zeros to S samples; the features of a padded row are those of
 /// its padded wave (the baselines train with batch size 1, as the references do).
@@ -27,6 +31,8 @@
 #include <cstdint>
 #include <string>
 #include <vector>
+
+#include "phonemenet/modules/wav2vec2.h"
 
 namespace phonemenet {
 
@@ -50,6 +56,12 @@ struct AudioFrontendOptions {
   TORCH_ARG(int64_t, kernel) = 3;
   /// logmel: dropout after each conv block (0.1).
   TORCH_ARG(double, dropout) = 0.1;
+  /// wav2vec2: sizes and regularisation of the encoder (base by default).
+  TORCH_ARG(Wav2Vec2Options, wav2vec2) = Wav2Vec2Options();
+  /// wav2vec2: converted weights (safetensors from scripts/convert_wav2vec2.py); read by the trainer.
+  TORCH_ARG(std::string, wav2vec2_weights) = "";
+  /// wav2vec2: "weights" (load wav2vec2_weights; required) or "random" (explicit random init, warned).
+  TORCH_ARG(std::string, wav2vec2_init) = "weights";
 };
 
 /// The kinds AudioFrontendOptions::kind accepts.
@@ -85,9 +97,10 @@ class AudioFrontendImpl : public torch::nn::Cloneable<AudioFrontendImpl> {
   int64_t out_dim() const;
 
   AudioFrontendOptions options;
-  LogMel logmel{nullptr};
-  torch::nn::LayerNorm norm{nullptr};
-  torch::nn::ModuleList convs{nullptr};  // Conv1d
+  LogMel logmel{nullptr};                // logmel
+  torch::nn::LayerNorm norm{nullptr};    // logmel
+  torch::nn::ModuleList convs{nullptr};  // logmel: Conv1d
+  Wav2Vec2 wav2vec2{nullptr};            // wav2vec2 (CNN frozen)
 };
 TORCH_MODULE(AudioFrontend);
 

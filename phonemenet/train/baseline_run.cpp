@@ -16,6 +16,8 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
 #include "phonemenet/formats/audio_input.h"
+#include "phonemenet/formats/safetensors.h"
+#include "phonemenet/modules/wav2vec2.h"
 #include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/run_loader.h"
 
@@ -57,6 +59,28 @@ nlohmann::json read_json(const std::string& path) {
 }
 
 }  // namespace baseline_run_detail
+
+std::string init_wav2vec2_frontend(AudioFrontendImpl& frontend, const std::string& stage) {
+  const AudioFrontendOptions& o = frontend.options;
+  if (o.kind() != "wav2vec2") return "";
+  TORCH_CHECK(frontend.wav2vec2, stage, ": wav2vec2 front end not built");
+  if (o.wav2vec2_init() == "random") {
+    spdlog::warn(
+        "{}: wav2vec 2.0 front end starts from RANDOM weights (model.frontend.wav2vec2_init: random); "
+        "the references fine-tune pretrained wav2vec2-base-960h",
+        stage);
+    return "random";
+  }
+  const std::string& path = o.wav2vec2_weights();
+  if (!std::filesystem::is_regular_file(path))
+    throw ConfigError("model.frontend.wav2vec2_weights: file not found: '" + path +
+                      "' (convert a Hugging Face or torchaudio checkpoint with scripts/convert_wav2vec2.py)");
+  const SafetensorsFile f = read_safetensors(path);
+  load_wav2vec2_weights(*frontend.wav2vec2, f.tensors, path);
+  spdlog::info("{}: wav2vec 2.0 weights loaded from {} ({} tensors; CNN frozen)", stage, path,
+               f.tensors.size());
+  return path;
+}
 
 bool is_baseline_stage(const std::string& stage) {
   return stage == "faceformer" || stage == "codetalker";
@@ -182,8 +206,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   fs::create_directories(dir);
   if (log_file) add_log_file(dir + "/train.log");
   spdlog::info("train {}: {} -> {} ({} training chunks with audio, {} vertices, {} subjects, front end {})",
-               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects,
-               cfg.model.frontend.kind());
+               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects, bc.frontend.kind());
 
   TrainerOptions to;
   to.train = tc;
@@ -198,6 +221,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   if (ff) {
     to.run_info = info;
     FaceFormer model(faceformer_options(bc, motion_dim, n_subjects));
+    const std::string w2v = init_wav2vec2_frontend(*model->frontend, o.stage);
+    if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;
     model->to(device);
     FaceFormerStage stage(model, table);
     Trainer trainer(stage, train, val, to);
@@ -219,6 +244,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   info["vqvae_config"] = vq_cfg.resolved_yaml;
   to.run_info = info;
   CodeTalker model(codetalker_options(bc, vq->options, n_subjects));
+  const std::string w2v = init_wav2vec2_frontend(*model->frontend, o.stage);
+  if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;
   model->load_vqvae(vq);
   model->to(device);
   CodeTalkerStage stage(model, table);

@@ -27,6 +27,12 @@ namespace phonemenet {
 /// The speech of every corpus sample (index = PreparedCorpus::samples index; undefined = none).
 using ChunkAudioTable = std::shared_ptr<const std::vector<torch::Tensor>>;
 
+/// model.frontend kind wav2vec2 (modules/wav2vec2.h): loads the converted weights named by
+/// `wav2vec2_weights` into `frontend` (ConfigError when the file is missing, DataError listing the
+/// keys when it has another layout), or warns when `wav2vec2_init` is "random". Returns the weights
+/// path, "random", or "" for other kinds. Training a baseline calls it on the fresh model.
+std::string init_wav2vec2_frontend(AudioFrontendImpl& frontend, const std::string& stage);
+
 /// "faceformer" | "codetalker".
 bool is_baseline_stage(const std::string& stage);
 

@@ -11,9 +11,15 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/config/baseline_config.h"
+#include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/safetensors.h"
+#include "phonemenet/modules/audio_frontend.h"
+#include "phonemenet/modules/faceformer.h"
 #include "phonemenet/modules/wav2vec2.h"
+#include "phonemenet/modules/weights.h"
+#include "phonemenet/train/baseline_run.h"
 #include "tests/support.h"
 
 namespace phonemenet {
@@ -291,6 +297,97 @@ TEST(Wav2Vec2, ConverterMapsHuggingFaceForCtcKeys) {
   EXPECT_NE(err.find("unknown layout"), std::string::npos) << err;
   EXPECT_NE(err.find("1 keys: w2v_encoder.proj.weight"), std::string::npos) << err;
   EXPECT_FALSE(std::filesystem::exists(dir.file("other_out.safetensors")));
+}
+
+// ---------------------------------------------------------------- the baselines' front end
+AudioFrontendOptions tiny_frontend() {
+  return AudioFrontendOptions().kind("wav2vec2").wav2vec2(small_options()).wav2vec2_init("random");
+}
+
+TEST(Wav2Vec2Frontend, TinyFaceFormerRunsWithFrozenCnnAndTrainableTransformer) {
+  torch::manual_seed(0);
+  AudioFrontend fe(tiny_frontend());
+  EXPECT_EQ(fe->out_dim(), 32);
+  EXPECT_EQ(fe->forward(torch::randn({2, 1600}), 9).sizes(), (std::vector<int64_t>{2, 9, 32}));
+
+  FaceFormerOptions o(12, 3);
+  o.frontend = tiny_frontend();
+  o.d_model(16).layers(1).heads(4).dropout(0.0).period(5);
+  FaceFormer ff(o);
+  ff->train();
+  const torch::Tensor wave = torch::randn({1, 8000});  // 0.5 s → 15 frames at 30 fps
+  const torch::Tensor motion = torch::randn({1, 15, 12});
+  const torch::Tensor pred = ff->forward(wave, motion, torch::tensor({1}, torch::kLong), torch::Tensor());
+  EXPECT_EQ(pred.sizes(), (std::vector<int64_t>{1, 15, 12}));
+  (pred - motion).pow(2).mean().backward();
+  int64_t cnn = 0, transformer = 0;
+  for (const auto& p : ff->named_parameters()) {
+    if (p.key().rfind("frontend.wav2vec2.feature_extractor.", 0) == 0) {
+      ++cnn;
+      EXPECT_FALSE(p.value().requires_grad()) << p.key();
+    } else if (p.key().rfind("frontend.wav2vec2.encoder.", 0) == 0) {
+      ++transformer;
+      EXPECT_TRUE(p.value().requires_grad()) << p.key();
+    }
+  }
+  EXPECT_EQ(cnn, 5);  // 3 conv weights + the group norm's weight and bias
+  EXPECT_EQ(transformer, 3 + 2 + 2 * 16);
+  // The output head starts at zero (FaceFormer), so the gradient reaches the front end only through
+  // later steps; the audio map and the head itself get one now.
+  EXPECT_TRUE(ff->named_parameters()["audio_feature_map.weight"].requires_grad());
+  torch::NoGradGuard no_grad;
+  ff->eval();
+  EXPECT_EQ(ff->generate(wave, 15, torch::tensor({0}, torch::kLong)).sizes(),
+            (std::vector<int64_t>{1, 15, 12}));
+}
+
+TEST(Wav2Vec2Frontend, ConfigNeedsWeightsOrExplicitRandomInit) {
+  auto parse = [](const std::string& yaml) {
+    ConfigSource src = load_config_string(yaml, "frontend.yaml");
+    ConfigReader r(src);
+    return audio_frontend_from(r);
+  };
+  PN_EXPECT_THROW_WITH(parse("kind: wav2vec2\n"), ConfigError, "wav2vec2_weights");
+  PN_EXPECT_THROW_WITH(parse("kind: wav2vec2\n"), ConfigError, "wav2vec2_init: random");
+  PN_EXPECT_THROW_WITH(parse("kind: logmel\nwav2vec2_weights: w.safetensors\n"), ConfigError,
+                       "only used with kind: wav2vec2");
+  PN_EXPECT_THROW_WITH(parse("kind: wav2vec2\nwav2vec2_init: pretrained\n"), ConfigError, "weights|random");
+  const AudioFrontendOptions r = parse("kind: wav2vec2\nwav2vec2_init: random\nwav2vec2_layerdrop: 0\n");
+  EXPECT_EQ(r.wav2vec2_init(), "random");
+  EXPECT_EQ(r.wav2vec2().layerdrop(), 0.0);
+  EXPECT_EQ(r.wav2vec2().hidden(), 768);  // base
+  const AudioFrontendOptions w = parse("kind: wav2vec2\nwav2vec2_weights: /x/w2v.safetensors\n");
+  EXPECT_EQ(w.wav2vec2_weights(), "/x/w2v.safetensors");
+  EXPECT_EQ(w.wav2vec2().mask_time_prob(), 0.05);
+}
+
+TEST(Wav2Vec2Frontend, TrainerInitLoadsConvertedWeightsOrRefuses) {
+  test::TempDir dir("w2v_init");
+  torch::manual_seed(1);
+  Wav2Vec2 source(small_options());
+  write_safetensors(dir.file("w.safetensors"), named_tensors(*source));
+  AudioFrontend fe(tiny_frontend().wav2vec2_init("weights").wav2vec2_weights(dir.file("w.safetensors")));
+  EXPECT_EQ(init_wav2vec2_frontend(*fe, "faceformer"), dir.file("w.safetensors"));
+  for (const auto& p : source->named_parameters())
+    EXPECT_TRUE(torch::equal(fe->wav2vec2->named_parameters()[p.key()], p.value())) << p.key();
+  EXPECT_FALSE(
+      fe->wav2vec2->named_parameters()["feature_extractor.conv_layers.0.conv.weight"].requires_grad());
+
+  AudioFrontend missing(
+      tiny_frontend().wav2vec2_init("weights").wav2vec2_weights(dir.file("nope.safetensors")));
+  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*missing, "faceformer"), ConfigError,
+                       "model.frontend.wav2vec2_weights: file not found");
+  // A torchaudio-named file: refused with its keys listed.
+  write_safetensors(dir.file("ta.safetensors"),
+                    {{"encoder.transformer.layer_norm.weight", torch::ones({32})},
+                     {"encoder.feature_projection.projection.bias", torch::zeros({32})}});
+  AudioFrontend ta(tiny_frontend().wav2vec2_init("weights").wav2vec2_weights(dir.file("ta.safetensors")));
+  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*ta, "faceformer"), DataError,
+                       "torchaudio layout (encoder.transformer.*); convert it with");
+  AudioFrontend random(tiny_frontend());
+  EXPECT_EQ(init_wav2vec2_frontend(*random, "faceformer"), "random");
+  AudioFrontend logmel(AudioFrontendOptions().channels(8));
+  EXPECT_EQ(init_wav2vec2_frontend(*logmel, "faceformer"), "");
 }
 
 }  // namespace wav2vec2_test
