@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <string>
 
+#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -194,6 +195,20 @@ ModelConfig model_config_from(ConfigReader& r) {
   {
     ConfigReader s = r.section("modulation");
     c.modulation = modulation_from(s);
+  }
+  {
+    // The audio-driven baselines' sections (config/baseline_config.h): checked strictly here, read
+    // into their options from the resolved YAML by baseline_config().
+    ConfigReader s = r.section("frontend");
+    audio_frontend_from(s);
+  }
+  {
+    ConfigReader s = r.section("faceformer");
+    faceformer_from(s);
+  }
+  {
+    ConfigReader s = r.section("codetalker");
+    codetalker_from(s);
   }
   c.mode = parse_subject_mode(r.choice("mode", "single", {"single", "multi"}));
   c.use_vq_prior = r.get<bool>("use_vq_prior", c.use_vq_prior);

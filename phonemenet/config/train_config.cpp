@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -96,6 +97,11 @@ TrainConfig train_config_from(ConfigReader& r) {
     ConfigReader s = r.section("phonemenet");
     c.phonemenet = stage_train_config_from(s, default_phonemenet_train_config(), "phonemenet");
   }
+  for (const char* stage : {"faceformer", "codetalker"}) {
+    // The audio-driven baselines (config/baseline_config.h): checked here, read by baseline_config().
+    ConfigReader s = r.section(stage);
+    stage_train_config_from(s, default_baseline_train_config(), stage);
+  }
   r.finish();
   return c;
 }
@@ -113,6 +119,18 @@ const std::vector<std::string>& safe_resume_keys() {
                                                 "train.phonemenet.val_every",
                                                 "train.phonemenet.checkpoint_every",
                                                 "train.phonemenet.checkpoint_steps",
+                                                "train.faceformer.epochs",
+                                                "train.faceformer.max_steps",
+                                                "train.faceformer.log_every",
+                                                "train.faceformer.val_every",
+                                                "train.faceformer.checkpoint_every",
+                                                "train.faceformer.checkpoint_steps",
+                                                "train.codetalker.epochs",
+                                                "train.codetalker.max_steps",
+                                                "train.codetalker.log_every",
+                                                "train.codetalker.val_every",
+                                                "train.codetalker.checkpoint_every",
+                                                "train.codetalker.checkpoint_steps",
                                                 "train.workers",
                                                 "run.threads",
                                                 "run.device",
