@@ -14,6 +14,7 @@ option(PHONEMENET_PCH "Precompile LibTorch headers (fast edit loop, slower clean
 option(PHONEMENET_BUILD_TESTS "Build the GoogleTest binaries" ON)
 option(PHONEMENET_BUILD_BENCHMARKS "Define the Google Benchmark targets (EXCLUDE_FROM_ALL)" ON)
 option(PHONEMENET_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
+option(PHONEMENET_NCCL "Data-parallel training with NCCL (needs a CUDA libtorch built with it)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)

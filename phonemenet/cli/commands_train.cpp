@@ -1,4 +1,4 @@
-// `phonemenet train --config CFG --stage vqvae|phonemenet [--set k=v]... [--resume]` and
+// `phonemenet train --config CFG --stage vqvae|phonemenet [--set k=v]... [--resume] [--nproc N]` and
 // `phonemenet plot RUN_DIR... [--out FILE.png]`.
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
@@ -19,6 +19,7 @@
 #include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/version_stamp.h"
+#include "phonemenet/train/distributed.h"
 #include "phonemenet/train/train_run.h"
 
 namespace phonemenet::cli {
@@ -29,10 +30,55 @@ struct TrainArgs {
   std::string config, stage;
   std::vector<std::string> overrides;
   bool resume = false;
+  int nproc = 1;
 };
+
+std::string self_executable() {
+  std::vector<char> buf(4096);
+  const ssize_t n = ::readlink("/proc/self/exe", buf.data(), buf.size() - 1);
+  if (n <= 0) throw DataError("--nproc: cannot read /proc/self/exe (the path of this executable)");
+  return std::string(buf.data(), static_cast<size_t>(n));
+}
+
+/// `--nproc N`: the same command N times, as workers of one data-parallel run (train/distributed.h).
+int launch_train_workers(const TrainArgs& args, const Context& ctx, const ExperimentConfig& cfg) {
+  if (const char* ws = std::getenv("WORLD_SIZE"); ws != nullptr && *ws != '\0')
+    throw ConfigError(
+        "--nproc: WORLD_SIZE is already set in the environment (this is a worker of a launched "
+        "run); use either --nproc or the RANK/WORLD_SIZE/MASTER_* variables");
+  if (ctx.threads == 0 && cfg.run.threads == 0)
+    spdlog::warn("--nproc {}: run.threads is 0 (all cores) in every worker; set --threads or run.threads",
+                 args.nproc);
+  std::vector<std::string> argv = {self_executable()};
+  if (ctx.verbosity < 0) argv.emplace_back("-q");
+  for (int i = 0; i < ctx.verbosity; ++i) argv.emplace_back("-v");
+  if (ctx.threads > 0) {
+    argv.emplace_back("--threads");
+    argv.push_back(std::to_string(ctx.threads));
+  }
+  for (const char* a : {"train", "--config"}) argv.emplace_back(a);
+  argv.push_back(args.config);
+  argv.emplace_back("--stage");
+  argv.push_back(args.stage);
+  for (const auto& kv : args.overrides) {
+    argv.emplace_back("--set");
+    argv.push_back(kv);
+  }
+  if (args.resume) argv.emplace_back("--resume");
+  int port = 0;  // a free one
+  if (const char* p = std::getenv("MASTER_PORT"); p != nullptr && *p != '\0') {
+    char* end = nullptr;
+    const long v = std::strtol(p, &end, 10);
+    if (end == p || *end != '\0' || v < 1 || v > 65535)
+      throw ConfigError(std::string("environment: MASTER_PORT: expected 1..65535, got ") + quote(p));
+    port = static_cast<int>(v);
+  }
+  return launch_local_workers(argv, args.nproc, port);
+}
 
 int run_train(const TrainArgs& args, const Context& ctx) {
   ExperimentConfig cfg = load_experiment(args.config, args.overrides);
+  if (args.nproc > 1) return launch_train_workers(args, ctx, cfg);
   if (ctx.threads > 0) cfg.run.threads = ctx.threads;
   setup_runtime(cfg.run);
   TrainRunOptions o;
@@ -42,8 +88,11 @@ int run_train(const TrainArgs& args, const Context& ctx) {
   const TrainResult r = train_experiment(cfg, o);
   nlohmann::json j = r.json();
   j["stage"] = args.stage;
-  std::printf("%s\n", j.dump(2).c_str());
-  std::fflush(stdout);
+  const char* rank = std::getenv("RANK");
+  if (rank == nullptr || std::string(rank) == "0" || *rank == '\0') {  // data parallel: rank 0 reports
+    std::printf("%s\n", j.dump(2).c_str());
+    std::fflush(stdout);
+  }
   return 0;
 }
 
@@ -97,6 +146,10 @@ void add_train_command(CLI::App& app, Context& ctx) {
       ->check(CLI::IsMember({"vqvae", "phonemenet"}));
   train->add_option("--set", args->overrides, "Override key.path=value (repeatable)");
   train->add_flag("--resume", args->resume, "Resume from the run directory's last checkpoint");
+  train
+      ->add_option("--nproc", args->nproc,
+                   "Data-parallel: launch N local worker processes (port: MASTER_PORT or a free one)")
+      ->check(CLI::Range(1, 1024));
   train->callback(
       [&ctx, args] { ctx.action = [&ctx, args] { return train_detail::run_train(*args, ctx); }; });
 }

@@ -66,6 +66,12 @@ RunConfig run_config_from(ConfigReader& r) {
   const bool cuda = c.device == "cuda" || (c.device.rfind("cuda:", 0) == 0 && c.device.size() > 5 &&
                                            c.device.find_first_not_of("0123456789", 5) == std::string::npos);
   if (c.device != "cpu" && !cuda) r.fail("device", "expected cpu, cuda or cuda:N, got " + quote(c.device));
+  c.dist_backend = r.get<std::string>("dist_backend", c.dist_backend);
+  if (c.dist_backend != "auto" && c.dist_backend != "gloo" && c.dist_backend != "nccl")
+    r.fail("dist_backend", "expected gloo, nccl or auto, got " + quote(c.dist_backend));
+  c.dist_timeout_s = r.get<double>("dist_timeout_s", c.dist_timeout_s);
+  if (!(c.dist_timeout_s > 0) || c.dist_timeout_s > 86400)
+    r.fail("dist_timeout_s", "expected seconds in (0, 86400], got " + std::to_string(c.dist_timeout_s));
   r.finish();
   return c;
 }

@@ -116,6 +116,8 @@ const std::vector<std::string>& safe_resume_keys() {
                                                 "train.workers",
                                                 "run.threads",
                                                 "run.device",
+                                                "run.dist_backend",
+                                                "run.dist_timeout_s",
                                                 "data.cache_dir"};
   return keys;
 }

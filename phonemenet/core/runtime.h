@@ -13,6 +13,9 @@ struct RunConfig {
   int64_t seed = 0;                  ///< seeds torch and every generator derived from it
   int threads = 0;                   ///< intra-op threads; 0 = all hardware threads
   std::string device = "cpu";        ///< cpu | cuda | cuda:N
+  /// Data-parallel runs (train/distributed.h; used only when WORLD_SIZE is set or with --nproc):
+  std::string dist_backend = "auto";  ///< gloo | nccl | auto (nccl on CUDA when built in, else gloo)
+  double dist_timeout_s = 300;        ///< rendezvous and per-collective timeout; a dead peer fails within it
 };
 
 /// What BLAS is loaded and how fast it is.

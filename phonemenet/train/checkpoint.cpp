@@ -137,14 +137,18 @@ CheckpointMeta read_meta(torch::serialize::InputArchive& archive, const std::str
   return meta;
 }
 
-void open_archive(torch::serialize::InputArchive& archive, const std::string& path) {
-  if (!std::filesystem::is_regular_file(path)) throw DataError(path + ": checkpoint not found");
-  const std::string bytes = read_file_bytes(path);
+void open_archive_bytes(torch::serialize::InputArchive& archive, const std::string& bytes,
+                        const std::string& path) {
   try {
     archive.load_from(bytes.data(), bytes.size(), torch::Device(torch::kCPU));
   } catch (const c10::Error& e) {
     throw DataError(path + ": unreadable checkpoint: " + describe_exception(e));
   }
+}
+
+void open_archive(torch::serialize::InputArchive& archive, const std::string& path) {
+  if (!std::filesystem::is_regular_file(path)) throw DataError(path + ": checkpoint not found");
+  open_archive_bytes(archive, read_file_bytes(path), path);
 }
 
 }  // namespace checkpoint_detail
@@ -155,10 +159,30 @@ CheckpointMeta read_checkpoint_meta(const std::string& path) {
   return checkpoint_detail::read_meta(archive, path);
 }
 
+namespace checkpoint_detail {
+
+CheckpointMeta load_from_archive(torch::serialize::InputArchive& archive, const std::string& path,
+                                 torch::nn::Module& module, torch::optim::Optimizer* optimizer);
+
+}  // namespace checkpoint_detail
+
 CheckpointMeta load_checkpoint(const std::string& path, torch::nn::Module& module,
                                torch::optim::Optimizer* optimizer) {
   torch::serialize::InputArchive archive;
   checkpoint_detail::open_archive(archive, path);
+  return checkpoint_detail::load_from_archive(archive, path, module, optimizer);
+}
+
+CheckpointMeta load_checkpoint_bytes(const std::string& bytes, const std::string& name,
+                                     torch::nn::Module& module, torch::optim::Optimizer* optimizer) {
+  torch::serialize::InputArchive archive;
+  checkpoint_detail::open_archive_bytes(archive, bytes, name);
+  return checkpoint_detail::load_from_archive(archive, name, module, optimizer);
+}
+
+CheckpointMeta checkpoint_detail::load_from_archive(torch::serialize::InputArchive& archive,
+                                                    const std::string& path, torch::nn::Module& module,
+                                                    torch::optim::Optimizer* optimizer) {
   CheckpointMeta meta = checkpoint_detail::read_meta(archive, path);
   c10::IValue v;
   archive.read("model", v);

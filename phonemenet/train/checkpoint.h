@@ -45,6 +45,11 @@ void save_checkpoint(const std::string& path, const torch::nn::Module& module,
 CheckpointMeta load_checkpoint(const std::string& path, torch::nn::Module& module,
                                torch::optim::Optimizer* optimizer);
 
+/// load_checkpoint from the bytes of a checkpoint (checkpoint_bytes); `name` stands for the file in
+/// messages. Data-parallel ranks load rank 0's state this way.
+CheckpointMeta load_checkpoint_bytes(const std::string& bytes, const std::string& name,
+                                     torch::nn::Module& module, torch::optim::Optimizer* optimizer);
+
 /// Only the meta (config, state) of a checkpoint, without touching any module.
 CheckpointMeta read_checkpoint_meta(const std::string& path);
 

@@ -72,6 +72,17 @@ void VqVaeStage::load_epoch_state(const nlohmann::json& state) {
     usage_.counts = torch::tensor(v, torch::kFloat64);
 }
 
+std::vector<double> VqVaeStage::epoch_accumulators() {
+  const auto c = usage_.counts.to(torch::kCPU).contiguous();
+  return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
+}
+
+void VqVaeStage::set_epoch_accumulators(const std::vector<double>& values) {
+  TORCH_CHECK(static_cast<int64_t>(values.size()) == usage_.counts.numel(), "VqVaeStage: ", values.size(),
+              " code counts for a codebook of ", usage_.counts.numel());
+  usage_.counts = torch::tensor(values, torch::kFloat64);
+}
+
 PhonemeNetStage::PhonemeNetStage(PhonemeNet model, const StageTrainConfig& train, bool freeze_text_encoder)
     : model_(std::move(model)), train_(train), freeze_text_encoder_(freeze_text_encoder) {
   if (freeze_text_encoder_) set_requires_grad(*model_->text_encoder, false);

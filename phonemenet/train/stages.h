@@ -31,6 +31,9 @@ class VqVaeStage : public TrainStage {
   nlohmann::json epoch_statistics() override;
   nlohmann::json save_epoch_state() override;
   void load_epoch_state(const nlohmann::json& state) override;
+  /// The per-code usage counts (n_embed numbers).
+  std::vector<double> epoch_accumulators() override;
+  void set_epoch_accumulators(const std::vector<double>& values) override;
   const VqVae& model() const { return model_; }
 
  private:

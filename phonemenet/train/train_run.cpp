@@ -12,6 +12,7 @@
 #include "phonemenet/core/log.h"
 #include "phonemenet/formats/safetensors.h"
 #include "phonemenet/modules/weights.h"
+#include "phonemenet/train/distributed.h"
 #include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/stages.h"
 
@@ -63,7 +64,21 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
     throw ConfigError("--stage: expected vqvae or phonemenet, got " + quote(o.stage));
   const StageTrainConfig& tc = stage1 ? cfg.train.vqvae : cfg.train.phonemenet;
   const std::string dir = stage_run_dir(cfg, o.stage);
-  const torch::Device device(cfg.run.device);
+
+  // Data parallel when the environment says so (torchrun, srun wrappers, `train --nproc`).
+  std::shared_ptr<Collectives> dp;
+  std::string device_name = cfg.run.device;
+  if (const std::optional<DistEnv> env = dist_env_from_environment(); env && env->world > 1) {
+    if (device_name == "cuda") device_name = "cuda:" + std::to_string(env->local_rank);
+    DistOptions d;
+    d.backend = cfg.run.dist_backend;
+    d.timeout_s = cfg.run.dist_timeout_s;
+    d.device = device_name;
+    dp = connect_process_group(*env, d);
+  }
+  const bool main_rank = !dp || dp->rank() == 0;
+  if (!main_rank && spdlog::get_level() < spdlog::level::warn) spdlog::set_level(spdlog::level::warn);
+  const torch::Device device(device_name);
 
   // Stage 2 needs its stage-1 run: check that it exists before anything is written.
   std::string vq_dir;
@@ -87,7 +102,9 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
     layout.mask = rig->mask();
   }
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
+  if (!main_rank) dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
+  if (dp && main_rank) dp->barrier();
   auto corpus = std::make_shared<const PreparedCorpus>(std::move(prepared.corpus));
   auto tokenizer = std::make_shared<const Tokenizer>(cfg.model.text_encoder.symbols);
   CorpusDataset train(corpus, Split::kTrain, rig, tokenizer);
@@ -110,8 +127,8 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
     subjects.push_back({{"id", i}, {"name", corpus->subjects[i]}});
   info["subjects"] = subjects;
 
-  fs::create_directories(dir);
-  if (log_file) add_log_file(dir + "/train.log");
+  if (main_rank) fs::create_directories(dir);
+  if (log_file && main_rank) add_log_file(dir + "/train.log");
   spdlog::info("train {}: {} -> {} ({} chunks, {} vertices, {} subjects)", o.stage, cfg.data.root, dir,
                corpus->samples.size(), vertices, corpus->subjects.size());
 
@@ -122,8 +139,13 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
   to.device = device;
   to.seed = static_cast<uint64_t>(cfg.run.seed);
   to.resume = o.resume;
-  to.progress = o.progress;
+  to.progress = o.progress && main_rank;
   to.handle_signals = o.handle_signals;
+  to.collectives = dp;
+  auto run = [&dp](Trainer& trainer) {
+    if (dp) trainer.gradient_hook = [dp](const std::vector<torch::Tensor>& p) { dp->average_gradients(p); };
+    return trainer.run();
+  };
 
   if (stage1) {
     const VqVaeOptions vo = vqvae_options(cfg.model, vertices);
@@ -133,7 +155,7 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
     model->to(device);
     VqVaeStage stage(model, tc);
     Trainer trainer(stage, train, val, to);
-    return trainer.run();
+    return run(trainer);
   }
 
   PhonemeNetOptions po =
@@ -160,7 +182,7 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
   net->to(device);
   PhonemeNetStage stage(net, tc, te.frozen);
   Trainer trainer(stage, train, val, to);
-  return trainer.run();
+  return run(trainer);
 }
 
 }  // namespace phonemenet

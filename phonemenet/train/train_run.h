@@ -33,6 +33,10 @@ std::string stage_run_dir(const ExperimentConfig& cfg, const std::string& stage)
 /// The stage-1 run a stage-2 config uses: model.vqvae_run, else <run.dir>/vqvae.
 std::string vqvae_run_dir(const ExperimentConfig& cfg);
 
+/// Data parallel: when WORLD_SIZE is set (train/distributed.h) every rank calls this; they meet
+/// in a c10d process group (run.dist_backend, run.dist_timeout_s), rank 0 prepares the corpus
+/// cache first, only rank 0 logs at info level, writes train.log, checkpoints and metrics; the
+/// gradients are averaged in the Trainer's gradient_hook. A "cuda" device becomes cuda:LOCAL_RANK.
 /// Trains one stage (see the file comment). Adds a log file sink <stage dir>/train.log when
 /// `log_file` is true. Throws ConfigError / DataError for bad input (missing or mismatching
 /// stage-1 run, zero training samples, --resume with a changed config, a NaN loss, ...).

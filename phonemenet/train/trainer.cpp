@@ -18,8 +18,10 @@
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
+#include "phonemenet/core/rng.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/distributed.h"
 
 namespace phonemenet {
 
@@ -157,6 +159,23 @@ std::vector<std::vector<size_t>> epoch_batches(size_t n, size_t batch_size, uint
   return batches;
 }
 
+std::vector<ShardBatch> shard_batches(size_t n, size_t batch_size, int world, int rank, uint64_t seed,
+                                      int64_t epoch, bool shuffle, size_t offset) {
+  const std::vector<size_t> order = epoch_order(n, seed, epoch, shuffle);
+  const size_t w = static_cast<size_t>(world), r = static_cast<size_t>(rank);
+  const size_t global = batch_size * w;
+  std::vector<ShardBatch> out;
+  for (size_t i = std::min(offset, order.size()); i < order.size(); i += global) {
+    const size_t m = std::min(global, order.size() - i);
+    ShardBatch b;
+    b.global = m;
+    for (size_t k = r * batch_size; k < std::min((r + 1) * batch_size, m); ++k)
+      b.local.push_back(order[i + k]);
+    out.push_back(std::move(b));
+  }
+  return out;
+}
+
 CorpusBatch batch_to(const CorpusBatch& b, const torch::Device& device) {
   if (device.is_cpu()) return b;
   CorpusBatch o = b;
@@ -211,36 +230,49 @@ Trainer::Trainer(TrainStage& stage, CorpusDataset train, std::optional<CorpusDat
     o.betas({c.betas[0], c.betas[1]}).eps(c.eps).weight_decay(c.weight_decay);
     optimizer_ = std::make_unique<torch::optim::Adam>(params_, o);
   }
+  if (opt_.collectives) {
+    rank_ = opt_.collectives->rank();
+    world_ = opt_.collectives->world();
+  }
   const int64_t n = static_cast<int64_t>(train_.size().value());
-  steps_per_epoch_ = (n + c.batch_size - 1) / c.batch_size;
+  const int64_t global_batch = static_cast<int64_t>(c.batch_size) * world_;
+  steps_per_epoch_ = (n + global_batch - 1) / global_batch;
   total_steps_ = steps_per_epoch_ * c.epochs;
   if (c.max_steps > 0) total_steps_ = std::min(total_steps_, c.max_steps);
 }
 
 void Trainer::append_metrics(const nlohmann::json& line) {
+  if (rank_ != 0) return;
   std::ofstream out(opt_.dir + "/metrics.jsonl", std::ios::app);
   out << line.dump() << "\n";
 }
 
+nlohmann::json Trainer::state_json(const nlohmann::json& stage_epoch_state) const {
+  nlohmann::json sums = nlohmann::json::object();
+  for (const auto& [k, v] : epoch_sums_) sums[k] = v;
+  return {{"step", step_},
+          {"epoch", epoch_},
+          {"batch_in_epoch", batch_in_epoch_},
+          {"epoch_sums", sums},
+          {"epoch_batches", epoch_batches_},
+          {"epoch_samples", epoch_samples_},
+          {"best_val", trainer_detail::number_or_null(best_val_)},
+          {"best_epoch", best_epoch_},
+          {"first_val", trainer_detail::number_or_null(first_val_)},
+          {"last_val", trainer_detail::number_or_null(last_val_)},
+          {"last_train", trainer_detail::number_or_null(last_train_)},
+          {"stage_epoch_state", stage_epoch_state},
+          {"world_size", world_},
+          {"seed", opt_.seed}};
+}
+
 void Trainer::save(const std::string& path) {
+  const nlohmann::json stage_state = global_stage_epoch_state();  // collective: every rank calls save
+  if (rank_ != 0) return;
   CheckpointMeta meta;
   meta.stage = stage_.name();
   meta.config_yaml = opt_.config_yaml;
-  nlohmann::json sums = nlohmann::json::object();
-  for (const auto& [k, v] : epoch_sums_) sums[k] = v;
-  meta.state = {{"step", step_},
-                {"epoch", epoch_},
-                {"batch_in_epoch", batch_in_epoch_},
-                {"epoch_sums", sums},
-                {"epoch_batches", epoch_batches_},
-                {"epoch_samples", epoch_samples_},
-                {"best_val", trainer_detail::number_or_null(best_val_)},
-                {"best_epoch", best_epoch_},
-                {"first_val", trainer_detail::number_or_null(first_val_)},
-                {"last_val", trainer_detail::number_or_null(last_val_)},
-                {"last_train", trainer_detail::number_or_null(last_train_)},
-                {"stage_epoch_state", stage_.save_epoch_state()},
-                {"seed", opt_.seed}};
+  meta.state = state_json(stage_state);
   meta.rng_cpu = get_rng_state(torch::kCPU);
   if (opt_.device.is_cuda()) meta.rng_cuda = get_rng_state(opt_.device);
   save_checkpoint(path, stage_.module(), optimizer_.get(), meta);
@@ -262,23 +294,13 @@ void Trainer::resume_from_last() {
     throw ConfigError(opt_.dir + ": --resume with a changed config; differing keys: " + join(unsafe, ", ") +
                       " (only these may change: " + join(safe_resume_keys(), ", ") + ")");
   const CheckpointMeta meta = load_checkpoint(path, stage_.module(), optimizer_.get());
-  const nlohmann::json& s = meta.state;
-  auto num = [](const nlohmann::json& v) { return v.is_null() ? trainer_detail::nan() : v.get<double>(); };
-  if (s.at("seed").get<uint64_t>() != opt_.seed)
+  if (meta.state.at("seed").get<uint64_t>() != opt_.seed)
     throw DataError(path + ": checkpoint was written with another seed");
-  step_ = s.at("step");
-  epoch_ = s.at("epoch");
-  batch_in_epoch_ = s.at("batch_in_epoch");
-  epoch_sums_.clear();
-  for (const auto& [k, v] : s.at("epoch_sums").items()) epoch_sums_[k] = v.get<double>();
-  epoch_batches_ = s.at("epoch_batches");
-  epoch_samples_ = s.at("epoch_samples");
-  best_val_ = num(s.at("best_val"));
-  best_epoch_ = s.at("best_epoch");
-  first_val_ = num(s.at("first_val"));
-  last_val_ = num(s.at("last_val"));
-  last_train_ = num(s.at("last_train"));
-  stage_.load_epoch_state(s.at("stage_epoch_state"));
+  apply_state(meta.state);
+  const int64_t old_world = meta.state.value("world_size", int64_t{1});
+  if (old_world != world_)
+    spdlog::info("{}: resuming a run of {} process(es) with {}: the global batch is now {} samples",
+                 stage_.name(), old_world, world_, static_cast<int64_t>(opt_.train.batch_size) * world_);
   if (meta.rng_cpu.defined()) set_rng_state(torch::kCPU, meta.rng_cpu);
   if (opt_.device.is_cuda() && meta.rng_cuda.defined()) set_rng_state(opt_.device, meta.rng_cuda);
   // Drop metrics lines written after the checkpoint (a killed run's tail).
@@ -300,6 +322,97 @@ void Trainer::resume_from_last() {
                batch_in_epoch_, steps_per_epoch_);
 }
 
+void Trainer::sync_start() {
+  if (world_ == 1) return;
+  learn_term_names();
+  if (opt_.resume) {
+    // Rank 0 alone read the checkpoint; the others take all of it (model, optimizer, position).
+    std::string bytes;
+    if (rank_ == 0) {
+      CheckpointMeta meta;
+      meta.stage = stage_.name();
+      meta.config_yaml = opt_.config_yaml;
+      meta.state = state_json(stage_.save_epoch_state());
+      bytes = checkpoint_bytes(stage_.module(), optimizer_.get(), meta);
+    }
+    opt_.collectives->broadcast_bytes(bytes);
+    if (rank_ != 0) {
+      const CheckpointMeta meta =
+          load_checkpoint_bytes(bytes, opt_.dir + " (rank 0's state)", stage_.module(), optimizer_.get());
+      apply_state(meta.state);
+      // Rank 0 holds the epoch's accumulators so far; the others start from zero.
+      std::vector<double> acc = stage_.epoch_accumulators();
+      std::fill(acc.begin(), acc.end(), 0.0);
+      stage_.set_epoch_accumulators(acc);
+    }
+  } else {
+    std::vector<torch::Tensor> tensors = stage_.module().parameters(true);
+    for (const auto& b : stage_.module().buffers(true)) tensors.push_back(b);
+    opt_.collectives->broadcast(tensors);
+  }
+  // Rank 0 keeps the single-process random stream; the others get their own, derived from the
+  // seed, the rank and the step (dropout and sampling differ per shard).
+  if (rank_ != 0)
+    torch::manual_seed(
+        derive_seed(opt_.seed, {0x64647030ull, static_cast<uint64_t>(rank_), static_cast<uint64_t>(step_)}));
+}
+
+void Trainer::learn_term_names() {
+  // One forward without gradients in eval mode, random state restored: the loss terms' names,
+  // so that ranks without samples in a step still send vectors of the same length.
+  const torch::Tensor rng = get_rng_state(torch::kCPU);
+  torch::Tensor rng_cuda;
+  if (opt_.device.is_cuda()) rng_cuda = get_rng_state(opt_.device);
+  stage_.set_training(false);
+  {
+    torch::NoGradGuard no_grad;
+    const LossTerms l = stage_.loss(batch_to(train_.get_batch({0}), opt_.device));
+    term_names_ = {"loss"};
+    for (const auto& [k, v] : l.terms) term_names_.push_back(k);
+  }
+  set_rng_state(torch::kCPU, rng);
+  if (rng_cuda.defined()) set_rng_state(opt_.device, rng_cuda);
+}
+
+nlohmann::json Trainer::global_stage_epoch_state() {
+  if (world_ == 1) return stage_.save_epoch_state();
+  const std::vector<double> local = stage_.epoch_accumulators();
+  std::vector<double> global = local;
+  opt_.collectives->sum(global);
+  stage_.set_epoch_accumulators(global);
+  nlohmann::json j = stage_.save_epoch_state();
+  stage_.set_epoch_accumulators(local);
+  return j;
+}
+
+nlohmann::json Trainer::global_epoch_statistics() {
+  if (world_ == 1) return stage_.epoch_statistics();
+  const std::vector<double> local = stage_.epoch_accumulators();
+  std::vector<double> global = local;
+  opt_.collectives->sum(global);
+  stage_.set_epoch_accumulators(global);
+  nlohmann::json j = stage_.epoch_statistics();
+  stage_.set_epoch_accumulators(local);  // each rank keeps its own share (checkpoints sum them again)
+  return j;
+}
+
+void Trainer::apply_state(const nlohmann::json& s) {
+  auto num = [](const nlohmann::json& v) { return v.is_null() ? trainer_detail::nan() : v.get<double>(); };
+  step_ = s.at("step");
+  epoch_ = s.at("epoch");
+  batch_in_epoch_ = s.at("batch_in_epoch");
+  epoch_sums_.clear();
+  for (const auto& [k, v] : s.at("epoch_sums").items()) epoch_sums_[k] = v.get<double>();
+  epoch_batches_ = s.at("epoch_batches");
+  epoch_samples_ = s.at("epoch_samples");
+  best_val_ = num(s.at("best_val"));
+  best_epoch_ = s.at("best_epoch");
+  first_val_ = num(s.at("first_val"));
+  last_val_ = num(s.at("last_val"));
+  last_train_ = num(s.at("last_train"));
+  stage_.load_epoch_state(s.at("stage_epoch_state"));
+}
+
 nlohmann::json Trainer::validate() {
   nlohmann::json out = nlohmann::json::object();
   if (!val_) return out;
@@ -313,7 +426,8 @@ nlohmann::json Trainer::validate() {
   {
     torch::NoGradGuard no_grad;
     const size_t n = val_->size().value();
-    for (size_t i = 0; i < n; ++i) {
+    for (size_t i = static_cast<size_t>(rank_); i < n;
+         i += static_cast<size_t>(world_)) {  // this rank's share
       const CorpusBatch b = batch_to(val_->get_batch({i}), opt_.device);
       const LossTerms l = stage_.loss(b);
       sums["loss"] += l.total.item<double>();
@@ -323,6 +437,14 @@ nlohmann::json Trainer::validate() {
   }
   set_rng_state(torch::kCPU, rng);
   if (rng_cuda.defined()) set_rng_state(opt_.device, rng_cuda);
+  if (world_ > 1) {
+    std::vector<double> v{static_cast<double>(count)};
+    for (const auto& k : term_names_) v.push_back(sums[k]);
+    opt_.collectives->sum(v);
+    count = static_cast<int64_t>(v[0]);
+    sums.clear();
+    for (size_t i = 0; i < term_names_.size(); ++i) sums[term_names_[i]] = v[i + 1];
+  }
   for (const auto& [k, v] : sums) out[k] = v / static_cast<double>(std::max<int64_t>(1, count));
   return out;
 }
@@ -333,8 +455,8 @@ TrainResult Trainer::run() {
   const StageTrainConfig& c = opt_.train;
   const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
   if (opt_.resume) {
-    resume_from_last();
-  } else {
+    if (rank_ == 0) resume_from_last();
+  } else if (rank_ == 0) {
     if (fs::exists(ckdir + "/last.pt"))
       throw DataError(opt_.dir +
                       ": the run directory already has checkpoints; pass --resume to continue it or choose "
@@ -342,13 +464,15 @@ TrainResult Trainer::run() {
     fs::create_directories(ckdir);
     write_file_atomic(opt_.dir + "/metrics.jsonl", "");
   }
-  write_file_atomic(opt_.dir + "/config.yaml", opt_.config_yaml);
+  sync_start();
+  if (rank_ == 0) write_file_atomic(opt_.dir + "/config.yaml", opt_.config_yaml);
   nlohmann::json info = opt_.run_info.is_object() ? opt_.run_info : nlohmann::json::object();
   info["stage"] = stage_.name();
   info["steps_per_epoch"] = steps_per_epoch_;
   info["train_samples"] = train_.size().value();
   info["val_samples"] = val_ ? val_->size().value() : 0;
-  write_file_atomic(opt_.dir + "/run.json", info.dump(2) + "\n");
+  if (world_ > 1) info["world_size"] = world_;
+  if (rank_ == 0) write_file_atomic(opt_.dir + "/run.json", info.dump(2) + "\n");
 
   trainer_detail::g_stop.store(false);
   trainer_detail::SignalScope signals(opt_.handle_signals);
@@ -357,6 +481,9 @@ TrainResult Trainer::run() {
   spdlog::info("{}: {} training / {} validation samples, {} steps per epoch, {} epochs ({} steps), {} on {}",
                name, n, val_ ? val_->size().value() : 0, steps_per_epoch_, c.epochs, total_steps_,
                c.optimizer, opt_.device.str());
+  if (world_ > 1)
+    spdlog::info("{}: data parallel over {} processes, global batch {} ({} per process)", name, world_,
+                 static_cast<int64_t>(c.batch_size) * world_, c.batch_size);
 
   TrainResult result;
   result.dir = opt_.dir;
@@ -379,26 +506,45 @@ TrainResult Trainer::run() {
       epoch_batches_ = 0;
       epoch_samples_ = 0;
     }
-    const auto batches = epoch_batches(n, static_cast<size_t>(c.batch_size), opt_.seed, epoch_, c.shuffle);
+    // This rank's share of the rest of the epoch (world 1: epoch_batches from the current batch).
+    const auto plan = shard_batches(n, static_cast<size_t>(c.batch_size), world_, rank_, opt_.seed, epoch_,
+                                    c.shuffle, static_cast<size_t>(epoch_samples_));
+    size_t next = 0;
     trainer_detail::EpochBar bar(
         name + " epoch " + std::to_string(epoch_ + 1) + "/" + std::to_string(c.epochs),
-        static_cast<int64_t>(batches.size()), batch_in_epoch_);
+        batch_in_epoch_ + static_cast<int64_t>(plan.size()), batch_in_epoch_);
     const auto epoch_start = std::chrono::steady_clock::now();
     int64_t samples_this_pass = 0;
     auto window_start = std::chrono::steady_clock::now();
     int64_t window_samples = 0;
-    while (batch_in_epoch_ < static_cast<int64_t>(batches.size()) && step_ < total_steps_) {
-      const auto& local = batches[static_cast<size_t>(batch_in_epoch_)];
+    while (next < plan.size() && step_ < total_steps_) {
+      const auto& local = plan[next].local;
+      const size_t global = plan[next].global;
+      ++next;
       stage_.set_training(true);
-      const CorpusBatch batch = batch_to(train_.get_batch(local), opt_.device);
-      const LossTerms loss = stage_.loss(batch);
+      // A rank without samples in this (last, short) global batch skips the forward and sends zeros.
+      LossTerms loss;
+      if (!local.empty()) loss = stage_.loss(batch_to(train_.get_batch(local), opt_.device));
       std::vector<std::pair<std::string, double>> terms;
-      const double total = loss.total.item<double>();
-      bool finite = std::isfinite(total);
-      for (const auto& [k, v] : loss.terms) {
-        terms.emplace_back(k, v.item<double>());
-        finite = finite && std::isfinite(terms.back().second);
+      double total = local.empty() ? 0.0 : loss.total.item<double>();
+      for (const auto& [k, v] : loss.terms) terms.emplace_back(k, v.item<double>());
+      bool stop_all = false;
+      if (world_ > 1) {
+        // Sample-weighted means over the ranks, and the stop flag: every rank decides alike.
+        const double w = static_cast<double>(local.size());
+        std::vector<double> v{w * total};
+        for (size_t i = 1; i < term_names_.size(); ++i)
+          v.push_back(local.empty() ? 0.0 : w * terms[i - 1].second);
+        v.push_back(trainer_detail::g_stop.load() ? 1.0 : 0.0);
+        opt_.collectives->sum(v);
+        const double g = static_cast<double>(global);
+        total = v[0] / g;
+        terms.clear();
+        for (size_t i = 1; i < term_names_.size(); ++i) terms.emplace_back(term_names_[i], v[i] / g);
+        stop_all = v.back() > 0;
       }
+      bool finite = std::isfinite(total);
+      for (const auto& [k, v] : terms) finite = finite && std::isfinite(v);
       if (!finite) {
         std::string t = "loss " + std::to_string(total);
         for (const auto& [k, v] : terms) t += ", " + k + " " + std::to_string(v);
@@ -408,7 +554,13 @@ TrainResult Trainer::run() {
                         "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)");
       }
       optimizer_->zero_grad();
-      loss.total.backward();
+      if (!local.empty()) {
+        // Data parallel: weight n_rank·world/n_global, so that averaging over the ranks gives the
+        // sample-weighted mean (exactly 1 for every full global batch).
+        const double weight =
+            static_cast<double>(local.size() * static_cast<size_t>(world_)) / static_cast<double>(global);
+        (weight == 1.0 ? loss.total : loss.total * weight).backward();
+      }
       if (gradient_hook) gradient_hook(params_);
       const double max_norm = c.clip > 0 ? c.clip : std::numeric_limits<double>::infinity();
       const double grad_norm = torch::nn::utils::clip_grad_norm_(params_, max_norm);
@@ -418,9 +570,9 @@ TrainResult Trainer::run() {
       ++step_;
       ++batch_in_epoch_;
       ++epoch_batches_;
-      epoch_samples_ += static_cast<int64_t>(local.size());
-      samples_this_pass += static_cast<int64_t>(local.size());
-      window_samples += static_cast<int64_t>(local.size());
+      epoch_samples_ += static_cast<int64_t>(global);
+      samples_this_pass += static_cast<int64_t>(global);
+      window_samples += static_cast<int64_t>(global);
       epoch_sums_["loss"] += total;
       for (const auto& [k, v] : terms) epoch_sums_[k] += v;
       if (step_ % c.log_every == 0 || step_ == total_steps_) {
@@ -435,10 +587,10 @@ TrainResult Trainer::run() {
         window_start = now;
         window_samples = 0;
       }
-      if (opt_.progress)
+      if (opt_.progress && rank_ == 0)
         bar.update(batch_in_epoch_, epoch_sums_["loss"] / static_cast<double>(epoch_batches_));
       if (on_step) on_step(step_);
-      const bool stop = trainer_detail::g_stop.load();
+      const bool stop = world_ > 1 ? stop_all : trainer_detail::g_stop.load();
       if (c.checkpoint_steps > 0 && step_ % c.checkpoint_steps == 0 && !stop) save(ckdir + "/last.pt");
       if (stop) {
         bar.close();
@@ -450,7 +602,7 @@ TrainResult Trainer::run() {
       }
     }
     bar.close();
-    if (batch_in_epoch_ < static_cast<int64_t>(batches.size())) break;  // max_steps reached mid-epoch
+    if (next < plan.size()) break;  // max_steps reached mid-epoch
     // Epoch complete.
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count();
     ++epoch_;
@@ -467,7 +619,7 @@ TrainResult Trainer::run() {
         {"lr", scheduled_lr(c, std::max<int64_t>(0, step_ - 1), steps_per_epoch_, total_steps_)},
         {"train", train_terms},
         {"samples_per_s", secs > 0 ? samples_this_pass / secs : 0.0}};
-    const nlohmann::json stats = stage_.epoch_statistics();
+    const nlohmann::json stats = global_epoch_statistics();
     if (!stats.empty()) line["stats"] = stats;
     const bool last_epoch = epoch_ >= c.epochs || step_ >= total_steps_;
     bool improved = false;

@@ -9,6 +9,12 @@
 ///   forward (stage.loss) → finite check → backward → gradient_hook → clip → lr → optimizer step
 /// so a data-parallel runner can average gradients in `gradient_hook` without touching the loop.
 ///
+/// Data parallel (TrainerOptions::collectives, train/distributed.h): every rank runs this loop on
+/// its shard of each global batch (shard_batches); parameters come from rank 0 at the start (the
+/// whole checkpoint after --resume: rank 0 alone reads it); losses, codebook statistics,
+/// validation (sharded) and the stop flag are summed over ranks, so every rank takes the same
+/// decisions and rank 0 logs global values; only rank 0 writes files.
+///
 /// Run directory (`dir`):
 ///   config.yaml     resolved config          run.json        stage, git revision, inference facts
 ///   metrics.jsonl   one JSON object a line   train.log       the log (written by the CLI)
@@ -32,6 +38,8 @@
 #include "phonemenet/config/train_config.h"
 
 namespace phonemenet {
+
+class Collectives;
 
 /// The loss of one batch: `total` drives backward; `terms` are the named parts (scalars) logged
 /// next to it ("rec", "vq", "motion", "feature", "kl_global", ...).
@@ -60,6 +68,10 @@ class TrainStage {
   /// The accumulators behind epoch_statistics, for mid-epoch checkpoints.
   virtual nlohmann::json save_epoch_state() { return nlohmann::json::object(); }
   virtual void load_epoch_state(const nlohmann::json&) {}
+  /// The same accumulators as numbers, for data-parallel runs: the Trainer sums them over the
+  /// ranks before epoch_statistics() and before a checkpoint stores save_epoch_state().
+  virtual std::vector<double> epoch_accumulators() { return {}; }
+  virtual void set_epoch_accumulators(const std::vector<double>&) {}
 };
 
 /// Learning rate at optimizer step `step` (0-based) of `total_steps` with `steps_per_epoch`:
@@ -71,6 +83,21 @@ double scheduled_lr(const StageTrainConfig& cfg, int64_t step, int64_t steps_per
 /// into batch_size pieces (the last one may be smaller).
 std::vector<std::vector<size_t>> epoch_batches(size_t n, size_t batch_size, uint64_t seed, int64_t epoch,
                                                bool shuffle);
+
+/// One optimizer step of a data-parallel epoch: this rank's samples and the step's global count.
+struct ShardBatch {
+  std::vector<size_t> local;  ///< split-local indices this rank trains on (may be empty)
+  size_t global = 0;          ///< samples of the whole step over all ranks
+};
+
+/// The distributed sampler, a pure function of (seed, epoch, rank, world):
+/// the epoch order epoch_order(n, seed, epoch, shuffle), from position `offset` on (samples already
+/// trained this epoch; 0 at an epoch start), is cut into global batches of batch_size·world (the
+/// last one may be smaller); in a global batch of m samples rank r takes positions
+/// [r·batch_size, min((r+1)·batch_size, m)). So world ranks × batch_size see exactly the
+/// batches of one process with batch_size·world, and world = 1 is epoch_batches.
+std::vector<ShardBatch> shard_batches(size_t n, size_t batch_size, int world, int rank, uint64_t seed,
+                                      int64_t epoch, bool shuffle, size_t offset = 0);
 
 /// Moves every tensor of a batch to `device`.
 CorpusBatch batch_to(const CorpusBatch& batch, const torch::Device& device);
@@ -85,6 +112,9 @@ struct TrainerOptions {
   bool resume = false;         ///< continue from dir/checkpoints/last.pt
   bool progress = true;        ///< progress bar per epoch
   bool handle_signals = true;  ///< SIGINT/SIGTERM → checkpoint + clean stop
+  /// Data-parallel group (train/distributed.h); null = one process. The gradient averaging itself
+  /// is the caller's gradient_hook (Collectives::average_gradients).
+  std::shared_ptr<Collectives> collectives;
 };
 
 /// What a finished (or stopped) run reports.
@@ -122,6 +152,13 @@ class Trainer {
  private:
   void save(const std::string& path);
   void resume_from_last();
+  nlohmann::json state_json(const nlohmann::json& stage_epoch_state) const;
+  void apply_state(const nlohmann::json& state);
+  // Data parallel (no-ops for one process).
+  void sync_start();
+  nlohmann::json global_stage_epoch_state();
+  nlohmann::json global_epoch_statistics();
+  void learn_term_names();
   nlohmann::json validate();
   void append_metrics(const nlohmann::json& line);
 
@@ -138,6 +175,8 @@ class Trainer {
   int64_t epoch_batches_ = 0, epoch_samples_ = 0;
   double best_val_, first_val_, last_val_, last_train_;
   int64_t best_epoch_ = -1;
+  int rank_ = 0, world_ = 1;
+  std::vector<std::string> term_names_;  ///< "loss" + the stage's terms (data parallel: fixed order)
 };
 
 }  // namespace phonemenet

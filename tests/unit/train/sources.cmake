@@ -3,4 +3,5 @@ list(APPEND PHONEMENET_TEST_SOURCES
   unit/train/test_trainer.cpp
   unit/train/test_stages.cpp
   unit/train/test_experiments.cpp
-  unit/train/test_export.cpp)
+  unit/train/test_export.cpp
+  unit/train/test_distributed.cpp)
