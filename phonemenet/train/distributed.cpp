@@ -34,6 +34,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
+#include <sstream>
 #include <thread>
 
 #include "phonemenet/core/errors.h"
@@ -46,6 +47,13 @@ using std::chrono::milliseconds;
 
 milliseconds to_ms(double seconds) {
   return milliseconds(static_cast<int64_t>(seconds * 1000.0));
+}
+
+/// "300" or "2.5" (no trailing zeros) for messages.
+std::string seconds_text(double s) {
+  std::ostringstream o;
+  o << s;
+  return o.str();
 }
 
 /// The first line of an exception (c10 errors carry a backtrace after it).
@@ -142,9 +150,9 @@ class ProcessGroupCollectives : public Collectives {
       if (env.rank == 0)
         throw DataError("distributed: rank 0 hosts the store at " + where + " but not every one of the " +
                         std::to_string(env.world) + " ranks joined within run.dist_timeout_s = " +
-                        std::to_string(o.timeout_s) + " s: " + why);
+                        seconds_text(o.timeout_s) + " s: " + why);
       throw DataError("distributed: rank " + std::to_string(env.rank) + " cannot reach the master at " +
-                      where + " within run.dist_timeout_s = " + std::to_string(o.timeout_s) +
+                      where + " within run.dist_timeout_s = " + seconds_text(o.timeout_s) +
                       " s (check MASTER_ADDR/MASTER_PORT and that rank 0 runs): " + why);
     }
     auto prefixed = c10::make_intrusive<c10d::PrefixStore>("phonemenet/pg", store_);
@@ -323,7 +331,7 @@ class ProcessGroupCollectives : public Collectives {
   [[noreturn]] void fail(const char* op, const std::exception& e) {
     const std::string why = first_line(e);
     throw DataError("distributed: rank " + std::to_string(env_.rank) + ": " + op + " failed: " + suspects() +
-                    " (run.dist_timeout_s = " + std::to_string(opt_.timeout_s) + " s; " + backend_ + ": " +
+                    " (run.dist_timeout_s = " + seconds_text(opt_.timeout_s) + " s; " + backend_ + ": " +
                     why + ")");
   }
 
@@ -426,7 +434,8 @@ std::shared_ptr<Collectives> connect_process_group(const DistEnv& env, const Dis
   if (backend == "nccl" && !cuda)
     throw ConfigError("run.dist_backend: nccl needs run.device cuda, got " + quote(o.device));
   if (!(o.timeout_s > 0))
-    throw ConfigError("run.dist_timeout_s: expected > 0, got " + std::to_string(o.timeout_s));
+    throw ConfigError("run.dist_timeout_s: expected > 0, got " +
+                      distributed_detail::seconds_text(o.timeout_s));
   auto c = std::make_shared<distributed_detail::ProcessGroupCollectives>(env, o, backend);
   spdlog::info("distributed: rank {} of {} joined {} at {}:{} ({})", env.rank, env.world, backend,
                env.master_addr, env.master_port, o.device);

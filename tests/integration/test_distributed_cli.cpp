@@ -24,11 +24,12 @@ namespace fs = std::filesystem;
 
 std::vector<std::string> tiny_train_args(const std::string& corpus, const std::string& run) {
   const std::string cfg = test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml";
-  std::vector<std::string> a = {"--threads", "1", "train", "--config", cfg, "--stage", "vqvae", "--nproc", "2"};
-  for (const char* kv : {"model.vqvae.hidden=16", "model.vqvae.layers=1", "model.vqvae.heads=2",
-                         "model.vqvae.mlp=32", "model.vqvae.face_quan_num=2", "model.vqvae.n_embed=16",
-                         "train.vqvae.val_every=1", "train.vqvae.log_every=1", "run.dist_timeout_s=20",
-                         "data.split_ratios=[0.5, 0.25, 0.25]"}) {
+  std::vector<std::string> a = {"--threads", "1",     "train",   "--config", cfg,
+                                "--stage",   "vqvae", "--nproc", "2"};
+  for (const char* kv :
+       {"model.vqvae.hidden=16", "model.vqvae.layers=1", "model.vqvae.heads=2", "model.vqvae.mlp=32",
+        "model.vqvae.face_quan_num=2", "model.vqvae.n_embed=16", "train.vqvae.val_every=1",
+        "train.vqvae.log_every=1", "run.dist_timeout_s=20", "data.split_ratios=[0.5, 0.25, 0.25]"}) {
     a.emplace_back("--set");
     a.emplace_back(kv);
   }
@@ -59,10 +60,12 @@ pid_t spawn(const std::vector<std::string>& args, const std::string& out, const 
 
 /// Exit code, or -1 (after SIGKILL) when the process is not done within `seconds`.
 int wait_exit(pid_t pid, double seconds) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<int>(seconds * 1000));
+  const auto end =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<int>(seconds * 1000));
   while (std::chrono::steady_clock::now() < end) {
     int status = 0;
-    if (waitpid(pid, &status, WNOHANG) == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    if (waitpid(pid, &status, WNOHANG) == pid)
+      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   ::kill(pid, SIGKILL);
@@ -78,8 +81,8 @@ class DistributedCli : public ::testing::Test {
  protected:
   void SetUp() override {
     corpus_ = dir_.file("corpus");
-    const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus_, "--kind", "multi", "--subjects", "2",
-                                      "--sentences", "4", "--seed", "3"});
+    const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus_, "--kind", "multi",
+                                      "--subjects", "2", "--sentences", "4", "--seed", "3"});
     ASSERT_EQ(synth.code, 0) << synth.err;
   }
   test::TempDir dir_{"dist_cli"};
@@ -99,7 +102,8 @@ TEST_F(DistributedCli, TwoWorkersTrainStageOneAndRankZeroReports) {
   const auto info = nlohmann::json::parse(read_file_bytes(run + "/vqvae/run.json"));
   EXPECT_EQ(info["world_size"], 2);
   EXPECT_TRUE(fs::exists(run + "/vqvae/checkpoints/last.pt"));
-  EXPECT_NE(file_or_empty(run + "/vqvae/train.log").find("data parallel over 2 processes"), std::string::npos);
+  EXPECT_NE(file_or_empty(run + "/vqvae/train.log").find("data parallel over 2 processes"),
+            std::string::npos);
 }
 
 TEST_F(DistributedCli, KillingOneWorkerMakesTheRunFailNamingIt) {
