@@ -16,6 +16,7 @@
 #include <set>
 #include <thread>
 
+#include "phonemenet/config/experiment.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
@@ -230,6 +231,18 @@ TEST(DistributedEnv, ReadsTorchrunVariablesStrictly) {
   PN_EXPECT_THROW_WITH(dist_env_from_environment(), ConfigError,
                        "MASTER_PORT: expected an integer in 1..65535");
   for (const char* v : {"WORLD_SIZE", "RANK", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"}) ::unsetenv(v);
+}
+
+TEST(DistributedEnv, RunKeysAreCheckedAndSafeOnResume) {
+  const std::string cfg = test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml";
+  const ExperimentConfig c = load_experiment(cfg, {"run.dist_backend=gloo", "run.dist_timeout_s=12.5"});
+  EXPECT_EQ(c.run.dist_backend, "gloo");
+  EXPECT_DOUBLE_EQ(c.run.dist_timeout_s, 12.5);
+  PN_EXPECT_THROW_WITH(load_experiment(cfg, {"run.dist_backend=mpi"}), ConfigError,
+                       "run.dist_backend: expected gloo, nccl or auto, got 'mpi'");
+  PN_EXPECT_THROW_WITH(load_experiment(cfg, {"run.dist_timeout_s=0"}), ConfigError, "run.dist_timeout_s");
+  const auto& safe = safe_resume_keys();
+  EXPECT_NE(std::find(safe.begin(), safe.end(), "run.dist_timeout_s"), safe.end());
 }
 
 TEST(Distributed, TwoRanksOfBatchOneEqualOneProcessOfBatchTwo) {
