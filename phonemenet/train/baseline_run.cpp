@@ -182,8 +182,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   fs::create_directories(dir);
   if (log_file) add_log_file(dir + "/train.log");
   spdlog::info("train {}: {} -> {} ({} training chunks with audio, {} vertices, {} subjects, front end {})",
-               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects,
-               cfg.model.frontend.kind());
+               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects, bc.frontend.kind());
 
   TrainerOptions to;
   to.train = tc;

@@ -41,7 +41,7 @@ TEST(LogMel, MatchesTorchaudioTwin) {
 
 TEST(LogMel, SineLandsInItsBand) {
   // A 1 kHz sine: every frame's loudest band is the one whose triangle peaks nearest 1 kHz.
-  LogMel lm(AudioFrontendOptions());
+  LogMel lm{AudioFrontendOptions()};
   const torch::Tensor t = torch::arange(8000, torch::kFloat64) / 16000.0;
   const torch::Tensor y = lm->forward(torch::sin(2 * M_PI * 1000 * t).to(torch::kFloat).unsqueeze(0))[0];
   const torch::Tensor fb = lm->filterbank;  // [201, 80]; bin 25 = 1 kHz

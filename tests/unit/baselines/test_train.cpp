@@ -30,13 +30,13 @@ const std::string& tiny_corpus() {
   static const std::string dir = [] {
     const std::string d =
         (fs::temp_directory_path() / ("pn_audio_corpus_" + std::to_string(::getpid()))).string();
-    SynthOptions o;
+    synth::SynthOptions o;
     o.out = d;
     o.subjects = 2;
     o.sentences = 4;
     o.held_out_fraction = 0.5;
     o.progress = false;
-    synthesize_corpus(o);
+    synth::synthesize_corpus(o);
     return d;
   }();
   return dir;
