@@ -200,29 +200,50 @@ TEST(CodeTalker, ShapesFrozenStageOneAndLoss) {
   EXPECT_EQ(m->generate(d.wave, 10, torch::tensor({0}, torch::kLong)).sizes(), d.motion.sizes());
 }
 
-TEST(CodeTalker, TinyTrainLossFalls) {
+TEST(CodeTalker, TinyTrainLossFallsAndMotionReachesTheHead) {
   torch::manual_seed(6);
+  std::vector<ToyData> data;
+  for (uint64_t s = 0; s < 4; ++s) data.push_back(toy(16, s + 10, 12));
+  // Stage 1 first (as in use): a tiny VQ-VAE fitted to the toy motion, then frozen inside CodeTalker.
+  VqVae stage1(tiny_ct().vqvae);
+  {
+    torch::optim::Adam o1(stage1->parameters(), torch::optim::AdamOptions(3e-3));
+    for (int step = 0; step < 150; ++step) {
+      const ToyData& d = data[static_cast<size_t>(step) % data.size()];
+      o1.zero_grad();
+      const VqVaeOutput vo = stage1->forward(d.motion, torch::Tensor());
+      ((vo.recon - d.motion).abs().mean() + vo.quant.loss).backward();
+      o1.step();
+    }
+  }
   CodeTalker m(tiny_ct());
+  m->load_vqvae(stage1);
   m->train();
   std::vector<torch::Tensor> params;
   for (const auto& p : m->parameters())
     if (p.requires_grad()) params.push_back(p);
-  torch::optim::Adam opt(params, torch::optim::AdamOptions(3e-3));
-  std::vector<ToyData> data;
-  for (uint64_t s = 0; s < 4; ++s) data.push_back(toy(16, s + 10, 12));
+  torch::optim::Adam opt(params, torch::optim::AdamOptions(1e-3));
   double first = 0, last = 0;
-  for (int step = 0; step < 60; ++step) {
+  for (int step = 0; step < 80; ++step) {
     const ToyData& d = data[static_cast<size_t>(step) % data.size()];
     opt.zero_grad();
     const CodeTalkerOutput out =
         m->forward(d.wave, d.motion, torch::tensor({0}, torch::kLong), torch::Tensor());
-    const torch::Tensor loss = codetalker_loss(out, d.motion, torch::Tensor(), m->options).total;
-    loss.backward();
+    const CodeTalkerLosses l = codetalker_loss(out, d.motion, torch::Tensor(), m->options);
+    l.total.backward();
     opt.step();
-    if (step < 4) first += loss.item<double>() / 4;
-    if (step >= 56) last += loss.item<double>() / 4;
+    if (step < 4) first += l.total.item<double>() / 4;
+    if (step >= 76) last += l.total.item<double>() / 4;
   }
   EXPECT_LT(last, 0.8 * first) << "first " << first << " last " << last;
+  // The motion term alone reaches feat_map through the straight-through quantiser and the decoder.
+  opt.zero_grad();
+  const ToyData& d = data[0];
+  const CodeTalkerOutput out =
+      m->forward(d.wave, d.motion, torch::tensor({1}, torch::kLong), torch::Tensor());
+  codetalker_loss(out, d.motion, torch::Tensor(), m->options).motion.backward();
+  EXPECT_GT(m->feat_map->weight.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_FALSE(m->autoencoder->decoder->vertice_map_reverse->weight.grad().defined());
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -53,22 +54,22 @@ model:
   faceformer: {d_model: 16, layers: 1, heads: 4, dropout: 0.0}
   codetalker: {d_model: 16, layers: 1, heads: 4, dropout: 0.0}
 train:
-  vqvae: {epochs: 2, lr: 1.0e-3, schedule: constant, val_every: 1}
+  vqvae: {epochs: 10, lr: 3.0e-3, schedule: constant, val_every: 10}
   faceformer: {epochs: 4, lr: 3.0e-3, val_every: 4, log_every: 1}
-  codetalker: {epochs: 4, lr: 3.0e-3, val_every: 4, log_every: 1}
+  codetalker: {epochs: 8, lr: 1.0e-3, val_every: 8, log_every: 1}
 run: {dir: )" + run_dir + R"(, seed: 0, threads: 1}
 )";
   return experiment_from_source(load_config_string(yaml, "tiny.yaml"));
 }
 
-/// Mean training loss of every epoch (metrics.jsonl "epoch" lines).
-std::vector<double> epoch_losses(const std::string& stage_dir) {
+/// Mean training loss (or one of its terms) of every epoch (metrics.jsonl "epoch" lines).
+std::vector<double> epoch_losses(const std::string& stage_dir, const std::string& term = "loss") {
   std::vector<double> out;
   std::ifstream in(stage_dir + "/metrics.jsonl");
   std::string line;
   while (std::getline(in, line)) {
     const auto j = nlohmann::json::parse(line);
-    if (j.value("kind", "") == "epoch") out.push_back(j.at("train").at("loss").get<double>());
+    if (j.value("kind", "") == "epoch") out.push_back(j.at("train").at(term).get<double>());
   }
   return out;
 }
@@ -167,8 +168,8 @@ TEST(BaselineTrain, FaceFormerAndCodeTalkerTrainAndLoadBack) {
   const TrainResult ct = train_experiment(cfg, o, false);
   EXPECT_GT(ct.steps, 0);
   const auto ct_losses = epoch_losses(run.file("codetalker"));
-  ASSERT_EQ(ct_losses.size(), 4u);
-  EXPECT_LT(ct_losses.back(), ct_losses.front()) << ct_losses.front() << " -> " << ct_losses.back();
+  ASSERT_EQ(ct_losses.size(), 8u);
+  EXPECT_LT(ct_losses.back(), 0.9 * ct_losses.front()) << ct_losses.front() << " -> " << ct_losses.back();
   const LoadedBaselineRun ct_run = load_baseline_run(run.file("codetalker"));
   EXPECT_EQ(ct_run.family, "codetalker");
   EXPECT_EQ(ct_run.predict(torch::randn({8000}), 15, 0).size(0), 15);
