@@ -10,7 +10,8 @@ add_library(phonemenet_cli STATIC
   commands_model.cpp
   commands_train.cpp
   commands_evaluate.cpp
-  commands_synthesize.cpp)
+  commands_synthesize.cpp
+  commands_bench.cpp)
 target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_train phonemenet_evaluation
                       PRIVATE CLI11::CLI11 OpenMeshCore)
 add_dependencies(phonemenet_cli phonemenet_version_stamp)

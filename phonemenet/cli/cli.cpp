@@ -57,6 +57,7 @@ int run_cli(int argc, const char* const* argv) {
   add_evaluate_command(app, ctx);
   add_synthesize_command(app, ctx);
   add_render_command(app, ctx);
+  add_bench_command(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -101,18 +101,7 @@ int run_summary(const SummaryArgs& args) {
   VqVae vq_model(o.vqvae);
   const double t = static_cast<double>(args.frames > 0 ? args.frames : cfg.data.max_frames);
   const double s = std::max(1.0, std::round(t / 3));  // ~3 frames per phone at 30 fps
-  const double fw = 1e-9;
-  // Stage 1: forward + backward (≈ 2 × forward) of the whole VQ-VAE.
-  const double stage1 =
-      3 * (vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t) + vq_half(o.vqvae, t, true));
-  // Stage 2: trainable parts ×3; frozen VQ decoder + quantizer ×2 (gradient to its input);
-  // GT encoding forward only; a frozen text encoder forward only.
-  const double text = text_flops(o.text_encoder, s) * (cfg.model.text_encoder.frozen ? 1 : 3);
-  const double modulation = o.mode() == SubjectMode::kMulti ? 3 * modulation_flops(o.modulation, t) : 0;
-  const double vq_stage2 = o.use_vq_prior() ? 2 * (vq_half(o.vqvae, t, true) + quantizer_flops(o.vqvae, t)) +
-                                                  vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t)
-                                            : 0;
-  const double stage2 = text + modulation + 3 * aligner_flops(o.aligner, t) + vq_stage2;
+  const StepGflop gflop = step_gflop(o, cfg.model.text_encoder.frozen, t);
   nlohmann::json j;
   j["config"] = args.config;
   j["vertices"] = vertices;
@@ -123,8 +112,8 @@ int run_summary(const SummaryArgs& args) {
   j["stage2"] = tree("phonemenet", *net, 2);
   j["gflop"] = {{"frames", static_cast<int64_t>(t)},
                 {"phones", static_cast<int64_t>(s)},
-                {"stage1_step", stage1 * fw},
-                {"stage2_step", stage2 * fw},
+                {"stage1_step", gflop.stage1},
+                {"stage2_step", gflop.stage2},
                 {"note",
                  "analytic count of matmul/conv/attention FLOPs (multiply-add = 2), batch 1; backward = 2x "
                  "forward for trained parts, 1x (input gradient) for the frozen VQ decoder"}};
@@ -135,6 +124,23 @@ int run_summary(const SummaryArgs& args) {
 }
 
 }  // namespace commands_model_detail
+
+StepGflop step_gflop(const PhonemeNetOptions& o, bool text_encoder_frozen, double t) {
+  using namespace commands_model_detail;
+  const double s = std::max(1.0, std::round(t / 3));  // ~3 frames per phone at 30 fps
+  // Stage 1: forward + backward (≈ 2 × forward) of the whole VQ-VAE.
+  const double stage1 =
+      3 * (vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t) + vq_half(o.vqvae, t, true));
+  // Stage 2: trainable parts ×3; frozen VQ decoder + quantizer ×2 (gradient to its input);
+  // GT encoding forward only; a frozen text encoder forward only.
+  const double text = text_flops(o.text_encoder, s) * (text_encoder_frozen ? 1 : 3);
+  const double modulation = o.mode() == SubjectMode::kMulti ? 3 * modulation_flops(o.modulation, t) : 0;
+  const double vq_stage2 = o.use_vq_prior() ? 2 * (vq_half(o.vqvae, t, true) + quantizer_flops(o.vqvae, t)) +
+                                                  vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t)
+                                            : 0;
+  const double stage2 = text + modulation + 3 * aligner_flops(o.aligner, t) + vq_stage2;
+  return {stage1 * 1e-9, stage2 * 1e-9};
+}
 
 void add_model_commands(CLI::App& app, Context& ctx) {
   CLI::App* model = app.add_subcommand("model", "Inspect model configurations");

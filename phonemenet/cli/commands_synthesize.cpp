@@ -89,6 +89,8 @@ struct SynthArgs {
   int64_t samples = 1;
   uint64_t seed = 0;
   double temperature = 1.0;
+  bool fast = false;
+  int64_t sweeps = 2, chunk = 30;
 };
 
 int run_synthesize(const SynthArgs& a, const Context& ctx) {
@@ -121,7 +123,12 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
       .samples(a.samples)
       .seed(a.seed)
       .temperature(a.temperature)
-      .latent(parse_latent_mode(a.latent));
+      .latent(parse_latent_mode(a.latent))
+      .mode(a.fast ? GenerateMode::kFast : GenerateMode::kExact)
+      .fast_sweeps(a.sweeps)
+      .fast_chunk(a.chunk);
+  if (a.sweeps < 1) throw DataError("synthesize: --sweeps must be >= 1, got " + std::to_string(a.sweeps));
+  if (a.chunk < 0) throw DataError("synthesize: --chunk must be >= 0, got " + std::to_string(a.chunk));
   nlohmann::json items = nlohmann::json::array();
   double total_seconds = 0, total_compute = 0;
   int64_t total_frames = 0, subject_row = 0;
@@ -150,6 +157,7 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   nlohmann::json out = {{"run", run.dir},
                         {"subject", subject},
                         {"samples", a.samples},
+                        {"mode", a.fast ? "fast" : "exact"},
                         {"utterances", items},
                         {"frames", total_frames},
                         {"seconds", total_seconds},
@@ -173,6 +181,12 @@ void add_synthesize_command(CLI::App& app, Context& ctx) {
   synthesize->add_option("--subject", args->subject, "Subject name (multi-subject runs; default: the first)");
   synthesize->add_option("--samples", args->samples, "Stochastic samples K (batched)")
       ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  synthesize->add_flag("--fast", args->fast,
+                       "Fast approximate decoding (Jacobi sweeps; ~10x real time, see docs/performance.md)");
+  synthesize->add_option("--sweeps", args->sweeps, "--fast: sweeps per chunk (more = closer to exact)")
+      ->capture_default_str();
+  synthesize->add_option("--chunk", args->chunk, "--fast: frames decoded together (1 = exact, 0 = all)")
       ->capture_default_str();
   synthesize->add_option("--seed", args->seed, "Seed of the latent samples")->capture_default_str();
   synthesize->add_option("--latent", args->latent, "posterior | prior | mean")

@@ -1,5 +1,6 @@
 #include "phonemenet/infer/synthesize.h"
 
+#include <c10/core/InferenceMode.h>
 #include <torch/nn/utils.h>
 #include <torch/torch.h>
 
@@ -60,14 +61,17 @@ torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::strin
   torch::Tensor len_t = torch::full({1}, S, torch::kLong).to(device);
   torch::Tensor subj_t = torch::full({1}, subject, torch::kLong).to(device);
   torch::manual_seed(options.seed());
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;
   PhonemeNet model = run.model;  // shares the module; generate() is not const
   model->eval();
   GenerateOutput g = model->generate(id_t, len_t, dur_t, subj_t,
                                      GenerateOptions()
                                          .latent(options.latent())
                                          .temperature(options.temperature())
-                                         .samples(options.samples()));
+                                         .samples(options.samples())
+                                         .mode(options.mode())
+                                         .fast_sweeps(options.fast_sweeps())
+                                         .fast_chunk(options.fast_chunk()));
   return g.deltas.select(1, 0).to(torch::kCPU, torch::kFloat).contiguous();
 }
 

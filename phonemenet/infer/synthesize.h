@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "phonemenet/modules/modulation.h"
+#include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/text/g2p.h"
 #include "phonemenet/train/run_loader.h"
 
@@ -42,6 +43,11 @@ struct SynthesisOptions {
   TORCH_ARG(int64_t, max_frames) = 0;
   /// Words of left context a piece re-generates and cross-fades with the previous one.
   TORCH_ARG(int64_t, overlap_words) = 2;
+  /// exact (default: the autoregressive loop's frames) | fast (approximate, see GenerateMode).
+  TORCH_ARG(GenerateMode, mode) = GenerateMode::kExact;
+  /// Fast mode: sweeps per chunk and frames per chunk (GenerateOptions).
+  TORCH_ARG(int64_t, fast_sweeps) = 2;
+  TORCH_ARG(int64_t, fast_chunk) = 30;
 };
 
 struct SynthesisResult {

@@ -117,6 +117,72 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
   return feat_map(x).squeeze(1);
 }
 
+AlignerCache AlignerImpl::start_diagonal(const torch::Tensor& memory, const torch::Tensor& frame_lengths) {
+  const AlignerOptions& o = options;
+  TORCH_CHECK(!is_training(), "aligner start_diagonal is for eval mode (no dropout)");
+  TORCH_CHECK(memory.dim() == 3 && memory.size(2) == o.memory_dim(), "aligner expects memory [B, S, ",
+              o.memory_dim(), "], got ", memory.sizes());
+  TORCH_CHECK(memory.size(1) >= 1 && memory.size(1) <= o.max_frames(), "aligner: ", memory.size(1),
+              " frames is outside 1..", o.max_frames(), " (aligner.max_frames)");
+  debug_check_finite(memory, "aligner memory");
+  AlignerCache cache;
+  cache.frames = memory.size(1);
+  cache.memory_padding = aligner_detail::padding_of(frame_lengths, memory.size(0), cache.frames);
+  torch::Tensor mem = memory_map(memory);
+  for (size_t i = 0; i < layers->size(); ++i)
+    cache.layers.push_back(
+        layers[i]->as<TransformerDecoderLayerImpl>()->start_diagonal(mem, cache.memory_padding));
+  cache.positions =
+      periodic_positions(cache.frames, o.d_model(), o.period(), memory.device()).to(memory.dtype());
+  cache.self_bias =
+      biased_causal_mask(o.heads(), cache.frames, o.period(), memory.device()).to(memory.dtype());
+  return cache;
+}
+
+torch::Tensor AlignerImpl::step_embedded(const torch::Tensor& emb, AlignerCache& cache) {
+  const AlignerOptions& o = options;
+  TORCH_CHECK(emb.dim() == 2 && emb.size(1) == o.d_model(), "aligner step expects emb [B, ", o.d_model(),
+              "], got ", emb.sizes());
+  return step_embedded_chunk(emb.unsqueeze(1), cache).squeeze(1);
+}
+
+torch::Tensor AlignerImpl::step_embedded_chunk(const torch::Tensor& emb, AlignerCache& cache) {
+  const AlignerOptions& o = options;
+  TORCH_CHECK(emb.dim() == 3 && emb.size(1) >= 1 && emb.size(2) == o.d_model(),
+              "aligner step expects emb [B, n, ", o.d_model(), "], got ", emb.sizes());
+  TORCH_CHECK(cache.positions.defined(), "aligner step_embedded: cache was not started with start_diagonal");
+  const int64_t t = cache.position, n = emb.size(1);
+  TORCH_CHECK(t + n <= cache.frames, "aligner step: ", t, " + ", n, " frames exceed the ", cache.frames,
+              " frames of the cache (all frames are done)");
+  torch::Tensor x = emb + cache.positions.narrow(0, t, n).unsqueeze(0);
+  torch::Tensor bias = cache.self_bias.narrow(1, t, n).narrow(2, 0, t + n);  // [H, n, t+n]
+  for (size_t i = 0; i < layers->size(); ++i)
+    x = layers[i]->as<TransformerDecoderLayerImpl>()->step_diagonal(x, cache.layers[i], bias);
+  cache.position = t + n;
+  return feat_map(x);
+}
+
+void AlignerImpl::rewind(AlignerCache& cache, int64_t position) {
+  TORCH_CHECK(position >= 0 && position <= cache.position, "aligner rewind to ", position, " outside 0..",
+              cache.position);
+  cache.position = position;
+  for (DecoderLayerCache& l : cache.layers) l.filled = position;
+}
+
+torch::Tensor AlignerImpl::forward_embedded(const torch::Tensor& emb, const AlignerCache& cache) {
+  const AlignerOptions& o = options;
+  TORCH_CHECK(cache.positions.defined(),
+              "aligner forward_embedded: cache was not started with start_diagonal");
+  TORCH_CHECK(emb.dim() == 3 && emb.size(1) == cache.frames && emb.size(2) == o.d_model(),
+              "aligner forward_embedded expects emb [B, ", cache.frames, ", ", o.d_model(), "], got ",
+              emb.sizes());
+  torch::Tensor x = emb + cache.positions.unsqueeze(0);
+  for (size_t i = 0; i < layers->size(); ++i)
+    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward_diagonal(x, cache.layers[i], cache.self_bias,
+                                                                       cache.memory_padding);
+  return feat_map(x);
+}
+
 void AlignerImpl::pretty_print(std::ostream& s) const {
   const AlignerOptions& o = options;
   s << "phonemenet::Aligner(motion=" << o.motion_dim() << ", memory=" << o.memory_dim()

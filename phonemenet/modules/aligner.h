@@ -59,6 +59,8 @@ struct AlignerCache {
   torch::Tensor memory_padding;  ///< [B, S] bool, true at padded memory frames (undefined: none)
   int64_t position = 0;          ///< frames done so far
   int64_t frames = 0;            ///< S (memory length = number of frames to produce)
+  /// start_diagonal only: PPE rows [S, d] and the biased causal mask [H, S, S] for all S frames.
+  torch::Tensor positions, self_bias;
 };
 
 class AlignerImpl : public torch::nn::Cloneable<AlignerImpl> {
@@ -78,6 +80,24 @@ class AlignerImpl : public torch::nn::Cloneable<AlignerImpl> {
   /// One frame: prev [B, M] (the previous frame's deltas; zeros for frame 0) → [B, output_dim] for
   /// frame cache.position, which then advances. Throws past cache.frames.
   torch::Tensor step(const torch::Tensor& prev, AlignerCache& cache);
+
+  /// Eval-mode fast path of start (see TransformerDecoderLayerImpl::start_diagonal): the
+  /// cross-attention outputs of every frame, the positional rows and the self-attention mask are
+  /// computed once here, and the self keys/values are preallocated. Use with step_embedded /
+  /// forward_embedded, which take the input *after* vertice_map (so a caller may fuse that map with
+  /// whatever produced the motion).
+  AlignerCache start_diagonal(const torch::Tensor& memory, const torch::Tensor& frame_lengths);
+  /// One frame from its embedded input emb [B, d] = vertice_map(prev) → [B, output_dim]; equals
+  /// step(prev) up to float rounding. Advances cache.position.
+  torch::Tensor step_embedded(const torch::Tensor& emb, AlignerCache& cache);
+  /// n frames at once from cache.position: emb [B, n, d] → [B, n, output_dim] (causal among
+  /// themselves, attending to the cached frames before them); advances cache.position by n.
+  torch::Tensor step_embedded_chunk(const torch::Tensor& emb, AlignerCache& cache);
+  /// Forgets frames position.. of a start_diagonal cache so they can be stepped again.
+  static void rewind(AlignerCache& cache, int64_t position);
+  /// Teacher-forced over a start_diagonal cache: emb [B, S, d] (row t = vertice_map(prev of frame t))
+  /// → [B, S, output_dim]; equals forward(prev, memory) up to float rounding. The cache is not changed.
+  torch::Tensor forward_embedded(const torch::Tensor& emb, const AlignerCache& cache);
 
   void pretty_print(std::ostream& stream) const override;
 

@@ -1,5 +1,7 @@
 #include "phonemenet/modules/phonemenet.h"
 
+#include <algorithm>
+
 #include "phonemenet/modules/functional.h"
 #include "phonemenet/modules/weights.h"
 
@@ -197,53 +199,196 @@ PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const t
   return out;
 }
 
+std::string generate_mode_name(GenerateMode mode) {
+  switch (mode) {
+    case GenerateMode::kReference:
+      return "reference";
+    case GenerateMode::kFast:
+      return "fast";
+    case GenerateMode::kExact:
+      break;
+  }
+  return "exact";
+}
+
+GenerateMode parse_generate_mode(const std::string& name) {
+  if (name == "reference") return GenerateMode::kReference;
+  if (name == "exact") return GenerateMode::kExact;
+  if (name == "fast") return GenerateMode::kFast;
+  TORCH_CHECK(false, "unknown generate mode '", name, "' (expected reference, exact or fast)");
+}
+
+std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::fused_input_embedding() {
+  TORCH_CHECK(vqvae, "fused_input_embedding needs the VQ prior");
+  const torch::nn::Linear& in = aligner->vertice_map;
+  const torch::nn::Linear& head = vqvae->decoder->vertice_map_reverse;
+  std::vector<std::pair<const void*, int64_t>> key;
+  for (const torch::Tensor* t : {&in->weight, &in->bias, &head->weight, &head->bias})
+    key.emplace_back(t->defined() ? t->data_ptr() : nullptr, t->defined() ? t->_version() : -1);
+  if (!fused_.weight.defined() || key != fused_.key) {
+    torch::NoGradGuard no_grad;
+    fused_.weight = torch::matmul(in->weight, head->weight).contiguous();  // [d, V·3] · [V·3, h]
+    fused_.bias = head->bias.defined() ? torch::addmv(in->bias, in->weight, head->bias) : in->bias.clone();
+    fused_.key = key;
+  }
+  return {fused_.weight, fused_.bias};
+}
+
+std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_reference(
+    const ModulationOutput& cond, const torch::Tensor& frame_lengths) {
+  const int64_t batch = cond.hidden.size(0), frames = cond.hidden.size(1);
+  const int64_t motion = options.vqvae.vertices() * 3;
+  torch::Tensor mask = lengths_to_mask(frame_lengths, frames).to(cond.hidden.device());
+  AlignerCache cache = aligner->start(cond.hidden, frame_lengths);
+  torch::Tensor prev = torch::zeros({batch, motion}, cond.hidden.options());
+  std::vector<torch::Tensor> steps, codes;
+  const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
+  for (int64_t t = 0; t < frames; ++t) {
+    torch::Tensor out = aligner->step(prev, cache);  // [B, out]
+    if (!vqvae) {
+      steps.push_back(out);
+      prev = out;
+      continue;
+    }
+    QuantizerOutput q = vqvae->quantize(out.view({batch, f, d}), torch::Tensor());
+    codes.push_back(q.z_q);
+    if (t + 1 < frames) {  // decode the prefix (non-causal decoder), feed back its last frame
+      torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, t + 1).clamp_min(1);
+      torch::Tensor dec = vqvae->decode(torch::cat(codes, 1), prefix_lengths);  // [B, t+1, V·3]
+      prev = dec.select(1, t);
+    }
+  }
+  torch::Tensor maskf = mask.to(cond.hidden.dtype()).unsqueeze(2);
+  if (!vqvae) return {torch::stack(steps, 1) * maskf, torch::Tensor()};
+  torch::Tensor feats = torch::cat(codes, 1);  // [B, T·F, d] (already code vectors)
+  QuantizerOutput q = vqvae->quantize(feats, frame_lengths);
+  return {vqvae->decode(q.z_q, frame_lengths), q.indices};
+}
+
+std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_exact(const ModulationOutput& cond,
+                                                                       const torch::Tensor& frame_lengths) {
+  const int64_t batch = cond.hidden.size(0), frames = cond.hidden.size(1);
+  torch::Tensor mask = lengths_to_mask(frame_lengths, frames).to(cond.hidden.device());
+  AlignerCache cache = aligner->start_diagonal(cond.hidden, frame_lengths);
+  const torch::Tensor b_in = aligner->vertice_map->bias;  // embedding of zero motion
+  torch::Tensor emb = b_in.unsqueeze(0).expand({batch, b_in.size(0)}).contiguous();
+  if (!vqvae) {
+    std::vector<torch::Tensor> steps;
+    for (int64_t t = 0; t < frames; ++t) {
+      steps.push_back(aligner->step_embedded(emb, cache));
+      if (t + 1 < frames) emb = aligner->vertice_map(steps.back());
+    }
+    return {torch::stack(steps, 1) * mask.to(cond.hidden.dtype()).unsqueeze(2), torch::Tensor()};
+  }
+  const auto [w_fused, b_fused] = fused_input_embedding();
+  const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
+  torch::Tensor codes = torch::empty({batch, frames * f, d}, cond.hidden.options());
+  for (int64_t t = 0; t < frames; ++t) {
+    torch::Tensor out = aligner->step_embedded(emb, cache);  // [B, F·d]
+    codes.narrow(1, t * f, f).copy_(vqvae->quantize(out.view({batch, f, d}), torch::Tensor()).z_q);
+    if (t + 1 < frames) {  // the prefix's trunk (non-causal), its frame t only, through the fused map
+      torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, t + 1);
+      torch::Tensor h = vqvae->decode_trunk_at(codes.narrow(1, 0, (t + 1) * f), prefix_lengths, t);
+      torch::Tensor e = torch::addmm(b_fused, h, w_fused.t());      // [B, d]
+      emb = torch::where(mask.select(1, t).unsqueeze(1), e, b_in);  // a padded frame feeds zeros
+    }
+  }
+  QuantizerOutput q = vqvae->quantize(codes, frame_lengths);
+  return {vqvae->decode(q.z_q, frame_lengths), q.indices};
+}
+
+std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_fast(const ModulationOutput& cond,
+                                                                      const torch::Tensor& frame_lengths,
+                                                                      int64_t sweeps, int64_t chunk) {
+  if (!vqvae) return generate_exact(cond, frame_lengths);  // the regression baseline has no trunk
+  const int64_t batch = cond.hidden.size(0), frames = cond.hidden.size(1);
+  const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
+  const int64_t width = chunk > 0 ? std::min(chunk, frames) : frames;
+  torch::Tensor mask = lengths_to_mask(frame_lengths, frames).to(cond.hidden.device());
+  AlignerCache cache = aligner->start_diagonal(cond.hidden, frame_lengths);
+  const torch::Tensor b_in = aligner->vertice_map->bias;  // embedding of zero motion
+  const auto [w_fused, b_fused] = fused_input_embedding();
+  // emb row t: the embedded motion fed to frame t (frame 0: zero motion; unknown rows: a guess).
+  torch::Tensor emb = b_in.view({1, 1, -1}).expand({batch, frames, b_in.size(0)}).contiguous();
+  torch::Tensor codes = torch::empty({batch, frames * f, d}, cond.hidden.options());
+  for (int64_t a = 0; a < frames; a += width) {
+    const int64_t b = std::min(a + width, frames), n = b - a;
+    if (a > 0 && n > 1)  // guess: the motion holds at the chunk's first (exact) input
+      emb.narrow(1, a + 1, n - 1).copy_(emb.narrow(1, a, 1).expand({batch, n - 1, emb.size(2)}));
+    torch::Tensor previous;
+    for (int64_t s = 0; s < sweeps; ++s) {
+      AlignerImpl::rewind(cache, a);
+      torch::Tensor feat = aligner->step_embedded_chunk(emb.narrow(1, a, n), cache);  // [B, n, F·d]
+      QuantizerOutput q = vqvae->quantize(feat.reshape({batch, n * f, d}), torch::Tensor());
+      codes.narrow(1, a * f, n * f).copy_(q.z_q);
+      // Same codes as the previous sweep: emb already holds their feedback (fixed point).
+      if (previous.defined() && torch::equal(previous, q.indices)) break;
+      previous = q.indices;
+      const bool last = s + 1 == sweeps;
+      if (last && b == frames) break;
+      // Feedback: the trunk over the prefix 0..b−1 feeds frames a+1..b (a padded frame feeds zeros).
+      torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, b);
+      torch::Tensor h = vqvae->decode_trunk(codes.narrow(1, 0, b * f), prefix_lengths).narrow(1, a, n);
+      torch::Tensor e = torch::matmul(h, w_fused.t()) + b_fused;  // [B, n, d]
+      e = torch::where(mask.narrow(1, a, n).unsqueeze(2), e, b_in);
+      const int64_t fed = std::min(n, frames - a - 1);
+      if (fed > 0) emb.narrow(1, a + 1, fed).copy_(e.narrow(1, 0, fed));
+    }
+  }
+  QuantizerOutput q = vqvae->quantize(codes, frame_lengths);
+  return {vqvae->decode(q.z_q, frame_lengths), q.indices};
+}
+
 GenerateOutput PhonemeNetImpl::generate(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                                         const torch::Tensor& durations, const torch::Tensor& subject,
                                         const GenerateOptions& g) {
   TORCH_CHECK(g.samples() >= 1, "samples must be >= 1, got ", g.samples());
+  TORCH_CHECK(g.fast_sweeps() >= 1, "fast_sweeps must be >= 1, got ", g.fast_sweeps());
+  TORCH_CHECK(g.fast_chunk() >= 0, "fast_chunk must be >= 0, got ", g.fast_chunk());
   TORCH_CHECK(durations.dim() == 2, "durations must be [B, S], got ", durations.sizes());
   const torch::Tensor frame_lengths = durations.sum(1).to(torch::kLong);
-  const int64_t motion = options.vqvae.vertices() * 3;
-  std::vector<torch::Tensor> all_deltas, all_indices;
-  torch::Tensor mask;
-  for (int64_t k = 0; k < g.samples(); ++k) {
-    ModulationOutput cond =
-        condition(phone_ids, phone_lengths, durations, frame_lengths, subject, g.latent(), g.temperature());
-    const int64_t batch = cond.hidden.size(0), frames = cond.hidden.size(1);
-    mask = lengths_to_mask(frame_lengths, frames).to(cond.hidden.device());
-    AlignerCache cache = aligner->start(cond.hidden, frame_lengths);
-    torch::Tensor prev = torch::zeros({batch, motion}, cond.hidden.options());
-    std::vector<torch::Tensor> steps, codes;
-    const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
-    for (int64_t t = 0; t < frames; ++t) {
-      torch::Tensor out = aligner->step(prev, cache);  // [B, out]
-      if (!vqvae) {
-        steps.push_back(out);
-        prev = out;
-        continue;
-      }
-      QuantizerOutput q = vqvae->quantize(out.view({batch, f, d}), torch::Tensor());
-      codes.push_back(q.z_q);
-      if (t + 1 < frames) {  // decode the prefix (non-causal decoder), feed back its last frame
-        torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, t + 1).clamp_min(1);
-        torch::Tensor dec = vqvae->decode(torch::cat(codes, 1), prefix_lengths);  // [B, t+1, V·3]
-        prev = dec.select(1, t);
-      }
-    }
-    torch::Tensor maskf = mask.to(cond.hidden.dtype()).unsqueeze(2);
-    if (!vqvae) {
-      all_deltas.push_back(torch::stack(steps, 1) * maskf);
-      continue;
-    }
-    torch::Tensor feats = torch::cat(codes, 1);  // [B, T·F, d] (already code vectors)
-    QuantizerOutput q = vqvae->quantize(feats, frame_lengths);
-    all_indices.push_back(q.indices);
-    all_deltas.push_back(vqvae->decode(q.z_q, frame_lengths));
-  }
+  const int64_t samples = g.samples();
   GenerateOutput out;
-  out.deltas = torch::stack(all_deltas, 0);
-  if (!all_indices.empty()) out.indices = torch::stack(all_indices, 0);
-  out.frame_mask = mask;
+  if (g.mode() == GenerateMode::kReference) {  // one straightforward loop per sample
+    std::vector<torch::Tensor> all_deltas, all_indices;
+    for (int64_t k = 0; k < samples; ++k) {
+      ModulationOutput cond =
+          condition(phone_ids, phone_lengths, durations, frame_lengths, subject, g.latent(), g.temperature());
+      out.frame_mask = lengths_to_mask(frame_lengths, cond.hidden.size(1)).to(cond.hidden.device());
+      auto [deltas, indices] = generate_reference(cond, frame_lengths);
+      all_deltas.push_back(deltas);
+      if (indices.defined()) all_indices.push_back(indices);
+    }
+    out.deltas = torch::stack(all_deltas, 0);
+    if (!all_indices.empty()) out.indices = torch::stack(all_indices, 0);
+    return out;
+  }
+  // Samples differ only through the modulation's latent; without it they are one computation.
+  // The conditions are drawn in the reference's order (same random numbers), then run as one batch.
+  const int64_t distinct = modulation ? samples : 1;
+  std::vector<torch::Tensor> hidden;
+  for (int64_t k = 0; k < distinct; ++k)
+    hidden.push_back(
+        condition(phone_ids, phone_lengths, durations, frame_lengths, subject, g.latent(), g.temperature())
+            .hidden);
+  const int64_t batch = hidden[0].size(0), frames = hidden[0].size(1);
+  ModulationOutput cond;
+  cond.hidden = distinct == 1 ? hidden[0] : torch::cat(hidden, 0);  // [K·B, T, C], sample-major
+  const torch::Tensor lengths = distinct == 1 ? frame_lengths : frame_lengths.repeat({distinct});
+  auto [deltas, indices] = g.mode() == GenerateMode::kFast
+                               ? generate_fast(cond, lengths, g.fast_sweeps(), g.fast_chunk())
+                               : generate_exact(cond, lengths);
+  auto per_sample = [&](const torch::Tensor& x) {
+    std::vector<int64_t> shape{distinct, batch};
+    shape.insert(shape.end(), x.sizes().begin() + 1, x.sizes().end());
+    torch::Tensor y = x.view(shape);
+    if (distinct == samples) return y;
+    shape[0] = samples;
+    return y.expand(shape).contiguous();
+  };
+  out.deltas = per_sample(deltas);
+  if (indices.defined()) out.indices = per_sample(indices);
+  out.frame_mask = lengths_to_mask(frame_lengths, frames).to(hidden[0].device());
   return out;
 }
 

@@ -103,12 +103,44 @@ struct VqVaeLosses {
 VqVaeLosses vqvae_loss(const VqVaeOutput& out, const torch::Tensor& target,
                        const torch::Tensor& frame_lengths, double quant_weight = 1.0);
 
+/// How generate() runs the autoregressive loop (docs/performance.md has the numbers).
+enum class GenerateMode {
+  /// The straightforward loop (CodeTalker's): per frame, aligner step on the previous frame's
+  /// deltas, then the whole prefix re-decoded through the full VQ decoder (V·3 output included).
+  /// Kept as the reference that `exact` is tested against.
+  kReference,
+  /// The same frames up to float rounding, with every recomputation removed that does not change
+  /// them: the aligner's input embedding Linear(V·3 → d) is fused with the decoder's output head into
+  /// one d × hidden map (so no V·3 work runs inside the loop), per frame only the decoder trunk
+  /// re-decodes the prefix (its last block for the newest frame alone), the diagonal cross-attention
+  /// is precomputed for all frames, K samples run as one batch. The full V·3 projection runs once.
+  kExact,
+  /// Interactive use, approximate: block fixed-point decoding. Frames are taken `fast_chunk` at a
+  /// time; a chunk is decoded in `fast_sweeps` Jacobi sweeps, each running the aligner on all of the
+  /// chunk's frames at once (KV cache for the frames before it) on the motion fed back by the previous
+  /// sweep, where that motion is the decoder trunk over the prefix up to the chunk's end (one decode per
+  /// sweep instead of one per frame). A chunk's first frame gets exactly the exact mode's input; a
+  /// sweep that reproduces the previous sweep's codes ends the chunk (a fixed point). fast_chunk 1 is
+  /// the exact loop; fast_chunk 0 = all frames in one chunk. Deviation from exact: measured by
+  /// `phonemenet bench inference` (docs/performance.md).
+  kFast,
+};
+/// "reference" / "exact" / "fast".
+std::string generate_mode_name(GenerateMode mode);
+GenerateMode parse_generate_mode(const std::string& name);
+
 /// Inference settings.
 struct GenerateOptions {
   TORCH_ARG(LatentMode, latent) = LatentMode::kPosterior;
   TORCH_ARG(double, temperature) = 1.0;
   /// K samples per item (only differ in multi mode with a stochastic latent).
   TORCH_ARG(int64_t, samples) = 1;
+  /// reference | exact (default) | fast.
+  TORCH_ARG(GenerateMode, mode) = GenerateMode::kExact;
+  /// Sweeps per chunk of the fast mode (>= 1).
+  TORCH_ARG(int64_t, fast_sweeps) = 2;
+  /// Frames per chunk of the fast mode (>= 0; 0 = the whole sequence).
+  TORCH_ARG(int64_t, fast_chunk) = 30;
 };
 
 struct GenerateOutput {
@@ -148,12 +180,31 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
 
   void pretty_print(std::ostream& stream) const override;
 
+  /// The aligner's input embedding of a decoder-trunk row h [.., hidden]: vertice_map applied to the
+  /// decoder's output head, fused into weight [d, hidden] and bias [d] (exact up to rounding).
+  /// Recomputed only when either map's parameters changed (data pointer or version).
+  std::pair<torch::Tensor, torch::Tensor> fused_input_embedding();
+
   PhonemeNetOptions options;
   TextEncoder text_encoder{nullptr};  // its duration predictor is frozen (used at inference only)
   DurationAdapter adapter{nullptr};
   Modulation modulation{nullptr};  // null in single mode
   Aligner aligner{nullptr};
   VqVae vqvae{nullptr};  // frozen stage 1; null without the VQ prior
+
+ private:
+  /// One conditioned batch [B] through the chosen loop → deltas [B, T, V·3] and indices [B, T·F].
+  std::pair<torch::Tensor, torch::Tensor> generate_reference(const ModulationOutput& cond,
+                                                             const torch::Tensor& frame_lengths);
+  std::pair<torch::Tensor, torch::Tensor> generate_exact(const ModulationOutput& cond,
+                                                         const torch::Tensor& frame_lengths);
+  std::pair<torch::Tensor, torch::Tensor> generate_fast(const ModulationOutput& cond,
+                                                        const torch::Tensor& frame_lengths, int64_t sweeps,
+                                                        int64_t chunk);
+  struct FusedEmbedding {
+    torch::Tensor weight, bias;
+    std::vector<std::pair<const void*, int64_t>> key;  // (data pointer, version) of the sources
+  } fused_;
 };
 TORCH_MODULE(PhonemeNet);
 

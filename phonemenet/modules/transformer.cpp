@@ -176,6 +176,61 @@ torch::Tensor TransformerDecoderLayerImpl::step(const torch::Tensor& x, DecoderL
   });
 }
 
+DecoderLayerCache TransformerDecoderLayerImpl::start_diagonal(const torch::Tensor& memory,
+                                                              const torch::Tensor& memory_padding) {
+  using transformer_detail::split_heads;
+  TORCH_CHECK(memory.dim() == 3 && memory.size(2) == channels, "decoder start expects memory [B, S, ",
+              channels, "], got ", memory.sizes());
+  const int64_t b = memory.size(0), s = memory.size(1), c = channels;
+  DecoderLayerCache cache;
+  torch::Tensor v = torch::nn::functional::linear(memory, multihead_attn->in_proj_weight.slice(0, 2 * c),
+                                                  multihead_attn->in_proj_bias.slice(0, 2 * c));
+  if (memory_padding.defined()) v = v.masked_fill(memory_padding.unsqueeze(2), 0.0);
+  cache.cross_out = multihead_attn->out_proj(v).contiguous();  // padded: out_proj(0) = bias
+  cache.self.keys = torch::empty({b, heads, s, c / heads}, memory.options());
+  cache.self.values = torch::empty({b, heads, s, c / heads}, memory.options());
+  cache.filled = 0;
+  return cache;
+}
+
+torch::Tensor TransformerDecoderLayerImpl::step_diagonal(const torch::Tensor& x, DecoderLayerCache& cache,
+                                                         const torch::Tensor& self_bias) {
+  using transformer_detail::merge_heads;
+  using transformer_detail::split_heads;
+  TORCH_CHECK(x.dim() == 3 && x.size(1) >= 1 && x.size(2) == channels, "decoder step expects x [B, n, ",
+              channels, "], got ", x.sizes());
+  const int64_t t = cache.filled, n = x.size(1);
+  TORCH_CHECK(cache.cross_out.defined() && t + n <= cache.self.keys.size(2),
+              "decoder step_diagonal: cache not started with start_diagonal, or ", t, " + ", n,
+              " frames exceed ", cache.self.keys.defined() ? cache.self.keys.size(2) : 0);
+  // One GEMV/GEMM over the whole in_proj (q|k|v rows) instead of three.
+  std::vector<torch::Tensor> qkv =
+      torch::nn::functional::linear(x, self_attn->in_proj_weight, self_attn->in_proj_bias).chunk(3, -1);
+  cache.self.keys.narrow(2, t, n).copy_(split_heads(qkv[1], heads));
+  cache.self.values.narrow(2, t, n).copy_(split_heads(qkv[2], heads));
+  cache.filled = t + n;
+  const double scale = 1.0 / std::sqrt(static_cast<double>(channels / heads));
+  torch::Tensor att = transformer_detail::attention(
+      split_heads(qkv[0], heads), cache.self.keys.narrow(2, 0, t + n), cache.self.values.narrow(2, 0, t + n),
+      scale, self_bias, torch::Tensor(), torch::Tensor(), 0.0, false);
+  torch::Tensor y = norm1(x + self_attn->out_proj(merge_heads(att)));
+  y = norm2(y + cache.cross_out.narrow(1, t, n));
+  return norm3(y + linear2(torch::relu(linear1(y))));
+}
+
+torch::Tensor TransformerDecoderLayerImpl::forward_diagonal(const torch::Tensor& x,
+                                                            const DecoderLayerCache& cache,
+                                                            const torch::Tensor& self_bias,
+                                                            const torch::Tensor& self_padding) {
+  TORCH_CHECK(x.dim() == 3 && x.size(2) == channels && cache.cross_out.defined() &&
+                  x.size(1) <= cache.cross_out.size(1),
+              "decoder forward_diagonal expects x [B, T <= S, ", channels,
+              "] and a start_diagonal cache, got ", x.sizes());
+  torch::Tensor y = norm1(x + self_attn(x, x, x, self_bias, torch::Tensor(), self_padding));
+  y = norm2(y + cache.cross_out.narrow(1, 0, x.size(1)));
+  return norm3(y + linear2(torch::relu(linear1(y))));
+}
+
 // ---- TransformerEncoderLayer ----
 TransformerEncoderLayerImpl::TransformerEncoderLayerImpl(int64_t c, int64_t h, int64_t f, double p)
     : channels(c), heads(h), ffn(f), dropout(p) {
@@ -301,6 +356,29 @@ torch::Tensor CtTransformerImpl::forward(const torch::Tensor& x, const torch::Te
   for (size_t i = 0; i < blocks->size(); ++i)
     y = blocks[i]->as<transformer_detail::CtResidualImpl>()->forward(y, key_padding);
   return y;
+}
+
+torch::Tensor CtTransformerImpl::forward_at(const torch::Tensor& x, const torch::Tensor& key_padding,
+                                            int64_t index) {
+  using namespace transformer_detail;
+  TORCH_CHECK(x.dim() == 3 && index >= 0 && index < x.size(1), "forward_at: index ", index, " outside the ",
+              x.size(1), " frames of ", x.sizes());
+  if (blocks->size() < 2) return x.select(1, index);
+  torch::Tensor y = x;
+  const size_t last = blocks->size() - 2;
+  for (size_t i = 0; i < last; ++i) y = blocks[i]->as<CtResidualImpl>()->forward(y, key_padding);
+  CtNormImpl& att_block = *blocks[last]->as<CtResidualImpl>()->fn;
+  CtAttentionImpl& att = *att_block.attention;
+  const int64_t c = channels;
+  torch::Tensor h = att_block.norm(y);
+  torch::Tensor kv = torch::nn::functional::linear(h, att.to_qkv->weight.slice(0, c));  // [B, T, 2C]
+  torch::Tensor q = torch::nn::functional::linear(h.narrow(1, index, 1), att.to_qkv->weight.slice(0, 0, c));
+  std::vector<torch::Tensor> k_v = kv.chunk(2, -1);
+  torch::Tensor o = attention(split_heads(q, heads), split_heads(k_v[0], heads), split_heads(k_v[1], heads),
+                              scale, torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
+  torch::Tensor row = y.narrow(1, index, 1) + att.to_out(merge_heads(o));  // [B, 1, C]
+  row = blocks[last + 1]->as<CtResidualImpl>()->forward(row, torch::Tensor());
+  return row.squeeze(1);
 }
 
 }  // namespace phonemenet

@@ -60,6 +60,12 @@ TORCH_MODULE(MultiheadAttention);
 /// projected memory.
 struct DecoderLayerCache {
   AttentionCache self, memory;
+  /// Diagonal alignment only (memory length = frames, frame t attends memory frame t alone, see
+  /// start_diagonal): frame t's cross-attention output [B, S, C], i.e. out_proj(value of memory t),
+  /// or out_proj.bias where memory frame t is padded. Undefined for `start`.
+  torch::Tensor cross_out;
+  /// start_diagonal: `self` is preallocated [B, H, S, head_dim] and holds `filled` frames.
+  int64_t filled = 0;
 };
 
 /// torch.nn.TransformerDecoderLayer (post-LN, ReLU, batch_first).
@@ -79,6 +85,24 @@ class TransformerDecoderLayerImpl : public torch::nn::Cloneable<TransformerDecod
   /// [B, 1, S]; memory_padding [B, S] → [B, 1, C].
   torch::Tensor step(const torch::Tensor& x, DecoderLayerCache& cache, const torch::Tensor& self_bias,
                      const torch::Tensor& memory_blocked, const torch::Tensor& memory_padding);
+
+  /// Diagonal-alignment cache (eval only): with one memory frame per output frame and the
+  /// alignment mask, frame t's cross-attention has a single key, so its softmax is exactly 1 and its
+  /// output is out_proj(value of memory t), independent of the query. start_diagonal computes that
+  /// for every t in one GEMM (memory [B, S, C], memory_padding [B, S] or undefined) and preallocates
+  /// the self keys/values for S frames, so no step reads the cross-attention's query or output weights.
+  DecoderLayerCache start_diagonal(const torch::Tensor& memory, const torch::Tensor& memory_padding);
+  /// n new frames x [B, n, C] at positions t = cache.filled .. t+n−1, attending to the cached frames
+  /// and each other (self_bias [H, n, t+n], rows t.. of the biased causal mask) → [B, n, C]; their
+  /// keys/values are written into the cache (set `filled` back to redo frames). For n = 1 equals
+  /// `step` with the alignment mask up to float rounding.
+  torch::Tensor step_diagonal(const torch::Tensor& x, DecoderLayerCache& cache,
+                              const torch::Tensor& self_bias);
+  /// Teacher-forced frames 0..T−1 over a start_diagonal cache (its self part is not touched):
+  /// x [B, T, C], self_bias [H, T, T], self_padding [B, T] → [B, T, C]; equals `forward` with the
+  /// alignment mask up to float rounding.
+  torch::Tensor forward_diagonal(const torch::Tensor& x, const DecoderLayerCache& cache,
+                                 const torch::Tensor& self_bias, const torch::Tensor& self_padding);
   int64_t channels, heads, ffn;
   double dropout;
   MultiheadAttention self_attn{nullptr}, multihead_attn{nullptr};
@@ -183,6 +207,9 @@ class CtTransformerImpl : public torch::nn::Cloneable<CtTransformerImpl> {
   void reset() override;
   /// x [B, T, C], key_padding bool [B, T] (true = padded; may be undefined) → [B, T, C].
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding);
+  /// forward(x, key_padding).select(1, index) → [B, C], computing only what that row needs: the last
+  /// block's queries, output projection and MLP run for frame `index` alone (keys/values for all).
+  torch::Tensor forward_at(const torch::Tensor& x, const torch::Tensor& key_padding, int64_t index);
   int64_t num_layers, channels, heads, mlp_hidden;
   double scale;
   torch::nn::ModuleList blocks{nullptr};

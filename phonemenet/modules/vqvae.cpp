@@ -191,21 +191,47 @@ void VqDecoderImpl::reset() {
                       torch::nn::Linear(torch::nn::LinearOptions(h, o.vertices() * 3).bias(o.output_bias())));
 }
 
-torch::Tensor VqDecoderImpl::forward(const torch::Tensor& features, const torch::Tensor& frame_lengths) {
-  const VqVaeOptions& o = options;
+namespace vqvae_detail {
+
+// The decoder trunk up to the transformer's input: x [B, T, hidden], its padding mask.
+struct TrunkInput {
+  torch::Tensor x, mask, padding;
+};
+
+TrunkInput trunk_input(VqDecoderImpl& d, const torch::Tensor& features, const torch::Tensor& frame_lengths) {
+  const VqVaeOptions& o = d.options;
   const int64_t width = o.face_quan_num() * o.resolved_code_dim();
   TORCH_CHECK(features.dim() == 3 && features.size(2) == width, "VQ decoder expects features [B, T, ", width,
               "], got ", features.sizes());
   TORCH_CHECK(features.size(1) >= 1 && features.size(1) <= o.max_frames(), "VQ decoder: ", features.size(1),
               " frames is outside 1..", o.max_frames(), " (vqvae.max_frames)");
-  vqvae_detail::check_lengths(frame_lengths, features.size(0), features.size(1));
-  torch::Tensor mask = vqvae_detail::frame_mask_of(frame_lengths, features.size(1));
-  torch::Tensor padding = mask.defined() ? ~mask : torch::Tensor();
-  torch::Tensor x = decoder_linear_embedding_pre ? decoder_linear_embedding_pre(features) : features;
-  x = vqvae_detail::conv_block(conv, x, frame_lengths, mask, o);
-  x = vqvae_detail::add_position(decoder_linear_embedding(x), o, is_training());
-  x = vertice_map_reverse(decoder_transformer(x, padding));
-  if (mask.defined()) x = x * mask.unsqueeze(2).to(x.dtype());
+  check_lengths(frame_lengths, features.size(0), features.size(1));
+  TrunkInput in;
+  in.mask = frame_mask_of(frame_lengths, features.size(1));
+  in.padding = in.mask.defined() ? ~in.mask : torch::Tensor();
+  torch::Tensor x = d.decoder_linear_embedding_pre ? d.decoder_linear_embedding_pre(features) : features;
+  x = conv_block(d.conv, x, frame_lengths, in.mask, o);
+  in.x = add_position(d.decoder_linear_embedding(x), o, d.is_training());
+  return in;
+}
+
+}  // namespace vqvae_detail
+
+torch::Tensor VqDecoderImpl::trunk(const torch::Tensor& features, const torch::Tensor& frame_lengths) {
+  vqvae_detail::TrunkInput in = vqvae_detail::trunk_input(*this, features, frame_lengths);
+  return decoder_transformer(in.x, in.padding);
+}
+
+torch::Tensor VqDecoderImpl::trunk_at(const torch::Tensor& features, const torch::Tensor& frame_lengths,
+                                      int64_t index) {
+  vqvae_detail::TrunkInput in = vqvae_detail::trunk_input(*this, features, frame_lengths);
+  return decoder_transformer->forward_at(in.x, in.padding, index);
+}
+
+torch::Tensor VqDecoderImpl::forward(const torch::Tensor& features, const torch::Tensor& frame_lengths) {
+  vqvae_detail::TrunkInput in = vqvae_detail::trunk_input(*this, features, frame_lengths);
+  torch::Tensor x = vertice_map_reverse(decoder_transformer(in.x, in.padding));
+  if (in.mask.defined()) x = x * in.mask.unsqueeze(2).to(x.dtype());
   return x;
 }
 
@@ -243,6 +269,21 @@ torch::Tensor VqVaeImpl::decode(const torch::Tensor& z_q, const torch::Tensor& f
   TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == code_dim(),
               "decode expects z_q [B, T·", f, ", ", code_dim(), "], got ", z_q.sizes());
   return decoder(z_q.reshape({z_q.size(0), z_q.size(1) / f, f * code_dim()}), frame_lengths);
+}
+
+torch::Tensor VqVaeImpl::decode_trunk(const torch::Tensor& z_q, const torch::Tensor& frame_lengths) {
+  const int64_t f = options.face_quan_num();
+  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == code_dim(),
+              "decode expects z_q [B, T·", f, ", ", code_dim(), "], got ", z_q.sizes());
+  return decoder->trunk(z_q.reshape({z_q.size(0), z_q.size(1) / f, f * code_dim()}), frame_lengths);
+}
+
+torch::Tensor VqVaeImpl::decode_trunk_at(const torch::Tensor& z_q, const torch::Tensor& frame_lengths,
+                                         int64_t index) {
+  const int64_t f = options.face_quan_num();
+  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == code_dim(),
+              "decode expects z_q [B, T·", f, ", ", code_dim(), "], got ", z_q.sizes());
+  return decoder->trunk_at(z_q.reshape({z_q.size(0), z_q.size(1) / f, f * code_dim()}), frame_lengths, index);
 }
 
 torch::Tensor VqVaeImpl::decode_indices(const torch::Tensor& indices, const torch::Tensor& frame_lengths) {

@@ -142,7 +142,14 @@ class VqDecoderImpl : public torch::nn::Cloneable<VqDecoderImpl> {
   explicit VqDecoderImpl(VqVaeOptions options);
   void reset() override;
   /// features [B, T, F·d], frame_lengths [B] (undefined = all T) → deltas [B, T, V·3].
+  /// = vertice_map_reverse(trunk(features, frame_lengths)), 0 at padded frames.
   torch::Tensor forward(const torch::Tensor& features, const torch::Tensor& frame_lengths);
+  /// Everything before the output head: features [B, T, F·d] → hidden [B, T, hidden] (rows past
+  /// frame_lengths[b] unspecified).
+  torch::Tensor trunk(const torch::Tensor& features, const torch::Tensor& frame_lengths);
+  /// trunk(features, frame_lengths).select(1, index) → [B, hidden], with the last transformer block
+  /// evaluated for frame `index` alone (CtTransformer::forward_at).
+  torch::Tensor trunk_at(const torch::Tensor& features, const torch::Tensor& frame_lengths, int64_t index);
   VqVaeOptions options;
   vqvae_detail::LinearEmbedding decoder_linear_embedding_pre{nullptr};  // only with code projection
   torch::nn::ModuleList expander{nullptr};                              // 0.0: Conv1d(hidden, hidden, 5)
@@ -171,6 +178,10 @@ class VqVaeImpl : public torch::nn::Cloneable<VqVaeImpl> {
   QuantizerOutput quantize(const torch::Tensor& z, const torch::Tensor& frame_lengths);
   /// z_q [B, T·F, d] → deltas [B, T, V·3].
   torch::Tensor decode(const torch::Tensor& z_q, const torch::Tensor& frame_lengths);
+  /// The decoder without its output head: z_q [B, T·F, d] → hidden [B, T, hidden] (VqDecoder::trunk).
+  torch::Tensor decode_trunk(const torch::Tensor& z_q, const torch::Tensor& frame_lengths);
+  /// decode_trunk(z_q, frame_lengths).select(1, index) → [B, hidden] (VqDecoder::trunk_at).
+  torch::Tensor decode_trunk_at(const torch::Tensor& z_q, const torch::Tensor& frame_lengths, int64_t index);
   /// Code indices [B, T·F] → deltas [B, T, V·3].
   torch::Tensor decode_indices(const torch::Tensor& indices, const torch::Tensor& frame_lengths);
   /// encode → quantize → decode.

@@ -1,0 +1,241 @@
+// Inference modes of PhonemeNet::generate: `exact` (fused input embedding, trunk-only prefix
+// re-decode, precomputed diagonal cross-attention, batched samples) equals the straightforward
+// `reference` loop up to float rounding; `fast` (Jacobi sweeps) is exact where it must be and
+// converges to its fixed point. Plus the building blocks each against its plain counterpart.
+#include <gtest/gtest.h>
+#include <torch/nn/module.h>
+#include <torch/types.h>
+
+#include <string>
+#include <vector>
+
+#include "phonemenet/modules/functional.h"
+#include "phonemenet/modules/phonemenet.h"
+
+namespace phonemenet {
+namespace generate_test {
+
+torch::Tensor longs(std::vector<int64_t> v) {
+  return torch::tensor(v, torch::kLong);
+}
+
+double max_abs(const torch::Tensor& a, const torch::Tensor& b) {
+  EXPECT_EQ(a.sizes(), b.sizes());
+  return (a - b).abs().max().item<double>();
+}
+
+// Random weights large enough that the aligner's zero-initialised head produces varied codes and
+// the fed-back motion matters.
+void randomize(torch::nn::Module& m, double scale) {
+  torch::NoGradGuard g;
+  for (auto& p : m.parameters()) p.add_(torch::randn_like(p) * scale);
+}
+
+PhonemeNetOptions small_net(SubjectMode mode, bool vq = true) {
+  PhonemeNetOptions o;
+  o.text_encoder = TextEncoderOptions(42).d_model(16).layers(1).heads(2).ffn_dim(32);
+  o.vqvae = VqVaeOptions(10).hidden(32).layers(2).heads(4).mlp(48).face_quan_num(4).n_embed(16).dropout(0.0);
+  o.aligner = AlignerOptions().d_model(32).layers(2).heads(4).ffn(64).period(5).max_frames(200).dropout(0.0);
+  o.modulation =
+      ModulationOptions(16, 2).latent_dim(4).mlp_hidden(8).chunk(4).local_layers(1).local_heads(2).local_ffn(
+          32);
+  o.mode(mode).use_vq_prior(vq);
+  return o;
+}
+
+PhonemeNet make_net(SubjectMode mode, bool vq = true) {
+  torch::manual_seed(21);
+  PhonemeNet net(small_net(mode, vq));
+  if (vq) {
+    VqVae stage1(net->options.vqvae);
+    randomize(*stage1, 0.3);
+    {
+      torch::NoGradGuard g;  // codes far enough apart that float rounding cannot flip a choice
+      stage1->quantize_->embedding->weight.normal_(0.0, 1.0);
+    }
+    net->load_vqvae(stage1);
+  }
+  randomize(*net->aligner, 0.2);
+  randomize(*net->text_encoder, 0.1);
+  if (net->modulation) randomize(*net->modulation, 0.2);
+  net->eval();
+  return net;
+}
+
+struct Batch {
+  torch::Tensor ids, phone_lengths, durations, subject;
+};
+
+// Two items, 23 and 17 frames (the second padded).
+Batch batch() {
+  Batch b;
+  b.ids = torch::tensor({{3, 5, 7, 9, 11}, {4, 6, 8, 0, 0}}, torch::kLong);
+  b.phone_lengths = longs({5, 3});
+  b.durations = torch::tensor({{4, 6, 3, 5, 5}, {7, 4, 6, 0, 0}}, torch::kLong);
+  b.subject = longs({0, 1});
+  return b;
+}
+
+GenerateOutput run(PhonemeNet& net, const Batch& b, GenerateOptions g) {
+  torch::manual_seed(5);
+  torch::NoGradGuard no_grad;
+  return net->generate(b.ids, b.phone_lengths, b.durations, b.subject, g);
+}
+
+TEST(Generate, ExactEqualsReferenceLoop) {
+  for (SubjectMode mode : {SubjectMode::kSingle, SubjectMode::kMulti}) {
+    SCOPED_TRACE(subject_mode_name(mode));
+    PhonemeNet net = make_net(mode);
+    const Batch b = batch();
+    const GenerateOptions g = GenerateOptions().samples(2).latent(LatentMode::kPosterior);
+    GenerateOutput ref = run(net, b, GenerateOptions(g).mode(GenerateMode::kReference));
+    GenerateOutput exact = run(net, b, GenerateOptions(g).mode(GenerateMode::kExact));
+    ASSERT_EQ(exact.deltas.sizes(), (c10::IntArrayRef{2, 2, 23, 30}));
+    ASSERT_EQ(exact.indices.sizes(), ref.indices.sizes());
+    const double scale = ref.deltas.abs().max().item<double>();
+    ASSERT_GT(scale, 1e-3);
+    const double err = max_abs(exact.deltas, ref.deltas);
+    RecordProperty("exact_vs_reference_max_abs_" + subject_mode_name(mode), std::to_string(err));
+    EXPECT_LE(err, 1e-5 * scale) << "scale " << scale;
+    EXPECT_TRUE(torch::equal(exact.indices, ref.indices));
+    EXPECT_TRUE(torch::equal(exact.frame_mask, ref.frame_mask));
+    EXPECT_EQ(exact.deltas[0][1].slice(0, 17).abs().max().item<float>(), 0.f);  // padded frames
+    // The test can see the feedback: codes vary over time, and a loop that fed zero motion back
+    // (one Jacobi sweep) gives other codes.
+    EXPECT_GT(std::get<0>(at::_unique(ref.indices[0][0])).numel(), 3);
+    GenerateOutput no_feedback = run(net, b, GenerateOptions(g).mode(GenerateMode::kFast).fast_sweeps(1));
+    EXPECT_FALSE(torch::equal(no_feedback.indices, ref.indices));
+    if (mode == SubjectMode::kMulti) {  // stochastic latent: the two samples differ, in both loops alike
+      EXPECT_GT(max_abs(ref.deltas[0], ref.deltas[1]), 1e-4);
+    } else {
+      EXPECT_EQ(max_abs(exact.deltas[0], exact.deltas[1]), 0.0);
+    }
+  }
+}
+
+TEST(Generate, ExactEqualsReferenceWithoutVqPrior) {
+  PhonemeNet net = make_net(SubjectMode::kSingle, false);
+  {
+    torch::NoGradGuard g;  // the regression head feeds V·3 deltas back: keep them bounded
+    net->aligner->feat_map->weight.normal_(0.0, 0.05);
+  }
+  const Batch b = batch();
+  GenerateOutput ref = run(net, b, GenerateOptions().mode(GenerateMode::kReference));
+  GenerateOutput exact = run(net, b, GenerateOptions().mode(GenerateMode::kExact));
+  EXPECT_FALSE(exact.indices.defined());
+  const double scale = ref.deltas.abs().max().item<double>();
+  ASSERT_GT(scale, 1e-3);
+  EXPECT_LE(max_abs(exact.deltas, ref.deltas), 1e-5 * scale);
+}
+
+TEST(Generate, FastSweepsFollowTheirDefinition) {
+  PhonemeNet net = make_net(SubjectMode::kSingle);
+  Batch one;
+  one.ids = torch::tensor({{3}}, torch::kLong);
+  one.phone_lengths = longs({1});
+  one.durations = torch::tensor({{1}}, torch::kLong);
+  one.subject = longs({0});
+  GenerateOutput exact1 = run(net, one, GenerateOptions());
+  GenerateOutput fast1 =
+      run(net, one, GenerateOptions().mode(GenerateMode::kFast).fast_sweeps(1).fast_chunk(0));
+  EXPECT_LE(max_abs(fast1.deltas, exact1.deltas), 1e-5 * exact1.deltas.abs().max().item<double>());
+
+  // One chunk of all frames: sweep 1 runs the aligner on zero motion, sweep 2 on the right-shifted
+  // full decode of sweep 1's codes; built here from the plain modules.
+  const Batch b = batch();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor lengths = b.durations.sum(1);
+  ModulationOutput cond =
+      net->condition(b.ids, b.phone_lengths, b.durations, lengths, b.subject, LatentMode::kMean, 1.0);
+  const int64_t frames = cond.hidden.size(1);
+  auto codes_of = [&](const torch::Tensor& prev) {
+    torch::Tensor feat = net->aligner(prev, cond.hidden, lengths);
+    return net->vqvae->quantize(feat.reshape({2, frames * 4, 8}), lengths);
+  };
+  QuantizerOutput q1 = codes_of(torch::zeros({2, frames, 30}));
+  QuantizerOutput q2 = codes_of(AlignerImpl::shift_right(net->vqvae->decode(q1.z_q, lengths)));
+  torch::Tensor valid = lengths_to_mask(lengths, frames).repeat_interleave(4, 1);
+  const GenerateOptions whole = GenerateOptions().mode(GenerateMode::kFast).fast_chunk(0);
+  GenerateOutput s1 = run(net, b, GenerateOptions(whole).fast_sweeps(1));
+  GenerateOutput s2 = run(net, b, GenerateOptions(whole).fast_sweeps(2));
+  EXPECT_TRUE(torch::equal(s1.indices[0].masked_select(valid), q1.indices.masked_select(valid)));
+  EXPECT_TRUE(torch::equal(s2.indices[0].masked_select(valid), q2.indices.masked_select(valid)));
+  EXPECT_FALSE(torch::equal(q1.indices, q2.indices));  // the feedback changed something
+  torch::Tensor deltas2 = net->vqvae->decode(q2.z_q, lengths);
+  EXPECT_LE(max_abs(s2.deltas[0], deltas2), 1e-5 * deltas2.abs().max().item<double>());
+
+  // Each item of a padded batch gets its own sequence's result (several chunks).
+  Batch second;
+  second.ids = b.ids.slice(0, 1, 2).slice(1, 0, 3);
+  second.phone_lengths = longs({3});
+  second.durations = b.durations.slice(0, 1, 2).slice(1, 0, 3);
+  second.subject = longs({1});
+  const GenerateOptions chunks = GenerateOptions().mode(GenerateMode::kFast).fast_chunk(5).fast_sweeps(2);
+  GenerateOutput s3 = run(net, b, chunks);
+  GenerateOutput alone = run(net, second, chunks);
+  EXPECT_TRUE(torch::equal(alone.indices[0][0], s3.indices[0][1].slice(0, 0, 17 * 4)));
+  EXPECT_THROW(run(net, b, GenerateOptions().mode(GenerateMode::kFast).fast_sweeps(0)), c10::Error);
+  EXPECT_THROW(run(net, b, GenerateOptions().mode(GenerateMode::kFast).fast_chunk(-1)), c10::Error);
+}
+
+TEST(Generate, FastWithOneFrameChunksIsExact) {
+  PhonemeNet net = make_net(SubjectMode::kMulti);
+  const Batch b = batch();
+  GenerateOutput exact = run(net, b, GenerateOptions().samples(2));
+  for (int64_t sweeps : {1, 3}) {
+    GenerateOutput fast =
+        run(net, b, GenerateOptions().samples(2).mode(GenerateMode::kFast).fast_chunk(1).fast_sweeps(sweeps));
+    EXPECT_TRUE(torch::equal(fast.indices, exact.indices)) << "sweeps " << sweeps;
+    EXPECT_LE(max_abs(fast.deltas, exact.deltas), 1e-5 * exact.deltas.abs().max().item<double>());
+  }
+}
+
+TEST(Generate, BuildingBlocksEqualTheirPlainForms) {
+  PhonemeNet net = make_net(SubjectMode::kSingle);
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(3);
+  // Decoder trunk: trunk_at(t) = trunk().select(t) and forward = head(trunk).
+  torch::Tensor codes = torch::randn({2, 9 * 4, 8});
+  torch::Tensor lengths = longs({9, 6});
+  torch::Tensor trunk = net->vqvae->decode_trunk(codes, lengths);
+  for (int64_t t : {0, 4, 5, 8}) {
+    torch::Tensor at = net->vqvae->decode_trunk_at(codes, lengths, t);
+    EXPECT_LE(max_abs(at, trunk.select(1, t)), 1e-5) << "t = " << t;
+  }
+  torch::Tensor full = net->vqvae->decode(codes, lengths);
+  torch::Tensor head =
+      net->vqvae->decoder->vertice_map_reverse(trunk) * lengths_to_mask(lengths, 9).unsqueeze(2);
+  EXPECT_LE(max_abs(full, head), 1e-5);
+  EXPECT_THROW(net->vqvae->decode_trunk_at(codes, lengths, 9), c10::Error);
+
+  // Fused input embedding = vertice_map ∘ vertice_map_reverse, recomputed after a weight change.
+  torch::Tensor h = torch::randn({3, 32});
+  auto fused = net->fused_input_embedding();
+  torch::Tensor direct = net->aligner->vertice_map(net->vqvae->decoder->vertice_map_reverse(h));
+  EXPECT_LE(max_abs(torch::addmm(fused.second, h, fused.first.t()), direct), 1e-5);
+  net->vqvae->decoder->vertice_map_reverse->weight.mul_(2.0);
+  auto refused = net->fused_input_embedding();
+  direct = net->aligner->vertice_map(net->vqvae->decoder->vertice_map_reverse(h));
+  EXPECT_LE(max_abs(torch::addmm(refused.second, h, refused.first.t()), direct), 1e-5);
+
+  // Aligner: step_embedded / forward_embedded over a diagonal cache = step / forward.
+  Aligner& al = net->aligner;
+  const int64_t frames = 12;
+  torch::Tensor motion = torch::randn({2, frames, 30}), memory = torch::randn({2, frames, 16});
+  torch::Tensor flen = longs({12, 7});
+  torch::Tensor prev = AlignerImpl::shift_right(motion);
+  torch::Tensor teacher = al(prev, memory, flen);
+  AlignerCache plain = al->start(memory, flen), diag = al->start_diagonal(memory, flen);
+  for (int64_t t = 0; t < frames; ++t) {
+    torch::Tensor a = al->step(prev.select(1, t), plain);
+    torch::Tensor c = al->step_embedded(al->vertice_map(prev.select(1, t)), diag);
+    EXPECT_LE(max_abs(a, c), 1e-5) << "t = " << t;
+  }
+  EXPECT_THROW(al->step_embedded(torch::zeros({2, 32}), diag), c10::Error);
+  torch::Tensor tf = al->forward_embedded(al->vertice_map(prev), diag);
+  torch::Tensor valid = lengths_to_mask(flen, frames).unsqueeze(2);
+  EXPECT_LE(max_abs(tf * valid, teacher * valid), 1e-5);
+}
+
+}  // namespace generate_test
+}  // namespace phonemenet
