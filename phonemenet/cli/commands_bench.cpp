@@ -6,13 +6,14 @@
 //   phonemenet bench inference --config experiments/single_subject.yaml [--vertices 7474] [--frames 150]
 //                              [--modes exact,fast,reference] [--samples K] [--sweeps N] [--run DIR]
 //   phonemenet bench train --config experiments/single_subject.yaml [--stage vqvae|phonemenet|both]
+#include <torch/types.h>  // first: torch/nn/utils.h needs torch::Tensor declared
+
 #include <ATen/Parallel.h>
 #include <CLI/CLI.hpp>
 #include <c10/core/InferenceMode.h>
 #include <nlohmann/json.hpp>
-#include <torch/nn/utils/clip_grad.h>
+#include <torch/nn/utils.h>
 #include <torch/optim/adam.h>
-#include <torch/types.h>
 
 #include <algorithm>
 #include <chrono>
