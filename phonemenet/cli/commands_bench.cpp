@@ -6,14 +6,13 @@
 //   phonemenet bench inference --config experiments/single_subject.yaml [--vertices 7474] [--frames 150]
 //                              [--modes exact,fast,reference] [--samples K] [--sweeps N] [--run DIR]
 //   phonemenet bench train --config experiments/single_subject.yaml [--stage vqvae|phonemenet|both]
-#include <torch/types.h>  // first: torch/nn/utils.h needs torch::Tensor declared
-
 #include <ATen/Parallel.h>
 #include <CLI/CLI.hpp>
 #include <c10/core/InferenceMode.h>
 #include <nlohmann/json.hpp>
 #include <torch/nn/utils.h>
 #include <torch/optim/adam.h>
+#include <torch/types.h>  // first: torch/nn/utils.h needs torch::Tensor declared
 
 #include <algorithm>
 #include <chrono>
@@ -28,6 +27,7 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/config/model_config.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/runtime.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/train/run_loader.h"
@@ -201,7 +201,7 @@ nlohmann::json deviation(const torch::Tensor& x, const torch::Tensor& ref) {
 }
 
 int run_ceiling(const BenchArgs& a) {
-  at::set_num_threads(a.threads);
+  set_threads(a.threads);
   nlohmann::json j = ceiling_json(measure_ceiling());
   std::cerr << "GEMM " << j["gemm_gflops"].get<double>() << " GFLOP/s, GEMV "
             << j["gemv_bandwidth_gbs"].get<double>() << " GB/s on " << a.threads << " threads\n";
@@ -210,7 +210,7 @@ int run_ceiling(const BenchArgs& a) {
 }
 
 int run_inference(const BenchArgs& a) {
-  at::set_num_threads(a.threads);
+  set_threads(a.threads);
   Model m = build_model(a, nullptr);
   PhonemeNet& net = m.net;
   net->eval();
@@ -306,7 +306,7 @@ int run_inference(const BenchArgs& a) {
 
 // One optimizer step of a stage as the Trainer runs it: forward, backward, clip, Adam.
 int run_train(const BenchArgs& a) {
-  at::set_num_threads(a.threads);
+  set_threads(a.threads);
   ExperimentConfig cfg;
   Model m = build_model(a, &cfg);
   const Ceiling ceil = measure_ceiling();
