@@ -10,9 +10,8 @@
 #include <CLI/CLI.hpp>
 #include <c10/core/InferenceMode.h>
 #include <nlohmann/json.hpp>
-#include <torch/nn/utils.h>
 #include <torch/optim/adam.h>
-#include <torch/types.h>  // first: torch/nn/utils.h needs torch::Tensor declared
+#include <torch/types.h>
 
 #include <algorithm>
 #include <chrono>
@@ -336,7 +335,17 @@ int run_train(const BenchArgs& a) {
       opt.zero_grad();
       LossTerms l = stage.loss(b);
       l.total.backward();
-      if (tc.clip > 0) torch::nn::utils::clip_grad_norm_(params, tc.clip);
+      if (tc.clip > 0) {  // global L2 norm clipping, as the Trainer does
+        std::vector<torch::Tensor> norms;
+        for (const auto& p : params)
+          if (p.grad().defined()) norms.push_back(p.grad().norm());
+        const double total = norms.empty() ? 0.0 : torch::stack(norms).norm().item<double>();
+        if (total > tc.clip) {
+          torch::NoGradGuard no_grad;
+          for (auto& p : params)
+            if (p.grad().defined()) p.grad().mul_(tc.clip / (total + 1e-6));
+        }
+      }
       opt.step();
     };
     Timing t = time_it(step, a.repeats, 1);
