@@ -60,7 +60,7 @@ torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::strin
   torch::Tensor len_t = torch::full({1}, S, torch::kLong).to(device);
   torch::Tensor subj_t = torch::full({1}, subject, torch::kLong).to(device);
   torch::manual_seed(options.seed());
-  torch::NoGradGuard no_grad;  // not InferenceMode: callers modify the returned tensors in place
+  torch::NoGradGuard no_grad;    // not InferenceMode: callers modify the returned tensors in place
   PhonemeNet model = run.model;  // shares the module; generate() is not const
   model->eval();
   GenerateOutput g = model->generate(id_t, len_t, dur_t, subj_t,
