@@ -70,8 +70,8 @@ struct EvaluationResult {
   std::vector<MethodResult> methods;
   int64_t sequences = 0, frames = 0;
   int64_t masked_frames = 0;  ///< ground-truth frames left out of the metrics (unmeasured, Sample::valid)
-  std::string units;       ///< the rig's length unit ("" when unknown)
-  double mm_per_unit = 0;  ///< 0 when unknown (reports then stay in rig units)
+  std::string units;          ///< the rig's length unit ("" when unknown)
+  double mm_per_unit = 0;     ///< 0 when unknown (reports then stay in rig units)
   double seconds = 0;
   // Protocol, for the reports.
   MetricOptions metrics;
