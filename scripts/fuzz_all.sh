@@ -6,6 +6,7 @@
 #
 #   scripts/fuzz_all.sh                 # 1,000,000 executions per target
 #   scripts/fuzz_all.sh 100000 npy wav  # fewer executions, some targets
+#   FUZZ_MAX_LEN=65536 scripts/fuzz_all.sh  # longer inputs (default 4096 bytes; slower per execution)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-1000000}"
@@ -39,7 +40,7 @@ for t in "${targets[@]}"; do
   t0=$(date +%s.%N)
   rc=0
   # shellcheck disable=SC2046
-  "build/fuzz/bin/fuzz_$t" -runs="$runs" -max_len=65536 -artifact_prefix="build/fuzz/crashes/${t}_" \
+  "build/fuzz/bin/fuzz_$t" -runs="$runs" -max_len="${FUZZ_MAX_LEN:-4096}" -artifact_prefix="build/fuzz/crashes/${t}_" \
     -print_final_stats=1 "$work" $(seeds_for "$t") >"$log" 2>&1 || rc=$?
   t1=$(date +%s.%N)
   execs="$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo '?')"
