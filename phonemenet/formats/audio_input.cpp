@@ -3,7 +3,6 @@
 #include "phonemenet/formats/audio_input.h"
 
 #include <samplerate.h>
-#include <sndfile.h>
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -13,49 +12,9 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/formats/wav.h"
 
 namespace phonemenet {
-namespace audio_input_detail {
-
-struct Buffer {
-  const std::string* bytes;
-  sf_count_t pos = 0;
-};
-
-sf_count_t vio_len(void* user) {
-  return static_cast<sf_count_t>(static_cast<Buffer*>(user)->bytes->size());
-}
-
-sf_count_t vio_seek(sf_count_t offset, int whence, void* user) {
-  auto* b = static_cast<Buffer*>(user);
-  const auto size = static_cast<sf_count_t>(b->bytes->size());
-  sf_count_t base = 0;
-  if (whence == SEEK_CUR) base = b->pos;
-  if (whence == SEEK_END) base = size;
-  const sf_count_t target = base + offset;
-  if (target < 0) return -1;
-  b->pos = std::min(target, size);
-  return b->pos;
-}
-
-sf_count_t vio_read(void* ptr, sf_count_t count, void* user) {
-  auto* b = static_cast<Buffer*>(user);
-  const auto size = static_cast<sf_count_t>(b->bytes->size());
-  const sf_count_t n = std::max<sf_count_t>(0, std::min(count, size - b->pos));
-  if (n > 0) std::memcpy(ptr, b->bytes->data() + b->pos, static_cast<size_t>(n));
-  b->pos += n;
-  return n;
-}
-
-sf_count_t vio_write(const void*, sf_count_t, void*) {
-  return 0;
-}
-
-sf_count_t vio_tell(void* user) {
-  return static_cast<Buffer*>(user)->pos;
-}
-
-}  // namespace audio_input_detail
 
 std::string SpeechAudio::describe() const {
   std::string s;
@@ -68,40 +27,22 @@ std::string SpeechAudio::describe() const {
 }
 
 torch::Tensor decode_audio(const std::string& bytes, const std::string& name, int* sample_rate) {
-  namespace d = audio_input_detail;
-  SF_VIRTUAL_IO vio{d::vio_len, d::vio_seek, d::vio_read, d::vio_write, d::vio_tell};
-  d::Buffer buf{&bytes, 0};
-  SF_INFO info;
-  std::memset(&info, 0, sizeof(info));
-  SNDFILE* f = sf_open_virtual(&vio, SFM_READ, &info, &buf);
-  if (f == nullptr)
-    throw FormatError(name, 0, std::string("not readable audio: libsndfile: ") + sf_strerror(nullptr));
-  struct Closer {
-    SNDFILE* f;
-    ~Closer() { sf_close(f); }
-  } closer{f};
-  if (info.channels < 1 || info.channels > 64)
-    throw FormatError(name, 0, "unsupported channel count " + std::to_string(info.channels));
-  if (info.samplerate <= 0)
-    throw FormatError(name, 0, "invalid sample rate " + std::to_string(info.samplerate));
-  // Compressed formats (FLAC) may hold more frames than bytes; cap at one hour of audio.
-  const sf_count_t limit = static_cast<sf_count_t>(info.samplerate) * 3600;
-  if (info.frames < 0 || info.frames > limit)
-    throw FormatError(name, 0,
-                      "header claims " + std::to_string(info.frames) + " frames (more than one hour at " +
-                          std::to_string(info.samplerate) + " Hz)");
-  const int64_t frames = info.frames, channels = info.channels;
-  std::vector<float> inter(static_cast<size_t>(frames * channels));
-  const sf_count_t got = frames > 0 ? sf_readf_float(f, inter.data(), frames) : 0;
-  if (got != frames)
-    throw FormatError(name, 0,
-                      "truncated audio: header promises " + std::to_string(frames) + " frames, read " +
-                          std::to_string(got) + " (libsndfile: " + sf_strerror(f) + ")");
-  torch::Tensor out = torch::empty({channels, frames}, torch::kFloat32);
-  out.copy_(torch::from_blob(inter.data(), {frames, channels}, torch::kFloat32).t());
-  if (!torch::isfinite(out).all().item<bool>()) throw FormatError(name, 0, "audio holds NaN or Inf samples");
-  if (sample_rate != nullptr) *sample_rate = info.samplerate;
-  return out;
+  Audio a = decode_sound(bytes, name, [&](const SoundHeader& h) {
+    if (h.channels < 1 || h.channels > 64)
+      throw FormatError(name, 0, "unsupported channel count " + std::to_string(h.channels));
+    if (h.sample_rate <= 0)
+      throw FormatError(name, 0, "invalid sample rate " + std::to_string(h.sample_rate));
+    // Compressed formats (FLAC) may hold more frames than bytes; cap at one hour of audio.
+    const int64_t limit = static_cast<int64_t>(h.sample_rate) * 3600;
+    if (h.frames < 0 || h.frames > limit)
+      throw FormatError(name, 0,
+                        "header claims " + std::to_string(h.frames) + " frames (more than one hour at " +
+                            std::to_string(h.sample_rate) + " Hz)");
+  });
+  if (!torch::isfinite(a.samples).all().item<bool>())
+    throw FormatError(name, 0, "audio holds NaN or Inf samples");
+  if (sample_rate != nullptr) *sample_rate = a.sample_rate;
+  return a.samples;
 }
 
 torch::Tensor mixdown_mono(const torch::Tensor& samples) {

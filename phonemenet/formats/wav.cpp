@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <vector>
 
@@ -67,7 +68,8 @@ struct SndCloser {
 
 }  // namespace wav_detail
 
-Audio parse_wav(const std::string& bytes, const std::string& name) {
+Audio decode_sound(const std::string& bytes, const std::string& name,
+                   const std::function<void(const SoundHeader&)>& check) {
   namespace d = wav_detail;
   SF_VIRTUAL_IO vio{d::vio_len, d::vio_seek, d::vio_read, d::vio_write, d::vio_tell};
   d::Buffer buf{&bytes, 0};
@@ -77,25 +79,7 @@ Audio parse_wav(const std::string& bytes, const std::string& name) {
   if (f == nullptr)
     throw FormatError(name, 0, std::string("not readable audio: libsndfile: ") + sf_strerror(nullptr));
   d::SndCloser closer{f};
-  const int major = info.format & SF_FORMAT_TYPEMASK;
-  if (major != SF_FORMAT_WAV && major != SF_FORMAT_WAVEX && major != SF_FORMAT_RF64) {
-    char hex[16];
-    std::snprintf(hex, sizeof(hex), "0x%06x", static_cast<unsigned>(major));
-    throw FormatError(name, 0, std::string("not a WAV file (libsndfile detected container ") + hex + ")");
-  }
-  if (info.channels < 1 || info.channels > 1024) {
-    throw FormatError(name, 0, "unsupported channel count " + std::to_string(info.channels));
-  }
-  if (info.samplerate <= 0)
-    throw FormatError(name, 0, "invalid sample rate " + std::to_string(info.samplerate));
-  // Even 4-bit ADPCM needs half a byte per sample: more frames than that cannot be in the bytes.
-  const auto limit = static_cast<sf_count_t>(bytes.size()) * 2 + 16;
-  if (info.frames < 0 || info.frames > limit / info.channels) {
-    throw FormatError(name, 0,
-                      "header claims " + std::to_string(info.frames) + " frames of " +
-                          std::to_string(info.channels) + " channels, more than " +
-                          std::to_string(bytes.size()) + " bytes can hold");
-  }
+  check(SoundHeader{info.format & SF_FORMAT_TYPEMASK, info.channels, info.samplerate, info.frames});
   const int64_t frames = info.frames, channels = info.channels;
   std::vector<float> interleaved(static_cast<size_t>(frames * channels));
   const sf_count_t got = frames > 0 ? sf_readf_float(f, interleaved.data(), frames) : 0;
@@ -109,6 +93,32 @@ Audio parse_wav(const std::string& bytes, const std::string& name) {
   a.sample_rate = info.samplerate;
   a.samples = torch::empty({channels, frames}, torch::kFloat32);  // owns its memory (from_blob does not)
   a.samples.copy_(torch::from_blob(interleaved.data(), {frames, channels}, torch::kFloat32).t());
+  return a;
+}
+
+Audio parse_wav(const std::string& bytes, const std::string& name) {
+  Audio a = decode_sound(bytes, name, [&](const SoundHeader& h) {
+    const int major = h.container;
+    if (major != SF_FORMAT_WAV && major != SF_FORMAT_WAVEX && major != SF_FORMAT_RF64) {
+      char hex[16];
+      std::snprintf(hex, sizeof(hex), "0x%06x", static_cast<unsigned>(major));
+      throw FormatError(name, 0, std::string("not a WAV file (libsndfile detected container ") + hex + ")");
+    }
+    if (h.channels < 1 || h.channels > 1024) {
+      throw FormatError(name, 0, "unsupported channel count " + std::to_string(h.channels));
+    }
+    if (h.sample_rate <= 0)
+      throw FormatError(name, 0, "invalid sample rate " + std::to_string(h.sample_rate));
+    // Even 4-bit ADPCM needs half a byte per sample: more frames than that cannot be in the bytes.
+    const auto limit = static_cast<int64_t>(bytes.size()) * 2 + 16;
+    if (h.frames < 0 || h.frames > limit / h.channels) {
+      throw FormatError(name, 0,
+                        "header claims " + std::to_string(h.frames) + " frames of " +
+                            std::to_string(h.channels) + " channels, more than " +
+                            std::to_string(bytes.size()) + " bytes can hold");
+    }
+  });
+  const int64_t frames = a.samples.size(1);
   // Float WAVs can hold anything; NaN/Inf would poison every feature computed downstream.
   const float* p = a.samples.data_ptr<float>();
   for (int64_t i = 0; i < a.samples.numel(); ++i) {

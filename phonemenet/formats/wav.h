@@ -3,6 +3,8 @@
 /// No resampling: the sample rate is reported as stored.
 #include <torch/types.h>
 
+#include <cstdint>
+#include <functional>
 #include <string>
 
 namespace phonemenet {
@@ -17,6 +19,22 @@ struct Audio {
 
 /// Sample encoding used when writing.
 enum class WavEncoding { kPcm16, kFloat32, kPcm24 };
+
+/// What libsndfile reports of encoded audio before any sample is decoded.
+struct SoundHeader {
+  int container = 0;  ///< libsndfile's major format (SF_FORMAT_TYPEMASK bits: WAV, FLAC, ...)
+  int channels = 0;
+  int sample_rate = 0;
+  int64_t frames = 0;
+};
+
+/// Decodes audio bytes in any container libsndfile reads (sf_open_virtual over the buffer):
+/// samples [C, N] float32. `check` sees the header before anything is decoded and throws to
+/// refuse it (container, channel count, frame limits: each caller's own policy). FormatError
+/// naming `name` when libsndfile cannot open the bytes or delivers fewer frames than its header
+/// promises. Samples are not checked for NaN/Inf here.
+Audio decode_sound(const std::string& bytes, const std::string& name,
+                   const std::function<void(const SoundHeader&)>& check);
 
 /// Decodes WAV bytes (any WAV subformat libsndfile reads). Throws FormatError naming
 /// `name` and libsndfile's message when the bytes are not readable audio.
