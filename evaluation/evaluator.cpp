@@ -345,7 +345,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   for (const auto& run : options.runs) {
     if (!options.run_factory)
       throw ConfigError("--run " + quote(run) + ": loading trained runs is not available in this build");
-    methods.push_back(options.run_factory(run, space));
+    for (auto& m : options.run_factory(run, space)) methods.push_back(std::move(m));
   }
   for (const auto& [name, dir] : options.methods)
     methods.push_back(make_external_method(name, dir, space, seqs, tolerance, options.metrics));

@@ -24,6 +24,12 @@ class RunMethod : public Method {
     if (p.filename().empty()) p = p.parent_path();
     name_ = p.filename().string();
     if (name_ == "phonemenet") name_ = p.parent_path().filename().string();
+    if (o.variant == RunVariant::kTeacherForced) name_ += "/teacher_forced";
+    if (o.variant == RunVariant::kReconstruction) {
+      name_ += "/vq_recon";
+      if (!run_.model->vqvae)
+        throw ConfigError(run_.dir + ": --diagnose vq_recon needs a run with the VQ prior (use_vq_prior: true)");
+    }
     if (run_.vertices != space.vertices)
       throw DataError(run_.dir + ": the run predicts " + std::to_string(run_.vertices) +
                       " vertices, the corpus has " + std::to_string(space.vertices) +
@@ -35,7 +41,9 @@ class RunMethod : public Method {
     run_.model->eval();
   }
   const std::string& name() const override { return name_; }
-  bool deterministic() const override { return !multi_ || latent_ == LatentMode::kMean; }
+  bool deterministic() const override {
+    return !multi_ || latent_ == LatentMode::kMean || options_.variant != RunVariant::kGenerate;
+  }
   std::string source() const override { return run_.checkpoint; }
 
   torch::Tensor predict(const TestSequence& seq, int64_t k) override {
@@ -67,8 +75,12 @@ class RunMethod : public Method {
         pieces.emplace_back(s.phones, s.durations);
       }
     } else {
+      if (options_.variant != RunVariant::kGenerate)
+        throw ConfigError(name_ + ": the teacher-forced and VQ-VAE rows need the alignment's durations "
+                                  "(--durations alignment)");
       pieces.emplace_back(seq.phones, seq.durations);
     }
+    if (options_.variant != RunVariant::kGenerate) return predict_from_truth(seq, subject);
     const int64_t K = deterministic() ? 1 : k;
     GenerateOptions go;
     go.latent(latent_).temperature(options_.temperature).samples(K);
@@ -88,6 +100,34 @@ class RunMethod : public Method {
   }
 
  private:
+  // Teacher-forced or reconstructed deltas [1, T, D] from the ground truth, chunk by chunk.
+  torch::Tensor predict_from_truth(const TestSequence& seq, int64_t subject) {
+    const torch::Device device(options_.device);
+    const torch::Tensor gt = space_.ground_truth(seq);  // [T, D]
+    std::vector<torch::Tensor> parts;
+    int64_t at = 0;
+    for (int64_t i : seq.chunks) {
+      const Sample& s = space_.corpus->samples[static_cast<size_t>(i)];
+      const int64_t T = s.num_frames();
+      const torch::Tensor target = gt.narrow(0, at, T).unsqueeze(0).to(device);
+      at += T;
+      const torch::Tensor lengths = torch::tensor({T}, torch::kInt64).to(device);
+      if (options_.variant == RunVariant::kReconstruction) {
+        parts.push_back(run_.model->vqvae->forward(target, lengths).recon.squeeze(0).to(torch::kCPU));
+        continue;
+      }
+      const std::vector<int64_t> ids = tokenizer_.encode(s.phones);
+      const auto S = static_cast<int64_t>(ids.size());
+      const PhonemeNetOutput out = run_.model->forward(
+          torch::tensor(ids, torch::kInt64).view({1, S}).to(device),
+          torch::tensor({S}, torch::kInt64).to(device),
+          torch::tensor(s.durations, torch::kInt64).view({1, S}).to(device), lengths, target,
+          torch::tensor({subject}, torch::kInt64).to(device));
+      parts.push_back(out.deltas_pred.squeeze(0).to(torch::kCPU));
+    }
+    return torch::cat(parts, 0).to(torch::kFloat).unsqueeze(0).contiguous();
+  }
+
   const EvalSpace& space_;
   RunMethodOptions options_;
   LoadedRun run_;
@@ -183,8 +223,11 @@ class BaselineRunMethod : public Method {
 
 std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
                                         const RunMethodOptions& options) {
-  if (is_baseline_stage(run_family(dir)))
+  if (is_baseline_stage(run_family(dir))) {
+    if (options.variant != RunVariant::kGenerate)
+      throw ConfigError(dir + ": the teacher-forced and VQ-VAE rows are for PhonemeNet runs only");
     return std::make_unique<run_method_detail::BaselineRunMethod>(dir, space, options);
+  }
   return std::make_unique<run_method_detail::RunMethod>(dir, space, options);
 }
 

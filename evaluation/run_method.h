@@ -8,7 +8,15 @@
 
 namespace phonemenet {
 
+/// What a PhonemeNet run's method predicts (`evaluate --diagnose` adds the last two as extra rows).
+enum class RunVariant {
+  kGenerate,       ///< the model's own autoregressive inference (the run's row)
+  kTeacherForced,  ///< one teacher-forced pass: the aligner sees the ground-truth previous frames
+  kReconstruction  ///< the stage-1 VQ-VAE's reconstruction of the ground truth (the code space's bound)
+};
+
 struct RunMethodOptions {
+  RunVariant variant = RunVariant::kGenerate;
   std::string device = "cpu";
   std::string checkpoint = "best";   ///< load_run's `which`: best | last | a file
   std::string latent = "posterior";  ///< GenerateOptions::latent for the K samples (posterior | prior | mean)
@@ -25,6 +33,13 @@ struct RunMethodOptions {
 /// after the run folder. Multi-subject runs condition on the utterance's subject (DataError when
 /// the run's subject table does not contain it) and are stochastic (K samples); single-subject runs
 /// are deterministic. DataError when the run's vertex count or rig differs from the evaluated corpus.
+///
+/// Variants (PhonemeNet runs only, alignment durations only; named "<run>/teacher_forced" and
+/// "<run>/vq_recon", deterministic): kTeacherForced runs the training forward pass on each test
+/// chunk (a posterior latent sample) and kReconstruction decodes the quantised stage-1 encoding of the
+/// ground truth; with kGenerate they split a run's error into what the code space loses, what the
+/// aligner loses given the true past, and what autoregressive feedback adds. ConfigError for a
+/// baseline run, a run without the VQ prior (kReconstruction) or TTS durations.
 ///
 /// Audio-driven baseline runs (run.json stage faceformer | codetalker, train/baseline_run.h) are
 /// loaded by their family: each test utterance is predicted in one autoregressive pass from its speech

@@ -13,6 +13,7 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/runtime.h"
+#include "phonemenet/train/baseline_run.h"
 
 namespace phonemenet::cli {
 
@@ -22,6 +23,7 @@ struct EvaluateArgs {
   std::string config;
   std::vector<std::string> overrides;
   std::vector<std::string> runs;
+  bool diagnose = false;
   std::vector<std::string> methods;
   int64_t samples = 10;
   std::string export_gt;
@@ -48,11 +50,20 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
   o.runs = a.runs;
   const std::string device = cfg.run.device;
   const DataConfig data = cfg.data;
-  o.run_factory = [device, data](const std::string& dir, const EvalSpace& space) {
+  const bool diagnose = a.diagnose;
+  o.run_factory = [device, data, diagnose](const std::string& dir, const EvalSpace& space) {
     RunMethodOptions r;
     r.device = device;
     r.data = data;
-    return make_run_method(dir, space, r);
+    std::vector<std::unique_ptr<Method>> rows;
+    rows.push_back(make_run_method(dir, space, r));
+    if (diagnose && !is_baseline_stage(run_family(dir))) {
+      for (RunVariant v : {RunVariant::kTeacherForced, RunVariant::kReconstruction}) {
+        r.variant = v;
+        rows.push_back(make_run_method(dir, space, r));
+      }
+    }
+    return rows;
   };
   for (const auto& m : a.methods) {
     const size_t eq = m.find('=');
@@ -97,6 +108,9 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
   ev->add_option("--run", a->runs,
                  "Trained run directory (repeatable): PhonemeNet (ablations included) or an audio-driven "
                  "baseline (faceformer / codetalker, by the family in run.json)");
+  ev->add_flag("--diagnose", a->diagnose,
+              "Per PhonemeNet run also the rows RUN/teacher_forced (aligner fed the true past frames) and "
+              "RUN/vq_recon (stage-1 reconstruction of the ground truth): where the error comes from");
   ev->add_option("--samples", a->samples, "Samples per utterance K for stochastic methods (default 10)");
   ev->add_option("--method", a->methods,
                  "NAME=PRED_DIR external predictions (repeatable; see evaluation/README.md)");

@@ -81,6 +81,12 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
     c.quant_loss_weight = r.get<double>("quant_loss_weight", c.quant_loss_weight);
     if (!(c.quant_loss_weight >= 0)) r.fail("quant_loss_weight", "expected >= 0");
   }
+  if (stage == "phonemenet") {
+    c.feedback = r.choice("feedback", c.feedback, {"truth", "prefix"});
+    c.scheduled_sampling = r.get<double>("scheduled_sampling", c.scheduled_sampling);
+    if (!(c.scheduled_sampling >= 0 && c.scheduled_sampling <= 1))
+      r.fail("scheduled_sampling", "expected a probability in [0, 1]");
+  }
   r.finish();
   return c;
 }

@@ -63,6 +63,15 @@ struct StageTrainConfig {
   // Stage-1 loss (stage 2 weights its terms with model.kl_weight and model.feature_weight).
   std::string recon_loss = "l1";   ///< vqvae: l1 | mse
   double quant_loss_weight = 1.0;  ///< vqvae: VQ loss weight
+  /// phonemenet: what the aligner is fed in training. `truth`: the ground-truth previous frames
+  /// (teacher forcing, the paper). `prefix`: what inference feeds back, i.e. each frame decoded from
+  /// the prefix of codes that ends there (PhonemeNet::prefix_feedback) of the ground truth's codes;
+  /// the VQ decoder is not causal, so these differ from the ground truth, most in the first frames.
+  std::string feedback = "truth";
+  /// phonemenet: probability that a fed frame comes from the model's own prediction instead of the
+  /// ground truth (parallel scheduled sampling: a no-grad teacher-forced pass first; with `prefix`
+  /// feedback the frame's codes are replaced before the prefix decoding); 0 = off.
+  double scheduled_sampling = 0.0;
 };
 
 /// `train:` both stages.

@@ -176,7 +176,8 @@ ModulationOutput PhonemeNetImpl::condition(const torch::Tensor& phone_ids, const
 
 PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                                          const torch::Tensor& durations, const torch::Tensor& frame_lengths,
-                                         const torch::Tensor& target, const torch::Tensor& subject) {
+                                         const torch::Tensor& target, const torch::Tensor& subject,
+                                         const torch::Tensor& feed) {
   const int64_t motion = options.vqvae.vertices() * 3;
   TORCH_CHECK(target.dim() == 3 && target.size(2) == motion, "target deltas must be [B, T, ", motion, "] (",
               options.vqvae.vertices(), " vertices), got ", target.sizes());
@@ -191,7 +192,10 @@ PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const t
   out.frame_mask = lengths_to_mask(frame_lengths, frames).to(target.device());
   out.kl_global = cond.kl_global;
   out.kl_local = cond.kl_local;
-  torch::Tensor feat = aligner(AlignerImpl::shift_right(target), cond.hidden, frame_lengths);  // [B, T, out]
+  TORCH_CHECK(!feed.defined() || feed.sizes() == target.sizes(), "feed ", feed.sizes(),
+              " does not match the target ", target.sizes());
+  const torch::Tensor& fed = feed.defined() ? feed : target;
+  torch::Tensor feat = aligner(AlignerImpl::shift_right(fed), cond.hidden, frame_lengths);  // [B, T, out]
   torch::Tensor maskf = out.frame_mask.to(target.dtype()).unsqueeze(2);
   if (!vqvae) {
     out.deltas_pred = feat * maskf;
@@ -205,6 +209,26 @@ PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const t
   {
     torch::NoGradGuard no_grad;
     out.feat_gt_q = vqvae->quantize(vqvae->encode(target, frame_lengths), frame_lengths).z_q.detach();
+  }
+  return out;
+}
+
+torch::Tensor PhonemeNetImpl::prefix_feedback(const torch::Tensor& z_q, const torch::Tensor& frame_lengths) {
+  TORCH_CHECK(vqvae, "prefix_feedback needs the VQ prior");
+  const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
+  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == d, "prefix_feedback expects z_q [B, T·",
+              f, ", ", d, "], got ", z_q.sizes());
+  const int64_t batch = z_q.size(0), frames = z_q.size(1) / f;
+  const std::vector<int64_t> lengths = host_lengths(frame_lengths, batch, frames);
+  torch::Tensor out = torch::zeros({batch, frames, options.vqvae.vertices() * 3}, z_q.options());
+  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(z_q.device());
+  for (int64_t b = 0; b < batch; ++b) {
+    const int64_t n = lengths[static_cast<size_t>(b)];
+    if (n == 0) continue;
+    torch::Tensor codes = z_q[b].narrow(0, 0, n * f).unsqueeze(0).expand({n, n * f, d});  // prefix p: row p
+    torch::Tensor rows = torch::arange(n, lopt);
+    torch::Tensor h = vqvae->decode_trunk(codes, rows + 1);  // [n, n, hidden]: prefix p has length p + 1
+    out[b].narrow(0, 0, n).copy_(vqvae->decoder->vertice_map_reverse(h.index({rows, rows})));
   }
   return out;
 }

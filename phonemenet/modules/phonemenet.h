@@ -172,10 +172,19 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
                              const torch::Tensor& durations, const torch::Tensor& frame_lengths,
                              const torch::Tensor& subject, LatentMode mode, double temperature);
 
-  /// Teacher-forced forward. target [B, T, V·3] GT deltas (0 past each sequence).
+  /// Teacher-forced forward. target [B, T, V·3] GT deltas (0 past each sequence). `feed` [B, T, V·3]
+  /// is the motion the aligner sees, shifted right by one frame (undefined: target; scheduled
+  /// sampling passes a mix of target and the model's own prediction).
   PhonemeNetOutput forward(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                            const torch::Tensor& durations, const torch::Tensor& frame_lengths,
-                           const torch::Tensor& target, const torch::Tensor& subject);
+                           const torch::Tensor& target, const torch::Tensor& subject,
+                           const torch::Tensor& feed = torch::Tensor());
+
+  /// What autoregressive inference feeds back for the codes z_q [B, T·F, d] (frame_lengths [B]):
+  /// frame t = the VQ decoder's output at t when it decodes the prefix 0..t alone (the decoder is
+  /// not causal, so this differs from the full decode) → [B, T, V·3], 0 past each length. All T
+  /// prefixes of an item run as one batch (O(T²) decoder work). Needs the VQ prior.
+  torch::Tensor prefix_feedback(const torch::Tensor& z_q, const torch::Tensor& frame_lengths);
 
   /// Autoregressive inference (run under eval() and NoGradGuard). Frame t's input is the decoded
   /// delta of frame t − 1 (the VQ decoder re-decodes the prefix, as CodeTalker does); the final

@@ -100,8 +100,31 @@ void PhonemeNetStage::set_training(bool training) {
 
 LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
   const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
+  torch::Tensor feed;  // undefined: the ground truth (teacher forcing)
+  const bool prefix = train_.feedback == "prefix" && model_->vqvae;
+  if (model_->is_training() && (prefix || train_.scheduled_sampling > 0)) {
+    torch::NoGradGuard no_grad;
+    PhonemeNetOutput own;  // the model's teacher-forced prediction
+    torch::Tensor pick;    // [B, T] frames fed from `own`
+    if (train_.scheduled_sampling > 0) {
+      own = model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
+      pick = torch::rand({b.motion.size(0), b.motion.size(1)}, b.motion.options()) < train_.scheduled_sampling;
+    }
+    if (!prefix) {
+      feed = torch::where(pick.unsqueeze(2), own.deltas_pred, b.motion);
+    } else {
+      VqVae& vq = model_->vqvae;
+      torch::Tensor codes = vq->quantize(vq->encode(b.motion, b.frame_lengths), b.frame_lengths).z_q;
+      if (pick.defined()) {
+        const int64_t f = model_->options.vqvae.face_quan_num();
+        const torch::Tensor own_codes = vq->quantize(own.feat_pred, b.frame_lengths).z_q;
+        codes = torch::where(pick.repeat_interleave(f, 1).unsqueeze(2), own_codes, codes);
+      }
+      feed = model_->prefix_feedback(codes, b.frame_lengths);
+    }
+  }
   const PhonemeNetOutput out =
-      model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
+      model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
   const PhonemeNetLosses l = phonemenet_loss(out, b.motion, b.frame_lengths, model_->options, b.loss_mask);
   LossTerms t;
   t.total = l.total;  // motion + feature_weight·feature + kl_weight·kl (the model options)

@@ -310,9 +310,11 @@ TEST_F(EvaluatorTest, RunFactoryAndStyleDiversity) {
   o.runs = {"runs/fake"};
   o.diversity_styles = true;
   std::string asked;
-  o.run_factory = [&](const std::string& dir, const EvalSpace& space) -> std::unique_ptr<Method> {
+  o.run_factory = [&](const std::string& dir, const EvalSpace& space) {
     asked = dir;
-    return std::make_unique<FakeRun>(space);
+    std::vector<std::unique_ptr<Method>> rows;
+    rows.push_back(std::make_unique<FakeRun>(space));
+    return rows;
   };
   const EvaluationResult r = evaluate(*cfg_, o);
   EXPECT_EQ(asked, "runs/fake");

@@ -237,5 +237,31 @@ TEST(Generate, BuildingBlocksEqualTheirPlainForms) {
   EXPECT_LE(max_abs(tf * valid, teacher * valid), 1e-5);
 }
 
+// prefix_feedback (what training with `feedback: prefix` feeds) is exactly what the reference loop
+// feeds back: frame t of the decode of the prefix 0..t alone, zero past each length.
+TEST(Generate, PrefixFeedbackIsWhatTheReferenceLoopFeedsBack) {
+  PhonemeNet net = make_net(SubjectMode::kSingle);
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(4);
+  torch::Tensor codes = torch::randn({2, 9 * 4, 8});
+  torch::Tensor lengths = longs({9, 6});
+  torch::Tensor fed = net->prefix_feedback(codes, lengths);
+  ASSERT_EQ(fed.sizes(), (std::vector<int64_t>{2, 9, 30}));
+  for (int64_t b = 0; b < 2; ++b) {
+    const int64_t n = lengths[b].item<int64_t>();
+    for (int64_t t = 0; t < 9; ++t) {
+      torch::Tensor expected = torch::zeros({30});
+      if (t < n)
+        expected = net->vqvae->decode(codes[b].narrow(0, 0, (t + 1) * 4).unsqueeze(0), longs({t + 1}))[0][t];
+      const double scale = 1.0 + expected.abs().max().item<double>();  // float rounding, other batching
+      EXPECT_LE(max_abs(fed[b][t], expected), 2e-6 * scale) << "item " << b << " frame " << t;
+    }
+  }
+  // Not the full decode: the decoder is not causal (so training on the truth differs from inference).
+  torch::Tensor full = net->vqvae->decode(codes, lengths);
+  EXPECT_GT(max_abs(fed[0].narrow(0, 0, 3), full[0].narrow(0, 0, 3)), 1e-3);
+  EXPECT_THROW(net->prefix_feedback(codes.narrow(1, 0, 7), lengths), c10::Error);
+}
+
 }  // namespace generate_test
 }  // namespace phonemenet

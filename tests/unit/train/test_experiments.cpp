@@ -79,6 +79,12 @@ TEST(Experiments, TrainSectionIsStrict) {
   EXPECT_THROW(load_experiment(base, {"train.phonemenet.schedule=linear"}), ConfigError);
   EXPECT_THROW(load_experiment(base, {"train.vqvae.epochs=0"}), ConfigError);
   EXPECT_THROW(load_experiment(base, {"train.phonemenet.betas=[0.9]"}), ConfigError);
+  PN_EXPECT_THROW_WITH(load_experiment(base, {"train.phonemenet.scheduled_sampling=1.5"}), ConfigError,
+                       "scheduled_sampling");
+  EXPECT_THROW(load_experiment(base, {"train.vqvae.scheduled_sampling=0.5"}), ConfigError);  // stage 2 only
+  EXPECT_DOUBLE_EQ(
+      load_experiment(base, {"train.phonemenet.scheduled_sampling=0.25"}).train.phonemenet.scheduled_sampling,
+      0.25);
   const ExperimentConfig c = load_experiment(base, {"model.vqvae_run=/some/run"});
   EXPECT_EQ(c.train.vqvae_run, "/some/run");
   EXPECT_NE(c.resolved_yaml.find("vqvae_run: /some/run"), std::string::npos);

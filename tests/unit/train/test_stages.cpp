@@ -170,5 +170,42 @@ TEST(Stages, VqVaeEpochStatisticsCountCodes) {
   EXPECT_EQ(stage.epoch_statistics(), s);
 }
 
+// Scheduled sampling at probability 1: the trained pass sees the model's own teacher-forced
+// prediction instead of the ground truth (and validation, in eval mode, stays teacher-forced).
+TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
+  torch::manual_seed(6);
+  StageTrainConfig tc;
+  tc.scheduled_sampling = 1.0;
+  PhonemeNet net(tiny_pn(SubjectMode::kSingle));
+  {
+    torch::NoGradGuard ng;  // feat_map starts at zero: make the prediction depend on its input
+    net->aligner->feat_map->weight.normal_(0.0, 0.3);
+  }
+  PhonemeNetStage stage(net, tc, false);
+  stage.set_training(true);
+  const CorpusBatch b = make_batch({0, 1});
+  const torch::Tensor lengths = b.phone_mask.sum(1).to(torch::kLong);
+  auto loss_fed = [&](const torch::Tensor& feed) {
+    torch::NoGradGuard ng;
+    const PhonemeNetOutput o =
+        net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
+    return phonemenet_loss(o, b.motion, b.frame_lengths, net->options).total.item<double>();
+  };
+  torch::Tensor own;
+  {
+    torch::NoGradGuard ng;
+    own = net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject).deltas_pred;
+  }
+  const double teacher = loss_fed(torch::Tensor()), sampled = loss_fed(own);
+  ASSERT_GT(std::abs(teacher - sampled), 1e-4 * std::abs(teacher));  // the two feeds differ
+  EXPECT_NEAR(stage.loss(b).total.item<double>(), sampled, 1e-5 * std::abs(sampled));
+  stage.set_training(false);
+  EXPECT_NEAR(stage.loss(b).total.item<double>(), teacher, 1e-5 * std::abs(teacher));
+  // A feed of another shape is one clear error.
+  PN_EXPECT_THROW_WITH(net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject,
+                                    own.narrow(1, 0, 2)),
+                       c10::Error, "does not match the target");
+}
+
 }  // namespace
 }  // namespace phonemenet
