@@ -44,6 +44,11 @@ train:
     batch_size: 1
     val_every: 5
     log_every: 10
+    # Train on what autoregressive inference feeds back (prefix decodes of the model's own codes)
+    # instead of the ground truth: on this corpus it cut the generated LVE from 25.9 to 9.6 mm²
+    # (docs/training.md; `evaluate --diagnose` shows the teacher-forced and VQ-VAE bounds).
+    feedback: prefix
+    scheduled_sampling: 1.0
 run:
   dir: runs/quickstart
   seed: 0

@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include "phonemenet/core/bytes.h"
@@ -127,6 +128,29 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
   const auto more = train("phonemenet", sets, {"--resume", "--set", "train.phonemenet.max_steps=8"});
   ASSERT_EQ(more.code, 0) << more.err;
   EXPECT_EQ(nlohmann::json::parse(more.out)["steps"], 8);
+
+  // evaluate --diagnose: the run's row plus its teacher-forced and VQ-VAE reconstruction rows.
+  {
+    auto evaluate = [&](const std::string& out, const std::vector<std::string>& extra) {
+      std::vector<std::string> args = {"-q", "evaluate", "--config", quickstart(), "--run", run, "--diagnose",
+                                       "--no-baselines", "--plot-sequences", "0", "--samples", "2",
+                                       "--diversity-pairs", "1", "--out", out};
+      args.insert(args.end(), sets.begin(), sets.end());
+      args.insert(args.end(), extra.begin(), extra.end());
+      return test::run_cli(args);
+    };
+    const auto ev = evaluate(dir.file("eval"), {});
+    ASSERT_EQ(ev.code, 0) << ev.err;
+    const auto methods = nlohmann::json::parse(read_file_bytes(dir.file("eval") + "/results.json"))["methods"];
+    for (const char* row : {"run", "run/teacher_forced", "run/vq_recon"}) {
+      ASSERT_TRUE(methods.contains(row)) << row << " in " << methods.dump();
+      EXPECT_TRUE(std::isfinite(methods[row]["MVE"].get<double>())) << row;
+    }
+    EXPECT_NE(methods["run"]["MVE"], methods["run/vq_recon"]["MVE"]);
+    const auto tts = evaluate(dir.file("eval_tts"), {"--durations", "tts"});
+    EXPECT_EQ(tts.code, 1);
+    EXPECT_NE(tts.err.find("--durations alignment"), std::string::npos) << tts.err;
+  }
 
   // The finished run loads for inference and generates finite motion.
   LoadedRun loaded = load_run(run);
