@@ -1,6 +1,6 @@
 # Quickstart: the synthetic multi-subject corpus, small enough to train both stages on 2 CPU cores
 # in minutes:
-#   phonemenet data synth --out data/quickstart --kind multi --subjects 4 --sentences 12
+#   phonemenet data synth --out data/quickstart --kind multi --subjects 4 --sentences 40
 #   phonemenet train --config experiments/quickstart.yaml --stage vqvae
 #   phonemenet train --config experiments/quickstart.yaml --stage phonemenet
 #   phonemenet plot runs/quickstart
@@ -12,17 +12,19 @@ data:
   fps: 30
   max_frames: 150
   split_file: auto   # ROOT/splits.yaml (the generator's held-out sentences) when present, else ratios
-  split_ratios: [0.75, 0.125, 0.125]   # 12 sentences: 9 train, 2 val, 1 test
+  split_ratios: [0.75, 0.125, 0.125]   # without splits.yaml (40 sentences: 30 train, 5 val, 5 test)
 model:
   mode: multi                  # subject modulation on (4 synthetic speakers)
   text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1}
   adapter: {mode: interpolate}
-  vqvae: {hidden: 64, layers: 2, heads: 4, mlp: 128, face_quan_num: 4, n_embed: 64, dropout: 0.1}
+  # 8 codes of 16 dims per frame from a 256-code book: with 4 codes of 16 from 64 (hidden 64) the
+  # reconstruction smoothed away the 3-5 frame lip closures of b/m/p (docs/training.md).
+  vqvae: {hidden: 128, layers: 2, heads: 4, mlp: 256, face_quan_num: 8, n_embed: 256, dropout: 0.1}
   aligner: {d_model: 96, layers: 2, heads: 4, ffn: 192, dropout: 0.1}
   modulation: {latent_dim: 8, mlp_hidden: 64, chunk: 10, local_layers: 1, local_heads: 2, local_ffn: 96}
 train:
   vqvae:
-    epochs: 40
+    epochs: 12
     optimizer: adamw
     lr: 1.0e-3
     weight_decay: 0.01
@@ -31,10 +33,10 @@ train:
     min_lr: 1.0e-4
     clip: 1.0
     batch_size: 1
-    val_every: 5
+    val_every: 3
     log_every: 10
   phonemenet:
-    epochs: 30
+    epochs: 12
     optimizer: adam
     lr: 5.0e-4
     schedule: cosine
@@ -42,7 +44,7 @@ train:
     min_lr: 1.0e-5
     clip: 1.0
     batch_size: 1
-    val_every: 5
+    val_every: 3
     log_every: 10
     # Train on what autoregressive inference feeds back (prefix decodes of the model's own codes)
     # instead of the ground truth: on this corpus it cut the generated LVE from 25.9 to 9.6 mm²

@@ -73,7 +73,7 @@ do_train() {  # do_train STAGE MARKER
 echo "rig: $rig"
 step "g2p" "$out/g2p.json" to_file "$out/g2p.json" "$bin" g2p "$text" --json
 step "data synth ($tag)" "$corpus/corpus.yaml" \
-  "$bin" data synth --out "$corpus" --kind multi --subjects 4 --sentences 12 --seed 0 --rig "$rig"
+  "$bin" data synth --out "$corpus" --kind multi --subjects 4 --sentences 40 --seed 0 --rig "$rig"
 step "data prepare" "$out/prepare.json" to_file "$out/prepare.json" "$bin" data prepare "${cfg[@]}"
 # Ground truth of the corpus: two subjects saying the same sentence, side by side (one-to-many).
 step "render corpus take" "$out/corpus_S01_vs_S02.mp4" \

@@ -61,7 +61,7 @@ dest_abs="$(cd "$dest" && pwd)"
 config=experiments/ict_facekit.local.yaml
 cat >"$config" <<YAML
 # Written by scripts/get_ict_facekit.sh: the quickstart experiment on the ICT-FaceKit rig.
-# Corpus: phonemenet data synth --out data/quickstart_ict --kind multi --subjects 4 --sentences 12 --rig $dest_abs
+# Corpus: phonemenet data synth --out data/quickstart_ict --kind multi --subjects 4 --sentences 40 --rig $dest_abs
 base: quickstart.yaml
 data:
   root: data/quickstart_ict
@@ -74,5 +74,5 @@ echo "get_ict_facekit: wrote $config"
 echo "Use it:"
 echo "  export PHONEMENET_ICT_DIR=$dest_abs          # scripts/demo.sh picks the ICT rig up"
 echo "  build/release/bin/phonemenet data inspect $dest_abs"
-echo "  build/release/bin/phonemenet data synth --out data/quickstart_ict --kind multi --subjects 4 --sentences 12 --rig $dest_abs"
+echo "  build/release/bin/phonemenet data synth --out data/quickstart_ict --kind multi --subjects 4 --sentences 40 --rig $dest_abs"
 echo "  build/release/bin/phonemenet train --config $config --stage vqvae"

@@ -1,6 +1,6 @@
 # FaceFormer (audio-driven baseline of Table 2), retrained from scratch on the quickstart corpus with
 # the log-mel front end (no pretrained wav2vec 2.0 weights here). The corpus ships <utt>.wav per take.
-#   phonemenet data synth --out data/quickstart --kind multi --subjects 4 --sentences 12
+#   phonemenet data synth --out data/quickstart --kind multi --subjects 4 --sentences 40
 #   phonemenet train --config experiments/baselines/faceformer.yaml --stage faceformer
 #   phonemenet evaluate --config experiments/quickstart.yaml --run runs/faceformer --run runs/codetalker \
 #       --run runs/quickstart --out eval/baselines
