@@ -15,6 +15,7 @@
 #include "datasets/cache.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/rng.h"
 
 namespace phonemenet {
 
@@ -142,6 +143,21 @@ std::string format_value(double v) {
 
 nlohmann::json json_number(double v) {
   return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
+}
+
+/// FNV-1a of a string (portable, unlike std::hash): a method name or an utterance id in a seed.
+uint64_t fnv1a(const std::string& text) {
+  uint64_t h = 1469598103934665603ULL;
+  for (unsigned char c : text) h = (h ^ c) * 1099511628211ULL;
+  return h;
+}
+
+/// Seeds LibTorch's generator for one prediction: a pure function of (--seed, method, utterance,
+/// purpose), so a row's numbers do not depend on which other rows (and how many models, whose
+/// construction draws random numbers) are evaluated beside it.
+void seed_prediction(uint64_t seed, const std::string& method, const std::string& utterance, uint64_t purpose) {
+  const uint64_t s = derive_seed(seed, {fnv1a(method), fnv1a(utterance), purpose});
+  torch::manual_seed(s >> 1);  // a 63-bit value: LibTorch stores the seed as uint64, CUDA as int64
 }
 
 }  // namespace evaluator_detail
@@ -397,6 +413,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     }
     for (size_t i = 0; i < methods.size(); ++i) {
       const int64_t k = methods[i]->samples(options.samples);
+      evaluator_detail::seed_prediction(options.metrics.seed, methods[i]->name(), seq.id, 0);
       torch::Tensor pred = methods[i]->predict(seq, k);
       if (pred.dim() == 2) pred = pred.unsqueeze(0);
       TORCH_CHECK(pred.dim() == 3 && pred.size(0) == k && pred.size(2) == space.dim(), "method ",
@@ -430,8 +447,9 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
       if (conds.size() >= 2) {
         std::vector<torch::Tensor> per;
         int64_t T = -1;
-        for (const auto& c : conds) {
-          per.push_back(methods[i]->predict_condition(seq, c));
+        for (size_t ci = 0; ci < conds.size(); ++ci) {
+          evaluator_detail::seed_prediction(options.metrics.seed, methods[i]->name(), seq.id, 1 + ci);
+          per.push_back(methods[i]->predict_condition(seq, conds[ci]));
           T = T < 0 ? per.back().size(0) : std::min(T, per.back().size(0));
         }
         for (auto& x : per) x = x.narrow(0, 0, T);

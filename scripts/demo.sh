@@ -82,7 +82,7 @@ step "render corpus take" "$out/corpus_S01_vs_S02.mp4" \
 
 step "train stage 1 (VQ-VAE)" "$run/stage1.done" do_train vqvae "$run/stage1.done"
 step "train stage 2 (PhonemeNet)" "$run/stage2.done" do_train phonemenet "$run/stage2.done"
-step "evaluate" "$out/eval/table.md" "$bin" evaluate "${cfg[@]}" --run "$run" --out "$out/eval"
+step "evaluate" "$out/eval/table.md" "$bin" evaluate "${cfg[@]}" --run "$run" --diagnose --out "$out/eval"
 for subject in S01 S02; do
   step "synthesize $subject" "$out/$subject/video.mp4" \
     "$bin" synthesize --run "$run" --text "$text" --subject "$subject" --out "$out/$subject" \

@@ -284,7 +284,8 @@ TEST_F(EvaluatorTest, BadExternalFolders) {
 /// A stand-in for a trained multi-subject run: GT + a per-condition offset, K noisy samples.
 class FakeRun : public Method {
  public:
-  explicit FakeRun(const EvalSpace& space) : space_(space) {}
+  explicit FakeRun(const EvalSpace& space, std::string name = "fake_run")
+      : space_(space), name_(std::move(name)) {}
   const std::string& name() const override { return name_; }
   bool deterministic() const override { return false; }
   torch::Tensor predict(const TestSequence& seq, int64_t k) override {
@@ -301,7 +302,7 @@ class FakeRun : public Method {
 
  private:
   const EvalSpace& space_;
-  std::string name_ = "fake_run";
+  std::string name_;
 };
 
 TEST_F(EvaluatorTest, RunFactoryAndStyleDiversity) {
@@ -325,6 +326,24 @@ TEST_F(EvaluatorTest, RunFactoryAndStyleDiversity) {
   EXPECT_GT(r.methods[0].metrics.Div, 0);
   const auto j = nlohmann::json::parse(test::read_file(o.out + "/results.json"));
   EXPECT_NEAR(j["methods"]["fake_run"]["DivStyles"].get<double>(), 0.5, 1e-6);
+  // A row's numbers do not depend on the rows beside it: each prediction has its own seed, so an
+  // extra stochastic row, and random numbers drawn while building it, change nothing.
+  EvaluateOptions more = options("out6b");
+  more.baselines = false;
+  more.runs = {"runs/fake"};
+  more.run_factory = [&](const std::string&, const EvalSpace& space) {
+    std::vector<std::unique_ptr<Method>> rows;
+    (void)torch::randn({1000});  // as a model's initialisation would
+    rows.push_back(std::make_unique<FakeRun>(space, "another_run"));
+    rows.push_back(std::make_unique<FakeRun>(space));
+    return rows;
+  };
+  const EvaluationResult r2 = evaluate(*cfg_, more);
+  ASSERT_EQ(r2.methods.size(), 2U);
+  EXPECT_EQ(r2.methods[1].name, "fake_run");
+  EXPECT_EQ(r2.methods[1].metrics.MVE, r.methods[0].metrics.MVE);
+  EXPECT_EQ(r2.methods[1].metrics.Div, r.methods[0].metrics.Div);
+  EXPECT_NE(r2.methods[0].metrics.MVE, r.methods[0].metrics.MVE);  // its own stream, not a copy
   // Without a factory, --run is one clear error.
   EvaluateOptions none = options("out7");
   none.runs = {"runs/x"};

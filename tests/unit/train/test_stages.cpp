@@ -207,5 +207,47 @@ TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
                        c10::Error, "does not match the target");
 }
 
+// feedback: prefix feeds what inference feeds back: the prefix decodes (PhonemeNet::prefix_feedback)
+// of the ground truth's codes, or with scheduled sampling 1 of the model's own teacher-forced codes.
+TEST(Stages, PrefixFeedbackFeedsPrefixDecodesOfTheCodes) {
+  torch::manual_seed(7);
+  PhonemeNet net(tiny_pn(SubjectMode::kSingle));
+  net->load_vqvae(VqVae(tiny_vq()));
+  {
+    torch::NoGradGuard ng;
+    net->aligner->feat_map->weight.normal_(0.0, 0.3);
+  }
+  const CorpusBatch b = make_batch({0, 1});
+  const torch::Tensor lengths = b.phone_mask.sum(1).to(torch::kLong);
+  auto loss_fed = [&](const torch::Tensor& feed) {
+    torch::NoGradGuard ng;
+    const PhonemeNetOutput o =
+        net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
+    return phonemenet_loss(o, b.motion, b.frame_lengths, net->options).total.item<double>();
+  };
+  torch::Tensor truth_fed, own_fed;
+  {
+    torch::NoGradGuard ng;
+    VqVae& vq = net->vqvae;
+    truth_fed = net->prefix_feedback(vq->quantize(vq->encode(b.motion, b.frame_lengths), b.frame_lengths).z_q,
+                                     b.frame_lengths);
+    const PhonemeNetOutput own =
+        net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject);
+    own_fed = net->prefix_feedback(vq->quantize(own.feat_pred, b.frame_lengths).z_q, b.frame_lengths);
+  }
+  const double teacher = loss_fed(torch::Tensor()), truth = loss_fed(truth_fed), own = loss_fed(own_fed);
+  ASSERT_GT(std::abs(teacher - truth), 1e-4 * std::abs(teacher));
+  ASSERT_GT(std::abs(truth - own), 1e-4 * std::abs(truth));
+  for (double p : {0.0, 1.0}) {
+    StageTrainConfig tc;
+    tc.feedback = "prefix";
+    tc.scheduled_sampling = p;
+    PhonemeNetStage stage(net, tc, false);
+    stage.set_training(true);
+    const double expected = p == 0.0 ? truth : own;
+    EXPECT_NEAR(stage.loss(b).total.item<double>(), expected, 1e-5 * std::abs(expected)) << "p = " << p;
+  }
+}
+
 }  // namespace
 }  // namespace phonemenet
