@@ -155,7 +155,8 @@ uint64_t fnv1a(const std::string& text) {
 /// Seeds LibTorch's generator for one prediction: a pure function of (--seed, method, utterance,
 /// purpose), so a row's numbers do not depend on which other rows (and how many models, whose
 /// construction draws random numbers) are evaluated beside it.
-void seed_prediction(uint64_t seed, const std::string& method, const std::string& utterance, uint64_t purpose) {
+void seed_prediction(uint64_t seed, const std::string& method, const std::string& utterance,
+                     uint64_t purpose) {
   const uint64_t s = derive_seed(seed, {fnv1a(method), fnv1a(utterance), purpose});
   torch::manual_seed(s >> 1);  // a 63-bit value: LibTorch stores the seed as uint64, CUDA as int64
 }

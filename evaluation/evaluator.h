@@ -35,8 +35,8 @@ namespace phonemenet {
 /// Builds the Methods (table rows) of `--run DIR`: the run itself, plus any diagnostic variants the
 /// caller asked for. The evaluator does not know how a run is loaded: the caller (CLI) passes the
 /// factory; nullptr means runs are not available.
-using RunMethodFactory = std::function<std::vector<std::unique_ptr<Method>>(const std::string& run_dir,
-                                                                            const EvalSpace& space)>;
+using RunMethodFactory =
+    std::function<std::vector<std::unique_ptr<Method>>(const std::string& run_dir, const EvalSpace& space)>;
 
 struct EvaluateOptions {
   std::string out;                                           ///< report folder (created)

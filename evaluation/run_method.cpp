@@ -28,7 +28,8 @@ class RunMethod : public Method {
     if (o.variant == RunVariant::kReconstruction) {
       name_ += "/vq_recon";
       if (!run_.model->vqvae)
-        throw ConfigError(run_.dir + ": --diagnose vq_recon needs a run with the VQ prior (use_vq_prior: true)");
+        throw ConfigError(run_.dir +
+                          ": --diagnose vq_recon needs a run with the VQ prior (use_vq_prior: true)");
     }
     if (run_.vertices != space.vertices)
       throw DataError(run_.dir + ": the run predicts " + std::to_string(run_.vertices) +
@@ -76,8 +77,9 @@ class RunMethod : public Method {
       }
     } else {
       if (options_.variant != RunVariant::kGenerate)
-        throw ConfigError(name_ + ": the teacher-forced and VQ-VAE rows need the alignment's durations "
-                                  "(--durations alignment)");
+        throw ConfigError(name_ +
+                          ": the teacher-forced and VQ-VAE rows need the alignment's durations "
+                          "(--durations alignment)");
       pieces.emplace_back(seq.phones, seq.durations);
     }
     if (options_.variant != RunVariant::kGenerate) return predict_from_truth(seq, subject);
@@ -118,11 +120,11 @@ class RunMethod : public Method {
       }
       const std::vector<int64_t> ids = tokenizer_.encode(s.phones);
       const auto S = static_cast<int64_t>(ids.size());
-      const PhonemeNetOutput out = run_.model->forward(
-          torch::tensor(ids, torch::kInt64).view({1, S}).to(device),
-          torch::tensor({S}, torch::kInt64).to(device),
-          torch::tensor(s.durations, torch::kInt64).view({1, S}).to(device), lengths, target,
-          torch::tensor({subject}, torch::kInt64).to(device));
+      const PhonemeNetOutput out =
+          run_.model->forward(torch::tensor(ids, torch::kInt64).view({1, S}).to(device),
+                              torch::tensor({S}, torch::kInt64).to(device),
+                              torch::tensor(s.durations, torch::kInt64).view({1, S}).to(device), lengths,
+                              target, torch::tensor({subject}, torch::kInt64).to(device));
       parts.push_back(out.deltas_pred.squeeze(0).to(torch::kCPU));
     }
     return torch::cat(parts, 0).to(torch::kFloat).unsqueeze(0).contiguous();

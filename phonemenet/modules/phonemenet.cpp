@@ -216,8 +216,8 @@ PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const t
 torch::Tensor PhonemeNetImpl::prefix_feedback(const torch::Tensor& z_q, const torch::Tensor& frame_lengths) {
   TORCH_CHECK(vqvae, "prefix_feedback needs the VQ prior");
   const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
-  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == d, "prefix_feedback expects z_q [B, T·",
-              f, ", ", d, "], got ", z_q.sizes());
+  TORCH_CHECK(z_q.dim() == 3 && z_q.size(1) % f == 0 && z_q.size(2) == d,
+              "prefix_feedback expects z_q [B, T·", f, ", ", d, "], got ", z_q.sizes());
   const int64_t batch = z_q.size(0), frames = z_q.size(1) / f;
   const std::vector<int64_t> lengths = host_lengths(frame_lengths, batch, frames);
   torch::Tensor out = torch::zeros({batch, frames, options.vqvae.vertices() * 3}, z_q.options());

@@ -108,7 +108,8 @@ LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
     torch::Tensor pick;    // [B, T] frames fed from `own`
     if (train_.scheduled_sampling > 0) {
       own = model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
-      pick = torch::rand({b.motion.size(0), b.motion.size(1)}, b.motion.options()) < train_.scheduled_sampling;
+      pick =
+          torch::rand({b.motion.size(0), b.motion.size(1)}, b.motion.options()) < train_.scheduled_sampling;
     }
     if (!prefix) {
       feed = torch::where(pick.unsqueeze(2), own.deltas_pred, b.motion);

@@ -132,16 +132,30 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
   // evaluate --diagnose: the run's row plus its teacher-forced and VQ-VAE reconstruction rows.
   {
     auto evaluate = [&](const std::string& out, const std::vector<std::string>& extra) {
-      std::vector<std::string> args = {"-q", "evaluate", "--config", quickstart(), "--run", run, "--diagnose",
-                                       "--no-baselines", "--plot-sequences", "0", "--samples", "2",
-                                       "--diversity-pairs", "1", "--out", out};
+      std::vector<std::string> args = {"-q",
+                                       "evaluate",
+                                       "--config",
+                                       quickstart(),
+                                       "--run",
+                                       run,
+                                       "--diagnose",
+                                       "--no-baselines",
+                                       "--plot-sequences",
+                                       "0",
+                                       "--samples",
+                                       "2",
+                                       "--diversity-pairs",
+                                       "1",
+                                       "--out",
+                                       out};
       args.insert(args.end(), sets.begin(), sets.end());
       args.insert(args.end(), extra.begin(), extra.end());
       return test::run_cli(args);
     };
     const auto ev = evaluate(dir.file("eval"), {});
     ASSERT_EQ(ev.code, 0) << ev.err;
-    const auto methods = nlohmann::json::parse(read_file_bytes(dir.file("eval") + "/results.json"))["methods"];
+    const auto methods =
+        nlohmann::json::parse(read_file_bytes(dir.file("eval") + "/results.json"))["methods"];
     for (const char* row : {"run", "run/teacher_forced", "run/vq_recon"}) {
       ASSERT_TRUE(methods.contains(row)) << row << " in " << methods.dump();
       EXPECT_TRUE(std::isfinite(methods[row]["MVE"].get<double>())) << row;
