@@ -170,6 +170,15 @@ TEST(Stages, VqVaeEpochStatisticsCountCodes) {
   EXPECT_EQ(stage.epoch_statistics(), s);
 }
 
+// The stage-2 loss of batch b when the aligner is fed `feed` (undefined: the ground truth); no grad.
+double loss_with_feed(PhonemeNet& net, const CorpusBatch& b, const torch::Tensor& feed) {
+  torch::NoGradGuard ng;
+  const torch::Tensor lengths = b.phone_mask.sum(1).to(torch::kLong);
+  const PhonemeNetOutput o =
+      net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
+  return phonemenet_loss(o, b.motion, b.frame_lengths, net->options).total.item<double>();
+}
+
 // Scheduled sampling at probability 1: the trained pass sees the model's own teacher-forced
 // prediction instead of the ground truth (and validation, in eval mode, stays teacher-forced).
 TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
@@ -185,12 +194,7 @@ TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
   stage.set_training(true);
   const CorpusBatch b = make_batch({0, 1});
   const torch::Tensor lengths = b.phone_mask.sum(1).to(torch::kLong);
-  auto loss_fed = [&](const torch::Tensor& feed) {
-    torch::NoGradGuard ng;
-    const PhonemeNetOutput o =
-        net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
-    return phonemenet_loss(o, b.motion, b.frame_lengths, net->options).total.item<double>();
-  };
+  auto loss_fed = [&](const torch::Tensor& feed) { return loss_with_feed(net, b, feed); };
   torch::Tensor own;
   {
     torch::NoGradGuard ng;
@@ -219,12 +223,7 @@ TEST(Stages, PrefixFeedbackFeedsPrefixDecodesOfTheCodes) {
   }
   const CorpusBatch b = make_batch({0, 1});
   const torch::Tensor lengths = b.phone_mask.sum(1).to(torch::kLong);
-  auto loss_fed = [&](const torch::Tensor& feed) {
-    torch::NoGradGuard ng;
-    const PhonemeNetOutput o =
-        net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
-    return phonemenet_loss(o, b.motion, b.frame_lengths, net->options).total.item<double>();
-  };
+  auto loss_fed = [&](const torch::Tensor& feed) { return loss_with_feed(net, b, feed); };
   torch::Tensor truth_fed, own_fed;
   {
     torch::NoGradGuard ng;
