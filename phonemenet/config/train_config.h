@@ -67,6 +67,8 @@ struct StageTrainConfig {
   /// (teacher forcing, the paper). `prefix`: what inference feeds back, i.e. each frame decoded from
   /// the prefix of codes that ends there (PhonemeNet::prefix_feedback) of the ground truth's codes;
   /// the VQ decoder is not causal, so these differ from the ground truth, most in the first frames.
+  /// Without the VQ prior (use_vq_prior: false) no decoder sits between the aligner's output and its
+  /// next input, so `prefix` is the same as `truth`; scheduled_sampling then feeds its own output.
   std::string feedback = "truth";
   /// phonemenet: probability that a fed frame comes from the model's own prediction instead of the
   /// ground truth (parallel scheduled sampling: a no-grad teacher-forced pass first; with `prefix`
