@@ -105,13 +105,10 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
   if (o.dropout() > 0 && is_training())
     x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
   // Row t of the biased mask over keys 0..t (all allowed: causal).
-  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(x.device());
-  torch::Tensor steps = torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
   torch::Tensor slopes = torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(x.device(), torch::kFloat);
-  torch::Tensor self_bias = (-slopes.view({o.heads(), 1, 1}) * steps.view({1, 1, t + 1}));
-  torch::Tensor blocked = (torch::arange(cache.frames, lopt) != t).view({1, cache.frames});
+  const StepMasks m = step_masks(slopes, t, cache.frames, o.period());
   for (size_t i = 0; i < layers->size(); ++i)
-    x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, cache.layers[i], self_bias, blocked,
+    x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, cache.layers[i], m.self_bias, m.blocked,
                                                            cache.memory_padding);
   ++cache.position;
   return feat_map(x).squeeze(1);

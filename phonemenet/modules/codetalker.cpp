@@ -132,19 +132,15 @@ torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames
   const torch::Tensor pe = periodic_positions(frames, o.d_model(), o.period(), mem.device());
   const torch::Tensor slopes =
       torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
-  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(mem.device());
   torch::Tensor prev = torch::zeros({batch, o.motion_dim()}, mem.options());
   std::vector<torch::Tensor> feats;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
     if (o.dropout() > 0 && is_training())
       x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
-    const torch::Tensor steps =
-        torch::div(t - torch::arange(t + 1, lopt), o.period(), "floor").to(torch::kFloat);
-    const torch::Tensor self_bias = -slopes.view({o.heads(), 1, 1}) * steps.view({1, 1, t + 1});
-    const torch::Tensor blocked = (torch::arange(frames, lopt) != t).view({1, frames});
+    const StepMasks m = step_masks(slopes, t, frames, o.period());
     for (size_t i = 0; i < layers->size(); ++i)
-      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], self_bias, blocked,
+      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,
                                                              torch::Tensor());
     feats.push_back(feat_map(x));  // [B, 1, F·c]
     if (t + 1 < frames) {

@@ -126,6 +126,15 @@ torch::Tensor biased_causal_mask(int64_t heads, int64_t length, int64_t period, 
   return bias.masked_fill((diff < 0).unsqueeze(0), -std::numeric_limits<float>::infinity());
 }
 
+StepMasks step_masks(const torch::Tensor& slopes, int64_t t, int64_t frames, int64_t period) {
+  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(slopes.device());
+  const torch::Tensor steps = torch::div(t - torch::arange(t + 1, lopt), period, "floor").to(torch::kFloat);
+  StepMasks m;
+  m.self_bias = -slopes.view({slopes.size(0), 1, 1}) * steps.view({1, 1, t + 1});
+  m.blocked = (torch::arange(frames, lopt) != t).view({1, frames});
+  return m;
+}
+
 torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device) {
   TORCH_CHECK(frames >= 1 && memory >= frames && memory % frames == 0,
               "alignment mask needs a memory length (", memory,

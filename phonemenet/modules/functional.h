@@ -50,6 +50,14 @@ torch::Tensor biased_causal_mask(int64_t heads, int64_t length, int64_t period,
 /// Throws unless memory is a positive multiple of frames.
 torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device = torch::kCPU);
 
+/// Row t of both masks for one autoregressive step over `frames` diagonal memory frames:
+/// self_bias [heads, 1, t + 1] = −slopes_h · floor((t − j) / period) over keys j = 0..t (slopes [heads]
+/// float32, alibi_slopes on the device), blocked [1, frames] bool = every memory frame but t.
+struct StepMasks {
+  torch::Tensor self_bias, blocked;
+};
+StepMasks step_masks(const torch::Tensor& slopes, int64_t t, int64_t frames, int64_t period);
+
 /// lengths [B] integral → [B, max_length] bool, true where t < lengths[b] (on lengths' device).
 torch::Tensor lengths_to_mask(const torch::Tensor& lengths, int64_t max_length);
 
