@@ -80,6 +80,7 @@ int run_cli(int argc, const char* const* argv) {
     return 2;
   }
   try {
+    spdlog::debug("malloc: {} (PHONEMENET_MALLOC)", tune_malloc());
     return ctx.action();
   } catch (const std::exception& e) {
     std::fflush(stdout);

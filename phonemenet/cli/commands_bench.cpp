@@ -6,11 +6,12 @@
 //   phonemenet bench inference --config experiments/single_subject.yaml [--vertices 7474] [--frames 150]
 //                              [--modes exact,fast,reference] [--samples K] [--sweeps N] [--run DIR]
 //   phonemenet bench train --config experiments/single_subject.yaml [--stage vqvae|phonemenet|both]
+//   (both take --profile N: the top N ops of one more run by self time, LibTorch's profiler)
 #include <ATen/Parallel.h>
 #include <CLI/CLI.hpp>
 #include <c10/core/InferenceMode.h>
 #include <nlohmann/json.hpp>
-#include <torch/optim/adam.h>
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/types.h>
 
 #include <algorithm>
@@ -18,6 +19,7 @@
 #include <cmath>
 #include <functional>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -29,6 +31,7 @@
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/train/optimizer.h"
 #include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/stages.h"
 
@@ -37,12 +40,13 @@ namespace phonemenet::cli {
 namespace commands_bench_detail {
 
 struct BenchArgs {
-  std::string config, run, modes = "exact,fast", stage = "both";
+  std::string config, run, modes = "exact,fast", stage = "both", optimizer = "fused";
   std::vector<std::string> overrides;
   int64_t vertices = 7474, frames = 150, samples = 1, sweeps = 2, chunk = 30, repeats = 3,
-          reference_repeats = 1;
+          reference_repeats = 1, profile = 0;
   int threads = 2;
   uint64_t seed = 0;
+  bool profile_shapes = false;
 };
 
 double now_s() {
@@ -71,6 +75,80 @@ Timing time_it(const std::function<void()>& fn, int64_t repeats, int64_t warmup)
 
 nlohmann::json timing_json(const Timing& t) {
   return {{"min_s", t.min}, {"median_s", t.median}, {"all_s", t.all}};
+}
+
+// One run of `fn` under LibTorch's (legacy, CPU) autograd profiler: the `top` ops by self time
+// (time inside the op minus the ops it called), with calls and inclusive time, as JSON; printed as
+// a table on stderr. Backward ops appear as "autograd::engine::evaluate_function: XBackward0".
+nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const std::string& what,
+                           bool shapes) {
+  namespace prof = torch::autograd::profiler;
+  struct Agg {
+    int64_t calls = 0;
+    double self_us = 0, total_us = 0;
+  };
+  std::map<std::string, Agg> agg;
+  double wall_us = 0;
+  {
+    const double t0 = now_s();
+    prof::TLSLegacyProfilerGuard guard(
+        torch::profiler::impl::ProfilerConfig(torch::profiler::impl::ProfilerState::CPU, shapes),
+        [&agg, shapes](const prof::thread_event_lists& lists) {
+          for (const auto& events : lists) {
+            struct Open {
+              const prof::LegacyEvent* push;
+              double child_us;
+            };
+            std::vector<Open> stack;
+            for (const prof::LegacyEvent& e : events) {
+              if (e.kind() == prof::EventKind::PushRange) {
+                stack.push_back({&e, 0.0});
+              } else if (e.kind() == prof::EventKind::PopRange && !stack.empty()) {
+                const Open o = stack.back();
+                stack.pop_back();
+                const double us = o.push->cpuElapsedUs(e);
+                std::string key = o.push->name();
+                if (shapes) {
+                  key += " ";
+                  for (const auto& shape : o.push->shapes()) {
+                    key += "[";
+                    for (size_t i = 0; i < shape.size(); ++i)
+                      key += (i ? "," : "") + std::to_string(shape[i]);
+                    key += "]";
+                  }
+                }
+                Agg& a = agg[key];
+                a.calls += 1;
+                a.total_us += us;
+                a.self_us += us - o.child_us;
+                if (!stack.empty()) stack.back().child_us += us;
+              }
+            }
+          }
+        });
+    fn();
+    wall_us = (now_s() - t0) * 1e6;
+  }
+  std::vector<std::pair<std::string, Agg>> rows(agg.begin(), agg.end());
+  std::sort(rows.begin(), rows.end(),
+            [](const auto& x, const auto& y) { return x.second.self_us > y.second.self_us; });
+  if (static_cast<int64_t>(rows.size()) > top) rows.resize(static_cast<size_t>(top));
+  nlohmann::json ops = nlohmann::json::array();
+  std::fprintf(stderr, "  profile of one %s (%.3f s with the profiler on), top %zu ops by self time:\n",
+               what.c_str(), wall_us * 1e-6, rows.size());
+  std::fprintf(stderr, "  %8s %8s %10s %10s  %s\n", "self %", "calls", "self ms", "total ms", "op");
+  for (const auto& [name, a] : rows) {
+    ops.push_back({{"op", name},
+                   {"calls", a.calls},
+                   {"self_ms", a.self_us * 1e-3},
+                   {"total_ms", a.total_us * 1e-3},
+                   {"self_pct", 100.0 * a.self_us / wall_us}});
+    std::fprintf(stderr, "  %7.1f%% %8lld %10.2f %10.2f  %s\n", 100.0 * a.self_us / wall_us,
+                 static_cast<long long>(a.calls), a.self_us * 1e-3, a.total_us * 1e-3, name.c_str());
+  }
+  return {{"wall_s", wall_us * 1e-6},
+          {"ops", ops},
+          {"how", "LibTorch legacy autograd profiler (CPU), one run; self = inclusive minus child ops"}};
 }
 
 struct Ceiling {
@@ -276,6 +354,8 @@ int run_inference(const BenchArgs& a) {
     std::cerr << "bench inference: " << generate_mode_name(mode) << " ...\n";
     Timing t = time_it(fn, slow ? a.reference_repeats : a.repeats, slow ? 0 : 1);
     nlohmann::json r = timing_json(t);
+    if (a.profile > 0)
+      r["profile"] = profile_ops(fn, a.profile, generate_mode_name(mode) + " clip", a.profile_shapes);
     r["seconds_per_clip_second"] = t.min / (T / 30.0);
     r["realtime_factor"] = (T / 30.0) / t.min;
     if (mode == GenerateMode::kExact) {
@@ -329,28 +409,20 @@ int run_train(const BenchArgs& a) {
   auto bench_stage = [&](TrainStage& stage, const StageTrainConfig& tc, double gflop) {
     stage.set_training(true);
     std::vector<torch::Tensor> params = stage.trainable_parameters();
-    torch::optim::Adam opt(params,
-                           torch::optim::AdamOptions(tc.lr).betas({tc.betas[0], tc.betas[1]}).eps(tc.eps));
-    auto step = [&] {
-      opt.zero_grad();
+    std::unique_ptr<torch::optim::Optimizer> opt = make_optimizer(tc, params, a.optimizer == "fused");
+    auto step = [&] {  // the Trainer's step (train/trainer.cpp), without data loading
+      opt->zero_grad();
       LossTerms l = stage.loss(b);
+      (void)l.total.item<double>();  // the Trainer's finite check
       l.total.backward();
-      if (tc.clip > 0) {  // global L2 norm clipping, as the Trainer does
-        std::vector<torch::Tensor> norms;
-        for (const auto& p : params)
-          if (p.grad().defined()) norms.push_back(p.grad().norm());
-        const double total = norms.empty() ? 0.0 : torch::stack(norms).norm().item<double>();
-        if (total > tc.clip) {
-          torch::NoGradGuard no_grad;
-          for (auto& p : params)
-            if (p.grad().defined()) p.grad().mul_(tc.clip / (total + 1e-6));
-        }
-      }
-      opt.step();
+      clip_grad_norm(params, tc.clip);
+      opt->step();
     };
     Timing t = time_it(step, a.repeats, 1);
     nlohmann::json r = timing_json(t);
+    if (a.profile > 0) r["profile"] = profile_ops(step, a.profile, stage.name() + " step", a.profile_shapes);
     r["gflop"] = gflop;
+    r["optimizer"] = a.optimizer;
     r["achieved_gflops"] = gflop / t.min;
     r["gemm_floor_s"] = gflop / ceil.gemm_gflops;
     r["ratio_to_floor"] = t.min / (gflop / ceil.gemm_gflops);
@@ -378,6 +450,10 @@ void add_common(CLI::App* c, BenchArgs& a) {
   c->add_option("--frames", a.frames, "Frames of the clip / training sequence")->capture_default_str();
   c->add_option("--repeats", a.repeats, "Timed repetitions (min reported)")->capture_default_str();
   c->add_option("--seed", a.seed, "Seed of the random weights and inputs")->capture_default_str();
+  c->add_option("--profile", a.profile,
+                "After timing, profile one more run and print the top N ops (0 = off)")
+      ->capture_default_str();
+  c->add_flag("--profile-shapes", a.profile_shapes, "With --profile: one row per op and input shapes");
 }
 
 }  // namespace commands_bench_detail
@@ -418,6 +494,10 @@ void add_bench_command(CLI::App& app, Context& ctx) {
   add_common(train, *args);
   train->add_option("--stage", args->stage, "vqvae | phonemenet | both")
       ->check(CLI::IsMember({"vqvae", "phonemenet", "both"}))
+      ->capture_default_str();
+  train
+      ->add_option("--optimizer", args->optimizer, "fused (the Trainer's) | stock (torch::optim::Adam/AdamW)")
+      ->check(CLI::IsMember({"fused", "stock"}))
       ->capture_default_str();
   train->callback([&ctx, args] {
     ctx.action = [&ctx, args] {

@@ -4,6 +4,9 @@
 #include <ATen/Parallel.h>
 #include <climits>
 #include <dlfcn.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <spdlog/spdlog.h>
 #include <torch/cuda.h>
 #include <torch/types.h>
@@ -12,6 +15,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <limits>
 #include <thread>
 
 #include "phonemenet/core/errors.h"
@@ -109,6 +113,20 @@ int set_threads(int threads) {
   int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   at::set_num_threads(n);
   return at::get_num_threads();
+}
+
+std::string tune_malloc() {
+  const char* env = std::getenv("PHONEMENET_MALLOC");
+  const std::string policy = env && *env ? env : "retain";
+  if (policy != "retain" && policy != "system")
+    throw ConfigError("PHONEMENET_MALLOC=" + quote(policy) + ": expected retain or system");
+#if defined(__GLIBC__)
+  if (policy == "retain") {
+    mallopt(M_MMAP_MAX, 0);
+    mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
+  }
+#endif
+  return policy;
 }
 
 RuntimeInfo setup_runtime(const RunConfig& run) {

@@ -47,6 +47,18 @@ RuntimeInfo setup_runtime(const RunConfig& run);
 /// Threads only (used by the CLI's --threads before any config is read). 0 = hardware threads.
 int set_threads(int threads);
 
+/// How freed memory goes back to the system (glibc only; a no-op elsewhere).
+///   retain (default): large blocks come from the heap instead of fresh mmap'd pages and freed
+///     memory is kept (M_MMAP_MAX 0, M_TRIM_THRESHOLD 2 GiB). A training step frees and re-allocates
+///     the same ~100 MB of activations and gradients every step; with glibc's defaults each of those
+///     comes back as fresh zero-filled pages (page faults were 21 % of a paper-size step's samples),
+///     and retaining them made the stage-1 step 2.2x and the stage-2 step 1.5x faster
+///     (docs/performance.md). The process's resident size stays near its peak.
+///   system: glibc's defaults.
+/// Chosen by the PHONEMENET_MALLOC environment variable ("" = retain); any other value throws
+/// ConfigError naming it. Returns the policy applied.
+std::string tune_malloc();
+
 /// "1.13.1" style version of the LibTorch we run against.
 std::string torch_version();
 

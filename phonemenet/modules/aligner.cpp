@@ -68,6 +68,12 @@ torch::Tensor AlignerImpl::forward(const torch::Tensor& prev_motion, const torch
     x = F::dropout(x, F::DropoutFuncOptions().p(o.dropout()).training(true));
   torch::Tensor mem = memory_map(memory);
   torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
+  if (memory.size(1) == frames) {  // one memory frame per output frame: the diagonal shortcut
+    for (size_t i = 0; i < layers->size(); ++i)
+      x = layers[i]->as<TransformerDecoderLayerImpl>()->forward_aligned(x, mem, self_bias, padding,
+                                                                        memory_padding);
+    return feat_map(x);
+  }
   torch::Tensor blocked = alignment_mask(frames, memory.size(1), x.device());
   for (size_t i = 0; i < layers->size(); ++i)
     x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, mem, self_bias, blocked, padding,

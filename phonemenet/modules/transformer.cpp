@@ -152,6 +152,33 @@ torch::Tensor TransformerDecoderLayerImpl::forward(const torch::Tensor& x, const
   });
 }
 
+torch::Tensor TransformerDecoderLayerImpl::forward_aligned(const torch::Tensor& x,
+                                                           const torch::Tensor& memory,
+                                                           const torch::Tensor& self_bias,
+                                                           const torch::Tensor& self_padding,
+                                                           const torch::Tensor& memory_padding) {
+  using transformer_detail::merge_heads;
+  using transformer_detail::split_heads;
+  TORCH_CHECK(x.dim() == 3 && memory.dim() == 3 && memory.size(0) == x.size(0) &&
+                  memory.size(1) == x.size(1) && memory.size(2) == channels,
+              "decoder forward_aligned expects memory [B, T, ", channels, "] with x's B and T, got x ",
+              x.sizes(), ", memory ", memory.sizes());
+  torch::Tensor self_out = self_attn(x, x, x, self_bias, torch::Tensor(), self_padding);
+  return feed_forward_and_norms(x, self_out, [&](const torch::Tensor&) {
+    const int64_t b = memory.size(0), t = memory.size(1), c = channels;
+    torch::Tensor v = torch::nn::functional::linear(memory, multihead_attn->in_proj_weight.slice(0, 2 * c),
+                                                    multihead_attn->in_proj_bias.slice(0, 2 * c));
+    if (memory_padding.defined()) v = v.masked_fill(memory_padding.unsqueeze(2), 0.0);  // weight 0 there
+    if (multihead_attn->dropout > 0 && is_training()) {
+      // forward() drops the [B, H, T, T] weights; only the diagonal multiplies a nonzero weight.
+      torch::Tensor noise =
+          transformer_detail::drop(torch::ones({b, heads, t, t}, v.options()), multihead_attn->dropout, true);
+      v = merge_heads(split_heads(v, heads) * noise.diagonal(0, 2, 3).unsqueeze(3));
+    }
+    return multihead_attn->out_proj(v);
+  });
+}
+
 DecoderLayerCache TransformerDecoderLayerImpl::start(const torch::Tensor& memory) {
   DecoderLayerCache cache;
   cache.memory = multihead_attn->project_kv(memory, memory);

@@ -78,6 +78,19 @@ class TransformerDecoderLayerImpl : public torch::nn::Cloneable<TransformerDecod
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& memory, const torch::Tensor& self_bias,
                         const torch::Tensor& memory_blocked, const torch::Tensor& self_padding,
                         const torch::Tensor& memory_padding);
+  /// `forward` with the diagonal alignment mask (S = T: frame t sees memory frame t alone), without
+  /// what cannot change its result. Each cross-attention row has one admissible key, so its softmax
+  /// weight is exactly 1 (0 on padded frames) whatever the query, and its gradient to the query and
+  /// key projections is exactly 0: the cross-attention is out_proj(value(memory_t)) and the query /
+  /// key projections, the [B, H, T, T] logits, masks and softmax are skipped (≈ 11 % of a paper-size
+  /// training step). In training the attention dropout draws the same [B, H, T, T] mask as `forward`
+  /// (same calls, same random stream) and applies its diagonal. Values and gradients equal
+  /// forward(x, memory, self_bias, alignment_mask(T, T), self_padding, memory_padding) up to float
+  /// rounding (tests/unit/modules/test_generate.cpp), the query/key rows of the cross-attention's
+  /// in_proj gradient included (zero in both).
+  torch::Tensor forward_aligned(const torch::Tensor& x, const torch::Tensor& memory,
+                                const torch::Tensor& self_bias, const torch::Tensor& self_padding,
+                                const torch::Tensor& memory_padding);
   /// Starts a cache: projects memory [B, S, C] once; the self part starts empty.
   DecoderLayerCache start(const torch::Tensor& memory);
   /// One new frame x [B, 1, C] attending to the cached frames plus itself (its keys/values are

@@ -7,6 +7,7 @@ include(../infer/sources.cmake)   # infer/: text -> deltas, K samples
 include(../export/sources.cmake)  # export/: OBJ/PLY/NPY/LLF CSV/WAV/glTF/MP4
 phonemenet_add_library(phonemenet_train train "${PHONEMENET_TRAIN_SOURCES}"
                        PUBLIC phonemenet phonemenet_datasets)
+set_source_files_properties(adam_kernel.cpp PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno" SKIP_PRECOMPILE_HEADERS ON)
 # train/distributed.cpp: c10d Gloo always (Debian's and the official libtorch ship it), NCCL on request.
 if(PHONEMENET_NCCL)
   target_compile_definitions(phonemenet_train PRIVATE PHONEMENET_WITH_NCCL)

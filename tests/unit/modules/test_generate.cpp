@@ -11,6 +11,7 @@
 
 #include "phonemenet/modules/functional.h"
 #include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/modules/transformer.h"
 
 namespace phonemenet {
 namespace generate_test {
@@ -261,6 +262,52 @@ TEST(Generate, PrefixFeedbackIsWhatTheReferenceLoopFeedsBack) {
   torch::Tensor full = net->vqvae->decode(codes, lengths);
   EXPECT_GT(max_abs(fed[0].narrow(0, 0, 3), full[0].narrow(0, 0, 3)), 1e-3);
   EXPECT_THROW(net->prefix_feedback(codes.narrow(1, 0, 7), lengths), c10::Error);
+}
+
+// forward_aligned (the aligner's training path: cross-attention without the query/key work) equals
+// forward with the alignment mask in training, dropout on and a padded batch: the same outputs, the
+// same gradients to the inputs and to every parameter (the cross-attention's query/key rows get
+// exactly zero in both), from the same random stream.
+TEST(Generate, ForwardAlignedEqualsTheMaskedForwardInTraining) {
+  torch::manual_seed(5);
+  TransformerDecoderLayer layer(16, 4, 32, 0.3);
+  layer->train();
+  const int64_t frames = 7;
+  const torch::Tensor x0 = torch::randn({2, frames, 16}), m0 = torch::randn({2, frames, 16});
+  const torch::Tensor padding = ~lengths_to_mask(longs({7, 4}), frames);
+  const torch::Tensor bias = biased_causal_mask(4, frames, 3);
+  const torch::Tensor weight = torch::randn({2, frames, 16});
+  struct Result {
+    torch::Tensor out, dx, dm;
+    std::vector<torch::Tensor> grads;
+  };
+  auto run = [&](bool aligned) {
+    Result r;
+    torch::Tensor x = x0.clone().requires_grad_(true), m = m0.clone().requires_grad_(true);
+    layer->zero_grad();
+    torch::manual_seed(99);  // the dropout masks
+    r.out = aligned ? layer->forward_aligned(x, m, bias, padding, padding)
+                    : layer->forward(x, m, bias, alignment_mask(frames, frames), padding, padding);
+    (r.out * weight).sum().backward();
+    r.dx = x.grad();
+    r.dm = m.grad();
+    for (const auto& p : layer->parameters()) r.grads.push_back(p.grad().clone());
+    return r;
+  };
+  const Result masked = run(false), aligned = run(true);
+  EXPECT_LE(max_abs(aligned.out, masked.out), 1e-6);
+  EXPECT_LE(max_abs(aligned.dx, masked.dx), 1e-5);
+  EXPECT_LE(max_abs(aligned.dm, masked.dm), 1e-5);
+  ASSERT_EQ(aligned.grads.size(), masked.grads.size());
+  for (size_t i = 0; i < masked.grads.size(); ++i)
+    EXPECT_LE(max_abs(aligned.grads[i], masked.grads[i]), 1e-5) << i;
+  const torch::Tensor qk = layer->multihead_attn->in_proj_weight.grad().narrow(0, 0, 32);
+  EXPECT_EQ(qk.abs().max().item<double>(), 0.0);
+  // Dropout was on: another seed changes the output.
+  torch::manual_seed(100);
+  torch::Tensor other = layer->forward_aligned(x0, m0, bias, padding, padding);
+  EXPECT_GT(max_abs(other, aligned.out), 1e-3);
+  EXPECT_THROW(layer->forward_aligned(x0, m0.narrow(1, 0, 6), bias, padding, padding), c10::Error);
 }
 
 }  // namespace generate_test
