@@ -11,6 +11,7 @@
 #include <cmath>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/modules/functional.h"
 
 namespace phonemenet {
 
@@ -113,8 +114,7 @@ torch::Tensor AudioFrontendImpl::forward(const torch::Tensor& wave, int64_t fram
   torch::Tensor x = norm(logmel(wave)).transpose(1, 2);  // [B, n_mels, F]
   for (size_t i = 0; i < convs->size(); ++i) {
     x = F::gelu(convs[i]->as<torch::nn::Conv1dImpl>()->forward(x));
-    if (options.dropout() > 0 && is_training())
-      x = F::dropout(x, F::DropoutFuncOptions().p(options.dropout()).training(true));
+    if (options.dropout() > 0 && is_training()) x = phonemenet::dropout(x, options.dropout(), true);
   }
   // Linear re-timing to the motion frames (align_corners, as the references re-time wav2vec 2.0).
   if (x.size(2) == 1) {

@@ -1,12 +1,73 @@
 #include "phonemenet/modules/functional.h"
 
+#include <ATen/CPUGeneratorImpl.h>
+#include <ATen/Parallel.h>
+#include <torch/nn/functional/dropout.h>
 #include <torch/nn/functional/padding.h>
 
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <string>
 
 namespace phonemenet {
+
+namespace dropout_detail {
+
+constexpr uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
+
+inline uint64_t splitmix(uint64_t z) {
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+uint64_t draw_seed() {
+  at::Generator gen = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(gen.mutex());
+  return gen.get<at::CPUGeneratorImpl>()->random64();
+}
+
+struct Keep {
+  uint64_t seed, threshold;  // keep element i iff splitmix(seed + (i + 1)·φ) >> 40 < threshold
+  float scale;
+  float at(uint64_t i) const { return (splitmix(seed + (i + 1) * kGolden) >> 40) < threshold ? scale : 0.0f; }
+};
+
+Keep keep_rule(double p) {
+  TORCH_CHECK(p >= 0 && p < 1, "dropout probability must be in [0, 1), got ", p);
+  Keep k;
+  k.seed = draw_seed();
+  k.threshold = static_cast<uint64_t>(std::llround((1.0 - p) * 16777216.0));
+  k.scale = static_cast<float>(1.0 / (1.0 - p));
+  return k;
+}
+
+}  // namespace dropout_detail
+
+torch::Tensor dropout(const torch::Tensor& x, double p, bool training) {
+  if (!training || p <= 0) return x;
+  if (!x.device().is_cpu())
+    return torch::nn::functional::dropout(x, torch::nn::functional::DropoutFuncOptions().p(p).training(true));
+  const dropout_detail::Keep keep = dropout_detail::keep_rule(p);
+  torch::Tensor noise = torch::empty(x.sizes(), x.options().dtype(torch::kFloat));
+  float* out = noise.data_ptr<float>();
+  at::parallel_for(0, noise.numel(), 1 << 14, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) out[i] = keep.at(static_cast<uint64_t>(i));
+  });
+  return x * noise.to(x.scalar_type());
+}
+
+torch::Tensor dropout_noise_diagonal(int64_t batch, int64_t heads, int64_t frames, double p) {
+  const dropout_detail::Keep keep = dropout_detail::keep_rule(p);
+  torch::Tensor noise = torch::empty({batch, heads, frames});
+  float* out = noise.data_ptr<float>();
+  const int64_t rows = batch * heads;
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t t = 0; t < frames; ++t)  // element (r, t, t) of the [rows, T, T] noise
+      out[r * frames + t] = keep.at(static_cast<uint64_t>((r * frames + t) * frames + t));
+  return noise;
+}
 
 namespace functional_detail {
 

@@ -9,6 +9,20 @@
 
 namespace phonemenet {
 
+/// Dropout. On the CPU with a counter-based random stream: one 64-bit seed is drawn from torch's
+/// default CPU generator per call, and element i (row-major over x's shape) is kept iff the top 24
+/// bits of SplitMix64(seed + (i + 1)·φ) are below (1 − p)·2^24, then scaled by 1/(1 − p) — torch's
+/// dropout in distribution and in what it multiplies by, but vectorisable and parallel (LibTorch
+/// 1.13's CPU bernoulli_ draws one number per element, serially, under a lock: 4 % of a paper-size
+/// training step). Runs stay a pure function of torch::manual_seed, and a resume that restores that
+/// generator stays bit-identical. p ≤ 0 or !training: x itself. Other devices: torch's dropout.
+torch::Tensor dropout(const torch::Tensor& x, double p, bool training);
+
+/// The diagonal [B, H, T] of the noise dropout(ones({B, H, T, T}), p, true) multiplies by (same seed
+/// draw, same elements), without computing the other T² − T. For attention whose weights are
+/// one-hot on the diagonal (TransformerDecoderLayer::forward_aligned). CPU only.
+torch::Tensor dropout_noise_diagonal(int64_t batch, int64_t heads, int64_t frames, double p);
+
 /// Sinusoidal positional table [length, channels] float32 (sin on even, cos on odd channels,
 /// frequency exp(-ln(10000)·2i/channels), no √d scaling), on `device`.
 torch::Tensor sinusoidal_positions(int64_t length, int64_t channels, torch::Device device = torch::kCPU);

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "phonemenet/core/timing.h"
+#include "phonemenet/modules/functional.h"
 
 namespace phonemenet {
 
@@ -98,8 +99,7 @@ torch::Tensor PackedAttentionImpl::forward(const torch::Tensor& x, const torch::
     scores =
         scores.masked_fill(key_padding.view({batch, 1, 1, len}), -std::numeric_limits<float>::infinity());
   torch::Tensor weights = torch::softmax(scores, -1);
-  if (dropout > 0 && is_training())
-    weights = F::dropout(weights, F::DropoutFuncOptions().p(dropout).training(true));
+  if (dropout > 0 && is_training()) weights = phonemenet::dropout(weights, dropout, true);
   torch::Tensor out = torch::matmul(weights, qkv[2]);  // [B, H, S, D]
   return out_proj(out.transpose(1, 2).reshape({batch, len, channels}));
 }
@@ -129,13 +129,14 @@ void FftBlockImpl::reset() {
 }
 torch::Tensor FftBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& lengths,
                                     const torch::Tensor& key_padding) {
-  const auto drop = F::DropoutFuncOptions().p(options.dropout()).training(is_training());
+  const double p = options.dropout();
+  const bool tr = is_training();
   torch::Tensor h = self_att(norm1(x), key_padding);
-  torch::Tensor y = x + F::dropout(h, drop);
+  torch::Tensor y = x + phonemenet::dropout(h, p, tr);
   auto& ffn_in = *pos_ffn->ptr<SbConv1dImpl>(0);
   auto& ffn_out = *pos_ffn->ptr<SbConv1dImpl>(2);
   h = ffn_out.forward(torch::relu(ffn_in.forward(norm2(y), lengths)), lengths);
-  return y + F::dropout(h, drop);
+  return y + phonemenet::dropout(h, p, tr);
 }
 
 TransformerStackImpl::TransformerStackImpl(const TextEncoderOptions& o) : options(o) {
@@ -198,9 +199,10 @@ torch::Tensor DurationPredictorImpl::forward(const torch::Tensor& hidden, const 
   const torch::Tensor lengths = mask.sum(1);
   const torch::Tensor m = mask.unsqueeze(-1).to(hidden.dtype());
   namespace F = torch::nn::functional;
-  const auto drop = F::DropoutFuncOptions().p(options.dropout()).training(is_training());
-  torch::Tensor x = F::dropout(ln1(torch::relu(conv1(hidden * m, lengths))), drop);
-  x = F::dropout(ln2(torch::relu(conv2(x * m, lengths))), drop);
+  const double p = options.dropout();
+  const bool tr = is_training();
+  torch::Tensor x = phonemenet::dropout(ln1(torch::relu(conv1(hidden * m, lengths))), p, tr);
+  x = phonemenet::dropout(ln2(torch::relu(conv2(x * m, lengths))), p, tr);
   return linear(x * m).squeeze(-1) * mask.to(hidden.dtype());
 }
 void DurationPredictorImpl::pretty_print(std::ostream& s) const {

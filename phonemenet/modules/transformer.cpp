@@ -54,14 +54,13 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
   torch::Tensor weights = torch::softmax(logits, -1);
   if (blocked.defined() || key_padding.defined() || attn_bias.defined())
     weights = torch::where(torch::isnan(weights), torch::zeros_like(weights), weights);
-  if (dropout > 0 && training)
-    weights = F::dropout(weights, F::DropoutFuncOptions().p(dropout).training(true));
+  if (dropout > 0 && training) weights = phonemenet::dropout(weights, dropout, true);
   return torch::matmul(weights, v);
 }
 
 torch::Tensor drop(const torch::Tensor& x, double p, bool training) {
   if (p <= 0 || !training) return x;
-  return F::dropout(x, F::DropoutFuncOptions().p(p).training(true));
+  return phonemenet::dropout(x, p, true);
 }
 
 }  // namespace transformer_detail
@@ -111,7 +110,21 @@ torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& query, const 
                                               const torch::Tensor& value, const torch::Tensor& attn_bias,
                                               const torch::Tensor& blocked,
                                               const torch::Tensor& key_padding) {
-  return attend(query, project_kv(key, value), attn_bias, blocked, key_padding);
+  if (!(query.is_same(key) && key.is_same(value)))
+    return attend(query, project_kv(key, value), attn_bias, blocked, key_padding);
+  // Self-attention: one GEMM over the packed in_proj (q|k|v rows). Its gradient is then one GEMM
+  // too, instead of three slice gradients, each zero-filled to the full [3C, C] and summed.
+  using transformer_detail::merge_heads;
+  using transformer_detail::split_heads;
+  TORCH_CHECK(query.dim() == 3 && query.size(2) == channels, "attention expects query [B, Tq, ", channels,
+              "], got ", query.sizes());
+  std::vector<torch::Tensor> qkv =
+      torch::nn::functional::linear(query, in_proj_weight, in_proj_bias).chunk(3, -1);
+  const double scale = 1.0 / std::sqrt(static_cast<double>(channels / heads));
+  torch::Tensor out = transformer_detail::attention(split_heads(qkv[0], heads), split_heads(qkv[1], heads),
+                                                    split_heads(qkv[2], heads), scale, attn_bias, blocked,
+                                                    key_padding, dropout, is_training());
+  return out_proj(merge_heads(out));
 }
 
 // ---- TransformerDecoderLayer ----
@@ -171,9 +184,12 @@ torch::Tensor TransformerDecoderLayerImpl::forward_aligned(const torch::Tensor& 
     if (memory_padding.defined()) v = v.masked_fill(memory_padding.unsqueeze(2), 0.0);  // weight 0 there
     if (multihead_attn->dropout > 0 && is_training()) {
       // forward() drops the [B, H, T, T] weights; only the diagonal multiplies a nonzero weight.
-      torch::Tensor noise =
-          transformer_detail::drop(torch::ones({b, heads, t, t}, v.options()), multihead_attn->dropout, true);
-      v = merge_heads(split_heads(v, heads) * noise.diagonal(0, 2, 3).unsqueeze(3));
+      const double p = multihead_attn->dropout;
+      torch::Tensor diagonal =
+          v.device().is_cpu() ? dropout_noise_diagonal(b, heads, t, p).to(v.scalar_type())
+                              : transformer_detail::drop(torch::ones({b, heads, t, t}, v.options()), p, true)
+                                    .diagonal(0, 2, 3);
+      v = merge_heads(split_heads(v, heads) * diagonal.unsqueeze(3));
     }
     return multihead_attn->out_proj(v);
   });

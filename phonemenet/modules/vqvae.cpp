@@ -52,7 +52,7 @@ torch::Tensor add_position(const torch::Tensor& x, const VqVaeOptions& o, bool t
   torch::Tensor pe =
       o.codetalker_compat() ? sinusoidal_positions(1, c, x.device()) : sinusoidal_positions(t, c, x.device());
   torch::Tensor y = x + pe.unsqueeze(0).to(x.dtype());
-  if (o.dropout() > 0 && training) y = F::dropout(y, F::DropoutFuncOptions().p(o.dropout()).training(true));
+  if (o.dropout() > 0 && training) y = phonemenet::dropout(y, o.dropout(), true);
   return y;
 }
 

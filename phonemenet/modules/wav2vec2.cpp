@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/modules/functional.h"
 #include "phonemenet/modules/weights.h"
 
 namespace phonemenet {
@@ -31,7 +32,7 @@ namespace {
 
 torch::Tensor maybe_dropout(const torch::Tensor& x, double p, bool training) {
   if (p <= 0 || !training) return x;
-  return F::dropout(x, F::DropoutFuncOptions().p(p).training(true));
+  return phonemenet::dropout(x, p, true);
 }
 
 // Hugging Face's initialisation of linear layers: N(0, 0.02), zero bias.

@@ -30,6 +30,15 @@ std::unique_ptr<torch::optim::Optimizer> make_optimizer(const StageTrainConfig& 
                                                         const std::vector<torch::Tensor>& params,
                                                         bool fused = true);
 
+/// Before backward: drops every gradient instead of zero-filling it (the stock zero_grad), so that
+/// backward writes each gradient instead of adding it into zeros: one fill and one add pass over
+/// every parameter saved per step.
+void clear_grads(const std::vector<torch::Tensor>& params);
+
+/// After backward: a parameter that backward gave no gradient gets a zero one, exactly what it
+/// would hold after the stock zero_grad (so Adam still applies its momentum, as torch::optim does).
+void fill_missing_grads(const std::vector<torch::Tensor>& params);
+
 /// Global L2 norm clipping with torch::nn::utils::clip_grad_norm_'s numbers (per-parameter norms,
 /// then the norm of those; coefficient max_norm / (norm + 1e-6)), but the gradients are only
 /// multiplied when the coefficient is below 1 (the stock function multiplies by 1.0 otherwise: a

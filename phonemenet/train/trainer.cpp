@@ -128,6 +128,20 @@ std::unique_ptr<torch::optim::Optimizer> make_optimizer(const StageTrainConfig& 
   return std::make_unique<optimizer_detail::Fused<Adam, AdamOptions, AdamParamState, false>>(params, o);
 }
 
+void clear_grads(const std::vector<torch::Tensor>& params) {
+  for (const auto& p : params) {
+    torch::Tensor t = p;  // shares the TensorImpl
+    t.mutable_grad().reset();
+  }
+}
+
+void fill_missing_grads(const std::vector<torch::Tensor>& params) {
+  for (const auto& p : params) {
+    torch::Tensor t = p;
+    if (!t.grad().defined()) t.mutable_grad() = torch::zeros_like(t, torch::MemoryFormat::Preserve);
+  }
+}
+
 double clip_grad_norm(const std::vector<torch::Tensor>& params, double max_norm) {
   std::vector<torch::Tensor> grads, norms;
   for (const auto& p : params)
@@ -666,7 +680,7 @@ TrainResult Trainer::run() {
                         "; samples: " + trainer_detail::sample_ids(train_, local) +
                         "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)");
       }
-      optimizer_->zero_grad();
+      clear_grads(params_);
       if (!local.empty()) {
         // Data parallel: weight n_rank·world/n_global, so that averaging over the ranks gives the
         // sample-weighted mean (exactly 1 for every full global batch).
@@ -674,6 +688,7 @@ TrainResult Trainer::run() {
             static_cast<double>(local.size() * static_cast<size_t>(world_)) / static_cast<double>(global);
         (weight == 1.0 ? loss.total : loss.total * weight).backward();
       }
+      fill_missing_grads(params_);
       if (gradient_hook) gradient_hook(params_);
       const double grad_norm = clip_grad_norm(params_, c.clip);
       const double lr = scheduled_lr(c, step_, steps_per_epoch_, total_steps_);

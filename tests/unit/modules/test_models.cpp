@@ -1,6 +1,7 @@
 // VQ-VAE, aligner, modulation and PhonemeNet: shapes, masks, batching, gradients, freezing, the KV
 // cache, overfitting, bad input, and parity with the Python twin (tests/reference/codetalker_twin.py)
 // including a fake CodeTalker checkpoint through scripts/convert_codetalker.py.
+#include <ATen/Parallel.h>
 #include <gtest/gtest.h>
 #include <torch/nn/module.h>
 #include <torch/optim/adam.h>
@@ -76,6 +77,37 @@ TEST(Functional, ReplicatePadPerSequence) {
   torch::Tensor y = replicate_pad_channels_first(x, longs({5, 3}), 2);
   EXPECT_TRUE(torch::equal(y[0][0], torch::tensor({0.f, 0.f, 0.f, 1.f, 2.f, 3.f, 4.f, 4.f, 4.f})));
   EXPECT_TRUE(torch::equal(y[1][0].slice(0, 0, 7), torch::tensor({0.f, 0.f, 0.f, 1.f, 2.f, 2.f, 2.f})));
+}
+
+// dropout: seeded by torch's generator (same seed, same mask; the next call another), keeps 1 − p
+// of the elements scaled by 1/(1 − p), whatever the thread count; its gradient is the same noise;
+// dropout_noise_diagonal is the diagonal of the noise a [B, H, T, T] call would draw.
+TEST(Functional, DropoutIsSeededKeepsOneMinusPAndItsDiagonal) {
+  const torch::Tensor ones = torch::ones({3, 4, 50, 50});
+  torch::manual_seed(7);
+  const torch::Tensor a = phonemenet::dropout(ones, 0.3, true), b = phonemenet::dropout(ones, 0.3, true);
+  torch::manual_seed(7);
+  const int threads = at::get_num_threads();
+  at::set_num_threads(1);
+  const torch::Tensor a1 = phonemenet::dropout(ones, 0.3, true);
+  at::set_num_threads(threads);
+  EXPECT_TRUE(torch::equal(a, a1));
+  EXPECT_FALSE(torch::equal(a, b));
+  const torch::Tensor kept = a > 0;
+  EXPECT_NEAR(kept.to(torch::kDouble).mean().item<double>(), 0.7, 0.01);  // 30,000 elements
+  EXPECT_TRUE(torch::allclose(a.masked_select(kept), torch::full({1}, 1.0f / 0.7f)));
+  EXPECT_NEAR(kept.select(3, 0).to(torch::kDouble).mean().item<double>(), 0.7, 0.04);  // no stripes
+  EXPECT_TRUE(torch::equal(phonemenet::dropout(ones, 0.3, false), ones));
+  EXPECT_TRUE(torch::equal(phonemenet::dropout(ones, 0.0, true), ones));
+  torch::manual_seed(7);
+  EXPECT_TRUE(torch::equal(dropout_noise_diagonal(3, 4, 50, 0.3), a.diagonal(0, 2, 3)));
+  torch::Tensor x = torch::randn({5, 6}).requires_grad_(true);
+  torch::manual_seed(8);
+  torch::Tensor y = phonemenet::dropout(x, 0.5, true);
+  y.sum().backward();
+  torch::manual_seed(8);
+  EXPECT_TRUE(torch::equal(x.grad(), phonemenet::dropout(torch::ones({5, 6}), 0.5, true)));
+  EXPECT_THROW(phonemenet::dropout(x, 1.0, true), c10::Error);
 }
 
 // ---------------------------------------------------------------- VQ-VAE

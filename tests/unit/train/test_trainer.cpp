@@ -1,5 +1,6 @@
 // The generic training loop on a tiny in-memory corpus and model: schedules, metrics, checkpoints,
-// bit-identical resume (also after SIGKILL mid-epoch), config checks on resume, the NaN guard.
+// bit-identical resume (also after SIGKILL mid-epoch), config checks on resume, the NaN guard;
+// the fused optimizer step and clipping against the stock torch ones.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -8,11 +9,13 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/optimizer.h"
 #include "phonemenet/train/trainer.h"
 #include "tests/support.h"
 #include "train_fixtures.h"
@@ -48,6 +51,98 @@ std::vector<torch::Tensor> train_tiny(const std::string& /*dir: o.dir*/, Trainer
 void expect_identical(const std::vector<torch::Tensor>& a, const std::vector<torch::Tensor>& b) {
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::equal(a[i], b[i])) << "parameter " << i;
+}
+
+// The fused Adam / AdamW step equals torch::optim's over several steps with weight decay, a changing
+// learning rate and a parameter without a gradient on one step; their states are interchangeable
+// through the checkpoint archive.
+TEST(Optimizer, FusedAdamAndAdamWEqualTheStockStep) {
+  for (const std::string kind : {"adam", "adamw"}) {
+    SCOPED_TRACE(kind);
+    StageTrainConfig c;
+    c.optimizer = kind;
+    c.lr = 0.01;
+    c.betas = {0.8, 0.99};
+    c.eps = 1e-6;
+    c.weight_decay = 0.1;
+    torch::manual_seed(1);
+    std::vector<torch::Tensor> a{torch::randn({70, 33}), torch::randn({5}), torch::randn({3, 4, 5})};
+    std::vector<torch::Tensor> b;
+    for (auto& t : a) {
+      t.requires_grad_(true);
+      b.push_back(t.detach().clone().requires_grad_(true));
+    }
+    const torch::Tensor start = a[0].detach().clone();
+    auto fused = make_optimizer(c, a, true), stock = make_optimizer(c, b, false);
+    auto step = [&](torch::optim::Optimizer& opt, std::vector<torch::Tensor>& params, int k) {
+      torch::manual_seed(100 + k);
+      for (size_t i = 0; i < params.size(); ++i) {
+        torch::Tensor g = torch::randn_like(params[i]);
+        if (k == 2 && i == 1)
+          params[i].mutable_grad().reset();  // no gradient this step: both skip it
+        else
+          params[i].mutable_grad() = g;
+      }
+      for (auto& group : opt.param_groups()) group.options().set_lr(0.01 / (1 + k));
+      opt.step();
+    };
+    for (int k = 0; k < 5; ++k) {
+      step(*fused, a, k);
+      step(*stock, b, k);
+      for (size_t i = 0; i < a.size(); ++i)
+        EXPECT_LE((a[i] - b[i]).abs().max().item<double>(), 1e-6) << "step " << k << " parameter " << i;
+    }
+    EXPECT_GT((a[0] - start).abs().max().item<double>(), 1e-3);  // the steps moved the parameters
+    // Fused state → stock optimizer (what resuming an old run with a new build does) and on.
+    torch::serialize::OutputArchive out;
+    fused->save(out);
+    std::ostringstream bytes;
+    out.save_to(bytes);
+    std::vector<torch::Tensor> c2;
+    for (auto& t : a) c2.push_back(t.detach().clone().requires_grad_(true));
+    auto resumed = make_optimizer(c, c2, false);
+    torch::serialize::InputArchive in;
+    std::istringstream read(bytes.str());
+    in.load_from(read);
+    resumed->load(in);
+    for (int k = 5; k < 7; ++k) {
+      step(*fused, a, k);
+      step(*resumed, c2, k);
+    }
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_LE((a[i] - c2[i]).abs().max().item<double>(), 1e-6) << i;
+  }
+}
+
+// clip_grad_norm: torch::nn::utils::clip_grad_norm_'s norm and clipped gradients; no pass when the
+// norm is below the bound or clipping is off. clear_grads / fill_missing_grads: undefined, then
+// zero where backward gave nothing.
+TEST(Optimizer, ClippingAndGradientReset) {
+  torch::manual_seed(2);
+  std::vector<torch::Tensor> a{torch::randn({40, 7}).requires_grad_(true),
+                               torch::randn({9}).requires_grad_(true)};
+  std::vector<torch::Tensor> b{a[0].detach().clone().requires_grad_(true),
+                               a[1].detach().clone().requires_grad_(true)};
+  for (size_t i = 0; i < a.size(); ++i) {
+    a[i].mutable_grad() = torch::randn_like(a[i]) * 3.0;
+    b[i].mutable_grad() = a[i].grad().clone();
+  }
+  const double stock = torch::nn::utils::clip_grad_norm_(b, 2.0);
+  const double norm = clip_grad_norm(a, 2.0);
+  EXPECT_NEAR(norm, stock, 1e-9 * stock);
+  EXPECT_GT(norm, 2.0);
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::allclose(a[i].grad(), b[i].grad(), 1e-6, 1e-7));
+  const torch::Tensor before = a[0].grad().clone();
+  EXPECT_NEAR(clip_grad_norm(a, 100.0), 2.0, 1e-5);  // below the bound: unchanged
+  EXPECT_TRUE(torch::equal(a[0].grad(), before));
+  EXPECT_NEAR(clip_grad_norm(a, 0.0), 2.0, 1e-5);  // off
+  EXPECT_TRUE(torch::equal(a[0].grad(), before));
+  clear_grads(a);
+  EXPECT_FALSE(a[0].grad().defined());
+  EXPECT_EQ(clip_grad_norm(a, 1.0), 0.0);
+  a[1].mutable_grad() = torch::ones({9});
+  fill_missing_grads(a);
+  EXPECT_TRUE(torch::equal(a[0].grad(), torch::zeros({40, 7})));
+  EXPECT_TRUE(torch::equal(a[1].grad(), torch::ones({9})));
 }
 
 TEST(Schedule, WarmupCosineStepConstant) {
