@@ -160,7 +160,7 @@ torch::Tensor AlignerImpl::step_embedded_chunk(const torch::Tensor& emb, Aligner
   for (size_t i = 0; i < layers->size(); ++i)
     x = layers[i]->as<TransformerDecoderLayerImpl>()->step_diagonal(x, cache.layers[i], bias);
   cache.position = t + n;
-  return feat_map(x);
+  return dense(x, feat_map->weight, feat_map->bias);
 }
 
 void AlignerImpl::rewind(AlignerCache& cache, int64_t position) {

@@ -3,6 +3,7 @@
 #include <ATen/CPUGeneratorImpl.h>
 #include <ATen/Parallel.h>
 #include <torch/nn/functional/dropout.h>
+#include <torch/nn/functional/linear.h>
 #include <torch/nn/functional/padding.h>
 
 #include <cmath>
@@ -56,6 +57,16 @@ torch::Tensor dropout(const torch::Tensor& x, double p, bool training) {
     for (int64_t i = begin; i < end; ++i) out[i] = keep.at(static_cast<uint64_t>(i));
   });
   return x * noise.to(x.scalar_type());
+}
+
+torch::Tensor dense(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  const int64_t k = x.dim() >= 1 ? x.size(-1) : 0;
+  if (x.dim() < 1 || x.numel() != k || weight.dim() != 2 || weight.size(1) != k)
+    return torch::nn::functional::linear(x, weight, bias);
+  std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
+  shape.back() = weight.size(0);
+  const torch::Tensor row = x.reshape({k});
+  return (bias.defined() ? torch::addmv(bias, weight, row) : torch::mv(weight, row)).view(shape);
 }
 
 torch::Tensor dropout_noise_diagonal(int64_t batch, int64_t heads, int64_t frames, double p) {
@@ -214,8 +225,7 @@ torch::Tensor lengths_to_mask(const torch::Tensor& lengths, int64_t max_length) 
 }
 
 torch::Tensor gelu_tanh(const torch::Tensor& x) {
-  const double c = std::sqrt(2.0 / M_PI);
-  return 0.5 * x * (1.0 + torch::tanh(c * (x + 0.044715 * x * x * x)));
+  return torch::gelu(x, "tanh");  // one fused kernel (the composite formula is 9 passes)
 }
 
 torch::Tensor masked_instance_norm(const torch::Tensor& x, const torch::Tensor& mask, double eps) {

@@ -18,6 +18,13 @@ namespace phonemenet {
 /// generator stays bit-identical. p ≤ 0 or !training: x itself. Other devices: torch's dropout.
 torch::Tensor dropout(const torch::Tensor& x, double p, bool training);
 
+/// torch::nn::functional::linear(x, weight, bias) (x [.., K], weight [N, K], bias [N] or undefined),
+/// through GEMV (addmv) when x holds a single row. OpenBLAS 0.3.21 runs a one-row GEMM by first
+/// packing the whole weight, which makes it 4-5x slower than GEMV (a [1, 1024] x [1024, 3072]
+/// product: 590 us against 117 us on 2 threads here): the per-frame steps of sequential decoding
+/// call this.
+torch::Tensor dense(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
+
 /// The diagonal [B, H, T] of the noise dropout(ones({B, H, T, T}), p, true) multiplies by (same seed
 /// draw, same elements), without computing the other T² − T. For attention whose weights are
 /// one-hot on the diagonal (TransformerDecoderLayer::forward_aligned). CPU only.

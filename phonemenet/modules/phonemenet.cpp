@@ -323,7 +323,7 @@ std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_exact(const Mod
     if (t + 1 < frames) {  // the prefix's trunk (non-causal), its frame t only, through the fused map
       torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, t + 1);
       torch::Tensor h = vqvae->decode_trunk_at(codes.narrow(1, 0, (t + 1) * f), prefix_lengths, t);
-      torch::Tensor e = torch::addmm(b_fused, h, w_fused.t());      // [B, d]
+      torch::Tensor e = dense(h, w_fused, b_fused);                 // [B, d]
       emb = torch::where(mask.select(1, t).unsqueeze(1), e, b_in);  // a padded frame feeds zeros
     }
   }

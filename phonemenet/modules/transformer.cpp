@@ -247,8 +247,7 @@ torch::Tensor TransformerDecoderLayerImpl::step_diagonal(const torch::Tensor& x,
               "decoder step_diagonal: cache not started with start_diagonal, or ", t, " + ", n,
               " frames exceed ", cache.self.keys.defined() ? cache.self.keys.size(2) : 0);
   // One GEMV/GEMM over the whole in_proj (q|k|v rows) instead of three.
-  std::vector<torch::Tensor> qkv =
-      torch::nn::functional::linear(x, self_attn->in_proj_weight, self_attn->in_proj_bias).chunk(3, -1);
+  std::vector<torch::Tensor> qkv = dense(x, self_attn->in_proj_weight, self_attn->in_proj_bias).chunk(3, -1);
   cache.self.keys.narrow(2, t, n).copy_(split_heads(qkv[1], heads));
   cache.self.values.narrow(2, t, n).copy_(split_heads(qkv[2], heads));
   cache.filled = t + n;
@@ -256,9 +255,11 @@ torch::Tensor TransformerDecoderLayerImpl::step_diagonal(const torch::Tensor& x,
   torch::Tensor att = transformer_detail::attention(
       split_heads(qkv[0], heads), cache.self.keys.narrow(2, 0, t + n), cache.self.values.narrow(2, 0, t + n),
       scale, self_bias, torch::Tensor(), torch::Tensor(), 0.0, false);
-  torch::Tensor y = norm1(x + self_attn->out_proj(merge_heads(att)));
+  const torch::nn::Linear& out = self_attn->out_proj;
+  torch::Tensor y = norm1(x + dense(merge_heads(att), out->weight, out->bias));
   y = norm2(y + cache.cross_out.narrow(1, t, n));
-  return norm3(y + linear2(torch::relu(linear1(y))));
+  torch::Tensor h = torch::relu(dense(y, linear1->weight, linear1->bias));
+  return norm3(y + dense(h, linear2->weight, linear2->bias));
 }
 
 torch::Tensor TransformerDecoderLayerImpl::forward_diagonal(const torch::Tensor& x,
@@ -415,13 +416,15 @@ torch::Tensor CtTransformerImpl::forward_at(const torch::Tensor& x, const torch:
   const int64_t c = channels;
   torch::Tensor h = att_block.norm(y);
   torch::Tensor kv = torch::nn::functional::linear(h, att.to_qkv->weight.slice(0, c));  // [B, T, 2C]
-  torch::Tensor q = torch::nn::functional::linear(h.narrow(1, index, 1), att.to_qkv->weight.slice(0, 0, c));
+  torch::Tensor q = dense(h.narrow(1, index, 1), att.to_qkv->weight.slice(0, 0, c), torch::Tensor());
   std::vector<torch::Tensor> k_v = kv.chunk(2, -1);
   torch::Tensor o = attention(split_heads(q, heads), split_heads(k_v[0], heads), split_heads(k_v[1], heads),
                               scale, torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
-  torch::Tensor row = y.narrow(1, index, 1) + att.to_out(merge_heads(o));  // [B, 1, C]
-  row = blocks[last + 1]->as<CtResidualImpl>()->forward(row, torch::Tensor());
-  return row.squeeze(1);
+  torch::Tensor row = y.narrow(1, index, 1) + dense(merge_heads(o), att.to_out->weight, att.to_out->bias);
+  CtNormImpl& mlp_block = *blocks[last + 1]->as<CtResidualImpl>()->fn;  // [B, 1, C] rows: GEMV when B = 1
+  const CtMlpImpl& mlp = *mlp_block.mlp;
+  torch::Tensor m = gelu_tanh(dense(mlp_block.norm(row), mlp.l1->weight, mlp.l1->bias));
+  return (row + dense(m, mlp.l2->weight, mlp.l2->bias)).squeeze(1);
 }
 
 }  // namespace phonemenet

@@ -255,7 +255,7 @@ TEST(Generate, PrefixFeedbackIsWhatTheReferenceLoopFeedsBack) {
       if (t < n)
         expected = net->vqvae->decode(codes[b].narrow(0, 0, (t + 1) * 4).unsqueeze(0), longs({t + 1}))[0][t];
       const double scale = 1.0 + expected.abs().max().item<double>();  // float rounding, other batching
-      EXPECT_LE(max_abs(fed[b][t], expected), 2e-6 * scale) << "item " << b << " frame " << t;
+      EXPECT_LE(max_abs(fed[b][t], expected), 5e-6 * scale) << "item " << b << " frame " << t;
     }
   }
   // Not the full decode: the decoder is not causal (so training on the truth differs from inference).
