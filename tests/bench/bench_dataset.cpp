@@ -15,6 +15,7 @@
 #include "datasets/cache.h"
 #include "datasets/rig.h"
 #include "datasets/torch_dataset.h"
+#include "tests/bench/bench_util.h"
 
 namespace phonemenet::bench_dataset_detail {
 
@@ -109,12 +110,20 @@ void BM_SamplesToDeltas(benchmark::State& state) {
   CorpusDataset ds(corpus, Split::kTrain, rig, encode, 0);
   const size_t batch = static_cast<size_t>(state.range(0));
   size_t next = 0;
+  int64_t rows = 0, frames = 0;
   for (auto _ : state) {
     std::vector<size_t> idx;
     for (size_t k = 0; k < batch; ++k) idx.push_back((next++) % *ds.size());
     CorpusBatch b = ds.get_batch(idx);
     benchmark::DoNotOptimize(b.motion.data_ptr<float>());
+    rows += b.motion.size(0) * b.motion.size(1);  // padded frames (the rig GEMM's rows)
+    frames += b.frame_lengths.sum().item<int64_t>();
   }
+  const double per_iteration = static_cast<double>(rows) / static_cast<double>(state.iterations());
+  state.counters["GFLOP/s"] =
+      bench::gflops(state, 2.0 * per_iteration * 52 * 3 * static_cast<double>(rig->num_masked_vertices()));
+  state.counters["frames/s"] = benchmark::Counter(static_cast<double>(frames), benchmark::Counter::kIsRate);
+  state.counters["padding_%"] = 100.0 * (1.0 - static_cast<double>(frames) / static_cast<double>(rows));
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(batch));
   state.SetLabel(rig->name() + " " + std::to_string(rig->num_masked_vertices()) + " masked vertices");
 }
@@ -122,4 +131,4 @@ BENCHMARK(BM_SamplesToDeltas)->Arg(1)->Arg(8)->Unit(benchmark::kMillisecond);
 
 }  // namespace phonemenet::bench_dataset_detail
 
-BENCHMARK_MAIN();
+// main(): tests/bench/bench_main.cpp

@@ -81,4 +81,4 @@ BENCHMARK(BM_TextToFrames)->Unit(benchmark::kMillisecond)->UseRealTime();
 }  // namespace bench_encoder_detail
 }  // namespace phonemenet
 
-BENCHMARK_MAIN();
+// main(): tests/bench/bench_main.cpp

@@ -54,4 +54,4 @@ BENCHMARK(BM_SequenceMetrics)
 
 }  // namespace phonemenet::bench_metrics_detail
 
-BENCHMARK_MAIN();
+// main(): tests/bench/bench_main.cpp

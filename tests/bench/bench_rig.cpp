@@ -10,6 +10,7 @@
 #include <memory>
 
 #include "datasets/rig.h"
+#include "tests/bench/bench_util.h"
 
 namespace phonemenet::bench_rig_detail {
 
@@ -33,10 +34,12 @@ void BM_WeightsToDeltas(benchmark::State& state) {
   benchmark::DoNotOptimize(r.deltas(w));
   for (auto _ : state) benchmark::DoNotOptimize(r.deltas(w));
   state.SetItemsProcessed(state.iterations() * frames);
+  state.counters["GFLOP/s"] =
+      bench::gflops(state, 2.0 * frames * 52 * 3 * static_cast<double>(r.num_masked_vertices()));
   state.SetLabel(rig().name() + " " + std::to_string(rig().num_masked_vertices()) + " masked vertices");
 }
 BENCHMARK(BM_WeightsToDeltas)->Args({150, 1})->Args({150, 2})->Args({1500, 2})->Unit(benchmark::kMillisecond);
 
 }  // namespace phonemenet::bench_rig_detail
 
-BENCHMARK_MAIN();
+// main(): tests/bench/bench_main.cpp

@@ -43,4 +43,4 @@ BENCHMARK(BM_SynthesizeSpeech)->Unit(benchmark::kMillisecond);
 
 }  // namespace phonemenet
 
-BENCHMARK_MAIN();
+// main(): tests/bench/bench_main.cpp

@@ -27,4 +27,4 @@ BENCHMARK(BM_Wav2Vec2Base)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRe
 }  // namespace bench_wav2vec2_detail
 }  // namespace phonemenet
 
-BENCHMARK_MAIN();
+// main(): tests/bench/bench_main.cpp
