@@ -42,7 +42,7 @@ namespace commands_bench_detail {
 struct BenchArgs {
   std::string config, run, modes = "exact,fast", stage = "both", optimizer = "fused";
   std::vector<std::string> overrides;
-  int64_t vertices = 7474, frames = 150, samples = 1, sweeps = 2, chunk = 30, repeats = 3,
+  int64_t vertices = 7474, frames = 150, samples = 1, sweeps = 2, chunk = 50, repeats = 3,
           reference_repeats = 1, profile = 0;
   int threads = 2;
   uint64_t seed = 0;
@@ -305,23 +305,28 @@ int run_inference(const BenchArgs& a) {
   c10::InferenceMode guard;
   // Floors. exact: every step streams the aligner's per-step weights once (memory-bound GEMV) and
   // re-runs the decoder trunk over its prefix (GEMM-bound); the final V·3 decode once.
+  // K samples run as one batch: weights are read once for all of them, FLOP scale with K (a single-
+  // subject model's samples are identical and computed once).
+  const double k =
+      o.mode() == SubjectMode::kMulti ? static_cast<double>(std::max<int64_t>(1, a.samples)) : 1.0;
   double trunk_total = 0;
-  for (int64_t n = 1; n < a.frames; ++n) trunk_total += trunk_flops(o.vqvae, static_cast<double>(n));
+  for (int64_t n = 1; n < a.frames; ++n) trunk_total += k * trunk_flops(o.vqvae, static_cast<double>(n));
   const double head = 2 * T * o.vqvae.hidden() * 3.0 * o.vqvae.vertices();
-  const double final_decode = trunk_flops(o.vqvae, T) + head;
+  const double final_decode = k * (trunk_flops(o.vqvae, T) + head);
   const double step_bytes = aligner_step_bytes(*net);
   const double exact_floor =
       T * step_bytes / (ceil.gemv_gbs * 1e9) + (trunk_total + final_decode) / (ceil.gemm_gflops * 1e9);
-  const double start_flops = o.aligner.layers() * 2 * T * (2.0 * o.aligner.d_model() * o.aligner.d_model()) +
-                             2 * T * o.aligner.memory_dim() * o.aligner.d_model();
+  const double start_flops =
+      k * (o.aligner.layers() * 2 * T * (2.0 * o.aligner.d_model() * o.aligner.d_model()) +
+           2 * T * o.aligner.memory_dim() * o.aligner.d_model());
   // fast: per chunk and sweep, the aligner over the chunk's frames (weights read once; memory- or
   // GEMM-bound, whichever is slower) and the trunk over the prefix up to the chunk's end.
   const int64_t width = a.chunk > 0 ? std::min(a.chunk, a.frames) : a.frames;
   double fast_flops = start_flops + final_decode, fast_floor = 0;
   for (int64_t c0 = 0; c0 < a.frames; c0 += width) {
     const double n = static_cast<double>(std::min(width, a.frames - c0)), end = static_cast<double>(c0) + n;
-    const double flops = aligner_diag_flops(o.aligner, n) + trunk_flops(o.vqvae, end) +
-                         2 * n * o.aligner.d_model() * o.vqvae.hidden();
+    const double flops = k * (aligner_diag_flops(o.aligner, n) + trunk_flops(o.vqvae, end) +
+                              2 * n * o.aligner.d_model() * o.vqvae.hidden());
     fast_flops += a.sweeps * flops;
     fast_floor += a.sweeps * std::max(flops / (ceil.gemm_gflops * 1e9), step_bytes / (ceil.gemv_gbs * 1e9));
   }
@@ -424,6 +429,7 @@ int run_train(const BenchArgs& a) {
     if (a.profile > 0) r["profile"] = profile_ops(step, a.profile, stage.name() + " step", a.profile_shapes);
     r["gflop"] = gflop;
     r["optimizer"] = a.optimizer;
+    r["fused_parameter_updates"] = fused_updates(*opt);
     r["achieved_gflops"] = gflop / t.min;
     r["gemm_floor_s"] = gflop / ceil.gemm_gflops;
     r["ratio_to_floor"] = t.min / (gflop / ceil.gemm_gflops);

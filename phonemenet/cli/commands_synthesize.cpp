@@ -96,7 +96,7 @@ struct SynthArgs {
   uint64_t seed = 0;
   double temperature = 1.0;
   bool fast = false;
-  int64_t sweeps = 2, chunk = 30;
+  int64_t sweeps = 2, chunk = 50;
 };
 
 /// Speech → animation with an audio-driven baseline run (FaceFormer / CodeTalker).

@@ -47,7 +47,7 @@ struct SynthesisOptions {
   TORCH_ARG(GenerateMode, mode) = GenerateMode::kExact;
   /// Fast mode: sweeps per chunk and frames per chunk (GenerateOptions).
   TORCH_ARG(int64_t, fast_sweeps) = 2;
-  TORCH_ARG(int64_t, fast_chunk) = 30;
+  TORCH_ARG(int64_t, fast_chunk) = 50;
 };
 
 struct SynthesisResult {

@@ -127,8 +127,11 @@ enum class GenerateMode {
   /// sweep, where that motion is the decoder trunk over the prefix up to the chunk's end (one decode per
   /// sweep instead of one per frame). A chunk's first frame gets exactly the exact mode's input; a
   /// sweep that reproduces the previous sweep's codes ends the chunk (a fixed point). fast_chunk 1 is
-  /// the exact loop; fast_chunk 0 = all frames in one chunk. Deviation from exact: measured by
-  /// `phonemenet bench inference` (docs/performance.md).
+  /// the exact loop; fast_chunk 0 = all frames in one chunk. Its fixed point is not the exact
+  /// frames: the trunk over the prefix up to the chunk's end lets a frame's fed-back motion see the
+  /// chunk's later codes (the decoder is not causal), which the exact loop never does; so more sweeps
+  /// do not remove the deviation (10-14 % on the trained demo run). Deviation from exact: measured by
+  /// `phonemenet bench inference --run DIR` (docs/performance.md).
   kFast,
 };
 /// "reference" / "exact" / "fast".
@@ -146,7 +149,7 @@ struct GenerateOptions {
   /// Sweeps per chunk of the fast mode (>= 1).
   TORCH_ARG(int64_t, fast_sweeps) = 2;
   /// Frames per chunk of the fast mode (>= 0; 0 = the whole sequence).
-  TORCH_ARG(int64_t, fast_chunk) = 30;
+  TORCH_ARG(int64_t, fast_chunk) = 50;
 };
 
 struct GenerateOutput {

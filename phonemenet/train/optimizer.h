@@ -30,6 +30,10 @@ std::unique_ptr<torch::optim::Optimizer> make_optimizer(const StageTrainConfig& 
                                                         const std::vector<torch::Tensor>& params,
                                                         bool fused = true);
 
+/// Parameter updates the fused pass has made so far (0 for the stock classes, and for steps that
+/// fell back to the stock step).
+int64_t fused_updates(const torch::optim::Optimizer& optimizer);
+
 /// Before backward: drops every gradient instead of zero-filling it (the stock zero_grad), so that
 /// backward writes each gradient instead of adding it into zeros: one fill and one add pass over
 /// every parameter saved per step.

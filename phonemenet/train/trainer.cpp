@@ -80,8 +80,13 @@ void fused_update(torch::optim::Optimizer& opt, const torch::Tensor& p, double l
   });
 }
 
+struct FusedCount {
+  virtual ~FusedCount() = default;
+  int64_t updates = 0;
+};
+
 template <class Base, class Options, class State, bool kDecoupled>
-class Fused : public Base {
+class Fused : public Base, public FusedCount {
  public:
   Fused(const std::vector<torch::Tensor>& params, Options o) : Base(params, o) {}
   torch::Tensor step(torch::optim::Optimizer::LossClosure closure = nullptr) override {
@@ -104,6 +109,7 @@ class Fused : public Base {
         if (!p.grad().defined()) continue;
         fused_update<State>(*this, p, o.lr(), std::get<0>(o.betas()), std::get<1>(o.betas()), o.eps(),
                             o.weight_decay(), kDecoupled);
+        ++updates;
       }
     }
     return loss;
@@ -126,6 +132,11 @@ std::unique_ptr<torch::optim::Optimizer> make_optimizer(const StageTrainConfig& 
   o.betas({c.betas[0], c.betas[1]}).eps(c.eps).weight_decay(c.weight_decay);
   if (!fused) return std::make_unique<Adam>(params, o);
   return std::make_unique<optimizer_detail::Fused<Adam, AdamOptions, AdamParamState, false>>(params, o);
+}
+
+int64_t fused_updates(const torch::optim::Optimizer& optimizer) {
+  const auto* f = dynamic_cast<const optimizer_detail::FusedCount*>(&optimizer);
+  return f ? f->updates : 0;
 }
 
 void clear_grads(const std::vector<torch::Tensor>& params) {
