@@ -416,11 +416,11 @@ int run_train(const BenchArgs& a) {
     std::vector<torch::Tensor> params = stage.trainable_parameters();
     std::unique_ptr<torch::optim::Optimizer> opt = make_optimizer(tc, params, a.optimizer == "fused");
     auto step = [&] {  // the Trainer's step (train/trainer.cpp), without data loading
-      clear_grads(params);
+      const std::vector<bool> had = clear_grads(params);
       LossTerms l = stage.loss(b);
       (void)l.total.item<double>();  // the Trainer's finite check
       l.total.backward();
-      fill_missing_grads(params);
+      fill_missing_grads(params, had);
       clip_grad_norm(params, tc.clip);
       opt->step();
     };

@@ -61,7 +61,7 @@ torch::Tensor dropout(const torch::Tensor& x, double p, bool training) {
 
 torch::Tensor dense(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
   const int64_t k = x.dim() >= 1 ? x.size(-1) : 0;
-  if (x.dim() < 1 || x.numel() != k || weight.dim() != 2 || weight.size(1) != k)
+  if (x.dim() < 1 || k == 0 || x.numel() != k || weight.dim() != 2 || weight.size(1) != k)
     return torch::nn::functional::linear(x, weight, bias);
   std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
   shape.back() = weight.size(0);

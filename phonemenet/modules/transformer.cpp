@@ -182,7 +182,7 @@ torch::Tensor TransformerDecoderLayerImpl::forward_aligned(const torch::Tensor& 
     torch::Tensor v = torch::nn::functional::linear(memory, multihead_attn->in_proj_weight.slice(0, 2 * c),
                                                     multihead_attn->in_proj_bias.slice(0, 2 * c));
     if (memory_padding.defined()) v = v.masked_fill(memory_padding.unsqueeze(2), 0.0);  // weight 0 there
-    if (multihead_attn->dropout > 0 && is_training()) {
+    if (multihead_attn->dropout > 0 && multihead_attn->is_training()) {
       // forward() drops the [B, H, T, T] weights; only the diagonal multiplies a nonzero weight.
       const double p = multihead_attn->dropout;
       torch::Tensor diagonal =

@@ -78,6 +78,9 @@ void fused_update(torch::optim::Optimizer& opt, const torch::Tensor& p, double l
   at::parallel_for(0, p.numel(), 1 << 15, [&](int64_t begin, int64_t end) {
     adam_kernel::update(pd + begin, gd + begin, md + begin, vd + begin, end - begin, s);
   });
+  // Written through raw pointers: bump the version counters as the stock in-place ops do (caches
+  // keyed on them, e.g. PhonemeNet::fused_input_embedding, and autograd's saved-tensor check).
+  for (const torch::Tensor& t : {p, m, v}) t.unsafeGetTensorImpl()->bump_version();
 }
 
 struct FusedCount {
@@ -90,19 +93,22 @@ class Fused : public Base, public FusedCount {
  public:
   Fused(const std::vector<torch::Tensor>& params, Options o) : Base(params, o) {}
   torch::Tensor step(torch::optim::Optimizer::LossClosure closure = nullptr) override {
+    torch::Tensor loss = {};
+    if (closure) {  // first, so that the gradients it makes are the ones checked below
+      at::AutoGradMode enable_grad(true);
+      loss = closure();
+    }
     bool all = true;
     for (const auto& group : this->param_groups()) {
       if (static_cast<const Options&>(group.options()).amsgrad()) all = false;
       for (const auto& p : group.params())
         if (p.grad().defined() && !fusable(p)) all = false;
     }
-    if (!all) return Base::step(std::move(closure));
-    torch::NoGradGuard no_grad;
-    torch::Tensor loss = {};
-    if (closure) {
-      at::AutoGradMode enable_grad(true);
-      loss = closure();
+    if (!all) {
+      Base::step();
+      return loss;
     }
+    torch::NoGradGuard no_grad;
     for (auto& group : this->param_groups()) {
       const auto& o = static_cast<const Options&>(group.options());
       for (auto& p : group.params()) {
@@ -139,17 +145,23 @@ int64_t fused_updates(const torch::optim::Optimizer& optimizer) {
   return f ? f->updates : 0;
 }
 
-void clear_grads(const std::vector<torch::Tensor>& params) {
+std::vector<bool> clear_grads(const std::vector<torch::Tensor>& params) {
+  std::vector<bool> had;
+  had.reserve(params.size());
   for (const auto& p : params) {
     torch::Tensor t = p;  // shares the TensorImpl
+    had.push_back(t.grad().defined());
     t.mutable_grad().reset();
   }
+  return had;
 }
 
-void fill_missing_grads(const std::vector<torch::Tensor>& params) {
-  for (const auto& p : params) {
-    torch::Tensor t = p;
-    if (!t.grad().defined()) t.mutable_grad() = torch::zeros_like(t, torch::MemoryFormat::Preserve);
+void fill_missing_grads(const std::vector<torch::Tensor>& params, const std::vector<bool>& had) {
+  TORCH_CHECK(had.size() == params.size(), "fill_missing_grads: ", had.size(), " flags for ", params.size(),
+              " parameters");
+  for (size_t i = 0; i < params.size(); ++i) {
+    torch::Tensor t = params[i];
+    if (had[i] && !t.grad().defined()) t.mutable_grad() = torch::zeros_like(t, torch::MemoryFormat::Preserve);
   }
 }
 
@@ -165,7 +177,7 @@ double clip_grad_norm(const std::vector<torch::Tensor>& params, double max_norm)
   if (!(max_norm > 0) || std::isinf(max_norm)) return norm;
   // The stock function's coefficient, as a tensor op in float (so clipped values match it).
   const torch::Tensor coef = torch::clamp(max_norm / (total + 1e-6), c10::nullopt, 1.0);
-  if (coef.item<double>() < 1.0)
+  if (!(coef.item<double>() >= 1.0))  // NaN included, as the stock function
     for (auto& g : grads) g.mul_(coef);
   return norm;
 }
@@ -691,7 +703,7 @@ TrainResult Trainer::run() {
                         "; samples: " + trainer_detail::sample_ids(train_, local) +
                         "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)");
       }
-      clear_grads(params_);
+      const std::vector<bool> had_grad = clear_grads(params_);
       if (!local.empty()) {
         // Data parallel: weight n_rank·world/n_global, so that averaging over the ranks gives the
         // sample-weighted mean (exactly 1 for every full global batch).
@@ -699,7 +711,7 @@ TrainResult Trainer::run() {
             static_cast<double>(local.size() * static_cast<size_t>(world_)) / static_cast<double>(global);
         (weight == 1.0 ? loss.total : loss.total * weight).backward();
       }
-      fill_missing_grads(params_);
+      fill_missing_grads(params_, had_grad);
       if (gradient_hook) gradient_hook(params_);
       const double grad_norm = clip_grad_norm(params_, c.clip);
       const double lr = scheduled_lr(c, step_, steps_per_epoch_, total_steps_);

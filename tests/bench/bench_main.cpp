@@ -7,6 +7,9 @@
 #include <c10/core/InferenceMode.h>
 #include <torch/types.h>
 
+#include <cstdio>
+#include <exception>
+
 #include "phonemenet/core/runtime.h"
 #include "tests/bench/bench_util.h"
 
@@ -28,7 +31,12 @@ BENCHMARK(BM_GemmCeiling)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRea
 }  // namespace phonemenet::bench_main_detail
 
 int main(int argc, char** argv) {
-  phonemenet::tune_malloc();
+  try {
+    phonemenet::tune_malloc();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 2;
+  }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

@@ -73,6 +73,7 @@ TEST(Optimizer, FusedAdamAndAdamWEqualTheStockStep) {
       b.push_back(t.detach().clone().requires_grad_(true));
     }
     const torch::Tensor start = a[0].detach().clone();
+    const auto version0 = a[0]._version();
     auto fused = make_optimizer(c, a, true), stock = make_optimizer(c, b, false);
     auto step = [&](torch::optim::Optimizer& opt, std::vector<torch::Tensor>& params, int k) {
       torch::manual_seed(100 + k);
@@ -93,7 +94,8 @@ TEST(Optimizer, FusedAdamAndAdamWEqualTheStockStep) {
         EXPECT_LE((a[i] - b[i]).abs().max().item<double>(), 1e-6) << "step " << k << " parameter " << i;
     }
     EXPECT_GT((a[0] - start).abs().max().item<double>(), 1e-3);  // the steps moved the parameters
-    EXPECT_EQ(fused_updates(*fused), 14);  // the fused pass ran (5 steps x 3, less the skipped one)
+    EXPECT_EQ(fused_updates(*fused), 14);         // the fused pass ran (5 steps x 3, less the skipped one)
+    EXPECT_GE(a[0]._version() - version0, 5u);  // bumped every step, as the stock in-place ops do
     EXPECT_EQ(fused_updates(*stock), 0);
     // Fused state → stock optimizer (what resuming an old run with a new build does) and on.
     torch::serialize::OutputArchive out;
@@ -117,7 +119,8 @@ TEST(Optimizer, FusedAdamAndAdamWEqualTheStockStep) {
 
 // clip_grad_norm: torch::nn::utils::clip_grad_norm_'s norm and clipped gradients; no pass when the
 // norm is below the bound or clipping is off. clear_grads / fill_missing_grads: undefined, then
-// zero where backward gave nothing.
+// zero where backward gave nothing to a parameter that had a gradient; the fused step bumps the
+// parameter's version counter as the stock in-place step does.
 TEST(Optimizer, ClippingAndGradientReset) {
   torch::manual_seed(2);
   std::vector<torch::Tensor> a{torch::randn({40, 7}).requires_grad_(true),
@@ -138,13 +141,17 @@ TEST(Optimizer, ClippingAndGradientReset) {
   EXPECT_TRUE(torch::equal(a[0].grad(), before));
   EXPECT_NEAR(clip_grad_norm(a, 0.0), 2.0, 1e-5);  // off
   EXPECT_TRUE(torch::equal(a[0].grad(), before));
-  clear_grads(a);
+  std::vector<torch::Tensor> c{torch::randn({3}).requires_grad_(true)};  // never had a gradient
+  a.push_back(c[0]);
+  const std::vector<bool> had = clear_grads(a);
+  EXPECT_EQ(had, (std::vector<bool>{true, true, false}));
   EXPECT_FALSE(a[0].grad().defined());
   EXPECT_EQ(clip_grad_norm(a, 1.0), 0.0);
-  a[1].mutable_grad() = torch::ones({9});
-  fill_missing_grads(a);
-  EXPECT_TRUE(torch::equal(a[0].grad(), torch::zeros({40, 7})));
+  a[1].mutable_grad() = torch::ones({9});  // what backward gave
+  fill_missing_grads(a, had);
+  EXPECT_TRUE(torch::equal(a[0].grad(), torch::zeros({40, 7})));  // had one: zero, as after zero_grad
   EXPECT_TRUE(torch::equal(a[1].grad(), torch::ones({9})));
+  EXPECT_FALSE(a[2].grad().defined());  // never had one: still none, the optimizer skips it
 }
 
 TEST(Schedule, WarmupCosineStepConstant) {
