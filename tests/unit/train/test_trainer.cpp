@@ -94,7 +94,7 @@ TEST(Optimizer, FusedAdamAndAdamWEqualTheStockStep) {
         EXPECT_LE((a[i] - b[i]).abs().max().item<double>(), 1e-6) << "step " << k << " parameter " << i;
     }
     EXPECT_GT((a[0] - start).abs().max().item<double>(), 1e-3);  // the steps moved the parameters
-    EXPECT_EQ(fused_updates(*fused), 14);         // the fused pass ran (5 steps x 3, less the skipped one)
+    EXPECT_EQ(fused_updates(*fused), 14);       // the fused pass ran (5 steps x 3, less the skipped one)
     EXPECT_GE(a[0]._version() - version0, 5u);  // bumped every step, as the stock in-place ops do
     EXPECT_EQ(fused_updates(*stock), 0);
     // Fused state → stock optimizer (what resuming an old run with a new build does) and on.
