@@ -267,7 +267,10 @@ void add_synthesize_command(CLI::App& app, Context& ctx) {
       ->capture_default_str();
   synthesize->add_flag("--fast", args->fast,
                        "Fast approximate decoding (Jacobi sweeps; ~10x real time, see docs/performance.md)");
-  synthesize->add_option("--sweeps", args->sweeps, "--fast: sweeps per chunk (more = closer to exact)")
+  synthesize
+      ->add_option("--sweeps", args->sweeps,
+                   "--fast: sweeps per chunk (more converge to the scheme's fixed point, which is not exact: "
+                   "docs/performance.md)")
       ->capture_default_str();
   synthesize->add_option("--chunk", args->chunk, "--fast: frames decoded together (1 = exact, 0 = all)")
       ->capture_default_str();
