@@ -145,19 +145,12 @@ nlohmann::json json_number(double v) {
   return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
 }
 
-/// FNV-1a of a string (portable, unlike std::hash): a method name or an utterance id in a seed.
-uint64_t fnv1a(const std::string& text) {
-  uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : text) h = (h ^ c) * 1099511628211ULL;
-  return h;
-}
-
 /// Seeds LibTorch's generator for one prediction: a pure function of (--seed, method, utterance,
 /// purpose), so a row's numbers do not depend on which other rows (and how many models, whose
 /// construction draws random numbers) are evaluated beside it.
 void seed_prediction(uint64_t seed, const std::string& method, const std::string& utterance,
                      uint64_t purpose) {
-  const uint64_t s = derive_seed(seed, {fnv1a(method), fnv1a(utterance), purpose});
+  const uint64_t s = derive_seed(seed, {fnv1a_64(method), fnv1a_64(utterance), purpose});
   torch::manual_seed(s >> 1);  // a 63-bit value: LibTorch stores the seed as uint64, CUDA as int64
 }
 

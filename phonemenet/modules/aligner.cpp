@@ -1,6 +1,5 @@
 #include "phonemenet/modules/aligner.h"
 
-#include <torch/nn/functional/dropout.h>
 #include <torch/nn/init.h>
 
 #include "phonemenet/modules/functional.h"
@@ -64,7 +63,7 @@ torch::Tensor AlignerImpl::forward(const torch::Tensor& prev_motion, const torch
   torch::Tensor memory_padding = padding.defined() && memory.size(1) == frames ? padding : torch::Tensor();
   torch::Tensor x = vertice_map(prev_motion) +
                     periodic_positions(frames, o.d_model(), o.period(), prev_motion.device()).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = phonemenet::dropout(x, o.dropout(), true);
+  x = phonemenet::dropout(x, o.dropout(), is_training());
   torch::Tensor mem = memory_map(memory);
   torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
   if (memory.size(1) == frames) {  // one memory frame per output frame: the diagonal shortcut
@@ -107,7 +106,7 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
   torch::Tensor x =
       vertice_map(prev).unsqueeze(1) +
       periodic_positions(t + 1, o.d_model(), o.period(), prev.device()).slice(0, t, t + 1).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = phonemenet::dropout(x, o.dropout(), true);
+  x = phonemenet::dropout(x, o.dropout(), is_training());
   // Row t of the biased mask over keys 0..t (all allowed: causal).
   torch::Tensor slopes = torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(x.device(), torch::kFloat);
   const StepMasks m = step_masks(slopes, t, cache.frames, o.period());

@@ -1,7 +1,6 @@
 #include "phonemenet/modules/audio_frontend.h"
 
 #include <torch/nn/functional/activation.h>
-#include <torch/nn/functional/dropout.h>
 #include <torch/nn/functional/padding.h>
 #include <torch/nn/functional/upsampling.h>
 #include <torch/nn/modules/conv.h>
@@ -114,7 +113,7 @@ torch::Tensor AudioFrontendImpl::forward(const torch::Tensor& wave, int64_t fram
   torch::Tensor x = norm(logmel(wave)).transpose(1, 2);  // [B, n_mels, F]
   for (size_t i = 0; i < convs->size(); ++i) {
     x = F::gelu(convs[i]->as<torch::nn::Conv1dImpl>()->forward(x));
-    if (options.dropout() > 0 && is_training()) x = phonemenet::dropout(x, options.dropout(), true);
+    x = phonemenet::dropout(x, options.dropout(), is_training());
   }
   // Linear re-timing to the motion frames (align_corners, as the references re-time wav2vec 2.0).
   if (x.size(2) == 1) {

@@ -1,6 +1,5 @@
 #include "phonemenet/modules/codetalker.h"
 
-#include <torch/nn/functional/dropout.h>
 #include <torch/torch.h>
 
 #include <vector>
@@ -106,7 +105,7 @@ CodeTalkerOutput CodeTalkerImpl::forward(const torch::Tensor& wave, const torch:
       torch::cat({torch::zeros_like(motion.slice(1, 0, 1)), motion.slice(1, 0, frames - 1)}, 1);
   torch::Tensor x = vertice_map(prev) + style(subject) +
                     periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = phonemenet::dropout(x, o.dropout(), true);
+  x = phonemenet::dropout(x, o.dropout(), is_training());
   const torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
   const torch::Tensor blocked = alignment_mask(frames, frames, x.device());
   for (size_t i = 0; i < layers->size(); ++i)
@@ -135,7 +134,7 @@ torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames
   std::vector<torch::Tensor> feats;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
-    if (o.dropout() > 0 && is_training()) x = phonemenet::dropout(x, o.dropout(), true);
+    x = phonemenet::dropout(x, o.dropout(), is_training());
     const StepMasks m = step_masks(slopes, t, frames, o.period());
     for (size_t i = 0; i < layers->size(); ++i)
       x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,

@@ -1,6 +1,5 @@
 #include "phonemenet/modules/faceformer.h"
 
-#include <torch/nn/functional/dropout.h>
 #include <torch/torch.h>
 
 #include <vector>
@@ -83,7 +82,7 @@ torch::Tensor FaceFormerImpl::forward(const torch::Tensor& wave, const torch::Te
       torch::cat({torch::zeros_like(motion.slice(1, 0, 1)), motion.slice(1, 0, frames - 1)}, 1);
   torch::Tensor x = vertice_map(prev) + st +
                     periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
-  if (o.dropout() > 0 && is_training()) x = phonemenet::dropout(x, o.dropout(), true);
+  x = phonemenet::dropout(x, o.dropout(), is_training());
   const torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
   const torch::Tensor blocked = alignment_mask(frames, frames, x.device());
   for (size_t i = 0; i < layers->size(); ++i)
@@ -105,7 +104,7 @@ torch::Tensor FaceFormerImpl::rollout(const torch::Tensor& mem, const torch::Ten
   std::vector<torch::Tensor> outs;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
-    if (o.dropout() > 0 && is_training()) x = phonemenet::dropout(x, o.dropout(), true);
+    x = phonemenet::dropout(x, o.dropout(), is_training());
     const StepMasks m = step_masks(slopes, t, frames, o.period());
     for (size_t i = 0; i < layers->size(); ++i)
       x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,

@@ -1,7 +1,6 @@
 #include "phonemenet/modules/text_encoder.h"
 
 #include <torch/nn/functional/activation.h>
-#include <torch/nn/functional/dropout.h>
 #include <torch/nn/functional/padding.h>
 #include <torch/nn/init.h>
 #include <torch/nn/modules/activation.h>
@@ -99,7 +98,7 @@ torch::Tensor PackedAttentionImpl::forward(const torch::Tensor& x, const torch::
     scores =
         scores.masked_fill(key_padding.view({batch, 1, 1, len}), -std::numeric_limits<float>::infinity());
   torch::Tensor weights = torch::softmax(scores, -1);
-  if (dropout > 0 && is_training()) weights = phonemenet::dropout(weights, dropout, true);
+  weights = phonemenet::dropout(weights, dropout, is_training());
   torch::Tensor out = torch::matmul(weights, qkv[2]);  // [B, H, S, D]
   return out_proj(out.transpose(1, 2).reshape({batch, len, channels}));
 }

@@ -1,6 +1,5 @@
 #include "phonemenet/modules/transformer.h"
 
-#include <torch/nn/functional/dropout.h>
 #include <torch/nn/init.h>
 
 #include <cmath>
@@ -54,13 +53,8 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
   torch::Tensor weights = torch::softmax(logits, -1);
   if (blocked.defined() || key_padding.defined() || attn_bias.defined())
     weights = torch::where(torch::isnan(weights), torch::zeros_like(weights), weights);
-  if (dropout > 0 && training) weights = phonemenet::dropout(weights, dropout, true);
+  weights = phonemenet::dropout(weights, dropout, training);
   return torch::matmul(weights, v);
-}
-
-torch::Tensor drop(const torch::Tensor& x, double p, bool training) {
-  if (p <= 0 || !training) return x;
-  return phonemenet::dropout(x, p, true);
 }
 
 }  // namespace transformer_detail
@@ -91,19 +85,28 @@ AttentionCache MultiheadAttentionImpl::project_kv(const torch::Tensor& key, cons
   return {split_heads(k, heads), split_heads(v, heads)};
 }
 
+namespace transformer_detail {
+
+// Attention of the projected query q [B, Tq, C] over projected keys/values, then out_proj.
+torch::Tensor attend_projected(MultiheadAttentionImpl& m, const torch::Tensor& q, const AttentionCache& kv,
+                               const torch::Tensor& attn_bias, const torch::Tensor& blocked,
+                               const torch::Tensor& key_padding) {
+  const double scale = 1.0 / std::sqrt(static_cast<double>(m.channels / m.heads));
+  torch::Tensor out = attention(split_heads(q, m.heads), kv.keys, kv.values, scale, attn_bias, blocked,
+                                key_padding, m.dropout, m.is_training());
+  return m.out_proj(merge_heads(out));
+}
+
+}  // namespace transformer_detail
+
 torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& query, const AttentionCache& kv,
                                              const torch::Tensor& attn_bias, const torch::Tensor& blocked,
                                              const torch::Tensor& key_padding) {
-  using transformer_detail::merge_heads;
-  using transformer_detail::split_heads;
   TORCH_CHECK(query.dim() == 3 && query.size(2) == channels, "attention expects query [B, Tq, ", channels,
               "], got ", query.sizes());
   torch::Tensor q = torch::nn::functional::linear(query, in_proj_weight.slice(0, 0, channels),
                                                   in_proj_bias.slice(0, 0, channels));
-  const double scale = 1.0 / std::sqrt(static_cast<double>(channels / heads));
-  torch::Tensor out = transformer_detail::attention(split_heads(q, heads), kv.keys, kv.values, scale,
-                                                    attn_bias, blocked, key_padding, dropout, is_training());
-  return out_proj(merge_heads(out));
+  return transformer_detail::attend_projected(*this, q, kv, attn_bias, blocked, key_padding);
 }
 
 torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
@@ -114,17 +117,14 @@ torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& query, const 
     return attend(query, project_kv(key, value), attn_bias, blocked, key_padding);
   // Self-attention: one GEMM over the packed in_proj (q|k|v rows). Its gradient is then one GEMM
   // too, instead of three slice gradients, each zero-filled to the full [3C, C] and summed.
-  using transformer_detail::merge_heads;
   using transformer_detail::split_heads;
   TORCH_CHECK(query.dim() == 3 && query.size(2) == channels, "attention expects query [B, Tq, ", channels,
               "], got ", query.sizes());
   std::vector<torch::Tensor> qkv =
       torch::nn::functional::linear(query, in_proj_weight, in_proj_bias).chunk(3, -1);
-  const double scale = 1.0 / std::sqrt(static_cast<double>(channels / heads));
-  torch::Tensor out = transformer_detail::attention(split_heads(qkv[0], heads), split_heads(qkv[1], heads),
-                                                    split_heads(qkv[2], heads), scale, attn_bias, blocked,
-                                                    key_padding, dropout, is_training());
-  return out_proj(merge_heads(out));
+  return transformer_detail::attend_projected(*this, qkv[0],
+                                              {split_heads(qkv[1], heads), split_heads(qkv[2], heads)},
+                                              attn_bias, blocked, key_padding);
 }
 
 // ---- TransformerDecoderLayer ----
@@ -146,12 +146,11 @@ void TransformerDecoderLayerImpl::reset() {
 torch::Tensor TransformerDecoderLayerImpl::feed_forward_and_norms(
     torch::Tensor x, const torch::Tensor& self_out,
     const std::function<torch::Tensor(const torch::Tensor&)>& cross) {
-  using transformer_detail::drop;
   const bool tr = is_training();
-  x = norm1(x + drop(self_out, dropout, tr));
-  x = norm2(x + drop(cross(x), dropout, tr));
-  torch::Tensor h = linear2(drop(torch::relu(linear1(x)), dropout, tr));
-  return norm3(x + drop(h, dropout, tr));
+  x = norm1(x + phonemenet::dropout(self_out, dropout, tr));
+  x = norm2(x + phonemenet::dropout(cross(x), dropout, tr));
+  torch::Tensor h = linear2(phonemenet::dropout(torch::relu(linear1(x)), dropout, tr));
+  return norm3(x + phonemenet::dropout(h, dropout, tr));
 }
 
 torch::Tensor TransformerDecoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& memory,
@@ -186,9 +185,9 @@ torch::Tensor TransformerDecoderLayerImpl::forward_aligned(const torch::Tensor& 
       // forward() drops the [B, H, T, T] weights; only the diagonal multiplies a nonzero weight.
       const double p = multihead_attn->dropout;
       torch::Tensor diagonal =
-          v.device().is_cpu() ? dropout_noise_diagonal(b, heads, t, p).to(v.scalar_type())
-                              : transformer_detail::drop(torch::ones({b, heads, t, t}, v.options()), p, true)
-                                    .diagonal(0, 2, 3);
+          v.device().is_cpu()
+              ? dropout_noise_diagonal(b, heads, t, p).to(v.scalar_type())
+              : phonemenet::dropout(torch::ones({b, heads, t, t}, v.options()), p, true).diagonal(0, 2, 3);
       v = merge_heads(split_heads(v, heads) * diagonal.unsqueeze(3));
     }
     return multihead_attn->out_proj(v);
@@ -290,12 +289,11 @@ void TransformerEncoderLayerImpl::reset() {
 }
 
 torch::Tensor TransformerEncoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& padding) {
-  using transformer_detail::drop;
   const bool tr = is_training();
-  torch::Tensor y =
-      norm1(x + drop(self_attn(x, x, x, torch::Tensor(), torch::Tensor(), padding), dropout, tr));
-  torch::Tensor h = linear2(drop(torch::relu(linear1(y)), dropout, tr));
-  return norm2(y + drop(h, dropout, tr));
+  torch::Tensor y = norm1(
+      x + phonemenet::dropout(self_attn(x, x, x, torch::Tensor(), torch::Tensor(), padding), dropout, tr));
+  torch::Tensor h = linear2(phonemenet::dropout(torch::relu(linear1(y)), dropout, tr));
+  return norm2(y + phonemenet::dropout(h, dropout, tr));
 }
 
 TransformerEncoderImpl::TransformerEncoderImpl(int64_t n, int64_t c, int64_t h, int64_t f, double p)

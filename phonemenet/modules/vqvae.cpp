@@ -1,7 +1,6 @@
 #include "phonemenet/modules/vqvae.h"
 
 #include <torch/nn/functional/activation.h>
-#include <torch/nn/functional/dropout.h>
 #include <torch/nn/init.h>
 
 #include <cmath>
@@ -52,7 +51,7 @@ torch::Tensor add_position(const torch::Tensor& x, const VqVaeOptions& o, bool t
   torch::Tensor pe =
       o.codetalker_compat() ? sinusoidal_positions(1, c, x.device()) : sinusoidal_positions(t, c, x.device());
   torch::Tensor y = x + pe.unsqueeze(0).to(x.dtype());
-  if (o.dropout() > 0 && training) y = phonemenet::dropout(y, o.dropout(), true);
+  y = phonemenet::dropout(y, o.dropout(), training);
   return y;
 }
 

@@ -2,7 +2,6 @@
 
 #include <torch/nn/functional/activation.h>
 #include <torch/nn/functional/conv.h>
-#include <torch/nn/functional/dropout.h>
 #include <torch/nn/functional/upsampling.h>
 #include <torch/nn/init.h>
 
@@ -29,11 +28,6 @@ std::vector<Wav2Vec2ConvLayer> wav2vec2_base_conv_layers() {
 namespace wav2vec2_detail {
 
 namespace {
-
-torch::Tensor maybe_dropout(const torch::Tensor& x, double p, bool training) {
-  if (p <= 0 || !training) return x;
-  return phonemenet::dropout(x, p, true);
-}
 
 // Hugging Face's initialisation of linear layers: N(0, 0.02), zero bias.
 torch::nn::Linear make_linear(int64_t in, int64_t out) {
@@ -108,7 +102,7 @@ void FeatureProjectionImpl::reset() {
   projection = register_module("projection", make_linear(c, options.hidden()));
 }
 torch::Tensor FeatureProjectionImpl::forward(const torch::Tensor& features) {
-  return maybe_dropout(projection(layer_norm(features)), options.feat_proj_dropout(), is_training());
+  return phonemenet::dropout(projection(layer_norm(features)), options.feat_proj_dropout(), is_training());
 }
 
 // ---- WeightNormConv1d / PositionalConv ----
@@ -171,7 +165,7 @@ torch::Tensor SelfAttentionImpl::forward(const torch::Tensor& x) {
   torch::Tensor q = split(q_proj(x)) * (1.0 / std::sqrt(static_cast<double>(head_dim)));
   torch::Tensor k = split(k_proj(x)), v = split(v_proj(x));
   torch::Tensor w = torch::softmax(torch::matmul(q, k.transpose(-2, -1)), -1);  // [B, H, T, T]
-  w = maybe_dropout(w, options.attention_dropout(), is_training());
+  w = phonemenet::dropout(w, options.attention_dropout(), is_training());
   torch::Tensor out = torch::matmul(w, v).transpose(1, 2).reshape({batch, len, options.hidden()});
   return out_proj(out);
 }
@@ -187,8 +181,8 @@ void FeedForwardImpl::reset() {
 }
 torch::Tensor FeedForwardImpl::forward(const torch::Tensor& x) {
   torch::Tensor h =
-      maybe_dropout(torch::gelu(intermediate_dense(x)), options.activation_dropout(), is_training());
-  return maybe_dropout(output_dense(h), options.hidden_dropout(), is_training());
+      phonemenet::dropout(torch::gelu(intermediate_dense(x)), options.activation_dropout(), is_training());
+  return phonemenet::dropout(output_dense(h), options.hidden_dropout(), is_training());
 }
 
 EncoderLayerImpl::EncoderLayerImpl(const Wav2Vec2Options& o) : options(o) {
@@ -202,7 +196,8 @@ void EncoderLayerImpl::reset() {
       register_module("final_layer_norm", make_layer_norm(options.hidden(), options.norm_eps()));
 }
 torch::Tensor EncoderLayerImpl::forward(const torch::Tensor& x) {
-  torch::Tensor y = layer_norm(x + maybe_dropout(attention(x), options.hidden_dropout(), is_training()));
+  torch::Tensor y =
+      layer_norm(x + phonemenet::dropout(attention(x), options.hidden_dropout(), is_training()));
   return final_layer_norm(y + feed_forward(y));
 }
 
@@ -219,7 +214,7 @@ void EncoderImpl::reset() {
 }
 torch::Tensor EncoderImpl::forward(const torch::Tensor& x) {
   torch::Tensor y = layer_norm(x + pos_conv_embed(x));
-  y = maybe_dropout(y, options.hidden_dropout(), is_training());
+  y = phonemenet::dropout(y, options.hidden_dropout(), is_training());
   for (const auto& layer : *layers) {
     if (is_training() && options.layerdrop() > 0 && torch::rand({1}).item<double>() < options.layerdrop())
       continue;  // LayerDrop
