@@ -41,6 +41,8 @@ struct Vert {
   int part = kSkin;
   double phi = 0;      // skin azimuth (0 = front)
   bool lower = false;  // lower-lip copy of a slit vertex
+  bool slit = false;   // on the mouth slit (the upper-lip vertex or its lower-lip copy)
+  bool lip_line = false;  // on the lip-line ring, in front
   double carve = 0;    // skin pushed back inside a lid opening (blink restores it)
   double window = 0;   // 0..1 inside an eye opening
   double ring_t = 0;   // profile parameter
@@ -257,7 +259,9 @@ Head build_head(int64_t rings, int64_t segments) {
   // Mouth slit: duplicate the lip-line vertices strictly inside the mouth; the faces below use them.
   for (int64_t j = 0; j < segments; ++j) {
     const int64_t id = ring_ids[mouth_ring][j];
+    if (std::cos(h.verts[id].phi) > 0) h.verts[id].lip_line = true;
     if (std::abs(h.verts[id].x) < kMouthHalfW - 0.05 && std::cos(h.verts[id].phi) > 0) {
+      h.verts[id].slit = true;
       Vert v = h.verts[id];
       v.lower = true;
       lower_ids[mouth_ring][j] = static_cast<int64_t>(h.verts.size());
@@ -515,6 +519,19 @@ BlendshapeRig BlendshapeRig::procedural(const ProceduralRigOptions& options) {
     if (v.part == pd::kTongue || v.part == pd::kCavity) regions["mouth_interior"].push_back(i);
     if (skin && v.z < -3.0 && v.y >= -14.0) regions["back_head"].push_back(i);
     if (skin && v.y < -14.0) regions["neck"].push_back(i);
+    // Lip-sync sets (evaluation/lipsync.h): the central half of the slit, both copies.
+    if (skin && v.slit && std::abs(v.x) < 0.5 * pd::kMouthHalfW)
+      regions[v.lower ? "lip_inner_lower" : "lip_inner_upper"].push_back(i);
+  }
+  // Mouth corners: the lip-line vertex just past each end of the slit (+x = the head's left).
+  for (const double side : {1.0, -1.0}) {
+    int64_t corner = -1;
+    for (int64_t i = 0; i < V; ++i) {
+      const auto& v = head.verts[i];
+      if (v.part != pd::kSkin || !v.lip_line || v.slit || side * v.x <= 0) continue;
+      if (corner < 0 || std::abs(v.x) < std::abs(head.verts[corner].x)) corner = i;
+    }
+    if (corner >= 0) regions[side > 0 ? "mouth_corner_left" : "mouth_corner_right"].push_back(corner);
   }
   // Mask: everything but the back of the head and the lower neck.
   std::vector<bool> excluded(V, false);

@@ -80,7 +80,9 @@ class BlendshapeRig {
   ///     browInnerUp: [a.obj, b.obj] #   or a list: the deltas are summed
   ///   mask: "0-9408"                # optional; comma/space separated indices and a-b ranges;
   ///                                 # default: all vertices
-  ///   regions: regions.txt          # optional regions file (format above)
+  ///   regions: regions.txt          # optional regions file (format above); the lip-sync
+  ///                                 # metrics use lip_inner_upper, lip_inner_lower,
+  ///                                 # mouth_corner_left, mouth_corner_right when all four are given
   ///   units: cm                     # optional length unit of the meshes: mm | cm | m (default: unknown)
   /// Shapes not listed are absent (zero basis rows, present=false).
   static BlendshapeRig from_manifest(const std::string& yaml_path);
@@ -88,7 +90,9 @@ class BlendshapeRig {
   /// The built-in parametric head (3,992 vertices at the default resolution: skin with a
   /// mouth slit, eyeballs, mouth cavity, tongue) with all 52 shapes, built-in regions (lips,
   /// upper_face, lower_face, face, nose, eyes, eye_left, eye_right, eyeballs, tongue,
-  /// mouth_interior, back_head, neck) and a mask that drops back_head and neck.
+  /// mouth_interior, back_head, neck; lip_inner_upper / lip_inner_lower: the central half of the
+  /// mouth slit's two copies; mouth_corner_left / mouth_corner_right: the lip-line vertex past
+  /// each end of the slit) and a mask that drops back_head and neck.
   /// Deterministic: same options -> bit-identical tensors. ConfigError for bad options.
   static BlendshapeRig procedural(const ProceduralRigOptions& options = {});
 

@@ -56,61 +56,87 @@ fig.suptitle("Per-frame lip vertex error (max over lip vertices)")
 fig.tight_layout()
 fig.savefig(out + "/lve_per_frame.png", dpi=90)
 
-fig, axes = grid(len(seqs))
-for ax, s in zip(axes, seqs):
-    for name, ys in s["lip_opening"].items():
-        style = dict(color="black", linewidth=2.0) if name == "GT" else dict(linewidth=1.2)
-        ax.plot([i / fps for i in range(len(ys))], ys, label=name, **style)
-    ax.set_title(s["id"] + ": " + s.get("text", "")[:90], fontsize=9)
-    ax.set_ylabel("opening (" + data["length_unit"] + ")")
-    ax.grid(alpha=0.3)
-axes[-1].set_xlabel("time (s)")
-axes[0].legend(fontsize=8, ncol=4)
-fig.suptitle("Lip opening: mean upper-lip minus mean lower-lip height (GT vs methods)")
-fig.tight_layout()
-fig.savefig(out + "/lip_opening.png", dpi=90)
+if all(s.get("lip_opening") for s in seqs):
+    tau = data.get("tau")
+    fig, axes = grid(len(seqs))
+    for ax, s in zip(axes, seqs):
+        for k, (b, e, phone) in enumerate(s.get("bilabials", [])):
+            ax.axvspan(b / fps, e / fps, color="tab:red", alpha=0.12, linewidth=0,
+                       label="P/B/M (alignment)" if k == 0 else None)
+            ax.text((b + e) / 2 / fps, 1.0, phone, transform=ax.get_xaxis_transform(), ha="center",
+                    va="bottom", fontsize=6, color="tab:red")
+        for name, ys in s["lip_opening"].items():
+            ys = [float("nan") if v is None else v for v in ys]
+            style = dict(color="black", linewidth=2.0) if name == "GT" else dict(linewidth=1.2)
+            ax.plot([i / fps for i in range(len(ys))], ys, label=name, **style)
+        if tau is not None:
+            ax.axhline(tau, color="gray", linestyle="--", linewidth=0.8, label="closure threshold")
+        ax.set_title(s["id"] + ": " + s.get("text", "")[:90], fontsize=9, pad=10)
+        ax.set_ylabel("inner-lip gap (" + data["length_unit"] + ")")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=8, ncol=4)
+    fig.suptitle("Lip opening: upper minus lower inner-lip height (GT vs methods); P/B/M spans shaded")
+    fig.tight_layout()
+    fig.savefig(out + "/lip_opening.png", dpi=90)
 )PY";
 
-/// Upper and lower central lip vertices (indices into the delta vertices) from a template [V, 3].
-struct LipPair {
-  std::vector<int64_t> upper, lower;
-};
-
-LipPair lip_groups(const torch::Tensor& tpl, const std::vector<int64_t>& lips) {
-  const torch::Tensor p = tpl.index_select(0, torch::tensor(lips, torch::kInt64)).to(torch::kFloat64);
-  const double xmin = p.select(1, 0).min().item<double>(), xmax = p.select(1, 0).max().item<double>();
-  const double cx = 0.5 * (xmin + xmax), half = 0.2 * (xmax - xmin);
-  std::vector<int64_t> central;
-  double ysum = 0;
-  for (size_t i = 0; i < lips.size(); ++i) {
-    const double x = p[static_cast<int64_t>(i)][0].item<double>();
-    if (std::abs(x - cx) <= half) {
-      central.push_back(static_cast<int64_t>(i));
-      ysum += p[static_cast<int64_t>(i)][1].item<double>();
-    }
-  }
-  LipPair g;
-  if (central.empty()) return g;
-  const double cy = ysum / static_cast<double>(central.size());
-  for (int64_t i : central)
-    (p[i][1].item<double>() >= cy ? g.upper : g.lower).push_back(lips[static_cast<size_t>(i)]);
-  return g;
+/// Curve values with unmeasured frames (measured[t] false) replaced by NaN.
+void mask_unmeasured(std::vector<double>& curve, const torch::Tensor& measured) {
+  if (!measured.defined()) return;
+  const torch::Tensor m = measured.to(torch::kBool).contiguous();
+  const bool* p = m.data_ptr<bool>();
+  for (size_t t = 0; t < curve.size() && static_cast<int64_t>(t) < m.numel(); ++t)
+    if (!p[t]) curve[t] = std::numeric_limits<double>::quiet_NaN();
 }
 
-/// Lip opening per frame: mean y of the upper group − mean y of the lower group, positions =
-/// template + deltas ([T, V*3]).
-std::vector<double> lip_opening(const torch::Tensor& deltas, const torch::Tensor& tpl, const LipPair& g) {
-  std::vector<double> out;
-  if (g.upper.empty() || g.lower.empty()) return out;
-  const int64_t T = deltas.size(0);
-  const torch::Tensor pos =
-      deltas.to(torch::kFloat64).view({T, -1, 3}) + tpl.to(torch::kFloat64).unsqueeze(0);
-  const torch::Tensor y = pos.select(2, 1);
-  const torch::Tensor up = y.index_select(1, torch::tensor(g.upper, torch::kInt64)).mean(1);
-  const torch::Tensor lo = y.index_select(1, torch::tensor(g.lower, torch::kInt64)).mean(1);
-  const torch::Tensor d = (up - lo).contiguous();
-  out.assign(d.data_ptr<double>(), d.data_ptr<double>() + T);
-  return out;
+/// One utterance's GT side of the lip-sync metrics, scored against each method's curves.
+struct LipCurves {
+  torch::Tensor tpl;  ///< the subject's template on the delta vertices [V, 3]
+  std::vector<double> gap_gt, width_gt;
+  double neutral_gap = 0, neutral_width = 0;
+  std::vector<FrameSpan> bilabials, rounded, open;
+  SequenceLipSync score(const std::string& id, const std::vector<double>& gap, const std::vector<double>& width,
+                        const LipSyncOptions& o) const {
+    return sequence_lipsync(id, gap_gt, gap, width_gt, width, neutral_gap, neutral_width, bilabials, rounded,
+                            open, o);
+  }
+};
+
+nlohmann::json lipsync_json(const LipSyncMetrics& m) {
+  nlohmann::json j;
+  auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
+  j["closure_rate"] = num(m.closure_rate);
+  j["gap_mae"] = num(m.gap_mae);
+  j["correlation"] = num(m.correlation);
+  j["lag_median_ms"] = num(m.lag_median_ms);
+  j["lag_p25_ms"] = num(m.lag_p25_ms);
+  j["lag_p75_ms"] = num(m.lag_p75_ms);
+  j["lag_mean_abs_ms"] = num(m.lag_mean_abs_ms);
+  j["width_ratio"] = num(m.width_ratio);
+  j["narrowing"] = num(m.narrowing);
+  j["bilabials"] = m.bilabials;
+  j["correlated_sequences"] = m.correlated;
+  j["lagged_sequences"] = m.lagged;
+  j["rounding_frames"] = m.rounding_frames;
+  return j;
+}
+
+nlohmann::json lipsync_sequence_json(const SequenceLipSync& s) {
+  auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
+  nlohmann::json q;
+  q["bilabial_phones"] = s.bilabial_phones;
+  q["bilabial_frames"] = s.bilabial_frames;
+  q["min_gap"] = s.min_gap;
+  q["min_gap_gt"] = s.min_gap_gt;
+  q["correlation"] = num(s.correlation);
+  q["lag_ms"] = num(s.lag_ms);
+  q["rounding_frames"] = s.rounding_frames;
+  q["width_sum"] = s.width_sum;
+  q["width_gt_sum"] = s.width_gt_sum;
+  q["narrowing_sum"] = s.narrowing_sum;
+  q["narrowing_gt_sum"] = s.narrowing_gt_sum;
+  return q;
 }
 
 /// Report scale of a metric: length metrics (MVE, Div, MeshTalk lip error) scale by mm_per_unit,
@@ -139,6 +165,46 @@ std::string format_value(double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.4g", v);
   return buf;
+}
+
+/// The lip-sync section of table.md: GT (scored against itself) first, then every method.
+std::string lipsync_markdown(const EvaluationResult& r) {
+  std::ostringstream m;
+  m << "\n## Lip sync\n\n";
+  if (!r.lipsync_warning.empty()) {
+    m << r.lipsync_warning << ".\n";
+    return m.str();
+  }
+  const Units u = report_units(r, r.metrics.lip_error);
+  const double L = u.length;
+  const LipSyncOptions& o = r.lipsync_options;
+  m << "Inner-lip gap and mouth width on sample 0 (definitions: evaluation/README.md), vertex sets "
+    << r.lipsync_source << ". Closure: share of the " << r.gt_lipsync.bilabials
+    << " P/B/M spans of the alignment (± " << o.pad << " frame) whose minimum gap is at most τ = "
+    << format_value(r.gt_lipsync.tau * L) << " " << u.length_name << " (neutral gap "
+    << format_value(r.neutral_gap * L) << " + " << o.closure_fraction << " × (median GT open-vowel gap "
+    << format_value(r.median_open_gap * L) << " − neutral gap)). Gap err: mean |min gap − GT's| over those "
+    << "spans. r: Pearson correlation of the opening curves, mean over utterances. Lag: the shift (± "
+    << o.max_lag << " frames) that best aligns the opening curve with GT's; positive = late; median and "
+    << "25th–75th percentile over utterances. Width: mouth-corner distance over the "
+    << r.gt_lipsync.rounding_frames
+    << " UW/OW/W frames relative to GT's (1 = GT, above 1 = under-rounded); Narrowing: the share of "
+       "GT's narrowing from the neutral width.\n\n";
+  m << "| Method | Closure (%) | Gap err (" << u.length_name
+    << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) |\n"
+    << "|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  auto row = [&](const std::string& name, const LipSyncMetrics& x) {
+    m << "| " << name << " | " << format_value(x.closure_rate * 100) << " | " << format_value(x.gap_mae * L) << " | "
+      << format_value(x.correlation) << " | " << format_value(x.lag_median_ms) << " | "
+      << (std::isnan(x.lag_p25_ms) ? std::string("N/A")
+                                   : format_value(x.lag_p25_ms) + " – " + format_value(x.lag_p75_ms))
+      << " | " << format_value(x.width_ratio) << " | " << format_value(x.narrowing * 100) << " |\n";
+  };
+  row("GT", r.gt_lipsync);
+  for (const auto& mr : r.methods) row(mr.name, mr.lipsync);
+  m << "\nN/A: undefined for that method (a constant opening curve has no correlation or lag, e.g. the "
+       "neutral face).\n";
+  return m.str();
 }
 
 nlohmann::json json_number(double v) {
@@ -230,6 +296,7 @@ std::string results_table_markdown(const EvaluationResult& r) {
   for (const auto& mr : r.methods)
     m << "- **" << mr.name << "**: " << mr.source
       << (mr.deterministic ? "" : ", K = " + std::to_string(mr.metrics.samples)) << "\n";
+  m << evaluator_detail::lipsync_markdown(r);
   return m.str();
 }
 
@@ -240,7 +307,8 @@ std::string results_table_csv(const EvaluationResult& r) {
   const std::string LL = r.metrics.lip_error == LipError::kMaxSquared ? S : L;
   std::ostringstream c;
   c << "method,MVE_" << L << ",LVE_" << LL << ",FDD_" << S << ",Div_" << L << ",MEE_" << LL << ",CE_" << LL
-    << ",FDD_abs_" << S << ",DivAll_" << L << ",samples,sequences,frames\n";
+    << ",FDD_abs_" << S << ",DivAll_" << L << ",samples,sequences,frames"
+    << ",closure_rate,gap_err_" << L << ",opening_r,lag_median_ms,lag_p25_ms,lag_p75_ms,width_ratio,narrowing\n";
   auto v = [](double x, double s) {
     if (std::isnan(x)) return std::string();
     char buf[64];
@@ -252,7 +320,11 @@ std::string results_table_csv(const EvaluationResult& r) {
     c << mr.name << "," << v(m.MVE, u.length) << "," << v(m.LVE, u.lip) << "," << v(m.FDD, u.squared) << ","
       << v(m.Div, u.length) << "," << v(m.MEE, u.lip) << "," << v(m.CE, u.lip) << ","
       << v(m.FDD_abs, u.squared) << "," << v(m.DivAll, u.length) << "," << m.samples << "," << m.sequences
-      << "," << m.frames << "\n";
+      << "," << m.frames;
+    const LipSyncMetrics& x = mr.lipsync;
+    c << "," << v(x.closure_rate, 1) << "," << v(x.gap_mae, u.length) << "," << v(x.correlation, 1) << ","
+      << v(x.lag_median_ms, 1) << "," << v(x.lag_p25_ms, 1) << "," << v(x.lag_p75_ms, 1) << ","
+      << v(x.width_ratio, 1) << "," << v(x.narrowing, 1) << "\n";
   }
   return c.str();
 }
@@ -295,6 +367,9 @@ nlohmann::json results_json(const EvaluationResult& r) {
     e["samples"] = m.samples;
     e["deterministic"] = det;
     e["source"] = mr.source;
+    e["lipsync"] = evaluator_detail::lipsync_json(mr.lipsync);
+    std::map<std::string, const SequenceLipSync*> lip_of;
+    for (const auto& q : mr.lipsync_sequences) lip_of[q.id] = &q;
     nlohmann::json per = nlohmann::json::object();
     for (const auto& s : mr.sequences) {
       const double T = static_cast<double>(s.frames);
@@ -310,20 +385,37 @@ nlohmann::json results_json(const EvaluationResult& r) {
         q["CE"] = json_number(s.ce_sum / T);
         q["best_sample"] = s.best_sample;
       }
+      const auto lit = lip_of.find(s.id);
+      if (lit != lip_of.end()) q["lipsync"] = evaluator_detail::lipsync_sequence_json(*lit->second);
       per[s.id] = q;
     }
     e["per_sequence"] = per;
     methods[mr.name] = e;
   }
   j["methods"] = methods;
+  nlohmann::json ls;
+  ls["source"] = r.lipsync_source;
+  if (!r.lipsync_warning.empty()) ls["warning"] = r.lipsync_warning;
+  ls["tau"] = json_number(r.gt_lipsync.tau);
+  ls["neutral_gap"] = json_number(r.neutral_gap);
+  ls["median_open_vowel_gap"] = json_number(r.median_open_gap);
+  ls["closure_fraction"] = r.lipsync_options.closure_fraction;
+  ls["pad_frames"] = r.lipsync_options.pad;
+  ls["max_lag_frames"] = r.lipsync_options.max_lag;
+  ls["GT"] = evaluator_detail::lipsync_json(r.gt_lipsync);
+  nlohmann::json gper = nlohmann::json::object();
+  for (const auto& q : r.gt_lipsync_sequences) gper[q.id] = evaluator_detail::lipsync_sequence_json(q);
+  ls["GT"]["per_sequence"] = gper;
+  ls["note"] =
+      "gaps and tau in the rig's units; closure_rate and narrowing are shares (0-1); lag in ms, positive = "
+      "late; per-utterance values are in methods.NAME.per_sequence.ID.lipsync";
+  j["lipsync"] = ls;
   return j;
 }
 
 EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions& options) {
   namespace fs = std::filesystem;
-  using evaluator_detail::lip_groups;
-  using evaluator_detail::lip_opening;
-  using evaluator_detail::LipPair;
+  using evaluator_detail::LipCurves;
   const auto t0 = std::chrono::steady_clock::now();
   if (options.out.empty()) throw ConfigError("evaluate: --out is required");
   if (options.samples < 1)
@@ -382,6 +474,16 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     result.methods[i].deterministic = methods[i]->deterministic();
   }
   nlohmann::json plot_seqs = nlohmann::json::array();
+  LipSyncOptions lipsync_options = options.lipsync;
+  lipsync_options.fps = corpus->fps;
+  const bool lipsync = space.lipsync.complete();
+  result.lipsync_options = lipsync_options;
+  result.lipsync_source = space.lipsync.source;
+  if (!lipsync)
+    result.lipsync_warning = "lip-sync metrics skipped: no inner-lip / mouth-corner vertices could be found on rig " +
+                             quote(space.rig->name()) + " (" + space.lipsync.source +
+                             "); declare lip_inner_upper, lip_inner_lower, mouth_corner_left and "
+                             "mouth_corner_right in its regions file";
   for (size_t s = 0; s < seqs.size(); ++s) {
     const TestSequence& seq = seqs[s];
     const torch::Tensor gt = space.ground_truth(seq);
@@ -396,14 +498,31 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     }
     const bool plotted = static_cast<int64_t>(s) < options.plot_sequences;
     nlohmann::json pj;
-    LipPair lips;
-    torch::Tensor tpl;
+    // Lip sync: the GT's curves (unmeasured frames NaN) and the alignment's spans.
+    LipCurves lc;
+    if (lipsync) {
+      lc.tpl = space.delta_template(seq.subject);
+      lc.gap_gt = lip_gap_curve(gt, lc.tpl, space.lipsync);
+      lc.width_gt = mouth_width_curve(gt, lc.tpl, space.lipsync);
+      evaluator_detail::mask_unmeasured(lc.gap_gt, measured);
+      evaluator_detail::mask_unmeasured(lc.width_gt, measured);
+      const torch::Tensor still = torch::zeros({1, space.dim()}, torch::kFloat);
+      lc.neutral_gap = lip_gap_curve(still, lc.tpl, space.lipsync)[0];
+      lc.neutral_width = mouth_width_curve(still, lc.tpl, space.lipsync)[0];
+      lc.bilabials = phone_spans(seq.aligned_phones, seq.aligned_durations, is_bilabial);
+      lc.rounded = phone_spans(seq.aligned_phones, seq.aligned_durations, is_rounded);
+      lc.open = phone_spans(seq.aligned_phones, seq.aligned_durations, is_open_vowel);
+      result.gt_lipsync_sequences.push_back(lc.score(seq.id, lc.gap_gt, lc.width_gt, lipsync_options));
+    }
     if (plotted) {
-      tpl = space.delta_template(seq.subject);
-      lips = lip_groups(tpl, space.regions.lips);
       pj["id"] = seq.id;
       pj["text"] = seq.text;
-      pj["lip_opening"]["GT"] = lip_opening(gt, tpl, lips);
+      if (lipsync) {
+        pj["lip_opening"]["GT"] = lc.gap_gt;
+        nlohmann::json spans = nlohmann::json::array();
+        for (const FrameSpan& b : lc.bilabials) spans.push_back({b.begin, b.end, b.phone});
+        pj["bilabials"] = spans;
+      }
     }
     for (size_t i = 0; i < methods.size(); ++i) {
       const int64_t k = methods[i]->samples(options.samples);
@@ -413,6 +532,15 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
       TORCH_CHECK(pred.dim() == 3 && pred.size(0) == k && pred.size(2) == space.dim(), "method ",
                   methods[i]->name(), " returned ", pred.sizes(), " for ", seq.id, ", expected [", k, ", T, ",
                   space.dim(), "]");
+      // A metric of a non-finite prediction is not a number: one error naming the method and utterance.
+      if (!torch::isfinite(pred).all().item<bool>()) {
+        const int64_t bad = pred.numel() - torch::isfinite(pred).sum().item<int64_t>();
+        throw DataError("evaluate: method " + quote(methods[i]->name()) +
+                        (methods[i]->source().empty() ? "" : " (" + methods[i]->source() + ")") +
+                        " predicted " + std::to_string(bad) + " non-finite value(s) of " +
+                        std::to_string(pred.numel()) + " for utterance " + quote(seq.id) +
+                        " (NaN or infinite weights or inputs?)");
+      }
       SequenceMetrics sm;
       if (keep.defined()) {
         // Frames past the prediction's end are not kept (sequence_metrics truncates to the shorter).
@@ -423,6 +551,12 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
         sm = sequence_metrics(seq.id, gt, pred, space.regions, options.metrics);
       }
       acc[i].add(sm);
+      std::vector<double> gap;
+      if (lipsync) {
+        gap = lip_gap_curve(pred[0], lc.tpl, space.lipsync);
+        result.methods[i].lipsync_sequences.push_back(
+            lc.score(seq.id, gap, mouth_width_curve(pred[0], lc.tpl, space.lipsync), lipsync_options));
+      }
       if (plotted) {
         const double scale = options.metrics.lip_error == LipError::kMaxSquared
                                  ? (space.mm_per_unit > 0 ? space.mm_per_unit * space.mm_per_unit : 1.0)
@@ -430,7 +564,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
         std::vector<double> lve = sm.lve_per_frame;
         for (double& x : lve) x *= scale;
         pj["lve"][methods[i]->name()] = lve;
-        pj["lip_opening"][methods[i]->name()] = lip_opening(pred[0], tpl, lips);
+        if (lipsync) pj["lip_opening"][methods[i]->name()] = gap;
       } else {
         sm.lve_per_frame.clear();
         sm.lve_per_frame.shrink_to_fit();
@@ -464,6 +598,21 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     }
   }
 
+  if (lipsync) {
+    const double tau = closure_threshold(result.gt_lipsync_sequences, lipsync_options.closure_fraction);
+    std::vector<double> open;
+    double g0 = 0;
+    for (const auto& q : result.gt_lipsync_sequences) {
+      open.insert(open.end(), q.open_gap_gt.begin(), q.open_gap_gt.end());
+      g0 += q.neutral_gap;
+    }
+    result.median_open_gap = percentile(open, 0.5);
+    result.neutral_gap = result.gt_lipsync_sequences.empty()
+                             ? std::numeric_limits<double>::quiet_NaN()
+                             : g0 / static_cast<double>(result.gt_lipsync_sequences.size());
+    result.gt_lipsync = reduce_lipsync(result.gt_lipsync_sequences, tau);
+    for (auto& mr : result.methods) mr.lipsync = reduce_lipsync(mr.lipsync_sequences, tau);
+  }
   result.metrics = options.metrics;
   result.corpus = config.data.root;
   result.durations = options.durations_tts ? "TTS (flite G2P)" : "alignments";
@@ -485,6 +634,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     pd["lve_unit"] = u.lip_name;
     pd["length_unit"] = space.units.empty() ? "rig units" : space.units;
     pd["sequences"] = plot_seqs;
+    if (lipsync && std::isfinite(result.gt_lipsync.tau)) pd["tau"] = result.gt_lipsync.tau;
     write_file_bytes((out / "plots.json").string(), pd.dump() + "\n");
     write_file_bytes((out / "plot_eval.py").string(), evaluator_detail::kPlotScript);
     const std::string cmd = options.python + " '" + (out / "plot_eval.py").string() + "' '" +
@@ -498,7 +648,10 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
                      (out / "plot_eval.log").string() + "; needs python3-matplotlib)";
     }
   }
-  if (!plot_warning.empty()) rj["warnings"] = {plot_warning};
+  std::vector<std::string> warnings;
+  if (!plot_warning.empty()) warnings.push_back(plot_warning);
+  if (!result.lipsync_warning.empty()) warnings.push_back(result.lipsync_warning);
+  if (!warnings.empty()) rj["warnings"] = warnings;
   write_file_bytes((out / "results.json").string(), rj.dump(2) + "\n");
 
   nlohmann::json sum;
@@ -506,7 +659,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   sum["table"] = (out / "table.md").string();
   sum["results"] = (out / "results.json").string();
   sum["plots"] = plots;
-  if (!plot_warning.empty()) sum["warnings"] = {plot_warning};
+  if (!warnings.empty()) sum["warnings"] = warnings;
   if (gt_writer) sum["export_gt"] = options.export_gt;
   sum["sequences"] = result.sequences;
   sum["frames"] = result.frames;
@@ -515,9 +668,17 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   nlohmann::json ms = nlohmann::json::object();
   for (auto it = rj["methods"].begin(); it != rj["methods"].end(); ++it) {
     const nlohmann::json& e = it.value();
-    ms[it.key()] = {{"MVE", e["MVE"]}, {"LVE", e["LVE"]}, {"FDD", e["FDD"]},
-                    {"Div", e["Div"]}, {"MEE", e["MEE"]}, {"CE", e["CE"]}};
+    ms[it.key()] = {{"MVE", e["MVE"]},
+                    {"LVE", e["LVE"]},
+                    {"FDD", e["FDD"]},
+                    {"Div", e["Div"]},
+                    {"MEE", e["MEE"]},
+                    {"CE", e["CE"]},
+                    {"closure_rate", e["lipsync"]["closure_rate"]},
+                    {"lag_median_ms", e["lipsync"]["lag_median_ms"]}};
   }
+  if (lipsync)
+    sum["lipsync_gt"] = {{"closure_rate", rj["lipsync"]["GT"]["closure_rate"]}, {"tau", rj["lipsync"]["tau"]}};
   sum["methods"] = ms;
   sum["units"] = rj["units"];
   result.summary = sum;

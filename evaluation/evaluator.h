@@ -12,7 +12,8 @@
 /// kept, so the test set's vertices are never all in memory.
 ///
 /// Reports in `out`: table.md (Table 2 layout: methods × MVE, LVE, FDD, Div, MEE, CE; N/A for
-/// deterministic methods; best value bold; units), table.csv, results.json
+/// deterministic methods; best value bold; units; then the lip-sync table of lipsync.h with GT as
+/// its first row), table.csv, results.json
 /// ({"methods": {NAME: {"MVE", "LVE", "FDD", "Div", "MEE", "CE", ..., "per_sequence": {...}}}}),
 /// and PNG plots (lve_per_frame.png, lip_opening.png; plots.json holds their data; matplotlib
 /// through /usr/bin/python3; skipped with a warning in results.json when unavailable).
@@ -26,6 +27,7 @@
 #include <utility>
 #include <vector>
 
+#include "evaluation/lipsync.h"
 #include "evaluation/methods.h"
 #include "evaluation/metrics.h"
 #include "phonemenet/config/experiment.h"
@@ -55,6 +57,8 @@ struct EvaluateOptions {
   int64_t plot_sequences = 3;  ///< sequences in the per-frame LVE / lip-opening plots (0 = no plots)
   std::string python = "/usr/bin/python3";
   RunMethodFactory run_factory;
+  /// Lip-sync metrics (lipsync.h): bilabial padding, lag range, τ's fraction (fps: the corpus').
+  LipSyncOptions lipsync;
 };
 
 struct MethodResult {
@@ -65,6 +69,10 @@ struct MethodResult {
   /// Diversity across subject conditions: per sequence, and the mean (NaN when not computed).
   std::vector<double> div_styles;
   double DivStyles = std::numeric_limits<double>::quiet_NaN();
+  /// Lip-sync per test utterance (sample 0) and over the test set (empty / NaN when the rig has no
+  /// usable lip-sync sets: EvaluationResult::lipsync_warning says why).
+  std::vector<SequenceLipSync> lipsync_sequences;
+  LipSyncMetrics lipsync;
 };
 
 struct EvaluationResult {
@@ -80,6 +88,14 @@ struct EvaluationResult {
   std::string durations = "alignments";  ///< or "TTS (flite G2P)"
   int fps = 30;
   nlohmann::json summary;  ///< what the CLI prints (paths, methods, key numbers)
+  // Lip sync: the protocol and the ground truth scored against itself (the sanity row).
+  LipSyncOptions lipsync_options;
+  std::string lipsync_source;   ///< which vertex sets (declared by the rig or derived)
+  std::string lipsync_warning;  ///< non-empty when the lip-sync metrics were not computed
+  std::vector<SequenceLipSync> gt_lipsync_sequences;
+  LipSyncMetrics gt_lipsync;
+  double median_open_gap = std::numeric_limits<double>::quiet_NaN();  ///< GT, rig units
+  double neutral_gap = std::numeric_limits<double>::quiet_NaN();      ///< template, rig units
 };
 
 /// Runs the whole evaluation and writes the reports (see the file comment). Throws DataError /

@@ -15,6 +15,7 @@
 #include "phonemenet/formats/npy.h"
 #include "phonemenet/modules/duration_adapter.h"
 #include "phonemenet/text/g2p.h"
+#include "phonemenet/text/phones.h"
 
 namespace phonemenet {
 
@@ -69,9 +70,74 @@ torch::Tensor layout_keyframes(const torch::Tensor& keys, const std::vector<int6
   return keys.index_select(0, first) * (1 - alpha) + keys.index_select(0, second) * alpha;
 }
 
-std::string strip_stress(const std::string& phone) {
-  if (!phone.empty() && phone.back() >= '0' && phone.back() <= '9') return phone.substr(0, phone.size() - 1);
-  return phone;
+/// The lip-sync sets of the space (make_eval_space's comment): declared by the rig or derived.
+LipSyncRegions lipsync_regions(const BlendshapeRig& rig, const EvalSpace& sp) {
+  LipSyncRegions out;
+  const torch::Tensor tpl = sp.templates.at(0).index_select(0, sp.vertex_map).to(torch::kFloat64);
+  auto mean_of = [&](const std::vector<int64_t>& set) {
+    return tpl.index_select(0, torch::tensor(set, torch::kInt64)).mean(0);
+  };
+  const torch::Tensor dir = mean_of(sp.regions.upper_face) - mean_of(sp.regions.lips);
+  out.axis = static_cast<int>(dir.abs().argmax().item<int64_t>());
+  out.up = dir[out.axis].item<double>() >= 0 ? 1.0 : -1.0;
+  const char* names[4] = {"lip_inner_upper", "lip_inner_lower", "mouth_corner_left", "mouth_corner_right"};
+  std::vector<int64_t>* sets[4] = {&out.upper, &out.lower, &out.corner_left, &out.corner_right};
+  bool declared = true;
+  for (const char* n : names) declared = declared && rig.has_region(n);
+  const char axes[] = "xyz";
+  const std::string axis_text = std::string(out.up > 0 ? "+" : "-") + axes[out.axis];
+  if (declared) {
+    for (int i = 0; i < 4; ++i) {
+      const torch::Tensor full = rig.region(names[i]).to(torch::kInt64).contiguous();
+      *sets[i] = to_delta_indices(std::vector<int64_t>(full.data_ptr<int64_t>(), full.data_ptr<int64_t>() + full.numel()),
+                                  sp.vertex_map);
+      if (sets[i]->empty())
+        throw DataError("evaluate: region " + quote(names[i]) + " of rig " + quote(rig.name()) +
+                        " has no animated (masked) vertex");
+    }
+    out.source = "declared by rig " + quote(rig.name()) + " (lip_inner_upper/lower, mouth_corner_left/right); up " +
+                 axis_text;
+    return out;
+  }
+  // Derived from the lip region.
+  const std::vector<int64_t>& lips = sp.regions.lips;
+  const torch::Tensor p = tpl.index_select(0, torch::tensor(lips, torch::kInt64));
+  int h = -1;
+  double extent = -1;
+  for (int a = 0; a < 3; ++a) {
+    if (a == out.axis) continue;
+    const double e = (p.select(1, a).max() - p.select(1, a).min()).item<double>();
+    if (e > extent) extent = e, h = a;
+  }
+  const double hc = 0.5 * (p.select(1, h).max() + p.select(1, h).min()).item<double>();
+  std::vector<std::pair<double, int64_t>> band;  // (height, vertex)
+  int64_t lo_i = 0, hi_i = 0;
+  for (size_t i = 0; i < lips.size(); ++i) {
+    const auto r = static_cast<int64_t>(i);
+    const double x = p[r][h].item<double>();
+    if (x < p[lo_i][h].item<double>()) lo_i = r;
+    if (x > p[hi_i][h].item<double>()) hi_i = r;
+    if (std::abs(x - hc) <= 0.15 * extent) band.emplace_back(out.up * p[r][out.axis].item<double>(), lips[i]);
+  }
+  double mean_height = 0;
+  for (const auto& b : band) mean_height += b.first;
+  mean_height /= std::max<double>(1, static_cast<double>(band.size()));
+  std::vector<std::pair<double, int64_t>> upper, lower;
+  for (const auto& b : band) (b.first >= mean_height ? upper : lower).push_back(b);
+  std::sort(upper.begin(), upper.end());                                  // lowest first
+  std::sort(lower.begin(), lower.end(), [](const auto& a, const auto& b) { return a.first > b.first; });  // highest first
+  for (auto* side : {&upper, &lower}) {
+    const size_t keep = std::max<size_t>(1, side->size() / 4);
+    std::vector<int64_t>& dst = side == &upper ? out.upper : out.lower;
+    for (size_t i = 0; i < std::min(keep, side->size()); ++i) dst.push_back((*side)[i].second);
+    std::sort(dst.begin(), dst.end());
+  }
+  out.corner_left = {lips[static_cast<size_t>(hi_i)]};
+  out.corner_right = {lips[static_cast<size_t>(lo_i)]};
+  out.source = "derived from region " + quote(sp.lip_region) + " of rig " + quote(rig.name()) +
+               " (approximate; declare lip_inner_upper, lip_inner_lower, mouth_corner_left, mouth_corner_right "
+               "in the rig's regions file); up " + axis_text;
+  return out;
 }
 
 class ZeroMethod : public Method {
@@ -333,6 +399,8 @@ std::vector<TestSequence> test_sequences(const PreparedCorpus& corpus, Split spl
       t.phones.insert(t.phones.end(), s.phones.begin(), s.phones.end());
       t.durations.insert(t.durations.end(), s.durations.begin(), s.durations.end());
     }
+    t.aligned_phones = t.phones;
+    t.aligned_durations = t.durations;
   }
   return out;
 }
@@ -434,6 +502,7 @@ EvalSpace make_eval_space(std::shared_ptr<const PreparedCorpus> corpus,
     for (size_t i = 0; i < corpus->subjects.size(); ++i)
       sp.templates.push_back(rig->neutral().to(torch::kFloat));
   }
+  sp.lipsync = methods_detail::lipsync_regions(*rig, sp);
   return sp;
 }
 
@@ -474,17 +543,34 @@ GroundTruthWriter::GroundTruthWriter(const std::string& dir, const EvalSpace& sp
   r["upper_face_region"] = space.upper_region;
   r["lips"] = space.regions.lips;
   r["upper_face"] = space.regions.upper_face;
+  r["lip_inner_upper"] = space.lipsync.upper;
+  r["lip_inner_lower"] = space.lipsync.lower;
+  r["mouth_corner_left"] = space.lipsync.corner_left;
+  r["mouth_corner_right"] = space.lipsync.corner_right;
+  r["vertical_axis"] = space.lipsync.axis;
+  r["vertical_up"] = space.lipsync.up;
+  r["lipsync_source"] = space.lipsync.source;
   const torch::Tensor vm = space.vertex_map.contiguous();
   r["vertex_map"] = std::vector<int64_t>(vm.data_ptr<int64_t>(), vm.data_ptr<int64_t>() + vm.numel());
   r["note"] =
       "lips / upper_face index the `vertices` rows of every .npy ([T, vertices*3], x y z per vertex); "
-      "vertex_map[i] is the full-mesh index of row vertex i; templates/<subject>.npy are [vertices, 3]";
+      "vertex_map[i] is the full-mesh index of row vertex i; templates/<subject>.npy are [vertices, 3]; "
+      "lip_inner_* / mouth_corner_* (same indexing) and vertical_axis (0 x, 1 y, 2 z; vertical_up its sign) "
+      "are the lip-sync sets; alignments/<file>.json hold each utterance's phones and frame durations";
   write_file_bytes((fs::path(dir) / "regions.json").string(), r.dump() + "\n");
 }
 
 void GroundTruthWriter::write(const TestSequence& seq, const torch::Tensor& gt) {
-  write_npy((std::filesystem::path(dir_) / (seq.file_stem + ".npy")).string(),
-            gt.to(torch::kFloat).contiguous());
+  namespace fs = std::filesystem;
+  write_npy((fs::path(dir_) / (seq.file_stem + ".npy")).string(), gt.to(torch::kFloat).contiguous());
+  nlohmann::json a;
+  a["id"] = seq.id;
+  a["subject"] = seq.subject_name;
+  a["frames"] = seq.frames;
+  a["phones"] = seq.aligned_phones;
+  a["durations"] = seq.aligned_durations;
+  fs::create_directories(fs::path(dir_) / "alignments");
+  write_file_bytes((fs::path(dir_) / "alignments" / (seq.file_stem + ".json")).string(), a.dump() + "\n");
 }
 
 }  // namespace phonemenet

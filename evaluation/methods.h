@@ -17,6 +17,7 @@
 
 #include "datasets/corpus.h"
 #include "datasets/rig.h"
+#include "evaluation/lipsync.h"
 #include "evaluation/metrics.h"
 
 namespace phonemenet {
@@ -30,6 +31,10 @@ struct TestSequence {
   std::string text;                 ///< the transcript
   std::vector<std::string> phones;  ///< phones the methods are driven by (alignment or TTS)
   std::vector<int64_t> durations;   ///< frames per phone (Σ = predicted length)
+  /// The corpus alignment (kept under --durations tts): the GT's timing, which the lip-sync
+  /// metrics measure every method against.
+  std::vector<std::string> aligned_phones;
+  std::vector<int64_t> aligned_durations;
   std::vector<int64_t> chunks;      ///< PreparedCorpus::samples indices of the utterance, in order
   int64_t frames = 0;               ///< ground-truth frames (Σ of the chunks' frames)
 };
@@ -50,6 +55,10 @@ struct EvalSpace {
   torch::Tensor vertex_map;   ///< [V] int64 full-mesh index of each delta vertex (rig mask or arange)
   int64_t full_vertices = 0;  ///< vertices of the full mesh (rig / template)
   MetricRegions regions;      ///< lips / upper face, indices into the V delta vertices
+  /// Inner lips, mouth corners and vertical axis of the lip-sync metrics (lipsync.h): the rig's
+  /// lip_inner_upper / lip_inner_lower / mouth_corner_left / mouth_corner_right regions when it
+  /// declares all four, otherwise derived from the lip region (see make_eval_space; `source` says which).
+  LipSyncRegions lipsync;
   std::string lip_region = "lips", upper_region = "upper_face";
   std::vector<torch::Tensor> templates;  ///< per subject: full neutral mesh [full_vertices, 3] float32
   std::string units;                     ///< length unit ("cm", "" when unknown)
@@ -70,7 +79,16 @@ struct EvalSpace {
 /// Builds the space: checks that the corpus' rows match the rig (masked or full vertex count;
 /// DataError naming data.rig otherwise), resolves the two regions (DataError naming the rig, the
 /// region and the known names), loads the subject templates (rig neutral for ARKit/BEAT corpora,
-/// the corpus' neutral / templates/<subject> files for mesh corpora).
+/// the corpus' neutral / templates/<subject> files for mesh corpora) and the lip-sync sets:
+///   vertical axis  the coordinate axis nearest to (mean of the upper face − mean of the lips) on
+///                  the first subject's template, pointing up;
+///   declared       the four regions above, when the rig has all four (DataError naming the region
+///                  when one has no animated vertex);
+///   derived        otherwise, from the lip region on the template: its central band (within 15 % of
+///                  its width of the centre, across the axis of its larger horizontal extent), split
+///                  at its mean height; the quarter of the upper half lowest / of the lower half
+///                  highest are the inner lips; the lip vertices of least and greatest horizontal
+///                  coordinate are the corners. An approximation: the report says so.
 EvalSpace make_eval_space(std::shared_ptr<const PreparedCorpus> corpus,
                           std::shared_ptr<const BlendshapeRig> rig, const DataConfig& data,
                           const std::string& lip_region = "lips",
@@ -125,7 +143,8 @@ std::unique_ptr<Method> make_external_method(const std::string& name, const std:
                                              int64_t frame_tolerance, const MetricOptions& metrics = {});
 
 /// The evaluator's ground truth in the external contract (method.yaml kind: deltas, one .npy per
-/// sequence, templates/<subject>.npy [V, 3], regions.json): an external method read back from it
+/// sequence, templates/<subject>.npy [V, 3], regions.json with the lip-sync sets, alignments/<file>.json
+/// with each utterance's phones and frame durations): an external method read back from it
 /// reproduces the ground truth exactly.
 class GroundTruthWriter {
  public:

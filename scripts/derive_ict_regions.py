@@ -132,6 +132,13 @@ k: list(range(a, b + 1)) for k, (a, b) in RANGES.items()}
     regions["back_head"] = head[above_chin].tolist()
     regions["neck"] = head[~above_chin].tolist()
 
+#Lip-sync sets (evaluation/lipsync.h): the inner-lip landmarks and the outer mouth corners.
+    regions["lip_inner_upper"] = sorted(lm_idx[i] for i in (61, 62, 63))
+    regions["lip_inner_lower"] = sorted(lm_idx[i] for i in (65, 66, 67))
+    left, right = (54, 48) if lm[54, 0] > lm[48, 0] else (48, 54)
+    regions["mouth_corner_left"] = [lm_idx[left]]
+    regions["mouth_corner_right"] = [lm_idx[right]]
+
     lips, upper = set(regions["lips"]), set(regions["upper_face"])
     assert not lips & upper, "lips and upper_face overlap"
     header = ("ICT-FaceKit vertex regions (26,719-vertex head), written by scripts/derive_ict_regions.py.\n"
@@ -147,6 +154,8 @@ k: list(range(a, b + 1)) for k, (a, b) in RANGES.items()}
               "  nose: within %.1f cm (x) of the nose landmarks 27-35, from the bridge to the nose base.\n"
               "  lower_face: face-area vertices below the nose base (landmark 33).\n"
               "  back_head / neck: head-and-neck range 9409-11247 above / below the chin (landmark 8).\n"
+              "  lip_inner_upper / lip_inner_lower: inner-lip landmarks 61-63 / 65-67 (lip-sync gap);\n"
+              "        mouth_corner_left / mouth_corner_right: outer corners 54 / 48 (+x = the head's left).\n"
               "  face 0-9408, narrow_face 0-6705, mouth_socket, gums_tongue, teeth, eyeballs: upstream ranges.\n"
               "Sizes: %s"
               % (LIP_PAD_X, LIP_PAD_Y, LIP_MOTION, UPPER_MARGIN, UPPER_DEPTH, EYE_MOTION, NOSE_RADIUS,
