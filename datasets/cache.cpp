@@ -1,7 +1,10 @@
 // Prepared-corpus cache: one file, a JSON header and contiguous little-endian arrays.
 #include "datasets/cache.h"
 
+#include <torch/torch.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -20,6 +23,18 @@ namespace fs = std::filesystem;
 
 constexpr char kMagic[8] = {'P', 'N', 'C', 'A', 'C', 'H', 'E', '\0'};
 constexpr int64_t kSampleFields = 12;
+
+/// Content checksum of a cache: FNV-1a 64 over the index arrays (in header order, without the
+/// padding) and then the motion floats, as 16 hex digits.
+std::string payload_checksum(const std::vector<std::pair<const void*, size_t>>& arrays, const void* motion,
+                             size_t motion_bytes) {
+  uint64_t h = fnv1a_64("phonemenet corpus cache payload");
+  for (const auto& [p, n] : arrays) h = fnv1a_64(p, n, h);
+  h = fnv1a_64(motion, motion_bytes, h);
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
 
 void append_raw(std::string& out, const void* data, size_t n) {
   out.append(static_cast<const char*>(data), n);
@@ -179,9 +194,18 @@ std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fing
       {"string_offsets", str_off.data(), str_off.size() * 8, static_cast<int64_t>(str_off.size())},
       {"string_bytes", str_bytes.data(), str_bytes.size(), static_cast<int64_t>(str_bytes.size())},
   };
+  // The motion of every sample, in order (what follows the arrays in the file).
+  std::vector<torch::Tensor> motion_parts;
+  for (const auto& s : c.samples) motion_parts.push_back(s.motion().to(torch::kFloat).contiguous());
+  const torch::Tensor all_motion =
+      motion_parts.empty() ? torch::empty({0}, torch::kFloat) : torch::cat(motion_parts, 0).contiguous();
+  std::vector<std::pair<const void*, size_t>> spans;
+  for (const auto& a : arrays) spans.emplace_back(a.data, a.bytes);
   json header;
   header["version"] = kCorpusCacheVersion;
   header["fingerprint"] = fingerprint;
+  header["content_checksum"] =
+      cache_detail::payload_checksum(spans, all_motion.data_ptr(), all_motion.nbytes());
   header["format"] = c.format;
   header["motion_kind"] = c.motion_kind;
   header["fps"] = c.fps;
@@ -237,10 +261,7 @@ std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fing
   cache_detail::put<uint64_t>(out, htext.size());
   out += htext;
   for (const auto& a : arrays) cache_detail::append_raw(out, a.data, a.bytes);
-  for (const auto& s : c.samples) {
-    const torch::Tensor m = s.motion().to(torch::kFloat).contiguous();
-    out.append(reinterpret_cast<const char*>(m.data_ptr<float>()), static_cast<size_t>(m.numel()) * 4);
-  }
+  out.append(static_cast<const char*>(all_motion.data_ptr()), all_motion.nbytes());
   return out;
 }
 
@@ -337,6 +358,28 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
     motion = torch::empty({total_frames, std::max<int64_t>(dim, 0)}, torch::kFloat);
     if (mn > 0) std::memcpy(motion.data_ptr<float>(), mp, static_cast<size_t>(mn) * 4);
   }
+  // Content: the checksum of the arrays and the motion, then finite motion. A cache edited or
+  // corrupted after it was written is an error, never "up to date".
+  {
+    const std::string stored = h.value("content_checksum", std::string());
+    const std::string computed = cache_detail::payload_checksum({{sp, static_cast<size_t>(sn) * 8},
+                                                                 {pp, static_cast<size_t>(pn) * 4},
+                                                                 {dp, static_cast<size_t>(dn) * 8},
+                                                                 {wp, static_cast<size_t>(wn) * 8},
+                                                                 {op, static_cast<size_t>(on) * 8},
+                                                                 {bp, static_cast<size_t>(bn)}},
+                                                                motion.data_ptr(), motion.nbytes());
+    if (stored != computed)
+      throw FormatError::at_offset(name, static_cast<int64_t>(base),
+                                   "content checksum mismatch (stored " + quote(stored) + ", computed " +
+                                       quote(computed) +
+                                       "): the cache was modified or corrupted; delete it to rebuild it");
+    const int64_t finite = motion.numel() == 0 ? 0 : torch::isfinite(motion).sum().item<int64_t>();
+    if (finite != motion.numel())
+      throw FormatError::at_offset(name, static_cast<int64_t>(base),
+                                   std::to_string(motion.numel() - finite) +
+                                       " non-finite motion value(s); delete the cache to rebuild it");
+  }
   const int64_t n = sn / cache_detail::kSampleFields;
   c.samples.resize(n);
   c.splits.resize(n);
@@ -401,13 +444,25 @@ void write_corpus_cache(const std::string& path, const PreparedCorpus& corpus,
   if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
   const std::string tmp = path + ".tmp";
   {
+    errno = 0;
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw DataError(tmp + ": cannot write the corpus cache");
+    if (!out) throw DataError(tmp + ": cannot write the corpus cache: " + std::strerror(errno));
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!out) throw DataError(tmp + ": write failed");
+    out.flush();
+    if (!out) {
+      const std::string why = errno != 0 ? std::strerror(errno) : "unknown reason";
+      out.close();
+      fs::remove(tmp, ec);  // no partial cache left behind (ENOSPC)
+      throw DataError(tmp + ": writing the corpus cache (" + std::to_string(bytes.size()) +
+                      " bytes) failed: " + why);
+    }
   }
   fs::rename(tmp, path, ec);
-  if (ec) throw DataError(path + ": cannot move the cache into place: " + ec.message());
+  if (ec) {
+    const std::string why = ec.message();
+    fs::remove(tmp, ec);
+    throw DataError(path + ": cannot move the cache into place: " + why);
+  }
 }
 
 PreparedCorpus read_corpus_cache(const std::string& path, std::string* fingerprint) {
@@ -482,10 +537,14 @@ PrepareResult prepare_corpus(const DataConfig& data, const std::string& cache_pa
   const CorpusIndex index = index_corpus(data);
   const std::string fp = corpus_fingerprint(data, index);
   if (read_corpus_cache_fingerprint(cache_path) == fp) {
-    std::string stored;
-    r.corpus = read_corpus_cache(cache_path, &stored);
-    r.from_cache = true;
-    return r;
+    try {
+      std::string stored;
+      r.corpus = read_corpus_cache(cache_path, &stored);
+      r.from_cache = true;
+      return r;
+    } catch (const FormatError& e) {
+      r.rebuilt_because = e.what();  // a damaged cache is rebuilt from the corpus, and said so
+    }
   }
   r.corpus = build_corpus(data, layout);
   write_corpus_cache(cache_path, r.corpus, fp);

@@ -20,7 +20,7 @@
 namespace phonemenet {
 
 /// Bumped whenever the layout or the meaning of any field changes (old caches are rebuilt).
-constexpr uint32_t kCorpusCacheVersion = 2;
+constexpr uint32_t kCorpusCacheVersion = 3;  // 3: content checksum
 
 /// Hex fingerprint of everything the prepared corpus depends on: the cache version, the relevant
 /// data: keys (root, format, fps, max_frames, splits, tolerance, source/timecode fps, swap, subjects,
@@ -49,6 +49,10 @@ struct PrepareResult {
   PreparedCorpus corpus;
   std::string cache_path;
   bool from_cache = false;  ///< true when a valid cache was loaded instead of rebuilding
+  /// Non-empty when a cache with the right fingerprint failed its content check (checksum,
+  /// non-finite motion, truncation) and was rebuilt from the corpus: the reason, for the caller to
+  /// report.
+  std::string rebuilt_because;
 };
 
 /// Loads the cache at `cache_path` when its fingerprint matches, else build_corpus + write it.

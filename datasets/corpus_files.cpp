@@ -1,6 +1,7 @@
 // Corpus folders on disk: listing, corpus.yaml, vertex files.
 #include "datasets/corpus_files.h"
 
+#include <torch/torch.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -74,6 +75,17 @@ CorpusYaml read_corpus_yaml(const fs::path& root) {
   num("timecode_fps", c.timecode_fps);
   if (n["format"] && n["format"].IsScalar()) c.format = n["format"].Scalar();
   if (n["subject"] && n["subject"].IsScalar()) c.subject = n["subject"].Scalar();
+  if (n["complete"]) {
+    bool complete = true;
+    try {
+      complete = n["complete"].as<bool>();
+    } catch (const YAML::Exception&) {
+      throw FormatError(c.file, n["complete"].Mark().line + 1,
+                        "complete: expected true or false, got " + quote(n["complete"].Scalar()));
+    }
+    c.incomplete = !complete;
+    c.complete_line = n["complete"].Mark().line + 1;
+  }
   return c;
 }
 
@@ -90,30 +102,106 @@ torch::Tensor read_vertices(const std::string& path) {
   return read_mesh(path).vertices.to(torch::kFloat);
 }
 
-torch::Tensor read_vertex_frames(const std::string& path) {
+/// The number at the end of a frame file's stem (-1 when it has none).
+long long frame_number(const fs::path& f) {
+  const std::string s = f.stem().string();
+  const size_t e = s.find_last_of("0123456789");
+  if (e == std::string::npos || e + 1 != s.size()) return -1;
+  size_t b = s.find_last_not_of("0123456789", e);
+  b = b == std::string::npos ? 0 : b + 1;
+  if (e - b > 15) return -1;
+  return std::stoll(s.substr(b, e - b + 1));
+}
+
+/// Fills the frames flagged bad [F] by linear interpolation between the nearest good ones.
+void fill_bad_frames(torch::Tensor& frames, const std::vector<bool>& bad, const std::string& path,
+                     int64_t& longest) {
+  const auto F = static_cast<int64_t>(bad.size());
+  int64_t prev = -1;
+  longest = 0;
+  for (int64_t t = 0; t <= F; ++t) {
+    if (t < F && bad[static_cast<size_t>(t)]) continue;
+    const int64_t gap = t - prev - 1;  // bad frames strictly between prev and t
+    if (gap > 0) {
+      longest = std::max(longest, gap);
+      if (prev < 0 && t >= F) throw DataError(path + ": no frame of the sequence holds finite vertices");
+      for (int64_t u = prev + 1; u < t; ++u) {
+        if (prev < 0)
+          frames[u].copy_(frames[t]);
+        else if (t >= F)
+          frames[u].copy_(frames[prev]);
+        else
+          frames[u].copy_(torch::lerp(frames[prev], frames[t],
+                                      static_cast<double>(u - prev) / static_cast<double>(t - prev)));
+      }
+    }
+    prev = t;
+  }
+}
+
+VertexFrames read_vertex_frames(const std::string& path) {
+  VertexFrames out;
+  torch::Tensor t;
+  std::vector<bool> bad;
   if (fs::is_directory(path)) {
     std::vector<fs::path> files;
     for (const auto& f : list_dir(path, false))
       if (is_mesh_file(f)) files.push_back(f);
     std::sort(files.begin(), files.end(), frame_less);
     if (files.empty()) throw DataError(path + ": no .obj/.ply frames in the folder");
+    // Numbered frames: a missing number is a dropped frame, kept as a slot to fill.
+    std::vector<long long> numbers;
+    bool numbered = true;
+    for (const auto& f : files) {
+      numbers.push_back(frame_number(f));
+      numbered = numbered && numbers.back() >= 0;
+    }
     std::vector<torch::Tensor> frames;
     frames.reserve(files.size());
-    for (const auto& f : files) {
-      torch::Tensor v = read_mesh(f.string()).vertices.to(torch::kFloat);
-      if (!frames.empty() && v.size(0) != frames[0].size(0))
-        throw DataError(f.string() + ": frame has " + std::to_string(v.size(0)) +
+    for (size_t i = 0; i < files.size(); ++i) {
+      if (numbered && i > 0) {
+        if (numbers[i] == numbers[i - 1])
+          throw DataError(files[i].string() + ": frame number " + std::to_string(numbers[i]) + " repeats " +
+                          files[i - 1].filename().string());
+        if (numbers[i] - numbers[i - 1] > 100000)
+          throw DataError(files[i].string() + ": frame number " + std::to_string(numbers[i]) + " follows " +
+                          std::to_string(numbers[i - 1]) + " (more than 100000 frames missing)");
+        for (long long m = numbers[i - 1] + 1; m < numbers[i]; ++m) {
+          out.missing.push_back(m);
+          frames.push_back(torch::Tensor());
+          bad.push_back(true);
+        }
+      }
+      torch::Tensor v = read_mesh(files[i].string()).vertices.to(torch::kFloat);
+      if (!frames.empty() && frames[0].defined() && v.size(0) != frames[0].size(0))
+        throw DataError(files[i].string() + ": frame has " + std::to_string(v.size(0)) +
                         " vertices, the first frame " + std::to_string(frames[0].size(0)));
       frames.push_back(v);
+      bad.push_back(false);
     }
-    return torch::stack(frames);
+    for (auto& f : frames)
+      if (!f.defined()) f = torch::zeros_like(frames[0]);
+    t = torch::stack(frames);
+  } else {
+    t = read_npy(path).to(torch::kFloat);
+    if (t.dim() == 2 && t.size(1) % 3 == 0) t = t.view({t.size(0), -1, 3});
+    if (t.dim() != 3 || t.size(2) != 3)
+      throw DataError(path + ": expected vertices of shape [F, V, 3] or [F, V*3], got " +
+                      quote(c10::str(t.sizes())));
+    t = t.contiguous();
+    bad.assign(static_cast<size_t>(t.size(0)), false);
   }
-  torch::Tensor t = read_npy(path).to(torch::kFloat);
-  if (t.dim() == 2 && t.size(1) % 3 == 0) t = t.view({t.size(0), -1, 3});
-  if (t.dim() != 3 || t.size(2) != 3)
-    throw DataError(path + ": expected vertices of shape [F, V, 3] or [F, V*3], got " +
-                    quote(c10::str(t.sizes())));
-  return t.contiguous();
+  // Tracking loss: frames with a non-finite coordinate.
+  const torch::Tensor finite = torch::isfinite(t).flatten(1).all(1).contiguous();
+  const bool* fp = finite.data_ptr<bool>();
+  for (int64_t i = 0; i < t.size(0); ++i)
+    if (!fp[i] && !bad[static_cast<size_t>(i)]) {
+      bad[static_cast<size_t>(i)] = true;
+      out.nonfinite.push_back(i);
+    }
+  if (!out.missing.empty() || !out.nonfinite.empty()) fill_bad_frames(t, bad, path, out.longest_gap);
+  out.frames = t;
+  return out;
 }
 
 const std::vector<std::string>& motion_exts(const std::string& format) {

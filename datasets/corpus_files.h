@@ -22,14 +22,26 @@ bool frame_less(const std::filesystem::path& a, const std::filesystem::path& b);
 struct CorpusYaml {
   double fps = 0, timecode_fps = 0;
   std::string format, subject;
-  std::string file;  ///< "" when there is none
+  std::string file;         ///< "" when there is none
+  bool incomplete = false;  ///< `complete: false`: the writer (data synth) did not finish
+  int complete_line = 0;    ///< its line
 };
 CorpusYaml read_corpus_yaml(const std::filesystem::path& root);
 
 /// Vertices [V, 3] of a template / neutral file (.obj/.ply/.off or .npy [V, 3] / [V*3]).
 torch::Tensor read_vertices(const std::string& path);
-/// Frames [F, V, 3] from an .npy ([F, V, 3] or [F, V*3]) or a folder of mesh files.
-torch::Tensor read_vertex_frames(const std::string& path);
+/// Frames [F, V, 3] of a mesh sequence, and the frames that had to be filled in.
+struct VertexFrames {
+  torch::Tensor frames;
+  std::vector<int64_t> missing;    ///< frame numbers absent from a numbered folder (dropped frames)
+  std::vector<int64_t> nonfinite;  ///< frames holding a NaN/Inf coordinate (tracking loss)
+  int64_t longest_gap = 0;         ///< the longest run of filled frames
+};
+/// Frames from an .npy ([F, V, 3] or [F, V*3]) or a folder of mesh files numbered by the digits at
+/// the end of their stems (frame_00000.ply ...). Missing numbers in the folder and frames with a
+/// non-finite coordinate are filled by linear interpolation between the nearest good frames (held at
+/// the ends) and listed; DataError naming the file when no frame is good or numbers repeat.
+VertexFrames read_vertex_frames(const std::string& path);
 /// Motion file extensions of a take format (".csv" for arkit, ".json" for beat).
 const std::vector<std::string>& motion_exts(const std::string& format);
 

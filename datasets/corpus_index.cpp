@@ -183,6 +183,11 @@ CorpusIndex index_corpus(const DataConfig& data) {
     throw DataError("data.root " + quote(data.root) + " is not a directory");
   const corpus_detail::CorpusYaml yaml = corpus_detail::read_corpus_yaml(data.root);
   if (!yaml.file.empty()) idx.source_files.push_back(yaml.file);
+  if (yaml.incomplete)
+    throw DataError(
+        yaml.file + ":" + std::to_string(yaml.complete_line) +
+        ": complete: false: the corpus was not finished (a `data synth` stopped before the end?); "
+        "write it again (data synth --force) or set complete: true if the files are all there");
   static const std::set<std::string> known{"arkit", "beat", "meshes", "vocaset"};
   if (known.count(yaml.format) && yaml.format != data.format)
     throw DataError(yaml.file + ": corpus format " + quote(yaml.format) + " but data.format is " +

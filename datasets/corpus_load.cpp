@@ -154,7 +154,33 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
                       (std::filesystem::path(index.root) / "corpus.yaml").string());
     const std::string tpl_file = index.format == "meshes" ? index.neutral : index.templates.at(files.subject);
     const torch::Tensor tpl = corpus_detail::read_vertices(tpl_file);
-    const torch::Tensor frames = corpus_detail::read_vertex_frames(files.motion);
+    const corpus_detail::VertexFrames vf = corpus_detail::read_vertex_frames(files.motion);
+    const torch::Tensor& frames = vf.frames;
+    if (!vf.missing.empty() || !vf.nonfinite.empty()) {
+      auto list = [](const std::vector<int64_t>& v) {
+        std::string t;
+        for (size_t i = 0; i < v.size() && i < 8; ++i) t += (i ? ", " : "") + std::to_string(v[i]);
+        return t + (v.size() > 8 ? ", ..." : "");
+      };
+      const std::string what =
+          (vf.missing.empty()
+               ? ""
+               : std::to_string(vf.missing.size()) + " missing frame(s) (" + list(vf.missing) + ")") +
+          (vf.missing.empty() || vf.nonfinite.empty() ? "" : " and ") +
+          (vf.nonfinite.empty() ? ""
+                                : std::to_string(vf.nonfinite.size()) + " frame(s) with NaN/Inf vertices (" +
+                                      list(vf.nonfinite) + ")");
+      if (data.strict) throw DataError(files.motion + ": " + what + " (data.strict: true refuses repairs)");
+      if (vf.longest_gap > data.max_gap_frames)
+        throw DataError(files.motion + ": " + what + ": a run of " + std::to_string(vf.longest_gap) +
+                        " bad frames is longer than data.max_gap_frames = " +
+                        std::to_string(data.max_gap_frames) + ", too long to interpolate");
+      out.repairs["utterance"] = files.id;
+      out.repairs["file"] = files.motion;
+      out.repairs["dropped_frames"] = static_cast<int64_t>(vf.missing.size());
+      out.repairs["nonfinite_frames"] = static_cast<int64_t>(vf.nonfinite.size());
+      out.repairs["interpolated_frames"] = static_cast<int64_t>(vf.missing.size() + vf.nonfinite.size());
+    }
     const int64_t V = tpl.size(0);
     if (frames.size(1) != V)
       throw DataError(files.motion + ": " + std::to_string(frames.size(1)) +

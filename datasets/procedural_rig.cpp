@@ -39,13 +39,13 @@ enum Part { kSkin = 0, kEyeLeft = 1, kEyeRight = 2, kTongue = 3, kCavity = 4 };
 struct Vert {
   double x = 0, y = 0, z = 0;
   int part = kSkin;
-  double phi = 0;      // skin azimuth (0 = front)
-  bool lower = false;  // lower-lip copy of a slit vertex
-  bool slit = false;   // on the mouth slit (the upper-lip vertex or its lower-lip copy)
+  double phi = 0;         // skin azimuth (0 = front)
+  bool lower = false;     // lower-lip copy of a slit vertex
+  bool slit = false;      // on the mouth slit (the upper-lip vertex or its lower-lip copy)
   bool lip_line = false;  // on the lip-line ring, in front
-  double carve = 0;    // skin pushed back inside a lid opening (blink restores it)
-  double window = 0;   // 0..1 inside an eye opening
-  double ring_t = 0;   // profile parameter
+  double carve = 0;       // skin pushed back inside a lid opening (blink restores it)
+  double window = 0;      // 0..1 inside an eye opening
+  double ring_t = 0;      // profile parameter
 };
 
 double sstep(double e0, double e1, double x) {

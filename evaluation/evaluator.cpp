@@ -15,6 +15,7 @@
 #include "datasets/cache.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/process.h"
 #include "phonemenet/core/rng.h"
 
 namespace phonemenet {
@@ -96,8 +97,8 @@ struct LipCurves {
   std::vector<double> gap_gt, width_gt;
   double neutral_gap = 0, neutral_width = 0;
   std::vector<FrameSpan> bilabials, rounded, open;
-  SequenceLipSync score(const std::string& id, const std::vector<double>& gap, const std::vector<double>& width,
-                        const LipSyncOptions& o) const {
+  SequenceLipSync score(const std::string& id, const std::vector<double>& gap,
+                        const std::vector<double>& width, const LipSyncOptions& o) const {
     return sequence_lipsync(id, gap_gt, gap, width_gt, width, neutral_gap, neutral_width, bilabials, rounded,
                             open, o);
   }
@@ -180,11 +181,14 @@ std::string lipsync_markdown(const EvaluationResult& r) {
   const LipSyncOptions& o = r.lipsync_options;
   m << "Inner-lip gap and mouth width on sample 0 (definitions: evaluation/README.md), vertex sets "
     << r.lipsync_source << ". Closure: share of the " << r.gt_lipsync.bilabials
-    << " P/B/M spans of the alignment (± " << o.pad << " frame) whose minimum gap is at most τ = "
-    << format_value(r.gt_lipsync.tau * L) << " " << u.length_name << " (neutral gap "
-    << format_value(r.neutral_gap * L) << " + " << o.closure_fraction << " × (median GT open-vowel gap "
-    << format_value(r.median_open_gap * L) << " − neutral gap)). Gap err: mean |min gap − GT's| over those "
-    << "spans. r: Pearson correlation of the opening curves, mean over utterances. Lag: the shift (± "
+    << " P/B/M spans of the alignment (± " << o.pad
+    << " frame) whose minimum gap is at most τ = " << format_value(r.gt_lipsync.tau * L) << " "
+    << u.length_name << " (GT's median closure " << format_value(r.closed_gap * L) << " + "
+    << o.closure_fraction << " × (median GT open-vowel gap " << format_value(r.median_open_gap * L)
+    << " − that); the neutral face's gap is " << format_value(r.neutral_gap * L)
+    << ", so it counts as closed: read Closure with Gap err and r). "
+    << "Gap err: mean |min gap − GT's| over those spans. r: Pearson correlation of the opening curves, mean "
+       "over utterances. Lag: the shift (± "
     << o.max_lag << " frames) that best aligns the opening curve with GT's; positive = late; median and "
     << "25th–75th percentile over utterances. Width: mouth-corner distance over the "
     << r.gt_lipsync.rounding_frames
@@ -194,8 +198,8 @@ std::string lipsync_markdown(const EvaluationResult& r) {
     << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) |\n"
     << "|---|---:|---:|---:|---:|---:|---:|---:|\n";
   auto row = [&](const std::string& name, const LipSyncMetrics& x) {
-    m << "| " << name << " | " << format_value(x.closure_rate * 100) << " | " << format_value(x.gap_mae * L) << " | "
-      << format_value(x.correlation) << " | " << format_value(x.lag_median_ms) << " | "
+    m << "| " << name << " | " << format_value(x.closure_rate * 100) << " | " << format_value(x.gap_mae * L)
+      << " | " << format_value(x.correlation) << " | " << format_value(x.lag_median_ms) << " | "
       << (std::isnan(x.lag_p25_ms) ? std::string("N/A")
                                    : format_value(x.lag_p25_ms) + " – " + format_value(x.lag_p75_ms))
       << " | " << format_value(x.width_ratio) << " | " << format_value(x.narrowing * 100) << " |\n";
@@ -308,7 +312,8 @@ std::string results_table_csv(const EvaluationResult& r) {
   std::ostringstream c;
   c << "method,MVE_" << L << ",LVE_" << LL << ",FDD_" << S << ",Div_" << L << ",MEE_" << LL << ",CE_" << LL
     << ",FDD_abs_" << S << ",DivAll_" << L << ",samples,sequences,frames"
-    << ",closure_rate,gap_err_" << L << ",opening_r,lag_median_ms,lag_p25_ms,lag_p75_ms,width_ratio,narrowing\n";
+    << ",closure_rate,gap_err_" << L
+    << ",opening_r,lag_median_ms,lag_p25_ms,lag_p75_ms,width_ratio,narrowing\n";
   auto v = [](double x, double s) {
     if (std::isnan(x)) return std::string();
     char buf[64];
@@ -399,6 +404,7 @@ nlohmann::json results_json(const EvaluationResult& r) {
   ls["tau"] = json_number(r.gt_lipsync.tau);
   ls["neutral_gap"] = json_number(r.neutral_gap);
   ls["median_open_vowel_gap"] = json_number(r.median_open_gap);
+  ls["median_closed_gap"] = json_number(r.closed_gap);
   ls["closure_fraction"] = r.lipsync_options.closure_fraction;
   ls["pad_frames"] = r.lipsync_options.pad;
   ls["max_lag_frames"] = r.lipsync_options.max_lag;
@@ -413,15 +419,22 @@ nlohmann::json results_json(const EvaluationResult& r) {
   return j;
 }
 
-EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions& options) {
-  namespace fs = std::filesystem;
-  using evaluator_detail::LipCurves;
-  const auto t0 = std::chrono::steady_clock::now();
+namespace evaluator_detail {
+
+/// What evaluate() works on: the prepared corpus, its vertex space and the test utterances.
+struct Setup {
+  std::shared_ptr<const PreparedCorpus> corpus;
+  EvalSpace space;
+  std::vector<TestSequence> seqs;
+  int64_t tolerance = 0;      ///< external predictions' frames short of GT
+  std::string cache_warning;  ///< the cache failed its content check and was rebuilt
+};
+
+Setup load_setup(const ExperimentConfig& config, const EvaluateOptions& options) {
   if (options.out.empty()) throw ConfigError("evaluate: --out is required");
   if (options.samples < 1)
     throw ConfigError("evaluate: --samples must be >= 1, got " + std::to_string(options.samples));
   check_diversity_samples(options.samples, options.metrics, "--samples");
-
   auto rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(config.data.rig));
   VertexLayout layout;
   if (config.data.format == "meshes") {
@@ -430,62 +443,112 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   }
   const PrepareResult prepared =
       prepare_corpus(config.data, corpus_cache_path(config.data, config.run.dir), layout);
-  auto corpus = std::make_shared<const PreparedCorpus>(prepared.corpus);
-  const EvalSpace space = make_eval_space(corpus, rig, config.data, options.lip_region, options.upper_region);
-  std::vector<TestSequence> seqs = test_sequences(*corpus, Split::kTest);
-  if (seqs.empty()) throw DataError("evaluate: the test split of " + quote(config.data.root) + " is empty");
-  if (options.durations_tts) use_tts_durations(seqs, corpus->fps);
-  const int64_t tolerance =
-      options.frame_tolerance >= 0 ? options.frame_tolerance : config.data.frame_tolerance;
+  Setup s;
+  if (!prepared.rebuilt_because.empty())
+    s.cache_warning = "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
+  s.corpus = std::make_shared<const PreparedCorpus>(prepared.corpus);
+  s.space = make_eval_space(s.corpus, rig, config.data, options.lip_region, options.upper_region);
+  s.seqs = test_sequences(*s.corpus, Split::kTest);
+  if (s.seqs.empty()) throw DataError("evaluate: the test split of " + quote(config.data.root) + " is empty");
+  if (options.durations_tts) use_tts_durations(s.seqs, s.corpus->fps);
+  s.tolerance = options.frame_tolerance >= 0 ? options.frame_tolerance : config.data.frame_tolerance;
+  return s;
+}
 
-  // Methods: baselines, runs, external folders (external ones validate their file lists now).
+/// The table's rows: baselines, runs, external folders (external ones validate their file lists
+/// now). ConfigError for duplicate names or K that does not split into the Diversity's halves.
+std::vector<std::unique_ptr<Method>> build_methods(const Setup& s, const EvaluateOptions& options) {
   std::vector<std::unique_ptr<Method>> methods;
   if (options.baselines) {
-    methods.push_back(make_zero_method(space));
-    methods.push_back(make_phoneme_mean_method(space));
+    methods.push_back(make_zero_method(s.space));
+    methods.push_back(make_phoneme_mean_method(s.space));
   }
   for (const auto& run : options.runs) {
     if (!options.run_factory)
       throw ConfigError("--run " + quote(run) + ": loading trained runs is not available in this build");
-    for (auto& m : options.run_factory(run, space)) methods.push_back(std::move(m));
+    for (auto& m : options.run_factory(run, s.space)) methods.push_back(std::move(m));
   }
   for (const auto& [name, dir] : options.methods)
-    methods.push_back(make_external_method(name, dir, space, seqs, tolerance, options.metrics));
+    methods.push_back(make_external_method(name, dir, s.space, s.seqs, s.tolerance, options.metrics));
   std::set<std::string> names;
   for (const auto& m : methods) {
     if (!names.insert(m->name()).second)
-      throw ConfigError("evaluate: two methods are named " + quote(m->name()) +
-                        " (use --method OTHER_NAME=DIR)");
+      throw ConfigError("evaluate: two methods are named " + quote(m->name()) + " (use --method OTHER_NAME=DIR)");
     const std::string what = m->source().empty() ? m->name() : m->name() + " (" + m->source() + ")";
     check_diversity_samples(m->samples(options.samples), options.metrics, what);
   }
+  return methods;
+}
 
-  std::unique_ptr<GroundTruthWriter> gt_writer;
-  if (!options.export_gt.empty()) gt_writer = std::make_unique<GroundTruthWriter>(options.export_gt, space);
-
-  EvaluationResult result;
-  result.units = space.units;
-  result.mm_per_unit = space.mm_per_unit;
-  std::vector<MetricAccumulator> acc(methods.size(), MetricAccumulator(options.metrics.averaging));
-  result.methods.resize(methods.size());
-  for (size_t i = 0; i < methods.size(); ++i) {
-    result.methods[i].name = methods[i]->name();
-    result.methods[i].source = methods[i]->source();
-    result.methods[i].deterministic = methods[i]->deterministic();
+/// The method's K samples [K, T, D] for the sequence, seeded per (method, utterance), checked for
+/// shape and for finite values (a metric of NaN is not a number: DataError naming both).
+torch::Tensor checked_prediction(Method& m, const TestSequence& seq, int64_t k, const EvalSpace& space,
+                                 uint64_t seed) {
+  seed_prediction(seed, m.name(), seq.id, 0);
+  torch::Tensor pred = m.predict(seq, k);
+  if (pred.dim() == 2) pred = pred.unsqueeze(0);
+  TORCH_CHECK(pred.dim() == 3 && pred.size(0) == k && pred.size(2) == space.dim(), "method ", m.name(),
+              " returned ", pred.sizes(), " for ", seq.id, ", expected [", k, ", T, ", space.dim(), "]");
+  if (!torch::isfinite(pred).all().item<bool>()) {
+    const int64_t bad = pred.numel() - torch::isfinite(pred).sum().item<int64_t>();
+    throw DataError("evaluate: method " + quote(m.name()) + (m.source().empty() ? "" : " (" + m.source() + ")") +
+                    " predicted " + std::to_string(bad) + " non-finite value(s) of " + std::to_string(pred.numel()) +
+                    " for utterance " + quote(seq.id) + " (NaN or infinite weights or inputs?)");
   }
-  nlohmann::json plot_seqs = nlohmann::json::array();
-  LipSyncOptions lipsync_options = options.lipsync;
-  lipsync_options.fps = corpus->fps;
-  const bool lipsync = space.lipsync.complete();
-  result.lipsync_options = lipsync_options;
-  result.lipsync_source = space.lipsync.source;
-  if (!lipsync)
-    result.lipsync_warning = "lip-sync metrics skipped: no inner-lip / mouth-corner vertices could be found on rig " +
-                             quote(space.rig->name()) + " (" + space.lipsync.source +
-                             "); declare lip_inner_upper, lip_inner_lower, mouth_corner_left and "
-                             "mouth_corner_right in its regions file";
-  for (size_t s = 0; s < seqs.size(); ++s) {
-    const TestSequence& seq = seqs[s];
+  return pred;
+}
+
+/// The GT side of the lip-sync metrics for one utterance: its curves (unmeasured frames NaN), the
+/// template's, and the alignment's spans.
+LipCurves gt_lip_curves(const EvalSpace& space, const TestSequence& seq, const torch::Tensor& gt,
+                        const torch::Tensor& measured) {
+  LipCurves lc;
+  lc.tpl = space.delta_template(seq.subject);
+  lc.gap_gt = lip_gap_curve(gt, lc.tpl, space.lipsync);
+  lc.width_gt = mouth_width_curve(gt, lc.tpl, space.lipsync);
+  mask_unmeasured(lc.gap_gt, measured);
+  mask_unmeasured(lc.width_gt, measured);
+  const torch::Tensor still = torch::zeros({1, space.dim()}, torch::kFloat);
+  lc.neutral_gap = lip_gap_curve(still, lc.tpl, space.lipsync)[0];
+  lc.neutral_width = mouth_width_curve(still, lc.tpl, space.lipsync)[0];
+  lc.bilabials = phone_spans(seq.aligned_phones, seq.aligned_durations, is_bilabial);
+  lc.rounded = phone_spans(seq.aligned_phones, seq.aligned_durations, is_rounded);
+  lc.open = phone_spans(seq.aligned_phones, seq.aligned_durations, is_open_vowel);
+  return lc;
+}
+
+/// The scoring loop: one utterance at a time, every method, only the per-sequence numbers kept.
+class Scorer {
+ public:
+  Scorer(const Setup& setup, const EvaluateOptions& options, std::vector<std::unique_ptr<Method>>& methods,
+         EvaluationResult& result)
+      : setup_(setup),
+        options_(options),
+        methods_(methods),
+        result_(result),
+        acc_(methods.size(), MetricAccumulator(options.metrics.averaging)),
+        lipsync_(setup.space.lipsync.complete()) {
+    result_.methods.resize(methods.size());
+    for (size_t i = 0; i < methods.size(); ++i) {
+      result_.methods[i].name = methods[i]->name();
+      result_.methods[i].source = methods[i]->source();
+      result_.methods[i].deterministic = methods[i]->deterministic();
+    }
+    lip_options_ = options.lipsync;
+    lip_options_.fps = setup.corpus->fps;
+    result_.lipsync_options = lip_options_;
+    result_.lipsync_source = setup.space.lipsync.source;
+    if (!lipsync_)
+      result_.lipsync_warning =
+          "lip-sync metrics skipped: no inner-lip / mouth-corner vertices could be found on rig " +
+          quote(setup.space.rig->name()) + " (" + setup.space.lipsync.source +
+          "); declare lip_inner_upper, lip_inner_lower, mouth_corner_left and mouth_corner_right in its "
+          "regions file";
+  }
+
+  /// Scores every method on one utterance (`plotted`: keep its curves for the plots).
+  void utterance(const TestSequence& seq, bool plotted, GroundTruthWriter* gt_writer) {
+    const EvalSpace& space = setup_.space;
     const torch::Tensor gt = space.ground_truth(seq);
     if (gt_writer) gt_writer->write(seq, gt);
     // Unmeasured ground-truth frames (masked tracking gaps) are left out of the metrics: the
@@ -494,173 +557,161 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     torch::Tensor keep;
     if (measured.defined() && !measured.all().item<bool>()) {
       keep = measured.nonzero().squeeze(1);
-      result.masked_frames += measured.numel() - keep.numel();
+      result_.masked_frames += measured.numel() - keep.numel();
     }
-    const bool plotted = static_cast<int64_t>(s) < options.plot_sequences;
-    nlohmann::json pj;
-    // Lip sync: the GT's curves (unmeasured frames NaN) and the alignment's spans.
     LipCurves lc;
-    if (lipsync) {
-      lc.tpl = space.delta_template(seq.subject);
-      lc.gap_gt = lip_gap_curve(gt, lc.tpl, space.lipsync);
-      lc.width_gt = mouth_width_curve(gt, lc.tpl, space.lipsync);
-      evaluator_detail::mask_unmeasured(lc.gap_gt, measured);
-      evaluator_detail::mask_unmeasured(lc.width_gt, measured);
-      const torch::Tensor still = torch::zeros({1, space.dim()}, torch::kFloat);
-      lc.neutral_gap = lip_gap_curve(still, lc.tpl, space.lipsync)[0];
-      lc.neutral_width = mouth_width_curve(still, lc.tpl, space.lipsync)[0];
-      lc.bilabials = phone_spans(seq.aligned_phones, seq.aligned_durations, is_bilabial);
-      lc.rounded = phone_spans(seq.aligned_phones, seq.aligned_durations, is_rounded);
-      lc.open = phone_spans(seq.aligned_phones, seq.aligned_durations, is_open_vowel);
-      result.gt_lipsync_sequences.push_back(lc.score(seq.id, lc.gap_gt, lc.width_gt, lipsync_options));
+    if (lipsync_) {
+      lc = gt_lip_curves(space, seq, gt, measured);
+      result_.gt_lipsync_sequences.push_back(lc.score(seq.id, lc.gap_gt, lc.width_gt, lip_options_));
     }
+    nlohmann::json pj;
     if (plotted) {
       pj["id"] = seq.id;
       pj["text"] = seq.text;
-      if (lipsync) {
+      if (lipsync_) {
         pj["lip_opening"]["GT"] = lc.gap_gt;
         nlohmann::json spans = nlohmann::json::array();
         for (const FrameSpan& b : lc.bilabials) spans.push_back({b.begin, b.end, b.phone});
         pj["bilabials"] = spans;
       }
     }
-    for (size_t i = 0; i < methods.size(); ++i) {
-      const int64_t k = methods[i]->samples(options.samples);
-      evaluator_detail::seed_prediction(options.metrics.seed, methods[i]->name(), seq.id, 0);
-      torch::Tensor pred = methods[i]->predict(seq, k);
-      if (pred.dim() == 2) pred = pred.unsqueeze(0);
-      TORCH_CHECK(pred.dim() == 3 && pred.size(0) == k && pred.size(2) == space.dim(), "method ",
-                  methods[i]->name(), " returned ", pred.sizes(), " for ", seq.id, ", expected [", k, ", T, ",
-                  space.dim(), "]");
-      // A metric of a non-finite prediction is not a number: one error naming the method and utterance.
-      if (!torch::isfinite(pred).all().item<bool>()) {
-        const int64_t bad = pred.numel() - torch::isfinite(pred).sum().item<int64_t>();
-        throw DataError("evaluate: method " + quote(methods[i]->name()) +
-                        (methods[i]->source().empty() ? "" : " (" + methods[i]->source() + ")") +
-                        " predicted " + std::to_string(bad) + " non-finite value(s) of " +
-                        std::to_string(pred.numel()) + " for utterance " + quote(seq.id) +
-                        " (NaN or infinite weights or inputs?)");
-      }
-      SequenceMetrics sm;
-      if (keep.defined()) {
-        // Frames past the prediction's end are not kept (sequence_metrics truncates to the shorter).
-        const torch::Tensor k_in = keep.masked_select(keep < pred.size(1));
-        sm = sequence_metrics(seq.id, gt.index_select(0, k_in), pred.index_select(1, k_in), space.regions,
-                              options.metrics);
-      } else {
-        sm = sequence_metrics(seq.id, gt, pred, space.regions, options.metrics);
-      }
-      acc[i].add(sm);
-      std::vector<double> gap;
-      if (lipsync) {
-        gap = lip_gap_curve(pred[0], lc.tpl, space.lipsync);
-        result.methods[i].lipsync_sequences.push_back(
-            lc.score(seq.id, gap, mouth_width_curve(pred[0], lc.tpl, space.lipsync), lipsync_options));
-      }
-      if (plotted) {
-        const double scale = options.metrics.lip_error == LipError::kMaxSquared
-                                 ? (space.mm_per_unit > 0 ? space.mm_per_unit * space.mm_per_unit : 1.0)
-                                 : (space.mm_per_unit > 0 ? space.mm_per_unit : 1.0);
-        std::vector<double> lve = sm.lve_per_frame;
-        for (double& x : lve) x *= scale;
-        pj["lve"][methods[i]->name()] = lve;
-        if (lipsync) pj["lip_opening"][methods[i]->name()] = gap;
-      } else {
-        sm.lve_per_frame.clear();
-        sm.lve_per_frame.shrink_to_fit();
-      }
-      result.methods[i].sequences.push_back(std::move(sm));
-      const std::vector<std::string> conds =
-          options.diversity_styles ? methods[i]->conditions() : std::vector<std::string>{};
-      if (conds.size() >= 2) {
-        std::vector<torch::Tensor> per;
-        int64_t T = -1;
-        for (size_t ci = 0; ci < conds.size(); ++ci) {
-          evaluator_detail::seed_prediction(options.metrics.seed, methods[i]->name(), seq.id, 1 + ci);
-          per.push_back(methods[i]->predict_condition(seq, conds[ci]));
-          T = T < 0 ? per.back().size(0) : std::min(T, per.back().size(0));
-        }
-        for (auto& x : per) x = x.narrow(0, 0, T);
-        result.methods[i].div_styles.push_back(condition_diversity(torch::stack(per), space.vertices));
+    for (size_t i = 0; i < methods_.size(); ++i) method_on(i, seq, gt, keep, lc, plotted ? &pj : nullptr);
+    if (plotted) plots_.push_back(pj);
+    result_.frames += seq.frames;
+  }
+
+  /// Test-set values: the reductions, DivStyles and the lip-sync threshold.
+  void finish() {
+    result_.sequences = static_cast<int64_t>(setup_.seqs.size());
+    for (size_t i = 0; i < methods_.size(); ++i) {
+      result_.methods[i].metrics = acc_[i].result();
+      const auto& ds = result_.methods[i].div_styles;
+      if (!ds.empty()) {
+        double sum = 0;
+        for (double x : ds) sum += x;
+        result_.methods[i].DivStyles = sum / static_cast<double>(ds.size());
       }
     }
-    if (plotted) plot_seqs.push_back(pj);
-    result.frames += seq.frames;
+    if (lipsync_) finish_lipsync();
   }
-  result.sequences = static_cast<int64_t>(seqs.size());
-  for (size_t i = 0; i < methods.size(); ++i) {
-    result.methods[i].metrics = acc[i].result();
-    const auto& ds = result.methods[i].div_styles;
-    if (!ds.empty()) {
-      double sum = 0;
-      for (double x : ds) sum += x;
-      result.methods[i].DivStyles = sum / static_cast<double>(ds.size());
+
+  const nlohmann::json& plots() const { return plots_; }
+  bool lipsync() const { return lipsync_; }
+
+ private:
+  void method_on(size_t i, const TestSequence& seq, const torch::Tensor& gt, const torch::Tensor& keep,
+                 const LipCurves& lc, nlohmann::json* pj) {
+    const EvalSpace& space = setup_.space;
+    Method& m = *methods_[i];
+    const torch::Tensor pred = checked_prediction(m, seq, m.samples(options_.samples), space, options_.metrics.seed);
+    SequenceMetrics sm;
+    if (keep.defined()) {
+      // Frames past the prediction's end are not kept (sequence_metrics truncates to the shorter).
+      const torch::Tensor k_in = keep.masked_select(keep < pred.size(1));
+      sm = sequence_metrics(seq.id, gt.index_select(0, k_in), pred.index_select(1, k_in), space.regions,
+                            options_.metrics);
+    } else {
+      sm = sequence_metrics(seq.id, gt, pred, space.regions, options_.metrics);
+    }
+    acc_[i].add(sm);
+    std::vector<double> gap;
+    if (lipsync_) {
+      gap = lip_gap_curve(pred[0], lc.tpl, space.lipsync);
+      result_.methods[i].lipsync_sequences.push_back(
+          lc.score(seq.id, gap, mouth_width_curve(pred[0], lc.tpl, space.lipsync), lip_options_));
+    }
+    if (pj != nullptr) {
+      const double mm = space.mm_per_unit > 0 ? space.mm_per_unit : 1.0;
+      const double scale = options_.metrics.lip_error == LipError::kMaxSquared ? mm * mm : mm;
+      std::vector<double> lve = sm.lve_per_frame;
+      for (double& x : lve) x *= scale;
+      (*pj)["lve"][m.name()] = lve;
+      if (lipsync_) (*pj)["lip_opening"][m.name()] = gap;
+    } else {
+      sm.lve_per_frame.clear();
+      sm.lve_per_frame.shrink_to_fit();
+    }
+    result_.methods[i].sequences.push_back(std::move(sm));
+    const std::vector<std::string> conds = options_.diversity_styles ? m.conditions() : std::vector<std::string>{};
+    if (conds.size() >= 2) {
+      std::vector<torch::Tensor> per;
+      int64_t T = -1;
+      for (size_t ci = 0; ci < conds.size(); ++ci) {
+        seed_prediction(options_.metrics.seed, m.name(), seq.id, 1 + ci);
+        per.push_back(m.predict_condition(seq, conds[ci]));
+        T = T < 0 ? per.back().size(0) : std::min(T, per.back().size(0));
+      }
+      for (auto& x : per) x = x.narrow(0, 0, T);
+      result_.methods[i].div_styles.push_back(condition_diversity(torch::stack(per), space.vertices));
     }
   }
 
-  if (lipsync) {
-    const double tau = closure_threshold(result.gt_lipsync_sequences, lipsync_options.closure_fraction);
-    std::vector<double> open;
+  void finish_lipsync() {
+    const double tau = closure_threshold(result_.gt_lipsync_sequences, lip_options_.closure_fraction);
+    std::vector<double> open, closed;
     double g0 = 0;
-    for (const auto& q : result.gt_lipsync_sequences) {
+    for (const auto& q : result_.gt_lipsync_sequences) {
       open.insert(open.end(), q.open_gap_gt.begin(), q.open_gap_gt.end());
+      closed.insert(closed.end(), q.min_gap_gt.begin(), q.min_gap_gt.end());
       g0 += q.neutral_gap;
     }
-    result.median_open_gap = percentile(open, 0.5);
-    result.neutral_gap = result.gt_lipsync_sequences.empty()
-                             ? std::numeric_limits<double>::quiet_NaN()
-                             : g0 / static_cast<double>(result.gt_lipsync_sequences.size());
-    result.gt_lipsync = reduce_lipsync(result.gt_lipsync_sequences, tau);
-    for (auto& mr : result.methods) mr.lipsync = reduce_lipsync(mr.lipsync_sequences, tau);
+    result_.median_open_gap = percentile(open, 0.5);
+    result_.closed_gap = percentile(closed, 0.5);
+    result_.neutral_gap = result_.gt_lipsync_sequences.empty()
+                              ? std::numeric_limits<double>::quiet_NaN()
+                              : g0 / static_cast<double>(result_.gt_lipsync_sequences.size());
+    result_.gt_lipsync = reduce_lipsync(result_.gt_lipsync_sequences, tau);
+    for (auto& mr : result_.methods) mr.lipsync = reduce_lipsync(mr.lipsync_sequences, tau);
   }
-  result.metrics = options.metrics;
-  result.corpus = config.data.root;
-  result.durations = options.durations_tts ? "TTS (flite G2P)" : "alignments";
-  result.fps = corpus->fps;
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  // Reports.
-  fs::create_directories(options.out);
+  const Setup& setup_;
+  const EvaluateOptions& options_;
+  std::vector<std::unique_ptr<Method>>& methods_;
+  EvaluationResult& result_;
+  std::vector<MetricAccumulator> acc_;
+  bool lipsync_;
+  LipSyncOptions lip_options_;
+  nlohmann::json plots_ = nlohmann::json::array();
+};
+
+/// Renders plots.json with matplotlib; the PNG paths, or "" and a warning when it fails.
+std::vector<std::string> render_plots(const EvaluationResult& result, const Setup& setup,
+                                      const EvaluateOptions& options, const nlohmann::json& plot_seqs,
+                                      bool lipsync, std::string& warning) {
+  namespace fs = std::filesystem;
+  if (options.plot_sequences <= 0 || plot_seqs.empty()) return {};
   const fs::path out(options.out);
-  write_file_bytes((out / "table.md").string(), results_table_markdown(result));
-  write_file_bytes((out / "table.csv").string(), results_table_csv(result));
-  nlohmann::json rj = results_json(result);
-  std::vector<std::string> plots;
-  std::string plot_warning;
-  if (options.plot_sequences > 0 && !plot_seqs.empty()) {
-    const evaluator_detail::Units u = evaluator_detail::report_units(result, result.metrics.lip_error);
-    nlohmann::json pd;
-    pd["fps"] = corpus->fps;
-    pd["lve_unit"] = u.lip_name;
-    pd["length_unit"] = space.units.empty() ? "rig units" : space.units;
-    pd["sequences"] = plot_seqs;
-    if (lipsync && std::isfinite(result.gt_lipsync.tau)) pd["tau"] = result.gt_lipsync.tau;
-    write_file_bytes((out / "plots.json").string(), pd.dump() + "\n");
-    write_file_bytes((out / "plot_eval.py").string(), evaluator_detail::kPlotScript);
-    const std::string cmd = options.python + " '" + (out / "plot_eval.py").string() + "' '" +
-                            (out / "plots.json").string() + "' '" + out.string() + "' > '" +
-                            (out / "plot_eval.log").string() + "' 2>&1";
-    const int rc = std::system(cmd.c_str());
-    if (rc == 0) {
-      plots = {(out / "lve_per_frame.png").string(), (out / "lip_opening.png").string()};
-    } else {
-      plot_warning = "plots skipped: " + options.python + " plot_eval.py failed (see " +
-                     (out / "plot_eval.log").string() + "; needs python3-matplotlib)";
-    }
-  }
-  std::vector<std::string> warnings;
-  if (!plot_warning.empty()) warnings.push_back(plot_warning);
-  if (!result.lipsync_warning.empty()) warnings.push_back(result.lipsync_warning);
-  if (!warnings.empty()) rj["warnings"] = warnings;
-  write_file_bytes((out / "results.json").string(), rj.dump(2) + "\n");
+  const Units u = report_units(result, result.metrics.lip_error);
+  nlohmann::json pd;
+  pd["fps"] = setup.corpus->fps;
+  pd["lve_unit"] = u.lip_name;
+  pd["length_unit"] = setup.space.units.empty() ? "rig units" : setup.space.units;
+  pd["sequences"] = plot_seqs;
+  if (lipsync && std::isfinite(result.gt_lipsync.tau)) pd["tau"] = result.gt_lipsync.tau;
+  write_file_bytes((out / "plots.json").string(), pd.dump() + "\n");
+  write_file_bytes((out / "plot_eval.py").string(), kPlotScript);
+  const int rc =
+      run_program({options.python, (out / "plot_eval.py").string(), (out / "plots.json").string(), out.string()},
+                  (out / "plot_eval.log").string());
+  if (rc == 0) return {(out / "lve_per_frame.png").string(), (out / "lip_opening.png").string()};
+  warning = "plots skipped: " + options.python + " plot_eval.py failed (see " + (out / "plot_eval.log").string() +
+            "; needs python3-matplotlib)";
+  return {};
+}
 
+/// What the CLI prints: paths, warnings and the key numbers of every method.
+nlohmann::json summary_json(const EvaluationResult& result, const EvaluateOptions& options, const nlohmann::json& rj,
+                            const std::vector<std::string>& plots, const std::vector<std::string>& warnings,
+                            bool lipsync) {
+  namespace fs = std::filesystem;
+  const fs::path out(options.out);
   nlohmann::json sum;
   sum["out"] = options.out;
   sum["table"] = (out / "table.md").string();
   sum["results"] = (out / "results.json").string();
   sum["plots"] = plots;
   if (!warnings.empty()) sum["warnings"] = warnings;
-  if (gt_writer) sum["export_gt"] = options.export_gt;
+  if (!options.export_gt.empty()) sum["export_gt"] = options.export_gt;
   sum["sequences"] = result.sequences;
   sum["frames"] = result.frames;
   sum["masked_frames"] = result.masked_frames;
@@ -681,7 +732,48 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     sum["lipsync_gt"] = {{"closure_rate", rj["lipsync"]["GT"]["closure_rate"]}, {"tau", rj["lipsync"]["tau"]}};
   sum["methods"] = ms;
   sum["units"] = rj["units"];
-  result.summary = sum;
+  return sum;
+}
+
+}  // namespace evaluator_detail
+
+EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions& options) {
+  namespace fs = std::filesystem;
+  namespace d = evaluator_detail;
+  const auto t0 = std::chrono::steady_clock::now();
+  const d::Setup setup = d::load_setup(config, options);
+  std::vector<std::unique_ptr<Method>> methods = d::build_methods(setup, options);
+  std::unique_ptr<GroundTruthWriter> gt_writer;
+  if (!options.export_gt.empty()) gt_writer = std::make_unique<GroundTruthWriter>(options.export_gt, setup.space);
+
+  EvaluationResult result;
+  result.units = setup.space.units;
+  result.mm_per_unit = setup.space.mm_per_unit;
+  d::Scorer scorer(setup, options, methods, result);
+  for (size_t s = 0; s < setup.seqs.size(); ++s)
+    scorer.utterance(setup.seqs[s], static_cast<int64_t>(s) < options.plot_sequences, gt_writer.get());
+  scorer.finish();
+  result.metrics = options.metrics;
+  result.corpus = config.data.root;
+  result.durations = options.durations_tts ? "TTS (flite G2P)" : "alignments";
+  result.fps = setup.corpus->fps;
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  // Reports.
+  fs::create_directories(options.out);
+  const fs::path out(options.out);
+  write_file_bytes((out / "table.md").string(), results_table_markdown(result));
+  write_file_bytes((out / "table.csv").string(), results_table_csv(result));
+  nlohmann::json rj = results_json(result);
+  std::string plot_warning;
+  const std::vector<std::string> plots =
+      d::render_plots(result, setup, options, scorer.plots(), scorer.lipsync(), plot_warning);
+  std::vector<std::string> warnings;
+  for (const std::string& w : {plot_warning, result.lipsync_warning, setup.cache_warning})
+    if (!w.empty()) warnings.push_back(w);
+  if (!warnings.empty()) rj["warnings"] = warnings;
+  write_file_bytes((out / "results.json").string(), rj.dump(2) + "\n");
+  result.summary = d::summary_json(result, options, rj, plots, warnings, scorer.lipsync());
   return result;
 }
 

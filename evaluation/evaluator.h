@@ -96,6 +96,7 @@ struct EvaluationResult {
   LipSyncMetrics gt_lipsync;
   double median_open_gap = std::numeric_limits<double>::quiet_NaN();  ///< GT, rig units
   double neutral_gap = std::numeric_limits<double>::quiet_NaN();      ///< template, rig units
+  double closed_gap = std::numeric_limits<double>::quiet_NaN();       ///< median GT bilabial minimum
 };
 
 /// Runs the whole evaluation and writes the reports (see the file comment). Throws DataError /

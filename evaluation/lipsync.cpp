@@ -22,7 +22,8 @@ torch::Tensor mean_position(const torch::Tensor& deltas, const torch::Tensor& tp
   TORCH_CHECK(tpl.dim() == 2 && tpl.size(0) == V && tpl.size(1) == 3, "lip-sync curves: template must be [",
               V, ", 3], got ", tpl.sizes());
   TORCH_CHECK(!set.empty(), "lip-sync curves: the ", what, " vertex set is empty");
-  for (int64_t v : set) TORCH_CHECK(v >= 0 && v < V, "lip-sync curves: ", what, " vertex ", v, " is not in [0, ", V, ")");
+  for (int64_t v : set)
+    TORCH_CHECK(v >= 0 && v < V, "lip-sync curves: ", what, " vertex ", v, " is not in [0, ", V, ")");
   const torch::Tensor idx = torch::tensor(set, torch::kInt64);
   const int64_t T = deltas.size(0);
   const torch::Tensor d = deltas.to(torch::kFloat64).view({T, V, 3}).index_select(1, idx);
@@ -40,7 +41,8 @@ std::vector<double> to_vector(const torch::Tensor& x) {
 std::vector<double> lip_gap_curve(const torch::Tensor& deltas, const torch::Tensor& tpl,
                                   const LipSyncRegions& regions) {
   using namespace lipsync_detail;
-  TORCH_CHECK(regions.axis >= 0 && regions.axis < 3, "lip-sync: vertical axis ", regions.axis, " is not 0, 1 or 2");
+  TORCH_CHECK(regions.axis >= 0 && regions.axis < 3, "lip-sync: vertical axis ", regions.axis,
+              " is not 0, 1 or 2");
   const torch::Tensor up = mean_position(deltas, tpl, regions.upper, "upper inner-lip");
   const torch::Tensor lo = mean_position(deltas, tpl, regions.lower, "lower inner-lip");
   return to_vector((up - lo).select(1, regions.axis) * regions.up);
@@ -67,14 +69,15 @@ bool is_open_vowel(const std::string& phone) {
   return p == "AA" || p == "AE" || p == "AH" || p == "AO" || p == "AW" || p == "AY";
 }
 
-std::vector<FrameSpan> phone_spans(const std::vector<std::string>& phones, const std::vector<int64_t>& durations,
-                                   bool (*keep)(const std::string&)) {
-  TORCH_CHECK(phones.size() == durations.size(), "phone_spans: ", phones.size(), " phones but ", durations.size(),
-              " durations");
+std::vector<FrameSpan> phone_spans(const std::vector<std::string>& phones,
+                                   const std::vector<int64_t>& durations, bool (*keep)(const std::string&)) {
+  TORCH_CHECK(phones.size() == durations.size(), "phone_spans: ", phones.size(), " phones but ",
+              durations.size(), " durations");
   std::vector<FrameSpan> out;
   int64_t t = 0;
   for (size_t i = 0; i < phones.size(); ++i) {
-    TORCH_CHECK(durations[i] >= 0, "phone_spans: phone ", i, " (", phones[i], ") has duration ", durations[i]);
+    TORCH_CHECK(durations[i] >= 0, "phone_spans: phone ", i, " (", phones[i], ") has duration ",
+                durations[i]);
     if (durations[i] > 0 && keep(phones[i])) out.push_back({phones[i], t, t + durations[i]});
     t += durations[i];
   }
@@ -132,7 +135,8 @@ double best_lag(const std::vector<double>& a, const std::vector<double>& b, int6
 SequenceLipSync sequence_lipsync(const std::string& id, const std::vector<double>& gap_gt,
                                  const std::vector<double>& gap, const std::vector<double>& width_gt,
                                  const std::vector<double>& width, double neutral_gap, double neutral_width,
-                                 const std::vector<FrameSpan>& bilabials, const std::vector<FrameSpan>& rounded,
+                                 const std::vector<FrameSpan>& bilabials,
+                                 const std::vector<FrameSpan>& rounded,
                                  const std::vector<FrameSpan>& open_vowels, const LipSyncOptions& options) {
   SequenceLipSync s;
   s.id = id;
@@ -177,8 +181,9 @@ SequenceLipSync sequence_lipsync(const std::string& id, const std::vector<double
     for (int64_t u = last + 1; u < t; ++u)
       gf[static_cast<size_t>(u)] =
           last < 0 ? gf[static_cast<size_t>(t)]
-                   : gf[static_cast<size_t>(last)] + (gf[static_cast<size_t>(t)] - gf[static_cast<size_t>(last)]) *
-                                                         static_cast<double>(u - last) / static_cast<double>(t - last);
+                   : gf[static_cast<size_t>(last)] +
+                         (gf[static_cast<size_t>(t)] - gf[static_cast<size_t>(last)]) *
+                             static_cast<double>(u - last) / static_cast<double>(t - last);
     last = t;
   }
   if (last >= 0)
@@ -198,15 +203,14 @@ double percentile(std::vector<double> values, double q) {
 }
 
 double closure_threshold(const std::vector<SequenceLipSync>& gt_sequences, double fraction) {
-  std::vector<double> open;
-  double g0 = 0;
+  std::vector<double> open, closed;
   for (const auto& s : gt_sequences) {
     open.insert(open.end(), s.open_gap_gt.begin(), s.open_gap_gt.end());
-    g0 += s.neutral_gap;
+    closed.insert(closed.end(), s.min_gap_gt.begin(), s.min_gap_gt.end());
   }
-  if (open.empty() || gt_sequences.empty()) return lipsync_detail::kNaN;
-  g0 /= static_cast<double>(gt_sequences.size());
-  return g0 + fraction * (percentile(open, 0.5) - g0);
+  if (open.empty() || closed.empty()) return lipsync_detail::kNaN;
+  const double c = percentile(closed, 0.5);
+  return c + fraction * (percentile(open, 0.5) - c);
 }
 
 LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, double tau) {

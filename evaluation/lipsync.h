@@ -20,9 +20,9 @@
 ///   rounding   over the frames of UW / OW / W spans: Σ ŵ and Σ w, and the narrowings from the
 ///              neutral width w₀: Σ (w₀ − ŵ), Σ (w₀ − w).
 /// Over the test set (reduce_lipsync):
-///   τ          closure threshold, set per rig from the ground truth: τ = g₀ + f · (m − g₀), g₀ the
-///              neutral gap, m the median GT gap over all open-vowel frames (AA AE AH AO AW AY), f =
-///              closure_fraction (0.25).
+///   τ          closure threshold, set per rig from the ground truth: τ = c + f · (m − c), c the
+///              median of the GT's minimum gaps over the bilabial spans (its closed lips), m the median
+///              GT gap over all open-vowel frames (AA AE AH AO AW AY), f = closure_fraction (0.25).
 ///   Closure    share of bilabials whose minimum predicted gap is ≤ τ (GT scores ~100 %).
 ///   GapErr     mean over bilabials of |min ĝ − min g| (rig units).
 ///   r          mean over sequences of Pearson r (sequences where it is defined; `correlated` counts).
@@ -61,8 +61,8 @@ std::vector<double> mouth_width_curve(const torch::Tensor& deltas, const torch::
                                       const LipSyncRegions& regions);
 
 /// Phone classes (stress stripped first: "UW1" is UW).
-bool is_bilabial(const std::string& phone);   ///< P B M
-bool is_rounded(const std::string& phone);    ///< UW OW W
+bool is_bilabial(const std::string& phone);    ///< P B M
+bool is_rounded(const std::string& phone);     ///< UW OW W
 bool is_open_vowel(const std::string& phone);  ///< AA AE AH AO AW AY
 
 /// One phone's frames [begin, end).
@@ -71,13 +71,13 @@ struct FrameSpan {
   int64_t begin = 0, end = 0;
 };
 /// The spans of the phones for which keep(phone) holds; phones are consecutive, durations in frames.
-std::vector<FrameSpan> phone_spans(const std::vector<std::string>& phones, const std::vector<int64_t>& durations,
-                                   bool (*keep)(const std::string&));
+std::vector<FrameSpan> phone_spans(const std::vector<std::string>& phones,
+                                   const std::vector<int64_t>& durations, bool (*keep)(const std::string&));
 
 struct LipSyncOptions {
-  int64_t pad = 1;                ///< frames added on each side of a bilabial span
-  int64_t max_lag = 10;           ///< lag search range, ± frames
-  double fps = 30;                ///< for the lag in ms
+  int64_t pad = 1;                 ///< frames added on each side of a bilabial span
+  int64_t max_lag = 10;            ///< lag search range, ± frames
+  double fps = 30;                 ///< for the lag in ms
   double closure_fraction = 0.25;  ///< f of τ (file comment)
 };
 
@@ -107,10 +107,12 @@ double best_lag(const std::vector<double>& a, const std::vector<double>& b, int6
 SequenceLipSync sequence_lipsync(const std::string& id, const std::vector<double>& gap_gt,
                                  const std::vector<double>& gap, const std::vector<double>& width_gt,
                                  const std::vector<double>& width, double neutral_gap, double neutral_width,
-                                 const std::vector<FrameSpan>& bilabials, const std::vector<FrameSpan>& rounded,
+                                 const std::vector<FrameSpan>& bilabials,
+                                 const std::vector<FrameSpan>& rounded,
                                  const std::vector<FrameSpan>& open_vowels, const LipSyncOptions& options);
 
-/// τ from the GT's open-vowel gaps of every sequence (file comment); NaN when there is none.
+/// τ from the GT's bilabial minima and open-vowel gaps of every sequence (file comment); NaN when
+/// either is missing.
 double closure_threshold(const std::vector<SequenceLipSync>& gt_sequences, double fraction);
 
 /// Test-set values of one method (file comment); NaN where nothing was measured.

@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "datasets/corpus_files.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
@@ -32,19 +33,6 @@ std::string file_stem_of(const std::string& id) {
       s += id[i];
   }
   return s;
-}
-
-/// Vertices [V, 3] float32 of a template file (.npy [V, 3] / [V*3] or a mesh).
-torch::Tensor read_template(const std::string& path) {
-  if (fs::path(path).extension() == ".npy") {
-    torch::Tensor t = read_npy(path).to(torch::kFloat);
-    if (t.dim() == 1 && t.size(0) % 3 == 0) t = t.view({-1, 3});
-    if (t.dim() != 2 || t.size(1) != 3)
-      throw DataError(path + ": expected a template of shape [V, 3] or [V*3], got " +
-                      quote(c10::str(t.sizes())));
-    return t.contiguous();
-  }
-  return read_mesh(path).vertices.to(torch::kFloat).contiguous();
 }
 
 std::vector<int64_t> to_delta_indices(const std::vector<int64_t>& full, const torch::Tensor& vertex_map) {
@@ -89,14 +77,15 @@ LipSyncRegions lipsync_regions(const BlendshapeRig& rig, const EvalSpace& sp) {
   if (declared) {
     for (int i = 0; i < 4; ++i) {
       const torch::Tensor full = rig.region(names[i]).to(torch::kInt64).contiguous();
-      *sets[i] = to_delta_indices(std::vector<int64_t>(full.data_ptr<int64_t>(), full.data_ptr<int64_t>() + full.numel()),
-                                  sp.vertex_map);
+      *sets[i] = to_delta_indices(
+          std::vector<int64_t>(full.data_ptr<int64_t>(), full.data_ptr<int64_t>() + full.numel()),
+          sp.vertex_map);
       if (sets[i]->empty())
         throw DataError("evaluate: region " + quote(names[i]) + " of rig " + quote(rig.name()) +
                         " has no animated (masked) vertex");
     }
-    out.source = "declared by rig " + quote(rig.name()) + " (lip_inner_upper/lower, mouth_corner_left/right); up " +
-                 axis_text;
+    out.source = "declared by rig " + quote(rig.name()) +
+                 " (lip_inner_upper/lower, mouth_corner_left/right); up " + axis_text;
     return out;
   }
   // Derived from the lip region.
@@ -124,8 +113,9 @@ LipSyncRegions lipsync_regions(const BlendshapeRig& rig, const EvalSpace& sp) {
   mean_height /= std::max<double>(1, static_cast<double>(band.size()));
   std::vector<std::pair<double, int64_t>> upper, lower;
   for (const auto& b : band) (b.first >= mean_height ? upper : lower).push_back(b);
-  std::sort(upper.begin(), upper.end());                                  // lowest first
-  std::sort(lower.begin(), lower.end(), [](const auto& a, const auto& b) { return a.first > b.first; });  // highest first
+  std::sort(upper.begin(), upper.end());  // lowest first
+  std::sort(lower.begin(), lower.end(),
+            [](const auto& a, const auto& b) { return a.first > b.first; });  // highest first
   for (auto* side : {&upper, &lower}) {
     const size_t keep = std::max<size_t>(1, side->size() / 4);
     std::vector<int64_t>& dst = side == &upper ? out.upper : out.lower;
@@ -134,9 +124,11 @@ LipSyncRegions lipsync_regions(const BlendshapeRig& rig, const EvalSpace& sp) {
   }
   out.corner_left = {lips[static_cast<size_t>(hi_i)]};
   out.corner_right = {lips[static_cast<size_t>(lo_i)]};
-  out.source = "derived from region " + quote(sp.lip_region) + " of rig " + quote(rig.name()) +
-               " (approximate; declare lip_inner_upper, lip_inner_lower, mouth_corner_left, mouth_corner_right "
-               "in the rig's regions file); up " + axis_text;
+  out.source =
+      "derived from region " + quote(sp.lip_region) + " of rig " + quote(rig.name()) +
+      " (approximate; declare lip_inner_upper, lip_inner_lower, mouth_corner_left, mouth_corner_right "
+      "in the rig's regions file); up " +
+      axis_text;
   return out;
 }
 
@@ -492,7 +484,7 @@ EvalSpace make_eval_space(std::shared_ptr<const PreparedCorpus> corpus,
     const CorpusIndex index = index_corpus(data);
     for (const auto& subject : corpus->subjects) {
       const std::string file = corpus->format == "meshes" ? index.neutral : index.templates.at(subject);
-      torch::Tensor t = methods_detail::read_template(file);
+      torch::Tensor t = corpus_detail::read_vertices(file).contiguous();
       if (t.size(0) != sp.full_vertices)
         throw DataError(file + ": template has " + std::to_string(t.size(0)) + " vertices, the rig " +
                         std::to_string(sp.full_vertices));

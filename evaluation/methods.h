@@ -35,8 +35,8 @@ struct TestSequence {
   /// metrics measure every method against.
   std::vector<std::string> aligned_phones;
   std::vector<int64_t> aligned_durations;
-  std::vector<int64_t> chunks;      ///< PreparedCorpus::samples indices of the utterance, in order
-  int64_t frames = 0;               ///< ground-truth frames (Σ of the chunks' frames)
+  std::vector<int64_t> chunks;  ///< PreparedCorpus::samples indices of the utterance, in order
+  int64_t frames = 0;           ///< ground-truth frames (Σ of the chunks' frames)
 };
 
 /// The test split grouped into utterances (corpus order). Durations come from the alignments.

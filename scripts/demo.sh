@@ -6,6 +6,10 @@
 #
 #   scripts/demo.sh            # reuses build/ci (from scripts/test.sh), else build/release
 #   scripts/demo.sh --fresh    # redo every step (otherwise finished steps are reused)
+#   scripts/demo.sh --no-setup # do not call scripts/setup.sh (Debian packages) first
+#
+# On a fresh machine it first installs the Debian packages (scripts/setup.sh, idempotent: a second
+# call installs nothing) and builds the CLI, so it is the first command to run.
 #
 # Rig: $PHONEMENET_ICT_DIR, else ../shared/ict-facekit, when it holds generic_neutral_mesh.obj
 # (scripts/get_ict_facekit.sh downloads it); otherwise `procedural`. Outputs go to demo/ (git-ignored
@@ -13,7 +17,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fresh=0
-[ "${1:-}" = "--fresh" ] && fresh=1
+setup=1
+for arg in "$@"; do
+  case "$arg" in
+    --fresh) fresh=1 ;;
+    --no-setup) setup=0 ;;
+    -h|--help) sed -n 2,15p "$0"; exit 0 ;;
+    *) echo "demo.sh: unknown argument '$arg' (--fresh, --no-setup)" >&2; exit 2 ;;
+  esac
+done
+if [ "$setup" = 1 ]; then
+  scripts/setup.sh
+fi
 
 if [ -x build/ci/bin/phonemenet ]; then
   bin=build/ci/bin/phonemenet

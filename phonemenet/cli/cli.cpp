@@ -3,8 +3,12 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
+#include <string>
+#include <thread>
 
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
@@ -44,8 +48,20 @@ int run_cli(int argc, const char* const* argv) {
   bool quiet = false;
   app.add_flag("-v,--verbose", verbose, "More log output (-v debug, -vv trace)");
   app.add_flag("-q,--quiet", quiet, "Only warnings and errors on stderr");
+  // More threads than cores only make OpenMP pools spin (g2p went from 0.6 s to 36 s at 999 on 2 cores).
+  const unsigned cores = std::max(1U, std::thread::hardware_concurrency());
+  const int max_threads = static_cast<int>(std::max(8U, 4 * cores));
   app.add_option("--threads", ctx.threads, "Intra-op threads (overrides run.threads; 0 = all cores)")
-      ->check(CLI::Range(0, 1024));
+      ->check(CLI::Validator(
+          [max_threads, cores](std::string& v) -> std::string {
+            char* end = nullptr;
+            const long n = std::strtol(v.c_str(), &end, 10);
+            if (end == v.c_str() || *end != '\0' || n < 0 || n > max_threads)
+              return "expected 0 (all cores) to " + std::to_string(max_threads) + " (4x this machine's " +
+                     std::to_string(cores) + " cores), got " + v;
+            return "";
+          },
+          "0.." + std::to_string(max_threads)));
   app.require_subcommand(1);
   app.fallthrough();
 

@@ -287,6 +287,8 @@ int run_ceiling(const BenchArgs& a) {
 }
 
 int run_inference(const BenchArgs& a) {
+  // Every mode is checked before the (long) benchmark starts.
+  for (const std::string& name : split(a.modes, ',')) (void)parse_generate_mode(trim(name));
   set_threads(a.threads);
   Model m = build_model(a, nullptr);
   PhonemeNet& net = m.net;

@@ -33,6 +33,10 @@ int run_prepare(const PrepareArgs& args) {
   nlohmann::json j = corpus_summary_json(r.corpus);
   j["cache"] = r.cache_path;
   j["from_cache"] = r.from_cache;
+  if (!r.rebuilt_because.empty()) {
+    j["cache_rebuilt_because"] = r.rebuilt_because;
+    spdlog::warn("prepare: the cache failed its content check and was rebuilt: {}", r.rebuilt_because);
+  }
   std::string text = corpus_summary_text(r.corpus);
   if (!text.empty() && text.back() == '\n') text.pop_back();
   spdlog::info("prepare: {}{}", r.from_cache ? "(cache is up to date) " : "", text);

@@ -96,6 +96,7 @@ struct SynthArgs {
   uint64_t seed = 0;
   double temperature = 1.0;
   bool fast = false;
+  bool text_given = false;  ///< --text was on the command line (perhaps empty)
   int64_t sweeps = 2, chunk = 50;
 };
 
@@ -128,16 +129,19 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   AnimationExport anim;
   anim.deltas = deltas;
   anim.label = run.family + (run.subjects.empty() ? "" : " " + run.subjects[static_cast<size_t>(subject)]);
-  ExportReport rep = export_animation(a.out, *run.rig, anim, eo);
+  StagedDir staged(a.out);  // the folder appears complete or not at all
+  ExportReport rep = export_animation(staged.path(), *run.rig, anim, eo);
   if (want_wav) {
     const SpeechAudio raw = load_speech(a.audio, kSpeechSampleRate, false);  // the speech as heard
     Audio out_audio;
     out_audio.samples = raw.samples.unsqueeze(0);
     out_audio.sample_rate = kSpeechSampleRate;
-    const std::string wav = (std::filesystem::path(a.out) / "speech.wav").string();
+    const std::string wav = (std::filesystem::path(staged.path()) / "speech.wav").string();
     write_wav(wav, out_audio);
     rep.files.push_back(wav);
   }
+  staged.commit();
+  for (auto& f : rep.files) f = staged.final_path(f);
   const double seconds = static_cast<double>(frames) / run.fps;
   nlohmann::json out = {{"run", run.dir},
                         {"family", run.family},
@@ -169,6 +173,8 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   if (baseline)
     throw DataError("synthesize: " + a.run + " is an audio-driven " + run_family(a.run) +
                     " run: give --audio SPEECH.wav (not --text)");
+  if (a.text_given && trim(a.text).empty())
+    throw DataError("synthesize: --text is empty; give the sentence to speak");
   if (a.text.empty() && a.text_file.empty())
     throw DataError("synthesize: give --text, --text-file or --audio");
   std::vector<std::string> texts;
@@ -207,20 +213,24 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   nlohmann::json items = nlohmann::json::array();
   double total_seconds = 0, total_compute = 0;
   int64_t total_frames = 0, subject_row = 0;
+  // Everything is written into a hidden sibling folder moved into place at the end: a failure or a
+  // kill never leaves new files mixed with an earlier export, or a short video.
+  StagedDir staged(a.out);
   for (size_t u = 0; u < texts.size(); ++u) {
     SynthesisResult r = synthesize_text(run, texts[u], so);
     total_compute += r.seconds;
     subject_row = r.subject;
     for (int64_t k = 0; k < r.deltas.size(0); ++k) {
-      std::string dir = a.out;
+      std::string dir = staged.path();
       if (texts.size() > 1) dir = (fs::path(dir) / ("utt" + std::to_string(u + 1))).string();
       if (r.deltas.size(0) > 1) dir = (fs::path(dir) / ("sample" + std::to_string(k))).string();
       AnimationExport anim;
       anim.deltas = r.deltas[k];
       anim.timing = r.timing;
       anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
-      const ExportReport rep = export_animation(dir, *run.rig, anim, eo);
-      nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", dir},
+      ExportReport rep = export_animation(dir, *run.rig, anim, eo);
+      for (auto& f : rep.files) f = staged.final_path(f);
+      nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", staged.final_path(dir)},
                              {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};
       if (rep.solved) item["arkit_residual_rms"] = rep.solve.rms_error;
       items.push_back(item);
@@ -228,6 +238,7 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
     total_frames += r.deltas.size(1);
     total_seconds += static_cast<double>(r.deltas.size(1)) / run.fps;
   }
+  staged.commit();
   const std::string subject = run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject_row)];
   nlohmann::json out = {{"run", run.dir},
                         {"subject", subject},
@@ -278,14 +289,24 @@ void add_synthesize_command(CLI::App& app, Context& ctx) {
   synthesize->add_option("--latent", args->latent, "posterior | prior | mean")
       ->check(CLI::IsMember({"posterior", "prior", "mean"}))
       ->capture_default_str();
-  synthesize->add_option("--temperature", args->temperature, "Latent sampling temperature")
+  synthesize->add_option("--temperature", args->temperature, "Latent sampling temperature (finite, 0 to 100)")
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            char* end = nullptr;
+            const double t = std::strtod(v.c_str(), &end);
+            if (end == v.c_str() || *end != '\0' || !std::isfinite(t) || t < 0 || t > 100)
+              return "expected a finite temperature from 0 to 100, got " + v;
+            return "";
+          },
+          "0..100"))
       ->capture_default_str();
   synthesize->add_option("--checkpoint", args->which, "best | last | a checkpoint file")
       ->capture_default_str();
   synthesize->add_option("--out", args->out, "Output directory")->required();
   synthesize->add_option("--formats", args->formats, "Comma list: npy,obj,ply,csv,wav,mp4,glb")
       ->capture_default_str();
-  synthesize->callback([&ctx, args] {
+  synthesize->callback([&ctx, args, text] {
+    args->text_given = text->count() > 0;
     ctx.action = [args, &ctx] { return commands_synthesize_detail::run_synthesize(*args, ctx); };
   });
 }

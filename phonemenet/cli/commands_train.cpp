@@ -2,7 +2,6 @@
 // `phonemenet plot RUN_DIR... [--out FILE.png]`.
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -16,6 +15,7 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/process.h"
 #include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/version_stamp.h"
@@ -93,6 +93,14 @@ int run_train(const TrainArgs& args, const Context& ctx) {
     std::printf("%s\n", j.dump(2).c_str());
     std::fflush(stdout);
   }
+  if (r.interrupted) {
+    // A stopped run is not a finished one: `train ... && touch stage.done` must not mark it done.
+    std::string again = "phonemenet train --config " + args.config + " --stage " + args.stage;
+    for (const auto& kv : args.overrides) again += " --set " + kv;
+    std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n",
+                 r.dir.c_str(), again.c_str());
+    return 130;
+  }
   return 0;
 }
 
@@ -115,22 +123,10 @@ int run_plot(const PlotArgs& args) {
   for (const auto& r : args.runs) argv_s.push_back(r);
   argv_s.push_back("--out");
   argv_s.push_back(out);
-  std::vector<char*> argv;
-  for (auto& s : argv_s) argv.push_back(s.data());
-  argv.push_back(nullptr);
-  std::fflush(stdout);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    execv(argv[0], argv.data());
-    std::fprintf(stderr, "error: plot: cannot run %s\n", argv[0]);
-    std::_Exit(127);
-  }
-  int status = 0;
-  waitpid(pid, &status, 0);
+  const int rc = run_program(argv_s);
   std::remove(tmpl);
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
-    throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " +
-                    std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+  if (rc != 0)
+    throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +
                     "; needs python3-matplotlib, see scripts/setup.sh)");
   return 0;
 }

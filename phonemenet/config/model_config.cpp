@@ -13,6 +13,8 @@ TextEncoderSection text_encoder_from(ConfigReader& r) {
   TextEncoderOptions& o = c.options;
   auto positive = [&r](const char* key, int64_t value) {
     if (value < 1) r.fail(key, "expected a positive integer, got " + std::to_string(value));
+    if (value > (1 << 16))
+      r.fail(key, "expected at most " + std::to_string(1 << 16) + ", got " + std::to_string(value));
   };
   o.d_model(r.get<int64_t>("d_model", o.d_model()));
   positive("d_model", o.d_model());
@@ -62,9 +64,15 @@ DurationAdapterOptions duration_adapter_from(ConfigReader& r) {
 
 namespace model_config_detail {
 
+/// Model sizes (widths, layers, heads, codes) beyond this are typos: 2e9 would end in an allocator
+/// error naming no key.
+constexpr int64_t kMaxModelSize = 1 << 16;
+
 int64_t positive(ConfigReader& r, const char* key, int64_t def, int64_t min = 1) {
   const int64_t v = r.get<int64_t>(key, def);
   if (v < min) r.fail(key, "expected an integer >= " + std::to_string(min) + ", got " + std::to_string(v));
+  if (v > kMaxModelSize && std::string(key) != "vertices")
+    r.fail(key, "expected at most " + std::to_string(kMaxModelSize) + ", got " + std::to_string(v));
   return v;
 }
 

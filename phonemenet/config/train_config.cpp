@@ -142,7 +142,8 @@ const std::vector<std::string>& safe_resume_keys() {
                                                 "run.device",
                                                 "run.dist_backend",
                                                 "run.dist_timeout_s",
-                                                "data.cache_dir"};
+                                                "data.cache_dir",
+                                                "run.dir"};
   return keys;
 }
 

@@ -96,7 +96,8 @@ StageTrainConfig stage_train_config_from(ConfigReader& reader, const StageTrainC
                                          const std::string& stage);
 
 /// Key paths that `--resume` accepts with a changed value (epochs, max_steps, logging and
-/// checkpoint cadence, run.threads, run.device, run.dist_backend, run.dist_timeout_s, train.workers).
+/// checkpoint cadence, run.threads, run.device, run.dist_backend, run.dist_timeout_s, train.workers,
+/// data.cache_dir, and run.dir: where the run is, not what it is, so a moved run resumes).
 const std::vector<std::string>& safe_resume_keys();
 
 }  // namespace phonemenet

@@ -16,6 +16,13 @@ void write_file_bytes(const std::string& path, const std::string& bytes);
 /// 64-bit FNV-1a hash of `bytes`, continuing from `h` (chain calls to hash several strings).
 /// Stable across runs and platforms: used for cache fingerprints and seeded orderings.
 uint64_t fnv1a_64(const std::string& bytes, uint64_t h = 1469598103934665603ULL);
+/// The same over `n` raw bytes at `data` (no copy: content checksums of tensors and caches).
+uint64_t fnv1a_64(const void* data, size_t n, uint64_t h = 1469598103934665603ULL);
+
+/// The UTF-8 text of a file's bytes: a UTF-8 BOM is stripped, UTF-16 LE/BE with a BOM is converted,
+/// anything else is returned as it is. FormatError naming `name` and the byte offset for an odd byte
+/// count or an unpaired surrogate. (Praat and Excel write UTF-16 TextGrids and CSVs.)
+std::string text_as_utf8(const std::string& bytes, const std::string& name);
 
 /// Appends the UTF-8 encoding of one code point (U+0000..U+10FFFF) to `out`.
 void append_utf8(std::string& out, char32_t code_point);

@@ -4,13 +4,6 @@
 
 namespace phonemenet {
 
-uint64_t splitmix64(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
-
 uint64_t SplitMix64::next() {
   const uint64_t out = splitmix64(state_);
   state_ += 0x9E3779B97F4A7C15ULL;

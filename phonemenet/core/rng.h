@@ -7,8 +7,14 @@
 
 namespace phonemenet {
 
-/// One SplitMix64 output mixing `x + golden gamma` (a stateless hash of a 64-bit value).
-uint64_t splitmix64(uint64_t x);
+/// One SplitMix64 output mixing `x + golden gamma` (a stateless hash of a 64-bit value). Inline:
+/// the CPU dropout draws one per element.
+inline uint64_t splitmix64(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
 
 /// A seed derived from a parent seed and a path of integers (subject, sentence, epoch, ...):
 /// independent streams for independent purposes.

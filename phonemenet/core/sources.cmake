@@ -4,6 +4,7 @@ target_sources(phonemenet PRIVATE
   core/config.cpp
   core/runtime.cpp
   core/log.cpp
+  core/process.cpp
   core/resources.cpp
   core/rng.cpp
   core/strings.cpp

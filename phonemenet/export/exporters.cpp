@@ -1,10 +1,12 @@
 #include "phonemenet/export/exporters.h"
 
 #include <torch/torch.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <set>
 
 #include "datasets/rig.h"
 #include "phonemenet/core/errors.h"
@@ -159,6 +161,92 @@ G2pResult retime_to_frames(const G2pResult& timing, int64_t num_frames, double f
   return out;
 }
 
+namespace exporters_detail {
+
+/// The first entry under `dir` that an export does not write ("" when every entry is an export's).
+std::string stranger_in_export(const std::filesystem::path& dir) {
+  static const std::set<std::string> files = {"deltas.npy",       "vertices.npy",      "faces.npy",
+                                              "render_faces.npy", "mask.npy",          "framing.npy",
+                                              "arkit.csv",        "speech.wav",        "animation.glb",
+                                              "video.mp4",        "contact_sheet.png", "phones.TextGrid"};
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    const std::string n = e.path().filename().string();
+    if (e.is_directory()) {
+      const bool numbered = (n.rfind("utt", 0) == 0 || n.rfind("sample", 0) == 0) &&
+                            n.find_first_not_of("0123456789", n[0] == 'u' ? 3 : 6) == std::string::npos;
+      if (n == "obj" || n == "ply") continue;
+      if (!numbered) return e.path().string();
+      const std::string inner = stranger_in_export(e.path());
+      if (!inner.empty()) return inner;
+    } else if (!files.count(n)) {
+      return e.path().string();
+    }
+  }
+  return "";
+}
+
+}  // namespace exporters_detail
+
+StagedDir::StagedDir(const std::string& final_dir) : final_(final_dir) {
+  namespace fs = std::filesystem;
+  if (final_dir.empty()) throw DataError("export: the output folder is empty");
+  fs::path f = fs::path(final_dir).lexically_normal();
+  if (f.filename().empty()) f = f.parent_path();  // "out/" -> "out"
+  if (f.empty() || f.filename() == "." || f.filename() == "..")
+    throw DataError("export: --out " + quote(final_dir) + ": give a folder of its own for the output");
+  final_ = f.string();
+  if (fs::exists(f)) {
+    if (!fs::is_directory(f)) throw DataError(final_ + ": exists and is not a folder");
+    const std::string stranger = exporters_detail::stranger_in_export(f);
+    if (!stranger.empty())
+      throw DataError(
+          final_ + ": the folder holds " + quote(stranger) +
+          ", which is not part of an earlier export; it would be replaced whole, so choose an empty "
+          "or new folder (nothing was written)");
+  }
+  const fs::path parent = f.has_parent_path() ? f.parent_path() : fs::path(".");
+  std::error_code ec;
+  fs::create_directories(parent, ec);
+  if (ec) throw DataError(parent.string() + ": cannot create the output's parent folder: " + ec.message());
+  staging_ = (parent / ("." + f.filename().string() + ".partial-" + std::to_string(::getpid()))).string();
+  fs::remove_all(staging_, ec);
+  fs::create_directories(staging_, ec);
+  if (ec) throw DataError(staging_ + ": cannot create the staging folder: " + ec.message());
+}
+
+StagedDir::~StagedDir() {
+  if (committed_) return;
+  std::error_code ec;
+  std::filesystem::remove_all(staging_, ec);
+}
+
+std::string StagedDir::final_path(const std::string& p) const {
+  if (p.compare(0, staging_.size(), staging_) == 0) return final_ + p.substr(staging_.size());
+  return p;
+}
+
+void StagedDir::commit() {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  std::string old;
+  if (fs::exists(final_)) {
+    if (!fs::is_directory(final_))
+      throw DataError(final_ + ": exists and is not a folder; nothing was replaced");
+    old = staging_ + ".old";
+    fs::remove_all(old, ec);
+    fs::rename(final_, old, ec);
+    if (ec) throw DataError(final_ + ": cannot move the earlier output aside: " + ec.message());
+  }
+  fs::rename(staging_, final_, ec);
+  if (ec) {
+    const std::string why = ec.message();
+    if (!old.empty()) fs::rename(old, final_, ec);  // put the earlier output back
+    throw DataError(final_ + ": cannot move the finished output into place: " + why);
+  }
+  committed_ = true;
+  if (!old.empty()) fs::remove_all(old, ec);
+}
+
 ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, const AnimationExport& anim,
                               const ExportOptions& options) {
   namespace fs = std::filesystem;
@@ -170,6 +258,17 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
                     rig.name() + "'");
   }
   if (!(options.fps > 0)) throw DataError("export: fps must be > 0");
+  // Never write a mesh made of NaN: fail before the first file.
+  if (!torch::isfinite(anim.deltas).all().item<bool>()) {
+    const int64_t bad = anim.deltas.numel() - torch::isfinite(anim.deltas).sum().item<int64_t>();
+    throw DataError("export: the animation holds " + std::to_string(bad) + " non-finite value(s) of " +
+                    std::to_string(anim.deltas.numel()) +
+                    " (NaN or infinite model weights or inputs); nothing was "
+                    "written to " +
+                    dir);
+  }
+  if (anim.weights.defined() && !torch::isfinite(anim.weights).all().item<bool>())
+    throw DataError("export: the ARKit weights hold non-finite values; nothing was written to " + dir);
   const bool need_faces = exporters_detail::has(formats, "obj") || exporters_detail::has(formats, "ply") ||
                           exporters_detail::has(formats, "glb") || exporters_detail::has(formats, "mp4");
   const bool has_faces = rig.faces().defined() && rig.faces().numel() > 0;

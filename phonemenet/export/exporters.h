@@ -28,6 +28,32 @@ namespace phonemenet {
 
 class BlendshapeRig;
 
+/// An output folder that appears complete or not at all: everything is written into a hidden
+/// sibling (`.NAME.partial-PID`), and commit() swaps it into place (an earlier export of that name
+/// is replaced whole, never mixed with the new files). Without commit() (an error), the partial
+/// folder is removed. A process killed mid-way leaves only the hidden partial folder. An existing
+/// folder that holds anything but an export's files (the layout above, utt*/ and sample*/
+/// subfolders) is refused by the constructor, before any work: DataError naming the first stranger.
+///
+///   StagedDir out("demo/S01");  export_animation(out.path(), ...);  out.commit();
+class StagedDir {
+ public:
+  explicit StagedDir(const std::string& final_dir);
+  ~StagedDir();
+  StagedDir(const StagedDir&) = delete;
+  StagedDir& operator=(const StagedDir&) = delete;
+  /// Where to write now.
+  const std::string& path() const { return staging_; }
+  /// `p` under path() rewritten under the final folder (for reports).
+  std::string final_path(const std::string& p) const;
+  /// Moves the folder into place. DataError naming the folder and the reason on failure.
+  void commit();
+
+ private:
+  std::string final_, staging_;
+  bool committed_ = false;
+};
+
 /// Every format name, in the order they are written: npy obj ply csv wav glb mp4.
 const std::vector<std::string>& export_format_names();
 /// Parses "npy,obj,csv" (or "all"); DataError naming an unknown format and listing the known ones.

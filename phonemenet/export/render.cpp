@@ -5,6 +5,7 @@
 #if PHONEMENET_HAVE_OSMESA
 #include <GL/osmesa.h>
 #include <dlfcn.h>
+#include <unistd.h>
 #endif
 
 #include <algorithm>
@@ -332,13 +333,19 @@ int64_t render_video(const std::vector<RenderTrack>& tracks, const std::string& 
   if (auto parent = std::filesystem::path(mp4_path).parent_path(); !parent.empty()) {
     std::filesystem::create_directories(parent);
   }
+  // ffmpeg writes a partial file beside the target, renamed into place only when every frame is in:
+  // a killed render never leaves a short video under the final name.
+  const std::filesystem::path target(mp4_path);
+  const std::string partial = (target.parent_path() / ("." + target.stem().string() + ".partial-" +
+                                                       std::to_string(::getpid()) + ".mp4"))
+                                  .string();
   std::ostringstream cmd;
   cmd << render_detail::shell_quote(ffmpeg) << " -y -loglevel error -f rawvideo -pix_fmt rgb24 -s " << W
       << "x" << H << " -r " << options.fps << " -i -";
   if (!wav_path.empty()) cmd << " -i " << render_detail::shell_quote(wav_path);
   cmd << " -map 0:v" << (wav_path.empty() ? "" : " -map 1:a -c:a aac -b:a 128k")
       << " -c:v libx264 -preset veryfast -crf " << options.crf << " -pix_fmt yuv420p -movflags +faststart "
-      << render_detail::shell_quote(mp4_path);
+      << render_detail::shell_quote(partial);
   auto previous = std::signal(SIGPIPE, SIG_IGN);
   FILE* pipe = popen(cmd.str().c_str(), "w");
   if (!pipe) {
@@ -369,13 +376,23 @@ int64_t render_video(const std::vector<RenderTrack>& tracks, const std::string& 
   } catch (...) {
     pclose(pipe);
     std::signal(SIGPIPE, previous);
+    std::error_code ec;
+    std::filesystem::remove(partial, ec);
     throw;
   }
   const int status = pclose(pipe);
   std::signal(SIGPIPE, previous);
+  std::error_code ec;
   if (!write_ok || status != 0) {
+    std::filesystem::remove(partial, ec);
     throw DataError("render: ffmpeg failed writing " + quote(mp4_path) + " (exit status " +
                     std::to_string(status) + ")");
+  }
+  std::filesystem::rename(partial, mp4_path, ec);
+  if (ec) {
+    std::filesystem::remove(partial, ec);
+    throw DataError("render: cannot move the finished video into place at " + quote(mp4_path) + ": " +
+                    ec.message());
   }
   return frames;
 }

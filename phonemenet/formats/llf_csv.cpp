@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -239,6 +240,20 @@ HeaderMap map_header(std::string header, const std::string& name) {
                             quote(names[static_cast<size_t>(*slot)]) + ")");
     *slot = static_cast<int>(c);
     h.cols.push_back(col);
+  }
+  // A file without its header row starts with data: say so instead of listing numbers as columns.
+  if (!names.empty() && unknown.size() == names.size()) {
+    const std::string& first = names[0];
+    const bool timecode =
+        first.find(':') != std::string::npos && first.find_first_not_of("0123456789:.") == std::string::npos;
+    char* end = nullptr;
+    std::strtod(first.c_str(), &end);
+    const bool number = end != first.c_str() && *end == '\0';
+    if (timecode || number)
+      throw FormatError(
+          name, 1,
+          "no header row: line 1 starts with data (" + quote(first) +
+              "); a Live Link Face CSV starts with the header Timecode,BlendShapeCount,EyeBlinkLeft,...");
   }
   if (!unknown.empty()) {
     std::string list;
@@ -625,7 +640,7 @@ LlfTake parse_llf_csv(const std::string& bytes, const std::string& name, const L
   if (!(options.weight_tolerance >= 0) || options.max_gap_frames < 0)
     throw FormatError(name, 0, "weight tolerance and max gap frames must be >= 0");
   if (bytes.empty()) throw FormatError(name, 1, "empty file, expected a Live Link Face CSV header");
-  const d::Lines lines = d::split_csv_lines(bytes, name);
+  const d::Lines lines = d::split_csv_lines(text_as_utf8(bytes, name), name);  // UTF-16 from Excel too
   const d::HeaderMap header = d::map_header(lines.lines[0], name);
   if (lines.lines.size() < 2) throw FormatError(name, 1, "header only, no data rows");
   LlfRepairs repairs;

@@ -21,35 +21,9 @@ namespace textgrid_detail {
 /// Interval boundaries may disagree by this much (seconds) and still count as touching.
 constexpr double kTimeTolerance = 1e-6;
 
-/// UTF-8 text of the file: strips a UTF-8 BOM, converts UTF-16 LE/BE with BOM.
+/// UTF-8 text of the file: strips a UTF-8 BOM, converts UTF-16 LE/BE with BOM (core/bytes.h).
 std::string to_utf8(const std::string& bytes, const std::string& name) {
-  auto byte = [&](size_t i) { return static_cast<unsigned char>(bytes[i]); };
-  if (bytes.size() >= 3 && byte(0) == 0xEF && byte(1) == 0xBB && byte(2) == 0xBF) return bytes.substr(3);
-  const bool le = bytes.size() >= 2 && byte(0) == 0xFF && byte(1) == 0xFE;
-  const bool be = bytes.size() >= 2 && byte(0) == 0xFE && byte(1) == 0xFF;
-  if (!le && !be) return bytes;
-  if (bytes.size() % 2 != 0)
-    throw FormatError::at_offset(name, static_cast<int64_t>(bytes.size() - 1),
-                                 "UTF-16 file with an odd byte count");
-  std::string out;
-  out.reserve(bytes.size() / 2);
-  auto unit = [&](size_t i) -> uint32_t {
-    return le ? (byte(i) | (static_cast<uint32_t>(byte(i + 1)) << 8))
-              : ((static_cast<uint32_t>(byte(i)) << 8) | byte(i + 1));
-  };
-  for (size_t i = 2; i < bytes.size(); i += 2) {
-    uint32_t u = unit(i);
-    if (u >= 0xD800 && u <= 0xDBFF) {
-      if (i + 3 >= bytes.size() || unit(i + 2) < 0xDC00 || unit(i + 2) > 0xDFFF)
-        throw FormatError::at_offset(name, static_cast<int64_t>(i), "unpaired UTF-16 high surrogate");
-      u = 0x10000 + ((u - 0xD800) << 10) + (unit(i + 2) - 0xDC00);
-      i += 2;
-    } else if (u >= 0xDC00 && u <= 0xDFFF) {
-      throw FormatError::at_offset(name, static_cast<int64_t>(i), "unpaired UTF-16 low surrogate");
-    }
-    phonemenet::append_utf8(out, static_cast<char32_t>(u));
-  }
-  return out;
+  return text_as_utf8(bytes, name);
 }
 
 enum class TokenKind { kString, kNumber, kFlag };

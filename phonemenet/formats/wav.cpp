@@ -66,6 +66,37 @@ struct SndCloser {
   }
 };
 
+/// What is wrong with a RIFF/WAVE header that libsndfile refused ("" when nothing is found): its
+/// message ("SF_INFO struct incomplete") names no field, this names the field, value and offset.
+std::string riff_header_problem(const std::string& b) {
+  auto u32 = [&](size_t o) {
+    uint32_t v = 0;
+    std::memcpy(&v, b.data() + o, 4);
+    return v;
+  };
+  auto u16 = [&](size_t o) {
+    uint16_t v = 0;
+    std::memcpy(&v, b.data() + o, 2);
+    return v;
+  };
+  if (b.size() < 12 || b.compare(0, 4, "RIFF") != 0 || b.compare(8, 4, "WAVE") != 0) return "";
+  for (size_t o = 12; o + 8 <= b.size();) {
+    const uint32_t len = u32(o + 4);
+    if (b.compare(o, 4, "fmt ") == 0) {
+      if (len < 16 || o + 8 + 16 > b.size())
+        return "fmt chunk at byte " + std::to_string(o) + " is too short";
+      const uint16_t channels = u16(o + 10), bits = u16(o + 22);
+      const uint32_t rate = u32(o + 12);
+      if (channels == 0) return "fmt chunk at byte " + std::to_string(o) + ": 0 channels";
+      if (rate == 0) return "fmt chunk at byte " + std::to_string(o) + ": sample rate 0 Hz";
+      if (bits == 0) return "fmt chunk at byte " + std::to_string(o) + ": 0 bits per sample";
+      return "";
+    }
+    o += 8 + len + (len & 1);
+  }
+  return "no fmt chunk";
+}
+
 }  // namespace wav_detail
 
 Audio decode_sound(const std::string& bytes, const std::string& name,
@@ -76,8 +107,12 @@ Audio decode_sound(const std::string& bytes, const std::string& name,
   SF_INFO info;
   std::memset(&info, 0, sizeof(info));
   SNDFILE* f = sf_open_virtual(&vio, SFM_READ, &info, &buf);
-  if (f == nullptr)
-    throw FormatError(name, 0, std::string("not readable audio: libsndfile: ") + sf_strerror(nullptr));
+  if (f == nullptr) {
+    const std::string why = sf_strerror(nullptr), header = d::riff_header_problem(bytes);
+    throw FormatError(name, 0,
+                      header.empty() ? "not readable audio: libsndfile: " + why
+                                     : "bad WAV header: " + header + " (libsndfile: " + why + ")");
+  }
   d::SndCloser closer{f};
   check(SoundHeader{info.format & SF_FORMAT_TYPEMASK, info.channels, info.samplerate, info.frames});
   const int64_t frames = info.frames, channels = info.channels;

@@ -41,6 +41,9 @@ struct SynthesisOptions {
   TORCH_ARG(double, speaking_rate) = 1.0;
   /// Longest piece generated in one pass (frames); 0 = the model's data.max_frames.
   TORCH_ARG(int64_t, max_frames) = 0;
+  /// Longest text of one utterance, in characters (about 2 minutes of speech at 2000): longer texts
+  /// are refused before any work, naming the length (split them into lines: --text-file). 0 = none.
+  TORCH_ARG(int64_t, max_characters) = 2000;
   /// Words of left context a piece re-generates and cross-fades with the previous one.
   TORCH_ARG(int64_t, overlap_words) = 2;
   /// exact (default: the autoregressive loop's frames) | fast (approximate, see GenerateMode).

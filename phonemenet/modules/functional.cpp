@@ -11,17 +11,13 @@
 #include <mutex>
 #include <string>
 
+#include "phonemenet/core/rng.h"
+
 namespace phonemenet {
 
 namespace dropout_detail {
 
 constexpr uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
-
-inline uint64_t splitmix(uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
 
 uint64_t draw_seed() {
   at::Generator gen = at::detail::getDefaultCPUGenerator();
@@ -30,9 +26,9 @@ uint64_t draw_seed() {
 }
 
 struct Keep {
-  uint64_t seed, threshold;  // keep element i iff splitmix(seed + (i + 1)·φ) >> 40 < threshold
+  uint64_t seed, threshold;  // keep element i iff splitmix64(seed + i·φ) >> 40 < threshold (core/rng.h)
   float scale;
-  float at(uint64_t i) const { return (splitmix(seed + (i + 1) * kGolden) >> 40) < threshold ? scale : 0.0f; }
+  float at(uint64_t i) const { return (splitmix64(seed + i * kGolden) >> 40) < threshold ? scale : 0.0f; }
 };
 
 Keep keep_rule(double p) {

@@ -141,6 +141,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   }
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
+  if (!prepared.rebuilt_because.empty())
+    spdlog::warn("the corpus cache failed its content check and was rebuilt: {}", prepared.rebuilt_because);
   const PreparedCorpus& full = prepared.corpus;
   ChunkAudio audio = load_chunk_audio(full, cfg.data, {Split::kTrain, Split::kVal}, cfg.data.frame_tolerance);
   for (const auto& c : audio.conversions) spdlog::info("{}: audio {}", o.stage, c);

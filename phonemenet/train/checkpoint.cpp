@@ -3,14 +3,18 @@
 #include <ATen/CPUGeneratorImpl.h>
 #include <ATen/Context.h>
 #include <fcntl.h>
+#include <sys/file.h>
 #include <torch/serialize/input-archive.h>
 #include <torch/serialize/output-archive.h>
+#include <torch/torch.h>
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <mutex>
 #include <set>
@@ -18,6 +22,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/modules/weights.h"
 
 namespace phonemenet {
@@ -45,6 +50,39 @@ void flatten_yaml(const YAML::Node& node, const std::string& prefix,
   YAML::Emitter e;
   e << YAML::Flow << node;
   out[prefix] = e.c_str();
+}
+
+/// Content checksum of the model tensors: FNV-1a 64 over every tensor in name order (its name,
+/// dtype, shape and bytes), as 16 hex digits. Flipped bits anywhere in a tensor change it.
+std::string model_checksum(const std::map<std::string, torch::Tensor>& tensors) {
+  uint64_t h = fnv1a_64("phonemenet model checksum v1");
+  for (const auto& [name, t] : tensors) {
+    const torch::Tensor c = t.detach().cpu().contiguous();
+    h = fnv1a_64(name + "|" + std::string(c10::toString(c.scalar_type())) + "|" + c10::str(c.sizes()) + "|",
+                 h);
+    h = fnv1a_64(c.data_ptr(), c.nbytes(), h);
+  }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+/// The stored model tensors hold only finite values (a NaN/Inf weight gives NaN motion): DataError
+/// naming the file, the first bad tensors and their counts otherwise.
+void check_finite_tensors(const std::map<std::string, torch::Tensor>& tensors, const std::string& path) {
+  std::string bad;
+  int64_t n_bad = 0;
+  for (const auto& [name, t] : tensors) {
+    if (!t.is_floating_point()) continue;
+    const int64_t finite = torch::isfinite(t).sum().item<int64_t>();
+    if (finite == t.numel()) continue;
+    if (++n_bad <= 3)
+      bad += (bad.empty() ? "" : ", ") + quote(name) + " (" + std::to_string(t.numel() - finite) + " of " +
+             std::to_string(t.numel()) + ")";
+  }
+  if (n_bad > 0)
+    throw DataError(path + ": " + std::to_string(n_bad) + " tensor(s) hold NaN or infinite values: " + bad +
+                    (n_bad > 3 ? ", ..." : "") + "; the checkpoint is corrupt or its training diverged");
 }
 
 }  // namespace checkpoint_detail
@@ -81,6 +119,50 @@ void write_file_atomic(const std::string& path, const std::string& bytes) {
   checkpoint_detail::fsync_path(p.has_parent_path() ? p.parent_path().string() : ".", true);
 }
 
+RunDirLock::RunDirLock(const std::string& dir, const std::string& what) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  const std::string path = (fs::path(dir) / ".lock").string();
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw DataError(path + ": cannot open the run directory's lock file: " + std::strerror(errno));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    std::string holder;
+    try {
+      holder = trim(read_file_bytes(path));
+    } catch (const std::exception&) {
+    }
+    ::close(fd_);
+    fd_ = -1;
+    if (err == EWOULDBLOCK)
+      throw DataError(dir + ": the run directory is in use by " +
+                      (holder.empty() ? "another process" : holder) + " (lock " + path +
+                      "); wait for it to finish or stop it, or choose another run.dir");
+    throw DataError(path + ": cannot lock the run directory: " + std::strerror(err));
+  }
+  char host[256] = {0};
+  ::gethostname(host, sizeof host - 1);
+  const std::time_t now = std::time(nullptr);
+  char when[32];
+  std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+  const std::string info =
+      "pid " + std::to_string(::getpid()) + " on host " + host + " since " + when + " (" + what + ")\n";
+  if (::ftruncate(fd_, 0) == 0) {
+    const ssize_t n = ::pwrite(fd_, info.data(), info.size(), 0);
+    (void)n;  // the lock holds without the description
+  }
+}
+
+RunDirLock::~RunDirLock() {
+  if (fd_ >= 0) {
+    if (::ftruncate(fd_, 0) != 0) {  // the description is stale once released
+    }
+    ::flock(fd_, LOCK_UN);
+    ::close(fd_);
+  }
+}
+
 std::map<std::string, std::vector<int64_t>> module_tensor_shapes(const torch::nn::Module& module) {
   std::map<std::string, std::vector<int64_t>> shapes;
   for (const auto& kv : module.named_parameters(true)) shapes[kv.key()] = kv.value().sizes().vec();
@@ -92,9 +174,12 @@ std::string checkpoint_bytes(const torch::nn::Module& module, const torch::optim
                              const CheckpointMeta& meta) {
   torch::serialize::OutputArchive archive;
   c10::Dict<std::string, at::Tensor> tensors;
-  for (const auto& kv : module.named_parameters(true)) tensors.insert(kv.key(), kv.value().detach().cpu());
-  for (const auto& kv : module.named_buffers(true)) tensors.insert(kv.key(), kv.value().detach().cpu());
+  std::map<std::string, torch::Tensor> sorted;
+  for (const auto& kv : module.named_parameters(true)) sorted[kv.key()] = kv.value().detach().cpu();
+  for (const auto& kv : module.named_buffers(true)) sorted[kv.key()] = kv.value().detach().cpu();
+  for (const auto& [name, t] : sorted) tensors.insert(name, t);
   archive.write("format_version", c10::IValue(checkpoint_detail::kFormatVersion));
+  archive.write("model_checksum", c10::IValue(checkpoint_detail::model_checksum(sorted)));
   archive.write("stage", c10::IValue(meta.stage));
   archive.write("config", c10::IValue(meta.config_yaml));
   archive.write("state", c10::IValue(meta.state.dump()));
@@ -188,6 +273,18 @@ CheckpointMeta checkpoint_detail::load_from_archive(torch::serialize::InputArchi
   archive.read("model", v);
   std::map<std::string, torch::Tensor> stored;
   for (const auto& kv : v.toGenericDict()) stored[kv.key().toStringRef()] = kv.value().toTensor();
+  // Content checks before anything is copied: the checksum (checkpoints written before it existed
+  // carry none and are checked for finite values only) and finite values.
+  c10::IValue sum;
+  if (archive.try_read("model_checksum", sum)) {
+    const std::string computed = checkpoint_detail::model_checksum(stored);
+    if (!sum.isString() || sum.toStringRef() != computed)
+      throw DataError(path + ": model checksum mismatch (stored " +
+                      (sum.isString() ? quote(sum.toStringRef()) : std::string("a non-string")) +
+                      ", computed " + quote(computed) +
+                      "): the file was modified or corrupted after it was written");
+  }
+  checkpoint_detail::check_finite_tensors(stored, path);
 
   std::vector<std::pair<std::string, torch::Tensor>> tensors(stored.begin(), stored.end());
   load_named_tensors(module, tensors, path);  // names, shapes and dtypes checked; all problems listed

@@ -50,6 +50,22 @@ CheckpointMeta load_checkpoint(const std::string& path, torch::nn::Module& modul
 CheckpointMeta load_checkpoint_bytes(const std::string& bytes, const std::string& name,
                                      torch::nn::Module& module, torch::optim::Optimizer* optimizer);
 
+/// An exclusive writer's lock on a run directory: flock(2) on DIR/.lock, held for the object's
+/// life and released by the kernel when the process ends (kill -9 included), so a stale file never
+/// blocks. The file names the holder (pid, host, start time, what it does). A second writer, in
+/// this or another process, gets DataError naming the directory and the holder; `what` describes
+/// this writer in the file ("train --stage vqvae").
+class RunDirLock {
+ public:
+  RunDirLock(const std::string& dir, const std::string& what);
+  ~RunDirLock();
+  RunDirLock(const RunDirLock&) = delete;
+  RunDirLock& operator=(const RunDirLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 /// Only the meta (config, state) of a checkpoint, without touching any module.
 CheckpointMeta read_checkpoint_meta(const std::string& path);
 

@@ -106,6 +106,8 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   if (!main_rank) dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
+  if (!prepared.rebuilt_because.empty())
+    spdlog::warn("the corpus cache failed its content check and was rebuilt: {}", prepared.rebuilt_because);
   if (dp && main_rank) dp->barrier();
   auto corpus = std::make_shared<const PreparedCorpus>(std::move(prepared.corpus));
   auto tokenizer = std::make_shared<const Tokenizer>(cfg.model.text_encoder.symbols);

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include "phonemenet/core/bytes.h"
@@ -604,6 +605,10 @@ TrainResult Trainer::run() {
   using trainer_detail::number_or_null;
   const StageTrainConfig& c = opt_.train;
   const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
+  // One writer per run directory (rank 0 writes everything): a second train or --resume of a run
+  // that is still training is refused, naming the holder, before anything is read or written.
+  std::optional<RunDirLock> lock;
+  if (rank_ == 0) lock.emplace(opt_.dir, "train --stage " + stage_.name());
   if (opt_.resume) {
     if (rank_ == 0) resume_from_last();
   } else if (rank_ == 0) {
@@ -701,7 +706,10 @@ TrainResult Trainer::run() {
         throw DataError(opt_.dir + ": non-finite loss at step " + std::to_string(step_ + 1) + " (epoch " +
                         std::to_string(epoch_ + 1) + "): " + t +
                         "; samples: " + trainer_detail::sample_ids(train_, local) +
-                        "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)");
+                        (std::filesystem::exists(ckdir + "/last.pt")
+                             ? "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)"
+                             : "; no checkpoint was written yet (it stopped before the first one): "
+                               "start the run again, e.g. with a lower learning rate"));
       }
       const std::vector<bool> had_grad = clear_grads(params_);
       if (!local.empty()) {

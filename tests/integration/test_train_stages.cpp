@@ -1,12 +1,18 @@
 // End to end through the CLI: synthesise a tiny corpus, train a few steps of stage 1 and stage 2
 // with tiny model sizes, load the finished run for inference, plot, and the bad-input paths.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <signal.h>
+#include <sys/wait.h>
 #include <torch/torch.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <thread>
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
@@ -67,6 +73,54 @@ test::CliResult train(const std::string& stage, const std::vector<std::string>& 
   args.insert(args.end(), sets.begin(), sets.end());
   args.insert(args.end(), extra.begin(), extra.end());
   return test::run_cli(args);
+}
+
+// SIGINT checkpoints and exits 130 with the resume command, so `train ... && touch stage.done`
+// does not mark an interrupted stage done.
+TEST(TrainIntegration, InterruptedTrainingExits130WithTheResumeCommand) {
+  test::TempDir dir("train_sigint");
+  const std::string corpus = dir.file("corpus"), run = dir.file("run");
+  const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus, "--kind", "multi", "--subjects",
+                                    "2", "--sentences", "4", "--seed", "3"});
+  ASSERT_EQ(synth.code, 0) << synth.err;
+  std::vector<std::string> args = {test::phonemenet_bin(), "train",   "--config",
+                                   quickstart(),           "--stage", "vqvae"};
+  for (const auto& a : tiny_sets(corpus, run)) args.push_back(a);
+  for (const char* a : {"--set", "train.vqvae.epochs=100000", "--set", "train.vqvae.max_steps=0", "--set",
+                        "data.split_ratios=[0.5, 0.25, 0.25]"})
+    args.emplace_back(a);
+  const std::string err_file = dir.file("stderr.txt");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const int fd = ::open(err_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 2);
+    const int nul = ::open("/dev/null", O_WRONLY);
+    ::dup2(nul, 1);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(argv[0], argv.data());
+    std::_Exit(127);
+  }
+  // Wait for a step to be logged, then interrupt.
+  const std::string metrics = run + "/vqvae/metrics.jsonl";
+  bool stepped = false;
+  for (int i = 0; i < 600 && !stepped; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    stepped = fs::exists(metrics) && read_file_bytes(metrics).find("\"step\"") != std::string::npos;
+  }
+  ::kill(pid, SIGINT);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(stepped) << read_file_bytes(err_file);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130) << read_file_bytes(err_file);
+  const std::string err = read_file_bytes(err_file);
+  EXPECT_NE(err.find("error: interrupted;"), std::string::npos) << err;
+  EXPECT_NE(err.find("--stage vqvae"), std::string::npos) << err;
+  EXPECT_NE(err.find("--resume"), std::string::npos) << err;
+  EXPECT_TRUE(fs::exists(run + "/vqvae/checkpoints/last.pt"));
 }
 
 TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
@@ -205,6 +259,39 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
     EXPECT_NE(r.err.find("error: "), std::string::npos) << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "one line: " << r.err;
   }
+
+  // A very long text is refused before any work, naming its length (10 kB ran for minutes before).
+  std::string long_text;
+  while (long_text.size() < 10000) long_text += "Bob paid me a visit. ";
+  const auto too_long =
+      test::run_cli({"-q", "synthesize", "--run", run, "--text", long_text, "--out", dir.file("syn_l")});
+  EXPECT_EQ(too_long.code, 1);
+  EXPECT_NE(too_long.err.find("characters, more than the 2000 of one utterance"), std::string::npos)
+      << too_long.err;
+  // Messages that name the cause: an empty --text, a folder given as a text file or a config.
+  const auto empty =
+      test::run_cli({"-q", "synthesize", "--run", run, "--text", "", "--out", dir.file("syn_e")});
+  EXPECT_EQ(empty.code, 1);
+  EXPECT_NE(empty.err.find("--text is empty"), std::string::npos) << empty.err;
+  const auto folder = test::run_cli(
+      {"-q", "synthesize", "--run", run, "--text-file", dir.path().string(), "--out", dir.file("s")});
+  EXPECT_EQ(folder.code, 1);
+  EXPECT_NE(folder.err.find("is a folder, not a file"), std::string::npos) << folder.err;
+  const auto cfg_dir = test::run_cli({"-q", "model", "summary", "--config", dir.path().string()});
+  EXPECT_NE(cfg_dir.code, 0);
+  EXPECT_NE(cfg_dir.err.find("is a folder, not a file"), std::string::npos) << cfg_dir.err;
+  // Options are validated before any work: a NaN or infinite temperature, absurd thread counts.
+  for (const char* t : {"nan", "inf", "-1"}) {
+    const auto r = test::run_cli(
+        {"-q", "synthesize", "--run", run, "--text", "Bob.", "--temperature", t, "--out", dir.file("syn_t")});
+    EXPECT_EQ(r.code, 2) << t;
+    EXPECT_NE(r.err.find("--temperature"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(std::string("got ") + t), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(dir.file("syn_t")));
+  }
+  const auto threads = test::run_cli({"--threads", "999", "g2p", "Bob."});
+  EXPECT_EQ(threads.code, 2);
+  EXPECT_NE(threads.err.find("got 999"), std::string::npos) << threads.err;
 
   // Plot both stages.
   const auto plot = test::run_cli({"-q", "plot", run, "--out", dir.file("curves.png")});

@@ -149,8 +149,10 @@ def main():
                      "round": spans(a["phones"], a["durations"], ROUNDED),
                      "open": spans(a["phones"], a["durations"], OPEN)})
     opened = np.concatenate([s["gap"][b:min(e, len(s["gap"]))] for s in seqs for b, e in s["open"]])
-    g0 = np.mean([s["g0"] for s in seqs])
-    tau = float(g0 + opts["--fraction"] * (np.percentile(opened, 50) - g0))
+    closed = [s["gap"][max(0, b - PAD):min(len(s["gap"]), e + PAD)].min() for s in seqs for b, e in s["bil"]
+              if min(len(s["gap"]), e + PAD) > max(0, b - PAD)]
+    c = np.percentile(closed, 50)
+    tau = float(c + opts["--fraction"] * (np.percentile(opened, 50) - c))
 
     def predicted(s):
         p = np.load(os.path.join(pred_dir, s["stem"] + ".npy"))

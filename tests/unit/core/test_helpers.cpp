@@ -2,9 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <numeric>
 #include <set>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/rng.h"
 #include "phonemenet/core/strings.h"
@@ -13,6 +15,17 @@
 
 namespace phonemenet {
 namespace helpers_test {
+
+// A full disk says so (ENOSPC from /dev/full), with the path and the size, instead of "write failed".
+TEST(Bytes, WriteFailureNamesTheReason) {
+  if (!std::filesystem::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
+  PN_EXPECT_THROW_WITH(write_file_bytes("/dev/full", std::string(1 << 20, 'x')), DataError,
+                       "/dev/full: writing 1048576 bytes failed: No space left on device");
+  // The pointer form of FNV-1a is the string form.
+  const std::string s = "phonemenet";
+  EXPECT_EQ(fnv1a_64(s.data(), s.size()), fnv1a_64(s));
+  EXPECT_EQ(fnv1a_64(s.data() + 5, 5, fnv1a_64(s.substr(0, 5))), fnv1a_64(s));
+}
 
 TEST(Strings, TrimOnlyAsciiWhitespace) {
   EXPECT_EQ(trim("  a b \t\r\n"), "a b");

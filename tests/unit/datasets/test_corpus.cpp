@@ -2,13 +2,17 @@
 // sentence-disjoint splits, cache round trip + invalidation, bad input, mesh and VOCASET corpora,
 // the `data prepare` command, and epoch-order determinism of the torch dataset.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include <cstring>
 #include <filesystem>
+#include <limits>
 #include <set>
 
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
+#include "datasets/corpus_files.h"
 #include "datasets/inspect.h"
 #include "datasets/rig.h"
 #include "datasets/synthetic/corpus_writer.h"
@@ -596,6 +600,22 @@ TEST(Cache, RoundTripAndInvalidation) {
   PN_EXPECT_THROW_WITH(parse_corpus_cache(bytes.substr(0, bytes.size() - 8), "t.pncache"), FormatError,
                        "runs past the end of the file");
   EXPECT_EQ(corpus_cache_path(d, "runs/x"), (fs::path("runs/x") / "cache" / "corpus.pncache").string());
+  // Content: motion overwritten in place (NaN, 1e30) keeps the fingerprint but fails the checksum;
+  // prepare rebuilds it from the corpus and says why, and the rebuilt cache is clean again.
+  ASSERT_TRUE(prepare_corpus(d, cache).from_cache);
+  for (const float bad : {std::numeric_limits<float>::quiet_NaN(), 1e30F}) {
+    std::string raw = test::read_file(cache);
+    std::memcpy(raw.data() + raw.size() - 8, &bad, sizeof bad);  // a motion value near the end
+    test::write_file(cache, raw);
+    PN_EXPECT_THROW_WITH(parse_corpus_cache(raw, "c.pncache"), FormatError, "content checksum mismatch");
+    const PrepareResult r = prepare_corpus(d, cache);
+    EXPECT_FALSE(r.from_cache);
+    EXPECT_NE(r.rebuilt_because.find("content checksum mismatch"), std::string::npos) << r.rebuilt_because;
+    const PrepareResult again = prepare_corpus(d, cache);
+    EXPECT_TRUE(again.from_cache);
+    EXPECT_TRUE(again.rebuilt_because.empty());
+    EXPECT_TRUE(torch::isfinite(again.corpus.samples.back().weights).all().item<bool>());
+  }
 }
 
 // --------------------------------------------------------------------------------------------
@@ -658,6 +678,53 @@ TEST(MeshCorpus, SingleSubjectFramesToMaskedDeltas) {
   // A frame with a different vertex count.
   write_mesh((r / "hi" / "frame_00003.obj").string(), torch::zeros({5, 3}), {});
   PN_EXPECT_THROW_WITH(build_corpus(d, layout), DataError, "frame_00003.obj: frame has 5 vertices");
+}
+
+// Real mesh captures drop frames and lose tracking: a missing frame number in a PLY folder and a
+// NaN frame in an .npy are interpolated from their neighbours and counted (dropped_frames,
+// nonfinite_frames); data.strict refuses them; a gap longer than data.max_gap_frames is an error.
+TEST(MeshCorpus, DroppedAndNonFiniteFramesAreInterpolatedAndCounted) {
+  TempDir dir("corpusmesh_rep");
+  const fs::path r = dir.path();
+  write_mesh((r / "neutral.obj").string(), tetra(), tetra_faces());
+  write_file((r / "corpus.yaml").string(), "format: meshes\nfps: 60\nsubject: tetra\ncomplete: true\n");
+  torch::Tensor frames = tetra().unsqueeze(0).repeat({12, 1, 1});
+  for (int64_t f = 0; f < 12; ++f) frames[f][0][1] = 0.01f * f;
+  write_mesh_sequence((r / "hi").string(), frames, tetra_faces());
+  fs::remove(r / "hi" / "frame_00005.obj");  // dropped by the capture
+  write_textgrid((r / "hi.TextGrid").string(),
+                 make_textgrid({{"", {{"", 0.1}}}, {"hi", {{"HH", 0.05}, {"AY1", 0.05}}}}));
+  torch::Tensor lost = frames.clone();
+  lost[7][2][0] = std::numeric_limits<float>::quiet_NaN();  // tracking loss in one frame
+  write_npy((r / "oh.npy").string(), lost);
+  write_textgrid((r / "oh.TextGrid").string(), make_textgrid({{"oh", {{"OW1", 0.2}}}}));
+  DataConfig d;
+  d.root = r.string();
+  d.format = "meshes";
+  const corpus_detail::VertexFrames hi = corpus_detail::read_vertex_frames((r / "hi").string());
+  EXPECT_EQ(hi.missing, (std::vector<int64_t>{5}));
+  ASSERT_EQ(hi.frames.size(0), 12);
+  EXPECT_NEAR(hi.frames[5][0][1].item<float>(), 0.05F, 1e-6);  // the linear motion, restored
+  const corpus_detail::VertexFrames oh = corpus_detail::read_vertex_frames((r / "oh.npy").string());
+  EXPECT_EQ(oh.nonfinite, (std::vector<int64_t>{7}));
+  EXPECT_TRUE(torch::allclose(oh.frames, frames));
+  const PreparedCorpus pc = build_corpus(d, VertexLayout{4, {}});
+  ASSERT_EQ(pc.samples.size(), 2u);
+  for (const Sample& s : pc.samples) EXPECT_TRUE(torch::isfinite(s.deltas).all().item<bool>());
+  const nlohmann::json summary = corpus_summary_json(pc);
+  EXPECT_EQ(summary["repairs"]["takes_repaired"], 2) << summary.dump();
+  EXPECT_EQ(summary["repairs"]["dropped_frames"], 1) << summary.dump();
+  d.strict = true;
+  PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "1 missing frame(s) (5)");
+  d.strict = false;
+  for (const char* f : {"frame_00006.obj", "frame_00007.obj", "frame_00008.obj", "frame_00009.obj",
+                        "frame_00010.obj", "frame_00011.obj"})
+    ASSERT_TRUE(fs::remove(r / "hi" / f)) << f;
+  write_mesh((r / "hi" / "frame_00011.obj").string(), frames[11], tetra_faces());
+  PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "longer than data.max_gap_frames");
+  // A corpus whose writer did not finish is refused, naming the line.
+  write_file((r / "corpus.yaml").string(), "format: meshes\nfps: 60\ncomplete: false\n");
+  PN_EXPECT_THROW_WITH(index_corpus(d), DataError, "corpus.yaml:3: complete: false");
 }
 
 TEST(VocasetCorpus, NpyVerticesMinusTemplateEverySecondFrame) {

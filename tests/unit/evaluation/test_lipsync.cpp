@@ -34,7 +34,8 @@ using test::TempDir;
 //
 // The lower lip drops by `open[t]` cm at frame t; the corners move in by `narrow[t]` cm each.
 torch::Tensor mouth_template() {
-  return torch::tensor({0.0F, 0.0F, 0.0F, 0.0F, 0.0F, 0.0F, 2.0F, 0.0F, 0.0F, -2.0F, 0.0F, 0.0F}).view({4, 3});
+  return torch::tensor({0.0F, 0.0F, 0.0F, 0.0F, 0.0F, 0.0F, 2.0F, 0.0F, 0.0F, -2.0F, 0.0F, 0.0F})
+      .view({4, 3});
 }
 LipSyncRegions mouth_regions() {
   LipSyncRegions r;
@@ -133,8 +134,10 @@ TEST(LipSync, BilabialClosureOfKnownFrames) {
   std::vector<double> late1(16, 1.0), late2(16, 1.0);
   late1[8] = 0.0;
   late2[9] = 0.0;
-  EXPECT_DOUBLE_EQ(sequence_lipsync("s", curve(gt), curve(late1), w, w, 0, 4, bil, {}, open, o).min_gap[0], 0.0);
-  EXPECT_DOUBLE_EQ(sequence_lipsync("s", curve(gt), curve(late2), w, w, 0, 4, bil, {}, open, o).min_gap[0], 1.0);
+  EXPECT_DOUBLE_EQ(sequence_lipsync("s", curve(gt), curve(late1), w, w, 0, 4, bil, {}, open, o).min_gap[0],
+                   0.0);
+  EXPECT_DOUBLE_EQ(sequence_lipsync("s", curve(gt), curve(late2), w, w, 0, 4, bil, {}, open, o).min_gap[0],
+                   1.0);
   // Unmeasured GT frames (NaN) are left out: with the whole span unmeasured the bilabial is skipped.
   std::vector<double> g = curve(gt);
   for (int t = 4; t < 9; ++t) g[static_cast<size_t>(t)] = NAN;
@@ -186,7 +189,8 @@ TEST(LipSync, RoundingWidthAndNarrowing) {
   const auto wg = mouth_width_curve(mouth_deltas(open, n_gt), tpl, r);
   const auto wh = mouth_width_curve(mouth_deltas(open, n_half), tpl, r);
   const LipSyncOptions o;
-  const LipSyncMetrics m = reduce_lipsync({sequence_lipsync("s", g, g, wg, wh, 0, 4, {}, round, {}, o)}, 0.25);
+  const LipSyncMetrics m =
+      reduce_lipsync({sequence_lipsync("s", g, g, wg, wh, 0, 4, {}, round, {}, o)}, 0.25);
   EXPECT_EQ(m.rounding_frames, 4);
   EXPECT_NEAR(m.width_ratio, 3.5 / 3.0, 1e-12);
   EXPECT_NEAR(m.narrowing, 0.5, 1e-12);
@@ -226,7 +230,8 @@ void check_rig_mouth(const BlendshapeRig& rig) {
   EXPECT_GT(g_open - g0, 0.8) << rig.name() << ": jawOpen opens the lips by more than 8 mm";
   const double w0 = mouth_width_curve(still, tpl, r)[0];
   EXPECT_LT(mouth_width_curve(shape("mouthPucker"), tpl, r)[0], w0 - 0.2) << rig.name();
-  EXPECT_GT(mouth_width_curve(shape("mouthSmileLeft") + shape("mouthSmileRight"), tpl, r)[0], w0) << rig.name();
+  EXPECT_GT(mouth_width_curve(shape("mouthSmileLeft") + shape("mouthSmileRight"), tpl, r)[0], w0)
+      << rig.name();
 }
 
 TEST(LipSync, RigsDeclareTheirMouth) {
@@ -242,8 +247,8 @@ int run_oracle(const std::string& gt, const std::string& pred, const std::string
   const std::string py = test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
   const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../..");
   if (!fs::exists(py)) return -1;
-  const std::string cmd = py + " " + src + "/tests/reference/lipsync_oracle.py " + gt + " " + pred + " " + out +
-                          " > " + out + ".log 2>&1";
+  const std::string cmd = py + " " + src + "/tests/reference/lipsync_oracle.py " + gt + " " + pred + " " +
+                          out + " > " + out + ".log 2>&1";
   const int rc = std::system(cmd.c_str());
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
 }
@@ -307,7 +312,8 @@ TEST(LipSyncEvaluator, GtSanityDelayedMethodAndOracle) {
     if (e.path().extension() == ".npy") {
       const torch::Tensor g = read_npy(e.path().string());
       vertices = g.size(1) / 3;
-      const torch::Tensor d = torch::cat({g.narrow(0, 0, 1), g.narrow(0, 0, 1), g.narrow(0, 0, g.size(0) - 2)});
+      const torch::Tensor d =
+          torch::cat({g.narrow(0, 0, 1), g.narrow(0, 0, 1), g.narrow(0, 0, g.size(0) - 2)});
       write_npy(late + "/" + e.path().filename().string(), d.contiguous());
     }
   test::write_file(late + "/method.yaml", "kind: deltas\nvertices: " + std::to_string(vertices) + "\n");

@@ -210,6 +210,23 @@ TEST(LlfCsv, TinyNoiseIsClampedAndCellsMayHaveSpaces) {
   EXPECT_EQ(parse_llf_csv(tiny_csv() + "\n\n", "t.csv").weights.size(0), 4);
 }
 
+// Excel's "Unicode text" saves a take as UTF-16 with a BOM: it reads like the UTF-8 file. A file
+// whose header row was lost says so instead of listing its numbers as unknown columns.
+TEST(LlfCsv, Utf16TakesReadAndAMissingHeaderIsNamed) {
+  const std::string utf8 = tiny_csv();
+  for (const bool le : {true, false}) {
+    std::string utf16 = le ? "\xFF\xFE" : "\xFE\xFF";
+    for (char c : utf8) {
+      utf16 += le ? std::string{c, '\0'} : std::string{'\0', c};
+    }
+    const LlfTake a = parse_llf_csv(utf8, "a.csv"), b = parse_llf_csv(utf16, "b.csv");
+    EXPECT_TRUE(torch::equal(a.weights, b.weights)) << (le ? "LE" : "BE");
+  }
+  const std::string headless = utf8.substr(utf8.find('\n') + 1);
+  PN_EXPECT_THROW_WITH(parse_llf_csv(headless, "t.csv"), FormatError,
+                       "t.csv:1: no header row: line 1 starts with data ('00:00:01:00.000')");
+}
+
 TEST(LlfCsv, BadInputNamesFileLineColumnAndCell) {
   const std::string ok = tiny_csv();
   // Row 3 (line 3 = second data row) is "00:00:01:02.000,2,0.1,0.25".

@@ -254,6 +254,8 @@ TEST(Wav, RoundTripsMonoStereoAndEncodings) {
 TEST(Wav, BadInputNamesFileAndLibsndfileMessage) {
   PN_EXPECT_THROW_WITH(parse_wav("RIFF\x10\0\0\0WAVEjunk", "j.wav"), FormatError,
                        "j.wav: not readable audio: libsndfile: ");
+  PN_EXPECT_THROW_WITH(parse_wav(std::string("RIFF\x10\0\0\0WAVEjunk", 16), "j16.wav"), FormatError,
+                       "j16.wav: bad WAV header: no fmt chunk (libsndfile: ");
   PN_EXPECT_THROW_WITH(parse_wav("", "empty.wav"), FormatError,
                        "empty.wav: not readable audio: libsndfile: ");
   PN_EXPECT_THROW_WITH(read_wav("/nonexistent/a.wav"), DataError, "/nonexistent/a.wav: cannot open file");
@@ -270,6 +272,15 @@ TEST(Wav, BadInputNamesFileAndLibsndfileMessage) {
   a.samples = torch::zeros({1, 4});
   PN_EXPECT_THROW_WITH(write_wav("/nonexistent/dir/a.wav", a), DataError,
                        "/nonexistent/dir/a.wav: cannot write WAV: libsndfile: ");
+  // A header field libsndfile only calls "SF_INFO struct incomplete" is named, with its offset.
+  write_wav(dir.file("r.wav"), a);
+  std::string r0 = test::read_file(dir.file("r.wav"));
+  const size_t fmt = r0.find("fmt ");
+  ASSERT_NE(fmt, std::string::npos);
+  std::memset(&r0[fmt + 12], 0, 4);  // sample rate
+  PN_EXPECT_THROW_WITH(
+      parse_wav(r0, "r0.wav"), FormatError,
+      "r0.wav: bad WAV header: fmt chunk at byte " + std::to_string(fmt) + ": sample rate 0 Hz");
   // A float WAV holding NaN names the sample.
   write_wav(dir.file("f.wav"), a, WavEncoding::kFloat32);
   std::string bytes = test::read_file(dir.file("f.wav"));

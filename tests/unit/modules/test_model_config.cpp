@@ -70,6 +70,11 @@ TEST(TextEncoderConfig, StrictKeysAndRanges) {
                        "model.text_encoder.dropout");
   PN_EXPECT_THROW_WITH(config_from("  text_encoder: {symbols: ipa}\n"), ConfigError, "'ipa'");
   PN_EXPECT_THROW_WITH(config_from("  adapter: {mode: center}\n"), ConfigError, "model.adapter.mode");
+  // A typo'd size names its key instead of ending in LibTorch's allocator.
+  PN_EXPECT_THROW_WITH(config_from("  vqvae: {hidden: 2000000000}\n"), ConfigError,
+                       "model.vqvae.hidden: expected at most 65536, got 2000000000");
+  PN_EXPECT_THROW_WITH(config_from("  text_encoder: {ffn: 9999999}\n"), ConfigError,
+                       "model.text_encoder.ffn: expected at most 65536");
 }
 
 }  // namespace model_config_test

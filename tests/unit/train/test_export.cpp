@@ -6,6 +6,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <limits>
 
 #include "datasets/rig.h"
 #include "phonemenet/core/errors.h"
@@ -261,6 +262,48 @@ TEST(Export, WritesEveryFormatAndReadsBack) {
   anim.timing = {};
   options.formats = {"wav"};
   PN_EXPECT_THROW_WITH(export_animation(dir.path().string(), rig, anim, options), DataError, "phone timing");
+  // NaN motion (a NaN temperature, a corrupt checkpoint) is refused before the first file.
+  test::TempDir nan_dir("export_nan");
+  anim.weights = torch::Tensor();
+  anim.deltas = anim.deltas.clone();
+  anim.deltas[1][4] = std::numeric_limits<float>::quiet_NaN();
+  options.formats = {"npy", "csv"};
+  PN_EXPECT_THROW_WITH(export_animation(nan_dir.file("out"), rig, anim, options), DataError,
+                       "holds 1 non-finite value(s)");
+  EXPECT_FALSE(std::filesystem::exists(nan_dir.file("out")));
+}
+
+// Outputs appear complete or not at all: a new export replaces an earlier one whole (no stale
+// 155-frame video beside a new 21-frame deltas.npy), a failed one leaves the earlier one as it was
+// and no partial folder, and a folder holding other files is refused before any work.
+TEST(Export, StagedDirReplacesWholeOrNotAtAll) {
+  test::TempDir dir("staged");
+  const std::string out = dir.file("S01");
+  std::filesystem::create_directories(out + "/obj");
+  test::write_file(out + "/video.mp4", "old video");
+  test::write_file(out + "/deltas.npy", "old deltas");
+  {
+    StagedDir staged(out);
+    EXPECT_NE(staged.path(), out);
+    test::write_file(staged.path() + "/deltas.npy", "new deltas");
+    EXPECT_EQ(staged.final_path(staged.path() + "/deltas.npy"), out + "/deltas.npy");
+    EXPECT_EQ(test::read_file(out + "/video.mp4"), "old video");  // nothing visible before commit
+    staged.commit();
+  }
+  EXPECT_EQ(test::read_file(out + "/deltas.npy"), "new deltas");
+  EXPECT_FALSE(std::filesystem::exists(out + "/video.mp4"));  // the earlier export is gone whole
+  std::string partial;
+  {
+    StagedDir failing(out);
+    partial = failing.path();
+    test::write_file(failing.path() + "/deltas.npy", "half");
+  }  // no commit: an error happened
+  EXPECT_FALSE(std::filesystem::exists(partial));
+  EXPECT_EQ(test::read_file(out + "/deltas.npy"), "new deltas");
+  test::write_file(out + "/thesis.tex", "not ours");
+  PN_EXPECT_THROW_WITH(StagedDir{out}, DataError, "thesis.tex', which is not part of an earlier export");
+  PN_EXPECT_THROW_WITH(StagedDir{"."}, DataError, "give a folder of its own");
+  EXPECT_EQ(test::read_file(out + "/thesis.tex"), "not ours");
 }
 
 TEST(Export, RetimeMatchesTheFrameCount) {

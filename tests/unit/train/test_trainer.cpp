@@ -7,8 +7,10 @@
 #include <torch/torch.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "phonemenet/core/bytes.h"
@@ -332,6 +334,9 @@ TEST(Trainer, SafeAndUnsafeKeyDifferences) {
       config_differences("train:\n  vqvae:\n    epochs: 2\n    lr: 1\nrun:\n  threads: 1\n",
                          "train:\n  vqvae:\n    epochs: 5\n    lr: 1\n    clip: 2\nrun:\n  threads: 2\n");
   EXPECT_EQ(d, (std::vector<std::string>{"run.threads", "train.vqvae.clip", "train.vqvae.epochs"}));
+  // A moved run directory resumes: run.dir is where the run is, not what it is.
+  const auto& safe = safe_resume_keys();
+  EXPECT_NE(std::find(safe.begin(), safe.end(), "run.dir"), safe.end());
 }
 
 TEST(Trainer, NonFiniteLossStopsWithTheStepAndSampleAndKeepsTheCheckpoint) {
@@ -357,6 +362,43 @@ TEST(Trainer, NonFiniteLossStopsWithTheStepAndSampleAndKeepsTheCheckpoint) {
   }
   const CheckpointMeta meta = read_checkpoint_meta(dir.file("checkpoints/last.pt"));
   EXPECT_EQ(meta.state["step"], 4);  // the end of epoch 1
+}
+
+// A NaN before the first checkpoint does not name a last.pt that does not exist.
+TEST(Trainer, NonFiniteLossBeforeTheFirstCheckpointSaysThereIsNone) {
+  TempDir dir("nan0");
+  torch::manual_seed(3);
+  test::TinyStage stage;
+  auto corpus = test::tiny_delta_corpus();
+  Trainer t(stage, test::tiny_dataset(corpus, Split::kTrain), std::nullopt,
+            test::tiny_options(dir.path().string(), 3, 2));
+  stage.poison_at = 1;
+  PN_EXPECT_THROW_WITH(t.run(), DataError, "no checkpoint was written yet");
+  EXPECT_FALSE(std::filesystem::exists(dir.file("checkpoints/last.pt")));
+}
+
+// One writer per run directory: while a lock is held (by a running train), a second Trainer on
+// the same directory (a second train, or --resume of a run still training) is refused, naming
+// the holder, and writes nothing; once released the directory is usable again.
+TEST(Trainer, ASecondWriterOfARunDirectoryIsRefused) {
+  TempDir dir("lock");
+  torch::manual_seed(3);
+  test::TinyStage stage;
+  auto corpus = test::tiny_delta_corpus();
+  auto o = test::tiny_options(dir.path().string(), 1, 2);
+  {
+    const RunDirLock held(dir.path().string(), "train --stage tiny");
+    const std::string holder = read_file_bytes(dir.file(".lock"));
+    EXPECT_NE(holder.find("pid " + std::to_string(::getpid())), std::string::npos) << holder;
+    Trainer t(stage, test::tiny_dataset(corpus, Split::kTrain), std::nullopt, o);
+    PN_EXPECT_THROW_WITH(t.run(), DataError,
+                         "the run directory is in use by pid " + std::to_string(::getpid()) + " on host");
+    EXPECT_FALSE(std::filesystem::exists(dir.file("checkpoints/last.pt")));
+    EXPECT_FALSE(std::filesystem::exists(dir.file("metrics.jsonl")));
+  }
+  Trainer t(stage, test::tiny_dataset(corpus, Split::kTrain), std::nullopt, o);
+  EXPECT_NO_THROW(t.run());
+  EXPECT_TRUE(std::filesystem::exists(dir.file("checkpoints/last.pt")));
 }
 
 TEST(Trainer, EmptyTrainingSplitIsAnError) {
@@ -401,6 +443,38 @@ TEST(Checkpoint, LoadChecksNamesAndShapes) {
   PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("missing.pt"), *b, nullptr), DataError, "not found");
   write_file_atomic(dir.file("junk.pt"), "not a zip");
   PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("junk.pt"), *b, nullptr), DataError, "unreadable");
+}
+
+// A checkpoint carries a content checksum: one flipped bit in a weight is an error naming the file,
+// and so is a NaN weight (a diverged or corrupted run), before anything reaches the module.
+TEST(Checkpoint, ChecksumAndFiniteWeightsAreVerifiedOnLoad) {
+  TempDir dir("ck_sum");
+  test::TinyNet a;
+  {
+    torch::NoGradGuard g;
+    a->enc->weight.fill_(1234.5678F);
+  }
+  CheckpointMeta meta;
+  meta.stage = "vqvae";
+  meta.config_yaml = "a: 1\n";
+  save_checkpoint(dir.file("a.pt"), *a, nullptr, meta);
+  std::string bytes = read_file_bytes(dir.file("a.pt"));
+  const float marker = 1234.5678F;
+  const size_t at = bytes.find(std::string(reinterpret_cast<const char*>(&marker), sizeof marker));
+  ASSERT_NE(at, std::string::npos);
+  bytes[at + 2] = static_cast<char>(bytes[at + 2] ^ 0x10);  // one bit of one weight
+  write_file_atomic(dir.file("flipped.pt"), bytes);
+  test::TinyNet b;
+  PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("flipped.pt"), *b, nullptr), DataError,
+                       "flipped.pt: model checksum mismatch");
+  EXPECT_NO_THROW(load_checkpoint(dir.file("a.pt"), *b, nullptr));
+  {
+    torch::NoGradGuard g;
+    a->enc->weight[0][1] = std::numeric_limits<float>::quiet_NaN();
+  }
+  save_checkpoint(dir.file("nan.pt"), *a, nullptr, meta);
+  PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("nan.pt"), *b, nullptr), DataError,
+                       "nan.pt: 1 tensor(s) hold NaN or infinite values: 'enc.weight' (1 of 48)");
 }
 
 }  // namespace
