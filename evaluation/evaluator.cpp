@@ -445,7 +445,8 @@ Setup load_setup(const ExperimentConfig& config, const EvaluateOptions& options)
       prepare_corpus(config.data, corpus_cache_path(config.data, config.run.dir), layout);
   Setup s;
   if (!prepared.rebuilt_because.empty())
-    s.cache_warning = "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
+    s.cache_warning =
+        "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
   s.corpus = std::make_shared<const PreparedCorpus>(prepared.corpus);
   s.space = make_eval_space(s.corpus, rig, config.data, options.lip_region, options.upper_region);
   s.seqs = test_sequences(*s.corpus, Split::kTest);
@@ -473,7 +474,8 @@ std::vector<std::unique_ptr<Method>> build_methods(const Setup& s, const Evaluat
   std::set<std::string> names;
   for (const auto& m : methods) {
     if (!names.insert(m->name()).second)
-      throw ConfigError("evaluate: two methods are named " + quote(m->name()) + " (use --method OTHER_NAME=DIR)");
+      throw ConfigError("evaluate: two methods are named " + quote(m->name()) +
+                        " (use --method OTHER_NAME=DIR)");
     const std::string what = m->source().empty() ? m->name() : m->name() + " (" + m->source() + ")";
     check_diversity_samples(m->samples(options.samples), options.metrics, what);
   }
@@ -491,8 +493,9 @@ torch::Tensor checked_prediction(Method& m, const TestSequence& seq, int64_t k, 
               " returned ", pred.sizes(), " for ", seq.id, ", expected [", k, ", T, ", space.dim(), "]");
   if (!torch::isfinite(pred).all().item<bool>()) {
     const int64_t bad = pred.numel() - torch::isfinite(pred).sum().item<int64_t>();
-    throw DataError("evaluate: method " + quote(m.name()) + (m.source().empty() ? "" : " (" + m.source() + ")") +
-                    " predicted " + std::to_string(bad) + " non-finite value(s) of " + std::to_string(pred.numel()) +
+    throw DataError("evaluate: method " + quote(m.name()) +
+                    (m.source().empty() ? "" : " (" + m.source() + ")") + " predicted " +
+                    std::to_string(bad) + " non-finite value(s) of " + std::to_string(pred.numel()) +
                     " for utterance " + quote(seq.id) + " (NaN or infinite weights or inputs?)");
   }
   return pred;
@@ -603,7 +606,8 @@ class Scorer {
                  const LipCurves& lc, nlohmann::json* pj) {
     const EvalSpace& space = setup_.space;
     Method& m = *methods_[i];
-    const torch::Tensor pred = checked_prediction(m, seq, m.samples(options_.samples), space, options_.metrics.seed);
+    const torch::Tensor pred =
+        checked_prediction(m, seq, m.samples(options_.samples), space, options_.metrics.seed);
     SequenceMetrics sm;
     if (keep.defined()) {
       // Frames past the prediction's end are not kept (sequence_metrics truncates to the shorter).
@@ -632,7 +636,8 @@ class Scorer {
       sm.lve_per_frame.shrink_to_fit();
     }
     result_.methods[i].sequences.push_back(std::move(sm));
-    const std::vector<std::string> conds = options_.diversity_styles ? m.conditions() : std::vector<std::string>{};
+    const std::vector<std::string> conds =
+        options_.diversity_styles ? m.conditions() : std::vector<std::string>{};
     if (conds.size() >= 2) {
       std::vector<torch::Tensor> per;
       int64_t T = -1;
@@ -690,19 +695,19 @@ std::vector<std::string> render_plots(const EvaluationResult& result, const Setu
   if (lipsync && std::isfinite(result.gt_lipsync.tau)) pd["tau"] = result.gt_lipsync.tau;
   write_file_bytes((out / "plots.json").string(), pd.dump() + "\n");
   write_file_bytes((out / "plot_eval.py").string(), kPlotScript);
-  const int rc =
-      run_program({options.python, (out / "plot_eval.py").string(), (out / "plots.json").string(), out.string()},
-                  (out / "plot_eval.log").string());
+  const int rc = run_program(
+      {options.python, (out / "plot_eval.py").string(), (out / "plots.json").string(), out.string()},
+      (out / "plot_eval.log").string());
   if (rc == 0) return {(out / "lve_per_frame.png").string(), (out / "lip_opening.png").string()};
-  warning = "plots skipped: " + options.python + " plot_eval.py failed (see " + (out / "plot_eval.log").string() +
-            "; needs python3-matplotlib)";
+  warning = "plots skipped: " + options.python + " plot_eval.py failed (see " +
+            (out / "plot_eval.log").string() + "; needs python3-matplotlib)";
   return {};
 }
 
 /// What the CLI prints: paths, warnings and the key numbers of every method.
-nlohmann::json summary_json(const EvaluationResult& result, const EvaluateOptions& options, const nlohmann::json& rj,
-                            const std::vector<std::string>& plots, const std::vector<std::string>& warnings,
-                            bool lipsync) {
+nlohmann::json summary_json(const EvaluationResult& result, const EvaluateOptions& options,
+                            const nlohmann::json& rj, const std::vector<std::string>& plots,
+                            const std::vector<std::string>& warnings, bool lipsync) {
   namespace fs = std::filesystem;
   const fs::path out(options.out);
   nlohmann::json sum;
@@ -729,7 +734,8 @@ nlohmann::json summary_json(const EvaluationResult& result, const EvaluateOption
                     {"lag_median_ms", e["lipsync"]["lag_median_ms"]}};
   }
   if (lipsync)
-    sum["lipsync_gt"] = {{"closure_rate", rj["lipsync"]["GT"]["closure_rate"]}, {"tau", rj["lipsync"]["tau"]}};
+    sum["lipsync_gt"] = {{"closure_rate", rj["lipsync"]["GT"]["closure_rate"]},
+                         {"tau", rj["lipsync"]["tau"]}};
   sum["methods"] = ms;
   sum["units"] = rj["units"];
   return sum;
@@ -744,7 +750,8 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   const d::Setup setup = d::load_setup(config, options);
   std::vector<std::unique_ptr<Method>> methods = d::build_methods(setup, options);
   std::unique_ptr<GroundTruthWriter> gt_writer;
-  if (!options.export_gt.empty()) gt_writer = std::make_unique<GroundTruthWriter>(options.export_gt, setup.space);
+  if (!options.export_gt.empty())
+    gt_writer = std::make_unique<GroundTruthWriter>(options.export_gt, setup.space);
 
   EvaluationResult result;
   result.units = setup.space.units;
