@@ -116,6 +116,7 @@ nlohmann::json lipsync_json(const LipSyncMetrics& m) {
   j["lag_mean_abs_ms"] = num(m.lag_mean_abs_ms);
   j["width_ratio"] = num(m.width_ratio);
   j["narrowing"] = num(m.narrowing);
+  j["pass_through"] = num(m.pass_through);
   j["bilabials"] = m.bilabials;
   j["correlated_sequences"] = m.correlated;
   j["lagged_sequences"] = m.lagged;
@@ -183,26 +184,31 @@ std::string lipsync_markdown(const EvaluationResult& r) {
     << r.lipsync_source << ". Closure: share of the " << r.gt_lipsync.bilabials
     << " P/B/M spans of the alignment (± " << o.pad
     << " frame) whose minimum gap is at most τ = " << format_value(r.gt_lipsync.tau * L) << " "
-    << u.length_name << " (GT's median closure " << format_value(r.closed_gap * L) << " + "
-    << o.closure_fraction << " × (median GT open-vowel gap " << format_value(r.median_open_gap * L)
-    << " − that); the neutral face's gap is " << format_value(r.neutral_gap * L)
-    << ", so it counts as closed: read Closure with Gap err and r). "
+    << u.length_name << " (GT's median closure " << format_value(r.closed_gap * L) << " " << u.length_name
+    << " + " << o.closure_fraction << " × (median GT open-vowel gap " << format_value(r.median_open_gap * L)
+    << " " << u.length_name << " − that); the neutral face's gap is " << format_value(r.neutral_gap * L) << " "
+    << u.length_name
+    << (r.neutral_gap <= r.gt_lipsync.tau ? ", so it counts as closed: read Closure with Gap err and r" : "")
+    << "). "
     << "Gap err: mean |min gap − GT's| over those spans. r: Pearson correlation of the opening curves, mean "
        "over utterances. Lag: the shift (± "
     << o.max_lag << " frames) that best aligns the opening curve with GT's; positive = late; median and "
     << "25th–75th percentile over utterances. Width: mouth-corner distance over the "
     << r.gt_lipsync.rounding_frames
     << " UW/OW/W frames relative to GT's (1 = GT, above 1 = under-rounded); Narrowing: the share of "
-       "GT's narrowing from the neutral width.\n\n";
+       "GT's narrowing from the neutral width. Pass-through: share of frames whose gap is below "
+    << format_value(r.gt_lipsync.pass_floor * L) << " " << u.length_name
+    << " (the GT's lowest gap minus the closure tolerance): lips pressed through each other.\n\n";
   m << "| Method | Closure (%) | Gap err (" << u.length_name
-    << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) |\n"
-    << "|---|---:|---:|---:|---:|---:|---:|---:|\n";
+    << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) | Pass-through (%) |\n"
+    << "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   auto row = [&](const std::string& name, const LipSyncMetrics& x) {
     m << "| " << name << " | " << format_value(x.closure_rate * 100) << " | " << format_value(x.gap_mae * L)
       << " | " << format_value(x.correlation) << " | " << format_value(x.lag_median_ms) << " | "
       << (std::isnan(x.lag_p25_ms) ? std::string("N/A")
                                    : format_value(x.lag_p25_ms) + " – " + format_value(x.lag_p75_ms))
-      << " | " << format_value(x.width_ratio) << " | " << format_value(x.narrowing * 100) << " |\n";
+      << " | " << format_value(x.width_ratio) << " | " << format_value(x.narrowing * 100) << " | "
+      << format_value(x.pass_through * 100) << " |\n";
   };
   row("GT", r.gt_lipsync);
   for (const auto& mr : r.methods) row(mr.name, mr.lipsync);
@@ -313,7 +319,7 @@ std::string results_table_csv(const EvaluationResult& r) {
   c << "method,MVE_" << L << ",LVE_" << LL << ",FDD_" << S << ",Div_" << L << ",MEE_" << LL << ",CE_" << LL
     << ",FDD_abs_" << S << ",DivAll_" << L << ",samples,sequences,frames"
     << ",closure_rate,gap_err_" << L
-    << ",opening_r,lag_median_ms,lag_p25_ms,lag_p75_ms,width_ratio,narrowing\n";
+    << ",opening_r,lag_median_ms,lag_p25_ms,lag_p75_ms,width_ratio,narrowing,pass_through\n";
   auto v = [](double x, double s) {
     if (std::isnan(x)) return std::string();
     char buf[64];
@@ -329,7 +335,7 @@ std::string results_table_csv(const EvaluationResult& r) {
     const LipSyncMetrics& x = mr.lipsync;
     c << "," << v(x.closure_rate, 1) << "," << v(x.gap_mae, u.length) << "," << v(x.correlation, 1) << ","
       << v(x.lag_median_ms, 1) << "," << v(x.lag_p25_ms, 1) << "," << v(x.lag_p75_ms, 1) << ","
-      << v(x.width_ratio, 1) << "," << v(x.narrowing, 1) << "\n";
+      << v(x.width_ratio, 1) << "," << v(x.narrowing, 1) << "," << v(x.pass_through, 1) << "\n";
   }
   return c.str();
 }
@@ -405,6 +411,7 @@ nlohmann::json results_json(const EvaluationResult& r) {
   ls["neutral_gap"] = json_number(r.neutral_gap);
   ls["median_open_vowel_gap"] = json_number(r.median_open_gap);
   ls["median_closed_gap"] = json_number(r.closed_gap);
+  ls["pass_through_floor"] = json_number(r.gt_lipsync.pass_floor);
   ls["closure_fraction"] = r.lipsync_options.closure_fraction;
   ls["pad_frames"] = r.lipsync_options.pad;
   ls["max_lag_frames"] = r.lipsync_options.max_lag;
@@ -665,8 +672,9 @@ class Scorer {
     result_.neutral_gap = result_.gt_lipsync_sequences.empty()
                               ? std::numeric_limits<double>::quiet_NaN()
                               : g0 / static_cast<double>(result_.gt_lipsync_sequences.size());
-    result_.gt_lipsync = reduce_lipsync(result_.gt_lipsync_sequences, tau);
-    for (auto& mr : result_.methods) mr.lipsync = reduce_lipsync(mr.lipsync_sequences, tau);
+    const double floor = pass_through_floor(result_.gt_lipsync_sequences, tau);
+    result_.gt_lipsync = reduce_lipsync(result_.gt_lipsync_sequences, tau, floor);
+    for (auto& mr : result_.methods) mr.lipsync = reduce_lipsync(mr.lipsync_sequences, tau, floor);
   }
 
   const Setup& setup_;

@@ -170,6 +170,11 @@ SequenceLipSync sequence_lipsync(const std::string& id, const std::vector<double
       s.narrowing_sum += neutral_width - width[i];
       s.narrowing_gt_sum += neutral_width - width_gt[i];
     }
+  for (int64_t t = 0; t < T; ++t)
+    if (measured(t)) {
+      s.gap_floor_gt = std::min(s.gap_floor_gt, gap_gt[static_cast<size_t>(t)]);
+      s.gap.push_back(gap[static_cast<size_t>(t)]);
+    }
   const std::vector<double> g(gap_gt.begin(), gap_gt.begin() + T), p(gap.begin(), gap.begin() + T);
   s.correlation = pearson(g, p);
   // The lag needs a contiguous curve: unmeasured GT frames are filled by linear interpolation
@@ -213,9 +218,22 @@ double closure_threshold(const std::vector<SequenceLipSync>& gt_sequences, doubl
   return c + fraction * (percentile(open, 0.5) - c);
 }
 
-LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, double tau) {
+double pass_through_floor(const std::vector<SequenceLipSync>& gt_sequences, double tau) {
+  std::vector<double> closed;
+  double floor = INFINITY;
+  for (const auto& s : gt_sequences) {
+    closed.insert(closed.end(), s.min_gap_gt.begin(), s.min_gap_gt.end());
+    floor = std::min(floor, s.gap_floor_gt);
+  }
+  if (!std::isfinite(tau) || closed.empty() || !std::isfinite(floor)) return lipsync_detail::kNaN;
+  return floor - (tau - percentile(closed, 0.5));
+}
+
+LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, double tau, double pass_floor) {
   LipSyncMetrics m;
   m.tau = tau;
+  m.pass_floor = pass_floor;
+  int64_t below = 0;
   m.sequences = static_cast<int64_t>(sequences.size());
   int64_t closed = 0;
   double abs_err = 0, r_sum = 0, w = 0, wg = 0, n = 0, ng = 0;
@@ -231,6 +249,8 @@ LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, dou
       r_sum += s.correlation;
     }
     if (std::isfinite(s.lag_ms)) lags.push_back(s.lag_ms);
+    m.frames += static_cast<int64_t>(s.gap.size());
+    for (double g : s.gap) below += g < pass_floor ? 1 : 0;
     m.rounding_frames += s.rounding_frames;
     w += s.width_sum;
     wg += s.width_gt_sum;
@@ -253,6 +273,8 @@ LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, dou
   }
   if (m.rounding_frames > 0 && wg > 0) m.width_ratio = w / wg;
   if (m.rounding_frames > 0 && ng > 0) m.narrowing = n / ng;
+  if (m.frames > 0 && std::isfinite(pass_floor))
+    m.pass_through = static_cast<double>(below) / static_cast<double>(m.frames);
   return m;
 }
 

@@ -30,6 +30,9 @@
 ///   Width      Σ ŵ / Σ w over all rounding frames (1 = GT; above 1 = wider, i.e. under-rounded).
 ///   Narrowing  Σ (w₀ − ŵ) / Σ (w₀ − w): the share of the GT's rounding the method reproduces
 ///              (0 for the neutral face, NaN when the GT does not narrow).
+///   Pass-through  share of all frames whose predicted gap is below π = (the lowest GT gap of the
+///              test set) − (τ − c): lips pressed through each other further than the ground truth
+///              ever goes, by more than the closure tolerance (0 for GT by construction).
 #include <torch/types.h>
 
 #include <cstdint>
@@ -93,6 +96,8 @@ struct SequenceLipSync {
   double lag_ms = std::numeric_limits<double>::quiet_NaN();
   int64_t rounding_frames = 0;
   double width_sum = 0, width_gt_sum = 0, narrowing_sum = 0, narrowing_gt_sum = 0;
+  double gap_floor_gt = std::numeric_limits<double>::infinity();  ///< lowest measured GT gap
+  std::vector<double> gap;  ///< the predicted gap on the measured frames (for pass-through)
 };
 
 /// Pearson correlation over the indices where both are finite (NaN when fewer than 3 such
@@ -115,9 +120,12 @@ SequenceLipSync sequence_lipsync(const std::string& id, const std::vector<double
 /// either is missing.
 double closure_threshold(const std::vector<SequenceLipSync>& gt_sequences, double fraction);
 
+/// π of the pass-through rate (file comment) from the GT's sequences and τ; NaN when τ is.
+double pass_through_floor(const std::vector<SequenceLipSync>& gt_sequences, double tau);
+
 /// Test-set values of one method (file comment); NaN where nothing was measured.
 struct LipSyncMetrics {
-  int64_t sequences = 0, bilabials = 0, correlated = 0, lagged = 0, rounding_frames = 0;
+  int64_t sequences = 0, bilabials = 0, correlated = 0, lagged = 0, rounding_frames = 0, frames = 0;
   double tau = std::numeric_limits<double>::quiet_NaN();
   double closure_rate = std::numeric_limits<double>::quiet_NaN();
   double gap_mae = std::numeric_limits<double>::quiet_NaN();
@@ -128,8 +136,12 @@ struct LipSyncMetrics {
   double lag_mean_abs_ms = std::numeric_limits<double>::quiet_NaN();
   double width_ratio = std::numeric_limits<double>::quiet_NaN();
   double narrowing = std::numeric_limits<double>::quiet_NaN();
+  double pass_floor = std::numeric_limits<double>::quiet_NaN();
+  double pass_through = std::numeric_limits<double>::quiet_NaN();
 };
-LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, double tau);
+/// `pass_floor` π (pass_through_floor); NaN leaves the pass-through rate NaN.
+LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, double tau,
+                              double pass_floor = std::numeric_limits<double>::quiet_NaN());
 
 /// Linear-interpolated percentile (q in [0, 1]) of the values; NaN for an empty list.
 double percentile(std::vector<double> values, double q);

@@ -8,7 +8,7 @@ evaluation/README.md and computed only from the files `phonemenet evaluate` expo
                   vertical_up, fps), alignments/<file>.json (subject, phones, durations)
         PRED_DIR  an external method folder (method.yaml kind: deltas, one sample) with the same files
         OUT.json  {"tau", "GT": {...}, "method": {...}}, each with closure_rate, gap_mae, correlation,
-                  lag_median_ms, lag_p25_ms, lag_p75_ms, width_ratio, narrowing, bilabials
+                  lag_median_ms, lag_p25_ms, lag_p75_ms, width_ratio, narrowing, pass_through, bilabials
 Exit code 77 when numpy cannot be imported.
 """
 import glob
@@ -78,15 +78,18 @@ def lag(a, b, max_lag):
     return best_l
 
 
-def score(seqs, pred_of, tau):
+def score(seqs, pred_of, tau, floor):
     n_bil = closed = 0
     err = 0.0
     rs, lags = [], []
     w = wg = nn = ng = 0.0
     frames = 0
+    all_frames = below = 0
     for s in seqs:
         gap, width = pred_of(s)
         T = min(len(s["gap"]), len(gap))
+        all_frames += T
+        below += int((gap[:T] < floor).sum())
         for b, e in s["bil"]:
             t0, t1 = max(0, b - PAD), min(T, e + PAD)
             if t1 <= t0:
@@ -116,7 +119,8 @@ def score(seqs, pred_of, tau):
            "lag_p25_ms": float(np.percentile(lags, 25)) if lags else None,
            "lag_p75_ms": float(np.percentile(lags, 75)) if lags else None,
            "width_ratio": w / wg if frames and wg > 0 else None,
-           "narrowing": nn / ng if frames and ng > 0 else None}
+           "narrowing": nn / ng if frames and ng > 0 else None,
+           "pass_through": below / all_frames if all_frames else None}
     return out
 
 
@@ -160,8 +164,9 @@ def main():
             p = p.reshape(p.shape[0], -1)
         return curves(p, s["tpl"], reg)
 
-    result = {"tau": tau, "GT": score(seqs, lambda s: (s["gap"], s["width"]), tau),
-              "method": score(seqs, predicted, tau)}
+    floor = float(min(s["gap"].min() for s in seqs) - (tau - c))
+    result = {"tau": tau, "pass_floor": floor, "GT": score(seqs, lambda s: (s["gap"], s["width"]), tau, floor),
+              "method": score(seqs, predicted, tau, floor)}
     json.dump(result, open(out, "w"), indent=1)
 
 

@@ -130,6 +130,17 @@ TEST(LipSync, BilabialClosureOfKnownFrames) {
   EXPECT_DOUBLE_EQ(ms.lag_median_ms, 0.0);
   EXPECT_DOUBLE_EQ(mp.closure_rate, 0.0);
   EXPECT_DOUBLE_EQ(mp.gap_mae, 0.5);
+  // Pass-through: π = GT's lowest gap 0 − (τ 0.25 − closure 0) = −0.25. Lips pressed 0.5 cm through
+  // each other on 2 of the 16 frames count; GT itself scores 0.
+  const double floor = pass_through_floor({self}, tau);
+  EXPECT_DOUBLE_EQ(floor, -0.25);
+  std::vector<double> pressed = gt;
+  pressed[6] = -0.5;
+  pressed[7] = -0.5;
+  const SequenceLipSync sp = sequence_lipsync("s", curve(gt), curve(pressed), w, w, 0, 4, bil, {}, open, o);
+  EXPECT_DOUBLE_EQ(reduce_lipsync({sp}, tau, floor).pass_through, 2.0 / 16.0);
+  EXPECT_DOUBLE_EQ(reduce_lipsync({self}, tau, floor).pass_through, 0.0);
+  EXPECT_DOUBLE_EQ(reduce_lipsync({sp}, tau, floor).closure_rate, 1.0);  // closed, as far as Closure sees
   // The ±1-frame padding: a closure one frame late still counts; two frames late does not.
   std::vector<double> late1(16, 1.0), late2(16, 1.0);
   late1[8] = 0.0;
@@ -255,7 +266,7 @@ int run_oracle(const std::string& gt, const std::string& pred, const std::string
 
 void expect_same(const nlohmann::json& mine, const nlohmann::json& oracle, const std::string& what) {
   for (const char* k : {"closure_rate", "gap_mae", "correlation", "lag_median_ms", "lag_p25_ms", "lag_p75_ms",
-                        "width_ratio", "narrowing", "bilabials"}) {
+                        "width_ratio", "narrowing", "pass_through", "bilabials"}) {
     ASSERT_TRUE(mine.contains(k)) << what << " " << k;
     if (oracle[k].is_null()) {
       EXPECT_TRUE(mine[k].is_null()) << what << " " << k;
@@ -332,6 +343,7 @@ TEST(LipSyncEvaluator, GtSanityDelayedMethodAndOracle) {
   const auto oracle = nlohmann::json::parse(test::read_file(dir.file("oracle.json")));
   const auto mine = nlohmann::json::parse(test::read_file(o2.out + "/results.json"));
   EXPECT_NEAR(mine["lipsync"]["tau"].get<double>(), oracle["tau"].get<double>(), 1e-9);
+  EXPECT_NEAR(mine["lipsync"]["pass_through_floor"].get<double>(), oracle["pass_floor"].get<double>(), 1e-9);
   expect_same(mine["lipsync"]["GT"], oracle["GT"], "GT");
   expect_same(mine["methods"]["late"]["lipsync"], oracle["method"], "late");
 }
