@@ -186,8 +186,8 @@ std::string lipsync_markdown(const EvaluationResult& r) {
     << " frame) whose minimum gap is at most τ = " << format_value(r.gt_lipsync.tau * L) << " "
     << u.length_name << " (GT's median closure " << format_value(r.closed_gap * L) << " " << u.length_name
     << " + " << o.closure_fraction << " × (median GT open-vowel gap " << format_value(r.median_open_gap * L)
-    << " " << u.length_name << " − that); the neutral face's gap is " << format_value(r.neutral_gap * L) << " "
-    << u.length_name
+    << " " << u.length_name << " − that); the neutral face's gap is " << format_value(r.neutral_gap * L)
+    << " " << u.length_name
     << (r.neutral_gap <= r.gt_lipsync.tau ? ", so it counts as closed: read Closure with Gap err and r" : "")
     << "). "
     << "Gap err: mean |min gap − GT's| over those spans. r: Pearson correlation of the opening curves, mean "
@@ -200,7 +200,8 @@ std::string lipsync_markdown(const EvaluationResult& r) {
     << format_value(r.gt_lipsync.pass_floor * L) << " " << u.length_name
     << " (the GT's lowest gap minus the closure tolerance): lips pressed through each other.\n\n";
   m << "| Method | Closure (%) | Gap err (" << u.length_name
-    << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) | Pass-through (%) |\n"
+    << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) | Pass-through (%) "
+       "|\n"
     << "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   auto row = [&](const std::string& name, const LipSyncMetrics& x) {
     m << "| " << name << " | " << format_value(x.closure_rate * 100) << " | " << format_value(x.gap_mae * L)

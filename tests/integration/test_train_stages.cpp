@@ -67,6 +67,13 @@ std::vector<std::string> tiny_sets(const std::string& corpus, const std::string&
           "--set", "train.phonemenet.log_every=1"};
 }
 
+/// `data synth` of a 2-subject, 4-sentence multi corpus (seed 3) into `corpus`.
+void synth_tiny_corpus(const std::string& corpus) {
+  const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus, "--kind", "multi", "--subjects",
+                                    "2", "--sentences", "4", "--seed", "3"});
+  ASSERT_EQ(synth.code, 0) << synth.err;
+}
+
 test::CliResult train(const std::string& stage, const std::vector<std::string>& sets,
                       const std::vector<std::string>& extra = {}) {
   std::vector<std::string> args = {"-q", "train", "--config", quickstart(), "--stage", stage};
@@ -80,9 +87,8 @@ test::CliResult train(const std::string& stage, const std::vector<std::string>& 
 TEST(TrainIntegration, InterruptedTrainingExits130WithTheResumeCommand) {
   test::TempDir dir("train_sigint");
   const std::string corpus = dir.file("corpus"), run = dir.file("run");
-  const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus, "--kind", "multi", "--subjects",
-                                    "2", "--sentences", "4", "--seed", "3"});
-  ASSERT_EQ(synth.code, 0) << synth.err;
+  synth_tiny_corpus(corpus);
+  if (HasFatalFailure()) return;
   std::vector<std::string> args = {test::phonemenet_bin(), "train",   "--config",
                                    quickstart(),           "--stage", "vqvae"};
   for (const auto& a : tiny_sets(corpus, run)) args.push_back(a);
@@ -126,9 +132,8 @@ TEST(TrainIntegration, InterruptedTrainingExits130WithTheResumeCommand) {
 TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
   test::TempDir dir("train_int");
   const std::string corpus = dir.file("corpus"), run = dir.file("run");
-  const auto synth = test::run_cli({"-q", "data", "synth", "--out", corpus, "--kind", "multi", "--subjects",
-                                    "2", "--sentences", "4", "--seed", "3"});
-  ASSERT_EQ(synth.code, 0) << synth.err;
+  synth_tiny_corpus(corpus);
+  if (HasFatalFailure()) return;
   // Split 4 sentences 2/1/1 so both train and val have samples.
   const auto sets = [&] {
     auto s = tiny_sets(corpus, run);

@@ -2,10 +2,12 @@
 // back, GT + noise, bad folders), reports.
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/wait.h>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -105,6 +107,79 @@ TEST_F(EvaluatorTest, BaselinesGtRoundTripAndNoise) {
   EXPECT_EQ(g.methods[0].metrics.MVE, 0.0);
   EXPECT_EQ(g.methods[0].metrics.LVE, 0.0);
   EXPECT_EQ(g.methods[0].metrics.FDD, 0.0);
+}
+
+int run_lipsync_oracle(const std::string& gt, const std::string& pred, const std::string& out) {
+  const std::string py = test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
+  const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../..");
+  if (!fs::exists(py)) return -1;
+  const std::string cmd = py + " " + src + "/tests/reference/lipsync_oracle.py " + gt + " " + pred + " " +
+                          out + " > " + out + ".log 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
+}
+
+void expect_same_lipsync(const nlohmann::json& mine, const nlohmann::json& oracle, const std::string& what) {
+  for (const char* k : {"closure_rate", "gap_mae", "correlation", "lag_median_ms", "lag_p25_ms", "lag_p75_ms",
+                        "width_ratio", "narrowing", "pass_through", "bilabials"}) {
+    ASSERT_TRUE(mine.contains(k)) << what << " " << k;
+    if (oracle[k].is_null()) {
+      EXPECT_TRUE(mine[k].is_null()) << what << " " << k;
+      continue;
+    }
+    ASSERT_FALSE(mine[k].is_null()) << what << " " << k;
+    EXPECT_NEAR(mine[k].get<double>(), oracle[k].get<double>(), 1e-6) << what << " " << k;
+  }
+}
+
+// Lip sync (lipsync.h) on the synthetic corpus: the GT row scores 100 % closure, r = 1 and no lag;
+// the GT delayed by 2 frames scores a +66.7 ms median lag; every number equals the NumPy oracle's
+// (tests/reference/lipsync_oracle.py), computed from the exported files alone; the tables carry it.
+TEST_F(EvaluatorTest, LipSyncGtSanityDelayedMethodAndOracle) {
+  EvaluateOptions o = options("lip1");
+  o.export_gt = dir_->file("lip_gt");
+  const EvaluationResult r = evaluate(*cfg_, o);
+  EXPECT_TRUE(r.lipsync_warning.empty()) << r.lipsync_warning;
+  EXPECT_NE(r.lipsync_source.find("declared"), std::string::npos) << r.lipsync_source;
+  ASSERT_GT(r.gt_lipsync.bilabials, 5);
+  EXPECT_GE(r.gt_lipsync.closure_rate, 0.95) << "the synthetic GT closes its lips on P/B/M";
+  EXPECT_DOUBLE_EQ(r.gt_lipsync.correlation, 1.0);
+  EXPECT_DOUBLE_EQ(r.gt_lipsync.lag_median_ms, 0.0);
+  EXPECT_DOUBLE_EQ(r.gt_lipsync.gap_mae, 0.0);
+  EXPECT_DOUBLE_EQ(r.gt_lipsync.pass_through, 0.0);
+  EXPECT_GT(r.gt_lipsync.tau, r.closed_gap);
+  const LipSyncMetrics& zero = r.methods[0].lipsync;
+  EXPECT_TRUE(std::isnan(zero.correlation));  // the neutral face has a flat curve
+  EXPECT_NEAR(zero.narrowing, 0.0, 1e-9);
+  EXPECT_GT(r.methods[1].lipsync.correlation, 0.5);  // the phoneme means follow the opening
+  const std::string table = test::read_file(o.out + "/table.md");
+  EXPECT_NE(table.find("## Lip sync"), std::string::npos);
+  EXPECT_NE(table.find("| GT | 100 |"), std::string::npos) << table;
+  EXPECT_NE(test::read_file(o.out + "/table.csv").find("closure_rate"), std::string::npos);
+  // The GT delayed by 2 frames (the first frame held), as an external method.
+  const std::string late = dir_->file("lip_late");
+  const int64_t vertices = nlohmann::json::parse(test::read_file(o.export_gt + "/regions.json"))["vertices"];
+  derive(
+      o.export_gt, late, "kind: deltas\nvertices: " + std::to_string(vertices) + "\n",
+      [](const torch::Tensor& g) {
+        return torch::cat({g.narrow(0, 0, 1), g.narrow(0, 0, 1), g.narrow(0, 0, g.size(0) - 2)}).contiguous();
+      });
+  EvaluateOptions o2 = options("lip2");
+  o2.baselines = false;
+  o2.methods = {{"late", late}};
+  const EvaluationResult r2 = evaluate(*cfg_, o2);
+  ASSERT_EQ(r2.methods.size(), 1U);
+  EXPECT_NEAR(r2.methods[0].lipsync.lag_median_ms, 2000.0 / 30.0, 1e-9);
+  EXPECT_LT(r2.methods[0].lipsync.correlation, 1.0);
+  const int rc = run_lipsync_oracle(o.export_gt, late, dir_->file("lip_oracle.json"));
+  if (rc == 77 || rc == -1) GTEST_SKIP() << "numpy not available";
+  ASSERT_EQ(rc, 0) << test::read_file(dir_->file("lip_oracle.json.log"));
+  const auto oracle = nlohmann::json::parse(test::read_file(dir_->file("lip_oracle.json")));
+  const auto mine = nlohmann::json::parse(test::read_file(o2.out + "/results.json"));
+  EXPECT_NEAR(mine["lipsync"]["tau"].get<double>(), oracle["tau"].get<double>(), 1e-9);
+  EXPECT_NEAR(mine["lipsync"]["pass_through_floor"].get<double>(), oracle["pass_floor"].get<double>(), 1e-9);
+  expect_same_lipsync(mine["lipsync"]["GT"], oracle["GT"], "GT");
+  expect_same_lipsync(mine["methods"]["late"]["lipsync"], oracle["method"], "late");
 }
 
 // Masked tracking gaps (data.gap_policy: mask) are left out of every metric: a method that is

@@ -1,30 +1,19 @@
-// Lip-sync metrics (evaluation/lipsync.h): hand-built mouths with known answers, the rigs' lip-sync
-// sets, and the evaluator's lip-sync table against the NumPy oracle (tests/reference/lipsync_oracle.py)
-// run on the exported files.
+// Lip-sync metrics (evaluation/lipsync.h): hand-built mouths with known answers and the rigs'
+// lip-sync sets. The evaluator's lip-sync table against the NumPy oracle is in test_evaluator.cpp.
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
-#include <filesystem>
 
 #include "datasets/rig.h"
-#include "datasets/synthetic/corpus_writer.h"
-#include "evaluation/evaluator.h"
 #include "evaluation/lipsync.h"
-#include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/arkit.h"
-#include "phonemenet/formats/npy.h"
 #include "tests/support.h"
 
 namespace phonemenet {
 namespace test_lipsync_detail {
-
-namespace fs = std::filesystem;
-using test::TempDir;
 
 // A four-vertex mouth (front view, y up, cm):
 //
@@ -250,102 +239,6 @@ TEST(LipSync, RigsDeclareTheirMouth) {
   const std::string ict = test::ict_facekit_dir();
   if (ict.empty()) GTEST_SKIP() << "ICT-FaceKit not present";
   check_rig_mouth(BlendshapeRig::load(ict));
-}
-
-// ---------------------------------------------------------------- the evaluator and the oracle
-
-int run_oracle(const std::string& gt, const std::string& pred, const std::string& out) {
-  const std::string py = test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
-  const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../..");
-  if (!fs::exists(py)) return -1;
-  const std::string cmd = py + " " + src + "/tests/reference/lipsync_oracle.py " + gt + " " + pred + " " +
-                          out + " > " + out + ".log 2>&1";
-  const int rc = std::system(cmd.c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
-}
-
-void expect_same(const nlohmann::json& mine, const nlohmann::json& oracle, const std::string& what) {
-  for (const char* k : {"closure_rate", "gap_mae", "correlation", "lag_median_ms", "lag_p25_ms", "lag_p75_ms",
-                        "width_ratio", "narrowing", "pass_through", "bilabials"}) {
-    ASSERT_TRUE(mine.contains(k)) << what << " " << k;
-    if (oracle[k].is_null()) {
-      EXPECT_TRUE(mine[k].is_null()) << what << " " << k;
-      continue;
-    }
-    ASSERT_FALSE(mine[k].is_null()) << what << " " << k;
-    EXPECT_NEAR(mine[k].get<double>(), oracle[k].get<double>(), 1e-6) << what << " " << k;
-  }
-}
-
-// On a synthetic corpus: the GT row scores 100 % closure, r = 1 and no lag; a method that is the
-// GT delayed by 2 frames scores a +66.7 ms median lag; every number equals the oracle's, computed
-// from the exported files alone; the tables carry the section.
-TEST(LipSyncEvaluator, GtSanityDelayedMethodAndOracle) {
-  TempDir dir("lipsync_eval");
-  synth::SynthOptions so;
-  so.out = dir.file("corpus");
-  so.subjects = 2;
-  so.sentences = 10;
-  so.audio = false;
-  so.progress = false;
-  so.held_out_fraction = 0.4;
-  synth::synthesize_corpus(so);
-  test::write_file(dir.file("cfg.yaml"), "data:\n  root: " + so.out + "\n  split_file: " + so.out +
-                                             "/splits.yaml\nrun:\n  dir: " + dir.file("run") +
-                                             "\n  threads: 1\n");
-  const ExperimentConfig cfg = load_experiment(dir.file("cfg.yaml"), {});
-  EvaluateOptions o;
-  o.out = dir.file("eval1");
-  o.export_gt = dir.file("gt");
-  o.plot_sequences = 0;
-  const EvaluationResult r = evaluate(cfg, o);
-  EXPECT_TRUE(r.lipsync_warning.empty()) << r.lipsync_warning;
-  EXPECT_NE(r.lipsync_source.find("declared"), std::string::npos) << r.lipsync_source;
-  ASSERT_GT(r.gt_lipsync.bilabials, 5);
-  EXPECT_GE(r.gt_lipsync.closure_rate, 0.95) << "the synthetic GT closes its lips on P/B/M";
-  EXPECT_DOUBLE_EQ(r.gt_lipsync.correlation, 1.0);
-  EXPECT_DOUBLE_EQ(r.gt_lipsync.lag_median_ms, 0.0);
-  EXPECT_DOUBLE_EQ(r.gt_lipsync.gap_mae, 0.0);
-  EXPECT_GT(r.gt_lipsync.tau, r.neutral_gap);
-  const LipSyncMetrics& zero = r.methods[0].lipsync;
-  EXPECT_TRUE(std::isnan(zero.correlation));  // the neutral face has a flat curve
-  EXPECT_NEAR(zero.narrowing, 0.0, 1e-9);
-  EXPECT_GT(r.methods[1].lipsync.correlation, 0.5);  // the phoneme means follow the opening
-  const std::string table = test::read_file(o.out + "/table.md");
-  EXPECT_NE(table.find("## Lip sync"), std::string::npos);
-  EXPECT_NE(table.find("| GT | 100 |"), std::string::npos) << table;
-  EXPECT_NE(test::read_file(o.out + "/table.csv").find("closure_rate"), std::string::npos);
-  // The GT delayed by 2 frames (first frame held), as an external method.
-  const std::string late = dir.file("late");
-  fs::create_directories(late);
-  int64_t vertices = 0;
-  for (const auto& e : fs::directory_iterator(o.export_gt))
-    if (e.path().extension() == ".npy") {
-      const torch::Tensor g = read_npy(e.path().string());
-      vertices = g.size(1) / 3;
-      const torch::Tensor d =
-          torch::cat({g.narrow(0, 0, 1), g.narrow(0, 0, 1), g.narrow(0, 0, g.size(0) - 2)});
-      write_npy(late + "/" + e.path().filename().string(), d.contiguous());
-    }
-  test::write_file(late + "/method.yaml", "kind: deltas\nvertices: " + std::to_string(vertices) + "\n");
-  EvaluateOptions o2 = o;
-  o2.out = dir.file("eval2");
-  o2.export_gt.clear();
-  o2.baselines = false;
-  o2.methods = {{"late", late}};
-  const EvaluationResult r2 = evaluate(cfg, o2);
-  ASSERT_EQ(r2.methods.size(), 1U);
-  EXPECT_NEAR(r2.methods[0].lipsync.lag_median_ms, 2000.0 / 30.0, 1e-9);
-  EXPECT_LT(r2.methods[0].lipsync.correlation, 1.0);
-  const int rc = run_oracle(o.export_gt, late, dir.file("oracle.json"));
-  if (rc == 77 || rc == -1) GTEST_SKIP() << "numpy not available";
-  ASSERT_EQ(rc, 0) << test::read_file(dir.file("oracle.json.log"));
-  const auto oracle = nlohmann::json::parse(test::read_file(dir.file("oracle.json")));
-  const auto mine = nlohmann::json::parse(test::read_file(o2.out + "/results.json"));
-  EXPECT_NEAR(mine["lipsync"]["tau"].get<double>(), oracle["tau"].get<double>(), 1e-9);
-  EXPECT_NEAR(mine["lipsync"]["pass_through_floor"].get<double>(), oracle["pass_floor"].get<double>(), 1e-9);
-  expect_same(mine["lipsync"]["GT"], oracle["GT"], "GT");
-  expect_same(mine["methods"]["late"]["lipsync"], oracle["method"], "late");
 }
 
 }  // namespace test_lipsync_detail
