@@ -294,6 +294,11 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
     EXPECT_NE(r.err.find(std::string("got ") + t), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(dir.file("syn_t")));
   }
+  const auto bench =
+      test::run_cli({"-q", "bench", "inference", "--config", quickstart(), "--modes", "exact,turbo"});
+  EXPECT_NE(bench.code, 0);
+  EXPECT_NE(bench.err.find("'turbo'"), std::string::npos) << bench.err;
+  EXPECT_EQ(bench.err.find("bench inference: exact"), std::string::npos) << "reported before any mode runs";
   const auto threads = test::run_cli({"--threads", "999", "g2p", "Bob."});
   EXPECT_EQ(threads.code, 2);
   EXPECT_NE(threads.err.find("got 999"), std::string::npos) << threads.err;

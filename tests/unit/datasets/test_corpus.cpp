@@ -690,8 +690,8 @@ TEST(MeshCorpus, DroppedAndNonFiniteFramesAreInterpolatedAndCounted) {
   write_file((r / "corpus.yaml").string(), "format: meshes\nfps: 60\nsubject: tetra\ncomplete: true\n");
   torch::Tensor frames = tetra().unsqueeze(0).repeat({12, 1, 1});
   for (int64_t f = 0; f < 12; ++f) frames[f][0][1] = 0.01f * f;
-  write_mesh_sequence((r / "hi").string(), frames, tetra_faces());
-  fs::remove(r / "hi" / "frame_00005.obj");  // dropped by the capture
+  write_mesh_sequence((r / "hi").string(), frames, tetra_faces(), "ply");
+  fs::remove(r / "hi" / "frame_00005.ply");  // dropped by the capture
   write_textgrid((r / "hi.TextGrid").string(),
                  make_textgrid({{"", {{"", 0.1}}}, {"hi", {{"HH", 0.05}, {"AY1", 0.05}}}}));
   torch::Tensor lost = frames.clone();
@@ -717,10 +717,10 @@ TEST(MeshCorpus, DroppedAndNonFiniteFramesAreInterpolatedAndCounted) {
   d.strict = true;
   PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "1 missing frame(s) (5)");
   d.strict = false;
-  for (const char* f : {"frame_00006.obj", "frame_00007.obj", "frame_00008.obj", "frame_00009.obj",
-                        "frame_00010.obj", "frame_00011.obj"})
+  for (const char* f : {"frame_00006.ply", "frame_00007.ply", "frame_00008.ply", "frame_00009.ply",
+                        "frame_00010.ply", "frame_00011.ply"})
     ASSERT_TRUE(fs::remove(r / "hi" / f)) << f;
-  write_mesh((r / "hi" / "frame_00011.obj").string(), frames[11], tetra_faces());
+  write_mesh((r / "hi" / "frame_00011.ply").string(), frames[11], tetra_faces());
   PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "longer than data.max_gap_frames");
   // A corpus whose writer did not finish is refused, naming the line.
   write_file((r / "corpus.yaml").string(), "format: meshes\nfps: 60\ncomplete: false\n");

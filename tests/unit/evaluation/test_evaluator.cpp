@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <map>
 #include <memory>
 
@@ -379,6 +380,31 @@ class FakeRun : public Method {
   const EvalSpace& space_;
   std::string name_;
 };
+
+// A run whose checkpoint holds NaN weights predicts NaN: that is one error naming the method and the
+// utterance, never a table in which its LVE of 0 is the best value.
+class NanRun : public FakeRun {
+ public:
+  explicit NanRun(const EvalSpace& space) : FakeRun(space, "nan_run") {}
+  torch::Tensor predict(const TestSequence& seq, int64_t k) override {
+    torch::Tensor p = FakeRun::predict(seq, k);
+    p[0][1][2] = std::numeric_limits<float>::quiet_NaN();
+    return p;
+  }
+};
+
+TEST_F(EvaluatorTest, NonFinitePredictionsAreAnErrorNotANumber) {
+  EvaluateOptions o = options("out_nan");
+  o.runs = {"runs/nan"};
+  o.run_factory = [&](const std::string&, const EvalSpace& space) {
+    std::vector<std::unique_ptr<Method>> rows;
+    rows.push_back(std::make_unique<NanRun>(space));
+    return rows;
+  };
+  PN_EXPECT_THROW_WITH(evaluate(*cfg_, o), DataError,
+                       "evaluate: method 'nan_run' predicted 1 non-finite value(s)");
+  EXPECT_FALSE(fs::exists(o.out + "/table.md"));
+}
 
 TEST_F(EvaluatorTest, RunFactoryAndStyleDiversity) {
   EvaluateOptions o = options("out6");

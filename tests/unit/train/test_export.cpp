@@ -318,6 +318,31 @@ TEST(Export, RetimeMatchesTheFrameCount) {
   }
 }
 
+// A video appears complete or not at all: an ffmpeg that dies half-way (here a stand-in that
+// writes a partial file and exits 1, as a killed one finalising a short file would) leaves neither
+// the target nor its partial file.
+TEST(Render, AFailedEncodeLeavesNoVideo) {
+  if (!test_export_detail::osmesa_available()) GTEST_SKIP() << "OSMesa not installed";
+  const BlendshapeRig& rig = small_rig();
+  test::TempDir dir("render_fail");
+  const std::string fake = dir.file("ffmpeg");
+  test::write_file(
+      fake,
+      "#!/bin/sh\nfor a; do last=$a; done\nhead -c 1000 > /dev/null\necho partial > \"$last\"\nexit 1\n");
+  std::filesystem::permissions(fake, std::filesystem::perms::owner_all);
+  RenderTrack t;
+  t.vertices = rig.apply(test_export_detail::random_weights(rig, 20, 3));
+  t.faces = rig.faces();
+  t.label = "x";
+  RenderOptions o;
+  o.width = o.height = 64;
+  o.ffmpeg = fake;
+  PN_EXPECT_THROW_WITH(render_video({t}, dir.file("v.mp4"), "", {}, o), DataError, "ffmpeg failed writing");
+  EXPECT_FALSE(std::filesystem::exists(dir.file("v.mp4")));
+  for (const auto& e : std::filesystem::directory_iterator(dir.path()))
+    EXPECT_EQ(e.path().filename().string().find("partial"), std::string::npos) << e.path();
+}
+
 TEST(Render, VideoAndContactSheetThroughTheCli) {
   if (!test_export_detail::osmesa_available() || !test_export_detail::ffmpeg_available()) {
     GTEST_SKIP() << "OSMesa or ffmpeg not installed";
