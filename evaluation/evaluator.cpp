@@ -169,6 +169,26 @@ std::string format_value(double v) {
   return buf;
 }
 
+/// The 95 % intervals of table.md: MVE, LVE and (when measured) Closure per method.
+std::string intervals_markdown(const EvaluationResult& r) {
+  const Units u = report_units(r, r.metrics.lip_error);
+  std::ostringstream m;
+  m << "\n95 % bootstrap intervals over the " << r.sequences
+    << " test utterances (2000 seeded resamples of the utterances; `intervals_95` in results.json has every "
+       "metric's):\n\n"
+    << "| Method | MVE (" << u.length_name << ") | LVE (" << u.lip_name
+    << ") | Closure (%) |\n|---|---:|---:|---:|\n";
+  auto cell = [](const std::map<std::string, Interval>& iv, const char* key, double scale) {
+    const auto it = iv.find(key);
+    if (it == iv.end() || std::isnan(it->second.lo)) return std::string("N/A");
+    return format_value(it->second.lo * scale) + " – " + format_value(it->second.hi * scale);
+  };
+  for (const auto& mr : r.methods)
+    m << "| " << mr.name << " | " << cell(mr.intervals, "MVE", u.length) << " | "
+      << cell(mr.intervals, "LVE", u.lip) << " | " << cell(mr.intervals, "closure_rate", 100) << " |\n";
+  return m.str();
+}
+
 /// The lip-sync section of table.md: GT (scored against itself) first, then every method.
 std::string lipsync_markdown(const EvaluationResult& r) {
   std::ostringstream m;
@@ -307,6 +327,7 @@ std::string results_table_markdown(const EvaluationResult& r) {
   for (const auto& mr : r.methods)
     m << "- **" << mr.name << "**: " << mr.source
       << (mr.deterministic ? "" : ", K = " + std::to_string(mr.metrics.samples)) << "\n";
+  m << evaluator_detail::intervals_markdown(r);
   m << evaluator_detail::lipsync_markdown(r);
   return m.str();
 }
@@ -350,14 +371,16 @@ nlohmann::json results_json(const EvaluationResult& r) {
                 {"note",
                  "values are in the rig's units (squared for LVE, MEE, CE, FDD); table.md/csv are in mm when "
                  "the rig declares its scale"}};
-  j["protocol"] = {{"corpus", r.corpus},
-                   {"split", "test"},
-                   {"durations", r.durations},
-                   {"fps", r.fps},
-                   {"lip_error", lip_error_name(r.metrics.lip_error)},
-                   {"averaging", averaging_name(r.metrics.averaging)},
-                   {"diversity_pairs", r.metrics.diversity_pairs},
-                   {"seed", r.metrics.seed}};
+  j["protocol"] = {
+      {"corpus", r.corpus},
+      {"split", "test"},
+      {"durations", r.durations},
+      {"fps", r.fps},
+      {"lip_error", lip_error_name(r.metrics.lip_error)},
+      {"averaging", averaging_name(r.metrics.averaging)},
+      {"diversity_pairs", r.metrics.diversity_pairs},
+      {"seed", r.metrics.seed},
+      {"intervals", "intervals_95: 95 % percentile bootstrap over the test utterances, 2000 resamples"}};
   j["sequences"] = r.sequences;
   j["frames"] = r.frames;
   j["masked_frames"] = r.masked_frames;
@@ -380,6 +403,10 @@ nlohmann::json results_json(const EvaluationResult& r) {
     e["deterministic"] = det;
     e["source"] = mr.source;
     e["lipsync"] = evaluator_detail::lipsync_json(mr.lipsync);
+    nlohmann::json iv = nlohmann::json::object();
+    for (const auto& [metric, interval] : mr.intervals)
+      iv[metric] = {json_number(interval.lo), json_number(interval.hi)};
+    e["intervals_95"] = iv;
     std::map<std::string, const SequenceLipSync*> lip_of;
     for (const auto& q : mr.lipsync_sequences) lip_of[q.id] = &q;
     nlohmann::json per = nlohmann::json::object();
@@ -528,6 +555,61 @@ LipCurves gt_lip_curves(const EvalSpace& space, const TestSequence& seq, const t
   return lc;
 }
 
+/// The bootstrap intervals of one method's test-set values (MethodResult::intervals): each metric
+/// as a ratio of per-utterance sums, reduced as the table reduces it.
+std::map<std::string, Interval> method_intervals(const MethodResult& mr, const MetricOptions& metrics) {
+  constexpr int64_t kResamples = 2000;
+  const uint64_t seed = derive_seed(metrics.seed, {fnv1a_64(mr.name), fnv1a_64("bootstrap")});
+  const bool pooled = metrics.averaging == Averaging::kPooledFrames;
+  auto frame_metric = [&](double SequenceMetrics::*sum) {
+    RatioSamples x;
+    x.num.resize(1);
+    x.den.resize(1);
+    for (const auto& q : mr.sequences) {
+      const double T = static_cast<double>(q.frames);
+      x.num[0].push_back(pooled ? q.*sum : q.*sum / T);
+      x.den[0].push_back(pooled ? T : 1.0);
+    }
+    return bootstrap_interval(x, kResamples, seed);
+  };
+  std::map<std::string, Interval> out;
+  out["MVE"] = frame_metric(&SequenceMetrics::mve_sum);
+  out["LVE"] = frame_metric(&SequenceMetrics::lve_sum);
+  if (!mr.deterministic) {
+    out["MEE"] = frame_metric(&SequenceMetrics::mee_sum);
+    out["CE"] = frame_metric(&SequenceMetrics::ce_sum);
+  }
+  RatioSamples fdd;
+  fdd.num.resize(1);
+  fdd.den.resize(1);
+  for (const auto& q : mr.sequences) {
+    fdd.num[0].push_back(q.fdd);
+    fdd.den[0].push_back(1.0);
+  }
+  out["FDD"] = bootstrap_interval(fdd, kResamples, seed);
+  if (!mr.lipsync_sequences.empty() && std::isfinite(mr.lipsync.tau)) {
+    RatioSamples closed, gap;
+    closed.num.resize(1);
+    closed.den.resize(1);
+    gap = closed;
+    for (const auto& q : mr.lipsync_sequences) {
+      double c = 0, e = 0;
+      for (size_t b = 0; b < q.min_gap.size(); ++b) {
+        c += q.min_gap[b] <= mr.lipsync.tau ? 1 : 0;
+        e += std::abs(q.min_gap[b] - q.min_gap_gt[b]);
+      }
+      const auto n = static_cast<double>(q.min_gap.size());
+      closed.num[0].push_back(c);
+      closed.den[0].push_back(n);
+      gap.num[0].push_back(e);
+      gap.den[0].push_back(n);
+    }
+    out["closure_rate"] = bootstrap_interval(closed, kResamples, seed);
+    out["gap_mae"] = bootstrap_interval(gap, kResamples, seed);
+  }
+  return out;
+}
+
 /// The scoring loop: one utterance at a time, every method, only the per-sequence numbers kept.
 class Scorer {
  public:
@@ -604,6 +686,7 @@ class Scorer {
       }
     }
     if (lipsync_) finish_lipsync();
+    for (auto& mr : result_.methods) mr.intervals = method_intervals(mr, options_.metrics);
   }
 
   const nlohmann::json& plots() const { return plots_; }

@@ -22,6 +22,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <map>
 #include <memory>
 #include <string>
 #include <utility>
@@ -30,6 +31,7 @@
 #include "evaluation/lipsync.h"
 #include "evaluation/methods.h"
 #include "evaluation/metrics.h"
+#include "evaluation/statistics.h"
 #include "phonemenet/config/experiment.h"
 
 namespace phonemenet {
@@ -73,6 +75,10 @@ struct MethodResult {
   /// usable lip-sync sets: EvaluationResult::lipsync_warning says why).
   std::vector<SequenceLipSync> lipsync_sequences;
   LipSyncMetrics lipsync;
+  /// 95 % percentile-bootstrap intervals over the test utterances (statistics.h; 2000 resamples,
+  /// seeded by --seed and the method's name), by metric: MVE, LVE, FDD, and MEE, CE for stochastic
+  /// methods; closure_rate, gap_mae when lip sync was measured. In the rig's units like the values.
+  std::map<std::string, Interval> intervals;
 };
 
 struct EvaluationResult {

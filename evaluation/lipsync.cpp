@@ -198,15 +198,6 @@ SequenceLipSync sequence_lipsync(const std::string& id, const std::vector<double
   return s;
 }
 
-double percentile(std::vector<double> values, double q) {
-  if (values.empty()) return lipsync_detail::kNaN;
-  std::sort(values.begin(), values.end());
-  const double pos = q * static_cast<double>(values.size() - 1);
-  const auto i = static_cast<size_t>(std::floor(pos));
-  const size_t j = std::min(values.size() - 1, i + 1);
-  return values[i] + (values[j] - values[i]) * (pos - static_cast<double>(i));
-}
-
 double closure_threshold(const std::vector<SequenceLipSync>& gt_sequences, double fraction) {
   std::vector<double> open, closed;
   for (const auto& s : gt_sequences) {

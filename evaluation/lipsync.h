@@ -40,6 +40,8 @@
 #include <string>
 #include <vector>
 
+#include "evaluation/statistics.h"  // percentile
+
 namespace phonemenet {
 
 /// The mouth's vertex sets (indices into the V vertices of the delta rows) and the rig's vertical axis.
@@ -142,8 +144,5 @@ struct LipSyncMetrics {
 /// `pass_floor` π (pass_through_floor); NaN leaves the pass-through rate NaN.
 LipSyncMetrics reduce_lipsync(const std::vector<SequenceLipSync>& sequences, double tau,
                               double pass_floor = std::numeric_limits<double>::quiet_NaN());
-
-/// Linear-interpolated percentile (q in [0, 1]) of the values; NaN for an empty list.
-double percentile(std::vector<double> values, double q);
 
 }  // namespace phonemenet

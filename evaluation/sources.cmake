@@ -2,6 +2,7 @@
 set(PHONEMENET_EVALUATION_SOURCES
   metrics.cpp     # MVE, LVE, FDD, MEE, CE, Diversity; accumulators
   lipsync.cpp     # bilabial closure, opening correlation, lag, rounding
+  statistics.cpp  # bootstrap intervals, paired comparison, spread over seeds
   methods.cpp     # test sequences, vertex space, zero / phoneme_mean / external methods, GT export
   evaluator.cpp   # the evaluate() loop and the reports (table.md/csv, results.json, plots)
   run_method.cpp) # a trained PhonemeNet run as a Method (`evaluate --run DIR`)

@@ -1,2 +1,2 @@
 list(APPEND PHONEMENET_TEST_SOURCES unit/evaluation/test_metrics.cpp unit/evaluation/test_evaluator.cpp
-     unit/evaluation/test_lipsync.cpp)
+     unit/evaluation/test_lipsync.cpp unit/evaluation/test_statistics.cpp)
