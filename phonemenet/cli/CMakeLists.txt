@@ -3,7 +3,7 @@
 add_library(phonemenet_cli STATIC
   cli.cpp
   commands_data.cpp
-  commands_synth.cpp
+  commands_data_synth.cpp
   commands_inspect.cpp
   commands_prepare.cpp
   commands_text.cpp

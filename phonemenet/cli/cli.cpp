@@ -17,13 +17,6 @@
 
 namespace phonemenet::cli {
 
-std::function<int()> not_implemented(const std::string& name) {
-  return [name]() {
-    std::fprintf(stderr, "error: %s is not implemented yet\n", name.c_str());
-    return 1;
-  };
-}
-
 std::string version_text() {
   BlasInfo blas = detect_blas(true);
   std::string s = std::string("phonemenet ") + PHONEMENET_VERSION + " (" + PHONEMENET_GIT_DESCRIBE + ")\n";

@@ -49,10 +49,6 @@ void add_evaluate_command(CLI::App& app, Context& ctx);
 void add_synthesize_command(CLI::App& app, Context& ctx);
 void add_render_command(CLI::App& app, Context& ctx);
 
-/// An action for a command that has not landed yet: prints
-/// "error: <name> is not implemented yet" and returns 1.
-std::function<int()> not_implemented(const std::string& name);
-
 /// Text of `phonemenet --version`: version + git describe, libtorch, BLAS in use.
 std::string version_text();
 
