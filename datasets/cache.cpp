@@ -25,12 +25,12 @@ constexpr char kMagic[8] = {'P', 'N', 'C', 'A', 'C', 'H', 'E', '\0'};
 constexpr int64_t kSampleFields = 12;
 
 /// Content checksum of a cache: FNV-1a 64 over the index arrays (in header order, without the
-/// padding) and then the motion floats, as 16 hex digits.
-std::string payload_checksum(const std::vector<std::pair<const void*, size_t>>& arrays, const void* motion,
-                             size_t motion_bytes) {
+/// padding) and then the motion floats (given as consecutive pieces), as 16 hex digits.
+std::string payload_checksum(const std::vector<std::pair<const void*, size_t>>& arrays,
+                             const std::vector<std::pair<const void*, size_t>>& motion) {
   uint64_t h = fnv1a_64("phonemenet corpus cache payload");
   for (const auto& [p, n] : arrays) h = fnv1a_64(p, n, h);
-  h = fnv1a_64(motion, motion_bytes, h);
+  for (const auto& [p, n] : motion) h = fnv1a_64(p, n, h);
   char buf[17];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
   return buf;
@@ -194,18 +194,19 @@ std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fing
       {"string_offsets", str_off.data(), str_off.size() * 8, static_cast<int64_t>(str_off.size())},
       {"string_bytes", str_bytes.data(), str_bytes.size(), static_cast<int64_t>(str_bytes.size())},
   };
-  // The motion of every sample, in order (what follows the arrays in the file).
+  // The motion of every sample, in order (what follows the arrays in the file): views when the
+  // samples already hold contiguous float32, so the checksum costs no copy.
   std::vector<torch::Tensor> motion_parts;
-  for (const auto& s : c.samples) motion_parts.push_back(s.motion().to(torch::kFloat).contiguous());
-  const torch::Tensor all_motion =
-      motion_parts.empty() ? torch::empty({0}, torch::kFloat) : torch::cat(motion_parts, 0).contiguous();
-  std::vector<std::pair<const void*, size_t>> spans;
+  std::vector<std::pair<const void*, size_t>> motion_spans, spans;
+  for (const auto& s : c.samples) {
+    motion_parts.push_back(s.motion().to(torch::kFloat).contiguous());
+    motion_spans.emplace_back(motion_parts.back().data_ptr(), motion_parts.back().nbytes());
+  }
   for (const auto& a : arrays) spans.emplace_back(a.data, a.bytes);
   json header;
   header["version"] = kCorpusCacheVersion;
   header["fingerprint"] = fingerprint;
-  header["content_checksum"] =
-      cache_detail::payload_checksum(spans, all_motion.data_ptr(), all_motion.nbytes());
+  header["content_checksum"] = cache_detail::payload_checksum(spans, motion_spans);
   header["format"] = c.format;
   header["motion_kind"] = c.motion_kind;
   header["fps"] = c.fps;
@@ -261,7 +262,7 @@ std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fing
   cache_detail::put<uint64_t>(out, htext.size());
   out += htext;
   for (const auto& a : arrays) cache_detail::append_raw(out, a.data, a.bytes);
-  out.append(static_cast<const char*>(all_motion.data_ptr()), all_motion.nbytes());
+  for (const auto& [p, n] : motion_spans) out.append(static_cast<const char*>(p), n);
   return out;
 }
 
@@ -307,9 +308,22 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
   } catch (const json::exception& e) {
     throw FormatError::at_offset(name, 24, std::string("bad header: ") + e.what());
   }
-  const auto phone_table = h.at("phone_table").get<std::vector<std::string>>();
-  const int64_t dim = h.at("dim").get<int64_t>();
-  const int64_t total_frames = h.at("frames").get<int64_t>();
+  std::vector<std::string> phone_table;
+  int64_t dim = 0, total_frames = 0;
+  try {
+    phone_table = h.at("phone_table").get<std::vector<std::string>>();
+    dim = h.at("dim").get<int64_t>();
+    total_frames = h.at("frames").get<int64_t>();
+    for (const char* key :
+         {"samples", "phones", "durations", "words", "string_offsets", "string_bytes", "motion"}) {
+      (void)h.at("arrays").at(key).at("offset").get<size_t>();
+      (void)h.at("arrays").at(key).at("bytes").get<size_t>();
+    }
+  } catch (const json::exception& e) {
+    throw FormatError::at_offset(name, 24, std::string("bad header: ") + e.what());
+  }
+  if (dim < 0 || total_frames < 0)
+    throw FormatError::at_offset(name, 24, "bad header: negative dim or frames");
   auto array = [&](const char* key, size_t elem) -> std::pair<const char*, int64_t> {
     const json& a = h.at("arrays").at(key);
     const size_t off = a.at("offset").get<size_t>(), nbytes = a.at("bytes").get<size_t>();
@@ -368,7 +382,7 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
                                                                  {wp, static_cast<size_t>(wn) * 8},
                                                                  {op, static_cast<size_t>(on) * 8},
                                                                  {bp, static_cast<size_t>(bn)}},
-                                                                motion.data_ptr(), motion.nbytes());
+                                                                {{motion.data_ptr(), motion.nbytes()}});
     if (stored != computed)
       throw FormatError::at_offset(name, static_cast<int64_t>(base),
                                    "content checksum mismatch (stored " + quote(stored) + ", computed " +
@@ -542,7 +556,7 @@ PrepareResult prepare_corpus(const DataConfig& data, const std::string& cache_pa
       r.corpus = read_corpus_cache(cache_path, &stored);
       r.from_cache = true;
       return r;
-    } catch (const FormatError& e) {
+    } catch (const Error& e) {       // FormatError (content) or DataError (unreadable)
       r.rebuilt_because = e.what();  // a damaged cache is rebuilt from the corpus, and said so
     }
   }

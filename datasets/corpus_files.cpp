@@ -5,6 +5,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <map>
 
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
@@ -139,7 +140,7 @@ void fill_bad_frames(torch::Tensor& frames, const std::vector<bool>& bad, const 
   }
 }
 
-VertexFrames read_vertex_frames(const std::string& path) {
+VertexFrames read_vertex_frames(const std::string& path, int64_t max_gap) {
   VertexFrames out;
   torch::Tensor t;
   std::vector<bool> bad;
@@ -149,25 +150,38 @@ VertexFrames read_vertex_frames(const std::string& path) {
       if (is_mesh_file(f)) files.push_back(f);
     std::sort(files.begin(), files.end(), frame_less);
     if (files.empty()) throw DataError(path + ": no .obj/.ply frames in the folder");
-    // Numbered frames: a missing number is a dropped frame, kept as a slot to fill.
+    // Numbered frames: a number skipped in the sequence's own step (1 for 0,1,2,...; 2 for
+    // 1,3,5,... kept from a halved rate) is a dropped frame, kept as a slot to fill. Repeated
+    // numbers or steps that do not divide every difference mean the digits are not frame numbers:
+    // the files are then taken in name order, as they are.
     std::vector<long long> numbers;
-    bool numbered = true;
+    bool numbered = files.size() >= 2;
     for (const auto& f : files) {
       numbers.push_back(frame_number(f));
       numbered = numbered && numbers.back() >= 0;
+    }
+    long long step = 0;
+    if (numbered) {
+      std::map<long long, size_t> diffs;
+      for (size_t i = 1; i < numbers.size(); ++i) ++diffs[numbers[i] - numbers[i - 1]];
+      size_t best = 0;
+      for (const auto& [d, n] : diffs)
+        if (n > best) best = n, step = d;
+      numbered = step > 0;
+      for (const auto& [d, n] : diffs) numbered = numbered && d > 0 && d % step == 0;
     }
     std::vector<torch::Tensor> frames;
     frames.reserve(files.size());
     for (size_t i = 0; i < files.size(); ++i) {
       if (numbered && i > 0) {
-        if (numbers[i] == numbers[i - 1])
-          throw DataError(files[i].string() + ": frame number " + std::to_string(numbers[i]) + " repeats " +
-                          files[i - 1].filename().string());
-        if (numbers[i] - numbers[i - 1] > 100000)
-          throw DataError(files[i].string() + ": frame number " + std::to_string(numbers[i]) + " follows " +
-                          std::to_string(numbers[i - 1]) + " (more than 100000 frames missing)");
-        for (long long m = numbers[i - 1] + 1; m < numbers[i]; ++m) {
-          out.missing.push_back(m);
+        const long long gap = (numbers[i] - numbers[i - 1]) / step - 1;
+        if (max_gap >= 0 && gap > max_gap)
+          throw DataError(files[i].string() + ": " + std::to_string(gap) +
+                          " frame(s) missing before it (after " + files[i - 1].filename().string() +
+                          "), more than data.max_gap_frames = " + std::to_string(max_gap) +
+                          ", too long to interpolate");
+        for (long long m = 1; m <= gap; ++m) {
+          out.missing.push_back(numbers[i - 1] + m * step);
           frames.push_back(torch::Tensor());
           bad.push_back(true);
         }

@@ -38,10 +38,14 @@ struct VertexFrames {
   int64_t longest_gap = 0;         ///< the longest run of filled frames
 };
 /// Frames from an .npy ([F, V, 3] or [F, V*3]) or a folder of mesh files numbered by the digits at
-/// the end of their stems (frame_00000.ply ...). Missing numbers in the folder and frames with a
-/// non-finite coordinate are filled by linear interpolation between the nearest good frames (held at
-/// the ends) and listed; DataError naming the file when no frame is good or numbers repeat.
-VertexFrames read_vertex_frames(const std::string& path);
+/// the end of their stems (frame_00000.ply ...). A number skipped in the sequence's own step (the
+/// most common difference: 1, or 2 for frames kept from a halved rate) is a dropped frame; repeated
+/// numbers or irregular steps mean the digits are not frame numbers, and the files are taken in name
+/// order. Dropped frames and frames with a non-finite coordinate are filled by linear interpolation
+/// between the nearest good frames (held at the ends) and listed (`missing`: frame numbers,
+/// `nonfinite`: positions). DataError naming the file when no frame is good, or (before any slot is
+/// allocated) when more than `max_gap` frames are missing in one place (max_gap < 0: no limit).
+VertexFrames read_vertex_frames(const std::string& path, int64_t max_gap = -1);
 /// Motion file extensions of a take format (".csv" for arkit, ".json" for beat).
 const std::vector<std::string>& motion_exts(const std::string& format);
 

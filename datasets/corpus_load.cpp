@@ -154,7 +154,8 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
                       (std::filesystem::path(index.root) / "corpus.yaml").string());
     const std::string tpl_file = index.format == "meshes" ? index.neutral : index.templates.at(files.subject);
     const torch::Tensor tpl = corpus_detail::read_vertices(tpl_file);
-    const corpus_detail::VertexFrames vf = corpus_detail::read_vertex_frames(files.motion);
+    const corpus_detail::VertexFrames vf =
+        corpus_detail::read_vertex_frames(files.motion, data.max_gap_frames);
     const torch::Tensor& frames = vf.frames;
     if (!vf.missing.empty() || !vf.nonfinite.empty()) {
       auto list = [](const std::vector<int64_t>& v) {
@@ -165,11 +166,12 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
       const std::string what =
           (vf.missing.empty()
                ? ""
-               : std::to_string(vf.missing.size()) + " missing frame(s) (" + list(vf.missing) + ")") +
+               : std::to_string(vf.missing.size()) + " missing frame number(s) (" + list(vf.missing) + ")") +
           (vf.missing.empty() || vf.nonfinite.empty() ? "" : " and ") +
-          (vf.nonfinite.empty() ? ""
-                                : std::to_string(vf.nonfinite.size()) + " frame(s) with NaN/Inf vertices (" +
-                                      list(vf.nonfinite) + ")");
+          (vf.nonfinite.empty()
+               ? ""
+               : std::to_string(vf.nonfinite.size()) + " frame(s) with NaN/Inf vertices (at positions " +
+                     list(vf.nonfinite) + ")");
       if (data.strict) throw DataError(files.motion + ": " + what + " (data.strict: true refuses repairs)");
       if (vf.longest_gap > data.max_gap_frames)
         throw DataError(files.motion + ": " + what + ": a run of " + std::to_string(vf.longest_gap) +

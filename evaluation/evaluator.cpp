@@ -508,6 +508,10 @@ std::vector<std::unique_ptr<Method>> build_methods(const Setup& s, const Evaluat
     methods.push_back(make_external_method(name, dir, s.space, s.seqs, s.tolerance, options.metrics));
   std::set<std::string> names;
   for (const auto& m : methods) {
+    if (m->name() == "GT")
+      throw ConfigError(
+          "evaluate: a method may not be named 'GT' (the ground truth's row in the lip-sync table); "
+          "use --method OTHER_NAME=DIR");
     if (!names.insert(m->name()).second)
       throw ConfigError("evaluate: two methods are named " + quote(m->name()) +
                         " (use --method OTHER_NAME=DIR)");
@@ -753,6 +757,19 @@ class Scorer {
     }
     result_.median_open_gap = percentile(open, 0.5);
     result_.closed_gap = percentile(closed, 0.5);
+    if (!(result_.median_open_gap > result_.closed_gap)) {
+      // Open vowels no wider than closures: the vertex sets or the vertical axis are wrong for this
+      // rig, and every lip-sync number would be meaningless.
+      result_.lipsync_warning = "lip-sync metrics not computed: the GT's median open-vowel gap (" +
+                                std::to_string(result_.median_open_gap) +
+                                ") is not above its median closure (" + std::to_string(result_.closed_gap) +
+                                ") with the vertex sets " + setup_.space.lipsync.source +
+                                "; declare lip_inner_upper/lower in the rig's regions file";
+      lipsync_ = false;
+      result_.gt_lipsync_sequences.clear();
+      for (auto& mr : result_.methods) mr.lipsync_sequences.clear();
+      return;
+    }
     result_.neutral_gap = result_.gt_lipsync_sequences.empty()
                               ? std::numeric_limits<double>::quiet_NaN()
                               : g0 / static_cast<double>(result_.gt_lipsync_sequences.size());

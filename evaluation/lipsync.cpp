@@ -26,8 +26,8 @@ torch::Tensor mean_position(const torch::Tensor& deltas, const torch::Tensor& tp
     TORCH_CHECK(v >= 0 && v < V, "lip-sync curves: ", what, " vertex ", v, " is not in [0, ", V, ")");
   const torch::Tensor idx = torch::tensor(set, torch::kInt64);
   const int64_t T = deltas.size(0);
-  const torch::Tensor d = deltas.to(torch::kFloat64).view({T, V, 3}).index_select(1, idx);
-  const torch::Tensor t = tpl.to(torch::kFloat64).index_select(0, idx).unsqueeze(0);
+  const torch::Tensor d = deltas.reshape({T, V, 3}).index_select(1, idx).to(torch::kFloat64);
+  const torch::Tensor t = tpl.index_select(0, idx).to(torch::kFloat64).unsqueeze(0);
   return (d + t).mean(1);  // [T, 3]
 }
 

@@ -14,7 +14,8 @@
 ///
 /// Paired comparison of A against B on the same units: the difference D = stat(A) − stat(B) and,
 /// with one resample shared by A and B each time, its bootstrap interval and a two-sided p-value
-/// p = min(1, 2 · min(#{D* ≤ 0}, #{D* ≥ 0}) / B). `significant` means the interval excludes 0.
+/// p = min(1, 2 · min(#{D* ≤ 0}, #{D* ≥ 0}) / B'), B' the resamples with a defined D* (all of them
+/// unless a resample's denominator is 0). `significant` means the interval excludes 0.
 #include <cstdint>
 #include <limits>
 #include <vector>

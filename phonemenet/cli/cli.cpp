@@ -43,14 +43,14 @@ int run_cli(int argc, const char* const* argv) {
   app.add_flag("-q,--quiet", quiet, "Only warnings and errors on stderr");
   // More threads than cores only make OpenMP pools spin (g2p went from 0.6 s to 36 s at 999 on 2 cores).
   const unsigned cores = std::max(1U, std::thread::hardware_concurrency());
-  const int max_threads = static_cast<int>(std::max(8U, 4 * cores));
+  const int max_threads = static_cast<int>(std::max(64U, 4 * cores));
   app.add_option("--threads", ctx.threads, "Intra-op threads (overrides run.threads; 0 = all cores)")
       ->check(CLI::Validator(
           [max_threads, cores](std::string& v) -> std::string {
             char* end = nullptr;
             const long n = std::strtol(v.c_str(), &end, 10);
             if (end == v.c_str() || *end != '\0' || n < 0 || n > max_threads)
-              return "expected 0 (all cores) to " + std::to_string(max_threads) + " (4x this machine's " +
+              return "expected 0 (all cores) to " + std::to_string(max_threads) + " (this machine has " +
                      std::to_string(cores) + " cores), got " + v;
             return "";
           },

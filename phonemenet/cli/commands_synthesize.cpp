@@ -113,6 +113,10 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   const auto wav_it = std::find(eo.formats.begin(), eo.formats.end(), "wav");
   const bool want_wav = wav_it != eo.formats.end();
   if (want_wav) eo.formats.erase(wav_it);
+  StagedDir staged(a.out);  // the folder appears complete or not at all; checked before any work
+  if (staged.contains(a.audio))
+    throw DataError("synthesize: --audio " + quote(a.audio) + " lies inside --out " + quote(a.out) +
+                    ", which the export replaces whole; choose another --out");
   RunConfig rc;
   rc.threads = ctx.threads;
   rc.seed = static_cast<int64_t>(a.seed);
@@ -129,7 +133,6 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   AnimationExport anim;
   anim.deltas = deltas;
   anim.label = run.family + (run.subjects.empty() ? "" : " " + run.subjects[static_cast<size_t>(subject)]);
-  StagedDir staged(a.out);  // the folder appears complete or not at all
   ExportReport rep = export_animation(staged.path(), *run.rig, anim, eo);
   if (want_wav) {
     const SpeechAudio raw = load_speech(a.audio, kSpeechSampleRate, false);  // the speech as heard
@@ -192,6 +195,9 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
     find_ffmpeg();
     check_osmesa_available();
   }
+  // Everything is written into a hidden sibling folder moved into place at the end: a failure or a
+  // kill never leaves new files mixed with an earlier export, or a short video. Checked before any work.
+  StagedDir staged(a.out);
   RunConfig rc;
   rc.threads = ctx.threads;
   rc.seed = static_cast<int64_t>(a.seed);
@@ -213,9 +219,6 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   nlohmann::json items = nlohmann::json::array();
   double total_seconds = 0, total_compute = 0;
   int64_t total_frames = 0, subject_row = 0;
-  // Everything is written into a hidden sibling folder moved into place at the end: a failure or a
-  // kill never leaves new files mixed with an earlier export, or a short video.
-  StagedDir staged(a.out);
   for (size_t u = 0; u < texts.size(); ++u) {
     SynthesisResult r = synthesize_text(run, texts[u], so);
     total_compute += r.seconds;

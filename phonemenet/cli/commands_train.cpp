@@ -95,8 +95,17 @@ int run_train(const TrainArgs& args, const Context& ctx) {
   }
   if (r.interrupted) {
     // A stopped run is not a finished one: `train ... && touch stage.done` must not mark it done.
-    std::string again = "phonemenet train --config " + args.config + " --stage " + args.stage;
-    for (const auto& kv : args.overrides) again += " --set " + kv;
+    auto sh = [](const std::string& v) {  // quoted for a POSIX shell when it needs it
+      if (!v.empty() &&
+          v.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_./=:,+-") ==
+              std::string::npos)
+        return v;
+      std::string q = "'";
+      for (char c : v) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+      return q + "'";
+    };
+    std::string again = "phonemenet train --config " + sh(args.config) + " --stage " + sh(args.stage);
+    for (const auto& kv : args.overrides) again += " --set " + sh(kv);
     std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n",
                  r.dir.c_str(), again.c_str());
     return 130;

@@ -9,6 +9,7 @@
 #include <set>
 
 #include "datasets/rig.h"
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/export/gltf.h"
@@ -164,24 +165,72 @@ G2pResult retime_to_frames(const G2pResult& timing, int64_t num_frames, double f
 namespace exporters_detail {
 
 /// The first entry under `dir` that an export does not write ("" when every entry is an export's).
+/// The marker every staged export carries: a folder with it is an export of ours.
+constexpr const char* kExportMarker = ".phonemenet-export";
+
+bool is_partial_name(const std::string& n) {
+  return !n.empty() && n[0] == '.' && n.find(".partial-") != std::string::npos;
+}
+
+/// The first entry under `dir` that an export does not write ("" when every entry is an export's):
+/// the layout's files, obj/ and ply/ holding frame_*.obj|ply, numbered utt*/ and sample*/ folders,
+/// and partial files of an interrupted render.
 std::string stranger_in_export(const std::filesystem::path& dir) {
-  static const std::set<std::string> files = {"deltas.npy",       "vertices.npy",      "faces.npy",
-                                              "render_faces.npy", "mask.npy",          "framing.npy",
-                                              "arkit.csv",        "speech.wav",        "animation.glb",
-                                              "video.mp4",        "contact_sheet.png", "phones.TextGrid"};
+  static const std::set<std::string> files = {
+      "deltas.npy",        "vertices.npy",    "faces.npy",  "render_faces.npy", "mask.npy",
+      "framing.npy",       "arkit.csv",       "speech.wav", "animation.glb",    "video.mp4",
+      "contact_sheet.png", "phones.TextGrid", kExportMarker};
   for (const auto& e : std::filesystem::directory_iterator(dir)) {
     const std::string n = e.path().filename().string();
+    if (e.is_symlink()) return e.path().string();
     if (e.is_directory()) {
+      if (n == "obj" || n == "ply") {
+        for (const auto& f : std::filesystem::directory_iterator(e.path())) {
+          const std::string fn = f.path().filename().string();
+          if (!f.is_regular_file() || fn.rfind("frame_", 0) != 0 || f.path().extension() != "." + n)
+            return f.path().string();
+        }
+        continue;
+      }
       const bool numbered = (n.rfind("utt", 0) == 0 || n.rfind("sample", 0) == 0) &&
+                            n.size() > (n[0] == 'u' ? 3U : 6U) &&
                             n.find_first_not_of("0123456789", n[0] == 'u' ? 3 : 6) == std::string::npos;
-      if (n == "obj" || n == "ply") continue;
       if (!numbered) return e.path().string();
       const std::string inner = stranger_in_export(e.path());
       if (!inner.empty()) return inner;
-    } else if (!files.count(n)) {
+    } else if (!files.count(n) && !is_partial_name(n)) {
       return e.path().string();
     }
   }
+  return "";
+}
+
+/// Why the existing folder `f` must not be replaced by an export ("" when it may be): it is ours
+/// when it is empty or carries the marker; a folder of export-named files without the marker (an
+/// export from before the marker) must also hold deltas.npy or vertices.npy, so that a folder of
+/// the user's own speech.wav or video.mp4 is never taken for one.
+std::string not_replaceable(const std::filesystem::path& f) {
+  namespace fs = std::filesystem;
+  if (fs::is_symlink(f)) return f.string() + " is a symbolic link; give the folder it points to";
+  if (!fs::exists(f)) return "";
+  if (!fs::is_directory(f)) return f.string() + " exists and is not a folder";
+  if (fs::is_empty(f) || fs::exists(f / kExportMarker)) {
+    const std::string stranger = fs::exists(f / kExportMarker) ? stranger_in_export(f) : "";
+    if (stranger.empty()) return "";
+    return f.string() + ": the folder holds " + quote(stranger) + ", which is not part of an export";
+  }
+  const std::string stranger = stranger_in_export(f);
+  if (!stranger.empty())
+    return f.string() + ": the folder holds " + quote(stranger) + ", which is not part of an export";
+  bool has_motion = fs::exists(f / "deltas.npy") || fs::exists(f / "vertices.npy");
+  for (const auto& e : fs::directory_iterator(f))
+    if (e.is_directory() && e.path().filename() != "obj" && e.path().filename() != "ply")
+      has_motion = has_motion || fs::exists(e.path() / "deltas.npy") ||
+                   fs::exists(e.path() / "vertices.npy") || fs::exists(e.path() / kExportMarker);
+  if (!has_motion)
+    return f.string() +
+           ": the folder holds files with an export's names but no deltas.npy/vertices.npy, so it "
+           "may be yours";
   return "";
 }
 
@@ -195,15 +244,11 @@ StagedDir::StagedDir(const std::string& final_dir) : final_(final_dir) {
   if (f.empty() || f.filename() == "." || f.filename() == "..")
     throw DataError("export: --out " + quote(final_dir) + ": give a folder of its own for the output");
   final_ = f.string();
-  if (fs::exists(f)) {
-    if (!fs::is_directory(f)) throw DataError(final_ + ": exists and is not a folder");
-    const std::string stranger = exporters_detail::stranger_in_export(f);
-    if (!stranger.empty())
-      throw DataError(
-          final_ + ": the folder holds " + quote(stranger) +
-          ", which is not part of an earlier export; it would be replaced whole, so choose an empty "
-          "or new folder (nothing was written)");
-  }
+  const std::string why = exporters_detail::not_replaceable(f);
+  if (!why.empty())
+    throw DataError(why +
+                    "; an export replaces its folder whole, so choose an empty or new folder (nothing was "
+                    "written)");
   const fs::path parent = f.has_parent_path() ? f.parent_path() : fs::path(".");
   std::error_code ec;
   fs::create_directories(parent, ec);
@@ -212,6 +257,8 @@ StagedDir::StagedDir(const std::string& final_dir) : final_(final_dir) {
   fs::remove_all(staging_, ec);
   fs::create_directories(staging_, ec);
   if (ec) throw DataError(staging_ + ": cannot create the staging folder: " + ec.message());
+  write_file_bytes((fs::path(staging_) / exporters_detail::kExportMarker).string(),
+                   "written by phonemenet; this folder is replaced whole by the next export into it\n");
 }
 
 StagedDir::~StagedDir() {
@@ -225,13 +272,22 @@ std::string StagedDir::final_path(const std::string& p) const {
   return p;
 }
 
+bool StagedDir::contains(const std::string& path) const {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path p = fs::weakly_canonical(path, ec), f = fs::weakly_canonical(final_, ec);
+  const std::string ps = p.string(), fs_ = f.string();
+  return ps.compare(0, fs_.size(), fs_) == 0 && (ps.size() == fs_.size() || ps[fs_.size()] == '/');
+}
+
 void StagedDir::commit() {
   namespace fs = std::filesystem;
   std::error_code ec;
+  // Checked again: the user may have put something into the folder while the export ran.
+  const std::string why = exporters_detail::not_replaceable(final_);
+  if (!why.empty()) throw DataError(why + "; the new export was not moved into place");
   std::string old;
   if (fs::exists(final_)) {
-    if (!fs::is_directory(final_))
-      throw DataError(final_ + ": exists and is not a folder; nothing was replaced");
     old = staging_ + ".old";
     fs::remove_all(old, ec);
     fs::rename(final_, old, ec);
@@ -239,9 +295,13 @@ void StagedDir::commit() {
   }
   fs::rename(staging_, final_, ec);
   if (ec) {
-    const std::string why = ec.message();
-    if (!old.empty()) fs::rename(old, final_, ec);  // put the earlier output back
-    throw DataError(final_ + ": cannot move the finished output into place: " + why);
+    const std::string why_move = ec.message();
+    std::string where;
+    if (!old.empty()) {
+      fs::rename(old, final_, ec);  // put the earlier output back
+      if (ec) where = "; the earlier output is in " + old;
+    }
+    throw DataError(final_ + ": cannot move the finished output into place: " + why_move + where);
   }
   committed_ = true;
   if (!old.empty()) fs::remove_all(old, ec);

@@ -31,9 +31,12 @@ class BlendshapeRig;
 /// An output folder that appears complete or not at all: everything is written into a hidden
 /// sibling (`.NAME.partial-PID`), and commit() swaps it into place (an earlier export of that name
 /// is replaced whole, never mixed with the new files). Without commit() (an error), the partial
-/// folder is removed. A process killed mid-way leaves only the hidden partial folder. An existing
-/// folder that holds anything but an export's files (the layout above, utt*/ and sample*/
-/// subfolders) is refused by the constructor, before any work: DataError naming the first stranger.
+/// folder is removed. A process killed mid-way leaves only the hidden partial folder. Only an empty
+/// folder or an earlier export may be replaced: one carrying the `.phonemenet-export` marker every
+/// staged export writes, or (exports from before the marker) holding nothing but the layout's files
+/// (obj/ and ply/ of frame_* files, utt*/ and sample*/ folders) with a deltas.npy or vertices.npy.
+/// Anything else, or a symbolic link, is refused by the constructor before any work and again by
+/// commit(): DataError naming the first stranger.
 ///
 ///   StagedDir out("demo/S01");  export_animation(out.path(), ...);  out.commit();
 class StagedDir {
@@ -46,6 +49,8 @@ class StagedDir {
   const std::string& path() const { return staging_; }
   /// `p` under path() rewritten under the final folder (for reports).
   std::string final_path(const std::string& p) const;
+  /// Whether `path` lies in the final folder (an input that the commit would replace).
+  bool contains(const std::string& path) const;
   /// Moves the folder into place. DataError naming the folder and the reason on failure.
   void commit();
 

@@ -79,8 +79,10 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
   if (options.samples() < 1)
     throw DataError("samples must be >= 1, got " + std::to_string(options.samples()));
   if (options.overlap_words() < 0) throw DataError("overlap_words must be >= 0");
-  if (options.max_characters() > 0 && static_cast<int64_t>(text.size()) > options.max_characters())
-    throw DataError("the text has " + std::to_string(text.size()) + " characters, more than the " +
+  int64_t characters = 0;  // UTF-8 code points, not bytes
+  for (unsigned char c : text) characters += (c & 0xC0) != 0x80 ? 1 : 0;
+  if (options.max_characters() > 0 && characters > options.max_characters())
+    throw DataError("the text has " + std::to_string(characters) + " characters, more than the " +
                     std::to_string(options.max_characters()) +
                     " of one utterance (about 2 minutes of speech); split it into sentences, one per line, "
                     "and give them with --text-file");

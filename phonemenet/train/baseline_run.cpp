@@ -139,6 +139,9 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
     layout.num_vertices = rig->num_vertices();
     layout.mask = rig->mask();
   }
+  // One writer per run directory, taken before the cache or the log is touched.
+  const RunDirLock lock(dir, "train --stage " + o.stage);
+  if (!lock.held()) spdlog::warn("{}: {}; a second writer would not be stopped", dir, lock.why_not_held());
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
   if (!prepared.rebuilt_because.empty())
@@ -219,6 +222,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   to.resume = o.resume;
   to.progress = o.progress;
   to.handle_signals = o.handle_signals;
+  to.dir_locked = true;
 
   if (ff) {
     to.run_info = info;

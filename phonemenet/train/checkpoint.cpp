@@ -135,6 +135,11 @@ RunDirLock::RunDirLock(const std::string& dir, const std::string& what) {
     }
     ::close(fd_);
     fd_ = -1;
+    if (err == ENOLCK || err == ENOSYS || err == EOPNOTSUPP || err == EINVAL) {
+      why_not_ = "the filesystem of " + path + " does not support flock (" + std::strerror(err) +
+                 "), so the run directory is not locked";
+      return;
+    }
     if (err == EWOULDBLOCK)
       throw DataError(dir + ": the run directory is in use by " +
                       (holder.empty() ? "another process" : holder) + " (lock " + path +

@@ -54,16 +54,21 @@ CheckpointMeta load_checkpoint_bytes(const std::string& bytes, const std::string
 /// life and released by the kernel when the process ends (kill -9 included), so a stale file never
 /// blocks. The file names the holder (pid, host, start time, what it does). A second writer, in
 /// this or another process, gets DataError naming the directory and the holder; `what` describes
-/// this writer in the file ("train --stage vqvae").
+/// this writer in the file ("train --stage vqvae"). On a filesystem without flock (some NFS and
+/// Lustre mounts: ENOLCK, ENOSYS, EOPNOTSUPP) nothing is locked and held() is false: the caller
+/// warns (why_not_held()) instead of refusing to train.
 class RunDirLock {
  public:
   RunDirLock(const std::string& dir, const std::string& what);
   ~RunDirLock();
   RunDirLock(const RunDirLock&) = delete;
   RunDirLock& operator=(const RunDirLock&) = delete;
+  bool held() const { return fd_ >= 0; }
+  const std::string& why_not_held() const { return why_not_; }
 
  private:
   int fd_ = -1;
+  std::string why_not_;
 };
 
 /// Only the meta (config, state) of a checkpoint, without touching any module.

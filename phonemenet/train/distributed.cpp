@@ -513,6 +513,7 @@ int launch_local_workers(const std::vector<std::string>& argv, int nproc, int po
 
   int running = nproc;
   std::string failure;
+  bool interrupted = false;  // a worker exited 130: it was stopped by a signal and checkpointed
   auto stop_others = [&](int sig) {
     for (pid_t p : pids)
       if (p > 0) ::kill(p, sig);
@@ -528,6 +529,12 @@ int launch_local_workers(const std::vector<std::string>& argv, int nproc, int po
         pids[static_cast<size_t>(r)] = -1;
         --running;
         const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+        if (WIFEXITED(status) && WEXITSTATUS(status) == 130) {
+          // Interrupted (SIGINT/SIGTERM): the others stop the same way; rank 0 is writing the
+          // checkpoint, so nobody is killed.
+          interrupted = true;
+          continue;
+        }
         if (!ok && failure.empty()) {
           failure =
               "rank " + std::to_string(r) + " (pid " + std::to_string(pid) + ") " + describe_status(status);
@@ -548,7 +555,7 @@ int launch_local_workers(const std::vector<std::string>& argv, int nproc, int po
   sigaction(SIGINT, &old_int, nullptr);
   sigaction(SIGTERM, &old_term, nullptr);
   if (!failure.empty()) throw DataError("--nproc: " + failure + " (the other workers were stopped)");
-  return 0;
+  return interrupted ? 130 : 0;  // rank 0 printed the resume command
 }
 
 }  // namespace phonemenet

@@ -88,7 +88,9 @@ int free_local_port();
 /// /dev/null (only rank 0 prints the result). Returns 0 when every worker exits 0. When one fails
 /// it sends SIGTERM (then SIGKILL after `grace_s`) to the others, waits for them and throws
 /// DataError "--nproc: rank R (pid P) exited with status S" (or "was killed by signal S").
-/// SIGINT/SIGTERM to the launcher are forwarded to every worker.
+/// SIGINT/SIGTERM to the launcher are forwarded to every worker. A worker that exits 130 was
+/// interrupted and checkpointed (`train`): no one is killed for it, and the launcher returns 130
+/// once every worker has ended.
 int launch_local_workers(const std::vector<std::string>& argv, int nproc, int port, double grace_s = 10);
 
 }  // namespace phonemenet

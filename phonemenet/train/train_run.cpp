@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <memory>
 
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
@@ -13,6 +14,7 @@
 #include "phonemenet/formats/safetensors.h"
 #include "phonemenet/modules/weights.h"
 #include "phonemenet/train/baseline_run.h"
+#include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/distributed.h"
 #include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/stages.h"
@@ -103,6 +105,13 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
     layout.num_vertices = rig->num_vertices();
     layout.mask = rig->mask();
   }
+  // One writer per run directory, taken before the cache or the log is touched.
+  std::unique_ptr<RunDirLock> lock;
+  if (main_rank) {
+    lock = std::make_unique<RunDirLock>(dir, "train --stage " + o.stage);
+    if (!lock->held())
+      spdlog::warn("{}: {}; a second writer would not be stopped", dir, lock->why_not_held());
+  }
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   if (!main_rank) dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
@@ -145,6 +154,7 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
   to.resume = o.resume;
   to.progress = o.progress && main_rank;
   to.handle_signals = o.handle_signals;
+  to.dir_locked = main_rank;
   to.collectives = dp;
   auto run = [&dp](Trainer& trainer) {
     if (dp) trainer.gradient_hook = [dp](const std::vector<torch::Tensor>& p) { dp->average_gradients(p); };

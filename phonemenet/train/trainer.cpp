@@ -608,7 +608,11 @@ TrainResult Trainer::run() {
   // One writer per run directory (rank 0 writes everything): a second train or --resume of a run
   // that is still training is refused, naming the holder, before anything is read or written.
   std::optional<RunDirLock> lock;
-  if (rank_ == 0) lock.emplace(opt_.dir, "train --stage " + stage_.name());
+  if (rank_ == 0 && !opt_.dir_locked) {
+    lock.emplace(opt_.dir, "train --stage " + stage_.name());
+    if (!lock->held())
+      spdlog::warn("{}: {}; a second writer would not be stopped", opt_.dir, lock->why_not_held());
+  }
   if (opt_.resume) {
     if (rank_ == 0) resume_from_last();
   } else if (rank_ == 0) {

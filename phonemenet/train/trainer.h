@@ -112,6 +112,9 @@ struct TrainerOptions {
   bool resume = false;         ///< continue from dir/checkpoints/last.pt
   bool progress = true;        ///< progress bar per epoch
   bool handle_signals = true;  ///< SIGINT/SIGTERM → checkpoint + clean stop
+  /// The caller already holds the RunDirLock of `dir` (train_experiment takes it before it touches
+  /// the cache or the log); otherwise run() takes it.
+  bool dir_locked = false;
   /// Data-parallel group (train/distributed.h); null = one process. The gradient averaging itself
   /// is the caller's gradient_hook (Collectives::average_gradients).
   std::shared_ptr<Collectives> collectives;

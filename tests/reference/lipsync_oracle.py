@@ -6,7 +6,9 @@ evaluation/README.md and computed only from the files `phonemenet evaluate` expo
         GT_DIR    written by `evaluate --export-gt`: <file>.npy [T, V*3] deltas, templates/<subject>.npy,
                   regions.json (lip_inner_upper/lower, mouth_corner_left/right, vertical_axis,
                   vertical_up, fps), alignments/<file>.json (subject, phones, durations)
-        PRED_DIR  an external method folder (method.yaml kind: deltas, one sample) with the same files
+        PRED_DIR  an external method folder (method.yaml kind: deltas, one sample, the exported
+                  vertices) with the same files. Scope: corpora without masked (unmeasured) frames;
+                  the C++ leaves those out, and --export-gt does not export the mask.
         OUT.json  {"tau", "GT": {...}, "method": {...}}, each with closure_rate, gap_mae, correlation,
                   lag_median_ms, lag_p25_ms, lag_p75_ms, width_ratio, narrowing, pass_through, bilabials
 Exit code 77 when numpy cannot be imported.
@@ -56,11 +58,13 @@ def pearson(a, b):
     a, b = np.asarray(a[:n]), np.asarray(b[:n])
     if n < 3:
         return None
-    a, b = a - a.mean(), b - b.mean()
-    den = np.sqrt((a * a).sum() * (b * b).sum())
-    if den < 1e-12:
+    ma, mb = a.mean(), b.mean()
+    a, b = a - ma, b - mb
+    saa, sbb = (a * a).sum(), (b * b).sum()
+    tiny = 1e-24 * n * (1 + ma * ma + mb * mb)  # lipsync.cpp's test for a constant curve
+    if saa <= tiny or sbb <= tiny:
         return None
-    return float((a * b).sum() / den)
+    return float((a * b).sum() / np.sqrt(saa * sbb))
 
 
 def lag(a, b, max_lag):
@@ -152,9 +156,13 @@ def main():
                      "bil": spans(a["phones"], a["durations"], BILABIAL),
                      "round": spans(a["phones"], a["durations"], ROUNDED),
                      "open": spans(a["phones"], a["durations"], OPEN)})
-    opened = np.concatenate([s["gap"][b:min(e, len(s["gap"]))] for s in seqs for b, e in s["open"]])
+    pieces = [s["gap"][b:min(e, len(s["gap"]))] for s in seqs for b, e in s["open"]]
+    opened = np.concatenate(pieces) if pieces else np.zeros(0)
     closed = [s["gap"][max(0, b - PAD):min(len(s["gap"]), e + PAD)].min() for s in seqs for b, e in s["bil"]
               if min(len(s["gap"]), e + PAD) > max(0, b - PAD)]
+    if len(closed) == 0 or len(opened) == 0:  # the C++ gives NaN: nothing to compare
+        json.dump({"tau": None, "pass_floor": None}, open(out, "w"))
+        return
     c = np.percentile(closed, 50)
     tau = float(c + opts["--fraction"] * (np.percentile(opened, 50) - c))
 

@@ -715,13 +715,27 @@ TEST(MeshCorpus, DroppedAndNonFiniteFramesAreInterpolatedAndCounted) {
   EXPECT_EQ(summary["repairs"]["takes_repaired"], 2) << summary.dump();
   EXPECT_EQ(summary["repairs"]["dropped_frames"], 1) << summary.dump();
   d.strict = true;
-  PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "1 missing frame(s) (5)");
+  PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "1 missing frame number(s) (5)");
   d.strict = false;
   for (const char* f : {"frame_00006.ply", "frame_00007.ply", "frame_00008.ply", "frame_00009.ply",
                         "frame_00010.ply", "frame_00011.ply"})
     ASSERT_TRUE(fs::remove(r / "hi" / f)) << f;
   write_mesh((r / "hi" / "frame_00011.ply").string(), frames[11], tetra_faces());
-  PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "longer than data.max_gap_frames");
+  PN_EXPECT_THROW_WITH(build_corpus(d, VertexLayout{4, {}}), DataError, "more than data.max_gap_frames = 5");
+  // Frames kept from a halved rate (0, 2, 4, ...) are a sequence of step 2, not a drop every other
+  // frame; digits that repeat (frame_7_v2 ...) are not frame numbers: name order, no repair.
+  const fs::path half = r / "half";
+  fs::create_directories(half);
+  for (int f = 0; f < 12; f += 2)
+    write_mesh((half / ("frame_" + std::to_string(100 + f) + ".ply")).string(), frames[f], tetra_faces());
+  const corpus_detail::VertexFrames hv = corpus_detail::read_vertex_frames(half.string());
+  EXPECT_TRUE(hv.missing.empty());
+  EXPECT_EQ(hv.frames.size(0), 6);
+  const fs::path lod = r / "lod";
+  fs::create_directories(lod);
+  for (const char* n : {"a_v2.ply", "b_v2.ply", "c_v2.ply"})
+    write_mesh((lod / n).string(), frames[0], tetra_faces());
+  EXPECT_EQ(corpus_detail::read_vertex_frames(lod.string()).frames.size(0), 3);
   // A corpus whose writer did not finish is refused, naming the line.
   write_file((r / "corpus.yaml").string(), "format: meshes\nfps: 60\ncomplete: false\n");
   PN_EXPECT_THROW_WITH(index_corpus(d), DataError, "corpus.yaml:3: complete: false");

@@ -300,10 +300,28 @@ TEST(Export, StagedDirReplacesWholeOrNotAtAll) {
   }  // no commit: an error happened
   EXPECT_FALSE(std::filesystem::exists(partial));
   EXPECT_EQ(test::read_file(out + "/deltas.npy"), "new deltas");
+  EXPECT_TRUE(std::filesystem::exists(out + "/.phonemenet-export"));  // what makes it replaceable
   test::write_file(out + "/thesis.tex", "not ours");
-  PN_EXPECT_THROW_WITH(StagedDir{out}, DataError, "thesis.tex', which is not part of an earlier export");
+  PN_EXPECT_THROW_WITH(StagedDir{out}, DataError, "thesis.tex', which is not part of an export");
   PN_EXPECT_THROW_WITH(StagedDir{"."}, DataError, "give a folder of its own");
   EXPECT_EQ(test::read_file(out + "/thesis.tex"), "not ours");
+  // A folder of the user's own files that happen to have an export's names (no marker, no motion),
+  // and an obj/ folder of the user's meshes, are never replaced.
+  const std::string mine = dir.file("mine");
+  std::filesystem::create_directories(mine + "/obj");
+  test::write_file(mine + "/speech.wav", "my recording");
+  PN_EXPECT_THROW_WITH(StagedDir{mine}, DataError, "no deltas.npy/vertices.npy, so it may be yours");
+  test::write_file(mine + "/deltas.npy", "x");
+  test::write_file(mine + "/obj/head.obj", "my mesh");
+  PN_EXPECT_THROW_WITH(StagedDir{mine}, DataError, "head.obj', which is not part of an export");
+  // Something added to the folder while the export ran stops the commit; nothing is lost.
+  std::filesystem::remove(out + "/thesis.tex");
+  StagedDir late(out);
+  test::write_file(out + "/notes.txt", "added meanwhile");
+  PN_EXPECT_THROW_WITH(late.commit(), DataError, "notes.txt");
+  EXPECT_EQ(test::read_file(out + "/notes.txt"), "added meanwhile");
+  EXPECT_TRUE(late.contains(out + "/speech.wav"));
+  EXPECT_FALSE(late.contains(dir.file("S01x/speech.wav")));
 }
 
 TEST(Export, RetimeMatchesTheFrameCount) {
