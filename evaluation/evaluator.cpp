@@ -44,6 +44,13 @@ def grid(n):
     fig, axes = plt.subplots(n, 1, figsize=(10, 2.8 * n), squeeze=False)
     return fig, [a[0] for a in axes]
 
+def save(fig, axes, title, name):
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=8, ncol=4)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out + "/" + name, dpi=90)
+
 fig, axes = grid(len(seqs))
 for ax, s in zip(axes, seqs):
     for name, ys in s["lve"].items():
@@ -51,11 +58,7 @@ for ax, s in zip(axes, seqs):
     ax.set_title(s["id"], fontsize=9)
     ax.set_ylabel("lip error (" + data["lve_unit"] + ")")
     ax.grid(alpha=0.3)
-axes[-1].set_xlabel("time (s)")
-axes[0].legend(fontsize=8, ncol=4)
-fig.suptitle("Per-frame lip vertex error (max over lip vertices)")
-fig.tight_layout()
-fig.savefig(out + "/lve_per_frame.png", dpi=90)
+save(fig, axes, "Per-frame lip vertex error (max over lip vertices)", "lve_per_frame.png")
 
 if all(s.get("lip_opening") for s in seqs):
     tau = data.get("tau")
@@ -75,11 +78,8 @@ if all(s.get("lip_opening") for s in seqs):
         ax.set_title(s["id"] + ": " + s.get("text", "")[:90], fontsize=9, pad=10)
         ax.set_ylabel("inner-lip gap (" + data["length_unit"] + ")")
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    axes[0].legend(fontsize=8, ncol=4)
-    fig.suptitle("Lip opening: upper minus lower inner-lip height (GT vs methods); P/B/M spans shaded")
-    fig.tight_layout()
-    fig.savefig(out + "/lip_opening.png", dpi=90)
+    save(fig, axes, "Lip opening: upper minus lower inner-lip height (GT vs methods); P/B/M spans shaded",
+         "lip_opening.png")
 )PY";
 
 /// Curve values with unmeasured frames (measured[t] false) replaced by NaN.

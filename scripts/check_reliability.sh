@@ -37,7 +37,7 @@ check "bench bad mode" 1 "turbo" -- $B bench inference --config experiments/quic
 long=$(printf 'Bob paid me a visit. %.0s' $(seq 1 500))
 check "10 kB text" 1 "characters, more than" -- $B synthesize --run $run --text "$long" --out $C/t6
 mkdir -p $C/notours && echo x > $C/notours/thesis.tex
-check "out folder with other files" 1 "not part of an earlier export" -- $B synthesize --run $run --text "Bob." --out $C/notours
+check "out folder with other files" 1 "which is not part of an export" -- $B synthesize --run $run --text "Bob." --out $C/notours
 # a synthesize over an earlier export replaces it whole
 $B -q synthesize --run $run --text "Bob paid me a visit." --out $C/re --formats npy,mp4 >/dev/null 2>&1
 $B -q synthesize --run $run --text "Bob." --out $C/re --formats npy >/dev/null 2>&1
