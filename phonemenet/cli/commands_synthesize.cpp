@@ -5,7 +5,6 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -20,8 +19,6 @@
 #include "phonemenet/export/exporters.h"
 #include "phonemenet/export/image.h"
 #include "phonemenet/export/render.h"
-#include "phonemenet/formats/audio_input.h"
-#include "phonemenet/formats/wav.h"
 #include "phonemenet/infer/synthesize.h"
 #include "phonemenet/train/baseline_run.h"
 #include "phonemenet/train/run_loader.h"
@@ -108,11 +105,6 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
     find_ffmpeg();
     check_osmesa_available();
   }
-  // The exporters synthesise speech from a phone timing; here the speech is the input recording,
-  // written as speech.wav by this command instead.
-  const auto wav_it = std::find(eo.formats.begin(), eo.formats.end(), "wav");
-  const bool want_wav = wav_it != eo.formats.end();
-  if (want_wav) eo.formats.erase(wav_it);
   StagedDir staged(a.out);  // the folder appears complete or not at all; checked before any work
   if (staged.contains(a.audio))
     throw DataError("synthesize: --audio " + quote(a.audio) + " lies inside --out " + quote(a.out) +
@@ -122,49 +114,13 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   rc.seed = static_cast<int64_t>(a.seed);
   setup_runtime(rc);
   const LoadedBaselineRun run = load_baseline_run(a.run, "cpu", a.which);
-  const int64_t subject = run.subject_row(a.subject);
-  const SpeechAudio speech = load_speech(a.audio, kSpeechSampleRate, true);
-  if (speech.mixed_down || speech.resampled) spdlog::info("synthesize: {}", speech.describe());
-  const auto frames = std::max<int64_t>(1, std::llround(speech.seconds() * run.fps));
-  const auto t0 = std::chrono::steady_clock::now();
-  const torch::Tensor deltas = run.predict(speech.samples, frames, subject);
-  const double compute = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  eo.fps = run.fps;
-  AnimationExport anim;
-  anim.deltas = deltas;
-  anim.label = run.family + (run.subjects.empty() ? "" : " " + run.subjects[static_cast<size_t>(subject)]);
-  ExportReport rep = export_animation(staged.path(), *run.rig, anim, eo);
-  if (want_wav) {
-    const SpeechAudio raw = load_speech(a.audio, kSpeechSampleRate, false);  // the speech as heard
-    Audio out_audio;
-    out_audio.samples = raw.samples.unsqueeze(0);
-    out_audio.sample_rate = kSpeechSampleRate;
-    const std::string wav = (std::filesystem::path(staged.path()) / "speech.wav").string();
-    write_wav(wav, out_audio);
-    rep.files.push_back(wav);
-  }
-  staged.commit();
-  for (auto& f : rep.files) f = staged.final_path(f);
-  const double seconds = static_cast<double>(frames) / run.fps;
-  nlohmann::json out = {{"run", run.dir},
-                        {"family", run.family},
-                        {"audio", a.audio},
-                        {"audio_conversion", speech.describe()},
-                        {"subject", run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject)]},
-                        {"dir", a.out},
-                        {"files", rep.files},
-                        {"frames", frames},
-                        {"seconds", seconds},
-                        {"compute_seconds", compute},
-                        {"real_time_factor", seconds > 0 ? compute / seconds : 0.0}};
-  if (rep.solved) out["arkit_residual_rms"] = rep.solve.rms_error;
-  std::cout << out.dump() << "\n";
+  const nlohmann::json report = synthesize_audio_to_dir(run, a.audio, run.subject_row(a.subject), eo, staged);
+  std::cout << report.dump() << "\n";
   std::cout.flush();
   return 0;
 }
 
 int run_synthesize(const SynthArgs& a, const Context& ctx) {
-  namespace fs = std::filesystem;
   const bool baseline = is_baseline_stage(run_family(a.run));
   if (!a.audio.empty()) {
     if (!baseline)
@@ -176,6 +132,8 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   if (baseline)
     throw DataError("synthesize: " + a.run + " is an audio-driven " + run_family(a.run) +
                     " run: give --audio SPEECH.wav (not --text)");
+  if (a.sweeps < 1) throw DataError("synthesize: --sweeps must be >= 1, got " + std::to_string(a.sweeps));
+  if (a.chunk < 0) throw DataError("synthesize: --chunk must be >= 0, got " + std::to_string(a.chunk));
   if (a.text_given && trim(a.text).empty())
     throw DataError("synthesize: --text is empty; give the sentence to speak");
   if (a.text.empty() && a.text_file.empty())
@@ -203,8 +161,6 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   rc.seed = static_cast<int64_t>(a.seed);
   setup_runtime(rc);
   LoadedRun run = load_run(a.run, "cpu", a.which);
-  if (!run.rig) throw DataError(a.run + ": the run has no rig to export onto");
-  eo.fps = run.fps;
   SynthesisOptions so;
   so.subject(a.subject)
       .samples(a.samples)
@@ -214,45 +170,8 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
       .mode(a.fast ? GenerateMode::kFast : GenerateMode::kExact)
       .fast_sweeps(a.sweeps)
       .fast_chunk(a.chunk);
-  if (a.sweeps < 1) throw DataError("synthesize: --sweeps must be >= 1, got " + std::to_string(a.sweeps));
-  if (a.chunk < 0) throw DataError("synthesize: --chunk must be >= 0, got " + std::to_string(a.chunk));
-  nlohmann::json items = nlohmann::json::array();
-  double total_seconds = 0, total_compute = 0;
-  int64_t total_frames = 0, subject_row = 0;
-  for (size_t u = 0; u < texts.size(); ++u) {
-    SynthesisResult r = synthesize_text(run, texts[u], so);
-    total_compute += r.seconds;
-    subject_row = r.subject;
-    for (int64_t k = 0; k < r.deltas.size(0); ++k) {
-      std::string dir = staged.path();
-      if (texts.size() > 1) dir = (fs::path(dir) / ("utt" + std::to_string(u + 1))).string();
-      if (r.deltas.size(0) > 1) dir = (fs::path(dir) / ("sample" + std::to_string(k))).string();
-      AnimationExport anim;
-      anim.deltas = r.deltas[k];
-      anim.timing = r.timing;
-      anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
-      ExportReport rep = export_animation(dir, *run.rig, anim, eo);
-      for (auto& f : rep.files) f = staged.final_path(f);
-      nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", staged.final_path(dir)},
-                             {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};
-      if (rep.solved) item["arkit_residual_rms"] = rep.solve.rms_error;
-      items.push_back(item);
-    }
-    total_frames += r.deltas.size(1);
-    total_seconds += static_cast<double>(r.deltas.size(1)) / run.fps;
-  }
-  staged.commit();
-  const std::string subject = run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject_row)];
-  nlohmann::json out = {{"run", run.dir},
-                        {"subject", subject},
-                        {"samples", a.samples},
-                        {"mode", a.fast ? "fast" : "exact"},
-                        {"utterances", items},
-                        {"frames", total_frames},
-                        {"seconds", total_seconds},
-                        {"compute_seconds", total_compute},
-                        {"real_time_factor", total_seconds > 0 ? total_compute / total_seconds : 0.0}};
-  std::cout << out.dump() << "\n";
+  const nlohmann::json report = synthesize_texts_to_dir(run, texts, so, eo, staged);
+  std::cout << report.dump() << "\n";
   std::cout.flush();
   return 0;
 }

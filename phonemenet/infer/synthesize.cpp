@@ -5,10 +5,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <numeric>
 
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
+#include "phonemenet/formats/audio_input.h"
+#include "phonemenet/formats/wav.h"
 #include "phonemenet/text/tokenizer.h"
 
 namespace phonemenet {
@@ -150,6 +153,94 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
   }
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return r;
+}
+
+nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<std::string>& texts,
+                                       const SynthesisOptions& options, ExportOptions export_options,
+                                       StagedDir& out) {
+  namespace fs = std::filesystem;
+  if (!run.rig) throw DataError(run.dir + ": the run has no rig to export onto");
+  export_options.fps = run.fps;
+  nlohmann::json items = nlohmann::json::array();
+  double total_seconds = 0, total_compute = 0;
+  int64_t total_frames = 0, subject_row = 0;
+  for (size_t u = 0; u < texts.size(); ++u) {
+    SynthesisResult r = synthesize_text(run, texts[u], options);
+    total_compute += r.seconds;
+    subject_row = r.subject;
+    for (int64_t k = 0; k < r.deltas.size(0); ++k) {
+      std::string dir = out.path();
+      if (texts.size() > 1) dir = (fs::path(dir) / ("utt" + std::to_string(u + 1))).string();
+      if (r.deltas.size(0) > 1) dir = (fs::path(dir) / ("sample" + std::to_string(k))).string();
+      AnimationExport anim;
+      anim.deltas = r.deltas[k];
+      anim.timing = r.timing;
+      anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
+      ExportReport rep = export_animation(dir, *run.rig, anim, export_options);
+      for (auto& f : rep.files) f = out.final_path(f);
+      nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", out.final_path(dir)},
+                             {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};
+      if (rep.solved) item["arkit_residual_rms"] = rep.solve.rms_error;
+      items.push_back(item);
+    }
+    total_frames += r.deltas.size(1);
+    total_seconds += static_cast<double>(r.deltas.size(1)) / run.fps;
+  }
+  out.commit();
+  return {{"run", run.dir},
+          {"subject", run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject_row)]},
+          {"samples", options.samples()},
+          {"mode", options.mode() == GenerateMode::kFast ? "fast" : "exact"},
+          {"utterances", items},
+          {"frames", total_frames},
+          {"seconds", total_seconds},
+          {"compute_seconds", total_compute},
+          {"real_time_factor", total_seconds > 0 ? total_compute / total_seconds : 0.0}};
+}
+
+nlohmann::json synthesize_audio_to_dir(const LoadedBaselineRun& run, const std::string& audio,
+                                       int64_t subject, ExportOptions export_options, StagedDir& out) {
+  // The exporters synthesise speech from a phone timing; here the speech is the input recording,
+  // written as speech.wav instead.
+  auto& formats = export_options.formats;
+  const auto wav_it = std::find(formats.begin(), formats.end(), "wav");
+  const bool want_wav = wav_it != formats.end();
+  if (want_wav) formats.erase(wav_it);
+  const SpeechAudio speech = load_speech(audio, kSpeechSampleRate, true);
+  const auto frames = std::max<int64_t>(1, std::llround(speech.seconds() * run.fps));
+  const auto t0 = std::chrono::steady_clock::now();
+  const torch::Tensor deltas = run.predict(speech.samples, frames, subject);
+  const double compute = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  export_options.fps = run.fps;
+  AnimationExport anim;
+  anim.deltas = deltas;
+  anim.label = run.family + (run.subjects.empty() ? "" : " " + run.subjects[static_cast<size_t>(subject)]);
+  ExportReport rep = export_animation(out.path(), *run.rig, anim, export_options);
+  if (want_wav) {
+    const SpeechAudio raw = load_speech(audio, kSpeechSampleRate, false);  // the speech as heard
+    Audio out_audio;
+    out_audio.samples = raw.samples.unsqueeze(0);
+    out_audio.sample_rate = kSpeechSampleRate;
+    const std::string wav = (std::filesystem::path(out.path()) / "speech.wav").string();
+    write_wav(wav, out_audio);
+    rep.files.push_back(wav);
+  }
+  out.commit();
+  for (auto& f : rep.files) f = out.final_path(f);
+  const double seconds = static_cast<double>(frames) / run.fps;
+  nlohmann::json j = {{"run", run.dir},
+                      {"family", run.family},
+                      {"audio", audio},
+                      {"audio_conversion", speech.describe()},
+                      {"subject", run.subjects.empty() ? "" : run.subjects[static_cast<size_t>(subject)]},
+                      {"dir", out.final_path(out.path())},
+                      {"files", rep.files},
+                      {"frames", frames},
+                      {"seconds", seconds},
+                      {"compute_seconds", compute},
+                      {"real_time_factor", seconds > 0 ? compute / seconds : 0.0}};
+  if (rep.solved) j["arkit_residual_rms"] = rep.solve.rms_error;
+  return j;
 }
 
 }  // namespace phonemenet

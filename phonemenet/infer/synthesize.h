@@ -14,15 +14,18 @@
 /// extra words of context on its left; the overlapping frames of the two generations are cross-faded
 /// linearly (weight of the new piece rising from 0 to 1 over the overlap), then the piece continues
 /// alone. Frames are never duplicated or dropped: the output has exactly Σ durations frames.
+#include <nlohmann/json.hpp>
 #include <torch/types.h>
 
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "phonemenet/export/exporters.h"
 #include "phonemenet/modules/modulation.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/text/g2p.h"
+#include "phonemenet/train/baseline_run.h"
 #include "phonemenet/train/run_loader.h"
 
 namespace phonemenet {
@@ -73,5 +76,23 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
 torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::string>& phones,
                               const std::vector<int64_t>& frames, int64_t subject,
                               const SynthesisOptions& options);
+
+/// Text → animation files (`phonemenet synthesize --text/--text-file`): each text is one utterance,
+/// synthesised with `options` and exported with `export_options` into `out` (utt<N>/ when there are
+/// several texts, sample<k>/ when K > 1), then committed (StagedDir: the folder appears complete or
+/// not at all). Returns the report the CLI prints: run, subject, samples, mode, utterances
+/// [{text, sample, dir, files, frames, seconds, arkit_residual_rms}], frames, seconds,
+/// compute_seconds, real_time_factor (paths are the final ones).
+nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<std::string>& texts,
+                                       const SynthesisOptions& options, ExportOptions export_options,
+                                       StagedDir& out);
+
+/// Speech → animation files with an audio-driven baseline run (`synthesize --audio`): the recording
+/// (any rate, mixed to mono) drives `run` for `subject` (a row of run.subjects); the formats of
+/// `export_options` are written into `out`, "wav" as the input recording itself, then committed.
+/// Returns the report the CLI prints (run, family, audio, audio_conversion, subject, dir, files,
+/// frames, seconds, compute_seconds, real_time_factor, arkit_residual_rms).
+nlohmann::json synthesize_audio_to_dir(const LoadedBaselineRun& run, const std::string& audio,
+                                       int64_t subject, ExportOptions export_options, StagedDir& out);
 
 }  // namespace phonemenet
