@@ -31,9 +31,7 @@ std::string payload_checksum(const std::vector<std::pair<const void*, size_t>>& 
   uint64_t h = fnv1a_64("phonemenet corpus cache payload");
   for (const auto& [p, n] : arrays) h = fnv1a_64(p, n, h);
   for (const auto& [p, n] : motion) h = fnv1a_64(p, n, h);
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-  return buf;
+  return hex64(h);
 }
 
 void append_raw(std::string& out, const void* data, size_t n) {
@@ -109,9 +107,7 @@ std::string corpus_fingerprint(const DataConfig& d, const CorpusIndex& index) {
   uint64_t h = fnv1a_64(text);
   for (const auto& f : index.source_files) h = fnv1a_64(cache_detail::stat_line(f), h);
   h = fnv1a_64(std::to_string(index.source_files.size()), h);
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-  return buf;
+  return hex64(h);
 }
 
 std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fingerprint) {

@@ -104,9 +104,13 @@ struct LipCurves {
   }
 };
 
+nlohmann::json json_number(double v) {
+  return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
+}
+
 nlohmann::json lipsync_json(const LipSyncMetrics& m) {
   nlohmann::json j;
-  auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
+  const auto num = json_number;
   j["closure_rate"] = num(m.closure_rate);
   j["gap_mae"] = num(m.gap_mae);
   j["correlation"] = num(m.correlation);
@@ -125,7 +129,7 @@ nlohmann::json lipsync_json(const LipSyncMetrics& m) {
 }
 
 nlohmann::json lipsync_sequence_json(const SequenceLipSync& s) {
-  auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
+  const auto num = json_number;
   nlohmann::json q;
   q["bilabial_phones"] = s.bilabial_phones;
   q["bilabial_frames"] = s.bilabial_frames;
@@ -236,10 +240,6 @@ std::string lipsync_markdown(const EvaluationResult& r) {
   m << "\nN/A: undefined for that method (a constant opening curve has no correlation or lag, e.g. the "
        "neutral face).\n";
   return m.str();
-}
-
-nlohmann::json json_number(double v) {
-  return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
 }
 
 /// Seeds LibTorch's generator for one prediction: a pure function of (--seed, method, utterance,

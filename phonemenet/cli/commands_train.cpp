@@ -18,6 +18,7 @@
 #include "phonemenet/core/process.h"
 #include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/core/version_stamp.h"
 #include "phonemenet/train/distributed.h"
 #include "phonemenet/train/train_run.h"
@@ -95,17 +96,9 @@ int run_train(const TrainArgs& args, const Context& ctx) {
   }
   if (r.interrupted) {
     // A stopped run is not a finished one: `train ... && touch stage.done` must not mark it done.
-    auto sh = [](const std::string& v) {  // quoted for a POSIX shell when it needs it
-      if (!v.empty() &&
-          v.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_./=:,+-") ==
-              std::string::npos)
-        return v;
-      std::string q = "'";
-      for (char c : v) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-      return q + "'";
-    };
-    std::string again = "phonemenet train --config " + sh(args.config) + " --stage " + sh(args.stage);
-    for (const auto& kv : args.overrides) again += " --set " + sh(kv);
+    std::string again =
+        "phonemenet train --config " + shell_quote(args.config) + " --stage " + shell_quote(args.stage);
+    for (const auto& kv : args.overrides) again += " --set " + shell_quote(kv);
     std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n",
                  r.dir.c_str(), again.c_str());
     return 130;

@@ -1,6 +1,7 @@
 #include "phonemenet/core/bytes.h"
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -34,6 +35,12 @@ void write_file_bytes(const std::string& path, const std::string& bytes) {
 
 uint64_t fnv1a_64(const std::string& bytes, uint64_t h) {
   return fnv1a_64(bytes.data(), bytes.size(), h);
+}
+
+std::string hex64(uint64_t h) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
 }
 
 uint64_t fnv1a_64(const void* data, size_t n, uint64_t h) {

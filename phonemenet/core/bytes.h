@@ -18,6 +18,8 @@ void write_file_bytes(const std::string& path, const std::string& bytes);
 uint64_t fnv1a_64(const std::string& bytes, uint64_t h = 1469598103934665603ULL);
 /// The same over `n` raw bytes at `data` (no copy: content checksums of tensors and caches).
 uint64_t fnv1a_64(const void* data, size_t n, uint64_t h = 1469598103934665603ULL);
+/// A 64-bit hash as 16 lower-case hex digits (how fingerprints and checksums are stored).
+std::string hex64(uint64_t h);
 
 /// The UTF-8 text of a file's bytes: a UTF-8 BOM is stripped, UTF-16 LE/BE with a BOM is converted,
 /// anything else is returned as it is. FormatError naming `name` and the byte offset for an odd byte

@@ -35,4 +35,8 @@ std::vector<std::string> split_lines(std::string_view text);
 /// `parts` joined with `sep` between them.
 std::string join(const std::vector<std::string>& parts, std::string_view sep);
 
+/// `s` as one word for a POSIX shell: as it is when it holds only [A-Za-z0-9_./=:,+-] (and is not
+/// empty), else in single quotes (a quote inside becomes '\'').
+std::string shell_quote(std::string_view s);
+
 }  // namespace phonemenet

@@ -106,12 +106,6 @@ const Api& api() {
 }
 #endif
 
-std::string shell_quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
 // Area-weighted vertex normals [V, 3] of vertices [V, 3] for triangles [Ft, 3].
 torch::Tensor vertex_normals(const torch::Tensor& v, const torch::Tensor& tris) {
   torch::Tensor a = v.index_select(0, tris.select(1, 0));
@@ -340,12 +334,12 @@ int64_t render_video(const std::vector<RenderTrack>& tracks, const std::string& 
                                                        std::to_string(::getpid()) + ".mp4"))
                                   .string();
   std::ostringstream cmd;
-  cmd << render_detail::shell_quote(ffmpeg) << " -y -loglevel error -f rawvideo -pix_fmt rgb24 -s " << W
-      << "x" << H << " -r " << options.fps << " -i -";
-  if (!wav_path.empty()) cmd << " -i " << render_detail::shell_quote(wav_path);
+  cmd << shell_quote(ffmpeg) << " -y -loglevel error -f rawvideo -pix_fmt rgb24 -s " << W << "x" << H
+      << " -r " << options.fps << " -i -";
+  if (!wav_path.empty()) cmd << " -i " << shell_quote(wav_path);
   cmd << " -map 0:v" << (wav_path.empty() ? "" : " -map 1:a -c:a aac -b:a 128k")
       << " -c:v libx264 -preset veryfast -crf " << options.crf << " -pix_fmt yuv420p -movflags +faststart "
-      << render_detail::shell_quote(partial);
+      << shell_quote(partial);
   auto previous = std::signal(SIGPIPE, SIG_IGN);
   FILE* pipe = popen(cmd.str().c_str(), "w");
   if (!pipe) {

@@ -200,7 +200,7 @@ struct HeaderMap {
 };
 
 HeaderMap map_header(std::string header, const std::string& name) {
-  if (header.size() >= 3 && header.compare(0, 3, "\xEF\xBB\xBF") == 0) header = header.substr(3);
+  // A UTF-8 BOM was stripped (and UTF-16 converted) by text_as_utf8 before the lines were split.
   HeaderMap h;
   h.header = header;
   const std::vector<std::string> names = split_cells(header);

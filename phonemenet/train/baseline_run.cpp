@@ -140,8 +140,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
     layout.mask = rig->mask();
   }
   // One writer per run directory, taken before the cache or the log is touched.
-  const RunDirLock lock(dir, "train --stage " + o.stage);
-  if (!lock.held()) spdlog::warn("{}: {}; a second writer would not be stopped", dir, lock.why_not_held());
+  const std::unique_ptr<RunDirLock> lock = lock_run_dir(dir, "train --stage " + o.stage);
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
   if (!prepared.rebuilt_because.empty())

@@ -62,9 +62,7 @@ std::string model_checksum(const std::map<std::string, torch::Tensor>& tensors) 
                  h);
     h = fnv1a_64(c.data_ptr(), c.nbytes(), h);
   }
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-  return buf;
+  return hex64(h);
 }
 
 /// The stored model tensors hold only finite values (a NaN/Inf weight gives NaN motion): DataError

@@ -107,11 +107,7 @@ TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions&
   }
   // One writer per run directory, taken before the cache or the log is touched.
   std::unique_ptr<RunDirLock> lock;
-  if (main_rank) {
-    lock = std::make_unique<RunDirLock>(dir, "train --stage " + o.stage);
-    if (!lock->held())
-      spdlog::warn("{}: {}; a second writer would not be stopped", dir, lock->why_not_held());
-  }
+  if (main_rank) lock = lock_run_dir(dir, "train --stage " + o.stage);
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
   if (!main_rank) dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);

@@ -14,7 +14,6 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <optional>
 #include <sstream>
 
 #include "phonemenet/core/bytes.h"
@@ -600,6 +599,12 @@ nlohmann::json Trainer::validate() {
   return out;
 }
 
+std::unique_ptr<RunDirLock> lock_run_dir(const std::string& dir, const std::string& what) {
+  auto lock = std::make_unique<RunDirLock>(dir, what);
+  if (!lock->held()) spdlog::warn("{}: {}; a second writer would not be stopped", dir, lock->why_not_held());
+  return lock;
+}
+
 TrainResult Trainer::run() {
   namespace fs = std::filesystem;
   using trainer_detail::number_or_null;
@@ -607,12 +612,8 @@ TrainResult Trainer::run() {
   const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
   // One writer per run directory (rank 0 writes everything): a second train or --resume of a run
   // that is still training is refused, naming the holder, before anything is read or written.
-  std::optional<RunDirLock> lock;
-  if (rank_ == 0 && !opt_.dir_locked) {
-    lock.emplace(opt_.dir, "train --stage " + stage_.name());
-    if (!lock->held())
-      spdlog::warn("{}: {}; a second writer would not be stopped", opt_.dir, lock->why_not_held());
-  }
+  std::unique_ptr<RunDirLock> lock;
+  if (rank_ == 0 && !opt_.dir_locked) lock = lock_run_dir(opt_.dir, "train --stage " + stage_.name());
   if (opt_.resume) {
     if (rank_ == 0) resume_from_last();
   } else if (rank_ == 0) {

@@ -102,6 +102,13 @@ std::vector<ShardBatch> shard_batches(size_t n, size_t batch_size, int world, in
 /// Moves every tensor of a batch to `device`.
 CorpusBatch batch_to(const CorpusBatch& batch, const torch::Device& device);
 
+class RunDirLock;
+
+/// Takes the one-writer lock of a run directory (checkpoint.h RunDirLock; `what` names the writer,
+/// "train --stage vqvae"), warning when the filesystem cannot lock. DataError naming the holder when
+/// another writer has it.
+std::unique_ptr<RunDirLock> lock_run_dir(const std::string& dir, const std::string& what);
+
 struct TrainerOptions {
   StageTrainConfig train;   ///< the stage's section of `train:`
   std::string dir;          ///< stage run directory (created)

@@ -27,6 +27,14 @@ TEST(Bytes, WriteFailureNamesTheReason) {
   EXPECT_EQ(fnv1a_64(s.data() + 5, 5, fnv1a_64(s.substr(0, 5))), fnv1a_64(s));
 }
 
+TEST(Strings, ShellQuoteLeavesPlainWordsAndQuotesTheRest) {
+  EXPECT_EQ(shell_quote("runs/demo_ict/vqvae"), "runs/demo_ict/vqvae");
+  EXPECT_EQ(shell_quote("data.root=my corpus"), "'data.root=my corpus'");
+  EXPECT_EQ(shell_quote("it's"), "'it'\\''s'");
+  EXPECT_EQ(shell_quote(""), "''");
+  EXPECT_EQ(hex64(0x1234ULL), "0000000000001234");
+}
+
 TEST(Strings, TrimOnlyAsciiWhitespace) {
   EXPECT_EQ(trim("  a b \t\r\n"), "a b");
   EXPECT_EQ(trim("\v\f x"), "x");
