@@ -92,7 +92,7 @@ std::string riff_header_problem(const std::string& b) {
       if (bits == 0) return "fmt chunk at byte " + std::to_string(o) + ": 0 bits per sample";
       return "";
     }
-    o += 8 + len + (len & 1);
+    o += 8 + static_cast<size_t>(len) + (len & 1U);  // in size_t: 8 + 0xFFFFFFF8 must not wrap to 0
   }
   return "no fmt chunk";
 }

@@ -272,6 +272,10 @@ TEST(Wav, BadInputNamesFileAndLibsndfileMessage) {
   a.samples = torch::zeros({1, 4});
   PN_EXPECT_THROW_WITH(write_wav("/nonexistent/dir/a.wav", a), DataError,
                        "/nonexistent/dir/a.wav: cannot write WAV: libsndfile: ");
+  // A chunk length of 0xFFFFFFF8 (found by fuzz_wav) once wrapped the header walk to a standstill.
+  std::string wrap("RIFF\xff\xff\0\0WAVE", 12);
+  wrap += std::string("\0\0\0\0\xf8\xff\xff\xff", 8) + std::string(16, '\xff');
+  PN_EXPECT_THROW_WITH(parse_wav(wrap, "wrap.wav"), FormatError, "wrap.wav: ");
   // A header field libsndfile only calls "SF_INFO struct incomplete" is named, with its offset.
   write_wav(dir.file("r.wav"), a);
   std::string r0 = test::read_file(dir.file("r.wav"));
