@@ -470,22 +470,12 @@ Setup load_setup(const ExperimentConfig& config, const EvaluateOptions& options)
   if (options.samples < 1)
     throw ConfigError("evaluate: --samples must be >= 1, got " + std::to_string(options.samples));
   check_diversity_samples(options.samples, options.metrics, "--samples");
-  auto rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(config.data.rig));
-  VertexLayout layout;
-  if (config.data.format == "meshes") {
-    layout.num_vertices = rig->num_vertices();
-    layout.mask = rig->mask();
-  }
-  const PrepareResult prepared =
-      prepare_corpus(config.data, corpus_cache_path(config.data, config.run.dir), layout);
+  TestData t = load_test_data(config.data, config.run.dir, options.lip_region, options.upper_region);
   Setup s;
-  if (!prepared.rebuilt_because.empty())
-    s.cache_warning =
-        "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
-  s.corpus = std::make_shared<const PreparedCorpus>(prepared.corpus);
-  s.space = make_eval_space(s.corpus, rig, config.data, options.lip_region, options.upper_region);
-  s.seqs = test_sequences(*s.corpus, Split::kTest);
-  if (s.seqs.empty()) throw DataError("evaluate: the test split of " + quote(config.data.root) + " is empty");
+  s.cache_warning = std::move(t.cache_warning);
+  s.corpus = std::move(t.corpus);
+  s.space = std::move(t.space);
+  s.seqs = std::move(t.seqs);
   if (options.durations_tts) use_tts_durations(s.seqs, s.corpus->fps);
   s.tolerance = options.frame_tolerance >= 0 ? options.frame_tolerance : config.data.frame_tolerance;
   return s;

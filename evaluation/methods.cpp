@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "datasets/cache.h"
 #include "datasets/corpus_files.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/config.h"
@@ -563,6 +564,25 @@ void GroundTruthWriter::write(const TestSequence& seq, const torch::Tensor& gt) 
   a["durations"] = seq.aligned_durations;
   fs::create_directories(fs::path(dir_) / "alignments");
   write_file_bytes((fs::path(dir_) / "alignments" / (seq.file_stem + ".json")).string(), a.dump() + "\n");
+}
+
+TestData load_test_data(const DataConfig& data, const std::string& run_dir, const std::string& lip_region,
+                        const std::string& upper_region) {
+  auto rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(data.rig));
+  VertexLayout layout;
+  if (data.format == "meshes") {
+    layout.num_vertices = rig->num_vertices();
+    layout.mask = rig->mask();
+  }
+  PrepareResult prepared = prepare_corpus(data, corpus_cache_path(data, run_dir), layout);
+  TestData t;
+  if (!prepared.rebuilt_because.empty())
+    t.cache_warning = "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
+  t.corpus = std::make_shared<const PreparedCorpus>(std::move(prepared.corpus));
+  t.space = make_eval_space(t.corpus, rig, data, lip_region, upper_region);
+  t.seqs = test_sequences(*t.corpus, Split::kTest);
+  if (t.seqs.empty()) throw DataError("evaluate: the test split of " + quote(data.root) + " is empty");
+  return t;
 }
 
 }  // namespace phonemenet

@@ -94,6 +94,20 @@ EvalSpace make_eval_space(std::shared_ptr<const PreparedCorpus> corpus,
                           const std::string& lip_region = "lips",
                           const std::string& upper_region = "upper_face");
 
+/// The test material of an experiment: the prepared corpus (cached at corpus_cache_path(data,
+/// run_dir)), its vertex space on data.rig and the test utterances (alignment durations).
+struct TestData {
+  std::shared_ptr<const PreparedCorpus> corpus;
+  EvalSpace space;
+  std::vector<TestSequence> seqs;
+  std::string cache_warning;  ///< the cache failed its content check and was rebuilt (why)
+};
+
+/// Loads it (see TestData). DataError naming data.root when the test split is empty, and whatever
+/// preparing the corpus or building the space refuses.
+TestData load_test_data(const DataConfig& data, const std::string& run_dir, const std::string& lip_region = "lips",
+                        const std::string& upper_region = "upper_face");
+
 /// A predictor the evaluator can score. Implementations: zero, phoneme_mean, external files,
 /// trained runs. predict() is called once per test sequence, in test order.
 class Method {

@@ -233,4 +233,18 @@ std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace&
   return std::make_unique<run_method_detail::RunMethod>(dir, space, options);
 }
 
+std::vector<std::unique_ptr<Method>> make_run_methods(const std::string& dir, const EvalSpace& space,
+                                                      RunMethodOptions options, bool diagnose) {
+  std::vector<std::unique_ptr<Method>> rows;
+  options.variant = RunVariant::kGenerate;
+  rows.push_back(make_run_method(dir, space, options));
+  if (diagnose && !is_baseline_stage(run_family(dir))) {
+    for (RunVariant v : {RunVariant::kTeacherForced, RunVariant::kReconstruction}) {
+      options.variant = v;
+      rows.push_back(make_run_method(dir, space, options));
+    }
+  }
+  return rows;
+}
+
 }  // namespace phonemenet

@@ -2,6 +2,7 @@
 /// A trained PhonemeNet run as an evaluation Method (`phonemenet evaluate --run DIR`).
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "evaluation/methods.h"
 #include "phonemenet/config/experiment.h"
@@ -49,5 +50,10 @@ struct RunMethodOptions {
 /// utterance has no audio.
 std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
                                         const RunMethodOptions& options = {});
+
+/// The rows of `evaluate --run DIR`: the run's own row and, with `diagnose` and a PhonemeNet run,
+/// its RUN/teacher_forced and RUN/vq_recon rows (options.variant is ignored).
+std::vector<std::unique_ptr<Method>> make_run_methods(const std::string& dir, const EvalSpace& space,
+                                                      RunMethodOptions options, bool diagnose);
 
 }  // namespace phonemenet

@@ -5,4 +5,7 @@ set(PHONEMENET_EVALUATION_SOURCES
   statistics.cpp  # bootstrap intervals, paired comparison, spread over seeds
   methods.cpp     # test sequences, vertex space, zero / phoneme_mean / external methods, GT export
   evaluator.cpp   # the evaluate() loop and the reports (table.md/csv, results.json, plots)
-  run_method.cpp) # a trained PhonemeNet run as a Method (`evaluate --run DIR`)
+  run_method.cpp  # a trained PhonemeNet run as a Method (`evaluate --run DIR`)
+  experiment_table.cpp   # the table over seeds: mean ± std, intervals, paired comparisons
+  experiment_figures.cpp # Figures 7 and 8: every method side by side (MP4, contact sheet, a phone's grid)
+  experiment_runner.cpp) # `experiment run`: plan, calibrate, train, evaluate per seed, report

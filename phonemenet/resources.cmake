@@ -8,5 +8,6 @@ set(PHONEMENET_RESOURCES
   datasets/rigs/ict_facekit_regions.txt  # ICT-FaceKit vertex regions (scripts/derive_ict_regions.py)
   datasets/synthetic/sentences.txt  # synthetic corpus: sentence list, templates, word lists
   datasets/synthetic/visemes.tsv    # synthetic corpus: phone -> ARKit viseme targets
+  scripts/plot_experiment.py  # `phonemenet experiment run` figures (/usr/bin/python3 + matplotlib)
   scripts/plot_runs.py  # `phonemenet plot` (run with /usr/bin/python3 + matplotlib)
 )

@@ -10,6 +10,7 @@ add_library(phonemenet_cli STATIC
   commands_model.cpp
   commands_train.cpp
   commands_evaluate.cpp
+  commands_experiment.cpp
   commands_synthesize.cpp
   commands_bench.cpp)
 target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_train phonemenet_evaluation

@@ -64,6 +64,7 @@ int run_cli(int argc, const char* const* argv) {
   add_train_command(app, ctx);
   add_plot_command(app, ctx);
   add_evaluate_command(app, ctx);
+  add_experiment_command(app, ctx);
   add_synthesize_command(app, ctx);
   add_render_command(app, ctx);
   add_bench_command(app, ctx);

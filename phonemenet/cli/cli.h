@@ -45,6 +45,8 @@ void add_train_command(CLI::App& app, Context& ctx);
 void add_plot_command(CLI::App& app, Context& ctx);
 /// Registers `evaluate` (commands_evaluate.cpp).
 void add_evaluate_command(CLI::App& app, Context& ctx);
+/// Registers `experiment run` (commands_experiment.cpp).
+void add_experiment_command(CLI::App& app, Context& ctx);
 /// Registers `synthesize` and `render` (commands_synthesize.cpp).
 void add_synthesize_command(CLI::App& app, Context& ctx);
 void add_render_command(CLI::App& app, Context& ctx);

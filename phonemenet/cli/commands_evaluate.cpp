@@ -13,7 +13,6 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/runtime.h"
-#include "phonemenet/train/baseline_run.h"
 
 namespace phonemenet::cli {
 
@@ -55,15 +54,7 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
     RunMethodOptions r;
     r.device = device;
     r.data = data;
-    std::vector<std::unique_ptr<Method>> rows;
-    rows.push_back(make_run_method(dir, space, r));
-    if (diagnose && !is_baseline_stage(run_family(dir))) {
-      for (RunVariant v : {RunVariant::kTeacherForced, RunVariant::kReconstruction}) {
-        r.variant = v;
-        rows.push_back(make_run_method(dir, space, r));
-      }
-    }
-    return rows;
+    return make_run_methods(dir, space, r, diagnose);
   };
   for (const auto& m : a.methods) {
     const size_t eq = m.find('=');

@@ -3,46 +3,33 @@
 #include <algorithm>
 #include <string>
 
+#include "phonemenet/config/checks.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
 
 namespace baseline_config_detail {
 
-int64_t positive(ConfigReader& r, const char* key, int64_t def, int64_t min = 1) {
-  const int64_t v = r.get<int64_t>(key, def);
-  if (v < min) r.fail(key, "expected an integer >= " + std::to_string(min) + ", got " + std::to_string(v));
-  return v;
-}
+using config_checks::divides;
+using config_checks::non_negative;
+using config_checks::positive;
+using config_checks::probability;
 
-double probability(ConfigReader& r, const char* key, double def) {
-  const double v = r.get<double>(key, def);
-  if (!(v >= 0 && v < 1)) r.fail(key, "expected a probability in [0, 1), got " + std::to_string(v));
-  return v;
-}
-
-double non_negative(ConfigReader& r, const char* key, double def) {
-  const double v = r.get<double>(key, def);
-  if (!(v >= 0)) r.fail(key, "expected a number >= 0, got " + std::to_string(v));
-  return v;
-}
-
-void divides(ConfigReader& r, const char* key, int64_t heads, int64_t width, const char* width_key) {
-  if (width % heads != 0)
-    r.fail(key, std::to_string(heads) + " heads do not divide " + width_key + " " + std::to_string(width));
+/// The sizes FaceFormer and CodeTalker share (their decoders are the same kind of transformer).
+template <class Options>
+void read_decoder_sizes(ConfigReader& r, Options& o) {
+  o.d_model(positive(r, "d_model", o.d_model(), 2));
+  if (o.d_model() % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(o.d_model()));
+  o.layers(positive(r, "layers", o.layers()));
+  o.heads(positive(r, "heads", o.heads()));
+  divides(r, "heads", o.heads(), o.d_model(), "d_model");
+  o.ffn(positive(r, "ffn", o.ffn(), 0));
+  o.dropout(probability(r, "dropout", o.dropout()));
+  o.period(positive(r, "period", o.period()));
+  o.max_frames(positive(r, "max_frames", o.max_frames()));
 }
 
 }  // namespace baseline_config_detail
-
-StageTrainConfig default_baseline_train_config() {
-  StageTrainConfig c;
-  c.epochs = 100;
-  c.optimizer = "adam";
-  c.lr = 1e-4;
-  c.schedule = "constant";
-  c.val_every = 10;
-  return c;
-}
 
 AudioFrontendOptions audio_frontend_from(ConfigReader& r) {
   using namespace baseline_config_detail;  // NOLINT: function scope
@@ -86,15 +73,7 @@ FaceFormerOptions faceformer_from(ConfigReader& r) {
   const std::string preset = r.choice("preset", "none", {"none", "vocaset", "biwi"});
   if (preset == "vocaset") o.d_model(64).period(30);
   if (preset == "biwi") o.d_model(128).period(25);
-  o.d_model(positive(r, "d_model", o.d_model(), 2));
-  if (o.d_model() % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(o.d_model()));
-  o.layers(positive(r, "layers", o.layers()));
-  o.heads(positive(r, "heads", o.heads()));
-  divides(r, "heads", o.heads(), o.d_model(), "d_model");
-  o.ffn(positive(r, "ffn", o.ffn(), 0));
-  o.dropout(probability(r, "dropout", o.dropout()));
-  o.period(positive(r, "period", o.period()));
-  o.max_frames(positive(r, "max_frames", o.max_frames()));
+  read_decoder_sizes(r, o);
   o.teacher_forcing(r.get<bool>("teacher_forcing", o.teacher_forcing()));
   r.finish();
   return o;
@@ -106,64 +85,26 @@ CodeTalkerOptions codetalker_from(ConfigReader& r) {
   const std::string preset = r.choice("preset", "none", {"none", "vocaset", "biwi"});
   if (preset == "vocaset") o.d_model(1024).layers(6).period(30);
   if (preset == "biwi") o.d_model(1024).layers(12).period(25);
-  o.d_model(positive(r, "d_model", o.d_model(), 2));
-  if (o.d_model() % 2 != 0) r.fail("d_model", "expected an even width, got " + std::to_string(o.d_model()));
-  o.layers(positive(r, "layers", o.layers()));
-  o.heads(positive(r, "heads", o.heads()));
-  divides(r, "heads", o.heads(), o.d_model(), "d_model");
-  o.ffn(positive(r, "ffn", o.ffn(), 0));
-  o.dropout(probability(r, "dropout", o.dropout()));
-  o.period(positive(r, "period", o.period()));
-  o.max_frames(positive(r, "max_frames", o.max_frames()));
+  read_decoder_sizes(r, o);
   o.motion_weight(non_negative(r, "motion_weight", o.motion_weight()));
   o.reg_weight(non_negative(r, "reg_weight", o.reg_weight()));
   r.finish();
   return o;
 }
 
-FaceFormerOptions faceformer_options(const BaselineConfig& c, int64_t motion_dim, int64_t subjects) {
+FaceFormerOptions faceformer_options(const ModelConfig& c, int64_t motion_dim, int64_t subjects) {
   FaceFormerOptions o = c.faceformer;
   o.frontend = c.frontend;
   o.motion_dim(motion_dim).subjects(std::max<int64_t>(subjects, 1));
   return o;
 }
 
-CodeTalkerOptions codetalker_options(const BaselineConfig& c, const VqVaeOptions& stage1, int64_t subjects) {
+CodeTalkerOptions codetalker_options(const ModelConfig& c, const VqVaeOptions& stage1, int64_t subjects) {
   CodeTalkerOptions o = c.codetalker;
   o.frontend = c.frontend;
   o.vqvae = stage1;
   o.subjects(std::max<int64_t>(subjects, 1));
   return o;
-}
-
-BaselineConfig baseline_config(const ExperimentConfig& cfg) {
-  const ConfigSource src =
-      load_config_string(cfg.resolved_yaml, cfg.source_file.empty() ? "<config>" : cfg.source_file);
-  ConfigReader root(src);
-  BaselineConfig c;
-  ConfigReader model = root.section("model");
-  {
-    ConfigReader s = model.section("frontend");
-    c.frontend = audio_frontend_from(s);
-  }
-  {
-    ConfigReader s = model.section("faceformer");
-    c.faceformer = faceformer_from(s);
-  }
-  {
-    ConfigReader s = model.section("codetalker");
-    c.codetalker = codetalker_from(s);
-  }
-  ConfigReader train = root.section("train");
-  {
-    ConfigReader s = train.section("faceformer");
-    c.train_faceformer = stage_train_config_from(s, default_baseline_train_config(), "faceformer");
-  }
-  {
-    ConfigReader s = train.section("codetalker");
-    c.train_codetalker = stage_train_config_from(s, default_baseline_train_config(), "codetalker");
-  }
-  return c;
 }
 
 }  // namespace phonemenet

@@ -15,12 +15,12 @@
 ///     faceformer: {...stage keys...}   # defaults: Adam 1e-4, constant, batch 1 (the references)
 ///     codetalker: {...}
 ///
-/// The sections are checked strictly with the rest of the experiment (model_config_from and
-/// train_config_from call these converters), and read into options from the experiment's resolved
-/// YAML by baseline_config() (so ModelConfig / TrainConfig stay as they are).
+/// The sections are read with the rest of the experiment, once: model_config_from fills
+/// ModelConfig::frontend / faceformer / codetalker with these converters and train_config_from
+/// fills TrainConfig::faceformer / codetalker.
 #include <cstdint>
 
-#include "phonemenet/config/experiment.h"
+#include "phonemenet/config/model_config.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/modules/audio_frontend.h"
 #include "phonemenet/modules/codetalker.h"
@@ -28,28 +28,13 @@
 
 namespace phonemenet {
 
-struct BaselineConfig {
-  AudioFrontendOptions frontend;      ///< model.frontend
-  FaceFormerOptions faceformer;       ///< model.faceformer (motion_dim, subjects from the data)
-  CodeTalkerOptions codetalker;       ///< model.codetalker (vqvae from the stage-1 run)
-  StageTrainConfig train_faceformer;  ///< train.faceformer
-  StageTrainConfig train_codetalker;  ///< train.codetalker
-};
-
-/// The baselines' sections of an experiment (from cfg.resolved_yaml).
-BaselineConfig baseline_config(const ExperimentConfig& cfg);
-
 /// Options with the data filled in: `motion_dim` = V·3, `subjects` rows of the style table.
-FaceFormerOptions faceformer_options(const BaselineConfig& config, int64_t motion_dim, int64_t subjects);
-CodeTalkerOptions codetalker_options(const BaselineConfig& config, const VqVaeOptions& stage1,
-                                     int64_t subjects);
+FaceFormerOptions faceformer_options(const ModelConfig& config, int64_t motion_dim, int64_t subjects);
+CodeTalkerOptions codetalker_options(const ModelConfig& config, const VqVaeOptions& stage1, int64_t subjects);
 
 /// Section converters (each calls reader.finish()).
 AudioFrontendOptions audio_frontend_from(ConfigReader& reader);
 FaceFormerOptions faceformer_from(ConfigReader& reader);
 CodeTalkerOptions codetalker_from(ConfigReader& reader);
-
-/// Default train settings of both baselines (reference: Adam 1e-4, no schedule, batch 1).
-StageTrainConfig default_baseline_train_config();
 
 }  // namespace phonemenet

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "phonemenet/config/baseline_config.h"
+#include "phonemenet/config/checks.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -64,34 +65,10 @@ DurationAdapterOptions duration_adapter_from(ConfigReader& r) {
 
 namespace model_config_detail {
 
-/// Model sizes (widths, layers, heads, codes) beyond this are typos: 2e9 would end in an allocator
-/// error naming no key.
-constexpr int64_t kMaxModelSize = 1 << 16;
-
-int64_t positive(ConfigReader& r, const char* key, int64_t def, int64_t min = 1) {
-  const int64_t v = r.get<int64_t>(key, def);
-  if (v < min) r.fail(key, "expected an integer >= " + std::to_string(min) + ", got " + std::to_string(v));
-  if (v > kMaxModelSize && std::string(key) != "vertices")
-    r.fail(key, "expected at most " + std::to_string(kMaxModelSize) + ", got " + std::to_string(v));
-  return v;
-}
-
-double probability(ConfigReader& r, const char* key, double def) {
-  const double v = r.get<double>(key, def);
-  if (!(v >= 0 && v < 1)) r.fail(key, "expected a probability in [0, 1), got " + std::to_string(v));
-  return v;
-}
-
-double non_negative(ConfigReader& r, const char* key, double def) {
-  const double v = r.get<double>(key, def);
-  if (!(v >= 0)) r.fail(key, "expected a number >= 0, got " + std::to_string(v));
-  return v;
-}
-
-void divides(ConfigReader& r, const char* key, int64_t heads, int64_t width, const char* width_key) {
-  if (width % heads != 0)
-    r.fail(key, std::to_string(heads) + " heads do not divide " + width_key + " " + std::to_string(width));
-}
+using config_checks::divides;
+using config_checks::non_negative;
+using config_checks::positive;
+using config_checks::probability;
 
 }  // namespace model_config_detail
 
@@ -205,18 +182,17 @@ ModelConfig model_config_from(ConfigReader& r) {
     c.modulation = modulation_from(s);
   }
   {
-    // The audio-driven baselines' sections (config/baseline_config.h): checked strictly here, read
-    // into their options from the resolved YAML by baseline_config().
+    // The audio-driven baselines' sections (converters in config/baseline_config.h).
     ConfigReader s = r.section("frontend");
-    audio_frontend_from(s);
+    c.frontend = audio_frontend_from(s);
   }
   {
     ConfigReader s = r.section("faceformer");
-    faceformer_from(s);
+    c.faceformer = faceformer_from(s);
   }
   {
     ConfigReader s = r.section("codetalker");
-    codetalker_from(s);
+    c.codetalker = codetalker_from(s);
   }
   c.mode = parse_subject_mode(r.choice("mode", "single", {"single", "multi"}));
   c.use_vq_prior = r.get<bool>("use_vq_prior", c.use_vq_prior);

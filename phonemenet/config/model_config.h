@@ -5,7 +5,10 @@
 #include <string>
 
 #include "phonemenet/core/config.h"
+#include "phonemenet/modules/audio_frontend.h"
+#include "phonemenet/modules/codetalker.h"
 #include "phonemenet/modules/duration_adapter.h"
+#include "phonemenet/modules/faceformer.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/modules/text_encoder.h"
 #include "phonemenet/text/tokenizer.h"
@@ -42,6 +45,10 @@ struct ModelConfig {
   VqVaeSection vqvae;               ///< model.vqvae
   AlignerOptions aligner;           ///< model.aligner {d_model layers heads ffn dropout period max_frames}
   ModulationSection modulation;     ///< model.modulation
+  // The audio-driven baselines (converters in config/baseline_config.h; docs/baselines.md).
+  AudioFrontendOptions frontend;  ///< model.frontend (FaceFormer's and CodeTalker's speech encoder)
+  FaceFormerOptions faceformer;   ///< model.faceformer (motion_dim, subjects from the data)
+  CodeTalkerOptions codetalker;   ///< model.codetalker (vqvae from the stage-1 run)
   SubjectMode mode = SubjectMode::kSingle;
   bool use_vq_prior = true;
   double kl_weight = 0.001;

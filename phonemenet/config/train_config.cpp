@@ -2,7 +2,6 @@
 
 #include <cmath>
 
-#include "phonemenet/config/baseline_config.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -91,6 +90,16 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
   return c;
 }
 
+StageTrainConfig default_baseline_train_config() {
+  StageTrainConfig c;
+  c.epochs = 100;
+  c.optimizer = "adam";
+  c.lr = 1e-4;
+  c.schedule = "constant";
+  c.val_every = 10;
+  return c;
+}
+
 TrainConfig train_config_from(ConfigReader& r) {
   TrainConfig c;
   c.workers = r.get<int>("workers", c.workers);
@@ -103,10 +112,13 @@ TrainConfig train_config_from(ConfigReader& r) {
     ConfigReader s = r.section("phonemenet");
     c.phonemenet = stage_train_config_from(s, default_phonemenet_train_config(), "phonemenet");
   }
-  for (const char* stage : {"faceformer", "codetalker"}) {
-    // The audio-driven baselines (config/baseline_config.h): checked here, read by baseline_config().
-    ConfigReader s = r.section(stage);
-    stage_train_config_from(s, default_baseline_train_config(), stage);
+  {
+    ConfigReader s = r.section("faceformer");
+    c.faceformer = stage_train_config_from(s, default_baseline_train_config(), "faceformer");
+  }
+  {
+    ConfigReader s = r.section("codetalker");
+    c.codetalker = stage_train_config_from(s, default_baseline_train_config(), "codetalker");
   }
   r.finish();
   return c;

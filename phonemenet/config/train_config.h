@@ -76,10 +76,15 @@ struct StageTrainConfig {
   double scheduled_sampling = 0.0;
 };
 
-/// `train:` both stages.
+/// Default train settings of both audio-driven baselines (reference: Adam 1e-4, no schedule, batch 1).
+StageTrainConfig default_baseline_train_config();
+
+/// `train:` every stage.
 struct TrainConfig {
   StageTrainConfig vqvae;       ///< stage 1
   StageTrainConfig phonemenet;  ///< stage 2
+  StageTrainConfig faceformer = default_baseline_train_config();  ///< FaceFormer (audio-driven baseline)
+  StageTrainConfig codetalker = default_baseline_train_config();  ///< CodeTalker stage 2 (audio-driven)
   int workers = 0;              ///< reserved: background loading threads
   std::string vqvae_run;        ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
 };

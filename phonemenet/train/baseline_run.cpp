@@ -118,8 +118,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   if (!is_baseline_stage(o.stage))
     throw ConfigError("--stage: expected faceformer or codetalker, got " + quote(o.stage));
   const bool ff = o.stage == "faceformer";
-  const BaselineConfig bc = baseline_config(cfg);
-  const StageTrainConfig& tc = ff ? bc.train_faceformer : bc.train_codetalker;
+  const StageTrainConfig& tc = ff ? cfg.train.faceformer : cfg.train.codetalker;
   const std::string dir = stage_run_dir(cfg, o.stage);
   const torch::Device device(cfg.run.device);
 
@@ -196,7 +195,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
                          {"fps", cfg.data.fps},
                          {"data_root", cfg.data.root},
                          {"format", cfg.data.format},
-                         {"frontend", bc.frontend.kind()},
+                         {"frontend", cfg.model.frontend.kind()},
                          {"audio_rate", kSpeechSampleRate},
                          {"audio_utterances", audio.utterances},
                          {"audio_skipped_chunks", skipped},
@@ -210,7 +209,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   fs::create_directories(dir);
   if (log_file) add_log_file(dir + "/train.log");
   spdlog::info("train {}: {} -> {} ({} training chunks with audio, {} vertices, {} subjects, front end {})",
-               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects, bc.frontend.kind());
+               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects, cfg.model.frontend.kind());
 
   TrainerOptions to;
   to.train = tc;
@@ -225,7 +224,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
 
   if (ff) {
     to.run_info = info;
-    FaceFormer model(faceformer_options(bc, motion_dim, n_subjects));
+    FaceFormer model(faceformer_options(cfg.model, motion_dim, n_subjects));
     const std::string w2v = init_wav2vec2_frontend(*model->frontend, o.stage);
     if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;
     model->to(device);
@@ -248,7 +247,7 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   info["vqvae_run"] = vq_dir;
   info["vqvae_config"] = vq_cfg.resolved_yaml;
   to.run_info = info;
-  CodeTalker model(codetalker_options(bc, vq->options, n_subjects));
+  CodeTalker model(codetalker_options(cfg.model, vq->options, n_subjects));
   const std::string w2v = init_wav2vec2_frontend(*model->frontend, o.stage);
   if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;
   model->load_vqvae(vq);
@@ -298,7 +297,7 @@ LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& d
   const auto n_subjects = static_cast<int64_t>(run.subjects.size());
   if (run.family == "faceformer") {
     run.faceformer =
-        FaceFormer(faceformer_options(baseline_config(run.config), 3 * run.vertices, n_subjects));
+        FaceFormer(faceformer_options(run.config.model, 3 * run.vertices, n_subjects));
     load_checkpoint(run.checkpoint, *run.faceformer, nullptr);
     run.faceformer->to(run.device);
     run.faceformer->eval();
@@ -308,7 +307,7 @@ LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& d
     const ConfigSource src =
         load_config_string(run.info["vqvae_config"].get<std::string>(), run.dir + "/run.json:vqvae_config");
     const VqVaeOptions vo = vqvae_options(experiment_from_source(src).model, run.vertices);
-    run.codetalker = CodeTalker(codetalker_options(baseline_config(run.config), vo, n_subjects));
+    run.codetalker = CodeTalker(codetalker_options(run.config.model, vo, n_subjects));
     load_checkpoint(run.checkpoint, *run.codetalker, nullptr);
     run.codetalker->to(run.device);
     run.codetalker->eval();

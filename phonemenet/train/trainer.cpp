@@ -631,6 +631,12 @@ TrainResult Trainer::run() {
   info["steps_per_epoch"] = steps_per_epoch_;
   info["train_samples"] = train_.size().value();
   info["val_samples"] = val_ ? val_->size().value() : 0;
+  {
+    int64_t total = 0, trainable = 0;
+    for (const auto& p : stage_.module().parameters()) total += p.numel();
+    for (const auto& p : stage_.trainable_parameters()) trainable += p.numel();
+    info["parameters"] = {{"total", total}, {"trainable", trainable}};
+  }
   if (world_ > 1) info["world_size"] = world_;
   if (rank_ == 0) write_file_atomic(opt_.dir + "/run.json", info.dump(2) + "\n");
 

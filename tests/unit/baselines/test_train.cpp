@@ -182,25 +182,24 @@ std::string experiments_dir() {
 TEST(BaselineConfig, ShippedConfigsBuildTheirModelsAndPresetsApply) {
   const ExperimentConfig ff = load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {});
   const ExperimentConfig ct = load_experiment(experiments_dir() + "/baselines/codetalker.yaml", {});
-  const BaselineConfig fb = baseline_config(ff), cb = baseline_config(ct);
-  FaceFormer f(faceformer_options(fb, 24, 4));
+  FaceFormer f(faceformer_options(ff.model, 24, 4));
   EXPECT_EQ(f->options.d_model(), 64);  // preset vocaset
   EXPECT_EQ(f->options.period(), 30);
   EXPECT_EQ(f->options.frontend.kind(), "logmel");
   EXPECT_EQ(f->options.frontend.channels(), 64);
-  EXPECT_EQ(fb.train_faceformer.batch_size, 1);
-  EXPECT_EQ(fb.train_faceformer.epochs, 15);
-  CodeTalker c(codetalker_options(cb, vqvae_options(ct.model, 8), 4));
+  EXPECT_EQ(ff.train.faceformer.batch_size, 1);
+  EXPECT_EQ(ff.train.faceformer.epochs, 15);
+  CodeTalker c(codetalker_options(ct.model, vqvae_options(ct.model, 8), 4));
   EXPECT_EQ(c->options.reg_weight(), 1.0);
   EXPECT_EQ(c->options.d_model(), 96);
   EXPECT_EQ(ct.train.vqvae_run, "runs/quickstart/vqvae");
-  const BaselineConfig biwi = baseline_config(
-      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.faceformer.preset=biwi"}));
-  EXPECT_EQ(biwi.faceformer.d_model(), 128);
-  EXPECT_EQ(biwi.faceformer.period(), 25);
+  const ExperimentConfig biwi =
+      load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.faceformer.preset=biwi"});
+  EXPECT_EQ(biwi.model.faceformer.d_model(), 128);
+  EXPECT_EQ(biwi.model.faceformer.period(), 25);
   // The resolved YAML of a run reads back to the same options.
   ExperimentConfig again = experiment_from_source(load_config_string(ff.resolved_yaml, "resolved.yaml"));
-  EXPECT_EQ(baseline_config(again).faceformer.d_model(), 64);
+  EXPECT_EQ(again.model.faceformer.d_model(), 64);
   PN_EXPECT_THROW_WITH(
       load_experiment(experiments_dir() + "/baselines/faceformer.yaml", {"model.frontend.kind=mfcc"}),
       ConfigError, "logmel");

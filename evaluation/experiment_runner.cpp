@@ -1,0 +1,887 @@
+// `phonemenet experiment run`: spec → plan → calibration → training → evaluation per seed → the
+// table over seeds and the figures (experiment_runner.h).
+#include "evaluation/experiment_runner.h"
+
+#include <spdlog/sinks/sink.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <utility>
+
+#include "datasets/synthetic/corpus_writer.h"
+#include "evaluation/evaluator.h"
+#include "evaluation/experiment_figures.h"
+#include "evaluation/experiment_table.h"
+#include "evaluation/run_method.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/config.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/log.h"
+#include "phonemenet/core/process.h"
+#include "phonemenet/core/resources.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/train_run.h"
+
+namespace phonemenet {
+
+namespace experiment_runner_detail {
+
+namespace fs = std::filesystem;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// ---------------------------------------------------------------------------------------------
+// The spec.
+
+struct MethodSpec {
+  std::string name, stage, overlay;  ///< overlay: absolute path or ""
+  bool diagnose = false;             ///< evaluate's RUN/teacher_forced and RUN/vq_recon rows
+};
+
+struct EvalSpec {
+  int64_t samples = 10, diversity_pairs = 5, plot_sequences = 3;
+};
+
+struct SynthSpec {
+  std::string kind = "multi";
+  int subjects = 4, sentences = 40, rate = 60;
+  int64_t seed = 0;
+  double held_out = 0.2;
+  bool audio = true;
+};
+
+struct FigureSpec {
+  bool enabled = true, video = true;
+  std::string phone = "SH";
+  int panel = 256;
+};
+
+struct ScaleSpec {
+  std::string config;  ///< absolute path
+  SynthSpec synth;
+  EvalSpec evaluate;
+  FigureSpec figures;
+};
+
+struct Spec {
+  std::string file, dir;
+  std::map<std::string, ScaleSpec> scales;
+  std::vector<std::string> scale_names;
+  std::string reference;
+  std::vector<MethodSpec> methods;
+};
+
+std::string spec_path(const std::string& dir, const std::string& p) {
+  return fs::absolute(fs::path(dir) / p).lexically_normal().string();
+}
+
+void read_synth(ConfigReader r, SynthSpec& s) {
+  s.kind = r.choice("kind", s.kind, {"multi"});
+  s.subjects = r.get<int>("subjects", s.subjects);
+  s.sentences = r.get<int>("sentences", s.sentences);
+  s.seed = r.get<int64_t>("seed", s.seed);
+  s.rate = r.get<int>("rate", s.rate);
+  s.held_out = r.get<double>("held_out", s.held_out);
+  s.audio = r.get<bool>("audio", s.audio);
+  if (s.subjects < 1 || s.subjects > 999) r.fail("subjects", "expected 1..999, got " + std::to_string(s.subjects));
+  if (s.sentences < 4 || s.sentences > 100000)
+    r.fail("sentences", "expected 4..100000, got " + std::to_string(s.sentences));
+  if (s.rate != 30 && s.rate != 60) r.fail("rate", "expected 30 or 60, got " + std::to_string(s.rate));
+  if (!(s.held_out > 0 && s.held_out <= 0.9)) r.fail("held_out", "expected (0, 0.9], got " + std::to_string(s.held_out));
+  r.finish();
+}
+
+void read_evaluate(ConfigReader r, EvalSpec& e) {
+  e.samples = r.get<int64_t>("samples", e.samples);
+  e.diversity_pairs = r.get<int64_t>("diversity_pairs", e.diversity_pairs);
+  e.plot_sequences = r.get<int64_t>("plot_sequences", e.plot_sequences);
+  if (e.samples < 1 || e.samples > 1000) r.fail("samples", "expected 1..1000, got " + std::to_string(e.samples));
+  if (e.diversity_pairs < 1) r.fail("diversity_pairs", "expected >= 1");
+  if (e.samples > 1 && e.samples != 2 * e.diversity_pairs)
+    r.fail("samples", "the paired Diversity needs samples = 2 x diversity_pairs (" +
+                          std::to_string(2 * e.diversity_pairs) + "), got " + std::to_string(e.samples));
+  if (e.plot_sequences < 0) r.fail("plot_sequences", "expected >= 0");
+  r.finish();
+}
+
+void read_figures(ConfigReader r, FigureSpec& f) {
+  f.enabled = r.get<bool>("enabled", f.enabled);
+  f.video = r.get<bool>("video", f.video);
+  f.phone = r.get<std::string>("phone", f.phone);
+  f.panel = r.get<int>("panel", f.panel);
+  if (f.panel < 64 || f.panel > 2048 || f.panel % 2 != 0)
+    r.fail("panel", "expected an even number of pixels in 64..2048, got " + std::to_string(f.panel));
+  r.finish();
+}
+
+std::vector<std::string> map_keys(const YAML::Node& n) {
+  std::vector<std::string> keys;
+  if (n && n.IsMap())
+    for (auto it = n.begin(); it != n.end(); ++it) keys.push_back(it->first.Scalar());
+  return keys;
+}
+
+Spec load_spec(const std::string& path) {
+  if (!fs::is_regular_file(path)) throw ConfigError(path + ": experiment spec not found");
+  const ConfigSource src = load_config_file(path);
+  Spec s;
+  s.file = path;
+  s.dir = fs::absolute(path).parent_path().string();
+  ConfigReader root(src);
+  root.ignore("base");
+  SynthSpec synth;
+  {
+    ConfigReader corpus = root.section("corpus");
+    read_synth(corpus.section("synth"), synth);
+    corpus.finish();
+  }
+  EvalSpec eval;
+  read_evaluate(root.section("evaluate"), eval);
+  FigureSpec figures;
+  read_figures(root.section("figures"), figures);
+  {
+    ConfigReader scales = root.section("scales");
+    for (const auto& name : map_keys(src.root["scales"])) {
+      ConfigReader sc = scales.section(name);
+      ScaleSpec ss;
+      ss.config = spec_path(s.dir, sc.required<std::string>("config"));
+      if (!fs::is_regular_file(ss.config)) sc.fail("config", "file not found: " + ss.config);
+      ss.synth = synth;
+      ConfigReader corpus = sc.section("corpus");
+      read_synth(corpus.section("synth"), ss.synth);
+      corpus.finish();
+      ss.evaluate = eval;
+      read_evaluate(sc.section("evaluate"), ss.evaluate);
+      ss.figures = figures;
+      read_figures(sc.section("figures"), ss.figures);
+      sc.finish();
+      s.scales[name] = ss;
+      s.scale_names.push_back(name);
+    }
+    scales.finish();
+    if (s.scales.empty()) root.fail("scales", "at least one scale is required (e.g. small: {config: scales/small.yaml})");
+  }
+  {
+    ConfigReader methods = root.section("methods");
+    std::set<std::string> seen;
+    for (const auto& name : map_keys(src.root["methods"])) {
+      ConfigReader m = methods.section(name);
+      MethodSpec ms;
+      ms.name = name;
+      if (name == "GT" || name == "zero" || name == "phoneme_mean" || name == "stage1" || name == "eval" ||
+          name.find('/') != std::string::npos || name.empty() || name[0] == '.')
+        m.fail("", "the method name " + quote(name) +
+                       " is reserved or not a folder name (GT, zero, phoneme_mean, stage1, eval; no '/')");
+      ms.stage = m.choice("stage", "phonemenet", {"phonemenet", "faceformer", "codetalker"});
+      if (const auto o = m.optional<std::string>("config"); o && !o->empty()) {
+        ms.overlay = spec_path(s.dir, *o);
+        if (!fs::is_regular_file(ms.overlay)) m.fail("config", "file not found: " + ms.overlay);
+      }
+      ms.diagnose = m.get<bool>("diagnose", false);
+      m.finish();
+      s.methods.push_back(ms);
+    }
+    methods.finish();
+    if (s.methods.empty()) root.fail("methods", "at least one method is required");
+  }
+  s.reference = root.get<std::string>("reference", s.methods.front().name);
+  if (std::none_of(s.methods.begin(), s.methods.end(), [&](const MethodSpec& m) { return m.name == s.reference; }))
+    root.fail("reference", "not one of the methods: " + quote(s.reference));
+  root.finish();
+  return s;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Configs.
+
+/// The key of a `key=value` override ("" when malformed; apply_override reports it).
+std::string override_key(const std::string& kv) {
+  const size_t eq = kv.find('=');
+  return eq == std::string::npos ? "" : trim(kv.substr(0, eq));
+}
+
+ExperimentConfig layered_config(const Spec& spec, const ScaleSpec& scale, const std::string& overlay,
+                                const std::string& name, const std::vector<std::string>& runner_sets,
+                                const std::vector<std::string>& user_sets) {
+  YAML::Node doc(YAML::NodeType::Map);
+  YAML::Node bases(YAML::NodeType::Sequence);
+  bases.push_back(scale.config);
+  if (!overlay.empty()) bases.push_back(overlay);
+  doc["base"] = bases;
+  ConfigSource src = load_config_string(emit_yaml(doc), spec.file + " (" + name + ")", spec.dir);
+  for (const auto& kv : runner_sets) apply_override(src, kv);
+  for (const auto& kv : user_sets) apply_override(src, kv);
+  ExperimentConfig cfg = experiment_from_source(src);
+  cfg.source_file = scale.config;
+  return cfg;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Runs on disk.
+
+bool run_finished(const std::string& stage_dir) {
+  std::ifstream in(stage_dir + "/metrics.jsonl");
+  if (!in) return false;
+  std::string line, last;
+  while (std::getline(in, line))
+    if (!trim(line).empty()) last = line;
+  try {
+    return !last.empty() && nlohmann::json::parse(last).value("kind", std::string()) == "end";
+  } catch (const nlohmann::json::exception&) {
+    return false;
+  }
+}
+
+/// "" when equal, else the first differing line of the two configs.
+std::string first_difference(const std::string& a, const std::string& b) {
+  std::istringstream x(a), y(b);
+  std::string la, lb;
+  int n = 0;
+  while (true) {
+    const bool ga = static_cast<bool>(std::getline(x, la)), gb = static_cast<bool>(std::getline(y, lb));
+    ++n;
+    if (!ga && !gb) return "";
+    if (!ga) la = "(end)";
+    if (!gb) lb = "(end)";
+    if (la != lb) return "line " + std::to_string(n) + ": " + quote(trim(la)) + " there, " + quote(trim(lb)) + " now";
+  }
+}
+
+nlohmann::json read_json_file(const std::string& path) {
+  try {
+    return nlohmann::json::parse(read_file_bytes(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(path + ": not valid JSON (" + e.what() + ")");
+  }
+}
+
+/// Keeps the trainer's stderr lines at warning level and drops the file sinks it adds.
+class TrainingLogScope {
+ public:
+  explicit TrainingLogScope(bool quiet) {
+    auto logger = spdlog::default_logger();
+    sinks_ = logger->sinks();
+    if (quiet && !sinks_.empty()) {
+      level_ = sinks_.front()->level();
+      sinks_.front()->set_level(std::max(level_, spdlog::level::warn));
+      quiet_ = true;
+    }
+  }
+  ~TrainingLogScope() {
+    auto logger = spdlog::default_logger();
+    logger->flush();
+    logger->sinks() = sinks_;
+    if (quiet_) sinks_.front()->set_level(level_);
+  }
+  TrainingLogScope(const TrainingLogScope&) = delete;
+  TrainingLogScope& operator=(const TrainingLogScope&) = delete;
+
+ private:
+  std::vector<spdlog::sink_ptr> sinks_;
+  spdlog::level::level_enum level_ = spdlog::level::info;
+  bool quiet_ = false;
+};
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// ---------------------------------------------------------------------------------------------
+// The plan.
+
+struct Job {
+  int64_t seed = 0;
+  std::string method, stage;  ///< method "stage1" for the shared VQ-VAE
+  ExperimentConfig cfg;
+  std::string run_dir, stage_dir;
+  std::string state;  ///< finished | resume | new
+  double estimate_s = kNaN, measured_s = kNaN;
+};
+
+struct Estimate {
+  double seconds = kNaN, samples_per_s = kNaN;
+  int64_t parameters = 0, trainable = 0, steps_per_epoch = 0, epochs = 0;
+  std::string config_checksum;  ///< of seed 0's config: a later invocation reuses a matching estimate
+};
+
+const StageTrainConfig& stage_train(const ExperimentConfig& cfg, const std::string& stage) {
+  if (stage == "vqvae") return cfg.train.vqvae;
+  if (stage == "phonemenet") return cfg.train.phonemenet;
+  return stage == "faceformer" ? cfg.train.faceformer : cfg.train.codetalker;
+}
+
+class Runner {
+ public:
+  explicit Runner(const ExperimentRunOptions& o) : o_(o), spec_(load_spec(o.spec)) {}
+
+  ExperimentRunResult run();
+
+ private:
+  void check_overrides() const;
+  std::vector<std::string> runner_sets(int64_t seed, const std::string& run_dir, const std::string& vq_run) const;
+  void prepare_corpus_dir(const ExperimentConfig& probe);
+  void plan();
+  void calibrate();
+  bool train_all();
+  std::vector<SeedEvaluation> evaluate_all();
+  void report(const std::vector<SeedEvaluation>& seeds);
+  void write_plan() const;
+  nlohmann::json plan_json() const;
+
+  ExperimentRunOptions o_;
+  Spec spec_;
+  ScaleSpec scale_;
+  std::string out_, corpus_root_;
+  int64_t base_seed_ = 0;
+  std::vector<Job> jobs_;
+  std::map<std::string, Estimate> estimates_;  ///< by method
+  std::map<std::string, std::string> stage_of_;
+  nlohmann::json previous_;  ///< experiment.json of an earlier invocation (measured times)
+  std::vector<std::string> figures_;
+  std::vector<std::string> warnings_;
+};
+
+void Runner::check_overrides() const {
+  for (const auto& kv : o_.overrides) {
+    const std::string key = override_key(kv);
+    for (const char* owned : {"run.dir", "run.seed", "model.vqvae_run", "data.cache_dir"})
+      if (key == owned)
+        throw ConfigError("--set " + quote(kv) + ": " + owned +
+                          " is set by the experiment runner (DIR/seed_S/METHOD, the seed, the shared stage 1, "
+                          "DIR/cache); choose --out and --seeds instead");
+  }
+}
+
+/// The keys the runner owns (experiment_runner.h): corpus, shared cache, run folder, seed, stage 1.
+std::vector<std::string> Runner::runner_sets(int64_t seed, const std::string& run_dir,
+                                             const std::string& vq_run) const {
+  std::vector<std::string> s = {"data.root=" + corpus_root_, "data.cache_dir=" + out_ + "/cache",
+                                "run.dir=" + run_dir, "run.seed=" + std::to_string(base_seed_ + seed),
+                                "model.vqvae_run=" + vq_run};
+  if (o_.threads > 0) s.push_back("run.threads=" + std::to_string(o_.threads));
+  return s;
+}
+
+void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
+  bool user_root = false;
+  for (const auto& kv : o_.overrides)
+    if (override_key(kv) == "data.root") user_root = true;
+  if (user_root) {
+    corpus_root_ = fs::absolute(probe.data.root).lexically_normal().string();
+    if (!fs::is_directory(corpus_root_)) throw DataError("--set data.root: corpus folder not found: " + corpus_root_);
+    return;
+  }
+  corpus_root_ = out_ + "/corpus";
+  const SynthSpec& s = scale_.synth;
+  const nlohmann::json want = {{"kind", s.kind},     {"subjects", s.subjects}, {"sentences", s.sentences},
+                               {"seed", s.seed},     {"rate", s.rate},         {"held_out", s.held_out},
+                               {"audio", s.audio},   {"rig", probe.data.rig}};
+  const std::string marker = out_ + "/corpus.json";
+  if (fs::exists(corpus_root_ + "/corpus.yaml") && fs::exists(marker)) {
+    const nlohmann::json have = read_json_file(marker);
+    if (have == want) return;
+    throw DataError(out_ + ": its corpus was generated with " + have.dump() + ", this spec and scale ask for " +
+                    want.dump() + "; use another --out (the runs there belong to that corpus)");
+  }
+  synth::SynthOptions so;
+  so.out = corpus_root_;
+  so.kind = synth::CorpusKind::kMulti;
+  so.subjects = s.subjects;
+  so.sentences = s.sentences;
+  so.seed = static_cast<uint64_t>(s.seed);
+  so.rig = probe.data.rig;
+  so.audio = s.audio;
+  so.held_out_fraction = s.held_out;
+  so.fps = s.rate;
+  so.progress = false;
+  spdlog::info("experiment: generating the corpus ({} subjects x {} sentences, rig {}) in {}", s.subjects,
+               s.sentences, probe.data.rig, corpus_root_);
+  const synth::SynthSummary sum = synth::synthesize_corpus(so);
+  spdlog::info("experiment: corpus: {} utterances, {} test sentences", sum.utterances, sum.test_sentences);
+  write_file_atomic(marker, want.dump(2) + "\n");
+}
+
+void Runner::plan() {
+  // Stage 1 is planned for every seed; methods without the VQ prior simply do not read it.
+  for (int64_t s = 0; s < o_.seeds; ++s) {
+    const std::string seed_dir = out_ + "/seed_" + std::to_string(s);
+    std::vector<std::pair<std::string, MethodSpec>> rows;
+    MethodSpec stage1;
+    stage1.name = "stage1";
+    stage1.stage = "vqvae";
+    rows.emplace_back("stage1", stage1);
+    for (const auto& m : spec_.methods) rows.emplace_back(m.name, m);
+    for (const auto& [name, m] : rows) {
+      Job j;
+      j.seed = s;
+      j.method = name;
+      j.stage = m.stage;
+      j.run_dir = seed_dir + "/" + name;
+      j.cfg = layered_config(spec_, scale_, m.overlay, name,
+                             runner_sets(s, j.run_dir, seed_dir + "/stage1/vqvae"), o_.overrides);
+      j.stage_dir = stage_run_dir(j.cfg, j.stage);
+      if (run_finished(j.stage_dir)) {
+        const std::string diff = first_difference(read_file_bytes(j.stage_dir + "/config.yaml"), j.cfg.resolved_yaml);
+        if (!diff.empty())
+          throw ConfigError(j.stage_dir + " was trained with another config (" + diff +
+                            "); use another --out, or delete that folder to retrain it");
+        j.state = "finished";
+      } else {
+        j.state = fs::exists(j.stage_dir + "/checkpoints/last.pt") ? "resume" : "new";
+      }
+      stage_of_[name] = m.stage;
+      jobs_.push_back(std::move(j));
+    }
+  }
+  // Measured times of an earlier invocation.
+  if (fs::exists(out_ + "/experiment.json")) {
+    previous_ = read_json_file(out_ + "/experiment.json");
+    for (auto& j : jobs_) {
+      const auto p = nlohmann::json::json_pointer("/jobs/seed_" + std::to_string(j.seed) + "/" + j.method + "/measured_s");
+      if (previous_.contains(p) && previous_[p].is_number()) j.measured_s = previous_[p].get<double>();
+    }
+  }
+}
+
+void Runner::calibrate() {
+  // One calibration per method, on seed 0's config in DIR/.calibrate (removed afterwards).
+  const std::string cal = out_ + "/.calibrate";
+  std::set<std::string> needed;
+  for (const auto& j : jobs_)
+    if (j.state != "finished" || o_.dry_run) needed.insert(j.method);
+  if (needed.empty()) return;
+  constexpr int64_t kSteps = 12;
+  // An earlier invocation's (or --dry-run's) measurement of the same config is reused.
+  auto reuse = [&](const Job& j) {
+    const auto p = nlohmann::json::json_pointer("/methods/" + j.method);
+    if (!previous_.contains(p)) return false;
+    const nlohmann::json& m = previous_[p];
+    if (m.value("config_checksum", std::string()) != hex64(fnv1a_64(j.cfg.resolved_yaml)) ||
+        !m.value("estimate_s", nlohmann::json()).is_number())
+      return false;
+    Estimate e;
+    e.seconds = m["estimate_s"].get<double>();
+    e.samples_per_s = m.value("calibrated_samples_per_s", kNaN);
+    e.parameters = m.value("parameters", int64_t{0});
+    e.trainable = m.value("trainable_parameters", int64_t{0});
+    e.epochs = m.value("epochs", int64_t{0});
+    e.steps_per_epoch = m.value("steps_per_epoch", int64_t{0});
+    e.config_checksum = m["config_checksum"].get<std::string>();
+    estimates_[j.method] = e;
+    return true;
+  };
+  auto calibrate_one = [&](const Job& j) {
+    std::vector<std::string> sets = runner_sets(0, cal + "/" + j.method, cal + "/stage1/vqvae");
+    const std::string sec = "train." + j.stage + ".";
+    sets.push_back(sec + "max_steps=" + std::to_string(kSteps));
+    sets.push_back(sec + "log_every=6");
+    sets.push_back(sec + "checkpoint_every=0");
+    const MethodSpec* ms = nullptr;
+    for (const auto& m : spec_.methods)
+      if (m.name == j.method) ms = &m;
+    ExperimentConfig cfg =
+        layered_config(spec_, scale_, ms ? ms->overlay : "", j.method + " (calibration)", sets, o_.overrides);
+    const std::string dir = stage_run_dir(cfg, j.stage);
+    fs::remove_all(dir);
+    TrainRunOptions to;
+    to.stage = j.stage;
+    to.progress = false;
+    to.git_revision = o_.git_revision;
+    const auto t0 = std::chrono::steady_clock::now();
+    {
+      TrainingLogScope logs(true);
+      setup_runtime(cfg.run);
+      const TrainResult r = train_experiment(cfg, to, false);
+      if (r.interrupted) throw DataError("experiment: interrupted during calibration (nothing was trained)");
+    }
+    const double wall = seconds_since(t0);
+    Estimate e;
+    const nlohmann::json info = read_json_file(dir + "/run.json");
+    e.steps_per_epoch = info.value("steps_per_epoch", int64_t{0});
+    e.parameters = info.value("/parameters/total"_json_pointer, int64_t{0});
+    e.trainable = info.value("/parameters/trainable"_json_pointer, int64_t{0});
+    const StageTrainConfig& tc = stage_train(j.cfg, j.stage);
+    e.epochs = tc.epochs;
+    // The rate of the last logged window (steps 7-12: past the first steps' allocations).
+    std::ifstream in(dir + "/metrics.jsonl");
+    std::string line;
+    while (std::getline(in, line)) {
+      if (trim(line).empty()) continue;
+      const nlohmann::json l = nlohmann::json::parse(line, nullptr, false);
+      if (l.is_object() && l.value("kind", std::string()) == "step" && l.contains("samples_per_s"))
+        e.samples_per_s = l["samples_per_s"].get<double>();
+    }
+    if (!(e.samples_per_s > 0)) e.samples_per_s = static_cast<double>(kSteps * tc.batch_size) / wall;
+    const double val_samples = static_cast<double>(info.value("val_samples", int64_t{0}));
+    int64_t epoch_steps = e.steps_per_epoch * tc.epochs;
+    if (tc.max_steps > 0) epoch_steps = std::min(epoch_steps, tc.max_steps);
+    const double train_s = static_cast<double>(epoch_steps) * tc.batch_size / e.samples_per_s;
+    // Validation: forward passes only, about a third of a training step each.
+    const double val_s = tc.val_every > 0 ? static_cast<double>(tc.epochs / tc.val_every) * val_samples /
+                                                (3 * e.samples_per_s)
+                                          : 0;
+    e.seconds = train_s + val_s;
+    e.config_checksum = hex64(fnv1a_64(j.cfg.resolved_yaml));
+    estimates_[j.method] = e;
+  };
+  std::vector<const Job*> todo;
+  for (const auto& j : jobs_)
+    if (j.seed == 0 && needed.count(j.method) && !reuse(j)) todo.push_back(&j);
+  // Stage 1 first: the other calibrations decode through it (so it is trained even when reused).
+  const bool stage2 = std::any_of(todo.begin(), todo.end(), [](const Job* j) { return j->method != "stage1"; });
+  for (const auto& j : jobs_)
+    if (j.seed == 0 && j.method == "stage1" &&
+        (stage2 || std::find(todo.begin(), todo.end(), &j) != todo.end()))
+      calibrate_one(j);
+  for (const Job* j : todo)
+    if (j->method != "stage1") calibrate_one(*j);
+  if (!todo.empty())
+    spdlog::info("experiment: measured the step time of {} run kinds ({} steps each, in {}, removed)", todo.size(),
+                 kSteps, cal);
+  fs::remove_all(cal);
+  for (auto& j : jobs_) {
+    auto it = estimates_.find(j.method);
+    if (it != estimates_.end()) j.estimate_s = it->second.seconds;
+  }
+}
+
+nlohmann::json Runner::plan_json() const {
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  nlohmann::json j;
+  j["spec"] = spec_.file;
+  j["scale"] = o_.scale;
+  j["scale_config"] = scale_.config;
+  j["seeds"] = o_.seeds;
+  j["first_seed"] = base_seed_;
+  j["corpus"] = corpus_root_;
+  j["reference"] = spec_.reference;
+  j["overrides"] = o_.overrides;
+  j["command"] = o_.command_line;
+  j["git"] = o_.git_revision;
+  nlohmann::json methods = nlohmann::json::object();
+  for (const auto& [name, e] : estimates_)
+    methods[name] = {{"stage", stage_of_.at(name)},
+                     {"parameters", e.parameters},
+                     {"trainable_parameters", e.trainable},
+                     {"epochs", e.epochs},
+                     {"steps_per_epoch", e.steps_per_epoch},
+                     {"calibrated_samples_per_s", num(e.samples_per_s)},
+                     {"estimate_s", num(e.seconds)},
+                     {"config_checksum", e.config_checksum}};
+  j["methods"] = methods;
+  nlohmann::json jobs = nlohmann::json::object();
+  for (const auto& jb : jobs_)
+    jobs["seed_" + std::to_string(jb.seed)][jb.method] = {{"stage", jb.stage},
+                                                          {"dir", jb.stage_dir},
+                                                          {"state", jb.state},
+                                                          {"estimate_s", num(jb.estimate_s)},
+                                                          {"measured_s", num(jb.measured_s)}};
+  j["jobs"] = jobs;
+  return j;
+}
+
+void Runner::write_plan() const { write_file_atomic(out_ + "/experiment.json", plan_json().dump(2) + "\n"); }
+
+bool Runner::train_all() {
+  double left = 0;
+  for (const auto& j : jobs_)
+    if (j.state != "finished" && std::isfinite(j.estimate_s)) left += j.estimate_s;
+  size_t k = 0;
+  for (auto& j : jobs_) {
+    ++k;
+    const std::string label = "seed " + std::to_string(j.seed) + " " + j.method + " (" + j.stage + ")";
+    if (j.state == "finished") {
+      spdlog::info("experiment [{}/{}] {}: finished before, skipped", k, jobs_.size(), label);
+      continue;
+    }
+    TrainRunOptions to;
+    to.stage = j.stage;
+    to.resume = j.state == "resume";
+    to.progress = false;
+    to.git_revision = o_.git_revision;
+    const auto t0 = std::chrono::steady_clock::now();
+    TrainResult r;
+    {
+      TrainingLogScope logs(o_.quiet_training);
+      setup_runtime(j.cfg.run);  // the seed of this run, whatever ran before it
+      r = train_experiment(j.cfg, to);
+    }
+    const double secs = seconds_since(t0);
+    if (r.interrupted) {
+      spdlog::warn("experiment [{}/{}] {}: interrupted after {}; the checkpoint is in {}", k, jobs_.size(), label,
+                   format_duration(secs), j.stage_dir);
+      write_plan();
+      return false;
+    }
+    j.measured_s = to.resume && std::isfinite(j.measured_s) ? j.measured_s + secs : secs;
+    j.state = "finished";
+    if (std::isfinite(j.estimate_s)) left = std::max(0.0, left - j.estimate_s);
+    write_plan();
+    spdlog::info("experiment [{}/{}] {}: {} {} (estimate {}); best val {:.4g} at epoch {}; about {} left", k,
+                 jobs_.size(), label, to.resume ? "resumed and trained in" : "trained in", format_duration(secs),
+                 format_duration(j.estimate_s), r.best_val, r.best_epoch, format_duration(left));
+  }
+  return true;
+}
+
+std::vector<SeedEvaluation> Runner::evaluate_all() {
+  std::vector<SeedEvaluation> out;
+  for (int64_t s = 0; s < o_.seeds; ++s) {
+    const std::string seed_dir = out_ + "/seed_" + std::to_string(s);
+    const std::string eval_dir = seed_dir + "/eval";
+    const std::string results = eval_dir + "/results.json";
+    // Up to date when results.json is newer than every run of this seed.
+    bool fresh = fs::exists(results);
+    for (const auto& j : jobs_)
+      if (fresh && j.seed == s && fs::exists(j.stage_dir + "/metrics.jsonl") &&
+          fs::last_write_time(j.stage_dir + "/metrics.jsonl") > fs::last_write_time(results))
+        fresh = false;
+    if (!fresh) {
+      ExperimentConfig cfg = layered_config(spec_, scale_, "", "evaluation", runner_sets(s, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"),
+                                            o_.overrides);
+      {
+        TrainingLogScope logs(true);
+        setup_runtime(cfg.run);
+      }
+      EvaluateOptions eo;
+      eo.out = eval_dir;
+      std::set<std::string> diagnose;
+      for (const auto& m : spec_.methods) {
+        eo.runs.push_back(seed_dir + "/" + m.name);
+        if (m.diagnose) diagnose.insert(seed_dir + "/" + m.name);
+      }
+      const std::string device = cfg.run.device;
+      const DataConfig data = cfg.data;
+      eo.run_factory = [device, data, diagnose](const std::string& dir, const EvalSpace& space) {
+        RunMethodOptions r;
+        r.device = device;
+        r.data = data;
+        return make_run_methods(dir, space, r, diagnose.count(dir) > 0);
+      };
+      eo.samples = scale_.evaluate.samples;
+      eo.metrics.diversity_pairs = scale_.evaluate.diversity_pairs;
+      eo.plot_sequences = scale_.evaluate.plot_sequences;
+      eo.python = o_.python;
+      const auto t0 = std::chrono::steady_clock::now();
+      const EvaluationResult r = evaluate(cfg, eo);
+      spdlog::info("experiment: seed {} evaluated ({} methods, {} utterances) in {}", s, r.methods.size(),
+                   r.sequences, format_duration(seconds_since(t0)));
+      if (r.summary.contains("warnings"))
+        for (const auto& w : r.summary["warnings"]) warnings_.push_back("seed " + std::to_string(s) + ": " + (w.is_string() ? w.get<std::string>() : w.dump()));
+    } else {
+      spdlog::info("experiment: seed {} evaluation is up to date ({})", s, results);
+    }
+    SeedEvaluation se;
+    se.seed = base_seed_ + s;
+    se.file = results;
+    se.results = read_json_file(results);
+    out.push_back(std::move(se));
+  }
+  return out;
+}
+
+void Runner::report(const std::vector<SeedEvaluation>& seeds) {
+  // Rows: the baselines, then the spec's methods, each followed by its diagnostic rows.
+  std::vector<std::string> rows = {"zero", "phoneme_mean"};
+  for (const auto& m : spec_.methods)
+    for (const char* suffix : {"", "/teacher_forced", "/vq_recon"}) rows.push_back(m.name + suffix);
+  const ExperimentTable t = aggregate_seeds(seeds, spec_.reference, rows);
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  // Times per method (all seeds), for the report.
+  std::map<std::string, std::vector<double>> measured;
+  for (const auto& j : jobs_)
+    if (std::isfinite(j.measured_s)) measured[j.method].push_back(j.measured_s);
+  std::ostringstream md;
+  md << "# Experiment: " << fs::path(spec_.file).filename().string() << ", scale " << o_.scale << "\n\n";
+  md << "Corpus `" << corpus_root_ << "`; " << t.seeds.size() << " seeds; " << t.utterances
+     << " test utterances; stage 1 trained once per seed and shared by every method of that seed. Command: `"
+     << o_.command_line << "`.\n\n";
+  md << experiment_table_markdown(t);
+  md << "\nTraining time per method (this machine; per seed):\n\n| Method | Stage | Parameters | Estimate | "
+        "Measured (mean over seeds) |\n|---|---|---:|---:|---:|\n";
+  std::vector<std::string> order = {"stage1"};
+  for (const auto& m : spec_.methods) order.push_back(m.name);
+  double total = 0;
+  for (const auto& name : order) {
+    const auto e = estimates_.find(name);
+    const auto& ms = measured[name];
+    double mean = kNaN;
+    if (!ms.empty()) {
+      mean = 0;
+      for (double x : ms) mean += x;
+      total += mean;
+      mean /= static_cast<double>(ms.size());
+    }
+    md << "| " << name << " | " << stage_of_[name] << " | "
+       << (e != estimates_.end() ? std::to_string(e->second.parameters) : "?") << " | "
+       << (e != estimates_.end() ? format_duration(e->second.seconds) : "?") << " | " << format_duration(mean)
+       << " |\n";
+  }
+  md << "\nTotal training time over every seed: " << format_duration(total) << ".\n";
+  nlohmann::json rj;
+  rj["experiment"] = plan_json();
+  rj["seeds"] = t.seeds;
+  rj["utterances"] = t.utterances;
+  rj["units"] = t.units;
+  rj["reference"] = t.reference;
+  rj["protocol"] = {{"bootstrap", "95 % percentile bootstrap over the test utterances, every seed of an utterance "
+                                  "kept together, " + std::to_string(t.resamples) + " resamples"},
+                    {"paired", "method - reference on the same utterances and seeds; significant = the 95 % "
+                               "interval excludes 0"},
+                    {"std", "sample standard deviation over seeds (n - 1)"},
+                    {"units", "MVE, Div in mm (or rig units); LVE, MEE, CE, FDD squared; closure in %"}};
+  rj["methods"] = experiment_table_json(t);
+  nlohmann::json method_order = nlohmann::json::array();
+  for (const auto& m : t.methods) method_order.push_back(m.name);
+  rj["method_order"] = method_order;  // the table's row order (JSON objects are unordered)
+  nlohmann::json timing = nlohmann::json::object();
+  for (const auto& name : order) {
+    nlohmann::json per = nlohmann::json::array();
+    for (double x : measured[name]) per.push_back(num(x));
+    const auto e = estimates_.find(name);
+    timing[name] = {{"measured_s", per}, {"estimate_s", e != estimates_.end() ? num(e->second.seconds) : nullptr}};
+  }
+  rj["training_time"] = timing;
+  if (!warnings_.empty()) rj["warnings"] = warnings_;
+  write_file_atomic(out_ + "/results.json", rj.dump(2) + "\n");
+  write_file_atomic(out_ + "/table.csv", experiment_table_csv(t));
+  // Figures: bars per metric (from results.json) and the lip-opening plot of seed 0.
+  const fs::path fig = fs::path(out_) / "figures";
+  fs::create_directories(fig);
+  write_file_bytes((fig / "plot_experiment.py").string(), std::string(resource("scripts/plot_experiment.py")));
+  const int rc = run_program({o_.python, (fig / "plot_experiment.py").string(), out_ + "/results.json", fig.string()},
+                             (fig / "plot_experiment.log").string());
+  if (rc == 0) {
+    figures_ = {(fig / "bars.png").string()};
+  } else {
+    warnings_.push_back("figures skipped: " + o_.python + " plot_experiment.py failed (see " +
+                        (fig / "plot_experiment.log").string() + "; needs python3-matplotlib)");
+  }
+  // Figures 7 and 8 from seed 0's runs (redrawn when seed 0 was evaluated again).
+  if (scale_.figures.enabled) {
+    const std::string seed_dir = out_ + "/seed_0";
+    const std::string done = (fig / ".figures_done").string();
+    const bool fresh = fs::exists(done) && fs::last_write_time(done) >= fs::last_write_time(seed_dir + "/eval/results.json");
+    if (!fresh) {
+      ComparisonFigureOptions fo;
+      fo.out = fig.string();
+      for (const auto& m : spec_.methods) fo.runs.push_back(seed_dir + "/" + m.name);
+      fo.phone = scale_.figures.phone;
+      fo.panel = scale_.figures.panel;
+      fo.video = scale_.figures.video;
+      ExperimentConfig cfg = layered_config(spec_, scale_, "", "figures",
+                                            runner_sets(0, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"), o_.overrides);
+      try {
+        const auto t0 = std::chrono::steady_clock::now();
+        const ComparisonFigures f = render_comparison_figures(cfg, fo);
+        for (const auto& w : f.warnings) warnings_.push_back(w);
+        write_file_atomic(done, nlohmann::json(f.files).dump() + "\n");
+        spdlog::info("experiment: figures 7 and 8 ({}) drawn in {}", f.utterance, format_duration(seconds_since(t0)));
+      } catch (const DataError& e) {
+        warnings_.push_back(std::string("figures 7 and 8 skipped: ") + e.what());
+      }
+    }
+    if (fs::exists(done))
+      for (const auto& f : read_json_file(done)) figures_.push_back(f.get<std::string>());
+  }
+  const fs::path lip = fs::path(out_) / "seed_0" / "eval" / "lip_opening.png";
+  if (fs::exists(lip)) {
+    fs::copy_file(lip, fig / "lip_opening.png", fs::copy_options::overwrite_existing);
+    figures_.push_back((fig / "lip_opening.png").string());
+  }
+  if (!figures_.empty()) {
+    md << "\nFigures:";
+    for (const auto& f : figures_) md << " `" << fs::path(f).lexically_relative(out_).string() << "`";
+    md << "\n";
+  }
+  if (!warnings_.empty()) {
+    md << "\nWarnings:\n\n";
+    for (const auto& w : warnings_) md << "- " << w << "\n";
+  }
+  write_file_atomic(out_ + "/table.md", md.str());
+}
+
+ExperimentRunResult Runner::run() {
+  ExperimentRunResult result;
+  if (o_.out.empty()) throw ConfigError("experiment run: --out is required");
+  if (o_.seeds < 1 || o_.seeds > 100) throw ConfigError("--seeds: expected 1..100, got " + std::to_string(o_.seeds));
+  const auto sit = spec_.scales.find(o_.scale);
+  if (sit == spec_.scales.end())
+    throw ConfigError(spec_.file + ": scale " + quote(o_.scale) + " is not in its scales (" + join(spec_.scale_names, ", ") +
+                      ")");
+  scale_ = sit->second;
+  check_overrides();
+  out_ = fs::absolute(o_.out).lexically_normal().string();
+  if (!out_.empty() && out_.back() == '/') out_.pop_back();
+  if (fs::exists(out_) && !fs::is_directory(out_)) throw DataError(out_ + ": --out exists and is not a folder");
+  fs::create_directories(out_);
+  const std::unique_ptr<RunDirLock> lock = lock_run_dir(out_, "experiment run");
+  const auto t0 = std::chrono::steady_clock::now();
+  // The scale's config with the user's overrides, for the corpus' rig and the first seed.
+  const ExperimentConfig probe = layered_config(spec_, scale_, "", "probe", {}, o_.overrides);
+  base_seed_ = probe.run.seed;
+  prepare_corpus_dir(probe);
+  plan();
+  calibrate();
+  // The estimate, per method and in all.
+  double total = 0;
+  for (const auto& j : jobs_)
+    if (j.state != "finished" && std::isfinite(j.estimate_s)) total += j.estimate_s;
+  for (const auto& [name, e] : estimates_)
+    spdlog::info("experiment: {:<16} {:<10} {:>10} parameters ({} trainable), {} epochs x {} steps at {:.1f} "
+                 "samples/s: about {} per seed",
+                 name, stage_of_[name], e.parameters, e.trainable, e.epochs, e.steps_per_epoch, e.samples_per_s,
+                 format_duration(e.seconds));
+  size_t pending = 0;
+  for (const auto& j : jobs_) pending += j.state != "finished" ? 1 : 0;
+  spdlog::info("experiment: {} of {} runs to train over {} seed(s): about {} of training, then evaluation", pending,
+               jobs_.size(), o_.seeds, format_duration(total));
+  if (o_.dry_run) {
+    write_plan();  // the estimates, reused by the real run
+    result.summary = plan_json();
+    result.summary["dry_run"] = true;
+    result.summary["estimate_total_s"] = total;
+    return result;
+  }
+  write_plan();
+  if (!train_all()) {
+    result.interrupted = true;
+    result.summary = plan_json();
+    result.summary["interrupted"] = true;
+    return result;
+  }
+  const std::vector<SeedEvaluation> seeds = evaluate_all();
+  report(seeds);
+  write_plan();
+  result.summary = {{"out", out_},
+                    {"table", out_ + "/table.md"},
+                    {"results", out_ + "/results.json"},
+                    {"figures", figures_},
+                    {"seeds", o_.seeds},
+                    {"scale", o_.scale},
+                    {"seconds", seconds_since(t0)}};
+  if (!warnings_.empty()) result.summary["warnings"] = warnings_;
+  spdlog::info("experiment: done in {}; table: {}/table.md", format_duration(seconds_since(t0)), out_);
+  return result;
+}
+
+}  // namespace experiment_runner_detail
+
+ExperimentRunResult run_experiment(const ExperimentRunOptions& options) {
+  experiment_runner_detail::Runner runner(options);
+  return runner.run();
+}
+
+}  // namespace phonemenet

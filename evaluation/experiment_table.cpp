@@ -1,0 +1,412 @@
+// The experiment table: seeds × utterances → mean ± std, intervals, paired comparisons
+// (experiment_table.h).
+#include "evaluation/experiment_table.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <set>
+#include <sstream>
+#include <utility>
+
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/rng.h"
+#include "phonemenet/core/strings.h"
+
+namespace phonemenet {
+
+namespace experiment_table_detail {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+double number(const nlohmann::json& j, const std::string& key) {
+  if (!j.contains(key) || j[key].is_null()) return kNaN;
+  if (!j[key].is_number()) return kNaN;
+  return j[key].get<double>();
+}
+
+/// One metric of one method in one seed: the per-utterance numerators/denominators (utterance order
+/// = `ids`) and the method value results.json reports.
+struct SeedMetric {
+  std::vector<double> num, den;
+  double reported = kNaN;
+};
+
+/// The per-utterance ratio pieces of `metric` (experiment_table.h file comment); `defined` false
+/// when the method does not have it (deterministic methods: Div, MEE, CE; no lip sync).
+SeedMetric seed_metric(const nlohmann::json& method, const std::string& metric, const std::vector<std::string>& ids,
+                       bool pooled, double tau, bool& defined) {
+  SeedMetric m;
+  const nlohmann::json& per = method.at("per_sequence");
+  const bool lip = metric == "closure" || metric == "opening_r";
+  if (lip) {
+    if (!method.contains("lipsync") || !method["lipsync"].is_object() || !std::isfinite(tau)) {
+      defined = false;
+      return m;
+    }
+    m.reported = number(method["lipsync"], metric == "closure" ? "closure_rate" : "correlation");
+    if (metric == "closure") m.reported *= 100;
+  } else {
+    m.reported = number(method, metric);
+  }
+  defined = std::isfinite(m.reported);
+  if (!defined) return m;
+  for (const auto& id : ids) {
+    const nlohmann::json& q = per.at(id);
+    const double T = number(q, "frames");
+    double n = 0, d = 0;
+    if (metric == "closure" || metric == "opening_r") {
+      if (q.contains("lipsync")) {
+        const nlohmann::json& l = q["lipsync"];
+        if (metric == "closure") {
+          for (const auto& g : l.value("min_gap", nlohmann::json::array())) {
+            n += g.get<double>() <= tau ? 100.0 : 0.0;
+            d += 1;
+          }
+        } else if (const double r = number(l, "correlation"); std::isfinite(r)) {
+          n = r;
+          d = 1;
+        }
+      }
+    } else if (metric == "FDD" || metric == "Div") {
+      const double v = number(q, metric);
+      if (std::isfinite(v)) {
+        n = v;
+        d = 1;
+      }
+    } else {
+      const double v = number(q, metric);
+      n = pooled ? v * T : v;
+      d = pooled ? T : 1.0;
+      if (!std::isfinite(n)) n = kNaN;  // a NaN frame metric is an error below
+    }
+    m.num.push_back(n);
+    m.den.push_back(d);
+  }
+  return m;
+}
+
+std::string fmt(double v, int digits = 4) {
+  if (!std::isfinite(v)) return "N/A";
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*g", digits, v);
+  return buf;
+}
+
+/// "< 0.0005" when no resample crossed 0 (p is then below 1 / resamples), else 2 digits.
+std::string p_text(double p, int64_t resamples) {
+  if (std::isfinite(p) && p == 0) return "< " + fmt(1.0 / static_cast<double>(resamples), 2);
+  return fmt(p, 2);
+}
+
+/// Scale from rig units to table units for a metric kind.
+double unit_scale(const std::string& kind, double mm_per_unit) {
+  const double s = mm_per_unit > 0 ? mm_per_unit : 1.0;
+  if (kind == "length") return s;
+  if (kind == "area") return s * s;
+  return 1.0;
+}
+
+std::string unit_label(const std::string& kind, const std::string& units) {
+  if (kind == "percent") return " (%)";
+  if (kind == "ratio" || units.empty()) return "";
+  return kind == "area" ? " (" + units + "²)" : " (" + units + ")";
+}
+
+/// Lower is better, except Div (higher), FDD (closest to 0), closure and opening r (higher).
+bool higher_is_better(const std::string& metric) {
+  return metric == "Div" || metric == "closure" || metric == "opening_r";
+}
+
+}  // namespace experiment_table_detail
+
+const MethodSummary* ExperimentTable::find(const std::string& name) const {
+  for (const auto& m : methods)
+    if (m.name == name) return &m;
+  return nullptr;
+}
+
+const std::vector<std::pair<std::string, std::string>>& experiment_metrics() {
+  static const std::vector<std::pair<std::string, std::string>> k = {
+      {"MVE", "length"}, {"LVE", "area"},       {"FDD", "area"},         {"Div", "length"},
+      {"MEE", "area"},   {"CE", "area"},        {"closure", "percent"},  {"opening_r", "ratio"}};
+  return k;
+}
+
+std::string experiment_metric_title(const std::string& metric) {
+  if (metric == "closure") return "Closure";
+  if (metric == "opening_r") return "Opening r";
+  return metric;
+}
+
+ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const std::string& reference,
+                                const std::vector<std::string>& order, int64_t resamples, uint64_t seed) {
+  using namespace experiment_table_detail;
+  if (seeds.empty()) throw DataError("experiment: no seed was evaluated");
+  ExperimentTable t;
+  t.reference = reference;
+  t.resamples = resamples;
+  const nlohmann::json& first = seeds.front().results;
+  t.mm_per_unit = first.contains("units") ? number(first["units"], "mm_per_unit") : 0;
+  if (!std::isfinite(t.mm_per_unit)) t.mm_per_unit = 0;
+  t.units = t.mm_per_unit > 0 ? "mm" : first.value("/units/length"_json_pointer, std::string());
+  std::vector<std::string> names, rest;
+  for (const auto& [name, m] : first.at("methods").items()) rest.push_back(name);
+  for (const auto& name : order)
+    if (std::find(rest.begin(), rest.end(), name) != rest.end()) names.push_back(name);
+  for (const auto& name : rest)
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  // The utterances: the first method's, in sorted order; every method and seed must have them all.
+  std::vector<std::string> ids;
+  for (const auto& [id, q] : first.at("methods").at(names.front()).at("per_sequence").items()) ids.push_back(id);
+  std::sort(ids.begin(), ids.end());
+  t.utterances = static_cast<int64_t>(ids.size());
+  for (const auto& s : seeds) {
+    t.seeds.push_back(s.seed);
+    const nlohmann::json& ms = s.results.at("methods");
+    std::set<std::string> have;
+    for (const auto& [name, m] : ms.items()) have.insert(name);
+    if (have != std::set<std::string>(names.begin(), names.end()))
+      throw DataError(s.file + ": its methods differ from " + seeds.front().file + "'s (" + join(names, ", ") +
+                      "); every seed must evaluate the same methods");
+    for (const auto& name : names) {
+      const nlohmann::json& per = ms.at(name).at("per_sequence");
+      if (static_cast<int64_t>(per.size()) != t.utterances)
+        throw DataError(s.file + ": method " + quote(name) + " has " + std::to_string(per.size()) +
+                        " test utterances, " + seeds.front().file + " has " + std::to_string(t.utterances));
+      for (const auto& id : ids)
+        if (!per.contains(id))
+          throw DataError(s.file + ": method " + quote(name) + " has no test utterance " + quote(id) +
+                          " (the seeds were evaluated on different test sets)");
+    }
+  }
+  if (std::find(names.begin(), names.end(), reference) == names.end())
+    throw ConfigError("experiment: the reference method " + quote(reference) + " is not among the evaluated (" +
+                      join(names, ", ") + ")");
+
+  // Per method and metric, the seeds' pieces.
+  std::map<std::string, std::map<std::string, RatioSamples>> samples;
+  for (const auto& name : names) {
+    MethodSummary ms;
+    ms.name = name;
+    ms.deterministic = first["methods"][name].value("deterministic", true);
+    for (const auto& [metric, kind] : experiment_metrics()) {
+      const double scale = unit_scale(kind, t.mm_per_unit);
+      RatioSamples x;
+      MetricSummary sum;
+      bool all_defined = true, any_defined = false;
+      for (const auto& s : seeds) {
+        const nlohmann::json& r = s.results;
+        const bool pooled = r.value("/protocol/averaging"_json_pointer, std::string("frames")) == "frames";
+        const double tau = r.contains("lipsync") ? number(r["lipsync"], "tau") : kNaN;
+        bool defined = false;
+        SeedMetric sm = seed_metric(r["methods"][name], metric, ids, pooled, tau, defined);
+        all_defined = all_defined && defined;
+        any_defined = any_defined || defined;
+        if (!defined) continue;
+        for (size_t u = 0; u < ids.size(); ++u)
+          if (!std::isfinite(sm.num[u]) || !std::isfinite(sm.den[u]))
+            throw DataError(s.file + ": method " + quote(name) + ", utterance " + quote(ids[u]) + ": " + metric +
+                            " is not a finite number");
+        for (double& v : sm.num) v *= scale;
+        RatioSamples one;
+        one.num = {sm.num};
+        one.den = {sm.den};
+        const double rebuilt = ratio_statistic(one), reported = sm.reported * scale;
+        if (std::abs(rebuilt - reported) > 1e-6 * std::max(1.0, std::abs(reported)))
+          throw DataError(s.file + ": method " + quote(name) + ": " + metric + " rebuilt from its utterances is " +
+                          fmt(rebuilt, 10) + ", the file says " + fmt(reported, 10) +
+                          " (the per-utterance values do not add up; was the file edited?)");
+        x.num.push_back(sm.num);
+        x.den.push_back(sm.den);
+        sum.per_seed.push_back(reported);
+      }
+      if (!any_defined) continue;
+      if (!all_defined)
+        throw DataError("experiment: method " + quote(name) + " has " + metric +
+                        " in some seeds and not in others; the seeds' evaluations differ in protocol");
+      sum.spread = seed_spread(sum.per_seed);
+      sum.interval = bootstrap_interval(x, resamples, derive_seed(seed, {fnv1a_64(name), fnv1a_64(metric)}));
+      samples[name][metric] = std::move(x);
+      ms.metrics[metric] = std::move(sum);
+    }
+    t.methods.push_back(std::move(ms));
+  }
+  // Paired comparisons against the reference, on the same seeds × utterances.
+  for (auto& ms : t.methods) {
+    if (ms.name == reference) continue;
+    for (auto& [metric, sum] : ms.metrics) {
+      auto rit = samples[reference].find(metric);
+      if (rit == samples[reference].end()) continue;
+      sum.compared = true;
+      sum.vs_reference = paired_bootstrap(samples[ms.name][metric], rit->second, resamples,
+                                          derive_seed(seed, {fnv1a_64(ms.name), fnv1a_64(metric), 1}));
+    }
+  }
+  return t;
+}
+
+std::string experiment_table_markdown(const ExperimentTable& t) {
+  using namespace experiment_table_detail;
+  std::ostringstream m;
+  const auto& metrics = experiment_metrics();
+  auto header = [&](const std::string& first) {
+    m << "| " << first;
+    for (const auto& [metric, kind] : metrics) m << " | " << experiment_metric_title(metric) << unit_label(kind, t.units);
+    m << " |\n|---";
+    for (size_t i = 0; i < metrics.size(); ++i) m << "|---:";
+    m << "|\n";
+  };
+  // Best mean per metric (closest to 0 for FDD).
+  std::map<std::string, std::string> best;
+  for (const auto& [metric, kind] : metrics) {
+    double bv = kNaN;
+    for (const auto& ms : t.methods) {
+      auto it = ms.metrics.find(metric);
+      if (it == ms.metrics.end() || !std::isfinite(it->second.spread.mean)) continue;
+      double v = it->second.spread.mean;
+      if (metric == "FDD") v = -std::abs(v);
+      else if (!higher_is_better(metric)) v = -v;
+      if (!std::isfinite(bv) || v > bv) {
+        bv = v;
+        best[metric] = ms.name;
+      }
+    }
+  }
+  m << "Mean ± standard deviation over " << t.seeds.size() << " seed" << (t.seeds.size() == 1 ? "" : "s")
+    << ", on " << t.utterances << " test utterances. Best mean in bold. † = the paired bootstrap against **"
+    << t.reference
+    << "** (same utterances and seeds) puts the 95 % interval of the difference away from 0. "
+       "Lower is better except Div, Closure and Opening r (higher) and FDD (closest to 0). N/A: the method "
+       "does not have the metric (deterministic methods have no Div, MEE, CE).\n\n";
+  header("Method");
+  for (const auto& ms : t.methods) {
+    m << "| " << ms.name;
+    for (const auto& [metric, kind] : metrics) {
+      auto it = ms.metrics.find(metric);
+      m << " | ";
+      if (it == ms.metrics.end()) {
+        m << "N/A";
+        continue;
+      }
+      const MetricSummary& s = it->second;
+      std::string cell = fmt(s.spread.mean);
+      if (s.spread.n > 1) cell += " ± " + fmt(s.spread.std, 2);
+      if (best[metric] == ms.name) cell = "**" + cell + "**";
+      if (s.compared && s.vs_reference.significant) cell += " †";
+      m << cell;
+    }
+    m << " |\n";
+  }
+  m << "\n95 % bootstrap intervals over the test utterances (" << t.resamples
+    << " resamples of the utterances; each utterance keeps its measurements of every seed):\n\n";
+  header("Method");
+  for (const auto& ms : t.methods) {
+    m << "| " << ms.name;
+    for (const auto& [metric, kind] : metrics) {
+      auto it = ms.metrics.find(metric);
+      m << " | " << (it == ms.metrics.end() ? "N/A" : fmt(it->second.interval.lo) + " – " + fmt(it->second.interval.hi));
+    }
+    m << " |\n";
+  }
+  m << "\nPaired comparison with **" << t.reference
+    << "**: the difference method − reference, its 95 % paired-bootstrap interval and two-sided p "
+       "(* = the interval excludes 0).\n\n";
+  header("Method");
+  for (const auto& ms : t.methods) {
+    if (ms.name == t.reference) continue;
+    m << "| " << ms.name;
+    for (const auto& [metric, kind] : metrics) {
+      auto it = ms.metrics.find(metric);
+      m << " | ";
+      if (it == ms.metrics.end() || !it->second.compared) {
+        m << "N/A";
+        continue;
+      }
+      const PairedComparison& c = it->second.vs_reference;
+      m << (c.difference >= 0 ? "+" : "") << fmt(c.difference, 3) << " [" << fmt(c.lo, 3) << ", " << fmt(c.hi, 3)
+        << "] p " << p_text(c.p_value, t.resamples) << (c.significant ? " *" : "");
+    }
+    m << " |\n";
+  }
+  m << "\nPer seed (seeds";
+  for (int64_t s : t.seeds) m << " " << s;
+  m << "):\n\n";
+  header("Method");
+  for (const auto& ms : t.methods) {
+    m << "| " << ms.name;
+    for (const auto& [metric, kind] : metrics) {
+      auto it = ms.metrics.find(metric);
+      m << " | ";
+      if (it == ms.metrics.end()) {
+        m << "N/A";
+        continue;
+      }
+      std::vector<std::string> v;
+      for (double x : it->second.per_seed) v.push_back(fmt(x));
+      m << join(v, " / ");
+    }
+    m << " |\n";
+  }
+  return m.str();
+}
+
+std::string experiment_table_csv(const ExperimentTable& t) {
+  using namespace experiment_table_detail;
+  std::ostringstream c;
+  c << "method,metric,unit,mean,std,seeds,ci_lo,ci_hi,diff_vs_reference,diff_lo,diff_hi,p_value,significant,"
+       "per_seed\n";
+  for (const auto& ms : t.methods)
+    for (const auto& [metric, kind] : experiment_metrics()) {
+      auto it = ms.metrics.find(metric);
+      if (it == ms.metrics.end()) continue;
+      const MetricSummary& s = it->second;
+      std::string unit = unit_label(kind, t.units);
+      if (unit.size() > 3) unit = unit.substr(2, unit.size() - 3);
+      std::vector<std::string> per;
+      for (double x : s.per_seed) per.push_back(fmt(x, 10));
+      c << ms.name << "," << metric << "," << unit << "," << fmt(s.spread.mean, 10) << ","
+        << fmt(s.spread.std, 10) << "," << s.spread.n << "," << fmt(s.interval.lo, 10) << ","
+        << fmt(s.interval.hi, 10) << ",";
+      if (s.compared)
+        c << fmt(s.vs_reference.difference, 10) << "," << fmt(s.vs_reference.lo, 10) << ","
+          << fmt(s.vs_reference.hi, 10) << "," << fmt(s.vs_reference.p_value, 6) << ","
+          << (s.vs_reference.significant ? "true" : "false");
+      else
+        c << ",,,,";
+      c << "," << join(per, ";") << "\n";
+    }
+  return c.str();
+}
+
+nlohmann::json experiment_table_json(const ExperimentTable& t) {
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& ms : t.methods) {
+    nlohmann::json e;
+    e["deterministic"] = ms.deterministic;
+    nlohmann::json metrics = nlohmann::json::object();
+    for (const auto& [metric, s] : ms.metrics) {
+      nlohmann::json j;
+      nlohmann::json per = nlohmann::json::array();
+      for (double x : s.per_seed) per.push_back(num(x));
+      j["per_seed"] = per;
+      j["mean"] = num(s.spread.mean);
+      j["std"] = num(s.spread.std);
+      j["interval_95"] = {num(s.interval.lo), num(s.interval.hi)};
+      if (s.compared)
+        j["vs_reference"] = {{"difference", num(s.vs_reference.difference)},
+                             {"interval_95", {num(s.vs_reference.lo), num(s.vs_reference.hi)}},
+                             {"p_value", num(s.vs_reference.p_value)},
+                             {"significant", s.vs_reference.significant}};
+      metrics[metric] = j;
+    }
+    e["metrics"] = metrics;
+    out[ms.name] = e;
+  }
+  return out;
+}
+
+}  // namespace phonemenet

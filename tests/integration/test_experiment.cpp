@@ -1,0 +1,106 @@
+// `phonemenet experiment run experiments/table2.yaml --scale tiny --seeds 2`: every method of the
+// paper's Table 2 trained (stage 1 shared per seed), evaluated per seed and tabled with statistics;
+// a second call skips everything; a changed config and the runner's own keys are refused.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "phonemenet/core/bytes.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string table2() { return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/table2.yaml"; }
+
+TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
+  test::TempDir dir("experiment");
+  const std::string out = dir.file("t2");
+  const std::vector<std::string> base = {"--threads", "2",    "experiment", "run",   table2(),
+                                         "--scale",   "tiny", "--seeds",    "2",     "--out",
+                                         out};
+  // The runner owns run.dir / run.seed / model.vqvae_run / data.cache_dir.
+  {
+    auto a = base;
+    a.insert(a.end(), {"--set", "run.dir=elsewhere"});
+    const auto r = test::run_cli(a);
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.err.find("run.dir is set by the experiment runner"), std::string::npos) << r.err;
+    auto b = base;
+    b[6] = "huge";
+    const auto s = test::run_cli(b);
+    EXPECT_EQ(s.code, 1);
+    EXPECT_NE(s.err.find("scale 'huge' is not in its scales (tiny, small, paper)"), std::string::npos) << s.err;
+  }
+
+  const auto r = test::run_cli(base);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json summary = nlohmann::json::parse(r.out);
+  EXPECT_EQ(summary["seeds"], 2);
+  // A line of progress per run, with its estimate.
+  EXPECT_NE(r.err.find("experiment [2/18] seed 0 PhonemeNet (phonemenet): trained in"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("(estimate "), std::string::npos);
+
+  const nlohmann::json res = nlohmann::json::parse(read_file_bytes(out + "/results.json"));
+  const std::vector<std::string> methods = {"zero",           "phoneme_mean",  "PhonemeNet",
+                                            "PhonemeNet/vq_recon", "wo_modulation", "wo_mlp",
+                                            "wo_transformer", "repeat_adapter", "no_vq_prior",
+                                            "FaceFormer",     "CodeTalker"};
+  for (const auto& m : methods) {
+    ASSERT_TRUE(res["methods"].contains(m)) << m;
+    const auto& mve = res["methods"][m]["metrics"]["MVE"];
+    EXPECT_EQ(mve["per_seed"].size(), 2u) << m;
+    EXPECT_TRUE(mve["mean"].is_number()) << m;
+    EXPECT_TRUE(mve["std"].is_number()) << m;
+    EXPECT_TRUE(mve["interval_95"][0].is_number()) << m;
+    if (m != "PhonemeNet") {
+      EXPECT_TRUE(mve["vs_reference"]["p_value"].is_number()) << m;
+    }
+  }
+  // Stochastic methods have their sample metrics; the audio baselines are deterministic.
+  EXPECT_TRUE(res["methods"]["wo_mlp"]["metrics"].contains("MEE"));
+  EXPECT_FALSE(res["methods"]["FaceFormer"]["metrics"].contains("MEE"));
+  // Stage 1 is shared: one per seed, and each stage-2 run names it.
+  for (int s = 0; s < 2; ++s) {
+    const std::string seed = out + "/seed_" + std::to_string(s);
+    EXPECT_TRUE(fs::exists(seed + "/stage1/vqvae/checkpoints/last.pt"));
+    const nlohmann::json info = nlohmann::json::parse(read_file_bytes(seed + "/wo_mlp/phonemenet/run.json"));
+    EXPECT_EQ(fs::path(info["vqvae_run"].get<std::string>()).lexically_normal(),
+              fs::path(seed + "/stage1/vqvae").lexically_normal());
+    EXPECT_TRUE(fs::exists(seed + "/eval/results.json"));
+  }
+  const std::string md = read_file_bytes(out + "/table.md");
+  for (const auto& m : methods) EXPECT_NE(md.find("| " + m + " |"), std::string::npos) << m;
+  EXPECT_NE(md.find("Paired comparison with **PhonemeNet**"), std::string::npos);
+  EXPECT_NE(md.find("Per seed (seeds 0 1)"), std::string::npos);
+  EXPECT_TRUE(fs::exists(out + "/table.csv"));
+  EXPECT_TRUE(fs::exists(out + "/figures/bars.png"));
+  EXPECT_FALSE(fs::exists(out + "/.calibrate"));
+  const nlohmann::json plan = nlohmann::json::parse(read_file_bytes(out + "/experiment.json"));
+  EXPECT_TRUE(plan["methods"]["CodeTalker"]["parameters"].get<int64_t>() > 0);
+  EXPECT_TRUE(plan["jobs"]["seed_1"]["CodeTalker"]["measured_s"].is_number());
+
+  // Again: every run finished, the estimates and the evaluations are reused.
+  const auto again = test::run_cli(base);
+  ASSERT_EQ(again.code, 0) << again.err;
+  EXPECT_NE(again.err.find("seed 1 CodeTalker (codetalker): finished before, skipped"), std::string::npos)
+      << again.err;
+  EXPECT_NE(again.err.find("seed 1 evaluation is up to date"), std::string::npos) << again.err;
+  EXPECT_EQ(again.err.find("measured the step time"), std::string::npos) << again.err;
+
+  // A changed config for the same folder: the finished runs belong to another experiment.
+  auto changed = base;
+  changed.insert(changed.end(), {"--set", "train.phonemenet.lr=0.01"});
+  const auto c = test::run_cli(changed);
+  EXPECT_EQ(c.code, 1);
+  EXPECT_NE(c.err.find("was trained with another config"), std::string::npos) << c.err;
+  EXPECT_NE(c.err.find("lr:"), std::string::npos) << c.err;
+}
+
+}  // namespace
+}  // namespace phonemenet
