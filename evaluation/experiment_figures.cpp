@@ -74,7 +74,8 @@ torch::Tensor full_meshes(const EvalSpace& space, const TestSequence& seq, const
 
 }  // namespace experiment_figures_detail
 
-ComparisonFigures render_comparison_figures(const ExperimentConfig& config, const ComparisonFigureOptions& o) {
+ComparisonFigures render_comparison_figures(const ExperimentConfig& config,
+                                            const ComparisonFigureOptions& o) {
   using namespace experiment_figures_detail;
   ComparisonFigures result;
   if (o.out.empty()) throw ConfigError("figures: no output folder");
@@ -150,7 +151,8 @@ ComparisonFigures render_comparison_figures(const ExperimentConfig& config, cons
   RenderOptions ro;
   ro.width = ro.height = o.panel;
   ro.fps = corpus->fps;
-  const torch::Tensor framing = space.templates[static_cast<size_t>(a->subject)].index_select(0, space.vertex_map);
+  const torch::Tensor framing =
+      space.templates[static_cast<size_t>(a->subject)].index_select(0, space.vertex_map);
   // Figure 7: every column on the sentence, with its speech.
   {
     std::vector<RenderTrack> tracks;
@@ -165,10 +167,12 @@ ComparisonFigures render_comparison_figures(const ExperimentConfig& config, cons
     result.files.push_back(stem + "_sheet.png");
     if (o.video) {
       std::string wav;
-      const ChunkAudio audio = load_chunk_audio(*corpus, config.data, {Split::kTest}, config.data.frame_tolerance);
+      const ChunkAudio audio =
+          load_chunk_audio(*corpus, config.data, {Split::kTest}, config.data.frame_tolerance);
       std::vector<torch::Tensor> pieces;
       for (int64_t c : a->chunks)
-        if (audio.samples[static_cast<size_t>(c)].defined()) pieces.push_back(audio.samples[static_cast<size_t>(c)]);
+        if (audio.samples[static_cast<size_t>(c)].defined())
+          pieces.push_back(audio.samples[static_cast<size_t>(c)]);
       if (pieces.size() == a->chunks.size() && !pieces.empty()) {
         wav = stem + ".speech.wav";
         write_wav(wav, Audio{torch::cat(pieces).unsqueeze(0), audio.sample_rate});
@@ -186,8 +190,7 @@ ComparisonFigures render_comparison_figures(const ExperimentConfig& config, cons
   if (b != nullptr) {
     const std::vector<int64_t>& lips = space.regions.lips;
     const torch::Tensor mouth =
-        lips.empty() ? framing
-                     : framing.index_select(0, torch::tensor(lips, torch::kInt64));
+        lips.empty() ? framing : framing.index_select(0, torch::tensor(lips, torch::kInt64));
     MeshRenderer renderer(rig->faces(), mouth, o.panel, o.panel);
     const int label_w = 8 * 14, head_h = 28, scale = 2;
     Image sheet(label_w + o.panel * static_cast<int>(columns.size()), head_h + o.panel * 2, 255, 255, 255);

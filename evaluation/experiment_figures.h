@@ -37,6 +37,7 @@ struct ComparisonFigures {
 
 /// Draws the figures (file comment). DataError for missing OSMesa/ffmpeg (naming the package), a run
 /// that does not match the corpus, or non-finite predictions (naming the method and utterance).
-ComparisonFigures render_comparison_figures(const ExperimentConfig& config, const ComparisonFigureOptions& options);
+ComparisonFigures render_comparison_figures(const ExperimentConfig& config,
+                                            const ComparisonFigureOptions& options);
 
 }  // namespace phonemenet

@@ -95,11 +95,13 @@ void read_synth(ConfigReader r, SynthSpec& s) {
   s.rate = r.get<int>("rate", s.rate);
   s.held_out = r.get<double>("held_out", s.held_out);
   s.audio = r.get<bool>("audio", s.audio);
-  if (s.subjects < 1 || s.subjects > 999) r.fail("subjects", "expected 1..999, got " + std::to_string(s.subjects));
+  if (s.subjects < 1 || s.subjects > 999)
+    r.fail("subjects", "expected 1..999, got " + std::to_string(s.subjects));
   if (s.sentences < 4 || s.sentences > 100000)
     r.fail("sentences", "expected 4..100000, got " + std::to_string(s.sentences));
   if (s.rate != 30 && s.rate != 60) r.fail("rate", "expected 30 or 60, got " + std::to_string(s.rate));
-  if (!(s.held_out > 0 && s.held_out <= 0.9)) r.fail("held_out", "expected (0, 0.9], got " + std::to_string(s.held_out));
+  if (!(s.held_out > 0 && s.held_out <= 0.9))
+    r.fail("held_out", "expected (0, 0.9], got " + std::to_string(s.held_out));
   r.finish();
 }
 
@@ -107,7 +109,8 @@ void read_evaluate(ConfigReader r, EvalSpec& e) {
   e.samples = r.get<int64_t>("samples", e.samples);
   e.diversity_pairs = r.get<int64_t>("diversity_pairs", e.diversity_pairs);
   e.plot_sequences = r.get<int64_t>("plot_sequences", e.plot_sequences);
-  if (e.samples < 1 || e.samples > 1000) r.fail("samples", "expected 1..1000, got " + std::to_string(e.samples));
+  if (e.samples < 1 || e.samples > 1000)
+    r.fail("samples", "expected 1..1000, got " + std::to_string(e.samples));
   if (e.diversity_pairs < 1) r.fail("diversity_pairs", "expected >= 1");
   if (e.samples > 1 && e.samples != 2 * e.diversity_pairs)
     r.fail("samples", "the paired Diversity needs samples = 2 x diversity_pairs (" +
@@ -171,7 +174,8 @@ Spec load_spec(const std::string& path) {
       s.scale_names.push_back(name);
     }
     scales.finish();
-    if (s.scales.empty()) root.fail("scales", "at least one scale is required (e.g. small: {config: scales/small.yaml})");
+    if (s.scales.empty())
+      root.fail("scales", "at least one scale is required (e.g. small: {config: scales/small.yaml})");
   }
   {
     ConfigReader methods = root.section("methods");
@@ -197,7 +201,8 @@ Spec load_spec(const std::string& path) {
     if (s.methods.empty()) root.fail("methods", "at least one method is required");
   }
   s.reference = root.get<std::string>("reference", s.methods.front().name);
-  if (std::none_of(s.methods.begin(), s.methods.end(), [&](const MethodSpec& m) { return m.name == s.reference; }))
+  if (std::none_of(s.methods.begin(), s.methods.end(),
+                   [&](const MethodSpec& m) { return m.name == s.reference; }))
     root.fail("reference", "not one of the methods: " + quote(s.reference));
   root.finish();
   return s;
@@ -255,7 +260,8 @@ std::string first_difference(const std::string& a, const std::string& b) {
     if (!ga && !gb) return "";
     if (!ga) la = "(end)";
     if (!gb) lb = "(end)";
-    if (la != lb) return "line " + std::to_string(n) + ": " + quote(trim(la)) + " there, " + quote(trim(lb)) + " now";
+    if (la != lb)
+      return "line " + std::to_string(n) + ": " + quote(trim(la)) + " there, " + quote(trim(lb)) + " now";
   }
 }
 
@@ -330,7 +336,8 @@ class Runner {
 
  private:
   void check_overrides() const;
-  std::vector<std::string> runner_sets(int64_t seed, const std::string& run_dir, const std::string& vq_run) const;
+  std::vector<std::string> runner_sets(int64_t seed, const std::string& run_dir,
+                                       const std::string& vq_run) const;
   void prepare_corpus_dir(const ExperimentConfig& probe);
   void plan();
   void calibrate();
@@ -358,9 +365,10 @@ void Runner::check_overrides() const {
     const std::string key = override_key(kv);
     for (const char* owned : {"run.dir", "run.seed", "model.vqvae_run", "data.cache_dir"})
       if (key == owned)
-        throw ConfigError("--set " + quote(kv) + ": " + owned +
-                          " is set by the experiment runner (DIR/seed_S/METHOD, the seed, the shared stage 1, "
-                          "DIR/cache); choose --out and --seeds instead");
+        throw ConfigError(
+            "--set " + quote(kv) + ": " + owned +
+            " is set by the experiment runner (DIR/seed_S/METHOD, the seed, the shared stage 1, "
+            "DIR/cache); choose --out and --seeds instead");
   }
 }
 
@@ -380,20 +388,22 @@ void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
     if (override_key(kv) == "data.root") user_root = true;
   if (user_root) {
     corpus_root_ = fs::absolute(probe.data.root).lexically_normal().string();
-    if (!fs::is_directory(corpus_root_)) throw DataError("--set data.root: corpus folder not found: " + corpus_root_);
+    if (!fs::is_directory(corpus_root_))
+      throw DataError("--set data.root: corpus folder not found: " + corpus_root_);
     return;
   }
   corpus_root_ = out_ + "/corpus";
   const SynthSpec& s = scale_.synth;
-  const nlohmann::json want = {{"kind", s.kind},     {"subjects", s.subjects}, {"sentences", s.sentences},
-                               {"seed", s.seed},     {"rate", s.rate},         {"held_out", s.held_out},
-                               {"audio", s.audio},   {"rig", probe.data.rig}};
+  const nlohmann::json want = {{"kind", s.kind},   {"subjects", s.subjects}, {"sentences", s.sentences},
+                               {"seed", s.seed},   {"rate", s.rate},         {"held_out", s.held_out},
+                               {"audio", s.audio}, {"rig", probe.data.rig}};
   const std::string marker = out_ + "/corpus.json";
   if (fs::exists(corpus_root_ + "/corpus.yaml") && fs::exists(marker)) {
     const nlohmann::json have = read_json_file(marker);
     if (have == want) return;
-    throw DataError(out_ + ": its corpus was generated with " + have.dump() + ", this spec and scale ask for " +
-                    want.dump() + "; use another --out (the runs there belong to that corpus)");
+    throw DataError(out_ + ": its corpus was generated with " + have.dump() +
+                    ", this spec and scale ask for " + want.dump() +
+                    "; use another --out (the runs there belong to that corpus)");
   }
   synth::SynthOptions so;
   so.out = corpus_root_;
@@ -433,7 +443,8 @@ void Runner::plan() {
                              runner_sets(s, j.run_dir, seed_dir + "/stage1/vqvae"), o_.overrides);
       j.stage_dir = stage_run_dir(j.cfg, j.stage);
       if (run_finished(j.stage_dir)) {
-        const std::string diff = first_difference(read_file_bytes(j.stage_dir + "/config.yaml"), j.cfg.resolved_yaml);
+        const std::string diff =
+            first_difference(read_file_bytes(j.stage_dir + "/config.yaml"), j.cfg.resolved_yaml);
         if (!diff.empty())
           throw ConfigError(j.stage_dir + " was trained with another config (" + diff +
                             "); use another --out, or delete that folder to retrain it");
@@ -449,7 +460,8 @@ void Runner::plan() {
   if (fs::exists(out_ + "/experiment.json")) {
     previous_ = read_json_file(out_ + "/experiment.json");
     for (auto& j : jobs_) {
-      const auto p = nlohmann::json::json_pointer("/jobs/seed_" + std::to_string(j.seed) + "/" + j.method + "/measured_s");
+      const auto p = nlohmann::json::json_pointer("/jobs/seed_" + std::to_string(j.seed) + "/" + j.method +
+                                                  "/measured_s");
       if (previous_.contains(p) && previous_[p].is_number()) j.measured_s = previous_[p].get<double>();
     }
   }
@@ -529,9 +541,9 @@ void Runner::calibrate() {
     if (tc.max_steps > 0) epoch_steps = std::min(epoch_steps, tc.max_steps);
     const double train_s = static_cast<double>(epoch_steps) * tc.batch_size / e.samples_per_s;
     // Validation: forward passes only, about a third of a training step each.
-    const double val_s = tc.val_every > 0 ? static_cast<double>(tc.epochs / tc.val_every) * val_samples /
-                                                (3 * e.samples_per_s)
-                                          : 0;
+    const double val_s =
+        tc.val_every > 0 ? static_cast<double>(tc.epochs / tc.val_every) * val_samples / (3 * e.samples_per_s)
+                         : 0;
     e.seconds = train_s + val_s;
     e.config_checksum = hex64(fnv1a_64(j.cfg.resolved_yaml));
     estimates_[j.method] = e;
@@ -540,7 +552,8 @@ void Runner::calibrate() {
   for (const auto& j : jobs_)
     if (j.seed == 0 && needed.count(j.method) && !reuse(j)) todo.push_back(&j);
   // Stage 1 first: the other calibrations decode through it (so it is trained even when reused).
-  const bool stage2 = std::any_of(todo.begin(), todo.end(), [](const Job* j) { return j->method != "stage1"; });
+  const bool stage2 =
+      std::any_of(todo.begin(), todo.end(), [](const Job* j) { return j->method != "stage1"; });
   for (const auto& j : jobs_)
     if (j.seed == 0 && j.method == "stage1" &&
         (stage2 || std::find(todo.begin(), todo.end(), &j) != todo.end()))
@@ -548,8 +561,8 @@ void Runner::calibrate() {
   for (const Job* j : todo)
     if (j->method != "stage1") calibrate_one(*j);
   if (!todo.empty())
-    spdlog::info("experiment: measured the step time of {} run kinds ({} steps each, in {}, removed)", todo.size(),
-                 kSteps, cal);
+    spdlog::info("experiment: measured the step time of {} run kinds ({} steps each, in {}, removed)",
+                 todo.size(), kSteps, cal);
   fs::remove_all(cal);
   for (auto& j : jobs_) {
     auto it = estimates_.find(j.method);
@@ -572,14 +585,11 @@ nlohmann::json Runner::plan_json() const {
   j["git"] = o_.git_revision;
   nlohmann::json methods = nlohmann::json::object();
   for (const auto& [name, e] : estimates_)
-    methods[name] = {{"stage", stage_of_.at(name)},
-                     {"parameters", e.parameters},
-                     {"trainable_parameters", e.trainable},
-                     {"epochs", e.epochs},
-                     {"steps_per_epoch", e.steps_per_epoch},
-                     {"calibrated_samples_per_s", num(e.samples_per_s)},
-                     {"estimate_s", num(e.seconds)},
-                     {"config_checksum", e.config_checksum}};
+    methods[name] = {
+        {"stage", stage_of_.at(name)},          {"parameters", e.parameters},
+        {"trainable_parameters", e.trainable},  {"epochs", e.epochs},
+        {"steps_per_epoch", e.steps_per_epoch}, {"calibrated_samples_per_s", num(e.samples_per_s)},
+        {"estimate_s", num(e.seconds)},         {"config_checksum", e.config_checksum}};
   j["methods"] = methods;
   nlohmann::json jobs = nlohmann::json::object();
   for (const auto& jb : jobs_)
@@ -592,7 +602,9 @@ nlohmann::json Runner::plan_json() const {
   return j;
 }
 
-void Runner::write_plan() const { write_file_atomic(out_ + "/experiment.json", plan_json().dump(2) + "\n"); }
+void Runner::write_plan() const {
+  write_file_atomic(out_ + "/experiment.json", plan_json().dump(2) + "\n");
+}
 
 bool Runner::train_all() {
   double left = 0;
@@ -620,8 +632,8 @@ bool Runner::train_all() {
     }
     const double secs = seconds_since(t0);
     if (r.interrupted) {
-      spdlog::warn("experiment [{}/{}] {}: interrupted after {}; the checkpoint is in {}", k, jobs_.size(), label,
-                   format_duration(secs), j.stage_dir);
+      spdlog::warn("experiment [{}/{}] {}: interrupted after {}; the checkpoint is in {}", k, jobs_.size(),
+                   label, format_duration(secs), j.stage_dir);
       write_plan();
       return false;
     }
@@ -630,8 +642,9 @@ bool Runner::train_all() {
     if (std::isfinite(j.estimate_s)) left = std::max(0.0, left - j.estimate_s);
     write_plan();
     spdlog::info("experiment [{}/{}] {}: {} {} (estimate {}); best val {:.4g} at epoch {}; about {} left", k,
-                 jobs_.size(), label, to.resume ? "resumed and trained in" : "trained in", format_duration(secs),
-                 format_duration(j.estimate_s), r.best_val, r.best_epoch, format_duration(left));
+                 jobs_.size(), label, to.resume ? "resumed and trained in" : "trained in",
+                 format_duration(secs), format_duration(j.estimate_s), r.best_val, r.best_epoch,
+                 format_duration(left));
   }
   return true;
 }
@@ -649,8 +662,9 @@ std::vector<SeedEvaluation> Runner::evaluate_all() {
           fs::last_write_time(j.stage_dir + "/metrics.jsonl") > fs::last_write_time(results))
         fresh = false;
     if (!fresh) {
-      ExperimentConfig cfg = layered_config(spec_, scale_, "", "evaluation", runner_sets(s, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"),
-                                            o_.overrides);
+      ExperimentConfig cfg =
+          layered_config(spec_, scale_, "", "evaluation",
+                         runner_sets(s, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"), o_.overrides);
       {
         TrainingLogScope logs(true);
         setup_runtime(cfg.run);
@@ -679,7 +693,9 @@ std::vector<SeedEvaluation> Runner::evaluate_all() {
       spdlog::info("experiment: seed {} evaluated ({} methods, {} utterances) in {}", s, r.methods.size(),
                    r.sequences, format_duration(seconds_since(t0)));
       if (r.summary.contains("warnings"))
-        for (const auto& w : r.summary["warnings"]) warnings_.push_back("seed " + std::to_string(s) + ": " + (w.is_string() ? w.get<std::string>() : w.dump()));
+        for (const auto& w : r.summary["warnings"])
+          warnings_.push_back("seed " + std::to_string(s) + ": " +
+                              (w.is_string() ? w.get<std::string>() : w.dump()));
     } else {
       spdlog::info("experiment: seed {} evaluation is up to date ({})", s, results);
     }
@@ -736,10 +752,13 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   rj["utterances"] = t.utterances;
   rj["units"] = t.units;
   rj["reference"] = t.reference;
-  rj["protocol"] = {{"bootstrap", "95 % percentile bootstrap over the test utterances, every seed of an utterance "
-                                  "kept together, " + std::to_string(t.resamples) + " resamples"},
-                    {"paired", "method - reference on the same utterances and seeds; significant = the 95 % "
-                               "interval excludes 0"},
+  rj["protocol"] = {{"bootstrap",
+                     "95 % percentile bootstrap over the test utterances, every seed of an utterance "
+                     "kept together, " +
+                         std::to_string(t.resamples) + " resamples"},
+                    {"paired",
+                     "method - reference on the same utterances and seeds; significant = the 95 % "
+                     "interval excludes 0"},
                     {"std", "sample standard deviation over seeds (n - 1)"},
                     {"units", "MVE, Div in mm (or rig units); LVE, MEE, CE, FDD squared; closure in %"}};
   rj["methods"] = experiment_table_json(t);
@@ -751,7 +770,8 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
     nlohmann::json per = nlohmann::json::array();
     for (double x : measured[name]) per.push_back(num(x));
     const auto e = estimates_.find(name);
-    timing[name] = {{"measured_s", per}, {"estimate_s", e != estimates_.end() ? num(e->second.seconds) : nullptr}};
+    timing[name] = {{"measured_s", per},
+                    {"estimate_s", e != estimates_.end() ? num(e->second.seconds) : nullptr}};
   }
   rj["training_time"] = timing;
   if (!warnings_.empty()) rj["warnings"] = warnings_;
@@ -760,9 +780,11 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   // Figures: bars per metric (from results.json) and the lip-opening plot of seed 0.
   const fs::path fig = fs::path(out_) / "figures";
   fs::create_directories(fig);
-  write_file_bytes((fig / "plot_experiment.py").string(), std::string(resource("scripts/plot_experiment.py")));
-  const int rc = run_program({o_.python, (fig / "plot_experiment.py").string(), out_ + "/results.json", fig.string()},
-                             (fig / "plot_experiment.log").string());
+  write_file_bytes((fig / "plot_experiment.py").string(),
+                   std::string(resource("scripts/plot_experiment.py")));
+  const int rc =
+      run_program({o_.python, (fig / "plot_experiment.py").string(), out_ + "/results.json", fig.string()},
+                  (fig / "plot_experiment.log").string());
   if (rc == 0) {
     figures_ = {(fig / "bars.png").string()};
   } else {
@@ -773,7 +795,8 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   if (scale_.figures.enabled) {
     const std::string seed_dir = out_ + "/seed_0";
     const std::string done = (fig / ".figures_done").string();
-    const bool fresh = fs::exists(done) && fs::last_write_time(done) >= fs::last_write_time(seed_dir + "/eval/results.json");
+    const bool fresh =
+        fs::exists(done) && fs::last_write_time(done) >= fs::last_write_time(seed_dir + "/eval/results.json");
     if (!fresh) {
       ComparisonFigureOptions fo;
       fo.out = fig.string();
@@ -781,14 +804,16 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
       fo.phone = scale_.figures.phone;
       fo.panel = scale_.figures.panel;
       fo.video = scale_.figures.video;
-      ExperimentConfig cfg = layered_config(spec_, scale_, "", "figures",
-                                            runner_sets(0, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"), o_.overrides);
+      ExperimentConfig cfg =
+          layered_config(spec_, scale_, "", "figures",
+                         runner_sets(0, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"), o_.overrides);
       try {
         const auto t0 = std::chrono::steady_clock::now();
         const ComparisonFigures f = render_comparison_figures(cfg, fo);
         for (const auto& w : f.warnings) warnings_.push_back(w);
         write_file_atomic(done, nlohmann::json(f.files).dump() + "\n");
-        spdlog::info("experiment: figures 7 and 8 ({}) drawn in {}", f.utterance, format_duration(seconds_since(t0)));
+        spdlog::info("experiment: figures 7 and 8 ({}) drawn in {}", f.utterance,
+                     format_duration(seconds_since(t0)));
       } catch (const DataError& e) {
         warnings_.push_back(std::string("figures 7 and 8 skipped: ") + e.what());
       }
@@ -816,16 +841,18 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
 ExperimentRunResult Runner::run() {
   ExperimentRunResult result;
   if (o_.out.empty()) throw ConfigError("experiment run: --out is required");
-  if (o_.seeds < 1 || o_.seeds > 100) throw ConfigError("--seeds: expected 1..100, got " + std::to_string(o_.seeds));
+  if (o_.seeds < 1 || o_.seeds > 100)
+    throw ConfigError("--seeds: expected 1..100, got " + std::to_string(o_.seeds));
   const auto sit = spec_.scales.find(o_.scale);
   if (sit == spec_.scales.end())
-    throw ConfigError(spec_.file + ": scale " + quote(o_.scale) + " is not in its scales (" + join(spec_.scale_names, ", ") +
-                      ")");
+    throw ConfigError(spec_.file + ": scale " + quote(o_.scale) + " is not in its scales (" +
+                      join(spec_.scale_names, ", ") + ")");
   scale_ = sit->second;
   check_overrides();
   out_ = fs::absolute(o_.out).lexically_normal().string();
   if (!out_.empty() && out_.back() == '/') out_.pop_back();
-  if (fs::exists(out_) && !fs::is_directory(out_)) throw DataError(out_ + ": --out exists and is not a folder");
+  if (fs::exists(out_) && !fs::is_directory(out_))
+    throw DataError(out_ + ": --out exists and is not a folder");
   fs::create_directories(out_);
   const std::unique_ptr<RunDirLock> lock = lock_run_dir(out_, "experiment run");
   const auto t0 = std::chrono::steady_clock::now();
@@ -840,14 +867,15 @@ ExperimentRunResult Runner::run() {
   for (const auto& j : jobs_)
     if (j.state != "finished" && std::isfinite(j.estimate_s)) total += j.estimate_s;
   for (const auto& [name, e] : estimates_)
-    spdlog::info("experiment: {:<16} {:<10} {:>10} parameters ({} trainable), {} epochs x {} steps at {:.1f} "
-                 "samples/s: about {} per seed",
-                 name, stage_of_[name], e.parameters, e.trainable, e.epochs, e.steps_per_epoch, e.samples_per_s,
-                 format_duration(e.seconds));
+    spdlog::info(
+        "experiment: {:<16} {:<10} {:>10} parameters ({} trainable), {} epochs x {} steps at {:.1f} "
+        "samples/s: about {} per seed",
+        name, stage_of_[name], e.parameters, e.trainable, e.epochs, e.steps_per_epoch, e.samples_per_s,
+        format_duration(e.seconds));
   size_t pending = 0;
   for (const auto& j : jobs_) pending += j.state != "finished" ? 1 : 0;
-  spdlog::info("experiment: {} of {} runs to train over {} seed(s): about {} of training, then evaluation", pending,
-               jobs_.size(), o_.seeds, format_duration(total));
+  spdlog::info("experiment: {} of {} runs to train over {} seed(s): about {} of training, then evaluation",
+               pending, jobs_.size(), o_.seeds, format_duration(total));
   if (o_.dry_run) {
     write_plan();  // the estimates, reused by the real run
     result.summary = plan_json();

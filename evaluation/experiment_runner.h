@@ -36,17 +36,17 @@
 namespace phonemenet {
 
 struct ExperimentRunOptions {
-  std::string spec;            ///< the spec YAML
-  std::string out;             ///< DIR
-  std::string scale = "small"; ///< a key of the spec's scales
-  int64_t seeds = 3;           ///< seeds 0 … N−1 (run.seed = first_seed + s)
+  std::string spec;             ///< the spec YAML
+  std::string out;              ///< DIR
+  std::string scale = "small";  ///< a key of the spec's scales
+  int64_t seeds = 3;            ///< seeds 0 … N−1 (run.seed = first_seed + s)
   bool dry_run = false;
   std::vector<std::string> overrides;  ///< --set key=value, applied to every config
   int threads = 0;                     ///< 0 = run.threads of the config
   bool quiet_training = true;          ///< only warnings from the trainers on stderr (train.log keeps all)
   std::string git_revision;            ///< recorded in the runs
   std::string python = "/usr/bin/python3";  ///< for the figures (skipped with a warning without matplotlib)
-  std::string command_line;            ///< the invoking command, for experiment.json and resume hints
+  std::string command_line;                 ///< the invoking command, for experiment.json and resume hints
 };
 
 struct ExperimentRunResult {

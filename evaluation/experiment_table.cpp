@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
 #include <set>
 #include <sstream>
@@ -36,8 +37,8 @@ struct SeedMetric {
 
 /// The per-utterance ratio pieces of `metric` (experiment_table.h file comment); `defined` false
 /// when the method does not have it (deterministic methods: Div, MEE, CE; no lip sync).
-SeedMetric seed_metric(const nlohmann::json& method, const std::string& metric, const std::vector<std::string>& ids,
-                       bool pooled, double tau, bool& defined) {
+SeedMetric seed_metric(const nlohmann::json& method, const std::string& metric,
+                       const std::vector<std::string>& ids, bool pooled, double tau, bool& defined) {
   SeedMetric m;
   const nlohmann::json& per = method.at("per_sequence");
   const bool lip = metric == "closure" || metric == "opening_r";
@@ -130,8 +131,8 @@ const MethodSummary* ExperimentTable::find(const std::string& name) const {
 
 const std::vector<std::pair<std::string, std::string>>& experiment_metrics() {
   static const std::vector<std::pair<std::string, std::string>> k = {
-      {"MVE", "length"}, {"LVE", "area"},       {"FDD", "area"},         {"Div", "length"},
-      {"MEE", "area"},   {"CE", "area"},        {"closure", "percent"},  {"opening_r", "ratio"}};
+      {"MVE", "length"}, {"LVE", "area"}, {"FDD", "area"},        {"Div", "length"},
+      {"MEE", "area"},   {"CE", "area"},  {"closure", "percent"}, {"opening_r", "ratio"}};
   return k;
 }
 
@@ -160,7 +161,8 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
     if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
   // The utterances: the first method's, in sorted order; every method and seed must have them all.
   std::vector<std::string> ids;
-  for (const auto& [id, q] : first.at("methods").at(names.front()).at("per_sequence").items()) ids.push_back(id);
+  for (const auto& [id, q] : first.at("methods").at(names.front()).at("per_sequence").items())
+    ids.push_back(id);
   std::sort(ids.begin(), ids.end());
   t.utterances = static_cast<int64_t>(ids.size());
   for (const auto& s : seeds) {
@@ -169,8 +171,8 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
     std::set<std::string> have;
     for (const auto& [name, m] : ms.items()) have.insert(name);
     if (have != std::set<std::string>(names.begin(), names.end()))
-      throw DataError(s.file + ": its methods differ from " + seeds.front().file + "'s (" + join(names, ", ") +
-                      "); every seed must evaluate the same methods");
+      throw DataError(s.file + ": its methods differ from " + seeds.front().file + "'s (" +
+                      join(names, ", ") + "); every seed must evaluate the same methods");
     for (const auto& name : names) {
       const nlohmann::json& per = ms.at(name).at("per_sequence");
       if (static_cast<int64_t>(per.size()) != t.utterances)
@@ -183,8 +185,8 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
     }
   }
   if (std::find(names.begin(), names.end(), reference) == names.end())
-    throw ConfigError("experiment: the reference method " + quote(reference) + " is not among the evaluated (" +
-                      join(names, ", ") + ")");
+    throw ConfigError("experiment: the reference method " + quote(reference) +
+                      " is not among the evaluated (" + join(names, ", ") + ")");
 
   // Per method and metric, the seeds' pieces.
   std::map<std::string, std::map<std::string, RatioSamples>> samples;
@@ -208,16 +210,17 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
         if (!defined) continue;
         for (size_t u = 0; u < ids.size(); ++u)
           if (!std::isfinite(sm.num[u]) || !std::isfinite(sm.den[u]))
-            throw DataError(s.file + ": method " + quote(name) + ", utterance " + quote(ids[u]) + ": " + metric +
-                            " is not a finite number");
+            throw DataError(s.file + ": method " + quote(name) + ", utterance " + quote(ids[u]) + ": " +
+                            metric + " is not a finite number");
         for (double& v : sm.num) v *= scale;
         RatioSamples one;
         one.num = {sm.num};
         one.den = {sm.den};
         const double rebuilt = ratio_statistic(one), reported = sm.reported * scale;
         if (std::abs(rebuilt - reported) > 1e-6 * std::max(1.0, std::abs(reported)))
-          throw DataError(s.file + ": method " + quote(name) + ": " + metric + " rebuilt from its utterances is " +
-                          fmt(rebuilt, 10) + ", the file says " + fmt(reported, 10) +
+          throw DataError(s.file + ": method " + quote(name) + ": " + metric +
+                          " rebuilt from its utterances is " + fmt(rebuilt, 10) + ", the file says " +
+                          fmt(reported, 10) +
                           " (the per-utterance values do not add up; was the file edited?)");
         x.num.push_back(sm.num);
         x.den.push_back(sm.den);
@@ -252,13 +255,29 @@ std::string experiment_table_markdown(const ExperimentTable& t) {
   using namespace experiment_table_detail;
   std::ostringstream m;
   const auto& metrics = experiment_metrics();
-  auto header = [&](const std::string& first) {
-    m << "| " << first;
-    for (const auto& [metric, kind] : metrics) m << " | " << experiment_metric_title(metric) << unit_label(kind, t.units);
-    m << " |\n|---";
-    for (size_t i = 0; i < metrics.size(); ++i) m << "|---:";
-    m << "|\n";
-  };
+  // One table: a row per method (the reference left out when `skip_reference`), a column per metric,
+  // `cell` filling the metrics the method has (N/A otherwise).
+  auto table =
+      [&](bool skip_reference,
+          const std::function<std::string(const MethodSummary&, const std::string&, const MetricSummary&)>&
+              cell) {
+        m << "| Method";
+        for (const auto& [metric, kind] : metrics)
+          m << " | " << experiment_metric_title(metric) << unit_label(kind, t.units);
+        m << " |\n|---";
+        for (size_t i = 0; i < metrics.size(); ++i) m << "|---:";
+        m << "|\n";
+        for (const auto& ms : t.methods) {
+          if (skip_reference && ms.name == t.reference) continue;
+          m << "| " << ms.name;
+          for (const auto& [metric, kind] : metrics) {
+            auto it = ms.metrics.find(metric);
+            const std::string c = it == ms.metrics.end() ? "" : cell(ms, metric, it->second);
+            m << " | " << (c.empty() ? "N/A" : c);
+          }
+          m << " |\n";
+        }
+      };
   // Best mean per metric (closest to 0 for FDD).
   std::map<std::string, std::string> best;
   for (const auto& [metric, kind] : metrics) {
@@ -267,8 +286,10 @@ std::string experiment_table_markdown(const ExperimentTable& t) {
       auto it = ms.metrics.find(metric);
       if (it == ms.metrics.end() || !std::isfinite(it->second.spread.mean)) continue;
       double v = it->second.spread.mean;
-      if (metric == "FDD") v = -std::abs(v);
-      else if (!higher_is_better(metric)) v = -v;
+      if (metric == "FDD")
+        v = -std::abs(v);
+      else if (!higher_is_better(metric))
+        v = -v;
       if (!std::isfinite(bv) || v > bv) {
         bv = v;
         best[metric] = ms.name;
@@ -281,75 +302,37 @@ std::string experiment_table_markdown(const ExperimentTable& t) {
     << "** (same utterances and seeds) puts the 95 % interval of the difference away from 0. "
        "Lower is better except Div, Closure and Opening r (higher) and FDD (closest to 0). N/A: the method "
        "does not have the metric (deterministic methods have no Div, MEE, CE).\n\n";
-  header("Method");
-  for (const auto& ms : t.methods) {
-    m << "| " << ms.name;
-    for (const auto& [metric, kind] : metrics) {
-      auto it = ms.metrics.find(metric);
-      m << " | ";
-      if (it == ms.metrics.end()) {
-        m << "N/A";
-        continue;
-      }
-      const MetricSummary& s = it->second;
-      std::string cell = fmt(s.spread.mean);
-      if (s.spread.n > 1) cell += " ± " + fmt(s.spread.std, 2);
-      if (best[metric] == ms.name) cell = "**" + cell + "**";
-      if (s.compared && s.vs_reference.significant) cell += " †";
-      m << cell;
-    }
-    m << " |\n";
-  }
+  table(false, [&](const MethodSummary& ms, const std::string& metric, const MetricSummary& s) {
+    std::string cell = fmt(s.spread.mean);
+    // Identical seeds (zero, phoneme_mean) leave a rounding residue, not a spread.
+    const double sd = s.spread.std <= 1e-9 * std::abs(s.spread.mean) ? 0.0 : s.spread.std;
+    if (s.spread.n > 1) cell += " ± " + fmt(sd, 2);
+    if (best[metric] == ms.name) cell = "**" + cell + "**";
+    if (s.compared && s.vs_reference.significant) cell += " †";
+    return cell;
+  });
   m << "\n95 % bootstrap intervals over the test utterances (" << t.resamples
     << " resamples of the utterances; each utterance keeps its measurements of every seed):\n\n";
-  header("Method");
-  for (const auto& ms : t.methods) {
-    m << "| " << ms.name;
-    for (const auto& [metric, kind] : metrics) {
-      auto it = ms.metrics.find(metric);
-      m << " | " << (it == ms.metrics.end() ? "N/A" : fmt(it->second.interval.lo) + " – " + fmt(it->second.interval.hi));
-    }
-    m << " |\n";
-  }
+  table(false, [](const MethodSummary&, const std::string&, const MetricSummary& s) {
+    return fmt(s.interval.lo) + " – " + fmt(s.interval.hi);
+  });
   m << "\nPaired comparison with **" << t.reference
     << "**: the difference method − reference, its 95 % paired-bootstrap interval and two-sided p "
        "(* = the interval excludes 0).\n\n";
-  header("Method");
-  for (const auto& ms : t.methods) {
-    if (ms.name == t.reference) continue;
-    m << "| " << ms.name;
-    for (const auto& [metric, kind] : metrics) {
-      auto it = ms.metrics.find(metric);
-      m << " | ";
-      if (it == ms.metrics.end() || !it->second.compared) {
-        m << "N/A";
-        continue;
-      }
-      const PairedComparison& c = it->second.vs_reference;
-      m << (c.difference >= 0 ? "+" : "") << fmt(c.difference, 3) << " [" << fmt(c.lo, 3) << ", " << fmt(c.hi, 3)
-        << "] p " << p_text(c.p_value, t.resamples) << (c.significant ? " *" : "");
-    }
-    m << " |\n";
-  }
+  table(true, [&](const MethodSummary&, const std::string&, const MetricSummary& s) -> std::string {
+    if (!s.compared) return "";
+    const PairedComparison& c = s.vs_reference;
+    return (c.difference >= 0 ? "+" : "") + fmt(c.difference, 3) + " [" + fmt(c.lo, 3) + ", " + fmt(c.hi, 3) +
+           "] p " + p_text(c.p_value, t.resamples) + (c.significant ? " *" : "");
+  });
   m << "\nPer seed (seeds";
   for (int64_t s : t.seeds) m << " " << s;
   m << "):\n\n";
-  header("Method");
-  for (const auto& ms : t.methods) {
-    m << "| " << ms.name;
-    for (const auto& [metric, kind] : metrics) {
-      auto it = ms.metrics.find(metric);
-      m << " | ";
-      if (it == ms.metrics.end()) {
-        m << "N/A";
-        continue;
-      }
-      std::vector<std::string> v;
-      for (double x : it->second.per_seed) v.push_back(fmt(x));
-      m << join(v, " / ");
-    }
-    m << " |\n";
-  }
+  table(false, [](const MethodSummary&, const std::string&, const MetricSummary& s) {
+    std::vector<std::string> v;
+    for (double x : s.per_seed) v.push_back(fmt(x));
+    return join(v, " / ");
+  });
   return m.str();
 }
 

@@ -577,7 +577,8 @@ TestData load_test_data(const DataConfig& data, const std::string& run_dir, cons
   PrepareResult prepared = prepare_corpus(data, corpus_cache_path(data, run_dir), layout);
   TestData t;
   if (!prepared.rebuilt_because.empty())
-    t.cache_warning = "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
+    t.cache_warning =
+        "the corpus cache failed its content check and was rebuilt: " + prepared.rebuilt_because;
   t.corpus = std::make_shared<const PreparedCorpus>(std::move(prepared.corpus));
   t.space = make_eval_space(t.corpus, rig, data, lip_region, upper_region);
   t.seqs = test_sequences(*t.corpus, Split::kTest);

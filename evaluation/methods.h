@@ -105,7 +105,8 @@ struct TestData {
 
 /// Loads it (see TestData). DataError naming data.root when the test split is empty, and whatever
 /// preparing the corpus or building the space refuses.
-TestData load_test_data(const DataConfig& data, const std::string& run_dir, const std::string& lip_region = "lips",
+TestData load_test_data(const DataConfig& data, const std::string& run_dir,
+                        const std::string& lip_region = "lips",
                         const std::string& upper_region = "upper_face");
 
 /// A predictor the evaluator can score. Implementations: zero, phoneme_mean, external files,

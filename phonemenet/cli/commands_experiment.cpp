@@ -38,7 +38,8 @@ int run_experiment_command(ExperimentRunOptions o, const Context& ctx) {
 }  // namespace experiment_detail
 
 void add_experiment_command(CLI::App& app, Context& ctx) {
-  CLI::App* exp = app.add_subcommand("experiment", "Train and evaluate a whole comparison (Table 2) with seeds");
+  CLI::App* exp =
+      app.add_subcommand("experiment", "Train and evaluate a whole comparison (Table 2) with seeds");
   exp->require_subcommand(1);
   CLI::App* run = exp->add_subcommand(
       "run", "Every method of SPEC (stage 1 shared per seed), evaluated per seed, one table with statistics");
@@ -50,12 +51,12 @@ void add_experiment_command(CLI::App& app, Context& ctx) {
   run->add_option("--seeds", o->seeds, "Seeds (stage 1 and every method trained once per seed)")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
-  run->add_flag("--dry-run", o->dry_run,
-                "Build every model, measure its step time, print parameter counts and the estimate; keep no run");
+  run->add_flag(
+      "--dry-run", o->dry_run,
+      "Build every model, measure its step time, print parameter counts and the estimate; keep no run");
   run->add_option("--set", o->overrides, "Override key.path=value in every config (repeatable)");
-  run->callback([&ctx, o] {
-    ctx.action = [&ctx, o] { return experiment_detail::run_experiment_command(*o, ctx); };
-  });
+  run->callback(
+      [&ctx, o] { ctx.action = [&ctx, o] { return experiment_detail::run_experiment_command(*o, ctx); }; });
 }
 
 }  // namespace phonemenet::cli

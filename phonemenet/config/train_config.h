@@ -81,12 +81,12 @@ StageTrainConfig default_baseline_train_config();
 
 /// `train:` every stage.
 struct TrainConfig {
-  StageTrainConfig vqvae;       ///< stage 1
-  StageTrainConfig phonemenet;  ///< stage 2
+  StageTrainConfig vqvae;                                         ///< stage 1
+  StageTrainConfig phonemenet;                                    ///< stage 2
   StageTrainConfig faceformer = default_baseline_train_config();  ///< FaceFormer (audio-driven baseline)
   StageTrainConfig codetalker = default_baseline_train_config();  ///< CodeTalker stage 2 (audio-driven)
-  int workers = 0;              ///< reserved: background loading threads
-  std::string vqvae_run;        ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
+  int workers = 0;                                                ///< reserved: background loading threads
+  std::string vqvae_run;  ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
 };
 
 /// Default stage-1 settings (CodeTalker's VOCASET recipe).

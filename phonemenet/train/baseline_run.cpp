@@ -209,7 +209,8 @@ TrainResult train_baseline_experiment(const ExperimentConfig& cfg, const TrainRu
   fs::create_directories(dir);
   if (log_file) add_log_file(dir + "/train.log");
   spdlog::info("train {}: {} -> {} ({} training chunks with audio, {} vertices, {} subjects, front end {})",
-               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects, cfg.model.frontend.kind());
+               o.stage, cfg.data.root, dir, train.size().value(), vertices, n_subjects,
+               cfg.model.frontend.kind());
 
   TrainerOptions to;
   to.train = tc;
@@ -296,8 +297,7 @@ LoadedBaselineRun load_baseline_run(const std::string& dir, const std::string& d
   run.checkpoint = resolve_checkpoint(run.dir, which);
   const auto n_subjects = static_cast<int64_t>(run.subjects.size());
   if (run.family == "faceformer") {
-    run.faceformer =
-        FaceFormer(faceformer_options(run.config.model, 3 * run.vertices, n_subjects));
+    run.faceformer = FaceFormer(faceformer_options(run.config.model, 3 * run.vertices, n_subjects));
     load_checkpoint(run.checkpoint, *run.faceformer, nullptr);
     run.faceformer->to(run.device);
     run.faceformer->eval();

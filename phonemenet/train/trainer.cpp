@@ -605,6 +605,129 @@ std::unique_ptr<RunDirLock> lock_run_dir(const std::string& dir, const std::stri
   return lock;
 }
 
+void Trainer::write_run_info() {
+  if (rank_ == 0) write_file_atomic(opt_.dir + "/config.yaml", opt_.config_yaml);
+  nlohmann::json info = opt_.run_info.is_object() ? opt_.run_info : nlohmann::json::object();
+  info["stage"] = stage_.name();
+  info["steps_per_epoch"] = steps_per_epoch_;
+  info["train_samples"] = train_.size().value();
+  info["val_samples"] = val_ ? val_->size().value() : 0;
+  int64_t total = 0, trainable = 0;
+  for (const auto& p : stage_.module().parameters()) total += p.numel();
+  for (const auto& p : stage_.trainable_parameters()) trainable += p.numel();
+  info["parameters"] = {{"total", total}, {"trainable", trainable}};
+  if (world_ > 1) info["world_size"] = world_;
+  if (rank_ == 0) write_file_atomic(opt_.dir + "/run.json", info.dump(2) + "\n");
+}
+
+Trainer::StepResult Trainer::train_step(const std::vector<size_t>& local, size_t global) {
+  const StageTrainConfig& c = opt_.train;
+  const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
+  stage_.set_training(true);
+  // A rank without samples in this (last, short) global batch skips the forward and sends zeros.
+  LossTerms loss;
+  if (!local.empty()) loss = stage_.loss(batch_to(train_.get_batch(local), opt_.device));
+  StepResult r;
+  r.total = local.empty() ? 0.0 : loss.total.item<double>();
+  for (const auto& [k, v] : loss.terms) r.terms.emplace_back(k, v.item<double>());
+  if (world_ > 1) {
+    // Sample-weighted means over the ranks, and the stop flag: every rank decides alike.
+    const double w = static_cast<double>(local.size());
+    std::vector<double> v{w * r.total};
+    for (size_t i = 1; i < term_names_.size(); ++i)
+      v.push_back(local.empty() ? 0.0 : w * r.terms[i - 1].second);
+    v.push_back(trainer_detail::g_stop.load() ? 1.0 : 0.0);
+    opt_.collectives->sum(v);
+    const double g = static_cast<double>(global);
+    r.total = v[0] / g;
+    r.terms.clear();
+    for (size_t i = 1; i < term_names_.size(); ++i) r.terms.emplace_back(term_names_[i], v[i] / g);
+    r.stop_all = v.back() > 0;
+  }
+  bool finite = std::isfinite(r.total);
+  for (const auto& [k, v] : r.terms) finite = finite && std::isfinite(v);
+  if (!finite) {
+    std::string t = "loss " + std::to_string(r.total);
+    for (const auto& [k, v] : r.terms) t += ", " + k + " " + std::to_string(v);
+    throw DataError(opt_.dir + ": non-finite loss at step " + std::to_string(step_ + 1) + " (epoch " +
+                    std::to_string(epoch_ + 1) + "): " + t +
+                    "; samples: " + trainer_detail::sample_ids(train_, local) +
+                    (std::filesystem::exists(ckdir + "/last.pt")
+                         ? "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)"
+                         : "; no checkpoint was written yet (it stopped before the first one): "
+                           "start the run again, e.g. with a lower learning rate"));
+  }
+  const std::vector<bool> had_grad = clear_grads(params_);
+  if (!local.empty()) {
+    // Data parallel: weight n_rank·world/n_global, so that averaging over the ranks gives the
+    // sample-weighted mean (exactly 1 for every full global batch).
+    const double weight =
+        static_cast<double>(local.size() * static_cast<size_t>(world_)) / static_cast<double>(global);
+    (weight == 1.0 ? loss.total : loss.total * weight).backward();
+  }
+  fill_missing_grads(params_, had_grad);
+  if (gradient_hook) gradient_hook(params_);
+  r.grad_norm = clip_grad_norm(params_, c.clip);
+  r.lr = scheduled_lr(c, step_, steps_per_epoch_, total_steps_);
+  trainer_detail::set_lr(*optimizer_, r.lr);
+  optimizer_->step();
+  ++step_;
+  ++batch_in_epoch_;
+  ++epoch_batches_;
+  epoch_samples_ += static_cast<int64_t>(global);
+  epoch_sums_["loss"] += r.total;
+  for (const auto& [k, v] : r.terms) epoch_sums_[k] += v;
+  return r;
+}
+
+void Trainer::end_epoch(double secs, int64_t samples_this_pass) {
+  const StageTrainConfig& c = opt_.train;
+  const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
+  const std::string name = stage_.name();
+  ++epoch_;
+  batch_in_epoch_ = 0;
+  nlohmann::json train_terms = nlohmann::json::object();
+  for (const auto& [k, v] : epoch_sums_)
+    train_terms[k] = v / static_cast<double>(std::max<int64_t>(1, epoch_batches_));
+  last_train_ = train_terms.value("loss", trainer_detail::nan());
+  nlohmann::json line = {
+      {"kind", "epoch"},
+      {"stage", name},
+      {"step", step_},
+      {"epoch", epoch_},
+      {"lr", scheduled_lr(c, std::max<int64_t>(0, step_ - 1), steps_per_epoch_, total_steps_)},
+      {"train", train_terms},
+      {"samples_per_s", secs > 0 ? samples_this_pass / secs : 0.0}};
+  const nlohmann::json stats = global_epoch_statistics();
+  if (!stats.empty()) line["stats"] = stats;
+  const bool last_epoch = epoch_ >= c.epochs || step_ >= total_steps_;
+  bool improved = false;
+  if (val_ && (epoch_ % c.val_every == 0 || last_epoch)) {
+    const nlohmann::json v = validate();
+    line["val"] = v;
+    last_val_ = v.value("loss", trainer_detail::nan());
+    if (!std::isfinite(first_val_)) first_val_ = last_val_;
+    if (std::isfinite(last_val_) && (!std::isfinite(best_val_) || last_val_ < best_val_)) {
+      best_val_ = last_val_;
+      best_epoch_ = epoch_;
+      improved = true;
+    }
+  }
+  append_metrics(line);
+  std::string msg = name + " epoch " + std::to_string(epoch_) + "/" + std::to_string(c.epochs) + " train " +
+                    std::to_string(last_train_);
+  if (line.contains("val")) msg += " val " + std::to_string(last_val_) + (improved ? " (best)" : "");
+  if (stats.contains("perplexity")) msg += " perplexity " + std::to_string(stats["perplexity"].get<double>());
+  spdlog::info("{}", msg);
+  if (improved) save(ckdir + "/best.pt");
+  if (c.checkpoint_every > 0 && epoch_ % c.checkpoint_every == 0) {
+    char buf[32];
+    std::snprintf(buf, sizeof(buf), "/epoch_%04lld.pt", static_cast<long long>(epoch_));
+    save(ckdir + buf);
+  }
+  save(ckdir + "/last.pt");
+}
+
 TrainResult Trainer::run() {
   namespace fs = std::filesystem;
   using trainer_detail::number_or_null;
@@ -625,20 +748,7 @@ TrainResult Trainer::run() {
     write_file_atomic(opt_.dir + "/metrics.jsonl", "");
   }
   sync_start();
-  if (rank_ == 0) write_file_atomic(opt_.dir + "/config.yaml", opt_.config_yaml);
-  nlohmann::json info = opt_.run_info.is_object() ? opt_.run_info : nlohmann::json::object();
-  info["stage"] = stage_.name();
-  info["steps_per_epoch"] = steps_per_epoch_;
-  info["train_samples"] = train_.size().value();
-  info["val_samples"] = val_ ? val_->size().value() : 0;
-  {
-    int64_t total = 0, trainable = 0;
-    for (const auto& p : stage_.module().parameters()) total += p.numel();
-    for (const auto& p : stage_.trainable_parameters()) trainable += p.numel();
-    info["parameters"] = {{"total", total}, {"trainable", trainable}};
-  }
-  if (world_ > 1) info["world_size"] = world_;
-  if (rank_ == 0) write_file_atomic(opt_.dir + "/run.json", info.dump(2) + "\n");
+  write_run_info();
 
   trainer_detail::g_stop.store(false);
   trainer_detail::SignalScope signals(opt_.handle_signals);
@@ -684,74 +794,19 @@ TrainResult Trainer::run() {
     auto window_start = std::chrono::steady_clock::now();
     int64_t window_samples = 0;
     while (next < plan.size() && step_ < total_steps_) {
-      const auto& local = plan[next].local;
       const size_t global = plan[next].global;
+      const StepResult r = train_step(plan[next].local, global);
       ++next;
-      stage_.set_training(true);
-      // A rank without samples in this (last, short) global batch skips the forward and sends zeros.
-      LossTerms loss;
-      if (!local.empty()) loss = stage_.loss(batch_to(train_.get_batch(local), opt_.device));
-      std::vector<std::pair<std::string, double>> terms;
-      double total = local.empty() ? 0.0 : loss.total.item<double>();
-      for (const auto& [k, v] : loss.terms) terms.emplace_back(k, v.item<double>());
-      bool stop_all = false;
-      if (world_ > 1) {
-        // Sample-weighted means over the ranks, and the stop flag: every rank decides alike.
-        const double w = static_cast<double>(local.size());
-        std::vector<double> v{w * total};
-        for (size_t i = 1; i < term_names_.size(); ++i)
-          v.push_back(local.empty() ? 0.0 : w * terms[i - 1].second);
-        v.push_back(trainer_detail::g_stop.load() ? 1.0 : 0.0);
-        opt_.collectives->sum(v);
-        const double g = static_cast<double>(global);
-        total = v[0] / g;
-        terms.clear();
-        for (size_t i = 1; i < term_names_.size(); ++i) terms.emplace_back(term_names_[i], v[i] / g);
-        stop_all = v.back() > 0;
-      }
-      bool finite = std::isfinite(total);
-      for (const auto& [k, v] : terms) finite = finite && std::isfinite(v);
-      if (!finite) {
-        std::string t = "loss " + std::to_string(total);
-        for (const auto& [k, v] : terms) t += ", " + k + " " + std::to_string(v);
-        throw DataError(opt_.dir + ": non-finite loss at step " + std::to_string(step_ + 1) + " (epoch " +
-                        std::to_string(epoch_ + 1) + "): " + t +
-                        "; samples: " + trainer_detail::sample_ids(train_, local) +
-                        (std::filesystem::exists(ckdir + "/last.pt")
-                             ? "; the last good checkpoint is " + ckdir + "/last.pt (left as it was)"
-                             : "; no checkpoint was written yet (it stopped before the first one): "
-                               "start the run again, e.g. with a lower learning rate"));
-      }
-      const std::vector<bool> had_grad = clear_grads(params_);
-      if (!local.empty()) {
-        // Data parallel: weight n_rank·world/n_global, so that averaging over the ranks gives the
-        // sample-weighted mean (exactly 1 for every full global batch).
-        const double weight =
-            static_cast<double>(local.size() * static_cast<size_t>(world_)) / static_cast<double>(global);
-        (weight == 1.0 ? loss.total : loss.total * weight).backward();
-      }
-      fill_missing_grads(params_, had_grad);
-      if (gradient_hook) gradient_hook(params_);
-      const double grad_norm = clip_grad_norm(params_, c.clip);
-      const double lr = scheduled_lr(c, step_, steps_per_epoch_, total_steps_);
-      trainer_detail::set_lr(*optimizer_, lr);
-      optimizer_->step();
-      ++step_;
-      ++batch_in_epoch_;
-      ++epoch_batches_;
-      epoch_samples_ += static_cast<int64_t>(global);
       samples_this_pass += static_cast<int64_t>(global);
       window_samples += static_cast<int64_t>(global);
-      epoch_sums_["loss"] += total;
-      for (const auto& [k, v] : terms) epoch_sums_[k] += v;
       if (step_ % c.log_every == 0 || step_ == total_steps_) {
         const auto now = std::chrono::steady_clock::now();
         const double secs = std::chrono::duration<double>(now - window_start).count();
-        nlohmann::json line = {{"kind", "step"}, {"stage", name},
-                               {"step", step_},  {"epoch", epoch_ + 1},
-                               {"lr", lr},       {"grad_norm", number_or_null(grad_norm)},
-                               {"loss", total},  {"samples_per_s", secs > 0 ? window_samples / secs : 0.0}};
-        for (const auto& [k, v] : terms) line[k] = v;
+        nlohmann::json line = {{"kind", "step"},  {"stage", name},
+                               {"step", step_},   {"epoch", epoch_ + 1},
+                               {"lr", r.lr},      {"grad_norm", number_or_null(r.grad_norm)},
+                               {"loss", r.total}, {"samples_per_s", secs > 0 ? window_samples / secs : 0.0}};
+        for (const auto& [k, v] : r.terms) line[k] = v;
         append_metrics(line);
         window_start = now;
         window_samples = 0;
@@ -759,7 +814,7 @@ TrainResult Trainer::run() {
       if (opt_.progress && rank_ == 0)
         bar.update(batch_in_epoch_, epoch_sums_["loss"] / static_cast<double>(epoch_batches_));
       if (on_step) on_step(step_);
-      const bool stop = world_ > 1 ? stop_all : trainer_detail::g_stop.load();
+      const bool stop = world_ > 1 ? r.stop_all : trainer_detail::g_stop.load();
       if (c.checkpoint_steps > 0 && step_ % c.checkpoint_steps == 0 && !stop) save(ckdir + "/last.pt");
       if (stop) {
         bar.close();
@@ -772,51 +827,8 @@ TrainResult Trainer::run() {
     }
     bar.close();
     if (next < plan.size()) break;  // max_steps reached mid-epoch
-    // Epoch complete.
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count();
-    ++epoch_;
-    batch_in_epoch_ = 0;
-    nlohmann::json train_terms = nlohmann::json::object();
-    for (const auto& [k, v] : epoch_sums_)
-      train_terms[k] = v / static_cast<double>(std::max<int64_t>(1, epoch_batches_));
-    last_train_ = train_terms.value("loss", trainer_detail::nan());
-    nlohmann::json line = {
-        {"kind", "epoch"},
-        {"stage", name},
-        {"step", step_},
-        {"epoch", epoch_},
-        {"lr", scheduled_lr(c, std::max<int64_t>(0, step_ - 1), steps_per_epoch_, total_steps_)},
-        {"train", train_terms},
-        {"samples_per_s", secs > 0 ? samples_this_pass / secs : 0.0}};
-    const nlohmann::json stats = global_epoch_statistics();
-    if (!stats.empty()) line["stats"] = stats;
-    const bool last_epoch = epoch_ >= c.epochs || step_ >= total_steps_;
-    bool improved = false;
-    if (val_ && (epoch_ % c.val_every == 0 || last_epoch)) {
-      const nlohmann::json v = validate();
-      line["val"] = v;
-      last_val_ = v.value("loss", trainer_detail::nan());
-      if (!std::isfinite(first_val_)) first_val_ = last_val_;
-      if (std::isfinite(last_val_) && (!std::isfinite(best_val_) || last_val_ < best_val_)) {
-        best_val_ = last_val_;
-        best_epoch_ = epoch_;
-        improved = true;
-      }
-    }
-    append_metrics(line);
-    std::string msg = name + " epoch " + std::to_string(epoch_) + "/" + std::to_string(c.epochs) + " train " +
-                      std::to_string(last_train_);
-    if (line.contains("val")) msg += " val " + std::to_string(last_val_) + (improved ? " (best)" : "");
-    if (stats.contains("perplexity"))
-      msg += " perplexity " + std::to_string(stats["perplexity"].get<double>());
-    spdlog::info("{}", msg);
-    if (improved) save(ckdir + "/best.pt");
-    if (c.checkpoint_every > 0 && epoch_ % c.checkpoint_every == 0) {
-      char buf[32];
-      std::snprintf(buf, sizeof(buf), "/epoch_%04lld.pt", static_cast<long long>(epoch_));
-      save(ckdir + buf);
-    }
-    save(ckdir + "/last.pt");
+    end_epoch(std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count(),
+              samples_this_pass);
   }
   if (batch_in_epoch_ > 0) save(ckdir + "/last.pt");
   append_metrics({{"kind", "end"},

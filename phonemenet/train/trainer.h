@@ -171,6 +171,21 @@ class Trainer {
   void learn_term_names();
   nlohmann::json validate();
   void append_metrics(const nlohmann::json& line);
+  // The parts of run(), in order.
+  /// config.yaml and run.json (stage facts, sample counts, parameter counts).
+  void write_run_info();
+  /// What one optimizer step did (losses averaged over the ranks; stop_all: some rank was asked to stop).
+  struct StepResult {
+    double total = 0, grad_norm = 0, lr = 0;
+    std::vector<std::pair<std::string, double>> terms;
+    bool stop_all = false;
+  };
+  /// One optimizer step on this rank's share `local` of a global batch of `global` samples: forward,
+  /// the ranks' mean loss, the finite check (DataError naming the step and samples), backward,
+  /// clipping, the scheduled learning rate and the update; advances the position counters.
+  StepResult train_step(const std::vector<size_t>& local, size_t global);
+  /// The end of a complete epoch: the epoch's metrics line, validation, best / epoch / last checkpoints.
+  void end_epoch(double seconds, int64_t samples);
 
   TrainStage& stage_;
   CorpusDataset train_;

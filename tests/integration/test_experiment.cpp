@@ -16,14 +16,15 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string table2() { return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/table2.yaml"; }
+std::string table2() {
+  return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/table2.yaml";
+}
 
 TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
   test::TempDir dir("experiment");
   const std::string out = dir.file("t2");
-  const std::vector<std::string> base = {"--threads", "2",    "experiment", "run",   table2(),
-                                         "--scale",   "tiny", "--seeds",    "2",     "--out",
-                                         out};
+  const std::vector<std::string> base = {"--threads", "2",       "experiment", "run",   table2(), "--scale",
+                                         "tiny",      "--seeds", "2",          "--out", out};
   // The runner owns run.dir / run.seed / model.vqvae_run / data.cache_dir.
   {
     auto a = base;
@@ -35,7 +36,8 @@ TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
     b[6] = "huge";
     const auto s = test::run_cli(b);
     EXPECT_EQ(s.code, 1);
-    EXPECT_NE(s.err.find("scale 'huge' is not in its scales (tiny, small, paper)"), std::string::npos) << s.err;
+    EXPECT_NE(s.err.find("scale 'huge' is not in its scales (tiny, small, paper)"), std::string::npos)
+        << s.err;
   }
 
   const auto r = test::run_cli(base);
@@ -43,14 +45,14 @@ TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
   const nlohmann::json summary = nlohmann::json::parse(r.out);
   EXPECT_EQ(summary["seeds"], 2);
   // A line of progress per run, with its estimate.
-  EXPECT_NE(r.err.find("experiment [2/18] seed 0 PhonemeNet (phonemenet): trained in"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("experiment [2/18] seed 0 PhonemeNet (phonemenet): trained in"), std::string::npos)
+      << r.err;
   EXPECT_NE(r.err.find("(estimate "), std::string::npos);
 
   const nlohmann::json res = nlohmann::json::parse(read_file_bytes(out + "/results.json"));
-  const std::vector<std::string> methods = {"zero",           "phoneme_mean",  "PhonemeNet",
-                                            "PhonemeNet/vq_recon", "wo_modulation", "wo_mlp",
-                                            "wo_transformer", "repeat_adapter", "no_vq_prior",
-                                            "FaceFormer",     "CodeTalker"};
+  const std::vector<std::string> methods = {
+      "zero",           "phoneme_mean",   "PhonemeNet",  "PhonemeNet/vq_recon", "wo_modulation", "wo_mlp",
+      "wo_transformer", "repeat_adapter", "no_vq_prior", "FaceFormer",          "CodeTalker"};
   for (const auto& m : methods) {
     ASSERT_TRUE(res["methods"].contains(m)) << m;
     const auto& mve = res["methods"][m]["metrics"]["MVE"];

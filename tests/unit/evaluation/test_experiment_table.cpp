@@ -26,8 +26,10 @@ nlohmann::json results(const std::vector<std::pair<std::string, std::pair<double
     m["MVE"] = value;
     m["LVE"] = 10 * value;
     m["FDD"] = (mve.first + mve.second) / 2;
-    m["per_sequence"]["u1"] = {{"frames", 2}, {"MVE", mve.first}, {"LVE", 10 * mve.first}, {"FDD", mve.first}};
-    m["per_sequence"]["u2"] = {{"frames", 2}, {"MVE", mve.second}, {"LVE", 10 * mve.second}, {"FDD", mve.second}};
+    m["per_sequence"]["u1"] = {
+        {"frames", 2}, {"MVE", mve.first}, {"LVE", 10 * mve.first}, {"FDD", mve.first}};
+    m["per_sequence"]["u2"] = {
+        {"frames", 2}, {"MVE", mve.second}, {"LVE", 10 * mve.second}, {"FDD", mve.second}};
     r["methods"][name] = m;
   }
   return r;
@@ -106,12 +108,14 @@ TEST(ExperimentTable, RefusesSeedsThatDoNotAgree) {
     aggregate_seeds(edited, "A");
     FAIL() << "an edited results.json was accepted";
   } catch (const DataError& e) {
-    EXPECT_NE(std::string(e.what()).find("seed_1.json: method 'A': MVE rebuilt"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("seed_1.json: method 'A': MVE rebuilt"), std::string::npos)
+        << e.what();
   }
   // Another test set.
   std::vector<SeedEvaluation> other = two_seeds();
   other[1].results["methods"]["A"]["per_sequence"].erase("u2");
-  other[1].results["methods"]["A"]["per_sequence"]["u3"] = other[0].results["methods"]["A"]["per_sequence"]["u1"];
+  other[1].results["methods"]["A"]["per_sequence"]["u3"] =
+      other[0].results["methods"]["A"]["per_sequence"]["u1"];
   EXPECT_THROW(aggregate_seeds(other, "A"), DataError);
   // A method missing from one seed.
   std::vector<SeedEvaluation> missing = two_seeds();

@@ -18,21 +18,39 @@ std::string experiments_dir() {
   return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments";
 }
 
-std::vector<std::string> all_configs() {
+std::vector<std::string> yaml_files(const std::string& sub) {
   std::vector<std::string> out;
-  for (const auto& sub : {std::string(), std::string("/ablations")})
-    for (const auto& e : fs::directory_iterator(experiments_dir() + sub))
-      if (e.path().extension() == ".yaml") out.push_back(e.path().string());
+  for (const auto& e : fs::directory_iterator(experiments_dir() + sub))
+    if (e.path().extension() == ".yaml") out.push_back(fs::absolute(e.path()).string());
   std::sort(out.begin(), out.end());
+  return out;
+}
+
+/// The whole configs (experiments/ and experiments/scales/; table2.yaml is a spec, not a config),
+/// and each ablation overlay layered on each scale, as `experiment run` layers them.
+std::vector<ExperimentConfig> all_configs() {
+  std::vector<ExperimentConfig> out;
+  std::vector<std::string> scales = yaml_files("/scales");
+  for (const auto& sub : {std::string(), std::string("/scales")})
+    for (const auto& path : yaml_files(sub)) {
+      if (fs::path(path).filename() == "table2.yaml") continue;
+      SCOPED_TRACE(path);
+      out.push_back(load_experiment(path, {}));
+    }
+  for (const auto& overlay : yaml_files("/ablations"))
+    for (const auto& scale : scales) {
+      SCOPED_TRACE(overlay + " on " + scale);
+      const std::string text = "base: [\"" + scale + "\", \"" + overlay + "\"]\n";
+      out.push_back(experiment_from_source(load_config_string(text, "layered", experiments_dir())));
+    }
   return out;
 }
 
 TEST(Experiments, EveryConfigLoadsAndBuildsItsModels) {
   const auto configs = all_configs();
-  ASSERT_GE(configs.size(), 8u);
-  for (const auto& path : configs) {
-    SCOPED_TRACE(path);
-    const ExperimentConfig cfg = load_experiment(path, {});
+  ASSERT_GE(configs.size(), 3u + 3u + 5u * 3u);  // configs, scales, 5 overlays x 3 scales
+  for (const auto& cfg : configs) {
+    SCOPED_TRACE(cfg.source_file + " " + cfg.run.dir);
     EXPECT_FALSE(cfg.resolved_yaml.empty());
     // A few vertices keep the build cheap; every other size is the config's.
     const int64_t vertices = 8;
