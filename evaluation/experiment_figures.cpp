@@ -189,8 +189,12 @@ ComparisonFigures render_comparison_figures(const ExperimentConfig& config,
   // Figure 8: two subjects × columns at the middle of the phone, framed on the lips.
   if (b != nullptr) {
     const std::vector<int64_t>& lips = space.regions.lips;
-    const torch::Tensor mouth =
-        lips.empty() ? framing : framing.index_select(0, torch::tensor(lips, torch::kInt64));
+    torch::Tensor mouth = framing;
+    if (!lips.empty()) {  // the lips' box, widened 2.5x about its centre: mouth, chin and cheeks
+      const torch::Tensor p = framing.index_select(0, torch::tensor(lips, torch::kInt64));
+      const torch::Tensor c = p.mean(0, true);
+      mouth = c + 2.5 * (p - c);
+    }
     MeshRenderer renderer(rig->faces(), mouth, o.panel, o.panel);
     const int label_w = 8 * 14, head_h = 28, scale = 2;
     Image sheet(label_w + o.panel * static_cast<int>(columns.size()), head_h + o.panel * 2, 255, 255, 255);
