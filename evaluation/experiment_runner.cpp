@@ -179,7 +179,6 @@ Spec load_spec(const std::string& path) {
   }
   {
     ConfigReader methods = root.section("methods");
-    std::set<std::string> seen;
     for (const auto& name : map_keys(src.root["methods"])) {
       ConfigReader m = methods.section(name);
       MethodSpec ms;
@@ -263,6 +262,11 @@ std::string first_difference(const std::string& a, const std::string& b) {
     if (la != lb)
       return "line " + std::to_string(n) + ": " + quote(trim(la)) + " there, " + quote(trim(lb)) + " now";
   }
+}
+
+/// A number, or null where it is not finite (a time or rate not measured).
+nlohmann::json num(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
 }
 
 nlohmann::json read_json_file(const std::string& path) {
@@ -571,7 +575,6 @@ void Runner::calibrate() {
 }
 
 nlohmann::json Runner::plan_json() const {
-  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   nlohmann::json j;
   j["spec"] = spec_.file;
   j["scale"] = o_.scale;
@@ -714,7 +717,6 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   for (const auto& m : spec_.methods)
     for (const char* suffix : {"", "/teacher_forced", "/vq_recon"}) rows.push_back(m.name + suffix);
   const ExperimentTable t = aggregate_seeds(seeds, spec_.reference, rows);
-  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   // Times per method (all seeds), for the report.
   std::map<std::string, std::vector<double>> measured;
   for (const auto& j : jobs_)
