@@ -33,6 +33,8 @@
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/family.h"
+#include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/train_run.h"
 
 namespace phonemenet {
@@ -179,6 +181,8 @@ Spec load_spec(const std::string& path) {
   }
   {
     ConfigReader methods = root.section("methods");
+    std::vector<std::string> family_names;  // a method trains one family's final stage (stage 1 is shared)
+    for (const ModelFamily& f : model_families()) family_names.push_back(f.name);
     for (const auto& name : map_keys(src.root["methods"])) {
       ConfigReader m = methods.section(name);
       MethodSpec ms;
@@ -187,7 +191,7 @@ Spec load_spec(const std::string& path) {
           name.find('/') != std::string::npos || name.empty() || name[0] == '.')
         m.fail("", "the method name " + quote(name) +
                        " is reserved or not a folder name (GT, zero, phoneme_mean, stage1, eval; no '/')");
-      ms.stage = m.choice("stage", "phonemenet", {"phonemenet", "faceformer", "codetalker"});
+      ms.stage = m.choice("stage", "phonemenet", family_names);
       if (const auto o = m.optional<std::string>("config"); o && !o->empty()) {
         ms.overlay = spec_path(s.dir, *o);
         if (!fs::is_regular_file(ms.overlay)) m.fail("config", "file not found: " + ms.overlay);
@@ -269,14 +273,6 @@ nlohmann::json num(double v) {
   return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
 }
 
-nlohmann::json read_json_file(const std::string& path) {
-  try {
-    return nlohmann::json::parse(read_file_bytes(path));
-  } catch (const nlohmann::json::exception& e) {
-    throw DataError(path + ": not valid JSON (" + e.what() + ")");
-  }
-}
-
 /// Keeps the trainer's stderr lines at warning level and drops the file sinks it adds.
 class TrainingLogScope {
  public:
@@ -325,12 +321,6 @@ struct Estimate {
   int64_t parameters = 0, trainable = 0, steps_per_epoch = 0, epochs = 0;
   std::string config_checksum;  ///< of seed 0's config: a later invocation reuses a matching estimate
 };
-
-const StageTrainConfig& stage_train(const ExperimentConfig& cfg, const std::string& stage) {
-  if (stage == "vqvae") return cfg.train.vqvae;
-  if (stage == "phonemenet") return cfg.train.phonemenet;
-  return stage == "faceformer" ? cfg.train.faceformer : cfg.train.codetalker;
-}
 
 class Runner {
  public:
@@ -477,7 +467,6 @@ void Runner::calibrate() {
   std::set<std::string> needed;
   for (const auto& j : jobs_)
     if (j.state != "finished" || o_.dry_run) needed.insert(j.method);
-  if (needed.empty()) return;
   constexpr int64_t kSteps = 12;
   // An earlier invocation's (or --dry-run's) measurement of the same config is reused.
   auto reuse = [&](const Job& j) {
@@ -498,6 +487,12 @@ void Runner::calibrate() {
     estimates_[j.method] = e;
     return true;
   };
+  // Every earlier estimate is kept, also for the finished methods: the report and experiment.json
+  // show them, and a later call that has nothing left to train must not drop them.
+  std::set<std::string> reused;
+  for (const auto& j : jobs_)
+    if (j.seed == 0 && reuse(j)) reused.insert(j.method);
+  if (needed.empty()) return;
   auto calibrate_one = [&](const Job& j) {
     std::vector<std::string> sets = runner_sets(0, cal + "/" + j.method, cal + "/stage1/vqvae");
     const std::string sec = "train." + j.stage + ".";
@@ -528,7 +523,7 @@ void Runner::calibrate() {
     e.steps_per_epoch = info.value("steps_per_epoch", int64_t{0});
     e.parameters = info.value("/parameters/total"_json_pointer, int64_t{0});
     e.trainable = info.value("/parameters/trainable"_json_pointer, int64_t{0});
-    const StageTrainConfig& tc = stage_train(j.cfg, j.stage);
+    const StageTrainConfig& tc = j.cfg.train.stage(j.stage);
     e.epochs = tc.epochs;
     // The rate of the last logged window (steps 7-12: past the first steps' allocations).
     std::ifstream in(dir + "/metrics.jsonl");
@@ -554,7 +549,7 @@ void Runner::calibrate() {
   };
   std::vector<const Job*> todo;
   for (const auto& j : jobs_)
-    if (j.seed == 0 && needed.count(j.method) && !reuse(j)) todo.push_back(&j);
+    if (j.seed == 0 && needed.count(j.method) && !reused.count(j.method)) todo.push_back(&j);
   // Stage 1 first: the other calibrations decode through it (so it is trained even when reused).
   const bool stage2 =
       std::any_of(todo.begin(), todo.end(), [](const Job* j) { return j->method != "stage1"; });

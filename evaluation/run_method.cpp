@@ -8,7 +8,7 @@
 
 #include "datasets/corpus_audio.h"
 #include "phonemenet/core/errors.h"
-#include "phonemenet/train/baseline_run.h"
+#include "phonemenet/train/family.h"
 #include "phonemenet/train/run_loader.h"
 
 namespace phonemenet {
@@ -146,11 +146,11 @@ std::string canonical(const std::string& p) {
   return ec ? p : c.string();
 }
 
-/// A FaceFormer / CodeTalker run driven by the test utterances' speech.
-class BaselineRunMethod : public Method {
+/// A run of a speech-driven family (FaceFormer, CodeTalker) driven by the test utterances' speech.
+class SpeechRunMethod : public Method {
  public:
-  BaselineRunMethod(const std::string& dir, const EvalSpace& space, const RunMethodOptions& o)
-      : space_(space), run_(load_baseline_run(dir, o.device, o.checkpoint)) {
+  SpeechRunMethod(const std::string& dir, const EvalSpace& space, const RunMethodOptions& o)
+      : space_(space), run_(load_speech_run(dir, o.device, o.checkpoint)) {
     namespace fs = std::filesystem;
     fs::path p = fs::path(dir).lexically_normal();
     if (p.filename().empty()) p = p.parent_path();
@@ -215,20 +215,25 @@ class BaselineRunMethod : public Method {
     return "no audio file";
   }
   const EvalSpace& space_;
-  LoadedBaselineRun run_;
+  LoadedSpeechRun run_;
   std::string name_;
   std::vector<torch::Tensor> audio_;
   std::map<std::string, std::string> missing_;
 };
 
+bool speech_driven(const std::string& dir) {
+  const ModelFamily* f = family_of_run(dir);
+  return f && f->input == FamilyInput::kSpeech;
+}
+
 }  // namespace run_method_detail
 
 std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
                                         const RunMethodOptions& options) {
-  if (is_baseline_stage(run_family(dir))) {
+  if (run_method_detail::speech_driven(dir)) {
     if (options.variant != RunVariant::kGenerate)
       throw ConfigError(dir + ": the teacher-forced and VQ-VAE rows are for PhonemeNet runs only");
-    return std::make_unique<run_method_detail::BaselineRunMethod>(dir, space, options);
+    return std::make_unique<run_method_detail::SpeechRunMethod>(dir, space, options);
   }
   return std::make_unique<run_method_detail::RunMethod>(dir, space, options);
 }
@@ -238,7 +243,7 @@ std::vector<std::unique_ptr<Method>> make_run_methods(const std::string& dir, co
   std::vector<std::unique_ptr<Method>> rows;
   options.variant = RunVariant::kGenerate;
   rows.push_back(make_run_method(dir, space, options));
-  if (diagnose && !is_baseline_stage(run_family(dir))) {
+  if (diagnose && !run_method_detail::speech_driven(dir)) {
     for (RunVariant v : {RunVariant::kTeacherForced, RunVariant::kReconstruction}) {
       options.variant = v;
       rows.push_back(make_run_method(dir, space, options));

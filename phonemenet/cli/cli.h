@@ -10,10 +10,6 @@ namespace CLI {
 class App;
 }
 
-namespace phonemenet {
-struct PhonemeNetOptions;
-}
-
 namespace phonemenet::cli {
 
 /// Options shared by all subcommands and the action chosen by the parser.
@@ -33,11 +29,6 @@ void add_data_prepare_command(CLI::App& data, Context& ctx);
 void add_text_commands(CLI::App& app, Context& ctx);
 /// Registers `model summary` (commands_model.cpp).
 void add_model_commands(CLI::App& app, Context& ctx);
-/// Analytic GFLOP of one training step (batch 1, `frames` frames) of each stage (commands_model.cpp).
-struct StepGflop {
-  double stage1 = 0, stage2 = 0;
-};
-StepGflop step_gflop(const PhonemeNetOptions& options, bool text_encoder_frozen, double frames);
 /// Registers `bench ceiling|inference|train` (commands_bench.cpp).
 void add_bench_command(CLI::App& app, Context& ctx);
 /// Registers `train` and `plot` (commands_train.cpp).

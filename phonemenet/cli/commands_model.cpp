@@ -14,6 +14,7 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/train/bench.h"
 
 namespace phonemenet::cli {
 
@@ -53,42 +54,6 @@ void print_tree(const nlohmann::json& j, int indent) {
     for (const auto& c : j["children"]) print_tree(c, indent + 2);
 }
 
-// Forward FLOPs (multiply-add = 2) of each family for T frames and S phones.
-double vq_half(const VqVaeOptions& o, double t, bool decoder) {
-  const double h = o.hidden(), v3 = 3.0 * o.vertices(), m = o.mlp(),
-               w = o.face_quan_num() * o.resolved_code_dim();
-  double f = 2 * t * v3 * h + 2 * t * h * h * 5 + 2 * t * h * h;
-  f += o.layers() * (2 * t * h * 3 * h + 4 * t * t * h + 2 * t * h * h + 4 * t * h * m);
-  if (o.has_code_projection()) f += 2 * t * h * w;
-  (void)decoder;
-  return f;
-}
-double quantizer_flops(const VqVaeOptions& o, double t) {
-  return 2 * t * o.face_quan_num() * o.n_embed() * o.resolved_code_dim();
-}
-double aligner_flops(const AlignerOptions& o, double t) {
-  const double d = o.d_model();
-  double f = 2 * t * o.motion_dim() * d + 2 * t * o.memory_dim() * d + 2 * t * d * o.output_dim();
-  f += o.layers() * (2 * t * d * 3 * d + 4 * t * t * d + 2 * t * d * d +  // self-attention
-                     2 * t * d * 3 * d + 4 * t * t * d + 2 * t * d * d +  // cross-attention
-                     4 * t * d * o.ffn());
-  return f;
-}
-double text_flops(const TextEncoderOptions& o, double s) {
-  const double c = o.d_model();
-  return o.layers() * (2 * s * c * 3 * c + 4 * s * s * c + 2 * s * c * c +
-                       2 * s * c * o.ffn_dim() * (o.ffn_kernels()[0] + o.ffn_kernels()[1]));
-}
-double modulation_flops(const ModulationOptions& o, double t) {
-  const double c = o.channels(), n = std::ceil(t / o.chunk());
-  double f = 0;
-  if (o.global()) f += 4 * c * o.mlp_hidden() + 8 * o.latent_dim() * o.mlp_hidden() + 4 * t * c;
-  if (o.local())
-    f += 2 * o.local_layers() * (8 * n * c * c + 4 * n * n * c + 4 * n * c * o.local_ffn()) + 4 * n * c * c +
-         4 * t * c;
-  return f;
-}
-
 int run_summary(const SummaryArgs& args) {
   const ExperimentConfig cfg = load_experiment(args.config, args.overrides);
   const int64_t vertices = args.vertices > 0 ? args.vertices : cfg.model.vqvae.options.vertices();
@@ -124,23 +89,6 @@ int run_summary(const SummaryArgs& args) {
 }
 
 }  // namespace commands_model_detail
-
-StepGflop step_gflop(const PhonemeNetOptions& o, bool text_encoder_frozen, double t) {
-  using namespace commands_model_detail;
-  const double s = std::max(1.0, std::round(t / 3));  // ~3 frames per phone at 30 fps
-  // Stage 1: forward + backward (≈ 2 × forward) of the whole VQ-VAE.
-  const double stage1 =
-      3 * (vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t) + vq_half(o.vqvae, t, true));
-  // Stage 2: trainable parts ×3; frozen VQ decoder + quantizer ×2 (gradient to its input);
-  // GT encoding forward only; a frozen text encoder forward only.
-  const double text = text_flops(o.text_encoder, s) * (text_encoder_frozen ? 1 : 3);
-  const double modulation = o.mode() == SubjectMode::kMulti ? 3 * modulation_flops(o.modulation, t) : 0;
-  const double vq_stage2 = o.use_vq_prior() ? 2 * (vq_half(o.vqvae, t, true) + quantizer_flops(o.vqvae, t)) +
-                                                  vq_half(o.vqvae, t, false) + quantizer_flops(o.vqvae, t)
-                                            : 0;
-  const double stage2 = text + modulation + 3 * aligner_flops(o.aligner, t) + vq_stage2;
-  return {stage1 * 1e-9, stage2 * 1e-9};
-}
 
 void add_model_commands(CLI::App& app, Context& ctx) {
   CLI::App* model = app.add_subcommand("model", "Inspect model configurations");

@@ -20,7 +20,7 @@
 #include "phonemenet/export/image.h"
 #include "phonemenet/export/render.h"
 #include "phonemenet/infer/synthesize.h"
-#include "phonemenet/train/baseline_run.h"
+#include "phonemenet/train/family.h"
 #include "phonemenet/train/run_loader.h"
 
 namespace phonemenet::cli {
@@ -97,7 +97,7 @@ struct SynthArgs {
   int64_t sweeps = 2, chunk = 50;
 };
 
-/// Speech → animation with an audio-driven baseline run (FaceFormer / CodeTalker).
+/// Speech → animation with a run of a speech-driven family (FaceFormer / CodeTalker).
 int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   ExportOptions eo;
   eo.formats = parse_export_formats(a.formats);
@@ -113,7 +113,7 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
   rc.threads = ctx.threads;
   rc.seed = static_cast<int64_t>(a.seed);
   setup_runtime(rc);
-  const LoadedBaselineRun run = load_baseline_run(a.run, "cpu", a.which);
+  const LoadedSpeechRun run = load_speech_run(a.run, "cpu", a.which);
   const nlohmann::json report = synthesize_audio_to_dir(run, a.audio, run.subject_row(a.subject), eo, staged);
   std::cout << report.dump() << "\n";
   std::cout.flush();
@@ -121,16 +121,17 @@ int run_synthesize_audio(const SynthArgs& a, const Context& ctx) {
 }
 
 int run_synthesize(const SynthArgs& a, const Context& ctx) {
-  const bool baseline = is_baseline_stage(run_family(a.run));
+  const ModelFamily* family = family_of_run(a.run);
+  const bool speech = family && family->input == FamilyInput::kSpeech;
   if (!a.audio.empty()) {
-    if (!baseline)
+    if (!speech)
       throw DataError(
           "synthesize: --audio drives the audio-driven baselines (faceformer / codetalker runs); " + a.run +
           " is not one (PhonemeNet runs take --text or --text-file)");
     return run_synthesize_audio(a, ctx);
   }
-  if (baseline)
-    throw DataError("synthesize: " + a.run + " is an audio-driven " + run_family(a.run) +
+  if (speech)
+    throw DataError("synthesize: " + a.run + " is an audio-driven " + family->name +
                     " run: give --audio SPEECH.wav (not --text)");
   if (a.sweeps < 1) throw DataError("synthesize: --sweeps must be >= 1, got " + std::to_string(a.sweeps));
   if (a.chunk < 0) throw DataError("synthesize: --chunk must be >= 0, got " + std::to_string(a.chunk));

@@ -21,6 +21,7 @@
 #include "phonemenet/core/strings.h"
 #include "phonemenet/core/version_stamp.h"
 #include "phonemenet/train/distributed.h"
+#include "phonemenet/train/family.h"
 #include "phonemenet/train/train_run.h"
 
 namespace phonemenet::cli {
@@ -141,9 +142,9 @@ void add_train_command(CLI::App& app, Context& ctx) {
   train->add_option("--config", args->config, "Experiment config (YAML)")->required();
   train
       ->add_option("--stage", args->stage,
-                   "vqvae | phonemenet | faceformer | codetalker (the audio-driven baselines)")
+                   join(training_stages(), " | ") + " (a model family's stages: train/family.h)")
       ->required()
-      ->check(CLI::IsMember({"vqvae", "phonemenet", "faceformer", "codetalker"}));
+      ->check(CLI::IsMember(training_stages()));
   train->add_option("--set", args->overrides, "Override key.path=value (repeatable)");
   train->add_flag("--resume", args->resume, "Resume from the run directory's last checkpoint");
   train

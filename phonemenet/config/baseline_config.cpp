@@ -31,7 +31,7 @@ void read_decoder_sizes(ConfigReader& r, Options& o) {
 
 }  // namespace baseline_config_detail
 
-AudioFrontendOptions audio_frontend_from(ConfigReader& r) {
+AudioFrontendOptions audio_frontend_from(ConfigReader& r, std::string& weights) {
   using namespace baseline_config_detail;  // NOLINT: function scope
   AudioFrontendOptions o;
   o.kind(r.choice("kind", o.kind(), audio_frontend_kinds()));
@@ -50,18 +50,18 @@ AudioFrontendOptions audio_frontend_from(ConfigReader& r) {
   if (o.kernel() % 2 == 0) r.fail("kernel", "expected an odd kernel size, got " + std::to_string(o.kernel()));
   o.dropout(probability(r, "dropout", o.dropout()));
   // wav2vec2 (modules/wav2vec2.h): converted weights are required unless random init is explicit.
-  o.wav2vec2_weights(r.get<std::string>("wav2vec2_weights", o.wav2vec2_weights()));
+  weights = r.get<std::string>("wav2vec2_weights", weights);
   o.wav2vec2_init(r.choice("wav2vec2_init", o.wav2vec2_init(), {"weights", "random"}));
   Wav2Vec2Options w = o.wav2vec2();
   w.mask_time_prob(probability(r, "wav2vec2_mask_time_prob", w.mask_time_prob()));
   w.layerdrop(probability(r, "wav2vec2_layerdrop", w.layerdrop()));
   o.wav2vec2(w);
-  if (o.kind() == "wav2vec2" && o.wav2vec2_init() == "weights" && o.wav2vec2_weights().empty())
+  if (o.kind() == "wav2vec2" && o.wav2vec2_init() == "weights" && weights.empty())
     r.fail(
         "wav2vec2_weights",
         "kind wav2vec2 needs converted weights (scripts/convert_wav2vec2.py makes them from a Hugging Face "
         "or torchaudio checkpoint), or an explicit wav2vec2_init: random");
-  if (o.kind() != "wav2vec2" && !o.wav2vec2_weights().empty())
+  if (o.kind() != "wav2vec2" && !weights.empty())
     r.fail("wav2vec2_weights", "only used with kind: wav2vec2, but kind is " + o.kind());
   r.finish();
   return o;

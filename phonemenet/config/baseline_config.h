@@ -33,7 +33,7 @@ FaceFormerOptions faceformer_options(const ModelConfig& config, int64_t motion_d
 CodeTalkerOptions codetalker_options(const ModelConfig& config, const VqVaeOptions& stage1, int64_t subjects);
 
 /// Section converters (each calls reader.finish()).
-AudioFrontendOptions audio_frontend_from(ConfigReader& reader);
+AudioFrontendOptions audio_frontend_from(ConfigReader& reader, std::string& wav2vec2_weights);
 FaceFormerOptions faceformer_from(ConfigReader& reader);
 CodeTalkerOptions codetalker_from(ConfigReader& reader);
 

@@ -184,7 +184,7 @@ ModelConfig model_config_from(ConfigReader& r) {
   {
     // The audio-driven baselines' sections (converters in config/baseline_config.h).
     ConfigReader s = r.section("frontend");
-    c.frontend = audio_frontend_from(s);
+    c.frontend = audio_frontend_from(s, c.frontend_weights);
   }
   {
     ConfigReader s = r.section("faceformer");

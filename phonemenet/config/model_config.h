@@ -47,6 +47,7 @@ struct ModelConfig {
   ModulationSection modulation;     ///< model.modulation
   // The audio-driven baselines (converters in config/baseline_config.h; docs/baselines.md).
   AudioFrontendOptions frontend;  ///< model.frontend (FaceFormer's and CodeTalker's speech encoder)
+  std::string frontend_weights;   ///< model.frontend.wav2vec2_weights (a file: loaded by the trainer)
   FaceFormerOptions faceformer;   ///< model.faceformer (motion_dim, subjects from the data)
   CodeTalkerOptions codetalker;   ///< model.codetalker (vqvae from the stage-1 run)
   SubjectMode mode = SubjectMode::kSingle;

@@ -90,6 +90,14 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
   return c;
 }
 
+const StageTrainConfig& TrainConfig::stage(const std::string& name) const {
+  if (name == "vqvae") return vqvae;
+  if (name == "phonemenet") return phonemenet;
+  if (name == "faceformer") return faceformer;
+  if (name == "codetalker") return codetalker;
+  throw ConfigError("train." + name + ": no such stage section (vqvae, phonemenet, faceformer, codetalker)");
+}
+
 StageTrainConfig default_baseline_train_config() {
   StageTrainConfig c;
   c.epochs = 100;

@@ -87,6 +87,9 @@ struct TrainConfig {
   StageTrainConfig codetalker = default_baseline_train_config();  ///< CodeTalker stage 2 (audio-driven)
   int workers = 0;                                                ///< reserved: background loading threads
   std::string vqvae_run;  ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
+
+  /// The section of a stage by name (vqvae | phonemenet | faceformer | codetalker); ConfigError otherwise.
+  const StageTrainConfig& stage(const std::string& name) const;
 };
 
 /// Default stage-1 settings (CodeTalker's VOCASET recipe).

@@ -25,7 +25,7 @@
 #include "phonemenet/modules/modulation.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/text/g2p.h"
-#include "phonemenet/train/baseline_run.h"
+#include "phonemenet/train/family.h"
 #include "phonemenet/train/run_loader.h"
 
 namespace phonemenet {
@@ -87,12 +87,12 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
                                        const SynthesisOptions& options, ExportOptions export_options,
                                        StagedDir& out);
 
-/// Speech → animation files with an audio-driven baseline run (`synthesize --audio`): the recording
+/// Speech → animation files with a run of a speech-driven family (`synthesize --audio`): the recording
 /// (any rate, mixed to mono) drives `run` for `subject` (a row of run.subjects); the formats of
 /// `export_options` are written into `out`, "wav" as the input recording itself, then committed.
 /// Returns the report the CLI prints (run, family, audio, audio_conversion, subject, dir, files,
 /// frames, seconds, compute_seconds, real_time_factor, arkit_residual_rms).
-nlohmann::json synthesize_audio_to_dir(const LoadedBaselineRun& run, const std::string& audio,
+nlohmann::json synthesize_audio_to_dir(const LoadedSpeechRun& run, const std::string& audio,
                                        int64_t subject, ExportOptions export_options, StagedDir& out);
 
 }  // namespace phonemenet

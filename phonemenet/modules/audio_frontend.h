@@ -16,8 +16,9 @@
 ///            baselines' re-timing between the CNN and the feature projection: forward(wave, frames)
 ///            → [B, frames, 768]. The CNN is frozen, projection + transformer are trainable (as both
 ///            baselines do). The module starts from random weights; the caller loads converted
-///            weights (`wav2vec2_weights`, scripts/convert_wav2vec2.py) with load_wav2vec2_weights()
-///            unless `wav2vec2_init` is "random" (train/baseline_run.cpp does both, modules read no files).
+///            weights (model.frontend.wav2vec2_weights, scripts/convert_wav2vec2.py) with
+///            load_wav2vec2_weights() unless `wav2vec2_init` is "random" (train/speech_family.cpp does
+///            both; modules read no files and their options hold no paths).
 ///
 /// Batches: wave rows are padded with zeros to S samples; the features of a padded row are those of
 /// its padded wave (the baselines train with batch size 1, as the references do).
@@ -58,9 +59,8 @@ struct AudioFrontendOptions {
   TORCH_ARG(double, dropout) = 0.1;
   /// wav2vec2: sizes and regularisation of the encoder (base by default).
   TORCH_ARG(Wav2Vec2Options, wav2vec2) = Wav2Vec2Options();
-  /// wav2vec2: converted weights (safetensors from scripts/convert_wav2vec2.py); read by the trainer.
-  TORCH_ARG(std::string, wav2vec2_weights) = "";
-  /// wav2vec2: "weights" (load wav2vec2_weights; required) or "random" (explicit random init, warned).
+  /// wav2vec2: "weights" (the trainer loads the converted weights named by the config's
+  /// model.frontend.wav2vec2_weights; required) or "random" (explicit random init, warned).
   TORCH_ARG(std::string, wav2vec2_init) = "weights";
 };
 

@@ -12,16 +12,15 @@
 
 namespace phonemenet {
 
-namespace run_loader_detail {
-
-nlohmann::json read_info(const std::string& stage_dir) {
-  const std::string path = stage_dir + "/run.json";
+nlohmann::json read_json_file(const std::string& path) {
   try {
     return nlohmann::json::parse(read_file_bytes(path));
   } catch (const nlohmann::json::exception& e) {
     throw DataError(path + ": not valid JSON: " + e.what());
   }
 }
+
+namespace run_loader_detail {
 
 ExperimentConfig read_config(const std::string& stage_dir) {
   const std::string path = stage_dir + "/config.yaml";
@@ -31,13 +30,41 @@ ExperimentConfig read_config(const std::string& stage_dir) {
 
 }  // namespace run_loader_detail
 
+RunHeader read_run_header(const std::string& stage_dir, const std::string& which) {
+  RunHeader h;
+  h.dir = stage_dir;
+  h.info = read_json_file(stage_dir + "/run.json");
+  h.family = h.info.value("stage", std::string());
+  h.config = run_loader_detail::read_config(stage_dir);
+  try {
+    h.vertices = h.info.at("vertices").get<int64_t>();
+    h.fps = h.info.value("fps", 30);
+    for (const auto& s : h.info.at("subjects")) h.subjects.push_back(s.at("name").get<std::string>());
+    h.rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(h.info.at("rig").get<std::string>()));
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(stage_dir + "/run.json: " + e.what() + " (vertices, subjects and rig are required)");
+  }
+  h.checkpoint = resolve_checkpoint(stage_dir, which);
+  return h;
+}
+
+int64_t RunHeader::subject_row(const std::string& name) const {
+  if (name.empty()) return 0;
+  for (size_t i = 0; i < subjects.size(); ++i)
+    if (subjects[i] == name) return static_cast<int64_t>(i);
+  std::string known;
+  for (const auto& s : subjects) known += (known.empty() ? "" : ", ") + s;
+  throw DataError(dir + ": subject " + quote(name) + " is not in the run's subject table (" + known + ")");
+}
+
+
 std::string resolve_stage_dir(const std::string& dir, const std::string& stage) {
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw DataError(dir + ": run directory not found");
   auto is_stage = [&stage](const fs::path& d) {
     if (!fs::is_regular_file(d / "run.json")) return false;
     try {
-      return nlohmann::json::parse(read_file_bytes((d / "run.json").string())).value("stage", "") == stage;
+      return read_json_file((d / "run.json").string()).value("stage", "") == stage;
     } catch (const std::exception&) {
       return false;
     }
@@ -64,7 +91,7 @@ std::string resolve_checkpoint(const std::string& stage_dir, const std::string& 
 VqVae load_vqvae_run(const std::string& dir, ExperimentConfig* config, nlohmann::json* info,
                      const std::string& which) {
   const std::string sdir = resolve_stage_dir(dir, "vqvae");
-  const nlohmann::json meta = run_loader_detail::read_info(sdir);
+  const nlohmann::json meta = read_json_file(sdir + "/run.json");
   const ExperimentConfig cfg = run_loader_detail::read_config(sdir);
   VqVae model(vqvae_options(cfg.model, meta.at("vertices").get<int64_t>()));
   load_checkpoint(resolve_checkpoint(sdir, which), *model, nullptr);
@@ -76,14 +103,8 @@ VqVae load_vqvae_run(const std::string& dir, ExperimentConfig* config, nlohmann:
 
 LoadedRun load_run(const std::string& dir, const std::string& device, const std::string& which) {
   LoadedRun run;
-  run.dir = resolve_stage_dir(dir, "phonemenet");
-  run.info = run_loader_detail::read_info(run.dir);
-  run.config = run_loader_detail::read_config(run.dir);
-  run.vertices = run.info.at("vertices").get<int64_t>();
-  run.fps = run.info.value("fps", 30);
+  static_cast<RunHeader&>(run) = read_run_header(resolve_stage_dir(dir, "phonemenet"), which);
   run.symbols = parse_symbol_table(run.info.value("symbols", std::string("speechbrain")));
-  for (const auto& s : run.info.at("subjects")) run.subjects.push_back(s.at("name").get<std::string>());
-  run.rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(run.info.at("rig").get<std::string>()));
   PhonemeNetOptions po =
       phonemenet_options(run.config.model, run.vertices, static_cast<int64_t>(run.subjects.size()));
   if (po.use_vq_prior()) {
@@ -95,7 +116,6 @@ LoadedRun load_run(const std::string& dir, const std::string& device, const std:
     po.vqvae = vqvae_options(experiment_from_source(src).model, run.vertices);
   }
   run.model = PhonemeNet(po);
-  run.checkpoint = resolve_checkpoint(run.dir, which);
   load_checkpoint(run.checkpoint, *run.model, nullptr);
   run.model->to(torch::Device(device));
   run.model->eval();

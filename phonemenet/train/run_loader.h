@@ -24,17 +24,30 @@
 
 namespace phonemenet {
 
-struct LoadedRun {
-  std::string dir;                                  ///< the stage-2 folder that was loaded
-  std::string checkpoint;                           ///< the checkpoint file used
-  ExperimentConfig config;                          ///< the run's resolved config (as trained)
-  nlohmann::json info;                              ///< run.json
-  PhonemeNet model{nullptr};                        ///< eval mode, on `device`
-  std::shared_ptr<const BlendshapeRig> rig;         ///< the rig the motion lives on (data.rig)
-  std::vector<std::string> subjects;                ///< subject table: id = index (modulation's f_ID rows)
-  SymbolTable symbols = SymbolTable::kSpeechBrain;  ///< the text encoder's token table
-  int64_t vertices = 0;                             ///< masked vertices Vm (deltas are [.., Vm*3])
+/// What every trained run has, whatever its family (train/family.h), read from its stage folder.
+struct RunHeader {
+  std::string dir;                           ///< the stage folder that was loaded
+  std::string checkpoint;                    ///< the checkpoint file chosen (best | last | given)
+  std::string family;                        ///< the family's name (= run.json `stage`)
+  ExperimentConfig config;                   ///< config.yaml: the resolved config it was trained with
+  nlohmann::json info;                       ///< run.json
+  std::shared_ptr<const BlendshapeRig> rig;  ///< the rig the motion lives on (data.rig)
+  std::vector<std::string> subjects;         ///< subject table: id = index (modulation's f_ID rows)
+  int64_t vertices = 0;                      ///< masked vertices Vm (deltas are [.., Vm*3])
   int fps = 30;
+
+  /// Row of a subject name; "" = 0. DataError listing the run's subjects for an unknown name.
+  int64_t subject_row(const std::string& name) const;
+};
+
+/// Reads config.yaml, run.json and the rig of `stage_dir` and resolves `which` (resolve_checkpoint).
+/// DataError naming the file for a missing or malformed one.
+RunHeader read_run_header(const std::string& stage_dir, const std::string& which);
+
+/// A PhonemeNet run (text-driven).
+struct LoadedRun : RunHeader {
+  PhonemeNet model{nullptr};                        ///< eval mode, on `device`
+  SymbolTable symbols = SymbolTable::kSpeechBrain;  ///< the text encoder's token table
 };
 
 /// Loads a stage-2 run: `dir` is the stage folder or the run dir containing `phonemenet/`.
@@ -53,5 +66,9 @@ std::string resolve_stage_dir(const std::string& dir, const std::string& stage);
 
 /// checkpoints/best.pt when it exists and `which` is "best", else checkpoints/last.pt.
 std::string resolve_checkpoint(const std::string& stage_dir, const std::string& which);
+
+/// The JSON document in `path` (run.json, results.json, ...). DataError naming the file when it is
+/// missing or not valid JSON.
+nlohmann::json read_json_file(const std::string& path);
 
 }  // namespace phonemenet

@@ -1,5 +1,8 @@
 # train/ sources, relative to phonemenet/train/.
-list(APPEND PHONEMENET_TRAIN_SOURCES checkpoint.cpp trainer.cpp stages.cpp train_run.cpp run_loader.cpp
-     baseline_run.cpp  # audio-driven baselines: FaceFormer / CodeTalker stages, runs
+list(APPEND PHONEMENET_TRAIN_SOURCES checkpoint.cpp trainer.cpp stages.cpp run_loader.cpp
+     bench.cpp  # cost models and measurements (bench, model summary)
+     family.cpp  # the model-family registry and what every family's stages share
+     family_phonemenet.cpp  # stages vqvae, phonemenet
+     speech_family.cpp family_faceformer.cpp family_codetalker.cpp  # the speech-driven baselines
      distributed.cpp  # c10d data parallel (the only file that includes c10d)
      adam_kernel.cpp)  # the fused Adam loop (no LibTorch; -O3 -fno-math-errno so that it vectorises)

@@ -1,7 +1,7 @@
 #pragma once
-/// `phonemenet train`: one stage of an experiment, end to end. Prepares the corpus (cache), loads
-/// the rig, builds the datasets and the stage's model from the config, and runs the Trainer in
-/// the stage folder of the run directory:
+/// `phonemenet train`: one stage of an experiment, end to end, by the family that owns the stage
+/// (train/family.h). Prepares the corpus (cache), loads the rig, builds the datasets and the stage's
+/// model from the config, and runs the Trainer in the stage folder of the run directory:
 ///
 ///   <run.dir>/vqvae/        stage 1 (VQ-VAE)
 ///   <run.dir>/phonemenet/   stage 2; it loads the stage-1 run named by `model.vqvae_run`
@@ -20,7 +20,7 @@
 namespace phonemenet {
 
 struct TrainRunOptions {
-  std::string stage = "vqvae";  ///< vqvae | phonemenet
+  std::string stage = "vqvae";  ///< a family's stage: vqvae | phonemenet | faceformer | codetalker
   bool resume = false;          ///< continue <stage dir>/checkpoints/last.pt
   std::string git_revision;     ///< recorded in run.json
   bool progress = true;         ///< per-epoch progress bar

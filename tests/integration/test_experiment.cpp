@@ -94,6 +94,10 @@ TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
       << again.err;
   EXPECT_NE(again.err.find("seed 1 evaluation is up to date"), std::string::npos) << again.err;
   EXPECT_EQ(again.err.find("measured the step time"), std::string::npos) << again.err;
+  // ... and kept: the rewritten report and plan still show every method's estimate.
+  const nlohmann::json plan2 = nlohmann::json::parse(read_file_bytes(out + "/experiment.json"));
+  EXPECT_EQ(plan2["methods"], plan["methods"]);
+  EXPECT_EQ(read_file_bytes(out + "/table.md").find("| ? |"), std::string::npos);
 
   // A changed config for the same folder: the finished runs belong to another experiment.
   auto changed = base;

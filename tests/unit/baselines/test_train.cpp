@@ -18,7 +18,8 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/audio_input.h"
 #include "phonemenet/formats/wav.h"
-#include "phonemenet/train/baseline_run.h"
+#include "phonemenet/train/family.h"
+#include "phonemenet/train/speech_family.h"
 #include "tests/support.h"
 
 namespace phonemenet {
@@ -151,8 +152,10 @@ TEST(BaselineTrain, FaceFormerAndCodeTalkerTrainAndLoadBack) {
   ASSERT_EQ(ff_losses.size(), 4u);
   EXPECT_LT(ff_losses.back(), 0.7 * ff_losses.front()) << ff_losses.front() << " -> " << ff_losses.back();
 
-  EXPECT_EQ(run_family(run.path().string()), "faceformer");
-  const LoadedBaselineRun loaded = load_baseline_run(run.path().string());
+  ASSERT_NE(family_of_run(run.path().string()), nullptr);
+  EXPECT_EQ(family_of_run(run.path().string())->name, "faceformer");
+  EXPECT_EQ(family_of_run(run.file("faceformer"))->input, FamilyInput::kSpeech);
+  const LoadedSpeechRun loaded = load_speech_run(run.path().string());
   EXPECT_EQ(loaded.family, "faceformer");
   EXPECT_EQ(loaded.subjects.size(), 2u);
   const torch::Tensor d = loaded.predict(torch::randn({16000}), 30, 1);
@@ -170,9 +173,16 @@ TEST(BaselineTrain, FaceFormerAndCodeTalkerTrainAndLoadBack) {
   const auto ct_losses = epoch_losses(run.file("codetalker"));
   ASSERT_EQ(ct_losses.size(), 8u);
   EXPECT_LT(ct_losses.back(), 0.9 * ct_losses.front()) << ct_losses.front() << " -> " << ct_losses.back();
-  const LoadedBaselineRun ct_run = load_baseline_run(run.file("codetalker"));
+  const LoadedSpeechRun ct_run = load_speech_run(run.file("codetalker"));
   EXPECT_EQ(ct_run.family, "codetalker");
   EXPECT_EQ(ct_run.predict(torch::randn({8000}), 15, 0).size(0), 15);
+  // A text-driven run is not a speech run; the registry knows every stage.
+  PN_EXPECT_THROW_WITH(load_speech_run(run.file("vqvae")), DataError, "no speech-driven run here");
+  EXPECT_EQ(training_stages(), (std::vector<std::string>{"vqvae", "phonemenet", "faceformer", "codetalker"}));
+  EXPECT_EQ(family_of_stage("vqvae").name, "phonemenet");
+  o.stage = "causal";
+  PN_EXPECT_THROW_WITH(train_experiment(cfg, o, false), ConfigError,
+                       "--stage: expected vqvae, phonemenet, faceformer, codetalker, got 'causal'");
 }
 
 std::string experiments_dir() {

@@ -19,7 +19,7 @@
 #include "phonemenet/modules/faceformer.h"
 #include "phonemenet/modules/wav2vec2.h"
 #include "phonemenet/modules/weights.h"
-#include "phonemenet/train/baseline_run.h"
+#include "phonemenet/train/speech_family.h"
 #include "tests/support.h"
 
 namespace phonemenet {
@@ -342,10 +342,12 @@ TEST(Wav2Vec2Frontend, TinyFaceFormerRunsWithFrozenCnnAndTrainableTransformer) {
 }
 
 TEST(Wav2Vec2Frontend, ConfigNeedsWeightsOrExplicitRandomInit) {
-  auto parse = [](const std::string& yaml) {
+  std::string weights;
+  auto parse = [&weights](const std::string& yaml) {
     ConfigSource src = load_config_string(yaml, "frontend.yaml");
     ConfigReader r(src);
-    return audio_frontend_from(r);
+    weights.clear();
+    return audio_frontend_from(r, weights);
   };
   PN_EXPECT_THROW_WITH(parse("kind: wav2vec2\n"), ConfigError, "wav2vec2_weights");
   PN_EXPECT_THROW_WITH(parse("kind: wav2vec2\n"), ConfigError, "wav2vec2_init: random");
@@ -357,7 +359,7 @@ TEST(Wav2Vec2Frontend, ConfigNeedsWeightsOrExplicitRandomInit) {
   EXPECT_EQ(r.wav2vec2().layerdrop(), 0.0);
   EXPECT_EQ(r.wav2vec2().hidden(), 768);  // base
   const AudioFrontendOptions w = parse("kind: wav2vec2\nwav2vec2_weights: /x/w2v.safetensors\n");
-  EXPECT_EQ(w.wav2vec2_weights(), "/x/w2v.safetensors");
+  EXPECT_EQ(weights, "/x/w2v.safetensors");  // the path stays in the config, not in the options
   EXPECT_EQ(w.wav2vec2().mask_time_prob(), 0.05);
 }
 
@@ -366,28 +368,27 @@ TEST(Wav2Vec2Frontend, TrainerInitLoadsConvertedWeightsOrRefuses) {
   torch::manual_seed(1);
   Wav2Vec2 source(small_options());
   write_safetensors(dir.file("w.safetensors"), named_tensors(*source));
-  AudioFrontend fe(tiny_frontend().wav2vec2_init("weights").wav2vec2_weights(dir.file("w.safetensors")));
-  EXPECT_EQ(init_wav2vec2_frontend(*fe, "faceformer"), dir.file("w.safetensors"));
+  AudioFrontend fe(tiny_frontend().wav2vec2_init("weights"));
+  EXPECT_EQ(init_wav2vec2_frontend(*fe, dir.file("w.safetensors"), "faceformer"), dir.file("w.safetensors"));
   for (const auto& p : source->named_parameters())
     EXPECT_TRUE(torch::equal(fe->wav2vec2->named_parameters()[p.key()], p.value())) << p.key();
   EXPECT_FALSE(
       fe->wav2vec2->named_parameters()["feature_extractor.conv_layers.0.conv.weight"].requires_grad());
 
-  AudioFrontend missing(
-      tiny_frontend().wav2vec2_init("weights").wav2vec2_weights(dir.file("nope.safetensors")));
-  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*missing, "faceformer"), ConfigError,
+  AudioFrontend missing(tiny_frontend().wav2vec2_init("weights"));
+  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*missing, dir.file("nope.safetensors"), "faceformer"), ConfigError,
                        "model.frontend.wav2vec2_weights: file not found");
   // A torchaudio-named file: refused with its keys listed.
   write_safetensors(dir.file("ta.safetensors"),
                     {{"encoder.transformer.layer_norm.weight", torch::ones({32})},
                      {"encoder.feature_projection.projection.bias", torch::zeros({32})}});
-  AudioFrontend ta(tiny_frontend().wav2vec2_init("weights").wav2vec2_weights(dir.file("ta.safetensors")));
-  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*ta, "faceformer"), DataError,
+  AudioFrontend ta(tiny_frontend().wav2vec2_init("weights"));
+  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*ta, dir.file("ta.safetensors"), "faceformer"), DataError,
                        "torchaudio layout (encoder.transformer.*); convert it with");
   AudioFrontend random(tiny_frontend());
-  EXPECT_EQ(init_wav2vec2_frontend(*random, "faceformer"), "random");
+  EXPECT_EQ(init_wav2vec2_frontend(*random, "", "faceformer"), "random");
   AudioFrontend logmel(AudioFrontendOptions().channels(8));
-  EXPECT_EQ(init_wav2vec2_frontend(*logmel, "faceformer"), "");
+  EXPECT_EQ(init_wav2vec2_frontend(*logmel, "", "faceformer"), "");
 }
 
 }  // namespace wav2vec2_test

@@ -1,0 +1,63 @@
+#pragma once
+/// Cost models and measurements behind `phonemenet bench` and `phonemenet model summary`
+/// (docs/performance.md explains every number): wall-clock timing, one profiled run aggregated by op,
+/// the machine's GEMM rate and memory bandwidth, and analytic FLOP / byte counts of the model's parts.
+///
+/// FLOP counts: matmul, conv and attention only, multiply-add = 2, batch 1; `t` frames, `s` phones.
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "phonemenet/modules/phonemenet.h"
+
+namespace phonemenet {
+
+/// Seconds on a steady clock.
+double now_s();
+
+/// Wall times of `repeats` calls after `warmup` untimed ones: the minimum, the median and each.
+struct Timing {
+  double min = 0, median = 0;
+  std::vector<double> all;
+};
+Timing time_it(const std::function<void()>& fn, int64_t repeats, int64_t warmup);
+nlohmann::json timing_json(const Timing& t);
+
+/// One run of `fn` under LibTorch's (legacy, CPU) autograd profiler: the `top` ops by self time (time
+/// inside the op minus the ops it called), with calls and inclusive time, as JSON; also printed as a
+/// table on stderr headed by `what`. `shapes` keys the ops by their input shapes too.
+nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const std::string& what, bool shapes);
+
+/// The machine's ceiling in this process (its thread count): sgemm rate (1536³) and the bandwidth of
+/// a GEMV over a 256 MB matrix (what a sequential decoding step does with its weights).
+struct Ceiling {
+  double gemm_gflops = 0, gemv_gbs = 0;
+};
+Ceiling measure_ceiling();
+nlohmann::json ceiling_json(const Ceiling& c);
+
+/// The VQ decoder trunk over n frames (conv k5, linear, L pre-LN blocks; no output head).
+double trunk_flops(const VqVaeOptions& o, double n);
+/// The aligner teacher-forced over n frames with the cross-attention precomputed (self-attention, FFN, head).
+double aligner_diag_flops(const AlignerOptions& o, double n);
+/// Bytes of weights one exact decoding step reads (self-attention, FFN, norms, head, fused input embedding).
+double aligner_step_bytes(PhonemeNetImpl& net);
+/// Forward FLOPs of one half of the VQ-VAE (encoder or decoder: the same shape) over t frames.
+double vqvae_half_flops(const VqVaeOptions& o, double t);
+double quantizer_flops(const VqVaeOptions& o, double t);
+/// The aligner's whole forward (both attentions) over t frames.
+double aligner_flops(const AlignerOptions& o, double t);
+double text_flops(const TextEncoderOptions& o, double s);
+double modulation_flops(const ModulationOptions& o, double t);
+
+/// Analytic GFLOP of one training step (batch 1, `frames` frames, ~3 frames a phone) of each stage:
+/// backward = 2× forward for trained parts, 1× (the input gradient) for the frozen VQ decoder.
+struct StepGflop {
+  double stage1 = 0, stage2 = 0;
+};
+StepGflop step_gflop(const PhonemeNetOptions& options, bool text_encoder_frozen, double frames);
+
+}  // namespace phonemenet

@@ -1,0 +1,183 @@
+// The model-family registry and what every family's stages share (the start, the run facts, loading).
+#include "phonemenet/train/family.h"
+
+#include <spdlog/spdlog.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+
+#include "datasets/cache.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/distributed.h"
+#include "phonemenet/train/run_loader.h"
+
+namespace phonemenet {
+
+// The families, in the order `--stage` lists their stages. A new family: its file
+// (family_NAME.cpp) defines NAME_family(); declare it and add it to the list, nothing else.
+ModelFamily phonemenet_family();
+ModelFamily faceformer_family();
+ModelFamily codetalker_family();
+
+const std::vector<ModelFamily>& model_families() {
+  static const std::vector<ModelFamily> families = {phonemenet_family(), faceformer_family(),
+                                                    codetalker_family()};
+  return families;
+}
+
+std::string stage_run_dir(const ExperimentConfig& cfg, const std::string& stage) {
+  return (std::filesystem::path(cfg.run.dir) / stage).string();
+}
+
+std::string vqvae_run_dir(const ExperimentConfig& cfg) {
+  return cfg.train.vqvae_run.empty() ? stage_run_dir(cfg, "vqvae") : cfg.train.vqvae_run;
+}
+
+TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions& options, bool log_file) {
+  return family_of_stage(options.stage).train(cfg, options, log_file);
+}
+
+std::vector<std::string> training_stages() {
+  std::vector<std::string> out;
+  for (const ModelFamily& f : model_families()) out.insert(out.end(), f.stages.begin(), f.stages.end());
+  return out;
+}
+
+const ModelFamily& family_of_stage(const std::string& stage) {
+  for (const ModelFamily& f : model_families())
+    for (const std::string& s : f.stages)
+      if (s == stage) return f;
+  throw ConfigError("--stage: expected " + join(training_stages(), ", ") + ", got " + quote(stage));
+}
+
+namespace family_detail {
+
+/// run.json's `stage` of a folder, "" when it has none or it does not parse.
+std::string stage_of(const std::filesystem::path& d) {
+  if (!std::filesystem::is_regular_file(d / "run.json")) return "";
+  try {
+    return read_json_file((d / "run.json").string()).value("stage", "");
+  } catch (const std::exception&) {
+    return "";
+  }
+}
+
+}  // namespace family_detail
+
+const ModelFamily* family_of_run(const std::string& dir) {
+  namespace fs = std::filesystem;
+  const std::string own = family_detail::stage_of(dir);
+  for (const ModelFamily& f : model_families())
+    if (own == f.name) return &f;
+  for (const ModelFamily& f : model_families())
+    if (family_detail::stage_of(fs::path(dir) / f.name) == f.name) return &f;
+  return nullptr;
+}
+
+torch::Tensor LoadedSpeechRun::predict(const torch::Tensor& wave, int64_t frames, int64_t subject) const {
+  TORCH_CHECK(wave.dim() == 1 && wave.size(0) >= 1, "predict: wave must be [S], got ", wave.sizes());
+  torch::NoGradGuard ng;
+  const torch::Tensor w = wave.to(device, torch::kFloat).unsqueeze(0);
+  const torch::Tensor s = torch::tensor({subject}, torch::kInt64).to(device);
+  return model->generate(w, frames, s)[0].to(torch::kCPU, torch::kFloat).contiguous();
+}
+
+LoadedSpeechRun load_speech_run(const std::string& dir, const std::string& device, const std::string& which) {
+  const ModelFamily* f = family_of_run(dir);
+  if (!f || f->input != FamilyInput::kSpeech || !f->load_speech) {
+    std::vector<std::string> names;
+    for (const ModelFamily& g : model_families())
+      if (g.input == FamilyInput::kSpeech) names.push_back(g.name);
+    throw DataError(dir + ": no speech-driven run here (run.json with stage " + join(names, " or ") +
+                    ", in the folder or in DIR/<stage>)" + (f ? "; it is a " + f->name + " run" : ""));
+  }
+  LoadedSpeechRun run;
+  static_cast<RunHeader&>(run) = read_run_header(resolve_stage_dir(dir, f->name), which);
+  run.device = torch::Device(device);
+  run.model = f->load_speech(run, run.device);
+  return run;
+}
+
+StageStart::StageStart() = default;
+StageStart::StageStart(StageStart&&) noexcept = default;
+StageStart& StageStart::operator=(StageStart&&) noexcept = default;
+StageStart::~StageStart() = default;
+
+StageStart start_stage(const ExperimentConfig& cfg, const std::string& stage, bool main_rank, Collectives* dp) {
+  StageStart s;
+  s.rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(cfg.data.rig));
+  VertexLayout layout;
+  if (cfg.data.format == "meshes") {
+    layout.num_vertices = s.rig->num_vertices();
+    layout.mask = s.rig->mask();
+  }
+  // One writer per run directory, taken before the cache or the log is touched.
+  if (main_rank) s.lock = lock_run_dir(stage_run_dir(cfg, stage), "train --stage " + stage);
+  const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
+  if (dp && !main_rank) dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
+  PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
+  if (!prepared.rebuilt_because.empty())
+    spdlog::warn("the corpus cache failed its content check and was rebuilt: {}", prepared.rebuilt_because);
+  if (dp && main_rank) dp->barrier();
+  s.corpus = std::move(prepared.corpus);
+  return s;
+}
+
+std::string require_stage1_run(const ExperimentConfig& cfg, const std::string& who) {
+  const std::string dir = vqvae_run_dir(cfg);
+  if (!std::filesystem::is_directory(dir))
+    throw DataError(dir + ": stage-1 run directory not found (" + who +
+                    " uses the stage-1 VQ-VAE: train it with --stage vqvae, or set model.vqvae_run)");
+  return resolve_stage_dir(dir, "vqvae");
+}
+
+nlohmann::json stage_run_info(const ExperimentConfig& cfg, const TrainRunOptions& o, const BlendshapeRig& rig,
+                              const std::vector<std::string>& subjects, int64_t motion_dim) {
+  nlohmann::json info = {{"git", o.git_revision},
+                         {"vertices", motion_dim / 3},
+                         {"motion_dim", motion_dim},
+                         {"rig", cfg.data.rig},
+                         {"rig_name", rig.name()},
+                         {"rig_vertices", rig.num_vertices()},
+                         {"fps", cfg.data.fps},
+                         {"data_root", cfg.data.root},
+                         {"format", cfg.data.format}};
+  nlohmann::json table = nlohmann::json::array();
+  for (size_t i = 0; i < subjects.size(); ++i) table.push_back({{"id", i}, {"name", subjects[i]}});
+  info["subjects"] = table;
+  return info;
+}
+
+void check_stage1_fits(const std::string& vq_dir, const nlohmann::json& vq_info, const nlohmann::json& info,
+                       const nlohmann::json& vq_layout, const nlohmann::json& wanted_layout) {
+  std::vector<std::string> problems;
+  auto cmp = [&](const std::string& what, const nlohmann::json& a, const nlohmann::json& b) {
+    if (a != b) problems.push_back(what + " " + a.dump() + " (stage-1 run) vs " + b.dump() + " (this config)");
+  };
+  for (const char* key : {"vertices", "rig", "rig_vertices"})
+    cmp(key, vq_info.value(key, nlohmann::json()), info.value(key, nlohmann::json()));
+  cmp("code layout", vq_layout, wanted_layout);
+  if (!problems.empty())
+    throw DataError(vq_dir + ": the stage-1 run does not fit this config: " + join(problems, "; ") +
+                    " (model.vqvae_run)");
+}
+
+TrainerOptions stage_trainer_options(const ExperimentConfig& cfg, const TrainRunOptions& o,
+                                     const StageTrainConfig& train, const std::string& dir,
+                                     const torch::Device& device) {
+  TrainerOptions to;
+  to.train = train;
+  to.dir = dir;
+  to.config_yaml = cfg.resolved_yaml;
+  to.device = device;
+  to.seed = static_cast<uint64_t>(cfg.run.seed);
+  to.resume = o.resume;
+  to.progress = o.progress;
+  to.handle_signals = o.handle_signals;
+  to.dir_locked = true;
+  return to;
+}
+
+}  // namespace phonemenet

@@ -1,0 +1,124 @@
+#pragma once
+/// Model families: the one seam behind which PhonemeNet and the audio-driven baselines sit.
+///
+/// A family says which `phonemenet train --stage` values it owns, how each stage trains, what drives
+/// its model at inference (text or speech) and, for a speech-driven family, how a trained run loads.
+/// Everything that asks "which kind of run is this?" (train, evaluate, synthesize, experiment) asks
+/// this registry, so a new family is its file plus its line in the list of family.cpp:
+///
+///   family_phonemenet.cpp   stages vqvae, phonemenet   text   (run loaded by train/run_loader.h)
+///   family_faceformer.cpp   stage faceformer           speech
+///   family_codetalker.cpp   stage codetalker           speech (uses the shared stage-1 VQ-VAE)
+///
+/// Its config sections (model.<name>, train.<stage>) live in config/ beside the others.
+///
+/// Run folders: <run.dir>/<stage>/ with config.yaml, run.json (`stage` = the stage name), metrics.jsonl,
+/// train.log and checkpoints/. A family's final stage names its runs: a folder whose run.json says
+/// `stage: faceformer` is a FaceFormer run.
+#include <nlohmann/json.hpp>
+#include <torch/types.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "datasets/corpus.h"
+#include "datasets/rig.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/train/run_loader.h"
+#include "phonemenet/train/train_run.h"
+
+namespace phonemenet {
+
+class Collectives;
+class RunDirLock;
+
+/// What drives a family's model at inference.
+enum class FamilyInput {
+  kText,   ///< phones and durations (PhonemeNet)
+  kSpeech  ///< a waveform (FaceFormer, CodeTalker)
+};
+
+/// A trained speech-driven model.
+class SpeechModel {
+ public:
+  virtual ~SpeechModel() = default;
+  /// Autoregressive prediction (no grad): wave [1, S] float32 16 kHz normalised on the model's
+  /// device, `frames` motion frames, subject [1] int64 → deltas [1, frames, V·3].
+  virtual torch::Tensor generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject) = 0;
+};
+
+/// A trained speech-driven run (RunHeader: train/run_loader.h), ready for inference.
+struct LoadedSpeechRun : RunHeader {
+  std::shared_ptr<SpeechModel> model;
+  torch::Device device = torch::kCPU;
+  /// wave [S] float32 16 kHz, `frames`, subject row → deltas [frames, V·3] float32 on the CPU.
+  torch::Tensor predict(const torch::Tensor& wave, int64_t frames, int64_t subject) const;
+};
+
+/// One model family (see the file comment).
+struct ModelFamily {
+  std::string name;                 ///< names its runs: run.json `stage` of its final stage folder
+  FamilyInput input = FamilyInput::kText;
+  std::vector<std::string> stages;  ///< the --stage values it trains, in order; the last one is `name`
+  /// Trains one of `stages` (train_experiment's contract).
+  TrainResult (*train)(const ExperimentConfig& cfg, const TrainRunOptions& options, bool log_file) = nullptr;
+  /// Speech families: builds the model of a run from its header and loads header.checkpoint into it
+  /// (eval mode, on `device`).
+  std::shared_ptr<SpeechModel> (*load_speech)(const RunHeader& header, const torch::Device& device) = nullptr;
+};
+
+/// Every family, in the order `--stage` lists them.
+const std::vector<ModelFamily>& model_families();
+
+/// Every stage of every family, in order ("vqvae", "phonemenet", "faceformer", "codetalker").
+std::vector<std::string> training_stages();
+
+/// The family that trains `stage`. ConfigError listing the stages for an unknown one.
+const ModelFamily& family_of_stage(const std::string& stage);
+
+/// The family of the run in `dir` (the stage folder itself, or a run dir holding one family's final
+/// stage folder, tried in registry order), or nullptr when there is none.
+const ModelFamily* family_of_run(const std::string& dir);
+
+/// Loads a speech-driven run (`dir` = its stage folder, or the run dir holding it). DataError when
+/// `dir` holds no run of a speech family.
+LoadedSpeechRun load_speech_run(const std::string& dir, const std::string& device = "cpu",
+                                const std::string& which = "best");
+
+/// The start every stage shares, in this order: the rig (data.rig), the vertex layout of mesh
+/// corpora, the stage folder's writer lock (main rank only), the prepared corpus (cache checked or
+/// rebuilt; with `dp`, rank 0 first and the others after a barrier).
+struct StageStart {
+  std::shared_ptr<const BlendshapeRig> rig;
+  std::unique_ptr<RunDirLock> lock;
+  PreparedCorpus corpus;
+  StageStart();
+  StageStart(StageStart&&) noexcept;
+  StageStart& operator=(StageStart&&) noexcept;
+  ~StageStart();
+};
+StageStart start_stage(const ExperimentConfig& cfg, const std::string& stage, bool main_rank = true,
+                       Collectives* dp = nullptr);
+
+/// The stage-1 run a stage uses (model.vqvae_run, else <run.dir>/vqvae), resolved to its stage folder.
+/// DataError before anything is written when it is not there; `who` names the user in the message.
+std::string require_stage1_run(const ExperimentConfig& cfg, const std::string& who);
+
+/// The run.json facts every stage records: git, vertices, motion_dim, rig (spec, name, vertex count),
+/// fps, data_root, format and the subjects with their ids.
+nlohmann::json stage_run_info(const ExperimentConfig& cfg, const TrainRunOptions& options,
+                              const BlendshapeRig& rig, const std::vector<std::string>& subjects,
+                              int64_t motion_dim);
+
+/// A stage-1 run must have been trained on the same vertices and rig (and, when given, the same code
+/// layout) as the stage that uses it. DataError listing every difference (stage-1 run vs this config).
+void check_stage1_fits(const std::string& vq_dir, const nlohmann::json& vq_info, const nlohmann::json& info,
+                       const nlohmann::json& vq_layout = {}, const nlohmann::json& wanted_layout = {});
+
+/// TrainerOptions from the config and the options (dir, device, seed, resume, progress, signals).
+TrainerOptions stage_trainer_options(const ExperimentConfig& cfg, const TrainRunOptions& options,
+                                     const StageTrainConfig& train, const std::string& dir,
+                                     const torch::Device& device);
+
+}  // namespace phonemenet

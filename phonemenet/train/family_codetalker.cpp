@@ -1,0 +1,97 @@
+// The CodeTalker family (speech → codes of the shared stage-1 VQ-VAE, modules/codetalker.h):
+// `train --stage codetalker`, its runs. The frozen stage-1 VQ-VAE named by model.vqvae_run (the one
+// PhonemeNet uses; default <run.dir>/vqvae) is kept inside its checkpoints: the folder is self-contained.
+#include <torch/torch.h>
+
+#include "phonemenet/config/baseline_config.h"
+#include "phonemenet/core/config.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/run_loader.h"
+#include "phonemenet/train/speech_family.h"
+
+namespace phonemenet {
+
+namespace family_codetalker_detail {
+
+/// Motion MSE + reg_weight · feature regularisation. Terms: motion, reg.
+class CodeTalkerStage : public TrainStage {
+ public:
+  CodeTalkerStage(CodeTalker model, ChunkAudioTable audio) : model_(std::move(model)), audio_(std::move(audio)) {}
+  std::string name() const override { return "codetalker"; }
+  torch::nn::Module& module() override { return *model_; }
+  std::vector<torch::Tensor> trainable_parameters() override { return requiring_grad(*model_); }
+  void set_training(bool training) override { model_->train(training); }
+  LossTerms loss(const CorpusBatch& b) override {
+    const torch::Tensor wave = batch_audio(audio_, b, b.motion.device(), name());
+    const CodeTalkerOutput out = model_->forward(wave, b.motion, b.subject, b.frame_lengths);
+    const CodeTalkerLosses l = codetalker_loss(out, b.motion, b.frame_lengths, model_->options);
+    LossTerms t;
+    t.total = l.total;
+    t.terms = {{"motion", l.motion.detach()}, {"reg", l.reg.detach()}};
+    return t;
+  }
+
+ private:
+  CodeTalker model_;
+  ChunkAudioTable audio_;
+};
+
+class Model : public SpeechModel {
+ public:
+  explicit Model(CodeTalker m) : m_(std::move(m)) {}
+  torch::Tensor generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject) override {
+    return m_->generate(wave, frames, subject);
+  }
+
+ private:
+  CodeTalker m_;
+};
+
+TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
+  const std::string vq_dir = require_stage1_run(cfg, "CodeTalker");  // before anything is written
+  SpeechStageStart s = start_speech_stage(cfg, o, log_file);
+  ExperimentConfig vq_cfg;
+  nlohmann::json vq_info;
+  VqVae vq = load_vqvae_run(vq_dir, &vq_cfg, &vq_info);
+  check_stage1_fits(vq_dir, vq_info, s.info);
+  TrainerOptions to = stage_trainer_options(cfg, o, cfg.train.codetalker, s.dir, s.device);
+  to.run_info = s.info;
+  to.run_info["vqvae_run"] = vq_dir;
+  to.run_info["vqvae_config"] = vq_cfg.resolved_yaml;
+  CodeTalker model(codetalker_options(cfg.model, vq->options, s.subjects));
+  const std::string w2v = init_wav2vec2_frontend(*model->frontend, cfg.model.frontend_weights, o.stage);
+  if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;
+  model->load_vqvae(vq);
+  model->to(s.device);
+  CodeTalkerStage stage(model, s.audio);
+  Trainer trainer(stage, *s.train, s.val, to);
+  return trainer.run();
+}
+
+std::shared_ptr<SpeechModel> load(const RunHeader& h, const torch::Device& device) {
+  if (!h.info.contains("vqvae_config"))
+    throw DataError(h.dir + "/run.json: no vqvae_config (the stage-1 config this run was trained with)");
+  const ConfigSource src =
+      load_config_string(h.info["vqvae_config"].get<std::string>(), h.dir + "/run.json:vqvae_config");
+  const VqVaeOptions vo = vqvae_options(experiment_from_source(src).model, h.vertices);
+  CodeTalker m(codetalker_options(h.config.model, vo, static_cast<int64_t>(h.subjects.size())));
+  load_checkpoint(h.checkpoint, *m, nullptr);
+  m->to(device);
+  m->eval();
+  return std::make_shared<Model>(m);
+}
+
+}  // namespace family_codetalker_detail
+
+ModelFamily codetalker_family() {
+  ModelFamily f;
+  f.name = "codetalker";
+  f.input = FamilyInput::kSpeech;
+  f.stages = {"codetalker"};
+  f.train = &family_codetalker_detail::train;
+  f.load_speech = &family_codetalker_detail::load;
+  return f;
+}
+
+}  // namespace phonemenet

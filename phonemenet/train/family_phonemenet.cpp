@@ -1,0 +1,140 @@
+// The PhonemeNet family: stage 1 (the VQ-VAE, shared with CodeTalker) and stage 2 (text → motion).
+// Its runs load through train/run_loader.h (load_run), since text drives them.
+#include <spdlog/spdlog.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <memory>
+
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/log.h"
+#include "phonemenet/formats/safetensors.h"
+#include "phonemenet/modules/weights.h"
+#include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/distributed.h"
+#include "phonemenet/train/family.h"
+#include "phonemenet/train/run_loader.h"
+#include "phonemenet/train/stages.h"
+
+namespace phonemenet {
+
+namespace family_phonemenet_detail {
+
+nlohmann::json code_layout(const VqVaeOptions& o) {
+  return {{"face_quan_num", o.face_quan_num()},
+          {"code_dim", o.resolved_code_dim()},
+          {"n_embed", o.n_embed()},
+          {"hidden", o.hidden()}};
+}
+
+/// Data parallel when the environment says so (torchrun, srun wrappers, `train --nproc`).
+std::shared_ptr<Collectives> connect_from_environment(const ExperimentConfig& cfg, std::string& device_name) {
+  const std::optional<DistEnv> env = dist_env_from_environment();
+  if (!env || env->world <= 1) return nullptr;
+  if (device_name == "cuda") device_name = "cuda:" + std::to_string(env->local_rank);
+  DistOptions d;
+  d.backend = cfg.run.dist_backend;
+  d.timeout_s = cfg.run.dist_timeout_s;
+  d.device = device_name;
+  return connect_process_group(*env, d);
+}
+
+TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
+  namespace fs = std::filesystem;
+  const bool stage1 = o.stage == "vqvae";
+  const StageTrainConfig& tc = stage1 ? cfg.train.vqvae : cfg.train.phonemenet;
+  const std::string dir = stage_run_dir(cfg, o.stage);
+
+  std::string device_name = cfg.run.device;
+  const std::shared_ptr<Collectives> dp = connect_from_environment(cfg, device_name);
+  const bool main_rank = !dp || dp->rank() == 0;
+  if (!main_rank && spdlog::get_level() < spdlog::level::warn) spdlog::set_level(spdlog::level::warn);
+  const torch::Device device(device_name);
+
+  // Stage 2 needs its stage-1 run: check that it exists before anything is written.
+  std::string vq_dir;
+  if (!stage1) {
+    if (cfg.model.use_vq_prior)
+      vq_dir = require_stage1_run(cfg, "PhonemeNet");
+    else
+      spdlog::info("phonemenet: use_vq_prior is false: no stage-1 run needed");
+  }
+
+  StageStart start = start_stage(cfg, o.stage, main_rank, dp.get());
+  auto corpus = std::make_shared<const PreparedCorpus>(std::move(start.corpus));
+  auto tokenizer = std::make_shared<const Tokenizer>(cfg.model.text_encoder.symbols);
+  CorpusDataset train(corpus, Split::kTrain, start.rig, tokenizer);
+  CorpusDataset val(corpus, Split::kVal, start.rig, tokenizer);
+  if (train.size().value() == 0)
+    throw DataError(cfg.data.root + ": zero training samples (" + std::to_string(corpus->samples.size()) +
+                    " chunks in the corpus, none in the train split; check data.split_file / split_ratios / "
+                    "subjects)");
+  const int64_t motion_dim = train.motion_dim();
+  const int64_t vertices = motion_dim / 3;
+  nlohmann::json info = stage_run_info(cfg, o, *start.rig, corpus->subjects, motion_dim);
+  info["symbols"] = symbol_table_name(cfg.model.text_encoder.symbols);
+
+  if (main_rank) fs::create_directories(dir);
+  if (log_file && main_rank) add_log_file(dir + "/train.log");
+  spdlog::info("train {}: {} -> {} ({} chunks, {} vertices, {} subjects)", o.stage, cfg.data.root, dir,
+               corpus->samples.size(), vertices, corpus->subjects.size());
+
+  TrainerOptions to = stage_trainer_options(cfg, o, tc, dir, device);
+  to.progress = o.progress && main_rank;
+  to.dir_locked = main_rank;
+  to.collectives = dp;
+  auto run = [&dp](Trainer& trainer) {
+    if (dp) trainer.gradient_hook = [dp](const std::vector<torch::Tensor>& p) { dp->average_gradients(p); };
+    return trainer.run();
+  };
+
+  if (stage1) {
+    const VqVaeOptions vo = vqvae_options(cfg.model, vertices);
+    info["code_layout"] = code_layout(vo);
+    to.run_info = info;
+    VqVae model(vo);
+    model->to(device);
+    VqVaeStage stage(model, tc);
+    Trainer trainer(stage, train, val, to);
+    return run(trainer);
+  }
+
+  PhonemeNetOptions po =
+      phonemenet_options(cfg.model, vertices, static_cast<int64_t>(corpus->subjects.size()));
+  VqVae vq{nullptr};
+  if (po.use_vq_prior()) {
+    ExperimentConfig vq_cfg;
+    nlohmann::json vq_info;
+    vq = load_vqvae_run(vq_dir, &vq_cfg, &vq_info);
+    check_stage1_fits(vq_dir, vq_info, info, code_layout(vq->options), code_layout(po.vqvae));
+    po.vqvae = vq->options;
+    info["vqvae_run"] = vq_dir;
+    info["vqvae_config"] = vq_cfg.resolved_yaml;
+    info["code_layout"] = code_layout(vq->options);
+  }
+  to.run_info = info;
+  PhonemeNet net(po);
+  const auto& te = cfg.model.text_encoder;
+  if (!te.weights.empty()) {
+    const SafetensorsFile f = read_safetensors(te.weights);
+    load_named_tensors(*net->text_encoder, f.tensors, te.weights);
+  }
+  if (vq) net->load_vqvae(vq);
+  net->to(device);
+  PhonemeNetStage stage(net, tc, te.frozen);
+  Trainer trainer(stage, train, val, to);
+  return run(trainer);
+}
+
+}  // namespace family_phonemenet_detail
+
+ModelFamily phonemenet_family() {
+  ModelFamily f;
+  f.name = "phonemenet";
+  f.input = FamilyInput::kText;
+  f.stages = {"vqvae", "phonemenet"};
+  f.train = &family_phonemenet_detail::train;
+  return f;
+}
+
+}  // namespace phonemenet
