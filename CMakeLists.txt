@@ -77,7 +77,7 @@ add_custom_target(phonemenet_version_stamp
 # Library layering, lowest first; each links only the ones before it (never the reverse):
 #   phonemenet            core/ formats/ text/ modules/ config/   (no datasets, no files in modules/)
 #   phonemenet_datasets   datasets/ (+ datasets/synthetic/)       rigs, corpora, splits, cache
-#   phonemenet_train      phonemenet/{train,infer,export}/        trainers, inference, exporters
+#   phonemenet_pipeline   phonemenet/{train,infer,export}/        model families, trainers, inference, exporters
 #   phonemenet_evaluation evaluation/                             metrics (tensors only), evaluator, reports
 #   phonemenet_cli        phonemenet/cli/                         commands; the `phonemenet` executable on top
 add_subdirectory(phonemenet)

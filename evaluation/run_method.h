@@ -42,11 +42,11 @@ struct RunMethodOptions {
 /// aligner loses given the true past, and what autoregressive feedback adds. ConfigError for a
 /// baseline run, a run without the VQ prior (kReconstruction) or TTS durations.
 ///
-/// Runs of a speech-driven family (FaceFormer, CodeTalker: train/family.h) are loaded by their family: each test utterance is predicted in one autoregressive pass from its speech
-/// (the chunks' audio concatenated, formats/audio_input.h) for seq.frames frames, conditioned on the
-/// utterance's subject; deterministic; conditions() = the run's subjects. DataError when the run was
-/// trained on another corpus (data.root / format) or rig than the evaluated one, or when a test
-/// utterance has no audio.
+/// Runs of a speech-driven family (FaceFormer, CodeTalker: train/family.h) are loaded by their family: each
+/// test utterance is predicted in one autoregressive pass from its speech (the chunks' audio concatenated,
+/// formats/audio_input.h) for seq.frames frames, conditioned on the utterance's subject; deterministic;
+/// conditions() = the run's subjects. DataError when the run was trained on another corpus (data.root /
+/// format) or rig than the evaluated one, or when a test utterance has no audio.
 std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace& space,
                                         const RunMethodOptions& options = {});
 

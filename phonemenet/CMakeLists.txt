@@ -1,5 +1,5 @@
 # Library `phonemenet`: core, formats, text, modules, config (the ground floor).
-# train/, infer/ and export/ are the library `phonemenet_train` (phonemenet/train/CMakeLists.txt).
+# train/, infer/ and export/ are the library `phonemenet_pipeline` (phonemenet/train/CMakeLists.txt).
 # Each folder lists its own sources in sources.cmake (explicit lists, no globbing).
 add_library(phonemenet STATIC)
 add_library(phonemenet::phonemenet ALIAS phonemenet)

@@ -446,28 +446,30 @@ SubjectStyle sample_subject_style(const std::string& id, uint64_t seed) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The model
+// The model, by job: the subject's gains and factors, the take's speech plan (segments, closures)
+// and face plan (idle levels, brow raises, blinks, gaze, noise), then per frame: the blend of the
+// segments, the jaw's hold, habits, brows, noise, the bilabial seal, blinks, gaze and the limits.
 
-torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_frames, const SubjectStyle& style,
-                         uint64_t noise_seed, const VisemeTable& table, const ArticulationOptions& options) {
-  using namespace articulation_detail;  // NOLINT: function scope only
-  if (num_frames < 1)
-    throw DataError("articulate: num_frames must be >= 1, got " + std::to_string(num_frames));
-  if (!(options.fps > 0)) throw DataError("articulate: fps must be > 0");
-  const ShapeGroups& g = shape_groups();
-  const double fps = options.fps;
-  auto at = [](int k) { return static_cast<size_t>(k); };
+namespace articulation_detail {
 
-  // Per-shape target gains of this subject.
-  std::array<double, 52> gain{};
+using Weights = std::array<double, 52>;
+constexpr size_t ix(int k) {
+  return static_cast<size_t>(k);
+}
+
+/// Per-shape target gains of this subject.
+Weights subject_gains(const SubjectStyle& style, const ShapeGroups& g) {
+  Weights gain{};
   gain.fill(style.articulation_gain);
-  for (int k : g.jaw) gain[at(k)] = style.articulation_gain * style.jaw_gain * (1 - 0.25 * style.tension);
+  for (int k : g.jaw) gain[ix(k)] = style.articulation_gain * style.jaw_gain * (1 - 0.25 * style.tension);
   // Rounding reads on the rig for every subject: articulation_gain only partly scales it.
-  for (int k : g.rounding) gain[at(k)] = (0.6 + 0.4 * style.articulation_gain) * style.rounding_gain;
-  for (int k : g.spread) gain[at(k)] = style.articulation_gain * style.spread_gain;
-  const double theta_scale = 1 + 0.5 * style.tension;
+  for (int k : g.rounding) gain[ix(k)] = (0.6 + 0.4 * style.articulation_gain) * style.rounding_gain;
+  for (int k : g.spread) gain[ix(k)] = style.articulation_gain * style.spread_gain;
+  return gain;
+}
 
-  // This subject's fixed factors on each (table row, shape) target.
+/// This subject's fixed factors on each (table row, shape) target.
+std::vector<std::array<float, 52>> subject_factors(const SubjectStyle& style, const VisemeTable& table) {
   std::vector<std::array<float, 52>> idio(table.rows().size());
   for (size_t r = 0; r < idio.size(); ++r) {
     SynthRng row_rng(derive_seed(style.viseme_seed, {static_cast<uint64_t>(r)}));
@@ -476,11 +478,21 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
       idio[r][k] = static_cast<float>(std::clamp(f, 0.5, 2.0));
     }
   }
+  return idio;
+}
 
-  // Segments (diphthongs split in two halves) and bilabial closures.
+/// The phones as coarticulation segments (diphthongs split in two halves), bilabial closures and
+/// the centres of the stressed vowels (where brow raises land).
+struct SpeechPlan {
   std::vector<Segment> segs;
   std::vector<Closure> closures;
   std::vector<double> stressed_centres;
+};
+
+SpeechPlan plan_speech(const std::vector<TimedPhone>& phones, const SubjectStyle& style,
+                       const VisemeTable& table, const std::vector<std::array<float, 52>>& idio) {
+  const double theta_scale = 1 + 0.5 * style.tension;
+  SpeechPlan plan;
   double prev_start = -1e300;
   for (size_t pi = 0; pi < phones.size(); ++pi) {
     const TimedPhone& p = phones[pi];
@@ -493,7 +505,7 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
     const size_t row = static_cast<size_t>(&v - table.rows().data());
     const double dur = p.end - p.start;
     const int stress = stress_digit(p.phone);
-    if (stress == 1) stressed_centres.push_back(0.5 * (p.start + p.end));
+    if (stress == 1) plan.stressed_centres.push_back(0.5 * (p.start + p.end));
     const double stress_gain = stress == 1 ? 1.1 : stress == 0 ? 0.85 : 1.0;
     const double stress_jaw = stress == 1 ? 1.15 : stress == 0 ? 0.7 : 1.0;
     const double jaw_dominance = stress == 1 ? 1.5 : stress == 0 ? 0.3 : stress == 2 ? 0.8 : 1.0;
@@ -511,7 +523,7 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
       s.jaw_dominance = jaw_dominance;
       s.target = &v.targets[i];
       s.factors = &idio[row];
-      segs.push_back(s);
+      plan.segs.push_back(s);
     }
     if (v.phone == "P" || v.phone == "B" || v.phone == "M") {
       // Lips meet at the acoustic closure (a little earlier, at most a quarter of the phone) and part
@@ -524,22 +536,36 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
       const double next_c = pi + 1 < phones.size() ? 0.5 * (phones[pi + 1].start + phones[pi + 1].end) : 1e9;
       c.ramp0 = std::min(c.closed0, std::max(c.closed0 - 0.07, prev_c + 0.3 * (c.closed0 - prev_c)));
       c.ramp1 = std::max(c.closed1, std::min(c.closed1 + 0.05, next_c - 0.3 * (next_c - c.closed1)));
-      closures.push_back(c);
+      plan.closures.push_back(c);
     }
   }
+  return plan;
+}
 
+/// What the face does besides speaking in one take: the subject's habitual idle levels, brow raises,
+/// blinks, gaze fixations and the knots of the smooth noise.
+struct FacePlan {
+  Weights idle_offset{};
+  std::vector<BrowRaise> brows;
+  std::vector<Blink> blinks;
+  std::vector<Fixation> fixations;
+  std::vector<std::vector<double>> knots;  // one row per shape, plus gaze drift x, y (rows 52, 53)
+  double spacing = 0;                      // of the knots, seconds
+};
+
+FacePlan plan_face(const SubjectStyle& style, const ShapeGroups& g,
+                   const std::vector<double>& stressed_centres, double duration, uint64_t noise_seed,
+                   double spacing) {
+  FacePlan plan;
   // Habitual (per-subject) levels of the idle channels and gaze centre, from the subject's seed.
   SynthRng habit(derive_seed(style.viseme_seed, {1000}));
-  std::array<double, 52> idle_offset{};
-  for (size_t k = 0; k < 52; ++k) idle_offset[k] = g.idle_sd[k] * style.idle_motion * habit.uniform(0.0, 3.0);
+  for (size_t k = 0; k < 52; ++k)
+    plan.idle_offset[k] = g.idle_sd[k] * style.idle_motion * habit.uniform(0.0, 3.0);
   const double gaze_x0 = 0.4 * style.gaze_range * habit.normal();
   const double gaze_y0 = -0.3 * style.gaze_range + 0.3 * style.gaze_range * habit.normal();
 
   SynthRng rng(noise_seed);
-  const double duration = static_cast<double>(num_frames) / fps;
-
   // Brow raises: sparse emphasis events (Poisson, brow_rate per minute of speech) on stressed vowels.
-  std::vector<BrowRaise> brows;
   {
     const double expected = style.brow_rate / 60.0 * duration;
     // Poisson count by inversion.
@@ -553,221 +579,267 @@ torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_fram
     for (int i = 0; i < count && !stressed_centres.empty(); ++i) {
       double c = stressed_centres[static_cast<size_t>(rng.next() % stressed_centres.size())];
       double hold = rng.uniform(0.12, 0.45);
-      brows.push_back({c - 0.15, c + hold, style.brow_activity * rng.uniform(0.7, 1.0)});
+      plan.brows.push_back({c - 0.15, c + hold, style.brow_activity * rng.uniform(0.7, 1.0)});
     }
   }
   // Blinks.
-  std::vector<Blink> blinks;
   for (double t : blink_times(style.blink_rate, duration, rng))
-    blinks.push_back({t, rng.uniform(0.85, 1.0), rng.uniform(0.0, 0.012)});
+    plan.blinks.push_back({t, rng.uniform(0.85, 1.0), rng.uniform(0.0, 0.012)});
   // Gaze: fixations of log-normal length (mean style.fixation s); most near the listener, some averted.
-  std::vector<Fixation> fixations;
   for (double ft = -rng.uniform(0.0, style.fixation); ft < duration;) {
     const bool averted = rng.uniform() < 0.35;
     const double r = averted ? style.gaze_range * 1.6 : style.gaze_range * 0.5;
     double x = gaze_x0 + r * rng.normal(), y = gaze_y0 + 0.6 * r * rng.normal();
-    fixations.push_back({ft, x, y});
+    plan.fixations.push_back({ft, x, y});
     ft += std::clamp(std::exp(std::log(style.fixation) - 0.18 + 0.6 * rng.normal()), 0.15, 6.0);
   }
   // Smooth noise knots: one row per shape with an articulation or idle noise, plus gaze drift (2 rows).
-  const double spacing = options.noise_knot_spacing;
+  plan.spacing = spacing;
   const size_t n_knots = static_cast<size_t>(std::ceil(duration / spacing)) + 4;
-  std::vector<std::vector<double>> knots(54, std::vector<double>(n_knots));
-  for (auto& row : knots) {
+  plan.knots.assign(54, std::vector<double>(n_knots));
+  for (auto& row : plan.knots) {
     for (double& x : row) x = rng.normal();
   }
+  return plan;
+}
 
+/// The dominance-weighted blend of the segments' targets at time t (mouthClose left at 0: it is
+/// derived from the jaw and the closures).
+Weights blend_segments(const std::vector<Segment>& segs, double t, const Weights& gain, const ShapeGroups& g,
+                       const ArticulationOptions& options) {
+  const double u = options.unspecified_dominance;
+  Weights num{}, den{}, w{};
+  for (const Segment& s : segs) {
+    const double tau = t - s.centre;
+    const double x = tau < 0 ? s.theta_a * -tau : s.theta_c * tau;
+    const double d = s.alpha * std::exp(-x);
+    // The jaw's dominance decays faster: it holds a pose and moves between them.
+    const double d_jaw = s.alpha * s.jaw_dominance * std::exp(-options.jaw_rate_scale * x);
+    if (d < 1e-9 && d_jaw < 1e-9) continue;
+    const VisemeTarget& tg = *s.target;
+    for (size_t k = 0; k < 52; ++k) {
+      const double dd = static_cast<int>(k) == g.jaw_open ? d_jaw : d;
+      if (tg.specified[k]) {
+        const double dk = dd * tg.dominance[k];
+        const double sg = static_cast<int>(k) == g.jaw_open ? s.jaw_gain : s.gain;
+        num[k] += dk * tg.weights[k] * gain[k] * sg * (*s.factors)[k];
+        den[k] += dk;
+      } else {
+        den[k] += dd * u;
+      }
+    }
+  }
+  for (size_t k = 0; k < 52; ++k) w[k] = num[k] / (den[k] + 1e-6);
+  w[ix(g.mouth_close)] = 0;
+  return w;
+}
+
+/// Bilabial closure level at t: 0 open .. 1 closed, the largest of the closures' ramps.
+double closure_level(const std::vector<Closure>& closures, double t) {
+  double closed = 0;
+  for (const Closure& c : closures) {
+    if (t < c.ramp0 || t > c.ramp1) continue;
+    double l = t < c.closed0   ? ramp(t, c.ramp0, c.closed0)
+               : t > c.closed1 ? 1 - ramp(t, c.closed1, c.ramp1)
+                               : 1;
+    closed = std::max(closed, l);
+  }
+  return closed;
+}
+
+/// The subject's habitual expression: smile or frown (faded while rounded), brow, eye and mouth rest.
+void add_habits(Weights& w, const SubjectStyle& style, const ShapeGroups& g, double rounding) {
+  if (style.smile > 0) {
+    const double s = style.smile * (1 - rounding);
+    w[ix(g.smile_l)] += s;
+    w[ix(g.smile_r)] += s;
+    w[ix(g.cheek_squint_l)] += 0.5 * s;
+    w[ix(g.cheek_squint_r)] += 0.5 * s;
+    w[ix(g.eye_squint_l)] += 0.15 * style.smile;
+    w[ix(g.eye_squint_r)] += 0.15 * style.smile;
+  } else if (style.smile < 0) {
+    const double fr = -style.smile;
+    w[ix(g.frown_l)] += fr * (1 - 0.5 * rounding);
+    w[ix(g.frown_r)] += fr * (1 - 0.5 * rounding);
+    w[ix(g.shrug_lower)] += 0.3 * fr;
+    w[ix(g.brow_down_l)] += 0.3 * fr;
+    w[ix(g.brow_down_r)] += 0.3 * fr;
+  }
+  if (style.brow_rest > 0) {
+    w[ix(g.brow_inner)] += style.brow_rest;
+    w[ix(g.brow_outer_l)] += 0.5 * style.brow_rest;
+    w[ix(g.brow_outer_r)] += 0.5 * style.brow_rest;
+  } else {
+    w[ix(g.brow_down_l)] -= style.brow_rest;
+    w[ix(g.brow_down_r)] -= style.brow_rest;
+  }
+  if (style.eye_rest > 0) {
+    w[ix(g.eye_wide_l)] += style.eye_rest;
+    w[ix(g.eye_wide_r)] += style.eye_rest;
+  } else {
+    w[ix(g.eye_squint_l)] -= style.eye_rest;
+    w[ix(g.eye_squint_r)] -= style.eye_rest;
+  }
+  if (style.mouth_shift > 0) {
+    w[ix(g.mouth_left)] += style.mouth_shift;
+    w[ix(g.jaw_left)] += 0.3 * style.mouth_shift;
+  } else {
+    w[ix(g.mouth_right)] -= style.mouth_shift;
+    w[ix(g.jaw_right)] -= 0.3 * style.mouth_shift;
+  }
+}
+
+/// Brow raises (smooth rise 0.15 s, plateau, fall 0.35 s), with a little eye widening.
+void add_brow_raises(Weights& w, const ShapeGroups& g, const std::vector<BrowRaise>& brows, double t) {
+  double brow = 0;
+  for (const BrowRaise& b : brows) {
+    const double rise = ramp(t, b.start, b.start + 0.15), fall = 1 - ramp(t, b.hold_end, b.hold_end + 0.35);
+    brow = std::max(brow, b.amp * std::min(rise, fall));
+  }
+  w[ix(g.brow_inner)] += brow;
+  w[ix(g.brow_outer_l)] += 0.7 * brow;
+  w[ix(g.brow_outer_r)] += 0.7 * brow;
+  w[ix(g.eye_wide_l)] += 0.15 * brow;
+  w[ix(g.eye_wide_r)] += 0.15 * brow;
+}
+
+/// Bilabial closure: the jaw rises, the lips seal (mouthClose with the jaw, lips pressed and rolled a
+/// little, chin raised), and the shapes that part the lips give way. mouthClose elsewhere: a share
+/// of the jaw opening (larger while rounded).
+void seal_lips(Weights& w, const ShapeGroups& g, const SubjectStyle& style, double closed, double rounding) {
   const auto& gap_coef = lip_gap_coefficients();
   constexpr double kClosedJawMax = 0.08;  // the jaw rises to at most this during a bilabial closure
   constexpr double kSealGap = 0.0;        // target inner-lip gap of a closure (cm, ICT scale)
-  constexpr double kMinGap = -0.1;        // the lips never pass through each other by more than 1 mm
   const double press_amp = 0.1 + 0.22 * style.tension;
+  double jaw = w[ix(g.jaw_open)];
+  jaw -= closed * std::max(0.0, jaw - kClosedJawMax);
+  w[ix(g.jaw_open)] = jaw;
+  for (int k : g.opening) w[ix(k)] *= 1 - closed;
+  w[ix(g.press_l)] += closed * press_amp * (1 + style.asymmetry);
+  w[ix(g.press_r)] += closed * press_amp * (1 - style.asymmetry);
+  w[ix(g.roll_lower)] += closed * (0.06 + 0.08 * style.tension);
+  w[ix(g.roll_upper)] += closed * 0.04;
+  w[ix(g.shrug_lower)] += closed * 0.05;
+  // At a closure, the amount that brings the inner lips together, never more than the jaw.
+  const double open_close = jaw * std::clamp(style.mouth_close_ratio + 0.8 * rounding, 0.0, 0.9);
+  w[ix(g.mouth_close)] = 0;
+  const double seal = std::clamp((lip_gap(w) - kSealGap) / -gap_coef[ix(g.mouth_close)], 0.0, jaw);
+  w[ix(g.mouth_close)] = (1 - closed) * open_close + closed * seal;
+}
+
+/// Blinks (symmetric apart from a few ms of delay).
+void add_blinks(Weights& w, const ShapeGroups& g, const std::vector<Blink>& blinks, double t) {
+  double bl = 0, br = 0;
+  for (const Blink& b : blinks) {
+    bl = std::max(bl, b.amp * blink_profile(t - b.start));
+    br = std::max(br, b.amp * blink_profile(t - b.start - b.right_delay));
+  }
+  w[ix(g.blink_l)] += bl;
+  w[ix(g.blink_r)] += br;
+  w[ix(g.eye_squint_l)] += 0.12 * bl;
+  w[ix(g.eye_squint_r)] += 0.12 * br;
+}
+
+/// Gaze: hold the fixation (with a small drift), 40 ms saccade from the previous one.
+void add_gaze(Weights& w, const ShapeGroups& g, const FacePlan& face, double t) {
+  const std::vector<Fixation>& fixations = face.fixations;
+  size_t fi = 0;
+  while (fi + 1 < fixations.size() && fixations[fi + 1].start <= t) ++fi;
+  double gx = fixations[fi].x, gy = fixations[fi].y;
+  if (fi > 0) {
+    const double a = smoothstep((t - fixations[fi].start) / 0.04);
+    gx = fixations[fi - 1].x + a * (gx - fixations[fi - 1].x);
+    gy = fixations[fi - 1].y + a * (gy - fixations[fi - 1].y);
+  }
+  gx += 0.012 * smooth_noise(face.knots[52], t, face.spacing);
+  gy += 0.012 * smooth_noise(face.knots[53], t, face.spacing);
+  if (gx > 0) {
+    w[ix(g.look_out_l)] += gx;
+    w[ix(g.look_in_r)] += gx;
+  } else {
+    w[ix(g.look_in_l)] -= gx;
+    w[ix(g.look_out_r)] -= gx;
+  }
+  for (int k : {gy > 0 ? g.look_up_l : g.look_down_l, gy > 0 ? g.look_up_r : g.look_down_r}) {
+    w[ix(k)] += std::abs(gy);
+  }
+}
+
+/// Final limits: [0, 1], mouthClose <= jawOpen, and the lips never pass through each other by more
+/// than 1 mm (mouthClose gives way first, then the other closing shapes).
+void limit_weights(Weights& w, const ShapeGroups& g) {
+  const auto& gap_coef = lip_gap_coefficients();
+  constexpr double kMinGap = -0.1;
+  for (size_t k = 0; k < 52; ++k) w[k] = std::clamp(w[k], 0.0, 1.0);
+  w[ix(g.mouth_close)] = std::min(w[ix(g.mouth_close)], w[ix(g.jaw_open)]);
+  double gap = lip_gap(w);
+  if (gap < kMinGap) {
+    const double dc = std::min(w[ix(g.mouth_close)], (kMinGap - gap) / -gap_coef[ix(g.mouth_close)]);
+    w[ix(g.mouth_close)] -= dc;
+    gap = lip_gap(w);
+  }
+  if (gap < kMinGap) {
+    double closing = 0;  // negative contribution of the other closing shapes
+    for (size_t k = 0; k < 52; ++k) {
+      if (gap_coef[k] < 0 && static_cast<int>(k) != g.mouth_close) closing += gap_coef[k] * w[k];
+    }
+    const double keep = closing < 0 ? std::max(0.0, 1 - (kMinGap - gap) / -closing) : 1.0;
+    for (size_t k = 0; k < 52; ++k) {
+      if (gap_coef[k] < 0 && static_cast<int>(k) != g.mouth_close) w[k] *= keep;
+    }
+  }
+}
+
+}  // namespace articulation_detail
+
+torch::Tensor articulate(const std::vector<TimedPhone>& phones, int64_t num_frames, const SubjectStyle& style,
+                         uint64_t noise_seed, const VisemeTable& table, const ArticulationOptions& options) {
+  using namespace articulation_detail;  // NOLINT: function scope only
+  if (num_frames < 1)
+    throw DataError("articulate: num_frames must be >= 1, got " + std::to_string(num_frames));
+  if (!(options.fps > 0)) throw DataError("articulate: fps must be > 0");
+  const ShapeGroups& g = shape_groups();
+  const double fps = options.fps;
+  const Weights gain = subject_gains(style, g);
+  const std::vector<std::array<float, 52>> idio = subject_factors(style, table);
+  const SpeechPlan speech = plan_speech(phones, style, table, idio);
+  const double duration = static_cast<double>(num_frames) / fps;
+  const FacePlan face =
+      plan_face(style, g, speech.stressed_centres, duration, noise_seed, options.noise_knot_spacing);
 
   torch::Tensor out = torch::zeros({num_frames, kArkitCount}, torch::kFloat32);
   float* o = out.data_ptr<float>();
-  const double u = options.unspecified_dominance;
-  std::array<double, 52> num{}, den{}, w{};
   double jaw_held = 0;
   for (int64_t f = 0; f < num_frames; ++f) {
     const double t = static_cast<double>(f) / fps;
-    num.fill(0);
-    den.fill(0);
-    for (const Segment& s : segs) {
-      const double tau = t - s.centre;
-      const double x = tau < 0 ? s.theta_a * -tau : s.theta_c * tau;
-      const double d = s.alpha * std::exp(-x);
-      // The jaw's dominance decays faster: it holds a pose and moves between them.
-      const double d_jaw = s.alpha * s.jaw_dominance * std::exp(-options.jaw_rate_scale * x);
-      if (d < 1e-9 && d_jaw < 1e-9) continue;
-      const VisemeTarget& tg = *s.target;
-      for (size_t k = 0; k < 52; ++k) {
-        const double dd = static_cast<int>(k) == g.jaw_open ? d_jaw : d;
-        if (tg.specified[k]) {
-          const double dk = dd * tg.dominance[k];
-          const double sg = static_cast<int>(k) == g.jaw_open ? s.jaw_gain : s.gain;
-          num[k] += dk * tg.weights[k] * gain[k] * sg * (*s.factors)[k];
-          den[k] += dk;
-        } else {
-          den[k] += dd * u;
-        }
-      }
-    }
-    for (size_t k = 0; k < 52; ++k) w[k] = num[k] / (den[k] + 1e-6);
-    w[at(g.mouth_close)] = 0;  // derived below from the jaw and the closures
+    Weights w = blend_segments(speech.segs, t, gain, g, options);
     // The jaw holds a pose until the articulation pushes it more than jaw_hold away (a play
     // operator: rate independent, small wobbles of the blend do not move the jaw).
-    jaw_held = f == 0 ? w[at(g.jaw_open)]
-                      : std::clamp(jaw_held, w[at(g.jaw_open)] - options.jaw_hold,
-                                   w[at(g.jaw_open)] + options.jaw_hold);
-    w[at(g.jaw_open)] = jaw_held;
-
-    // Bilabial closure level.
-    double closed = 0;
-    for (const Closure& c : closures) {
-      if (t < c.ramp0 || t > c.ramp1) continue;
-      double l = t < c.closed0   ? ramp(t, c.ramp0, c.closed0)
-                 : t > c.closed1 ? 1 - ramp(t, c.closed1, c.ramp1)
-                                 : 1;
-      closed = std::max(closed, l);
-    }
-
-    // Resting lip parting (gives way to closure), habitual smile / frown (faded while rounded).
-    w[at(g.jaw_open)] += style.lips_parted * (1 - closed);
-    const double rounding = std::clamp(w[at(g.pucker)] + w[at(g.funnel)], 0.0, 1.0);
-    if (style.smile > 0) {
-      const double s = style.smile * (1 - rounding);
-      w[at(g.smile_l)] += s;
-      w[at(g.smile_r)] += s;
-      w[at(g.cheek_squint_l)] += 0.5 * s;
-      w[at(g.cheek_squint_r)] += 0.5 * s;
-      w[at(g.eye_squint_l)] += 0.15 * style.smile;
-      w[at(g.eye_squint_r)] += 0.15 * style.smile;
-    } else if (style.smile < 0) {
-      const double fr = -style.smile;
-      w[at(g.frown_l)] += fr * (1 - 0.5 * rounding);
-      w[at(g.frown_r)] += fr * (1 - 0.5 * rounding);
-      w[at(g.shrug_lower)] += 0.3 * fr;
-      w[at(g.brow_down_l)] += 0.3 * fr;
-      w[at(g.brow_down_r)] += 0.3 * fr;
-    }
-    if (style.brow_rest > 0) {
-      w[at(g.brow_inner)] += style.brow_rest;
-      w[at(g.brow_outer_l)] += 0.5 * style.brow_rest;
-      w[at(g.brow_outer_r)] += 0.5 * style.brow_rest;
-    } else {
-      w[at(g.brow_down_l)] -= style.brow_rest;
-      w[at(g.brow_down_r)] -= style.brow_rest;
-    }
-    if (style.eye_rest > 0) {
-      w[at(g.eye_wide_l)] += style.eye_rest;
-      w[at(g.eye_wide_r)] += style.eye_rest;
-    } else {
-      w[at(g.eye_squint_l)] -= style.eye_rest;
-      w[at(g.eye_squint_r)] -= style.eye_rest;
-    }
-    if (style.mouth_shift > 0) {
-      w[at(g.mouth_left)] += style.mouth_shift;
-      w[at(g.jaw_left)] += 0.3 * style.mouth_shift;
-    } else {
-      w[at(g.mouth_right)] -= style.mouth_shift;
-      w[at(g.jaw_right)] -= 0.3 * style.mouth_shift;
-    }
-
-    // Brow raises (smooth rise 0.15 s, plateau, fall 0.35 s), with a little eye widening.
-    double brow = 0;
-    for (const BrowRaise& b : brows) {
-      const double rise = ramp(t, b.start, b.start + 0.15), fall = 1 - ramp(t, b.hold_end, b.hold_end + 0.35);
-      brow = std::max(brow, b.amp * std::min(rise, fall));
-    }
-    w[at(g.brow_inner)] += brow;
-    w[at(g.brow_outer_l)] += 0.7 * brow;
-    w[at(g.brow_outer_r)] += 0.7 * brow;
-    w[at(g.eye_wide_l)] += 0.15 * brow;
-    w[at(g.eye_wide_r)] += 0.15 * brow;
-
+    jaw_held = f == 0 ? w[ix(g.jaw_open)]
+                      : std::clamp(jaw_held, w[ix(g.jaw_open)] - options.jaw_hold,
+                                   w[ix(g.jaw_open)] + options.jaw_hold);
+    w[ix(g.jaw_open)] = jaw_held;
+    const double closed = closure_level(speech.closures, t);
+    // Resting lip parting (gives way to closure); the rounding fades the habits and the spread.
+    w[ix(g.jaw_open)] += style.lips_parted * (1 - closed);
+    const double rounding = std::clamp(w[ix(g.pucker)] + w[ix(g.funnel)], 0.0, 1.0);
+    add_habits(w, style, g, rounding);
+    add_brow_raises(w, g, face.brows, t);
     // Left/right asymmetry on the lower and mid face and brows.
-    for (int k : g.left) w[at(k)] *= 1 + style.asymmetry;
-    for (int k : g.right) w[at(k)] *= 1 - style.asymmetry;
-
+    for (int k : g.left) w[ix(k)] *= 1 + style.asymmetry;
+    for (int k : g.right) w[ix(k)] *= 1 - style.asymmetry;
     // Smooth noise: articulation noise and idle motion on an offset.
     for (size_t k = 0; k < 52; ++k) {
       const double sd = g.noise_sd[k] * style.noise + 0.6 * g.idle_sd[k] * style.idle_motion;
-      if (sd > 0) w[k] += idle_offset[k] + sd * smooth_noise(knots[k], t, spacing);
+      if (sd > 0) w[k] += face.idle_offset[k] + sd * smooth_noise(face.knots[k], t, face.spacing);
     }
     // Rounded lips do not spread: smile / stretch (habit, idle motion) give way to rounding.
-    for (int k : g.spread) w[at(k)] *= 1 - 0.8 * rounding;
+    for (int k : g.spread) w[ix(k)] *= 1 - 0.8 * rounding;
     for (size_t k = 0; k < 52; ++k) w[k] = std::clamp(w[k], 0.0, 1.0);
-
-    // Bilabial closure: the jaw rises, the lips seal (mouthClose with the jaw, lips pressed and
-    // rolled a little, chin raised), and the shapes that part the lips give way.
-    double jaw = w[at(g.jaw_open)];
-    jaw -= closed * std::max(0.0, jaw - kClosedJawMax);
-    w[at(g.jaw_open)] = jaw;
-    for (int k : g.opening) w[at(k)] *= 1 - closed;
-    w[at(g.press_l)] += closed * press_amp * (1 + style.asymmetry);
-    w[at(g.press_r)] += closed * press_amp * (1 - style.asymmetry);
-    w[at(g.roll_lower)] += closed * (0.06 + 0.08 * style.tension);
-    w[at(g.roll_upper)] += closed * 0.04;
-    w[at(g.shrug_lower)] += closed * 0.05;
-    // mouthClose: a share of the jaw opening (larger while rounded) in open speech; at a closure,
-    // the amount that brings the inner lips together, never more than the jaw.
-    const double open_close = jaw * std::clamp(style.mouth_close_ratio + 0.8 * rounding, 0.0, 0.9);
-    w[at(g.mouth_close)] = 0;
-    const double seal = std::clamp((lip_gap(w) - kSealGap) / -gap_coef[at(g.mouth_close)], 0.0, jaw);
-    w[at(g.mouth_close)] = (1 - closed) * open_close + closed * seal;
-
-    // Blinks (symmetric apart from a few ms of delay).
-    double bl = 0, br = 0;
-    for (const Blink& b : blinks) {
-      bl = std::max(bl, b.amp * blink_profile(t - b.start));
-      br = std::max(br, b.amp * blink_profile(t - b.start - b.right_delay));
-    }
-    w[at(g.blink_l)] += bl;
-    w[at(g.blink_r)] += br;
-    w[at(g.eye_squint_l)] += 0.12 * bl;
-    w[at(g.eye_squint_r)] += 0.12 * br;
-
-    // Gaze: hold the fixation (with a small drift), 40 ms saccade from the previous one.
-    size_t fi = 0;
-    while (fi + 1 < fixations.size() && fixations[fi + 1].start <= t) ++fi;
-    double gx = fixations[fi].x, gy = fixations[fi].y;
-    if (fi > 0) {
-      const double a = smoothstep((t - fixations[fi].start) / 0.04);
-      gx = fixations[fi - 1].x + a * (gx - fixations[fi - 1].x);
-      gy = fixations[fi - 1].y + a * (gy - fixations[fi - 1].y);
-    }
-    gx += 0.012 * smooth_noise(knots[52], t, spacing);
-    gy += 0.012 * smooth_noise(knots[53], t, spacing);
-    if (gx > 0) {
-      w[at(g.look_out_l)] += gx;
-      w[at(g.look_in_r)] += gx;
-    } else {
-      w[at(g.look_in_l)] -= gx;
-      w[at(g.look_out_r)] -= gx;
-    }
-    for (int k : {gy > 0 ? g.look_up_l : g.look_down_l, gy > 0 ? g.look_up_r : g.look_down_r}) {
-      w[at(k)] += std::abs(gy);
-    }
-
-    // Final limits: [0, 1], mouthClose <= jawOpen, and the lips never pass through each other.
-    for (size_t k = 0; k < 52; ++k) w[k] = std::clamp(w[k], 0.0, 1.0);
-    w[at(g.mouth_close)] = std::min(w[at(g.mouth_close)], w[at(g.jaw_open)]);
-    double gap = lip_gap(w);
-    if (gap < kMinGap) {
-      const double dc = std::min(w[at(g.mouth_close)], (kMinGap - gap) / -gap_coef[at(g.mouth_close)]);
-      w[at(g.mouth_close)] -= dc;
-      gap = lip_gap(w);
-    }
-    if (gap < kMinGap) {
-      double closing = 0;  // negative contribution of the other closing shapes
-      for (size_t k = 0; k < 52; ++k) {
-        if (gap_coef[k] < 0 && static_cast<int>(k) != g.mouth_close) closing += gap_coef[k] * w[k];
-      }
-      const double keep = closing < 0 ? std::max(0.0, 1 - (kMinGap - gap) / -closing) : 1.0;
-      for (size_t k = 0; k < 52; ++k) {
-        if (gap_coef[k] < 0 && static_cast<int>(k) != g.mouth_close) w[k] *= keep;
-      }
-    }
+    seal_lips(w, g, style, closed, rounding);
+    add_blinks(w, g, face.blinks, t);
+    add_gaze(w, g, face, t);
+    limit_weights(w, g);
     for (size_t k = 0; k < 52; ++k) o[f * kArkitCount + static_cast<int64_t>(k)] = static_cast<float>(w[k]);
   }
   return out;

@@ -18,5 +18,5 @@ else()
   message(STATUS "phonemenet: OSMesa (pkg-config osmesa) not found; `phonemenet render` will report it "
                  "(apt-get install -y libosmesa6-dev)")
 endif()
-# zlib (PNG) and dlopen: linked once the phonemenet_train target exists (it is created after this file).
-cmake_language(DEFER CALL target_link_libraries phonemenet_train PRIVATE ZLIB::ZLIB ${CMAKE_DL_LIBS})
+# zlib (PNG) and dlopen: linked once the phonemenet_pipeline target exists (it is created after this file).
+cmake_language(DEFER CALL target_link_libraries phonemenet_pipeline PRIVATE ZLIB::ZLIB ${CMAKE_DL_LIBS})

@@ -89,25 +89,33 @@ const torch::Tensor* SafetensorsFile::find(const std::string& name) const {
   return nullptr;
 }
 
-SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& name) {
-  namespace d = tensor_io_detail;
-  using d::OrderedJson;
+namespace tensor_io_detail {
+
+/// The header of a safetensors file: the 8-byte length, then a JSON object without duplicate keys
+/// at any depth (JSON parsers silently keep one of them).
+struct StHeader {
+  std::string text;  // the JSON text (file offset 8)
+  OrderedJson json;
+  uint64_t data_start = 0, data_size = 0;
+};
+
+StHeader parse_st_header(const std::string& bytes, const std::string& name) {
   if (bytes.size() < 8) {
     throw FormatError::at_offset(
         name, 0,
         "file has " + std::to_string(bytes.size()) + " bytes, too short for the 8-byte header length");
   }
-  const uint64_t n = d::load_le(bytes, 0, 8);
+  const uint64_t n = load_le(bytes, 0, 8);
   if (n > bytes.size() - 8) {
     throw FormatError::at_offset(
         name, 0,
         "header length " + std::to_string(n) + " is beyond the file size " + std::to_string(bytes.size()));
   }
-  const std::string header = bytes.substr(8, n);
-  const uint64_t data_start = 8 + n;
-  const uint64_t data_size = bytes.size() - data_start;
-
-  // Duplicate keys at any depth are errors (JSON parsers silently keep one of them).
+  StHeader h;
+  h.text = bytes.substr(8, n);
+  h.data_start = 8 + n;
+  h.data_size = bytes.size() - h.data_start;
+  const std::string& header = h.text;
   std::vector<std::set<std::string>> keys;
   OrderedJson::parser_callback_t cb = [&](int, nlohmann::json::parse_event_t ev, OrderedJson& parsed) {
     using E = nlohmann::json::parse_event_t;
@@ -119,15 +127,14 @@ SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& n
       const std::string k = parsed.get<std::string>();
       if (!keys.back().insert(k).second) {
         const auto first = header.find("\"" + k + "\"");
-        const int64_t at = d::key_offset(header, k, first == std::string::npos ? 0 : first + 1);
+        const int64_t at = key_offset(header, k, first == std::string::npos ? 0 : first + 1);
         throw FormatError::at_offset(name, at, "duplicate JSON key " + quote(k) + " in header");
       }
     }
     return true;
   };
-  OrderedJson j;
   try {
-    j = OrderedJson::parse(header, cb);
+    h.json = OrderedJson::parse(header, cb);
   } catch (const nlohmann::json::parse_error& e) {
     const int64_t at = 8 + static_cast<int64_t>(e.byte > 0 ? e.byte - 1 : 0);
     std::string msg = e.what();
@@ -140,102 +147,111 @@ SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& n
     if (colon != std::string::npos) msg = msg.substr(colon + 2);
     throw FormatError::at_offset(name, 8, "header is not valid JSON (" + msg + ")");
   }
-  if (!j.is_object()) {
+  if (!h.json.is_object()) {
     throw FormatError::at_offset(
-        name, 8, std::string("header must be a JSON object, got ") + j.type_name() + " " + d::dump_short(j));
+        name, 8,
+        std::string("header must be a JSON object, got ") + h.json.type_name() + " " + dump_short(h.json));
   }
+  return h;
+}
 
-  struct Span {
-    uint64_t begin, end;
-    std::string name;
-  };
-  std::vector<Span> spans;
-  SafetensorsFile out;
-  for (const auto& [key, entry] : j.items()) {
-    const int64_t at = d::key_offset(header, key);
-    if (key == "__metadata__") {
-      if (!entry.is_object()) {
-        throw FormatError::at_offset(
-            name, at, "'__metadata__' must be an object of strings, got " + d::dump_short(entry));
-      }
-      for (const auto& [mk, mv] : entry.items()) {
-        if (!mv.is_string()) {
-          throw FormatError::at_offset(
-              name, d::key_offset(header, mk),
-              "'__metadata__' value of " + quote(mk) + " must be a string, got " + d::dump_short(mv));
-        }
-        out.metadata[mk] = mv.get<std::string>();
-      }
-      continue;
-    }
-    const std::string where = "tensor " + quote(key) + ": ";
-    if (key.empty()) throw FormatError::at_offset(name, at, "empty tensor name");
-    if (!entry.is_object())
-      throw FormatError::at_offset(name, at, where + "entry must be an object, got " + d::dump_short(entry));
-    for (const auto& [field, value] : entry.items()) {
-      (void)value;
-      if (field != "dtype" && field != "shape" && field != "data_offsets") {
-        throw FormatError::at_offset(name, at, where + "unknown field " + quote(field));
-      }
-    }
-    if (!entry.contains("dtype") || !entry.contains("shape") || !entry.contains("data_offsets")) {
-      throw FormatError::at_offset(
-          name, at, where + "needs 'dtype', 'shape' and 'data_offsets', got " + d::dump_short(entry));
-    }
-    const auto& jd = entry["dtype"];
-    d::DtypeCode dc{};
-    if (!jd.is_string() || !d::st_dtype(jd.get<std::string>(), dc)) {
-      throw FormatError::at_offset(name, at,
-                                   where + "unknown dtype " + d::dump_short(jd) +
-                                       " (expected F32 F64 F16 BF16 I64 I32 I16 I8 U8 BOOL)");
-    }
-    const auto& js = entry["shape"];
-    if (!js.is_array())
-      throw FormatError::at_offset(name, at, where + "shape must be an array, got " + d::dump_short(js));
-    std::vector<int64_t> shape;
-    for (const auto& dim : js) {
-      if (!dim.is_number_unsigned() ||
-          dim.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
-        throw FormatError::at_offset(
-            name, at, where + "shape entries must be non-negative integers, got " + d::dump_short(js));
-      }
-      shape.push_back(static_cast<int64_t>(dim.get<uint64_t>()));
-    }
-    if (shape.size() > 64)
-      throw FormatError::at_offset(name, at, where + "too many dimensions: " + d::dump_short(js));
-    const auto& jo = entry["data_offsets"];
-    if (!jo.is_array() || jo.size() != 2 || !jo[0].is_number_unsigned() || !jo[1].is_number_unsigned()) {
-      throw FormatError::at_offset(
-          name, at,
-          where + "data_offsets must be [begin, end] non-negative integers, got " + d::dump_short(jo));
-    }
-    const uint64_t b = jo[0].get<uint64_t>(), e = jo[1].get<uint64_t>();
-    if (b > e || e > data_size) {
-      throw FormatError::at_offset(name, at,
-                                   where + "data_offsets " + d::dump_short(jo) +
-                                       " outside the data section of " + std::to_string(data_size) +
-                                       " bytes");
-    }
-    const int64_t numel = d::bounded_numel(shape, data_size / static_cast<uint64_t>(dc.itemsize) + 1);
-    if (numel < 0 || static_cast<uint64_t>(numel) * static_cast<uint64_t>(dc.itemsize) != e - b) {
-      throw FormatError::at_offset(
-          name, at,
-          where + "data_offsets " + d::dump_short(jo) + " span " + std::to_string(e - b) +
-              " bytes but shape " + d::dump_short(js) + " of " + jd.get<std::string>() + " needs " +
-              (numel < 0
-                   ? std::string("more")
-                   : std::to_string(static_cast<uint64_t>(numel) * static_cast<uint64_t>(dc.itemsize))));
-    }
-    spans.push_back({b, e, key});
-    out.tensors.emplace_back(key, d::tensor_from_bytes(bytes.data() + data_start + b, shape, dc.dtype, false,
-                                                       name, static_cast<int64_t>(data_start + b)));
+/// `__metadata__`: an object of strings.
+void read_st_metadata(const OrderedJson& entry, const StHeader& h, const std::string& name,
+                      std::map<std::string, std::string>& out) {
+  if (!entry.is_object()) {
+    throw FormatError::at_offset(name, key_offset(h.text, "__metadata__"),
+                                 "'__metadata__' must be an object of strings, got " + dump_short(entry));
   }
-  std::sort(spans.begin(), spans.end(), [](const Span& x, const Span& y) { return x.begin < y.begin; });
-  const Span* prev = nullptr;
+  for (const auto& [mk, mv] : entry.items()) {
+    if (!mv.is_string()) {
+      throw FormatError::at_offset(
+          name, key_offset(h.text, mk),
+          "'__metadata__' value of " + quote(mk) + " must be a string, got " + dump_short(mv));
+    }
+    out[mk] = mv.get<std::string>();
+  }
+}
+
+/// One tensor's entry, checked: dtype, shape and byte span inside the data section.
+struct StEntry {
+  DtypeCode dtype{};
+  std::vector<int64_t> shape;
+  uint64_t begin = 0, end = 0;
+};
+
+StEntry read_st_entry(const std::string& key, const OrderedJson& entry, const StHeader& h,
+                      const std::string& name) {
+  const int64_t at = key_offset(h.text, key);
+  const std::string where = "tensor " + quote(key) + ": ";
+  if (key.empty()) throw FormatError::at_offset(name, at, "empty tensor name");
+  if (!entry.is_object())
+    throw FormatError::at_offset(name, at, where + "entry must be an object, got " + dump_short(entry));
+  for (const auto& [field, value] : entry.items()) {
+    (void)value;
+    if (field != "dtype" && field != "shape" && field != "data_offsets") {
+      throw FormatError::at_offset(name, at, where + "unknown field " + quote(field));
+    }
+  }
+  if (!entry.contains("dtype") || !entry.contains("shape") || !entry.contains("data_offsets")) {
+    throw FormatError::at_offset(
+        name, at, where + "needs 'dtype', 'shape' and 'data_offsets', got " + dump_short(entry));
+  }
+  StEntry out;
+  const auto& jd = entry["dtype"];
+  if (!jd.is_string() || !st_dtype(jd.get<std::string>(), out.dtype)) {
+    throw FormatError::at_offset(
+        name, at,
+        where + "unknown dtype " + dump_short(jd) + " (expected F32 F64 F16 BF16 I64 I32 I16 I8 U8 BOOL)");
+  }
+  const auto& js = entry["shape"];
+  if (!js.is_array())
+    throw FormatError::at_offset(name, at, where + "shape must be an array, got " + dump_short(js));
+  for (const auto& dim : js) {
+    if (!dim.is_number_unsigned() ||
+        dim.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+      throw FormatError::at_offset(
+          name, at, where + "shape entries must be non-negative integers, got " + dump_short(js));
+    }
+    out.shape.push_back(static_cast<int64_t>(dim.get<uint64_t>()));
+  }
+  if (out.shape.size() > 64)
+    throw FormatError::at_offset(name, at, where + "too many dimensions: " + dump_short(js));
+  const auto& jo = entry["data_offsets"];
+  if (!jo.is_array() || jo.size() != 2 || !jo[0].is_number_unsigned() || !jo[1].is_number_unsigned()) {
+    throw FormatError::at_offset(
+        name, at, where + "data_offsets must be [begin, end] non-negative integers, got " + dump_short(jo));
+  }
+  out.begin = jo[0].get<uint64_t>();
+  out.end = jo[1].get<uint64_t>();
+  if (out.begin > out.end || out.end > h.data_size) {
+    throw FormatError::at_offset(name, at,
+                                 where + "data_offsets " + dump_short(jo) + " outside the data section of " +
+                                     std::to_string(h.data_size) + " bytes");
+  }
+  const auto item = static_cast<uint64_t>(out.dtype.itemsize);
+  const int64_t numel = bounded_numel(out.shape, h.data_size / item + 1);
+  if (numel < 0 || static_cast<uint64_t>(numel) * item != out.end - out.begin) {
+    throw FormatError::at_offset(
+        name, at,
+        where + "data_offsets " + dump_short(jo) + " span " + std::to_string(out.end - out.begin) +
+            " bytes but shape " + dump_short(js) + " of " + jd.get<std::string>() + " needs " +
+            (numel < 0 ? std::string("more") : std::to_string(static_cast<uint64_t>(numel) * item)));
+  }
+  return out;
+}
+
+/// No two non-empty tensors share bytes.
+struct StSpan {
+  uint64_t begin, end;
+  std::string name;
+};
+void check_st_overlaps(std::vector<StSpan> spans, const StHeader& h, const std::string& name) {
+  std::sort(spans.begin(), spans.end(), [](const StSpan& x, const StSpan& y) { return x.begin < y.begin; });
+  const StSpan* prev = nullptr;
   for (const auto& s : spans) {
     if (s.begin == s.end) continue;
     if (prev != nullptr && s.begin < prev->end) {
-      throw FormatError::at_offset(name, d::key_offset(header, s.name),
+      throw FormatError::at_offset(name, key_offset(h.text, s.name),
                                    "tensor " + quote(s.name) + ": data_offsets [" + std::to_string(s.begin) +
                                        ", " + std::to_string(s.end) + "] overlap tensor " +
                                        quote(prev->name) + " [" + std::to_string(prev->begin) + ", " +
@@ -243,6 +259,27 @@ SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& n
     }
     prev = &s;
   }
+}
+
+}  // namespace tensor_io_detail
+
+SafetensorsFile parse_safetensors(const std::string& bytes, const std::string& name) {
+  namespace d = tensor_io_detail;
+  const d::StHeader h = d::parse_st_header(bytes, name);
+  std::vector<d::StSpan> spans;
+  SafetensorsFile out;
+  for (const auto& [key, entry] : h.json.items()) {
+    if (key == "__metadata__") {
+      d::read_st_metadata(entry, h, name, out.metadata);
+      continue;
+    }
+    const d::StEntry e = d::read_st_entry(key, entry, h, name);
+    spans.push_back({e.begin, e.end, key});
+    out.tensors.emplace_back(
+        key, d::tensor_from_bytes(bytes.data() + h.data_start + e.begin, e.shape, e.dtype.dtype, false, name,
+                                  static_cast<int64_t>(h.data_start + e.begin)));
+  }
+  d::check_st_overlaps(std::move(spans), h, name);
   return out;
 }
 

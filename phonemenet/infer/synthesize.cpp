@@ -198,8 +198,8 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
           {"real_time_factor", total_seconds > 0 ? total_compute / total_seconds : 0.0}};
 }
 
-nlohmann::json synthesize_audio_to_dir(const LoadedSpeechRun& run, const std::string& audio,
-                                       int64_t subject, ExportOptions export_options, StagedDir& out) {
+nlohmann::json synthesize_audio_to_dir(const LoadedSpeechRun& run, const std::string& audio, int64_t subject,
+                                       ExportOptions export_options, StagedDir& out) {
   // The exporters synthesise speech from a phone timing; here the speech is the input recording,
   // written as speech.wav instead.
   auto& formats = export_options.formats;

@@ -92,7 +92,7 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
 /// `export_options` are written into `out`, "wav" as the input recording itself, then committed.
 /// Returns the report the CLI prints (run, family, audio, audio_conversion, subject, dir, files,
 /// frames, seconds, compute_seconds, real_time_factor, arkit_residual_rms).
-nlohmann::json synthesize_audio_to_dir(const LoadedSpeechRun& run, const std::string& audio,
-                                       int64_t subject, ExportOptions export_options, StagedDir& out);
+nlohmann::json synthesize_audio_to_dir(const LoadedSpeechRun& run, const std::string& audio, int64_t subject,
+                                       ExportOptions export_options, StagedDir& out);
 
 }  // namespace phonemenet

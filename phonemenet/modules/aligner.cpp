@@ -64,23 +64,16 @@ torch::Tensor AlignerImpl::forward(const torch::Tensor& prev_motion, const torch
   torch::Tensor x = vertice_map(prev_motion) +
                     periodic_positions(frames, o.d_model(), o.period(), prev_motion.device()).unsqueeze(0);
   x = phonemenet::dropout(x, o.dropout(), is_training());
-  torch::Tensor mem = memory_map(memory);
-  torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
-  if (memory.size(1) == frames) {  // one memory frame per output frame: the diagonal shortcut
-    for (size_t i = 0; i < layers->size(); ++i)
-      x = layers[i]->as<TransformerDecoderLayerImpl>()->forward_aligned(x, mem, self_bias, padding,
-                                                                        memory_padding);
-    return feat_map(x);
-  }
-  torch::Tensor blocked = alignment_mask(frames, memory.size(1), x.device());
-  for (size_t i = 0; i < layers->size(); ++i)
-    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, mem, self_bias, blocked, padding,
-                                                              memory_padding);
+  x = decode_layers(layers, x, memory_map(memory), o.heads(), o.period(), padding, memory_padding,
+                    /*shortcut=*/true);
   return feat_map(x);
 }
 
-AlignerCache AlignerImpl::start(const torch::Tensor& memory, const torch::Tensor& frame_lengths) {
-  const AlignerOptions& o = options;
+namespace aligner_detail {
+
+/// What both caches start from: memory checked (one frame per output frame), its padding, the frame count.
+AlignerCache begin_cache(const AlignerOptions& o, const torch::Tensor& memory,
+                         const torch::Tensor& frame_lengths) {
   TORCH_CHECK(memory.dim() == 3 && memory.size(2) == o.memory_dim(), "aligner expects memory [B, S, ",
               o.memory_dim(), "], got ", memory.sizes());
   TORCH_CHECK(memory.size(1) >= 1 && memory.size(1) <= o.max_frames(), "aligner: ", memory.size(1),
@@ -88,10 +81,15 @@ AlignerCache AlignerImpl::start(const torch::Tensor& memory, const torch::Tensor
   debug_check_finite(memory, "aligner memory");
   AlignerCache cache;
   cache.frames = memory.size(1);
-  cache.memory_padding = aligner_detail::padding_of(frame_lengths, memory.size(0), cache.frames);
-  torch::Tensor mem = memory_map(memory);
-  for (size_t i = 0; i < layers->size(); ++i)
-    cache.layers.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
+  cache.memory_padding = padding_of(frame_lengths, memory.size(0), cache.frames);
+  return cache;
+}
+
+}  // namespace aligner_detail
+
+AlignerCache AlignerImpl::start(const torch::Tensor& memory, const torch::Tensor& frame_lengths) {
+  AlignerCache cache = aligner_detail::begin_cache(options, memory, frame_lengths);
+  cache.layers = start_layers(layers, memory_map(memory));
   return cache;
 }
 
@@ -109,10 +107,7 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
   x = phonemenet::dropout(x, o.dropout(), is_training());
   // Row t of the biased mask over keys 0..t (all allowed: causal).
   torch::Tensor slopes = torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(x.device(), torch::kFloat);
-  const StepMasks m = step_masks(slopes, t, cache.frames, o.period());
-  for (size_t i = 0; i < layers->size(); ++i)
-    x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, cache.layers[i], m.self_bias, m.blocked,
-                                                           cache.memory_padding);
+  x = step_layers(layers, x, cache.layers, slopes, t, cache.frames, o.period(), cache.memory_padding);
   ++cache.position;
   return feat_map(x).squeeze(1);
 }
@@ -120,14 +115,7 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
 AlignerCache AlignerImpl::start_diagonal(const torch::Tensor& memory, const torch::Tensor& frame_lengths) {
   const AlignerOptions& o = options;
   TORCH_CHECK(!is_training(), "aligner start_diagonal is for eval mode (no dropout)");
-  TORCH_CHECK(memory.dim() == 3 && memory.size(2) == o.memory_dim(), "aligner expects memory [B, S, ",
-              o.memory_dim(), "], got ", memory.sizes());
-  TORCH_CHECK(memory.size(1) >= 1 && memory.size(1) <= o.max_frames(), "aligner: ", memory.size(1),
-              " frames is outside 1..", o.max_frames(), " (aligner.max_frames)");
-  debug_check_finite(memory, "aligner memory");
-  AlignerCache cache;
-  cache.frames = memory.size(1);
-  cache.memory_padding = aligner_detail::padding_of(frame_lengths, memory.size(0), cache.frames);
+  AlignerCache cache = aligner_detail::begin_cache(o, memory, frame_lengths);
   torch::Tensor mem = memory_map(memory);
   for (size_t i = 0; i < layers->size(); ++i)
     cache.layers.push_back(

@@ -106,10 +106,7 @@ CodeTalkerOutput CodeTalkerImpl::forward(const torch::Tensor& wave, const torch:
   torch::Tensor x = vertice_map(prev) + style(subject) +
                     periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
   x = phonemenet::dropout(x, o.dropout(), is_training());
-  const torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
-  const torch::Tensor blocked = alignment_mask(frames, frames, x.device());
-  for (size_t i = 0; i < layers->size(); ++i)
-    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, mem, self_bias, blocked, padding, padding);
+  x = decode_layers(layers, x, mem, o.heads(), o.period(), padding, padding);
   const int64_t c = o.vqvae.resolved_code_dim();
   out.feat_pred = feat_map(x).reshape({batch, frames * o.vqvae.face_quan_num(), c});
   const QuantizerOutput q = autoencoder->quantize(out.feat_pred, frame_lengths);
@@ -124,9 +121,7 @@ torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames
   const torch::Tensor mem = memory(wave, frames);
   const torch::Tensor st = style(subject);
   const int64_t batch = mem.size(0), fq = o.vqvae.face_quan_num(), c = o.vqvae.resolved_code_dim();
-  std::vector<DecoderLayerCache> caches;
-  for (size_t i = 0; i < layers->size(); ++i)
-    caches.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
+  std::vector<DecoderLayerCache> caches = start_layers(layers, mem);
   const torch::Tensor pe = periodic_positions(frames, o.d_model(), o.period(), mem.device());
   const torch::Tensor slopes =
       torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
@@ -135,10 +130,7 @@ torch::Tensor CodeTalkerImpl::generate(const torch::Tensor& wave, int64_t frames
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
     x = phonemenet::dropout(x, o.dropout(), is_training());
-    const StepMasks m = step_masks(slopes, t, frames, o.period());
-    for (size_t i = 0; i < layers->size(); ++i)
-      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,
-                                                             torch::Tensor());
+    x = step_layers(layers, x, caches, slopes, t, frames, o.period(), torch::Tensor());
     feats.push_back(feat_map(x));  // [B, 1, F·c]
     if (t + 1 < frames) {
       const torch::Tensor prefix = torch::cat(feats, 1).reshape({batch, (t + 1) * fq, c});

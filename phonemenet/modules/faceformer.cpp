@@ -83,10 +83,7 @@ torch::Tensor FaceFormerImpl::forward(const torch::Tensor& wave, const torch::Te
   torch::Tensor x = vertice_map(prev) + st +
                     periodic_positions(frames, o.d_model(), o.period(), motion.device()).unsqueeze(0);
   x = phonemenet::dropout(x, o.dropout(), is_training());
-  const torch::Tensor self_bias = biased_causal_mask(o.heads(), frames, o.period(), x.device());
-  const torch::Tensor blocked = alignment_mask(frames, frames, x.device());
-  for (size_t i = 0; i < layers->size(); ++i)
-    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, mem, self_bias, blocked, padding, padding);
+  x = decode_layers(layers, x, mem, o.heads(), o.period(), padding, padding);
   return vertice_map_r(x);
 }
 
@@ -94,9 +91,7 @@ torch::Tensor FaceFormerImpl::rollout(const torch::Tensor& mem, const torch::Ten
   namespace F = torch::nn::functional;
   const FaceFormerOptions& o = options;
   const int64_t batch = mem.size(0);
-  std::vector<DecoderLayerCache> caches;
-  for (size_t i = 0; i < layers->size(); ++i)
-    caches.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(mem));
+  std::vector<DecoderLayerCache> caches = start_layers(layers, mem);
   const torch::Tensor pe = periodic_positions(frames, o.d_model(), o.period(), mem.device());
   const torch::Tensor slopes =
       torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(mem.device(), torch::kFloat);
@@ -105,10 +100,7 @@ torch::Tensor FaceFormerImpl::rollout(const torch::Tensor& mem, const torch::Ten
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor x = vertice_map(prev).unsqueeze(1) + st + pe.slice(0, t, t + 1).unsqueeze(0);
     x = phonemenet::dropout(x, o.dropout(), is_training());
-    const StepMasks m = step_masks(slopes, t, frames, o.period());
-    for (size_t i = 0; i < layers->size(); ++i)
-      x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,
-                                                             torch::Tensor());
+    x = step_layers(layers, x, caches, slopes, t, frames, o.period(), torch::Tensor());
     const torch::Tensor out = vertice_map_r(x).squeeze(1);  // [B, M]
     outs.push_back(out);
     prev = out;

@@ -425,4 +425,39 @@ torch::Tensor CtTransformerImpl::forward_at(const torch::Tensor& x, const torch:
   return (row + dense(m, mlp.l2->weight, mlp.l2->bias)).squeeze(1);
 }
 
+torch::Tensor decode_layers(torch::nn::ModuleList& layers, torch::Tensor x, const torch::Tensor& memory,
+                            int64_t heads, int64_t period, const torch::Tensor& padding,
+                            const torch::Tensor& memory_padding, bool shortcut) {
+  const int64_t frames = x.size(1);
+  const torch::Tensor self_bias = biased_causal_mask(heads, frames, period, x.device());
+  if (shortcut && memory.size(1) == frames) {  // one memory frame per output frame: the diagonal shortcut
+    for (size_t i = 0; i < layers->size(); ++i)
+      x = layers[i]->as<TransformerDecoderLayerImpl>()->forward_aligned(x, memory, self_bias, padding,
+                                                                        memory_padding);
+    return x;
+  }
+  const torch::Tensor blocked = alignment_mask(frames, memory.size(1), x.device());
+  for (size_t i = 0; i < layers->size(); ++i)
+    x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, memory, self_bias, blocked, padding,
+                                                              memory_padding);
+  return x;
+}
+
+std::vector<DecoderLayerCache> start_layers(torch::nn::ModuleList& layers, const torch::Tensor& memory) {
+  std::vector<DecoderLayerCache> caches;
+  for (size_t i = 0; i < layers->size(); ++i)
+    caches.push_back(layers[i]->as<TransformerDecoderLayerImpl>()->start(memory));
+  return caches;
+}
+
+torch::Tensor step_layers(torch::nn::ModuleList& layers, torch::Tensor x,
+                          std::vector<DecoderLayerCache>& caches, const torch::Tensor& slopes, int64_t t,
+                          int64_t frames, int64_t period, const torch::Tensor& memory_padding) {
+  const StepMasks m = step_masks(slopes, t, frames, period);
+  for (size_t i = 0; i < layers->size(); ++i)
+    x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,
+                                                           memory_padding);
+  return x;
+}
+
 }  // namespace phonemenet

@@ -128,6 +128,24 @@ class TransformerDecoderLayerImpl : public torch::nn::Cloneable<TransformerDecod
 };
 TORCH_MODULE(TransformerDecoderLayer);
 
+/// The layer stack every motion decoder shares (Aligner, FaceFormer, CodeTalker): `layers` holds
+/// TransformerDecoderLayers with ALiBi-biased causal self-attention of period `period` and
+/// cross-attention along the diagonal alignment (frame t attends memory frames t·k .. t·k+k−1).
+///
+/// Teacher forcing: x [B, T, C] (the embedded previous frames, positions added) over memory
+/// [B, S, C] (S = k·T) → [B, T, C]; padding [B, T] and memory_padding [B, S] true = padded, or
+/// undefined. `shortcut` with S = T takes forward_aligned (the same values, less work).
+torch::Tensor decode_layers(torch::nn::ModuleList& layers, torch::Tensor x, const torch::Tensor& memory,
+                            int64_t heads, int64_t period, const torch::Tensor& padding,
+                            const torch::Tensor& memory_padding, bool shortcut = false);
+/// Autoregressive decoding: one cache per layer over memory [B, S, C] ...
+std::vector<DecoderLayerCache> start_layers(torch::nn::ModuleList& layers, const torch::Tensor& memory);
+/// ... then frame t of `frames`: x [B, 1, C] → [B, 1, C] (slopes: alibi_slopes(heads) as float32 on
+/// the device; memory_padding [B, S] or undefined).
+torch::Tensor step_layers(torch::nn::ModuleList& layers, torch::Tensor x,
+                          std::vector<DecoderLayerCache>& caches, const torch::Tensor& slopes, int64_t t,
+                          int64_t frames, int64_t period, const torch::Tensor& memory_padding);
+
 /// torch.nn.TransformerEncoderLayer (post-LN, ReLU, batch_first).
 class TransformerEncoderLayerImpl : public torch::nn::Cloneable<TransformerEncoderLayerImpl> {
  public:

@@ -111,7 +111,6 @@ nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const s
           {"how", "LibTorch legacy autograd profiler (CPU), one run; self = inclusive minus child ops"}};
 }
 
-
 // GEMM: sgemm 1536³ (the rate big model GEMMs reach); bandwidth: GEMV over a 256 MB matrix (what a
 // sequential decoding step does with its weights).
 Ceiling measure_ceiling() {
@@ -211,9 +210,10 @@ StepGflop step_gflop(const PhonemeNetOptions& o, bool text_encoder_frozen, doubl
   // GT encoding forward only; a frozen text encoder forward only.
   const double text = text_flops(o.text_encoder, s) * (text_encoder_frozen ? 1 : 3);
   const double modulation = o.mode() == SubjectMode::kMulti ? 3 * modulation_flops(o.modulation, t) : 0;
-  const double vq_stage2 = o.use_vq_prior() ? 2 * (vqvae_half_flops(o.vqvae, t) + quantizer_flops(o.vqvae, t)) +
-                                                  vqvae_half_flops(o.vqvae, t) + quantizer_flops(o.vqvae, t)
-                                            : 0;
+  const double vq_stage2 = o.use_vq_prior()
+                               ? 2 * (vqvae_half_flops(o.vqvae, t) + quantizer_flops(o.vqvae, t)) +
+                                     vqvae_half_flops(o.vqvae, t) + quantizer_flops(o.vqvae, t)
+                               : 0;
   const double stage2 = text + modulation + 3 * aligner_flops(o.aligner, t) + vq_stage2;
   return {stage1 * 1e-9, stage2 * 1e-9};
 }

@@ -29,7 +29,8 @@ nlohmann::json timing_json(const Timing& t);
 /// One run of `fn` under LibTorch's (legacy, CPU) autograd profiler: the `top` ops by self time (time
 /// inside the op minus the ops it called), with calls and inclusive time, as JSON; also printed as a
 /// table on stderr headed by `what`. `shapes` keys the ops by their input shapes too.
-nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const std::string& what, bool shapes);
+nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const std::string& what,
+                           bool shapes);
 
 /// The machine's ceiling in this process (its thread count): sgemm rate (1536³) and the bandwidth of
 /// a GEMV over a 256 MB matrix (what a sequential decoding step does with its weights).

@@ -105,7 +105,8 @@ StageStart::StageStart(StageStart&&) noexcept = default;
 StageStart& StageStart::operator=(StageStart&&) noexcept = default;
 StageStart::~StageStart() = default;
 
-StageStart start_stage(const ExperimentConfig& cfg, const std::string& stage, bool main_rank, Collectives* dp) {
+StageStart start_stage(const ExperimentConfig& cfg, const std::string& stage, bool main_rank,
+                       Collectives* dp) {
   StageStart s;
   s.rig = std::make_shared<const BlendshapeRig>(BlendshapeRig::load(cfg.data.rig));
   VertexLayout layout;
@@ -116,7 +117,8 @@ StageStart start_stage(const ExperimentConfig& cfg, const std::string& stage, bo
   // One writer per run directory, taken before the cache or the log is touched.
   if (main_rank) s.lock = lock_run_dir(stage_run_dir(cfg, stage), "train --stage " + stage);
   const std::string cache = corpus_cache_path(cfg.data, cfg.run.dir);
-  if (dp && !main_rank) dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
+  if (dp && !main_rank)
+    dp->barrier();  // rank 0 prepares (or checks) the cache first, the others then read it
   PrepareResult prepared = prepare_corpus(cfg.data, cache, layout);
   if (!prepared.rebuilt_because.empty())
     spdlog::warn("the corpus cache failed its content check and was rebuilt: {}", prepared.rebuilt_because);
@@ -135,15 +137,10 @@ std::string require_stage1_run(const ExperimentConfig& cfg, const std::string& w
 
 nlohmann::json stage_run_info(const ExperimentConfig& cfg, const TrainRunOptions& o, const BlendshapeRig& rig,
                               const std::vector<std::string>& subjects, int64_t motion_dim) {
-  nlohmann::json info = {{"git", o.git_revision},
-                         {"vertices", motion_dim / 3},
-                         {"motion_dim", motion_dim},
-                         {"rig", cfg.data.rig},
-                         {"rig_name", rig.name()},
-                         {"rig_vertices", rig.num_vertices()},
-                         {"fps", cfg.data.fps},
-                         {"data_root", cfg.data.root},
-                         {"format", cfg.data.format}};
+  nlohmann::json info = {
+      {"git", o.git_revision}, {"vertices", motion_dim / 3}, {"motion_dim", motion_dim},
+      {"rig", cfg.data.rig},   {"rig_name", rig.name()},     {"rig_vertices", rig.num_vertices()},
+      {"fps", cfg.data.fps},   {"data_root", cfg.data.root}, {"format", cfg.data.format}};
   nlohmann::json table = nlohmann::json::array();
   for (size_t i = 0; i < subjects.size(); ++i) table.push_back({{"id", i}, {"name", subjects[i]}});
   info["subjects"] = table;
@@ -154,7 +151,8 @@ void check_stage1_fits(const std::string& vq_dir, const nlohmann::json& vq_info,
                        const nlohmann::json& vq_layout, const nlohmann::json& wanted_layout) {
   std::vector<std::string> problems;
   auto cmp = [&](const std::string& what, const nlohmann::json& a, const nlohmann::json& b) {
-    if (a != b) problems.push_back(what + " " + a.dump() + " (stage-1 run) vs " + b.dump() + " (this config)");
+    if (a != b)
+      problems.push_back(what + " " + a.dump() + " (stage-1 run) vs " + b.dump() + " (this config)");
   };
   for (const char* key : {"vertices", "rig", "rig_vertices"})
     cmp(key, vq_info.value(key, nlohmann::json()), info.value(key, nlohmann::json()));

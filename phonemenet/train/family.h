@@ -58,7 +58,7 @@ struct LoadedSpeechRun : RunHeader {
 
 /// One model family (see the file comment).
 struct ModelFamily {
-  std::string name;                 ///< names its runs: run.json `stage` of its final stage folder
+  std::string name;  ///< names its runs: run.json `stage` of its final stage folder
   FamilyInput input = FamilyInput::kText;
   std::vector<std::string> stages;  ///< the --stage values it trains, in order; the last one is `name`
   /// Trains one of `stages` (train_experiment's contract).

@@ -15,38 +15,14 @@ namespace phonemenet {
 namespace family_codetalker_detail {
 
 /// Motion MSE + reg_weight · feature regularisation. Terms: motion, reg.
-class CodeTalkerStage : public TrainStage {
- public:
-  CodeTalkerStage(CodeTalker model, ChunkAudioTable audio) : model_(std::move(model)), audio_(std::move(audio)) {}
-  std::string name() const override { return "codetalker"; }
-  torch::nn::Module& module() override { return *model_; }
-  std::vector<torch::Tensor> trainable_parameters() override { return requiring_grad(*model_); }
-  void set_training(bool training) override { model_->train(training); }
-  LossTerms loss(const CorpusBatch& b) override {
-    const torch::Tensor wave = batch_audio(audio_, b, b.motion.device(), name());
-    const CodeTalkerOutput out = model_->forward(wave, b.motion, b.subject, b.frame_lengths);
-    const CodeTalkerLosses l = codetalker_loss(out, b.motion, b.frame_lengths, model_->options);
-    LossTerms t;
-    t.total = l.total;
-    t.terms = {{"motion", l.motion.detach()}, {"reg", l.reg.detach()}};
-    return t;
-  }
-
- private:
-  CodeTalker model_;
-  ChunkAudioTable audio_;
-};
-
-class Model : public SpeechModel {
- public:
-  explicit Model(CodeTalker m) : m_(std::move(m)) {}
-  torch::Tensor generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject) override {
-    return m_->generate(wave, frames, subject);
-  }
-
- private:
-  CodeTalker m_;
-};
+LossTerms loss(CodeTalker& model, const torch::Tensor& wave, const CorpusBatch& b) {
+  const CodeTalkerOutput out = model->forward(wave, b.motion, b.subject, b.frame_lengths);
+  const CodeTalkerLosses l = codetalker_loss(out, b.motion, b.frame_lengths, model->options);
+  LossTerms t;
+  t.total = l.total;
+  t.terms = {{"motion", l.motion.detach()}, {"reg", l.reg.detach()}};
+  return t;
+}
 
 TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
   const std::string vq_dir = require_stage1_run(cfg, "CodeTalker");  // before anything is written
@@ -64,7 +40,7 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;
   model->load_vqvae(vq);
   model->to(s.device);
-  CodeTalkerStage stage(model, s.audio);
+  SpeechTrainStage<CodeTalker> stage(o.stage, model, s.audio, &loss);
   Trainer trainer(stage, *s.train, s.val, to);
   return trainer.run();
 }
@@ -79,19 +55,13 @@ std::shared_ptr<SpeechModel> load(const RunHeader& h, const torch::Device& devic
   load_checkpoint(h.checkpoint, *m, nullptr);
   m->to(device);
   m->eval();
-  return std::make_shared<Model>(m);
+  return std::make_shared<SpeechModelOf<CodeTalker>>(m);
 }
 
 }  // namespace family_codetalker_detail
 
 ModelFamily codetalker_family() {
-  ModelFamily f;
-  f.name = "codetalker";
-  f.input = FamilyInput::kSpeech;
-  f.stages = {"codetalker"};
-  f.train = &family_codetalker_detail::train;
-  f.load_speech = &family_codetalker_detail::load;
-  return f;
+  return speech_family("codetalker", &family_codetalker_detail::train, &family_codetalker_detail::load);
 }
 
 }  // namespace phonemenet

@@ -57,7 +57,6 @@ int64_t RunHeader::subject_row(const std::string& name) const {
   throw DataError(dir + ": subject " + quote(name) + " is not in the run's subject table (" + known + ")");
 }
 
-
 std::string resolve_stage_dir(const std::string& dir, const std::string& stage) {
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw DataError(dir + ": run directory not found");

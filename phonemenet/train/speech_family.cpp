@@ -63,6 +63,17 @@ torch::Tensor batch_audio(const ChunkAudioTable& audio, const CorpusBatch& b, co
   return out.to(device);
 }
 
+ModelFamily speech_family(const std::string& name, decltype(ModelFamily::train) train,
+                          decltype(ModelFamily::load_speech) load) {
+  ModelFamily f;
+  f.name = name;
+  f.input = FamilyInput::kSpeech;
+  f.stages = {name};
+  f.train = train;
+  f.load_speech = load;
+  return f;
+}
+
 SpeechStageStart start_speech_stage(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
   namespace fs = std::filesystem;
   SpeechStageStart s;

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <torch/types.h>
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -41,18 +42,59 @@ std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m);
 
 /// What a speech family's stage trains from.
 struct SpeechStageStart {
-  StageStart start;                ///< rig, lock (the corpus moved into `corpus`)
+  StageStart start;                              ///< rig, lock (the corpus moved into `corpus`)
   std::shared_ptr<const PreparedCorpus> corpus;  ///< without the training/validation chunks lacking audio
-  ChunkAudioTable audio;           ///< follows corpus' sample indices
+  ChunkAudioTable audio;                         ///< follows corpus' sample indices
   std::optional<CorpusDataset> train, val;
-  nlohmann::json info;             ///< run.json facts (stage_run_info + family, front end, audio counts)
-  std::string dir;                 ///< the stage folder (created; train.log attached when asked)
+  nlohmann::json info;  ///< run.json facts (stage_run_info + family, front end, audio counts)
+  std::string dir;      ///< the stage folder (created; train.log attached when asked)
   torch::Device device = torch::kCPU;
   int64_t motion_dim = 0, subjects = 0;
 };
 
+/// The training stage of a speech family: its model (a module holder), the chunks' speech, and how a
+/// batch becomes a loss: `loss(model, wave [B, A], batch)` (its terms name the parts).
+template <class Holder>
+class SpeechTrainStage : public TrainStage {
+ public:
+  using LossFn = std::function<LossTerms(Holder&, const torch::Tensor& wave, const CorpusBatch& batch)>;
+  SpeechTrainStage(std::string name, Holder model, ChunkAudioTable audio, LossFn loss)
+      : name_(std::move(name)), model_(std::move(model)), audio_(std::move(audio)), loss_(std::move(loss)) {}
+  std::string name() const override { return name_; }
+  torch::nn::Module& module() override { return *model_; }
+  std::vector<torch::Tensor> trainable_parameters() override { return requiring_grad(*model_); }
+  void set_training(bool training) override { model_->train(training); }
+  LossTerms loss(const CorpusBatch& b) override {
+    return loss_(model_, batch_audio(audio_, b, b.motion.device(), name_), b);
+  }
+
+ private:
+  std::string name_;
+  Holder model_;
+  ChunkAudioTable audio_;
+  LossFn loss_;
+};
+
+/// A SpeechModel over a module holder whose module has generate(wave, frames, subject).
+template <class Holder>
+class SpeechModelOf : public SpeechModel {
+ public:
+  explicit SpeechModelOf(Holder model) : model_(std::move(model)) {}
+  torch::Tensor generate(const torch::Tensor& wave, int64_t frames, const torch::Tensor& subject) override {
+    return model_->generate(wave, frames, subject);
+  }
+
+ private:
+  Holder model_;
+};
+
+/// A speech family of one stage, `name`, trained by `train` and loaded by `load`.
+ModelFamily speech_family(const std::string& name, decltype(ModelFamily::train) train,
+                          decltype(ModelFamily::load_speech) load);
+
 /// start_stage, then the chunks' speech (DataError when no training chunk has any, naming the corpus),
 /// the run facts, the stage folder and its log file (`log_file`).
-SpeechStageStart start_speech_stage(const ExperimentConfig& cfg, const TrainRunOptions& options, bool log_file);
+SpeechStageStart start_speech_stage(const ExperimentConfig& cfg, const TrainRunOptions& options,
+                                    bool log_file);
 
 }  // namespace phonemenet

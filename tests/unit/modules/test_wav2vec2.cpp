@@ -376,8 +376,8 @@ TEST(Wav2Vec2Frontend, TrainerInitLoadsConvertedWeightsOrRefuses) {
       fe->wav2vec2->named_parameters()["feature_extractor.conv_layers.0.conv.weight"].requires_grad());
 
   AudioFrontend missing(tiny_frontend().wav2vec2_init("weights"));
-  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*missing, dir.file("nope.safetensors"), "faceformer"), ConfigError,
-                       "model.frontend.wav2vec2_weights: file not found");
+  PN_EXPECT_THROW_WITH(init_wav2vec2_frontend(*missing, dir.file("nope.safetensors"), "faceformer"),
+                       ConfigError, "model.frontend.wav2vec2_weights: file not found");
   // A torchaudio-named file: refused with its keys listed.
   write_safetensors(dir.file("ta.safetensors"),
                     {{"encoder.transformer.layer_norm.weight", torch::ones({32})},
