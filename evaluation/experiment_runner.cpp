@@ -492,7 +492,13 @@ void Runner::calibrate() {
   std::set<std::string> reused;
   for (const auto& j : jobs_)
     if (j.seed == 0 && reuse(j)) reused.insert(j.method);
-  if (needed.empty()) return;
+  auto copy_estimates = [&] {
+    for (auto& j : jobs_) {
+      auto it = estimates_.find(j.method);
+      if (it != estimates_.end()) j.estimate_s = it->second.seconds;
+    }
+  };
+  if (needed.empty()) return copy_estimates();
   auto calibrate_one = [&](const Job& j) {
     std::vector<std::string> sets = runner_sets(0, cal + "/" + j.method, cal + "/stage1/vqvae");
     const std::string sec = "train." + j.stage + ".";
@@ -563,10 +569,7 @@ void Runner::calibrate() {
     spdlog::info("experiment: measured the step time of {} run kinds ({} steps each, in {}, removed)",
                  todo.size(), kSteps, cal);
   fs::remove_all(cal);
-  for (auto& j : jobs_) {
-    auto it = estimates_.find(j.method);
-    if (it != estimates_.end()) j.estimate_s = it->second.seconds;
-  }
+  copy_estimates();
 }
 
 nlohmann::json Runner::plan_json() const {
@@ -855,9 +858,19 @@ ExperimentRunResult Runner::run() {
   const auto t0 = std::chrono::steady_clock::now();
   // The scale's config with the user's overrides, for the corpus' rig and the first seed.
   const ExperimentConfig probe = layered_config(spec_, scale_, "", "probe", {}, o_.overrides);
+  if (!probe.model.vqvae.weights.empty())
+    throw ConfigError(
+        "model.vqvae.weights (" + quote(probe.model.vqvae.weights) +
+        "): experiment run trains one stage 1 per seed and shares it; a fixed converted stage 1 "
+        "is not supported here yet (use phonemenet train --stage phonemenet|codetalker and evaluate)");
   base_seed_ = probe.run.seed;
   prepare_corpus_dir(probe);
   plan();
+  for (const auto& j : jobs_)  // a method's overlay may set it too
+    if (!j.cfg.model.vqvae.weights.empty())
+      throw ConfigError(j.method + ": model.vqvae.weights (" + quote(j.cfg.model.vqvae.weights) +
+                        "): experiment run trains one stage 1 per seed and shares it; a fixed converted "
+                        "stage 1 is not supported here yet");
   calibrate();
   // The estimate, per method and in all.
   double total = 0;

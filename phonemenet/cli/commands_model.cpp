@@ -66,7 +66,7 @@ int run_summary(const SummaryArgs& args) {
   VqVae vq_model(o.vqvae);
   const double t = static_cast<double>(args.frames > 0 ? args.frames : cfg.data.max_frames);
   const double s = std::max(1.0, std::round(t / 3));  // ~3 frames per phone at 30 fps
-  const StepGflop gflop = step_gflop(o, cfg.model.text_encoder.frozen, t);
+  const bench::StepGflop gflop = bench::step_gflop(o, cfg.model.text_encoder.frozen, t);
   nlohmann::json j;
   j["config"] = args.config;
   j["vertices"] = vertices;

@@ -1,4 +1,5 @@
-// `phonemenet train --config CFG --stage vqvae|phonemenet [--set k=v]... [--resume] [--nproc N]` and
+// `phonemenet train --config CFG --stage STAGE [--set k=v]... [--resume] [--nproc N]` (a model family's
+// stage: vqvae | phonemenet | faceformer | codetalker, train/family.h) and
 // `phonemenet plot RUN_DIR... [--out FILE.png]`.
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
@@ -137,7 +138,8 @@ int run_plot(const PlotArgs& args) {
 }  // namespace train_detail
 
 void add_train_command(CLI::App& app, Context& ctx) {
-  CLI::App* train = app.add_subcommand("train", "Train stage 1 (VQ-VAE) or stage 2 (PhonemeNet)");
+  CLI::App* train = app.add_subcommand(
+      "train", "Train one stage: stage 1 (VQ-VAE), stage 2 (PhonemeNet) or an audio-driven baseline");
   auto args = std::make_shared<train_detail::TrainArgs>();
   train->add_option("--config", args->config, "Experiment config (YAML)")->required();
   train

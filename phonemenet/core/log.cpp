@@ -58,14 +58,15 @@ Progress::Progress(std::string label, int64_t total, std::chrono::milliseconds l
       last_draw_(start_) {}
 
 Progress::~Progress() {
-  if (!finished_ && done_ > 0) finish();
+  if (!finished_ && done_ > start_done_) finish();
 }
 
 std::string Progress::render(int width) const {
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  const double rate = elapsed > 0 ? done_ / elapsed : 0.0;
+  const double rate = elapsed > 0 ? static_cast<double>(done_ - start_done_) / elapsed : 0.0;
   std::string out = label_ + " ";
-  char buf[128];
+  const std::string note = note_.empty() ? "" : " " + note_;
+  char buf[256];
   if (total_ > 0) {
     const double frac = std::min(1.0, static_cast<double>(done_) / total_);
     const int fill = static_cast<int>(frac * width);
@@ -73,11 +74,11 @@ std::string Progress::render(int width) const {
     for (int i = 0; i < width; ++i) out += i < fill ? '=' : (i == fill ? '>' : ' ');
     out += "] ";
     const double eta = rate > 0 ? (total_ - done_) / rate : NAN;
-    std::snprintf(buf, sizeof(buf), "%lld/%lld %.1f/s ETA %s", static_cast<long long>(done_),
-                  static_cast<long long>(total_), rate, format_duration(eta).c_str());
+    std::snprintf(buf, sizeof(buf), "%lld/%lld%s %.1f/s ETA %s", static_cast<long long>(done_),
+                  static_cast<long long>(total_), note.c_str(), rate, format_duration(eta).c_str());
   } else {
-    std::snprintf(buf, sizeof(buf), "%lld %.1f/s elapsed %s", static_cast<long long>(done_), rate,
-                  format_duration(elapsed).c_str());
+    std::snprintf(buf, sizeof(buf), "%lld%s %.1f/s elapsed %s", static_cast<long long>(done_), note.c_str(),
+                  rate, format_duration(elapsed).c_str());
   }
   return out + buf;
 }
@@ -90,6 +91,7 @@ void Progress::draw(bool final) {
     spdlog::info("{}", render());
   }
   last_draw_ = std::chrono::steady_clock::now();
+  drawn_ = true;
 }
 
 void Progress::advance(int64_t n) {
@@ -97,6 +99,20 @@ void Progress::advance(int64_t n) {
   auto now = std::chrono::steady_clock::now();
   const auto interval = tty_ ? std::chrono::milliseconds(100) : log_interval_;
   if (now - last_draw_ >= interval) draw(false);
+}
+
+void Progress::update(int64_t done) {
+  advance(done - done_);
+}
+
+void Progress::start_at(int64_t done) {
+  done_ = start_done_ = done;
+}
+
+void Progress::close() {
+  if (finished_) return;
+  finished_ = true;
+  if (tty_ && drawn_) draw(true);
 }
 
 void Progress::finish() {

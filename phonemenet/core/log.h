@@ -30,7 +30,16 @@ class Progress {
   Progress& operator=(const Progress&) = delete;
 
   void advance(int64_t n = 1);
+  /// Sets the count (drawn like advance). Work counted before start_at() is not in the rate.
+  void update(int64_t done);
+  /// The count at the start, e.g. the batches of a resumed epoch already done.
+  void start_at(int64_t done);
+  /// Text drawn after the count, e.g. "loss 0.0123".
+  void set_note(std::string note) { note_ = std::move(note); }
   void finish();
+  /// Ends the bar: on a TTY the last line is drawn when any was; otherwise nothing more is logged
+  /// (the caller logs its own summary).
+  void close();
   int64_t done() const { return done_; }
 
   /// The line that would be drawn now, e.g. "synth [=====>    ] 42/100 12.3/s ETA 0:05".
@@ -43,9 +52,10 @@ class Progress {
   void draw(bool final);
   std::string label_;
   int64_t total_;
-  int64_t done_ = 0;
+  int64_t done_ = 0, start_done_ = 0;
+  std::string note_;
   bool tty_;
-  bool finished_ = false;
+  bool finished_ = false, drawn_ = false;
   std::chrono::milliseconds log_interval_;
   std::chrono::steady_clock::time_point start_, last_draw_;
 };

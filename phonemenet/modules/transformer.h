@@ -9,8 +9,9 @@
 /// - CodeTalker stage-1 layout (`CtTransformer`): pre-LN blocks `blocks.<2i>.fn.{norm, fn.to_qkv,
 ///   fn.to_out}` (attention) and `blocks.<2i+1>.fn.{norm, fn.l1, fn.l2}` (tanh-GELU MLP), no final
 ///   norm, no dropout, attention scale configurable (CodeTalker: 1/√hidden; clean: 1/√head_dim).
-///   The nesting mirrors CodeTalker's Residual(Norm(fn)) wrappers so converted keys load by name
-///   (names from the public code as recalled; scripts/convert_codetalker.py lists any mismatch).
+///   The nesting mirrors CodeTalker's Residual(Norm(fn)) wrappers so converted keys load by name.
+///   CodeTalker keeps the blocks in an nn.Sequential named `net` (`…_transformer.net.N.fn.…`); this
+///   module calls the list `blocks`, and scripts/convert_codetalker.py maps `net` to `blocks`.
 ///
 /// Masks: `attn_bias` is an additive float mask [H, Tq, Tk] or [B, H, Tq, Tk] (−inf = blocked);
 /// `blocked` is bool [Tq, Tk] or [B, Tq, Tk] (true = blocked); `key_padding` is bool [B, Tk]

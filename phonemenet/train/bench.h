@@ -13,7 +13,7 @@
 
 #include "phonemenet/modules/phonemenet.h"
 
-namespace phonemenet {
+namespace phonemenet::bench {
 
 /// Seconds on a steady clock.
 double now_s();
@@ -61,4 +61,25 @@ struct StepGflop {
 };
 StepGflop step_gflop(const PhonemeNetOptions& options, bool text_encoder_frozen, double frames);
 
-}  // namespace phonemenet
+/// `phonemenet bench inference|train`: what to build (a config's model with random weights, or a
+/// trained run) and how to time it.
+struct BenchOptions {
+  std::string config, run, modes = "exact,fast", stage = "both", optimizer = "fused";
+  std::vector<std::string> overrides;
+  int64_t vertices = 7474, frames = 150, samples = 1, sweeps = 2, chunk = 50, repeats = 3,
+          reference_repeats = 1, profile = 0;
+  int threads = 2;
+  uint64_t seed = 0;
+  bool profile_shapes = false;
+};
+
+/// generate() per mode (reference | exact | fast, `modes`) on a clip of `frames` frames: wall time
+/// (min of `repeats`), the floor implied by the machine's ceiling, the deviation from exact; with
+/// `profile` the top ops. Progress lines at info level. An unknown mode is an error naming it, before
+/// any work.
+nlohmann::json bench_inference(const BenchOptions& options);
+/// One optimizer step of each `stage` (vqvae | phonemenet | both) as the Trainer runs it: wall time,
+/// analytic GFLOP and the GEMM floor.
+nlohmann::json bench_train(const BenchOptions& options);
+
+}  // namespace phonemenet::bench

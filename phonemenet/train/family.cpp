@@ -9,6 +9,8 @@
 #include "datasets/cache.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
+#include "phonemenet/formats/safetensors.h"
+#include "phonemenet/modules/weights.h"
 #include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/distributed.h"
 #include "phonemenet/train/run_loader.h"
@@ -36,7 +38,9 @@ std::string vqvae_run_dir(const ExperimentConfig& cfg) {
 }
 
 TrainResult train_experiment(const ExperimentConfig& cfg, const TrainRunOptions& options, bool log_file) {
-  return family_of_stage(options.stage).train(cfg, options, log_file);
+  const ModelFamily& f = family_of_stage(options.stage);
+  TORCH_CHECK(f.train, "model family ", f.name, " has no train function (train/family.cpp)");
+  return f.train(cfg, options, log_file);
 }
 
 std::vector<std::string> training_stages() {
@@ -135,6 +139,48 @@ std::string require_stage1_run(const ExperimentConfig& cfg, const std::string& w
   return resolve_stage_dir(dir, "vqvae");
 }
 
+std::string locate_stage1(const ExperimentConfig& cfg, const std::string& who) {
+  const std::string& file = cfg.model.vqvae.weights;
+  if (file.empty()) return require_stage1_run(cfg, who);
+  if (!cfg.train.vqvae_run.empty())
+    throw ConfigError("model.vqvae.weights (" + quote(file) + ") and model.vqvae_run (" +
+                      quote(cfg.train.vqvae_run) + ") are both set: " + who + " takes one stage 1");
+  if (!std::filesystem::is_regular_file(file))
+    throw ConfigError("model.vqvae.weights: file not found: " + quote(file) +
+                      " (convert a CodeTalker stage-1 checkpoint with scripts/convert_codetalker.py)");
+  return file;
+}
+
+Stage1 load_stage1(const ExperimentConfig& cfg, const std::string& located, int64_t vertices) {
+  Stage1 s;
+  s.source = located;
+  if (cfg.model.vqvae.weights.empty()) {
+    ExperimentConfig vq_cfg;
+    s.model = load_vqvae_run(located, &vq_cfg, &s.info);
+    s.config_yaml = vq_cfg.resolved_yaml;
+    return s;
+  }
+  s.from_file = true;
+  const SafetensorsFile f = read_safetensors(located);
+  const VqVaeOptions o = vqvae_options(cfg.model, vertices);
+  const auto source = f.metadata.find("source");
+  if (source != f.metadata.end() && source->second == "codetalker.stage1" && !o.codetalker_compat())
+    throw ConfigError("model.vqvae.codetalker_compat: " + located +
+                      " is a converted CodeTalker stage-1 checkpoint: set codetalker_compat: true and the "
+                      "sizes scripts/convert_codetalker.py printed");
+  if (const torch::Tensor* in = f.find("encoder.vertice_mapping.0.weight");
+      in != nullptr && in->dim() == 2 && in->size(1) != 3 * vertices)
+    throw DataError(located + ": the stage 1 models " + std::to_string(in->size(1) / 3) +
+                    " vertices (encoder.vertice_mapping.0.weight [" + std::to_string(in->size(0)) + ", " +
+                    std::to_string(in->size(1)) + "]), the corpus has " + std::to_string(vertices) +
+                    " (another rig, mesh or mask: data.rig, data.format)");
+  s.model = VqVae(o);
+  load_named_tensors(*s.model, f.tensors, located);
+  s.model->eval();
+  s.config_yaml = cfg.resolved_yaml;
+  return s;
+}
+
 nlohmann::json stage_run_info(const ExperimentConfig& cfg, const TrainRunOptions& o, const BlendshapeRig& rig,
                               const std::vector<std::string>& subjects, int64_t motion_dim) {
   nlohmann::json info = {
@@ -154,8 +200,11 @@ void check_stage1_fits(const std::string& vq_dir, const nlohmann::json& vq_info,
     if (a != b)
       problems.push_back(what + " " + a.dump() + " (stage-1 run) vs " + b.dump() + " (this config)");
   };
-  for (const char* key : {"vertices", "rig", "rig_vertices"})
+  for (const char* key : {"vertices", "rig"})
     cmp(key, vq_info.value(key, nlohmann::json()), info.value(key, nlohmann::json()));
+  // Every stage-1 run written by this trainer records the rig's vertex count; older ones may not.
+  if (vq_info.contains("rig_vertices"))
+    cmp("rig_vertices", vq_info["rig_vertices"], info.value("rig_vertices", nlohmann::json()));
   cmp("code layout", vq_layout, wanted_layout);
   if (!problems.empty())
     throw DataError(vq_dir + ": the stage-1 run does not fit this config: " + join(problems, "; ") +

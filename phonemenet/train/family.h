@@ -105,14 +105,36 @@ StageStart start_stage(const ExperimentConfig& cfg, const std::string& stage, bo
 /// DataError before anything is written when it is not there; `who` names the user in the message.
 std::string require_stage1_run(const ExperimentConfig& cfg, const std::string& who);
 
+/// The frozen stage 1 of a stage that decodes through the VQ-VAE (PhonemeNet, CodeTalker): the file
+/// model.vqvae.weights (a converted CodeTalker stage-1 checkpoint, scripts/convert_codetalker.py; its
+/// sizes from model.vqvae and the data's vertex count) or the stage-1 run (model.vqvae_run, else
+/// <run.dir>/vqvae).
+struct Stage1 {
+  VqVae model{nullptr};     ///< eval mode
+  std::string source;       ///< the file, or the run's stage folder
+  bool from_file = false;   ///< model.vqvae.weights
+  std::string config_yaml;  ///< the resolved config whose model.vqvae built it (run.json vqvae_config)
+  nlohmann::json info;      ///< the stage-1 run's run.json (null for a file)
+};
+
+/// Where the stage 1 comes from, checked before anything is written: ConfigError for a missing file or
+/// both keys set, DataError for a missing run (require_stage1_run). `who` names the user in messages.
+std::string locate_stage1(const ExperimentConfig& cfg, const std::string& who);
+
+/// Loads the stage 1 `located` for `vertices` modelled vertices. DataError when the file models another
+/// vertex count or does not fit model.vqvae (every mis-shaped, missing or unexpected key listed);
+/// ConfigError for a converted CodeTalker file without model.vqvae.codetalker_compat: true.
+Stage1 load_stage1(const ExperimentConfig& cfg, const std::string& located, int64_t vertices);
+
 /// The run.json facts every stage records: git, vertices, motion_dim, rig (spec, name, vertex count),
 /// fps, data_root, format and the subjects with their ids.
 nlohmann::json stage_run_info(const ExperimentConfig& cfg, const TrainRunOptions& options,
                               const BlendshapeRig& rig, const std::vector<std::string>& subjects,
                               int64_t motion_dim);
 
-/// A stage-1 run must have been trained on the same vertices and rig (and, when given, the same code
-/// layout) as the stage that uses it. DataError listing every difference (stage-1 run vs this config).
+/// A stage-1 run must have been trained on the same vertices and rig (the rig's vertex count too, when
+/// the stage-1 run records it; and, when given, the same code layout) as the stage that uses it. DataError
+/// listing every difference (stage-1 run vs this config).
 void check_stage1_fits(const std::string& vq_dir, const nlohmann::json& vq_info, const nlohmann::json& info,
                        const nlohmann::json& vq_layout = {}, const nlohmann::json& wanted_layout = {});
 

@@ -25,16 +25,15 @@ LossTerms loss(CodeTalker& model, const torch::Tensor& wave, const CorpusBatch& 
 }
 
 TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
-  const std::string vq_dir = require_stage1_run(cfg, "CodeTalker");  // before anything is written
+  const std::string vq_src = locate_stage1(cfg, "CodeTalker");  // before anything is written
   SpeechStageStart s = start_speech_stage(cfg, o, log_file);
-  ExperimentConfig vq_cfg;
-  nlohmann::json vq_info;
-  VqVae vq = load_vqvae_run(vq_dir, &vq_cfg, &vq_info);
-  check_stage1_fits(vq_dir, vq_info, s.info);
+  const Stage1 s1 = load_stage1(cfg, vq_src, s.motion_dim / 3);
+  if (!s1.from_file) check_stage1_fits(vq_src, s1.info, s.info);
+  const VqVae& vq = s1.model;
   TrainerOptions to = stage_trainer_options(cfg, o, cfg.train.codetalker, s.dir, s.device);
   to.run_info = s.info;
-  to.run_info["vqvae_run"] = vq_dir;
-  to.run_info["vqvae_config"] = vq_cfg.resolved_yaml;
+  to.run_info[s1.from_file ? "vqvae_weights" : "vqvae_run"] = vq_src;
+  to.run_info["vqvae_config"] = s1.config_yaml;
   CodeTalker model(codetalker_options(cfg.model, vq->options, s.subjects));
   const std::string w2v = init_wav2vec2_frontend(*model->frontend, cfg.model.frontend_weights, o.stage);
   if (!w2v.empty()) to.run_info["wav2vec2_weights"] = w2v;

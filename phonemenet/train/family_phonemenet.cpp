@@ -51,13 +51,20 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   if (!main_rank && spdlog::get_level() < spdlog::level::warn) spdlog::set_level(spdlog::level::warn);
   const torch::Device device(device_name);
 
-  // Stage 2 needs its stage-1 run: check that it exists before anything is written.
-  std::string vq_dir;
-  if (!stage1) {
-    if (cfg.model.use_vq_prior)
-      vq_dir = require_stage1_run(cfg, "PhonemeNet");
-    else
-      spdlog::info("phonemenet: use_vq_prior is false: no stage-1 run needed");
+  // Stage 2 needs its stage 1 (a run or a converted file): checked before anything is written.
+  std::string vq_src;
+  if (stage1) {
+    if (!cfg.model.vqvae.weights.empty())
+      throw ConfigError("model.vqvae.weights is set (" + quote(cfg.model.vqvae.weights) +
+                        "): that converted file is the stage 1, there is none to train (train --stage "
+                        "phonemenet, or remove the key to train a stage 1)");
+  } else if (cfg.model.use_vq_prior) {
+    vq_src = locate_stage1(cfg, "PhonemeNet");
+  } else {
+    spdlog::info("phonemenet: use_vq_prior is false: no stage-1 run needed");
+    if (!cfg.model.vqvae.weights.empty())
+      spdlog::warn("phonemenet: model.vqvae.weights ({}) is not used: use_vq_prior is false",
+                   cfg.model.vqvae.weights);
   }
 
   StageStart start = start_stage(cfg, o.stage, main_rank, dp.get());
@@ -103,13 +110,13 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
       phonemenet_options(cfg.model, vertices, static_cast<int64_t>(corpus->subjects.size()));
   VqVae vq{nullptr};
   if (po.use_vq_prior()) {
-    ExperimentConfig vq_cfg;
-    nlohmann::json vq_info;
-    vq = load_vqvae_run(vq_dir, &vq_cfg, &vq_info);
-    check_stage1_fits(vq_dir, vq_info, info, code_layout(vq->options), code_layout(po.vqvae));
+    const Stage1 s1 = load_stage1(cfg, vq_src, vertices);
+    if (!s1.from_file)
+      check_stage1_fits(vq_src, s1.info, info, code_layout(s1.model->options), code_layout(po.vqvae));
+    vq = s1.model;
     po.vqvae = vq->options;
-    info["vqvae_run"] = vq_dir;
-    info["vqvae_config"] = vq_cfg.resolved_yaml;
+    info[s1.from_file ? "vqvae_weights" : "vqvae_run"] = vq_src;
+    info["vqvae_config"] = s1.config_yaml;
     info["code_layout"] = code_layout(vq->options);
   }
   to.run_info = info;

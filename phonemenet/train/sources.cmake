@@ -1,5 +1,5 @@
 # train/ sources, relative to phonemenet/train/.
-list(APPEND PHONEMENET_TRAIN_SOURCES checkpoint.cpp trainer.cpp stages.cpp run_loader.cpp
+list(APPEND PHONEMENET_TRAIN_SOURCES checkpoint.cpp trainer.cpp optimizer.cpp stages.cpp run_loader.cpp
      bench.cpp  # cost models and measurements (bench, model summary)
      family.cpp  # the model-family registry and what every family's stages share
      family_phonemenet.cpp  # stages vqvae, phonemenet

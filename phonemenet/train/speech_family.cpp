@@ -111,6 +111,7 @@ SpeechStageStart start_speech_stage(const ExperimentConfig& cfg, const TrainRunO
                  audio.missing.size());
   s.corpus = kept;
   s.audio = table;
+  s.start.corpus = PreparedCorpus();  // the full corpus is not needed after this: free it
   auto tokenizer = std::make_shared<const Tokenizer>(cfg.model.text_encoder.symbols);
   s.train.emplace(s.corpus, Split::kTrain, s.start.rig, tokenizer);
   s.val.emplace(s.corpus, Split::kVal, s.start.rig, tokenizer);

@@ -42,7 +42,7 @@ std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m);
 
 /// What a speech family's stage trains from.
 struct SpeechStageStart {
-  StageStart start;                              ///< rig, lock (the corpus moved into `corpus`)
+  StageStart start;                              ///< rig and lock (its corpus is released: see `corpus`)
   std::shared_ptr<const PreparedCorpus> corpus;  ///< without the training/validation chunks lacking audio
   ChunkAudioTable audio;                         ///< follows corpus' sample indices
   std::optional<CorpusDataset> train, val;

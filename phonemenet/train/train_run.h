@@ -6,6 +6,8 @@
 ///   <run.dir>/vqvae/        stage 1 (VQ-VAE)
 ///   <run.dir>/phonemenet/   stage 2; it loads the stage-1 run named by `model.vqvae_run`
 ///                           (default <run.dir>/vqvae) and checks its vertex count, rig and code layout
+///   <run.dir>/faceformer/, <run.dir>/codetalker/   the speech-driven baselines (train/speech_family.h;
+///                           CodeTalker uses the same stage-1 run)
 ///
 /// Each stage folder holds what inference needs: config.yaml (resolved), run.json (stage, git
 /// revision, vertex count, motion dimension, rig spec and name, subjects with ids, symbol table,

@@ -1,11 +1,7 @@
 #include "phonemenet/train/trainer.h"
 
-#include <ATen/Parallel.h>
-#include <c10/util/string_utils.h>
 #include <spdlog/spdlog.h>
-#include <torch/optim/adam.h>
-#include <torch/optim/adamw.h>
-#include <unistd.h>
+#include <torch/torch.h>
 
 #include <chrono>
 #include <cmath>
@@ -21,166 +17,11 @@
 #include "phonemenet/core/log.h"
 #include "phonemenet/core/rng.h"
 #include "phonemenet/core/strings.h"
-#include "phonemenet/train/adam_kernel.h"
 #include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/distributed.h"
 #include "phonemenet/train/optimizer.h"
 
 namespace phonemenet {
-
-// ---- optimizer.h: the fused Adam / AdamW step and clipping ----
-namespace optimizer_detail {
-
-bool fusable(const torch::Tensor& p) {
-  return p.grad().defined() && p.device().is_cpu() && p.scalar_type() == torch::kFloat &&
-         p.grad().scalar_type() == torch::kFloat && p.is_contiguous() && p.grad().is_contiguous() &&
-         !p.grad().is_sparse();
-}
-
-// One parameter: the stock state initialisation, then the fused update split over the intra-op
-// threads (each chunk is independent).
-template <class State>
-void fused_update(torch::optim::Optimizer& opt, const torch::Tensor& p, double lr, double beta1, double beta2,
-                  double eps, double weight_decay, bool decoupled) {
-  auto& slot = opt.state()[c10::guts::to_string(p.unsafeGetTensorImpl())];
-  if (!slot) {
-    auto st = std::make_unique<State>();
-    st->step(0);
-    st->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-    st->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-    slot = std::move(st);
-  }
-  auto& st = static_cast<State&>(*slot);
-  st.step(st.step() + 1);
-  const double bias1 = 1 - std::pow(beta1, static_cast<double>(st.step()));
-  const double bias2 = 1 - std::pow(beta2, static_cast<double>(st.step()));
-  adam_kernel::Scalars s;
-  s.beta1 = static_cast<float>(beta1);
-  s.beta2 = static_cast<float>(beta2);
-  s.one_minus_beta1 = static_cast<float>(1 - beta1);
-  s.one_minus_beta2 = static_cast<float>(1 - beta2);
-  s.sqrt_bias2 = static_cast<float>(std::sqrt(bias2));
-  s.eps = static_cast<float>(eps);
-  s.neg_step_size = static_cast<float>(-(lr / bias1));
-  if (weight_decay != 0) {
-    if (decoupled)
-      s.decay = static_cast<float>(1 - lr * weight_decay);
-    else
-      s.l2 = static_cast<float>(weight_decay);
-  }
-  torch::Tensor m = st.exp_avg(), v = st.exp_avg_sq();
-  TORCH_CHECK(m.is_contiguous() && v.is_contiguous() && m.numel() == p.numel() && v.numel() == p.numel(),
-              "optimizer state does not match its parameter ", p.sizes());
-  float* pd = p.data_ptr<float>();
-  const float* gd = p.grad().data_ptr<float>();
-  float* md = m.data_ptr<float>();
-  float* vd = v.data_ptr<float>();
-  at::parallel_for(0, p.numel(), 1 << 15, [&](int64_t begin, int64_t end) {
-    adam_kernel::update(pd + begin, gd + begin, md + begin, vd + begin, end - begin, s);
-  });
-  // Written through raw pointers: bump the version counters as the stock in-place ops do (caches
-  // keyed on them, e.g. PhonemeNet::fused_input_embedding, and autograd's saved-tensor check).
-  for (const torch::Tensor& t : {p, m, v}) t.unsafeGetTensorImpl()->bump_version();
-}
-
-struct FusedCount {
-  virtual ~FusedCount() = default;
-  int64_t updates = 0;
-};
-
-template <class Base, class Options, class State, bool kDecoupled>
-class Fused : public Base, public FusedCount {
- public:
-  Fused(const std::vector<torch::Tensor>& params, Options o) : Base(params, o) {}
-  torch::Tensor step(torch::optim::Optimizer::LossClosure closure = nullptr) override {
-    torch::Tensor loss = {};
-    if (closure) {  // first, so that the gradients it makes are the ones checked below
-      at::AutoGradMode enable_grad(true);
-      loss = closure();
-    }
-    bool all = true;
-    for (const auto& group : this->param_groups()) {
-      if (static_cast<const Options&>(group.options()).amsgrad()) all = false;
-      for (const auto& p : group.params())
-        if (p.grad().defined() && !fusable(p)) all = false;
-    }
-    if (!all) {
-      Base::step();
-      return loss;
-    }
-    torch::NoGradGuard no_grad;
-    for (auto& group : this->param_groups()) {
-      const auto& o = static_cast<const Options&>(group.options());
-      for (auto& p : group.params()) {
-        if (!p.grad().defined()) continue;
-        fused_update<State>(*this, p, o.lr(), std::get<0>(o.betas()), std::get<1>(o.betas()), o.eps(),
-                            o.weight_decay(), kDecoupled);
-        ++updates;
-      }
-    }
-    return loss;
-  }
-};
-
-}  // namespace optimizer_detail
-
-std::unique_ptr<torch::optim::Optimizer> make_optimizer(const StageTrainConfig& c,
-                                                        const std::vector<torch::Tensor>& params,
-                                                        bool fused) {
-  using namespace torch::optim;
-  if (c.optimizer == "adamw") {
-    AdamWOptions o(c.lr);
-    o.betas({c.betas[0], c.betas[1]}).eps(c.eps).weight_decay(c.weight_decay);
-    if (!fused) return std::make_unique<AdamW>(params, o);
-    return std::make_unique<optimizer_detail::Fused<AdamW, AdamWOptions, AdamWParamState, true>>(params, o);
-  }
-  AdamOptions o(c.lr);
-  o.betas({c.betas[0], c.betas[1]}).eps(c.eps).weight_decay(c.weight_decay);
-  if (!fused) return std::make_unique<Adam>(params, o);
-  return std::make_unique<optimizer_detail::Fused<Adam, AdamOptions, AdamParamState, false>>(params, o);
-}
-
-int64_t fused_updates(const torch::optim::Optimizer& optimizer) {
-  const auto* f = dynamic_cast<const optimizer_detail::FusedCount*>(&optimizer);
-  return f ? f->updates : 0;
-}
-
-std::vector<bool> clear_grads(const std::vector<torch::Tensor>& params) {
-  std::vector<bool> had;
-  had.reserve(params.size());
-  for (const auto& p : params) {
-    torch::Tensor t = p;  // shares the TensorImpl
-    had.push_back(t.grad().defined());
-    t.mutable_grad().reset();
-  }
-  return had;
-}
-
-void fill_missing_grads(const std::vector<torch::Tensor>& params, const std::vector<bool>& had) {
-  TORCH_CHECK(had.size() == params.size(), "fill_missing_grads: ", had.size(), " flags for ", params.size(),
-              " parameters");
-  for (size_t i = 0; i < params.size(); ++i) {
-    torch::Tensor t = params[i];
-    if (had[i] && !t.grad().defined()) t.mutable_grad() = torch::zeros_like(t, torch::MemoryFormat::Preserve);
-  }
-}
-
-double clip_grad_norm(const std::vector<torch::Tensor>& params, double max_norm) {
-  std::vector<torch::Tensor> grads, norms;
-  for (const auto& p : params)
-    if (p.grad().defined()) grads.push_back(p.grad());
-  if (grads.empty()) return 0.0;
-  torch::NoGradGuard no_grad;
-  for (const auto& g : grads) norms.push_back(g.norm(2));
-  const torch::Tensor total = torch::stack(norms).norm(2);
-  const double norm = total.item<double>();
-  if (!(max_norm > 0) || std::isinf(max_norm)) return norm;
-  // The stock function's coefficient, as a tensor op in float (so clipped values match it).
-  const torch::Tensor coef = torch::clamp(max_norm / (total + 1e-6), c10::nullopt, 1.0);
-  if (!(coef.item<double>() >= 1.0))  // NaN included, as the stock function
-    for (auto& g : grads) g.mul_(coef);
-  return norm;
-}
 
 namespace trainer_detail {
 
@@ -227,57 +68,6 @@ std::string checkpoint_dir(const std::string& dir) {
 void set_lr(torch::optim::Optimizer& opt, double lr) {
   for (auto& group : opt.param_groups()) group.options().set_lr(lr);
 }
-
-/// A one-line progress bar with the running loss (redrawn on a TTY, logged every 5 s otherwise).
-class EpochBar {
- public:
-  EpochBar(std::string label, int64_t total, int64_t done)
-      : label_(std::move(label)),
-        total_(total),
-        start_done_(done),
-        done_(done),
-        tty_(isatty(fileno(stderr)) != 0),
-        start_(std::chrono::steady_clock::now()),
-        last_(start_) {}
-  void update(int64_t done, double loss) {
-    done_ = done;
-    loss_ = loss;
-    const auto now = std::chrono::steady_clock::now();
-    if (now - last_ < (tty_ ? std::chrono::milliseconds(200) : std::chrono::milliseconds(5000))) return;
-    last_ = now;
-    draw(false);
-  }
-  void close() {
-    if (tty_ && drawn_) draw(true);
-  }
-
- private:
-  void draw(bool final) {
-    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    const double rate = elapsed > 0 ? (done_ - start_done_) / elapsed : 0.0;
-    const double eta = rate > 0 ? (total_ - done_) / rate : std::nan("");
-    std::string bar;
-    const int width = 24;
-    const int fill = total_ > 0 ? static_cast<int>(width * static_cast<double>(done_) / total_) : 0;
-    for (int i = 0; i < width; ++i) bar += i < fill ? '=' : (i == fill ? '>' : ' ');
-    char buf[256];
-    std::snprintf(buf, sizeof(buf), "%s [%s] %lld/%lld loss %.5g %.1f it/s ETA %s", label_.c_str(),
-                  bar.c_str(), static_cast<long long>(done_), static_cast<long long>(total_), loss_, rate,
-                  format_duration(eta).c_str());
-    if (tty_) {
-      std::fprintf(stderr, "\r%s\x1b[K%s", buf, final ? "\n" : "");
-      std::fflush(stderr);
-      drawn_ = true;
-    } else {
-      spdlog::info("{}", buf);
-    }
-  }
-  std::string label_;
-  int64_t total_, start_done_, done_;
-  double loss_ = 0;
-  bool tty_, drawn_ = false;
-  std::chrono::steady_clock::time_point start_, last_;
-};
 
 std::string sample_ids(const CorpusDataset& ds, const std::vector<size_t>& local) {
   std::string s;
@@ -728,9 +518,8 @@ void Trainer::end_epoch(double secs, int64_t samples_this_pass) {
   save(ckdir + "/last.pt");
 }
 
-TrainResult Trainer::run() {
+std::unique_ptr<RunDirLock> Trainer::start_run() {
   namespace fs = std::filesystem;
-  using trainer_detail::number_or_null;
   const StageTrainConfig& c = opt_.train;
   const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
   // One writer per run directory (rank 0 writes everything): a second train or --resume of a run
@@ -749,95 +538,114 @@ TrainResult Trainer::run() {
   }
   sync_start();
   write_run_info();
-
-  trainer_detail::g_stop.store(false);
-  trainer_detail::SignalScope signals(opt_.handle_signals);
-  const size_t n = train_.size().value();
   const std::string name = stage_.name();
   spdlog::info("{}: {} training / {} validation samples, {} steps per epoch, {} epochs ({} steps), {} on {}",
-               name, n, val_ ? val_->size().value() : 0, steps_per_epoch_, c.epochs, total_steps_,
-               c.optimizer, opt_.device.str());
+               name, train_.size().value(), val_ ? val_->size().value() : 0, steps_per_epoch_, c.epochs,
+               total_steps_, c.optimizer, opt_.device.str());
   if (world_ > 1)
     spdlog::info("{}: data parallel over {} processes, global batch {} ({} per process)", name, world_,
                  static_cast<int64_t>(c.batch_size) * world_, c.batch_size);
+  return lock;
+}
 
-  TrainResult result;
-  result.dir = opt_.dir;
-  auto finish = [&](bool interrupted) {
-    result.steps = step_;
-    result.epochs = epoch_;
-    result.best_val = best_val_;
-    result.best_epoch = best_epoch_;
-    result.first_val = first_val_;
-    result.last_val = last_val_;
-    result.last_train = last_train_;
-    result.interrupted = interrupted;
-    return result;
-  };
-
-  while (epoch_ < c.epochs && step_ < total_steps_) {
-    if (batch_in_epoch_ == 0) {
-      stage_.begin_epoch();
-      epoch_sums_.clear();
-      epoch_batches_ = 0;
-      epoch_samples_ = 0;
-    }
-    // This rank's share of the rest of the epoch (world 1: epoch_batches from the current batch).
-    const auto plan = shard_batches(n, static_cast<size_t>(c.batch_size), world_, rank_, opt_.seed, epoch_,
-                                    c.shuffle, static_cast<size_t>(epoch_samples_));
-    size_t next = 0;
-    trainer_detail::EpochBar bar(
-        name + " epoch " + std::to_string(epoch_ + 1) + "/" + std::to_string(c.epochs),
-        batch_in_epoch_ + static_cast<int64_t>(plan.size()), batch_in_epoch_);
-    const auto epoch_start = std::chrono::steady_clock::now();
-    int64_t samples_this_pass = 0;
-    auto window_start = std::chrono::steady_clock::now();
-    int64_t window_samples = 0;
-    while (next < plan.size() && step_ < total_steps_) {
-      const size_t global = plan[next].global;
-      const StepResult r = train_step(plan[next].local, global);
-      ++next;
-      samples_this_pass += static_cast<int64_t>(global);
-      window_samples += static_cast<int64_t>(global);
-      if (step_ % c.log_every == 0 || step_ == total_steps_) {
-        const auto now = std::chrono::steady_clock::now();
-        const double secs = std::chrono::duration<double>(now - window_start).count();
-        nlohmann::json line = {{"kind", "step"},  {"stage", name},
-                               {"step", step_},   {"epoch", epoch_ + 1},
-                               {"lr", r.lr},      {"grad_norm", number_or_null(r.grad_norm)},
-                               {"loss", r.total}, {"samples_per_s", secs > 0 ? window_samples / secs : 0.0}};
-        for (const auto& [k, v] : r.terms) line[k] = v;
-        append_metrics(line);
-        window_start = now;
-        window_samples = 0;
-      }
-      if (opt_.progress && rank_ == 0)
-        bar.update(batch_in_epoch_, epoch_sums_["loss"] / static_cast<double>(epoch_batches_));
-      if (on_step) on_step(step_);
-      const bool stop = world_ > 1 ? r.stop_all : trainer_detail::g_stop.load();
-      if (c.checkpoint_steps > 0 && step_ % c.checkpoint_steps == 0 && !stop) save(ckdir + "/last.pt");
-      if (stop) {
-        bar.close();
-        save(ckdir + "/last.pt");
-        append_metrics({{"kind", "interrupted"}, {"stage", name}, {"step", step_}, {"epoch", epoch_ + 1}});
-        spdlog::warn("{}: stopped at step {} (epoch {}); checkpoint {}/last.pt; continue with --resume", name,
-                     step_, epoch_ + 1, ckdir);
-        return finish(true);
-      }
-    }
-    bar.close();
-    if (next < plan.size()) break;  // max_steps reached mid-epoch
-    end_epoch(std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count(),
-              samples_this_pass);
+Trainer::EpochEnd Trainer::run_epoch() {
+  using trainer_detail::number_or_null;
+  const StageTrainConfig& c = opt_.train;
+  const std::string ckdir = trainer_detail::checkpoint_dir(opt_.dir);
+  const std::string name = stage_.name();
+  if (batch_in_epoch_ == 0) {
+    stage_.begin_epoch();
+    epoch_sums_.clear();
+    epoch_batches_ = 0;
+    epoch_samples_ = 0;
   }
-  if (batch_in_epoch_ > 0) save(ckdir + "/last.pt");
+  // This rank's share of the rest of the epoch (world 1: epoch_batches from the current batch).
+  const auto plan = shard_batches(train_.size().value(), static_cast<size_t>(c.batch_size), world_, rank_,
+                                  opt_.seed, epoch_, c.shuffle, static_cast<size_t>(epoch_samples_));
+  size_t next = 0;
+  // The epoch's bar with the running loss (redrawn on a TTY, logged every 5 s otherwise).
+  Progress bar(name + " epoch " + std::to_string(epoch_ + 1) + "/" + std::to_string(c.epochs),
+               batch_in_epoch_ + static_cast<int64_t>(plan.size()));
+  bar.start_at(batch_in_epoch_);
+  const auto epoch_start = std::chrono::steady_clock::now();
+  int64_t samples_this_pass = 0;
+  auto window_start = std::chrono::steady_clock::now();
+  int64_t window_samples = 0;
+  while (next < plan.size() && step_ < total_steps_) {
+    const size_t global = plan[next].global;
+    const StepResult r = train_step(plan[next].local, global);
+    ++next;
+    samples_this_pass += static_cast<int64_t>(global);
+    window_samples += static_cast<int64_t>(global);
+    if (step_ % c.log_every == 0 || step_ == total_steps_) {
+      const auto now = std::chrono::steady_clock::now();
+      const double secs = std::chrono::duration<double>(now - window_start).count();
+      nlohmann::json line = {{"kind", "step"},  {"stage", name},
+                             {"step", step_},   {"epoch", epoch_ + 1},
+                             {"lr", r.lr},      {"grad_norm", number_or_null(r.grad_norm)},
+                             {"loss", r.total}, {"samples_per_s", secs > 0 ? window_samples / secs : 0.0}};
+      for (const auto& [k, v] : r.terms) line[k] = v;
+      append_metrics(line);
+      window_start = now;
+      window_samples = 0;
+    }
+    if (opt_.progress && rank_ == 0) {
+      char note[64];
+      std::snprintf(note, sizeof(note), "loss %.5g",
+                    epoch_sums_["loss"] / static_cast<double>(epoch_batches_));
+      bar.set_note(note);
+      bar.update(batch_in_epoch_);
+    }
+    if (on_step) on_step(step_);
+    const bool stop = world_ > 1 ? r.stop_all : trainer_detail::g_stop.load();
+    if (c.checkpoint_steps > 0 && step_ % c.checkpoint_steps == 0 && !stop) save(ckdir + "/last.pt");
+    if (stop) {
+      bar.close();
+      save(ckdir + "/last.pt");
+      append_metrics({{"kind", "interrupted"}, {"stage", name}, {"step", step_}, {"epoch", epoch_ + 1}});
+      spdlog::warn("{}: stopped at step {} (epoch {}); checkpoint {}/last.pt; continue with --resume", name,
+                   step_, epoch_ + 1, ckdir);
+      return EpochEnd::kStopped;
+    }
+  }
+  bar.close();
+  if (next < plan.size()) return EpochEnd::kMaxSteps;
+  end_epoch(std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count(),
+            samples_this_pass);
+  return EpochEnd::kComplete;
+}
+
+TrainResult Trainer::result(bool interrupted) const {
+  TrainResult r;
+  r.dir = opt_.dir;
+  r.steps = step_;
+  r.epochs = epoch_;
+  r.best_val = best_val_;
+  r.best_epoch = best_epoch_;
+  r.first_val = first_val_;
+  r.last_val = last_val_;
+  r.last_train = last_train_;
+  r.interrupted = interrupted;
+  return r;
+}
+
+TrainResult Trainer::run() {
+  const std::unique_ptr<RunDirLock> lock = start_run();
+  trainer_detail::g_stop.store(false);
+  trainer_detail::SignalScope signals(opt_.handle_signals);
+  while (epoch_ < opt_.train.epochs && step_ < total_steps_) {
+    const EpochEnd end = run_epoch();
+    if (end == EpochEnd::kStopped) return result(true);
+    if (end == EpochEnd::kMaxSteps) break;
+  }
+  if (batch_in_epoch_ > 0) save(trainer_detail::checkpoint_dir(opt_.dir) + "/last.pt");
   append_metrics({{"kind", "end"},
-                  {"stage", name},
+                  {"stage", stage_.name()},
                   {"step", step_},
                   {"epoch", epoch_},
-                  {"best_val", number_or_null(best_val_)},
+                  {"best_val", trainer_detail::number_or_null(best_val_)},
                   {"best_epoch", best_epoch_}});
-  return finish(false);
+  return result(false);
 }
 
 }  // namespace phonemenet

@@ -40,6 +40,7 @@
 namespace phonemenet {
 
 class Collectives;
+class RunDirLock;
 
 /// The loss of one batch: `total` drives backward; `terms` are the named parts (scalars) logged
 /// next to it ("rec", "vq", "motion", "feature", "kl_global", ...).
@@ -172,8 +173,20 @@ class Trainer {
   nlohmann::json validate();
   void append_metrics(const nlohmann::json& line);
   // The parts of run(), in order.
+  /// The writer lock (unless the caller holds it), a fresh run folder or the resumed position, the
+  /// ranks in step, run.json and the opening log lines. The lock is held while the result lives.
+  std::unique_ptr<RunDirLock> start_run();
   /// config.yaml and run.json (stage facts, sample counts, parameter counts).
   void write_run_info();
+  /// How a pass over (the rest of) an epoch ended.
+  enum class EpochEnd {
+    kComplete,  ///< every batch of the epoch (end_epoch has run)
+    kMaxSteps,  ///< max_steps reached mid-epoch
+    kStopped    ///< a signal or request_stop(): last.pt written, "interrupted" logged
+  };
+  /// This rank's share of the rest of the current epoch, step by step (metrics lines, progress bar,
+  /// step checkpoints, the stop flag), then end_epoch when the epoch is complete.
+  EpochEnd run_epoch();
   /// What one optimizer step did (losses averaged over the ranks; stop_all: some rank was asked to stop).
   struct StepResult {
     double total = 0, grad_norm = 0, lr = 0;
@@ -186,6 +199,8 @@ class Trainer {
   StepResult train_step(const std::vector<size_t>& local, size_t global);
   /// The end of a complete epoch: the epoch's metrics line, validation, best / epoch / last checkpoints.
   void end_epoch(double seconds, int64_t samples);
+  /// What run() returns, from the position.
+  TrainResult result(bool interrupted) const;
 
   TrainStage& stage_;
   CorpusDataset train_;

@@ -97,6 +97,9 @@ TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
   // ... and kept: the rewritten report and plan still show every method's estimate.
   const nlohmann::json plan2 = nlohmann::json::parse(read_file_bytes(out + "/experiment.json"));
   EXPECT_EQ(plan2["methods"], plan["methods"]);
+  EXPECT_EQ(plan2["jobs"]["seed_1"]["CodeTalker"]["estimate_s"],
+            plan["jobs"]["seed_1"]["CodeTalker"]["estimate_s"]);
+  EXPECT_TRUE(plan2["jobs"]["seed_1"]["CodeTalker"]["estimate_s"].is_number());
   EXPECT_EQ(read_file_bytes(out + "/table.md").find("| ? |"), std::string::npos);
 
   // A changed config for the same folder: the finished runs belong to another experiment.

@@ -62,9 +62,11 @@ def ct_transformer(w, name, x, heads, compat):
     c = x.shape[-1]
     d = c // heads
     scale = c ** -0.5 if compat else d ** -0.5
+    # CodeTalker keeps its blocks in an nn.Sequential named `net`; phonemenet names them `blocks`.
+    seq = "net" if (name + ".net.0.fn.norm.weight") in w else "blocks"
     i = 0
-    while (name + ".blocks.%d.fn.norm.weight" % i) in w:
-        p = name + ".blocks.%d.fn." % i
+    while (name + ".%s.%d.fn.norm.weight" % (seq, i)) in w:
+        p = name + ".%s.%d.fn." % (seq, i)
         h = F.layer_norm(x, (c,), w[p + "norm.weight"], w[p + "norm.bias"], 1e-5)
         qkv = F.linear(h, w[p + "fn.to_qkv.weight"])  # b n (qkv h d)
         b, n, _ = qkv.shape
@@ -72,7 +74,7 @@ def ct_transformer(w, name, x, heads, compat):
         att = torch.softmax(torch.einsum("bhid,bhjd->bhij", q, k) * scale, -1)
         o = torch.einsum("bhij,bhjd->bhid", att, v).permute(0, 2, 1, 3).reshape(b, n, c)
         x = x + linear(w, p + "fn.to_out", o)
-        p = name + ".blocks.%d.fn." % (i + 1)
+        p = name + ".%s.%d.fn." % (seq, i + 1)
         h = F.layer_norm(x, (c,), w[p + "norm.weight"], w[p + "norm.bias"], 1e-5)
         x = x + linear(w, p + "fn.l2", F.gelu(linear(w, p + "fn.l1", h), approximate="tanh"))
         i += 2
@@ -205,15 +207,17 @@ def modulation_forward(w, hidden, subject, heads, chunk):
 
 # ---------------------------------------------------------------- fake CodeTalker checkpoint
 def ct_block_keys(prefix, layers, c, mlp_hidden, gen):
+    """CodeTalker's real names: Transformer.net = nn.Sequential(Residual(PreNorm(attention)),
+    Residual(PreNorm(feed-forward)), ...), so keys read PREFIX.net.N.fn.norm.weight, PREFIX.net.N.fn.fn.*."""
     out = collections.OrderedDict()
     for i in range(layers):
-        p = "%s.blocks.%d.fn." % (prefix, 2 * i)
+        p = "%s.net.%d.fn." % (prefix, 2 * i)
         out[p + "norm.weight"] = 1 + 0.1 * torch.randn(c, generator=gen)
         out[p + "norm.bias"] = 0.1 * torch.randn(c, generator=gen)
         out[p + "fn.to_qkv.weight"] = torch.randn(3 * c, c, generator=gen) / math.sqrt(c)
         out[p + "fn.to_out.weight"] = torch.randn(c, c, generator=gen) / math.sqrt(c)
         out[p + "fn.to_out.bias"] = 0.1 * torch.randn(c, generator=gen)
-        p = "%s.blocks.%d.fn." % (prefix, 2 * i + 1)
+        p = "%s.net.%d.fn." % (prefix, 2 * i + 1)
         out[p + "norm.weight"] = 1 + 0.1 * torch.randn(c, generator=gen)
         out[p + "norm.bias"] = 0.1 * torch.randn(c, generator=gen)
         out[p + "fn.l1.weight"] = torch.randn(mlp_hidden, c, generator=gen) / math.sqrt(c)

@@ -17,8 +17,11 @@
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/audio_input.h"
+#include "phonemenet/formats/safetensors.h"
 #include "phonemenet/formats/wav.h"
+#include "phonemenet/modules/weights.h"
 #include "phonemenet/train/family.h"
+#include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/speech_family.h"
 #include "tests/support.h"
 
@@ -44,7 +47,8 @@ const std::string& tiny_corpus() {
   return dir;
 }
 
-ExperimentConfig tiny_config(const std::string& run_dir, const std::string& corpus) {
+ExperimentConfig tiny_config(const std::string& run_dir, const std::string& corpus,
+                             const std::vector<std::string>& sets = {}) {
   const std::string yaml = R"(
 data: {root: )" + corpus + R"(, format: arkit, rig: procedural, max_frames: 60}
 model:
@@ -60,7 +64,9 @@ train:
   codetalker: {epochs: 8, lr: 1.0e-3, val_every: 8, log_every: 1}
 run: {dir: )" + run_dir + R"(, seed: 0, threads: 1}
 )";
-  return experiment_from_source(load_config_string(yaml, "tiny.yaml"));
+  ConfigSource src = load_config_string(yaml, "tiny.yaml");
+  for (const std::string& set : sets) apply_override(src, set);
+  return experiment_from_source(src);
 }
 
 /// Mean training loss (or one of its terms) of every epoch (metrics.jsonl "epoch" lines).
@@ -183,6 +189,65 @@ TEST(BaselineTrain, FaceFormerAndCodeTalkerTrainAndLoadBack) {
   o.stage = "causal";
   PN_EXPECT_THROW_WITH(train_experiment(cfg, o, false), ConfigError,
                        "--stage: expected vqvae, phonemenet, faceformer, codetalker, got 'causal'");
+}
+
+// model.vqvae.weights: a stage-1 file (what scripts/convert_codetalker.py writes; here a trained
+// VQ-VAE's tensors) is the frozen stage 1 of PhonemeNet and CodeTalker, with no stage-1 run.
+TEST(BaselineTrain, Stage1FromAFileServesPhonemeNetAndCodeTalker) {
+  test::TempDir dir("ba_stage1_file");
+  const std::string corpus = tiny_corpus();
+  TrainRunOptions o;
+  o.progress = false;
+  o.handle_signals = false;
+  o.stage = "vqvae";
+  {
+    ExperimentConfig c = tiny_config(dir.file("source"), corpus);
+    c.train.vqvae.max_steps = 4;
+    train_experiment(c, o, false);
+  }
+  const VqVae source = load_vqvae_run(dir.file("source"));
+  write_safetensors(dir.file("stage1.safetensors"), named_tensors(*source));
+  const std::vector<std::string> sets = {"model.vqvae.weights=" + dir.file("stage1.safetensors")};
+  ExperimentConfig cfg = tiny_config(dir.file("run"), corpus, sets);
+  cfg.train.phonemenet.max_steps = 2;
+  cfg.train.codetalker.max_steps = 2;
+  // Nothing to train in stage 1.
+  PN_EXPECT_THROW_WITH(train_experiment(cfg, o, false), ConfigError, "there is none to train");
+  o.stage = "phonemenet";
+  train_experiment(cfg, o, false);
+  const LoadedRun pn = load_run(dir.file("run"));
+  EXPECT_EQ(pn.info["vqvae_weights"], dir.file("stage1.safetensors"));
+  EXPECT_FALSE(pn.info.contains("vqvae_run"));
+  {  // the file's stage 1, unchanged by stage 2 (frozen)
+    const auto mine = named_tensors(*pn.model->vqvae);
+    const auto theirs = named_tensors(*source);
+    ASSERT_EQ(mine.size(), theirs.size());
+    for (size_t i = 0; i < mine.size(); ++i)
+      EXPECT_TRUE(torch::equal(mine[i].second, theirs[i].second)) << mine[i].first;
+  }
+  o.stage = "codetalker";
+  train_experiment(cfg, o, false);
+  const LoadedSpeechRun ct = load_speech_run(dir.file("run"));
+  EXPECT_EQ(ct.family, "codetalker");
+  EXPECT_EQ(ct.info["vqvae_weights"], dir.file("stage1.safetensors"));
+  EXPECT_EQ(ct.predict(torch::randn({8000}), 15, 0).size(0), 15);
+
+  // Bad input: both stage-1 keys, a missing file, a file for another vertex count.
+  PN_EXPECT_THROW_WITH(
+      train_experiment(
+          tiny_config(dir.file("r2"), corpus, {sets[0], "model.vqvae_run=" + dir.file("source")}), o, false),
+      ConfigError, "are both set");
+  PN_EXPECT_THROW_WITH(
+      train_experiment(tiny_config(dir.file("r3"), corpus, {"model.vqvae.weights=" + dir.file("nope.st")}), o,
+                       false),
+      ConfigError, "model.vqvae.weights: file not found");
+  VqVaeOptions other = source->options;
+  other.vertices(source->options.vertices() + 1);
+  write_safetensors(dir.file("other.safetensors"), named_tensors(*VqVae(other)));
+  PN_EXPECT_THROW_WITH(train_experiment(tiny_config(dir.file("r4"), corpus,
+                                                    {"model.vqvae.weights=" + dir.file("other.safetensors")}),
+                                        o, false),
+                       DataError, "the stage 1 models " + std::to_string(other.vertices()) + " vertices");
 }
 
 std::string experiments_dir() {

@@ -71,6 +71,20 @@ TEST(Progress, RendersCountRateAndEta) {
   EXPECT_EQ(format_duration(3723), "1:02:03");
 }
 
+TEST(Progress, ResumedCountAndNote) {
+  // A resumed epoch: 6 of 10 batches were done before; the note (the trainer's running loss) follows
+  // the count; close() logs nothing more off a TTY.
+  Progress p("stage epoch 2/4", 10);
+  p.set_tty(false);
+  p.start_at(6);
+  p.set_note("loss 0.125");
+  p.update(7);
+  const std::string line = p.render(10);
+  EXPECT_NE(line.find("stage epoch 2/4 [=======>  ] 7/10 loss 0.125 "), std::string::npos) << line;
+  p.close();
+  p.close();  // idempotent
+}
+
 TEST(Cli, HelpVersionAndUsageErrors) {
   auto help = test::run_cli({"--help"});
   EXPECT_EQ(help.code, 0);

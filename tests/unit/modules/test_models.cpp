@@ -540,10 +540,17 @@ TEST(ModelsTwin, FakeCodeTalkerCheckpointConvertsAndMatches) {
   if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
   ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("model.pth.tar") + " " +
-                           dir.file("vq.safetensors"),
+                           dir.file("vq.safetensors") + " --heads 4",
                        dir.file("conv.txt")),
             0)
       << test::read_file(dir.file("conv.txt"));
+  // The twin writes CodeTalker's real names (`*_transformer.net.N.*`); the converter maps them and
+  // prints every size model.vqvae needs, heads as given (they are not in the weights).
+  const std::string conv = test::read_file(dir.file("conv.txt"));
+  for (const char* want : {"\"layers\": 1", "\"mlp\": 48", "\"heads\": 4", "\"hidden\": 32",
+                           "\"vertices\": 10", "\"face_quan_num\": 4", "\"n_embed\": 16",
+                           "\"codetalker_compat\": true", "\"renamed_keys\": 22", "    layers: 1"})
+    EXPECT_NE(conv.find(want), std::string::npos) << want << "\n" << conv;
   VqVae vq(tiny_vq(true));
   load_named_tensors(*vq, read_safetensors(dir.file("vq.safetensors")).tensors, "vq.safetensors");
   vq->eval();
@@ -559,6 +566,68 @@ TEST(ModelsTwin, FakeCodeTalkerCheckpointConvertsAndMatches) {
   PN_EXPECT_THROW_WITH(
       load_named_tensors(*other, read_safetensors(dir.file("vq.safetensors")).tensors, "vq.safetensors"),
       DataError, "encoder.vertice_mapping.0.weight: file [32, 30] vs module [32, 33]");
+
+  // A state dict without transformer blocks: the converter says which size it cannot infer.
+  ASSERT_EQ(run_python(twin() +
+                           " make-ckpt --compat --vertices 10 --hidden 32 --layers 0 --heads 4 --mlp 48 "
+                           "--fqn 4 --n-embed 16 --out " +
+                           dir.file("flat.pth.tar") + " --inputs " + dir.file("in.safetensors") +
+                           " --expected " + dir.file("flat_ref.safetensors"),
+                       dir.file("log0.txt")),
+            0)
+      << test::read_file(dir.file("log0.txt"));
+  EXPECT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("flat.pth.tar") + " " +
+                           dir.file("flat.safetensors"),
+                       dir.file("conv0.txt")),
+            1);
+  EXPECT_NE(test::read_file(dir.file("conv0.txt")).find("cannot infer model.vqvae.layers"), std::string::npos)
+      << test::read_file(dir.file("conv0.txt"));
+  EXPECT_FALSE(std::filesystem::exists(dir.file("flat.safetensors")));
+}
+
+// CodeTalker's VOCASET stage-1 sizes (5,023 FLAME vertices, hidden 1024, 6 layers of 8 heads and MLP
+// 1536, 16 codes of 64 from 256): the converted twin checkpoint gives the twin's codes and reconstruction.
+TEST(ModelsTwin, VocasetSizedCodeTalkerCheckpointConvertsAndMatches) {
+  TempDir dir("ct_voca");
+  torch::manual_seed(17);
+  const torch::Tensor deltas = torch::randn({1, 4, 3 * 5023}) * 0.01;
+  write_safetensors(dir.file("in.safetensors"), {{"deltas", deltas}});
+  const int rc =
+      run_python(twin() +
+                     " make-ckpt --compat --vertices 5023 --hidden 1024 --layers 6 --heads 8 --mlp 1536 "
+                     "--fqn 16 --n-embed 256 --out " +
+                     dir.file("model.pth.tar") + " --inputs " + dir.file("in.safetensors") + " --expected " +
+                     dir.file("ref.safetensors"),
+                 dir.file("log.txt"));
+  if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+  ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
+  ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("model.pth.tar") + " " +
+                           dir.file("vq.safetensors"),
+                       dir.file("conv.txt")),
+            0)
+      << test::read_file(dir.file("conv.txt"));
+  std::filesystem::remove(dir.file("model.pth.tar"));
+  const std::string conv = test::read_file(dir.file("conv.txt"));
+  for (const char* want : {"\"vertices\": 5023", "\"hidden\": 1024", "\"layers\": 6", "\"heads\": 8",
+                           "\"mlp\": 1536", "\"face_quan_num\": 16", "\"code_dim\": 64", "\"n_embed\": 256"})
+    EXPECT_NE(conv.find(want), std::string::npos) << want << "\n" << conv;
+  VqVae vq(VqVaeOptions(5023)
+               .hidden(1024)
+               .layers(6)
+               .heads(8)
+               .mlp(1536)
+               .face_quan_num(16)
+               .n_embed(256)
+               .codetalker_compat(true));
+  load_named_tensors(*vq, read_safetensors(dir.file("vq.safetensors")).tensors, "vq.safetensors");
+  vq->eval();
+  const SafetensorsFile ref = read_safetensors(dir.file("ref.safetensors"));
+  torch::NoGradGuard g;
+  const VqVaeOutput o = vq(deltas, torch::Tensor());
+  EXPECT_TRUE(torch::equal(o.quant.indices, find(ref, "indices")));
+  const double e = max_abs(o.recon, find(ref, "recon"));
+  RecordProperty("codetalker_vocaset_recon_err", std::to_string(e));
+  EXPECT_LE(e, 1e-4);
 }
 
 }  // namespace models_test

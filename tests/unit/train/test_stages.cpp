@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include "phonemenet/modules/weights.h"
+#include "phonemenet/train/bench.h"
 #include "phonemenet/train/stages.h"
 #include "tests/support.h"
 
@@ -246,6 +247,34 @@ TEST(Stages, PrefixFeedbackFeedsPrefixDecodesOfTheCodes) {
     const double expected = p == 0.0 ? truth : own;
     EXPECT_NEAR(stage.loss(b).total.item<double>(), expected, 1e-5 * std::abs(expected)) << "p = " << p;
   }
+}
+
+}  // namespace
+}  // namespace phonemenet
+
+namespace phonemenet {
+namespace {
+
+// The bench module (train/bench.h) times one step of each stage of a config's model and reports the
+// analytic GFLOP next to the time; an unknown generate mode is refused before any work.
+TEST(Bench, TrainStepOfEachStageAndModeCheck) {
+  using namespace bench;  // NOLINT: test scope
+  BenchOptions o;
+  o.config = test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml";
+  o.vertices = 12;
+  o.frames = 9;
+  o.repeats = 1;
+  o.threads = 1;
+  const nlohmann::json j = bench_train(o);
+  for (const char* stage : {"stage1", "stage2"}) {
+    ASSERT_TRUE(j.contains(stage)) << j.dump();
+    EXPECT_GT(j[stage]["gflop"].get<double>(), 0) << stage;
+    EXPECT_GT(j[stage]["min_s"].get<double>(), 0) << stage;
+    EXPECT_GT(j[stage]["fused_parameter_updates"].get<int64_t>(), 0) << stage;
+  }
+  EXPECT_EQ(j["vertices"].get<int64_t>(), 12);
+  o.modes = "exact,turbo";
+  PN_EXPECT_THROW_WITH(bench_inference(o), std::exception, "'turbo'");
 }
 
 }  // namespace
