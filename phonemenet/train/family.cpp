@@ -89,13 +89,23 @@ torch::Tensor LoadedSpeechRun::predict(const torch::Tensor& wave, int64_t frames
 }
 
 LoadedSpeechRun load_speech_run(const std::string& dir, const std::string& device, const std::string& which) {
-  const ModelFamily* f = family_of_run(dir);
-  if (!f || f->input != FamilyInput::kSpeech || !f->load_speech) {
+  namespace fs = std::filesystem;
+  // The folder itself, or the first speech family's stage folder in it (a run dir may also hold a
+  // PhonemeNet run: family_of_run would name that one).
+  const ModelFamily* f = nullptr;
+  for (const ModelFamily& g : model_families()) {
+    if (f || g.input != FamilyInput::kSpeech || !g.load_speech) continue;
+    if (family_detail::stage_of(dir) == g.name || family_detail::stage_of(fs::path(dir) / g.name) == g.name)
+      f = &g;
+  }
+  if (!f) {
     std::vector<std::string> names;
     for (const ModelFamily& g : model_families())
       if (g.input == FamilyInput::kSpeech) names.push_back(g.name);
+    const ModelFamily* other = family_of_run(dir);
     throw DataError(dir + ": no speech-driven run here (run.json with stage " + join(names, " or ") +
-                    ", in the folder or in DIR/<stage>)" + (f ? "; it is a " + f->name + " run" : ""));
+                    ", in the folder or in DIR/<stage>)" +
+                    (other ? "; it is a " + other->name + " run" : ""));
   }
   LoadedSpeechRun run;
   static_cast<RunHeader&>(run) = read_run_header(resolve_stage_dir(dir, f->name), which);
