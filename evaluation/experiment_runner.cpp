@@ -858,19 +858,20 @@ ExperimentRunResult Runner::run() {
   const auto t0 = std::chrono::steady_clock::now();
   // The scale's config with the user's overrides, for the corpus' rig and the first seed.
   const ExperimentConfig probe = layered_config(spec_, scale_, "", "probe", {}, o_.overrides);
-  if (!probe.model.vqvae.weights.empty())
-    throw ConfigError(
-        "model.vqvae.weights (" + quote(probe.model.vqvae.weights) +
-        "): experiment run trains one stage 1 per seed and shares it; a fixed converted stage 1 "
-        "is not supported here yet (use phonemenet train --stage phonemenet|codetalker and evaluate)");
+  // A fixed converted stage 1 does not fit a table that trains one stage 1 per seed; refused before
+  // the corpus is written (the overrides) and once every method's overlay is layered.
+  auto refuse_stage1_file = [](const ExperimentConfig& cfg, const std::string& who) {
+    if (!cfg.model.vqvae.weights.empty())
+      throw ConfigError(who + "model.vqvae.weights (" + quote(cfg.model.vqvae.weights) +
+                        "): experiment run trains one stage 1 per seed and shares it; a fixed converted "
+                        "stage 1 is not supported here yet (use phonemenet train --stage "
+                        "phonemenet|codetalker and evaluate)");
+  };
+  refuse_stage1_file(probe, "");
   base_seed_ = probe.run.seed;
   prepare_corpus_dir(probe);
   plan();
-  for (const auto& j : jobs_)  // a method's overlay may set it too
-    if (!j.cfg.model.vqvae.weights.empty())
-      throw ConfigError(j.method + ": model.vqvae.weights (" + quote(j.cfg.model.vqvae.weights) +
-                        "): experiment run trains one stage 1 per seed and shares it; a fixed converted "
-                        "stage 1 is not supported here yet");
+  for (const auto& j : jobs_) refuse_stage1_file(j.cfg, j.method + ": ");
   calibrate();
   // The estimate, per method and in all.
   double total = 0;

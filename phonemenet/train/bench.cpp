@@ -23,17 +23,22 @@
 
 namespace phonemenet::bench {
 
+namespace bench_detail {
+
+/// Seconds on a steady clock.
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
+
+}  // namespace bench_detail
 
 Timing time_it(const std::function<void()>& fn, int64_t repeats, int64_t warmup) {
   for (int64_t i = 0; i < warmup; ++i) fn();
   Timing t;
   for (int64_t i = 0; i < std::max<int64_t>(1, repeats); ++i) {
-    const double t0 = now_s();
+    const double t0 = bench_detail::now_s();
     fn();
-    t.all.push_back(now_s() - t0);
+    t.all.push_back(bench_detail::now_s() - t0);
   }
   std::vector<double> s = t.all;
   std::sort(s.begin(), s.end());
@@ -59,7 +64,7 @@ nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const s
   std::map<std::string, Agg> agg;
   double wall_us = 0;
   {
-    const double t0 = now_s();
+    const double t0 = bench_detail::now_s();
     prof::TLSLegacyProfilerGuard guard(
         torch::profiler::impl::ProfilerConfig(torch::profiler::impl::ProfilerState::CPU, shapes),
         [&agg, shapes](const prof::thread_event_lists& lists) {
@@ -96,7 +101,7 @@ nlohmann::json profile_ops(const std::function<void()>& fn, int64_t top, const s
           }
         });
     fn();
-    wall_us = (now_s() - t0) * 1e6;
+    wall_us = (bench_detail::now_s() - t0) * 1e6;
   }
   std::vector<std::pair<std::string, Agg>> rows(agg.begin(), agg.end());
   std::sort(rows.begin(), rows.end(),

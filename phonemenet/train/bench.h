@@ -15,9 +15,6 @@
 
 namespace phonemenet::bench {
 
-/// Seconds on a steady clock.
-double now_s();
-
 /// Wall times of `repeats` calls after `warmup` untimed ones: the minimum, the median and each.
 struct Timing {
   double min = 0, median = 0;

@@ -58,26 +58,29 @@ const ModelFamily& family_of_stage(const std::string& stage) {
 
 namespace family_detail {
 
-/// run.json's `stage` of a folder, "" when it has none or it does not parse.
-std::string stage_of(const std::filesystem::path& d) {
-  if (!std::filesystem::is_regular_file(d / "run.json")) return "";
-  try {
-    return read_json_file((d / "run.json").string()).value("stage", "");
-  } catch (const std::exception&) {
-    return "";
-  }
+/// The first family `keep` accepts whose run is `dir` itself, else the first whose final stage folder
+/// is in `dir`; nullptr when there is none.
+const ModelFamily* find_run_family(const std::string& dir, bool (*keep)(const ModelFamily&)) {
+  const std::string own = run_stage(dir);
+  for (const ModelFamily& f : model_families())
+    if (keep(f) && own == f.name) return &f;
+  for (const ModelFamily& f : model_families())
+    if (keep(f) && run_stage((std::filesystem::path(dir) / f.name).string()) == f.name) return &f;
+  return nullptr;
+}
+
+bool any_family(const ModelFamily&) {
+  return true;
+}
+
+bool speech_family_with_loader(const ModelFamily& f) {
+  return f.input == FamilyInput::kSpeech && f.load_speech;
 }
 
 }  // namespace family_detail
 
 const ModelFamily* family_of_run(const std::string& dir) {
-  namespace fs = std::filesystem;
-  const std::string own = family_detail::stage_of(dir);
-  for (const ModelFamily& f : model_families())
-    if (own == f.name) return &f;
-  for (const ModelFamily& f : model_families())
-    if (family_detail::stage_of(fs::path(dir) / f.name) == f.name) return &f;
-  return nullptr;
+  return family_detail::find_run_family(dir, &family_detail::any_family);
 }
 
 torch::Tensor LoadedSpeechRun::predict(const torch::Tensor& wave, int64_t frames, int64_t subject) const {
@@ -89,15 +92,8 @@ torch::Tensor LoadedSpeechRun::predict(const torch::Tensor& wave, int64_t frames
 }
 
 LoadedSpeechRun load_speech_run(const std::string& dir, const std::string& device, const std::string& which) {
-  namespace fs = std::filesystem;
-  // The folder itself, or the first speech family's stage folder in it (a run dir may also hold a
-  // PhonemeNet run: family_of_run would name that one).
-  const ModelFamily* f = nullptr;
-  for (const ModelFamily& g : model_families()) {
-    if (f || g.input != FamilyInput::kSpeech || !g.load_speech) continue;
-    if (family_detail::stage_of(dir) == g.name || family_detail::stage_of(fs::path(dir) / g.name) == g.name)
-      f = &g;
-  }
+  // A run dir may also hold a PhonemeNet run (family_of_run would name that one).
+  const ModelFamily* f = family_detail::find_run_family(dir, &family_detail::speech_family_with_loader);
   if (!f) {
     std::vector<std::string> names;
     for (const ModelFamily& g : model_families())

@@ -4,7 +4,6 @@
 #include <torch/torch.h>
 
 #include "phonemenet/config/baseline_config.h"
-#include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/run_loader.h"
@@ -45,12 +44,8 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
 }
 
 std::shared_ptr<SpeechModel> load(const RunHeader& h, const torch::Device& device) {
-  if (!h.info.contains("vqvae_config"))
-    throw DataError(h.dir + "/run.json: no vqvae_config (the stage-1 config this run was trained with)");
-  const ConfigSource src =
-      load_config_string(h.info["vqvae_config"].get<std::string>(), h.dir + "/run.json:vqvae_config");
-  const VqVaeOptions vo = vqvae_options(experiment_from_source(src).model, h.vertices);
-  CodeTalker m(codetalker_options(h.config.model, vo, static_cast<int64_t>(h.subjects.size())));
+  CodeTalker m(
+      codetalker_options(h.config.model, h.stage1_options(), static_cast<int64_t>(h.subjects.size())));
   load_checkpoint(h.checkpoint, *m, nullptr);
   m->to(device);
   m->eval();

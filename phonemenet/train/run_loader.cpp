@@ -7,6 +7,7 @@
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/train_run.h"
 
@@ -52,25 +53,34 @@ int64_t RunHeader::subject_row(const std::string& name) const {
   if (name.empty()) return 0;
   for (size_t i = 0; i < subjects.size(); ++i)
     if (subjects[i] == name) return static_cast<int64_t>(i);
-  std::string known;
-  for (const auto& s : subjects) known += (known.empty() ? "" : ", ") + s;
-  throw DataError(dir + ": subject " + quote(name) + " is not in the run's subject table (" + known + ")");
+  throw DataError(dir + ": subject " + quote(name) + " is not in the run's subject table (" +
+                  join(subjects, ", ") + ")");
+}
+
+VqVaeOptions RunHeader::stage1_options() const {
+  if (!info.contains("vqvae_config"))
+    throw DataError(dir + "/run.json: no vqvae_config (the stage-1 config this run was trained with)");
+  const ConfigSource src =
+      load_config_string(info["vqvae_config"].get<std::string>(), dir + "/run.json:vqvae_config");
+  return vqvae_options(experiment_from_source(src).model, vertices);
+}
+
+std::string run_stage(const std::string& dir) {
+  const std::filesystem::path json = std::filesystem::path(dir) / "run.json";
+  if (!std::filesystem::is_regular_file(json)) return "";
+  try {
+    return read_json_file(json.string()).value("stage", "");
+  } catch (const std::exception&) {
+    return "";
+  }
 }
 
 std::string resolve_stage_dir(const std::string& dir, const std::string& stage) {
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw DataError(dir + ": run directory not found");
-  auto is_stage = [&stage](const fs::path& d) {
-    if (!fs::is_regular_file(d / "run.json")) return false;
-    try {
-      return read_json_file((d / "run.json").string()).value("stage", "") == stage;
-    } catch (const std::exception&) {
-      return false;
-    }
-  };
-  if (is_stage(dir)) return dir;
+  if (run_stage(dir) == stage) return dir;
   const fs::path sub = fs::path(dir) / stage;
-  if (is_stage(sub)) return sub.string();
+  if (run_stage(sub.string()) == stage) return sub.string();
   throw DataError(dir + ": no " + stage + " run here (expected " + dir + "/run.json or " + sub.string() +
                   "/run.json with stage '" + stage + "')");
 }
@@ -106,14 +116,7 @@ LoadedRun load_run(const std::string& dir, const std::string& device, const std:
   run.symbols = parse_symbol_table(run.info.value("symbols", std::string("speechbrain")));
   PhonemeNetOptions po =
       phonemenet_options(run.config.model, run.vertices, static_cast<int64_t>(run.subjects.size()));
-  if (po.use_vq_prior()) {
-    // The frozen VQ-VAE's sizes are the stage-1 run's (its resolved config is kept in run.json).
-    if (!run.info.contains("vqvae_config"))
-      throw DataError(run.dir + "/run.json: no vqvae_config (the stage-1 config this run was trained with)");
-    const ConfigSource src =
-        load_config_string(run.info["vqvae_config"].get<std::string>(), run.dir + "/run.json:vqvae_config");
-    po.vqvae = vqvae_options(experiment_from_source(src).model, run.vertices);
-  }
+  if (po.use_vq_prior()) po.vqvae = run.stage1_options();  // the stage-1 run's sizes, kept in run.json
   run.model = PhonemeNet(po);
   load_checkpoint(run.checkpoint, *run.model, nullptr);
   run.model->to(torch::Device(device));

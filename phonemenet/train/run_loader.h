@@ -38,6 +38,9 @@ struct RunHeader {
 
   /// Row of a subject name; "" = 0. DataError listing the run's subjects for an unknown name.
   int64_t subject_row(const std::string& name) const;
+  /// The sizes of the frozen stage-1 VQ-VAE inside the run (from run.json's vqvae_config, the
+  /// resolved config it was built from). DataError when run.json has no vqvae_config.
+  VqVaeOptions stage1_options() const;
 };
 
 /// Reads config.yaml, run.json and the rig of `stage_dir` and resolves `which` (resolve_checkpoint).
@@ -66,6 +69,9 @@ std::string resolve_stage_dir(const std::string& dir, const std::string& stage);
 
 /// checkpoints/best.pt when it exists and `which` is "best", else checkpoints/last.pt.
 std::string resolve_checkpoint(const std::string& stage_dir, const std::string& which);
+
+/// run.json's `stage` of the folder `dir`, "" when it has none or it does not parse.
+std::string run_stage(const std::string& dir);
 
 /// The JSON document in `path` (run.json, results.json, ...). DataError naming the file when it is
 /// missing or not valid JSON.

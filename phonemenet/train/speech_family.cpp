@@ -39,13 +39,6 @@ std::string init_wav2vec2_frontend(AudioFrontendImpl& frontend, const std::strin
   return weights;
 }
 
-std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m) {
-  std::vector<torch::Tensor> out;
-  for (const auto& p : m.parameters(true))
-    if (p.requires_grad()) out.push_back(p);
-  return out;
-}
-
 torch::Tensor batch_audio(const ChunkAudioTable& audio, const CorpusBatch& b, const torch::Device& device,
                           const std::string& stage) {
   TORCH_CHECK(audio, stage, ": no audio table");

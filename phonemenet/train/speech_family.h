@@ -19,6 +19,7 @@
 #include "datasets/torch_dataset.h"
 #include "phonemenet/modules/audio_frontend.h"
 #include "phonemenet/train/family.h"
+#include "phonemenet/train/stages.h"
 
 namespace phonemenet {
 
@@ -36,9 +37,6 @@ std::string init_wav2vec2_frontend(AudioFrontendImpl& frontend, const std::strin
 /// The speech of a batch: [B, A] float32 (rows zero-padded), from the per-sample table.
 torch::Tensor batch_audio(const ChunkAudioTable& audio, const CorpusBatch& batch, const torch::Device& device,
                           const std::string& stage);
-
-/// The parameters of `m` that require a gradient.
-std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m);
 
 /// What a speech family's stage trains from.
 struct SpeechStageStart {

@@ -6,8 +6,6 @@
 
 namespace phonemenet {
 
-namespace stages_detail {
-
 std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m) {
   std::vector<torch::Tensor> out;
   for (const auto& p : m.parameters(true))
@@ -15,14 +13,12 @@ std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m) {
   return out;
 }
 
-}  // namespace stages_detail
-
 VqVaeStage::VqVaeStage(VqVae model, const StageTrainConfig& train) : model_(std::move(model)), train_(train) {
   begin_epoch();
 }
 
 std::vector<torch::Tensor> VqVaeStage::trainable_parameters() {
-  return stages_detail::requiring_grad(*model_);
+  return requiring_grad(*model_);
 }
 
 LossTerms VqVaeStage::loss(const CorpusBatch& b) {
@@ -90,7 +86,7 @@ PhonemeNetStage::PhonemeNetStage(PhonemeNet model, const StageTrainConfig& train
 }
 
 std::vector<torch::Tensor> PhonemeNetStage::trainable_parameters() {
-  return stages_detail::requiring_grad(*model_);
+  return requiring_grad(*model_);
 }
 
 void PhonemeNetStage::set_training(bool training) {

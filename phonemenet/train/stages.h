@@ -16,6 +16,9 @@
 
 namespace phonemenet {
 
+/// The parameters of `m` that require a gradient (every stage's trainable_parameters).
+std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m);
+
 class VqVaeStage : public TrainStage {
  public:
   VqVaeStage(VqVae model, const StageTrainConfig& train);
