@@ -1,7 +1,8 @@
 # FindFlite: flite ships no CMake config. Defines the imported target Flite::Flite
-# (core + US English language, CMU lexicon and the cmu_us_kal voice).
+# (core + US English language, CMU lexicon and the voices Debian ships: kal, kal16, awb, rms, slt).
 find_path(Flite_INCLUDE_DIR NAMES flite/flite.h)
-set(_flite_parts flite_cmu_us_kal flite_usenglish flite_cmulex flite)
+set(_flite_parts flite_cmu_us_kal flite_cmu_us_kal16 flite_cmu_us_awb flite_cmu_us_rms flite_cmu_us_slt
+    flite_usenglish flite_cmulex flite)
 set(Flite_LIBRARIES "")
 foreach(_part IN LISTS _flite_parts)
   find_library(Flite_${_part}_LIBRARY NAMES ${_part})

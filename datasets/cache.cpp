@@ -96,7 +96,7 @@ std::string corpus_fingerprint(const DataConfig& d, const CorpusIndex& index) {
   for (const auto& s : d.subjects) o << ' ' << s;
   o << "\nstrict " << d.strict << "\nweight_tolerance " << d.weight_tolerance << "\nmax_gap_frames "
     << d.max_gap_frames << "\ngap_policy " << d.gap_policy << "\nresolved_timecode_fps "
-    << index.timecode_fps;
+    << index.timecode_fps << "\nalignments " << d.alignments << "\nalign_max_cost " << d.align_max_cost;
   if (d.format == "meshes") o << "\nrig " << d.rig;
   o << "\nresolved_split_file " << index.split_file << "\n";
   std::string text = o.str();
@@ -220,6 +220,7 @@ std::string encode_corpus_cache(const PreparedCorpus& c, const std::string& fing
   for (const auto& w : c.phone_split_words) psw.push_back({w.utterance, w.word, w.frames});
   header["phone_split_words"] = psw;
   header["repairs"] = c.repairs;
+  header["alignments"] = c.alignments;
   json masked = json::array();  // [sample, start, length] runs of invalid frames
   for (int64_t i = 0; i < n; ++i) {
     const torch::Tensor& v = c.samples[static_cast<size_t>(i)].valid;
@@ -301,6 +302,7 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
       c.phone_split_words.push_back(
           {w.at(0).get<std::string>(), w.at(1).get<std::string>(), w.at(2).get<int64_t>()});
     c.repairs = h.at("repairs");
+    c.alignments = h.value("alignments", nlohmann::json::object());
   } catch (const json::exception& e) {
     throw FormatError::at_offset(name, 24, std::string("bad header: ") + e.what());
   }
@@ -556,7 +558,10 @@ PrepareResult prepare_corpus(const DataConfig& data, const std::string& cache_pa
       r.rebuilt_because = e.what();  // a damaged cache is rebuilt from the corpus, and said so
     }
   }
-  r.corpus = build_corpus(data, layout);
+  DataConfig d = data;
+  if (d.alignment_dir.empty())  // derived TextGrids beside the cache, for the user to read (or fix)
+    d.alignment_dir = (std::filesystem::path(cache_path).parent_path() / "alignments").string();
+  r.corpus = build_corpus(d, layout);
   write_corpus_cache(cache_path, r.corpus, fp);
   return r;
 }

@@ -3,7 +3,11 @@
 /// to ≤ data.max_frames frames at word boundaries and split train/val/test by sentence content.
 ///
 /// Formats (data.format; layouts in datasets/README.md):
-///   arkit   - COMOCAP-style: DIR/subjects/<subject>/<utt>.csv (Live Link Face) + .TextGrid (+ .txt)
+///   arkit   - COMOCAP-style: DIR/subjects/<subject>/<utt>.csv (Live Link Face) + .TextGrid (+ .txt),
+///             or Live Link Face export folders as the app writes them (one folder per take: the
+///             blendshape CSV, the .mov, take.json) under DIR/subjects/<subject>/, DIR/<subject>/ or
+///             DIR itself (then the subject is corpus.yaml's `subject`, else DIR's name); id
+///             "<subject>/<take folder>"
 ///   beat    - DIR/subjects/<subject>/<utt>.json (BEAT facial JSON) + .TextGrid (+ .txt)
 ///             (both also accept DIR/<subject>/... when DIR has no subjects/ folder)
 ///   meshes  - single subject: DIR/neutral.obj|ply, DIR/<utt>/*.obj|ply or DIR/<utt>.npy, DIR/<utt>.TextGrid
@@ -136,6 +140,7 @@ struct UtteranceFiles {
   std::string motion;      ///< .csv | .json | .npy file, or a folder of mesh frames
   std::string textgrid;    ///< "" when absent (allowed for vocaset only)
   std::string transcript;  ///< .txt or ""
+  std::string audio;       ///< the take's recording where the layout names one (Live Link Face: the .mov), else ""
 };
 
 /// What index_corpus found on disk.
@@ -144,6 +149,9 @@ struct CorpusIndex {
   std::vector<std::string> subjects;             ///< sorted subject names with at least one utterance
   std::vector<UtteranceFiles> utterances;        ///< sorted by id
   std::vector<CorpusProblem> problems;           ///< missing partners, empty subjects, unknown subjects
+  /// Take folders left out by design (Live Link Face exports without what an utterance needs: no
+  /// alignment and no transcript or audio to make one), with the reason; counted, never an error.
+  std::vector<CorpusProblem> skipped;
   std::vector<std::string> source_files;         ///< every file read (for cache invalidation), sorted
   std::string neutral;                           ///< meshes: the neutral mesh file
   std::map<std::string, std::string> templates;  ///< vocaset: subject → template file
@@ -178,6 +186,9 @@ struct LoadedUtterance {
   /// What the capture reader repaired: llf_repairs_json() plus utterance, file, fps, segments,
   /// masked_frames (at data.fps); null when nothing was repaired.
   nlohmann::json repairs;
+  /// data.alignments: auto, no TextGrid: the derived alignment {utterance, audio, textgrid (the file
+  /// written, "" when none), cost, voices, seconds}; null when the alignment was read from a TextGrid.
+  nlohmann::json alignment;
 };
 
 /// Loads one utterance into full (unchunked) Samples; subject index left 0. Throws on bad input,
@@ -201,6 +212,8 @@ struct PreparedCorpus {
   /// Capture repairs summed over the corpus (repairs_summary_json()): counts, clamped per shape, and
   /// the list of repaired takes.
   nlohmann::json repairs = nlohmann::json::object();
+  /// Alignments made by data.alignments: auto: {derived: n, takes: [LoadedUtterance::alignment...]}.
+  nlohmann::json alignments = nlohmann::json::object();
 
   /// Indices of the samples of one split.
   std::vector<int64_t> indices(Split split) const;

@@ -17,6 +17,7 @@ namespace phonemenet {
 
 std::string utterance_audio_file(const CorpusIndex& index, const UtteranceFiles& u) {
   namespace fs = std::filesystem;
+  if (!u.audio.empty()) return u.audio;  // the layout named it (a Live Link Face take's .mov)
   std::vector<fs::path> candidates;
   if (index.format == "vocaset") {
     const fs::path stem = fs::path(u.motion).stem();
@@ -84,7 +85,7 @@ ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data
     const std::string path = it == files.end() ? "" : utterance_audio_file(index, *it->second);
     if (path.empty()) {
       out.missing.push_back(
-          {it == files.end() ? id : it->second->motion, "no audio file (.wav or .flac) for utterance " + id});
+          {it == files.end() ? id : it->second->motion, "no audio file (.wav, .flac or the take's .mov) for utterance " + id});
       continue;
     }
     const SpeechAudio a = load_speech(path, kSpeechSampleRate, true);

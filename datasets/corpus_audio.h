@@ -34,7 +34,8 @@ struct ChunkAudio {
   int sample_rate = 16000;
 };
 
-/// The audio file of one utterance ("" when none exists).
+/// The audio file of one utterance ("" when none exists): UtteranceFiles::audio when the layout named
+/// one (a Live Link Face take's .mov, read through ffmpeg), else the candidates above.
 std::string utterance_audio_file(const CorpusIndex& index, const UtteranceFiles& files);
 
 /// Audio of the chunks of `splits` (other samples stay undefined). Throws DataError for the length

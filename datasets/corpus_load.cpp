@@ -7,18 +7,43 @@
 #include <sstream>
 
 #include "datasets/corpus.h"
+#include "datasets/corpus_audio.h"
 #include "datasets/corpus_files.h"
 #include "datasets/rig.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/formats/audio_input.h"
 #include "phonemenet/formats/beat_json.h"
 #include "phonemenet/formats/llf_csv.h"
 #include "phonemenet/formats/textgrid.h"
+#include "phonemenet/text/align.h"
 
 namespace phonemenet {
 
 namespace corpus_load_detail {
+
+// data.alignments: auto. The transcript aligned to the take's audio (text/align.h), as a TextGrid in
+// MFA's layout, written to `tg_file` (when given, complete or not at all); `report` gets {utterance,
+// audio, textgrid, cost, voices, seconds}.
+TextGrid derive_alignment(const UtteranceFiles& files, const std::string& audio, const DataConfig& data,
+                          const std::string& tg_file, nlohmann::json& report) {
+  const std::string text = text_as_utf8(read_file_bytes(files.transcript), files.transcript);
+  if (trim(text).empty()) throw DataError(files.transcript + ": the transcript is empty");
+  const SpeechAudio speech = load_speech(audio, kSpeechSampleRate, /*normalize=*/false);
+  AlignOptions o;
+  o.max_cost = data.align_max_cost;
+  const ForcedAlignment a = align_transcript(speech.samples, text, o, audio);
+  TextGrid tg = alignment_textgrid(a.timing);
+  if (!tg_file.empty()) {
+    std::filesystem::create_directories(std::filesystem::path(tg_file).parent_path());
+    write_file_atomic(tg_file, encode_textgrid(tg));
+  }
+  report = {{"utterance", files.id}, {"audio", audio},         {"textgrid", tg_file},
+            {"cost", a.cost},        {"voices", a.voices}, {"seconds", a.timing.total_seconds}};
+  return tg;
+}
 
 /// Validity at `fps` of a source validity sampled uniformly at `src_fps`: frame t (time t / fps) is
 /// valid when the source samples it interpolates between are.
@@ -110,23 +135,33 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
   s.utterance = files.id;
   s.fps = data.fps;
   bool aligned = false;
+  LoadedUtterance out;
   Alignment al;
   if (!files.textgrid.empty()) {
     al = alignment_from_textgrid(read_textgrid(files.textgrid), data.fps, files.textgrid);
     aligned = true;
+  } else if (data.alignments == "auto" && !files.transcript.empty()) {
+    const std::string audio = utterance_audio_file(index, files);
+    if (audio.empty()) throw DataError(files.motion + ": no TextGrid and no audio to align the transcript to");
+    const std::string tg_file =
+        data.alignment_dir.empty() ? "" : (std::filesystem::path(data.alignment_dir) / (files.id + ".TextGrid")).string();
+    const TextGrid tg = d::derive_alignment(files, audio, data, tg_file, out.alignment);
+    al = alignment_from_textgrid(tg, data.fps, tg_file.empty() ? audio : tg_file);
+    aligned = true;
   }
+  const bool derived = !out.alignment.is_null();
   // Transcript.
   const std::string words = normalize_transcript(corpus_detail::join_words(al.words));
   if (!files.transcript.empty()) {
     s.text = normalize_transcript(read_file_bytes(files.transcript));
-    if (aligned && !al.words.empty() && s.text != words)
+    // A derived alignment's words are the transcript's as flite reads them ("3" → "three").
+    if (aligned && !derived && !al.words.empty() && s.text != words)
       throw DataError(files.transcript + ": transcript " + quote(s.text) +
                       " disagrees with the TextGrid words " + quote(words) + " of " + files.textgrid);
   } else {
     s.text = words;
   }
   // Motion at the source rate.
-  LoadedUtterance out;
   torch::Tensor values;     // [N, D]
   std::vector<bool> valid;  // N source validity flags (LLF takes with long gaps), else empty
   double src_fps = index.source_fps;
@@ -203,7 +238,8 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
     if (std::abs(t_motion - T) > data.frame_tolerance) {
       std::ostringstream m;
       m << files.motion << ": " << n << " frames at " << src_fps << " fps give " << t_motion << " frames at "
-        << data.fps << " fps but the alignment " << files.textgrid << " covers " << T
+        << data.fps << " fps but the alignment "
+        << (derived ? "derived from " + out.alignment.value("audio", std::string()) : files.textgrid) << " covers " << T
         << " (more than data.frame_tolerance = " << data.frame_tolerance << " apart)";
       throw DataError(m.str());
     }
@@ -259,7 +295,9 @@ PreparedCorpus build_corpus(const DataConfig& data, const VertexLayout& layout) 
   std::vector<CorpusProblem> problems = idx.problems;
   std::vector<Sample> full;
   std::vector<std::string> subject_of, id_of;  // per part: subject and the utterance id on disk
+  std::vector<CorpusProblem> skipped = idx.skipped;
   std::vector<nlohmann::json> repairs;
+  nlohmann::json derived = nlohmann::json::array();
   Progress progress("prepare", static_cast<int64_t>(idx.utterances.size()));
   for (const auto& u : idx.utterances) {
     try {
@@ -270,6 +308,10 @@ PreparedCorpus build_corpus(const DataConfig& data, const VertexLayout& layout) 
         id_of.push_back(u.id);
       }
       if (!lu.repairs.is_null()) repairs.push_back(std::move(lu.repairs));
+      if (!lu.alignment.is_null()) derived.push_back(std::move(lu.alignment));
+    } catch (const NoAudioStream& e) {
+      // A take recorded without sound and aligned from it: skipped, counted.
+      skipped.push_back({u.audio.empty() ? u.motion : u.audio, "take " + u.id + " cannot be aligned: " + e.what()});
     } catch (const std::exception& e) {
       problems.push_back({u.motion, describe_exception(e)});
     }
@@ -286,7 +328,9 @@ PreparedCorpus build_corpus(const DataConfig& data, const VertexLayout& layout) 
     for (const auto& p : problems) m += "\n  " + p.file + ": " + p.reason;
     throw DataError(m);
   }
-  pc.skipped = problems;
+  pc.skipped = skipped;
+  pc.skipped.insert(pc.skipped.end(), problems.begin(), problems.end());
+  pc.alignments = {{"derived", derived.size()}, {"takes", derived}};
   pc.repairs = repairs_summary_json(repairs);
   if (full.empty()) throw DataError(data.root + ": no valid utterances");
   std::set<std::string> subj(subject_of.begin(), subject_of.end());

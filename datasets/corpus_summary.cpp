@@ -1,5 +1,7 @@
 // Summaries of a prepared corpus (JSON for `data prepare`, text for the log).
 #include <set>
+#include <algorithm>
+#include <filesystem>
 #include <sstream>
 
 #include "datasets/corpus.h"
@@ -98,6 +100,9 @@ nlohmann::json corpus_summary_json(const PreparedCorpus& c) {
   j["phones_from_words"] = c.phones_from_words;
   j["repairs"] =
       c.repairs.is_object() && c.repairs.contains("takes_repaired") ? c.repairs : repairs_summary_json({});
+  j["alignments"] = c.alignments.is_object() && c.alignments.contains("derived")
+                        ? c.alignments
+                        : json{{"derived", 0}, {"takes", json::array()}};
   return j;
 }
 
@@ -119,6 +124,16 @@ std::string corpus_summary_text(const PreparedCorpus& c) {
       << r["rows_removed"] << " rows removed (" << r["tracking_loss_rows"] << " tracking loss, "
       << r["duplicate_rows"] << " duplicates), " << r["gaps"] << " gaps (" << r["filled_frames"]
       << " frames interpolated, " << r["gaps_split"] << " split, " << r["gaps_masked"] << " masked)\n";
+  const nlohmann::json& al = j["alignments"];
+  if (al.value("derived", 0) > 0) {
+    double worst = 0;
+    for (const auto& t : al["takes"]) worst = std::max(worst, t.value("cost", 0.0));
+    o << "  " << al["derived"] << " alignment(s) derived from audio and transcript (data.alignments: auto; "
+      << "highest cost " << worst << ")";
+    if (!al["takes"].empty() && !al["takes"][0].value("textgrid", std::string()).empty())
+      o << ", TextGrids in " << std::filesystem::path(al["takes"][0]["textgrid"].get<std::string>()).parent_path().parent_path().string();
+    o << "\n";
+  }
   for (const auto& p : c.skipped) o << "  skipped " << p.file << ": " << p.reason << "\n";
   return o.str();
 }

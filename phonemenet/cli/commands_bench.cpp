@@ -6,6 +6,7 @@
 //   phonemenet bench inference --config experiments/single_subject.yaml [--vertices 7474] [--frames 150]
 //                              [--modes exact,fast,reference] [--samples K] [--sweeps N] [--run DIR]
 //   phonemenet bench train --config experiments/single_subject.yaml [--stage vqvae|phonemenet|both]
+//   phonemenet bench align [--sentences N] [--test-voices kal,awb,rms,slt] [--aligner-voices ...]
 //   (both take --profile N: the top N ops of one more run by self time, LibTorch's profiler)
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -82,6 +83,27 @@ void add_bench_command(CLI::App& app, Context& ctx) {
     ctx.action = [&ctx, args] {
       args->threads = ctx.threads > 0 ? ctx.threads : 2;
       return print_json(bench_inference(*args));
+    };
+  });
+
+  auto al = std::make_shared<AlignBenchOptions>();
+  CLI::App* align = bench->add_subcommand("align", "Forced-alignment accuracy on warped flite speech (cross-voice)");
+  align->add_option("--sentences", al->sentences, "Sentences per test voice")->capture_default_str();
+  align->add_option("--seed", al->seed, "Seed of the sentences, rates, warps and noise")->capture_default_str();
+  align->add_option("--test-voices", al->test_voices, "Voices that speak the recordings")
+      ->delimiter(',')
+      ->capture_default_str();
+  align->add_option("--aligner-voices", al->aligner_voices,
+                    "Reference voices (default: the aligner's, less the test voice's speaker)")
+      ->delimiter(',');
+  align->add_option("--max-speed", al->max_speed, "Time warp: the largest speed-up (and slow-down)")
+      ->capture_default_str();
+  align->add_option("--stretch", al->stretch, "Speaking rate drawn in [1/S, S]")->capture_default_str();
+  align->add_option("--snr", al->snr_db, "White noise at this SNR in dB (0 = none)")->capture_default_str();
+  align->callback([&ctx, al] {
+    ctx.action = [&ctx, al] {
+      al->threads = ctx.threads > 0 ? ctx.threads : 2;
+      return print_json(bench_align(*al));
     };
   });
 

@@ -41,7 +41,7 @@ int run_prepare(const PrepareArgs& args) {
   if (!text.empty() && text.back() == '\n') text.pop_back();
   spdlog::info("prepare: {}{}", r.from_cache ? "(cache is up to date) " : "", text);
   if (!r.corpus.skipped.empty())
-    spdlog::warn("prepare: skipped {} bad utterance(s)/subject(s) (data.skip_invalid: true)",
+    spdlog::warn("prepare: skipped {} take(s), utterance(s) or subject(s), each listed above with the reason",
                  r.corpus.skipped.size());
   if (!r.corpus.phone_split_words.empty())
     spdlog::warn("prepare: {} word(s) longer than data.max_frames = {} were split at phone boundaries",

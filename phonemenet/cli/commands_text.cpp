@@ -1,5 +1,7 @@
 // `phonemenet g2p TEXT [--json] [--rate R] [--fps N]`: words, ARPAbet phones with stress,
 // durations in seconds and frames.
+// `phonemenet align --audio A.wav --text T.txt --out A.TextGrid [--voices V,..] [--max-cost C]`: a
+// words/phones TextGrid in MFA's layout (text/align.h), a JSON summary on stdout.
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
@@ -8,6 +10,11 @@
 #include <memory>
 
 #include "phonemenet/cli/cli.h"
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/formats/audio_input.h"
+#include "phonemenet/text/align.h"
 #include "phonemenet/text/g2p.h"
 
 namespace phonemenet::cli {
@@ -76,6 +83,39 @@ std::string g2p_table(const G2pResult& r) {
   return out;
 }
 
+struct AlignArgs {
+  std::string audio, text_file, transcript, out, voices;
+  AlignOptions options;
+};
+
+int run_align(const AlignArgs& a) {
+  if (a.text_file.empty() == a.transcript.empty()) {
+    throw ConfigError("align: give the transcript as --text FILE or --transcript TEXT (one of them)");
+  }
+  const std::string name = a.text_file.empty() ? "--transcript" : a.text_file;
+  const std::string text = a.text_file.empty() ? a.transcript : text_as_utf8(read_file_bytes(a.text_file), a.text_file);
+  if (trim(text).empty()) throw DataError(name + ": the transcript is empty");
+  AlignOptions o = a.options;
+  if (!a.voices.empty()) o.voices = split(a.voices, ',');
+  const SpeechAudio audio = load_speech(a.audio, kSpeechSampleRate, /*normalize=*/false);
+  const ForcedAlignment al = align_transcript(audio.samples, text, o, a.audio);
+  write_file_atomic(a.out, encode_textgrid(alignment_textgrid(al.timing)));  // complete or absent
+  nlohmann::json j = {{"audio", a.audio},
+                      {"textgrid", a.out},
+                      {"seconds", al.timing.total_seconds},
+                      {"words", al.timing.words.size()},
+                      {"phones", al.timing.phones.size()},
+                      {"cost", al.cost},
+                      {"max_cost", o.max_cost},
+                      {"voices", al.voices},
+                      {"voice_costs", al.voice_costs},
+                      {"speech_seconds", al.speech_seconds},
+                      {"peak_dbfs", al.peak_dbfs}};
+  if (!audio.describe().empty()) j["converted"] = audio.describe();
+  std::cout << j.dump() << "\n";
+  return 0;
+}
+
 }  // namespace commands_text_detail
 
 void add_text_commands(CLI::App& app, Context& ctx) {
@@ -104,6 +144,19 @@ void add_text_commands(CLI::App& app, Context& ctx) {
       return 0;
     };
   });
+
+  auto al = std::make_shared<commands_text_detail::AlignArgs>();
+  CLI::App* align = app.add_subcommand(
+      "align", "Forced alignment without MFA: a words/phones TextGrid for a recording and its transcript");
+  align->add_option("--audio", al->audio, "The recording (WAV, FLAC, OGG: any file libsndfile reads)")->required();
+  align->add_option("--text", al->text_file, "The transcript (UTF-8 text file)");
+  align->add_option("--transcript", al->transcript, "The transcript as an argument");
+  align->add_option("--out", al->out, "The TextGrid to write (MFA layout: words, phones)")->required();
+  align->add_option("--voices", al->voices, "Reference flite voices, comma separated (kal, kal16, awb, rms, slt)")
+      ->default_str(join(AlignOptions().voices, ","));
+  align->add_option("--max-cost", al->options.max_cost, "Refuse above this alignment cost (0 = never)")
+      ->capture_default_str();
+  align->callback([&ctx, al] { ctx.action = [al] { return commands_text_detail::run_align(*al); }; });
 }
 
 }  // namespace phonemenet::cli

@@ -50,6 +50,9 @@ DataConfig data_config_from(ConfigReader& r) {
   if (c.max_gap_frames < 0)
     r.fail("max_gap_frames", "expected >= 0 frames, got " + std::to_string(c.max_gap_frames));
   c.gap_policy = r.choice("gap_policy", c.gap_policy, {"split", "mask"});
+  c.alignments = r.choice("alignments", c.alignments, {"textgrid", "auto"});
+  c.align_max_cost = r.get<double>("align_max_cost", c.align_max_cost);
+  if (!(c.align_max_cost >= 0)) r.fail("align_max_cost", "expected >= 0 (0 = never refuse)");
   r.finish();
   return c;
 }

@@ -48,6 +48,14 @@ struct DataConfig {
   /// Longer gaps: "split" the take into utterances where the alignment allows it (else the take is
   /// invalid), or "mask" (keep the take; the gap's frames are flagged in Sample::valid).
   std::string gap_policy = "split";
+  /// Utterances without a TextGrid: "textgrid" (a missing TextGrid is a problem) or "auto" (aligned
+  /// from their audio and transcript as `phonemenet align` does, text/align.h; the derived TextGrids
+  /// are written to <cache folder>/alignments/ and counted in the summary).
+  std::string alignments = "textgrid";
+  /// data.alignments: auto refuses a transcript whose alignment cost exceeds this (AlignOptions::max_cost).
+  double align_max_cost = 0.93;
+  /// Not a key: where build_corpus writes derived TextGrids ("" = not written; prepare_corpus sets it).
+  std::string alignment_dir;
   /// Not a key: the folder of the config file, for relative split_file paths ("" = none).
   std::string config_dir;
 };

@@ -13,6 +13,10 @@ std::string read_file_bytes(const std::string& path);
 /// "path: write failed".
 void write_file_bytes(const std::string& path, const std::string& bytes);
 
+/// Writes `bytes` to `path` complete or not at all: `path.tmp.<pid>` + fsync + rename + fsync(dir).
+/// Creates the parent folder. Throws DataError naming the path on failure.
+void write_file_atomic(const std::string& path, const std::string& bytes);
+
 /// 64-bit FNV-1a hash of `bytes`, continuing from `h` (chain calls to hash several strings).
 /// Stable across runs and platforms: used for cache fingerprints and seeded orderings.
 uint64_t fnv1a_64(const std::string& bytes, uint64_t h = 1469598103934665603ULL);

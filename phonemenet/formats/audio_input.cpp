@@ -3,15 +3,22 @@
 #include "phonemenet/formats/audio_input.h"
 
 #include <samplerate.h>
+#include <unistd.h>
 #include <torch/torch.h>
+
+#include <stdlib.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <vector>
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/process.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/formats/wav.h"
 
 namespace phonemenet {
@@ -91,10 +98,55 @@ torch::Tensor normalize_speech(const torch::Tensor& mono) {
   return ((x - mean) / torch::sqrt(var + 1e-7)).to(torch::kFloat32);
 }
 
+bool needs_ffmpeg(const std::string& path) {
+  std::string ext = to_lower(std::filesystem::path(path).extension().string());
+  for (const char* e : {".mov", ".mp4", ".m4a", ".m4v", ".mkv", ".webm", ".avi", ".aac"})
+    if (ext == e) return true;
+  return false;
+}
+
+std::string ffmpeg_program() {
+  const char* env = std::getenv("PHONEMENET_FFMPEG");
+  return env != nullptr && *env != '\0' ? std::string(env) : std::string("/usr/bin/ffmpeg");
+}
+
+std::string ffmpeg_audio_wav(const std::string& path) {
+  namespace fs = std::filesystem;
+  if (!fs::is_regular_file(path)) throw DataError(path + ": no such file");
+  const std::string ffmpeg = ffmpeg_program();
+  if (::access(ffmpeg.c_str(), X_OK) != 0) {
+    throw DataError(path + ": reading the audio of a " + fs::path(path).extension().string() +
+                    " file needs the ffmpeg program, not found at " + ffmpeg +
+                    " (install Debian's ffmpeg, or set PHONEMENET_FFMPEG to its path)");
+  }
+  std::string dir = (fs::temp_directory_path() / "phonemenet-ffmpeg-XXXXXX").string();
+  if (::mkdtemp(dir.data()) == nullptr) throw DataError(path + ": cannot create a temporary folder for ffmpeg");
+  const std::string wav = dir + "/audio.wav", log = dir + "/ffmpeg.log";
+  // The first audio stream, as it is (channels and rate kept: the caller converts and reports).
+  const int rc = run_program({ffmpeg, "-nostdin", "-v", "error", "-i", path, "-map", "0:a:0", "-vn", "-c:a",
+                              "pcm_f32le", "-f", "wav", "-y", wav},
+                             log);
+  std::string bytes, message;
+  std::error_code ec;
+  if (fs::exists(log, ec)) message = trim(read_file_bytes(log));
+  if (rc == 0 && fs::exists(wav, ec)) bytes = read_file_bytes(wav);
+  fs::remove_all(dir, ec);
+  if (rc != 0 || bytes.empty()) {
+    if (message.find("matches no streams") != std::string::npos) {
+      throw NoAudioStream(path + ": the file has no audio stream");
+    }
+    const size_t nl = message.find('\n');
+    throw DataError(path + ": ffmpeg could not read its audio (exit status " + std::to_string(rc) +
+                    (message.empty() ? std::string(")") : "): " + message.substr(0, nl)));
+  }
+  return bytes;
+}
+
 SpeechAudio load_speech(const std::string& path, int rate, bool normalize) {
   SpeechAudio a;
   a.file = path;
-  const torch::Tensor raw = decode_audio(read_file_bytes(path), path, &a.source_rate);
+  const std::string bytes = needs_ffmpeg(path) ? ffmpeg_audio_wav(path) : read_file_bytes(path);
+  const torch::Tensor raw = decode_audio(bytes, path, &a.source_rate);
   a.source_channels = static_cast<int>(raw.size(0));
   a.source_frames = raw.size(1);
   a.mixed_down = a.source_channels > 1;

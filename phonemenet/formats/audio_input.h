@@ -11,6 +11,8 @@
 #include <cstdint>
 #include <string>
 
+#include "phonemenet/core/errors.h"
+
 namespace phonemenet {
 
 /// The rate every audio front end runs at.
@@ -50,8 +52,24 @@ torch::Tensor resample_audio(const torch::Tensor& mono, int from_rate, int to_ra
 /// biased variance over all N samples. x [N] float32.
 torch::Tensor normalize_speech(const torch::Tensor& mono);
 
-/// Reads `path`, mixes down, resamples to `rate` and (when `normalize`) normalises. Throws
-/// FormatError / DataError naming the file.
+/// A video or AAC container whose audio comes through the ffmpeg program (.mov, .mp4, .m4a, .m4v,
+/// .mkv, .webm, .avi, .aac, by extension; Live Link Face records its takes as .mov).
+bool needs_ffmpeg(const std::string& path);
+
+/// The media file has no audio stream (a Live Link Face take recorded without the microphone).
+class NoAudioStream : public DataError {
+ public:
+  using DataError::DataError;
+};
+
+/// The first audio stream of `path` as WAV bytes (float32, the stream's channels and rate), decoded
+/// by `ffmpeg -map 0:a:0` into a temporary folder that is removed. The program is /usr/bin/ffmpeg
+/// (Debian's ffmpeg) or $PHONEMENET_FFMPEG. Throws NoAudioStream, or DataError naming the file and
+/// ffmpeg's first message line (or the missing program).
+std::string ffmpeg_audio_wav(const std::string& path);
+
+/// Reads `path` (libsndfile; needs_ffmpeg() files through ffmpeg_audio_wav), mixes down, resamples
+/// to `rate` and (when `normalize`) normalises. Throws FormatError / DataError naming the file.
 SpeechAudio load_speech(const std::string& path, int rate = kSpeechSampleRate, bool normalize = true);
 
 }  // namespace phonemenet

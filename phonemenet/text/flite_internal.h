@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/text/g2p.h"
+
 namespace phonemenet::flite_detail {
 
 /// Flite is not thread-safe: hold this lock around every flite call.
@@ -40,5 +42,19 @@ UttPtr build_forced_utterance(const std::vector<ForcedPiece>& pieces);
 /// Runs flite's duration model on `u` (duration_stretch = `stretch`) and returns the segment
 /// durations in seconds, in Segment order. Lock held.
 std::vector<double> segment_durations(cst_utterance* u, double stretch);
+
+/// A flite voice by name: "kal" (the G2P voice above), "kal16", "awb", "rms", "slt"; registered on
+/// first use. Lock held. Throws ConfigError naming the known voices.
+cst_voice* named_voice(const std::string& name);
+
+/// `text` normalised for flite (see g2p.h: Unicode folding, punctuation); throws DataError for text
+/// that is empty or has no pronounceable word.
+std::string flite_text(const std::string& text);
+
+/// The words and phones of an analysed (or synthesised) utterance, one duration per Segment item in
+/// `seconds`, selected and timed from 0 per `options` (pauses, edge silences, fps). `text` names the
+/// input in errors. Lock held.
+G2pResult utterance_timing(cst_utterance* u, const std::vector<double>& seconds, const G2pOptions& options,
+                           const std::string& text);
 
 }  // namespace phonemenet::flite_detail

@@ -16,6 +16,10 @@
 
 extern "C" {
 cst_voice* register_cmu_us_kal(const char* voxdir);
+cst_voice* register_cmu_us_kal16(const char* voxdir);
+cst_voice* register_cmu_us_awb(const char* voxdir);
+cst_voice* register_cmu_us_rms(const char* voxdir);
+cst_voice* register_cmu_us_slt(const char* voxdir);
 void usenglish_init(cst_voice* v);
 cst_lexicon* cmulex_init(void);
 }
@@ -42,6 +46,27 @@ cst_voice* voice() {
     return kal;
   }();
   return v;
+}
+
+cst_voice* named_voice(const std::string& name) {
+  using Register = cst_voice* (*)(const char*);
+  static const std::vector<std::pair<std::string, Register>> kVoices = {{"kal16", register_cmu_us_kal16},
+                                                                        {"awb", register_cmu_us_awb},
+                                                                        {"rms", register_cmu_us_rms},
+                                                                        {"slt", register_cmu_us_slt}};
+  if (name == "kal") return voice();
+  static std::map<std::string, cst_voice*> registered;
+  auto it = registered.find(name);
+  if (it != registered.end()) return it->second;
+  for (const auto& [known, reg] : kVoices) {
+    if (known != name) continue;
+    voice();  // flite_init and the languages
+    cst_voice* v = reg(nullptr);
+    if (v == nullptr) throw DataError("flite: could not register the cmu_us_" + name + " voice");
+    registered[name] = v;
+    return v;
+  }
+  throw ConfigError("unknown flite voice " + quote(name) + " (known: kal, kal16, awb, rms, slt)");
 }
 
 std::string arpabet_to_flite(const std::string& phone) {
@@ -325,23 +350,9 @@ void check_options(const G2pOptions& o) {
 
 }  // namespace g2p_detail
 
-// ---------------------------------------------------------------------------------------
-// Public API
+namespace flite_detail {
 
-std::vector<std::string> G2pResult::phone_symbols() const {
-  std::vector<std::string> out;
-  out.reserve(phones.size());
-  for (const auto& p : phones) out.push_back(p.phone);
-  return out;
-}
-
-std::vector<int64_t> durations_to_frames(const std::vector<double>& seconds, int fps) {
-  if (fps <= 0) throw ConfigError("durations_to_frames: fps must be positive, got " + std::to_string(fps));
-  return round_cumulative(seconds, fps, "durations_to_frames");
-}
-
-G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {
-  g2p_detail::check_options(options);
+std::string flite_text(const std::string& text) {
   const std::string ascii = g2p_detail::normalise_text(text);
   if (ascii.find_first_not_of(' ') == std::string::npos) {
     throw DataError("text " + quote(text) + " is empty");
@@ -349,30 +360,32 @@ G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {
   if (!g2p_detail::has_alnum(ascii)) {
     throw DataError("text " + quote(text) + " has no pronounceable word");
   }
+  return ascii;
+}
 
+G2pResult utterance_timing(cst_utterance* u, const std::vector<double>& seconds, const G2pOptions& options,
+                           const std::string& text) {
+  size_t segments = 0;
+  for (cst_item* s = relation_head(utt_relation(u, "Segment")); s; s = item_next(s)) ++segments;
+  if (seconds.size() != segments) {
+    throw DataError("text " + quote(text) + ": flite gave " + std::to_string(seconds.size()) +
+                    " durations for a different number of segments");
+  }
   std::vector<g2p_detail::RawPhone> raw;
   std::vector<g2p_detail::RawWord> raw_words;
   {
-    std::lock_guard<std::mutex> lock(flite_detail::flite_mutex());
-    flite_detail::UttPtr u(new_utterance());
-    utt_set_input_text(u.get(), ascii.c_str());
-    utt_init(u.get(), flite_detail::voice());
-    if (apply_synth_method(u.get(), g2p_detail::kTextSteps) == nullptr) {
-      throw DataError("text " + quote(text) + ": flite text analysis failed");
-    }
-    const auto durations = flite_detail::segment_durations(u.get(), 1.0 / options.speaking_rate);
     std::map<const cst_item*, int> word_index;
-    for (cst_item* w = relation_head(utt_relation(u.get(), "Word")); w; w = item_next(w)) {
+    for (cst_item* w = relation_head(utt_relation(u, "Word")); w; w = item_next(w)) {
       word_index[w] = static_cast<int>(raw_words.size());
       std::string name = item_feat_string(w, "name");
       if (name.size() > 1 && name[0] == '_') name.erase(0, 1);  // flite's letter names ("_a")
       raw_words.push_back({name, ffeature_string(w, "R:Token.parent.name")});
     }
     size_t k = 0;
-    for (cst_item* s = relation_head(utt_relation(u.get(), "Segment")); s; s = item_next(s), ++k) {
+    for (cst_item* s = relation_head(utt_relation(u, "Segment")); s; s = item_next(s), ++k) {
       g2p_detail::RawPhone p;
       const std::string name = item_feat_string(s, "name");
-      p.seconds = durations.at(k);
+      p.seconds = seconds.at(k);
       if (name == "pau") {
         p.phone = kSilence;
       } else {
@@ -406,7 +419,7 @@ G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {
   G2pResult result;
   result.fps = options.fps;
   std::map<int, int> out_word;  // flite word index -> result word index
-  std::vector<double> seconds;
+  std::vector<double> kept_seconds;
   double t = 0;
   for (size_t i : keep) {
     const auto& r = raw[i];
@@ -431,15 +444,47 @@ G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {
       w.end = p.end;
       w.num_phones = static_cast<int>(result.phones.size()) + 1 - w.first_phone;
     }
-    seconds.push_back(r.seconds);
+    kept_seconds.push_back(r.seconds);
     result.phones.push_back(std::move(p));
   }
   if (result.words.empty()) {
     throw DataError("text " + quote(text) + " has no pronounceable word");
   }
   result.total_seconds = t;
-  result.frames = durations_to_frames(seconds, options.fps);
+  result.frames = durations_to_frames(kept_seconds, options.fps);
   return result;
+}
+
+}  // namespace flite_detail
+
+// ---------------------------------------------------------------------------------------
+// Public API
+
+std::vector<std::string> G2pResult::phone_symbols() const {
+  std::vector<std::string> out;
+  out.reserve(phones.size());
+  for (const auto& p : phones) out.push_back(p.phone);
+  return out;
+}
+
+std::vector<int64_t> durations_to_frames(const std::vector<double>& seconds, int fps) {
+  if (fps <= 0) throw ConfigError("durations_to_frames: fps must be positive, got " + std::to_string(fps));
+  return round_cumulative(seconds, fps, "durations_to_frames");
+}
+
+G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {
+  g2p_detail::check_options(options);
+  const std::string ascii = flite_detail::flite_text(text);
+
+  std::lock_guard<std::mutex> lock(flite_detail::flite_mutex());
+  flite_detail::UttPtr u(new_utterance());
+  utt_set_input_text(u.get(), ascii.c_str());
+  utt_init(u.get(), flite_detail::voice());
+  if (apply_synth_method(u.get(), g2p_detail::kTextSteps) == nullptr) {
+    throw DataError("text " + quote(text) + ": flite text analysis failed");
+  }
+  const auto durations = flite_detail::segment_durations(u.get(), 1.0 / options.speaking_rate);
+  return flite_detail::utterance_timing(u.get(), durations, options, text);
 }
 
 std::vector<std::string> word_to_phones(const std::string& word) {

@@ -158,4 +158,53 @@ Audio synthesize_speech(const G2pResult& timing) {
   return audio;
 }
 
+const std::vector<std::string>& flite_voices() {
+  static const std::vector<std::string> kVoices = {"kal", "kal16", "awb", "rms", "slt"};
+  return kVoices;
+}
+
+SpokenText speak_text(const std::string& text, const std::string& voice, double stretch) {
+  if (!(stretch > 0) || !std::isfinite(stretch)) {
+    throw ConfigError("speak_text: stretch must be a positive number, got " + std::to_string(stretch));
+  }
+  const std::string ascii = flite_detail::flite_text(text);
+  SpokenText out;
+  out.voice = voice;
+  std::vector<float> samples;
+  int rate = 0;
+  {
+    std::lock_guard<std::mutex> lock(flite_detail::flite_mutex());
+    cst_voice* v = flite_detail::named_voice(voice);
+    flite_detail::UttPtr u(new_utterance());
+    utt_set_input_text(u.get(), ascii.c_str());
+    utt_init(u.get(), v);
+    feat_set_float(u->features, "duration_stretch", static_cast<float>(stretch));
+    if (utt_synth(u.get()) == nullptr) throw DataError("speak_text: flite synthesis failed for " + quote(text));
+    const cst_wave* w = utt_wave(u.get());
+    if (w == nullptr || w->num_channels != 1 || w->sample_rate <= 0 || w->num_samples <= 0) {
+      throw DataError("speak_text: flite produced no mono waveform for " + quote(text));
+    }
+    rate = w->sample_rate;
+    samples.resize(static_cast<size_t>(w->num_samples));
+    for (int i = 0; i < w->num_samples; ++i) samples[static_cast<size_t>(i)] = w->samples[i] / 32768.0f;
+    std::vector<double> seconds;
+    double prev = 0;
+    for (cst_item* seg = relation_head(utt_relation(u.get(), "Segment")); seg; seg = item_next(seg)) {
+      const double end = item_feat_float(seg, "end");
+      seconds.push_back(std::max(0.0, end - prev));
+      prev = std::max(prev, end);
+    }
+    out.timing = flite_detail::utterance_timing(u.get(), seconds, G2pOptions(), text);
+  }
+  std::vector<float> y = speech_detail::resample(samples, rate, speech_detail::kOutputRate);
+  // The timing is the truth; the wave ends within a frame of the last segment (pad or cut to it).
+  const auto n = static_cast<int64_t>(std::llround(out.timing.total_seconds * speech_detail::kOutputRate));
+  torch::Tensor t = torch::zeros({1, n}, torch::kFloat32);
+  float* dst = t.data_ptr<float>();
+  for (int64_t i = 0; i < n && static_cast<size_t>(i) < y.size(); ++i) dst[i] = std::clamp(y[static_cast<size_t>(i)], -1.0f, 1.0f);
+  out.audio.samples = t;
+  out.audio.sample_rate = speech_detail::kOutputRate;
+  return out;
+}
+
 }  // namespace phonemenet

@@ -20,4 +20,22 @@ namespace phonemenet {
 /// [0, total] without gaps) or non-ARPAbet phones.
 Audio synthesize_speech(const G2pResult& timing);
 
+/// The flite voices Debian ships (flite1-dev): "kal" (8 kHz diphone, the G2P voice), "kal16"
+/// (16 kHz diphone), "awb" (Scottish male), "rms" (US male), "slt" (US female) (clustergen).
+const std::vector<std::string>& flite_voices();
+
+/// Speech and its true timing: what `voice` says for `text` with flite's own durations.
+struct SpokenText {
+  Audio audio;        ///< samples [1, N] float32 at 16000 Hz, N == round(timing.total_seconds · 16000)
+  G2pResult timing;   ///< words and phones as the voice spoke them (flite's Segment end times), 30 fps
+  std::string voice;
+};
+
+/// `text` (UTF-8, normalised as text_to_phones does) spoken by flite `voice` (flite_voices()) with
+/// its own duration model, `stretch` × slower (flite's duration_stretch; > 0). Edge and
+/// punctuation pauses are kept. The voices share the lexicon, so their phone sequences agree
+/// except where a voice's post-lexical rules differ. Throws ConfigError for an unknown voice or a
+/// bad stretch, DataError for bad text (g2p.h) or a synthesis failure.
+SpokenText speak_text(const std::string& text, const std::string& voice, double stretch = 1.0);
+
 }  // namespace phonemenet

@@ -79,4 +79,23 @@ nlohmann::json bench_inference(const BenchOptions& options);
 /// analytic GFLOP and the GEMM floor.
 nlohmann::json bench_train(const BenchOptions& options);
 
+/// `phonemenet bench align`: forced-alignment accuracy, cross-voice (docs/alignment.md). Each of
+/// `sentences` sentences (the synthetic corpus's material, drawn with `seed`) is spoken by every test
+/// voice with its own durations at a random rate (stretch log-uniform in [1/`stretch`, `stretch`]),
+/// time-warped randomly (time_warp, `max_speed`), given white noise at `snr_db` (0 = none), and
+/// aligned with reference voices of other speakers: `aligner_voices`, or when empty, the default
+/// AlignOptions voices less those of the test voice's speaker (kal and kal16 are one speaker; a
+/// replacement from the other voices keeps the count). Scored against the test voice's own
+/// boundaries, warped: word starts and ends, and phone boundaries where the phone sequences agree.
+/// Also the alignment cost of each recording against the next sentence's transcript (mismatch).
+struct AlignBenchOptions {
+  int sentences = 30;
+  uint64_t seed = 1;
+  std::vector<std::string> test_voices = {"kal", "awb", "rms", "slt"};
+  std::vector<std::string> aligner_voices;
+  double max_speed = 1.4, stretch = 1.25, snr_db = 30;
+  int threads = 2;
+};
+nlohmann::json bench_align(const AlignBenchOptions& options);
+
 }  // namespace phonemenet::bench

@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/core/bytes.h"  // write_file_atomic
+
 namespace phonemenet {
 
 /// Everything in a checkpoint except the module and optimizer tensors.
@@ -27,9 +29,6 @@ struct CheckpointMeta {
   torch::Tensor rng_cuda;   ///< CUDA generator state of the training device, or undefined
 };
 
-/// Writes `bytes` to `path` atomically: `path.tmp.<pid>` + fsync + rename + fsync(dir).
-/// Creates the parent folder. Throws DataError naming the path on failure.
-void write_file_atomic(const std::string& path, const std::string& bytes);
 
 /// Serialises module + optimizer (may be null) + meta to bytes / to a file (atomically).
 std::string checkpoint_bytes(const torch::nn::Module& module, const torch::optim::Optimizer* optimizer,

@@ -2,3 +2,4 @@
 # chunk audio, training, loading runs, configs.
 list(APPEND PHONEMENET_TEST_SOURCES unit/baselines/test_audio_input.cpp unit/baselines/test_models.cpp
      unit/baselines/test_train.cpp)
+list(APPEND PHONEMENET_TEST_SOURCES unit/baselines/test_vocaset.cpp)

@@ -1,0 +1,101 @@
+#!/usr/bin/python3
+"""Converts VOCASET's / BIWI's templates.pkl into the per-subject arrays `format: vocaset` reads.
+
+    /usr/bin/python3 scripts/convert_vocaset_templates.py DIR/templates.pkl [--out DIR/templates] [--force]
+
+templates.pkl, as FaceFormer and CodeTalker ship it, is a dict subject -> neutral vertices [V, 3]
+(VOCASET: V = 5023, BIWI: V = 23370), pickled by Python 2, so it is read with encoding="latin1"
+(Python 2 byte strings, including numpy's array data, come back as latin-1 text numpy accepts).
+Writes OUT/<subject>.npy, float32 [V, 3], one per subject (OUT defaults to templates/ beside the
+pickle, the folder `data prepare` looks in), and prints a JSON summary on stdout.
+
+Refused, with the file and the offending subject or value, exit status 1 (nothing is written):
+not a pickle, not a dict, a subject name that is not a plain file name, vertices that are not
+[V, 3] (or [V*3]) numbers, non-finite coordinates, subjects with different vertex counts, and existing
+files in OUT unless --force. Each file is written to a temporary name and renamed into place.
+
+pickle.load runs whatever the file says: convert only templates.pkl files from the dataset you
+downloaded.
+"""
+import argparse
+import json
+import os
+import pickle
+import re
+import sys
+
+import numpy as np
+
+
+def fail(message):
+    print(f"convert_vocaset_templates: {message}", file=sys.stderr)
+    sys.exit(1)
+
+
+def load_templates(path):
+    try:
+        with open(path, "rb") as f:
+            data = pickle.load(f, encoding="latin1")
+    except FileNotFoundError:
+        fail(f"{path}: no such file")
+    except Exception as e:  # pickle raises many kinds for damaged input
+        fail(f"{path}: not a readable pickle: {type(e).__name__}: {e}")
+    if not isinstance(data, dict):
+        fail(f"{path}: expected a dict subject -> vertices [V, 3], got {type(data).__name__}")
+    if not data:
+        fail(f"{path}: the dict has no subjects")
+    return data
+
+
+def as_vertices(path, subject, value):
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        fail(f"{path}: subject {subject!r}: vertices are not numbers ({e})")
+    if v.ndim == 1 and v.size % 3 == 0 and v.size > 0:
+        v = v.reshape(-1, 3)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
+        fail(f"{path}: subject {subject!r}: expected vertices [V, 3], got shape {list(v.shape)}")
+    bad = np.argwhere(~np.isfinite(v))
+    if bad.size:
+        i, c = bad[0]
+        fail(f"{path}: subject {subject!r}: vertex {i} coordinate {c} is {v[i, c]} "
+             f"({len(bad)} non-finite value(s))")
+    return v.astype(np.float32)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("pkl", help="templates.pkl (VOCASET or BIWI, as FaceFormer/CodeTalker ship it)")
+    ap.add_argument("--out", help="output folder (default: templates/ beside the pickle)")
+    ap.add_argument("--force", action="store_true", help="replace existing <subject>.npy files")
+    args = ap.parse_args()
+    out = args.out or os.path.join(os.path.dirname(os.path.abspath(args.pkl)), "templates")
+
+    data = load_templates(args.pkl)
+    arrays = {}
+    for key, value in data.items():
+        subject = key.decode("latin1") if isinstance(key, bytes) else key
+        if not isinstance(subject, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", subject):
+            fail(f"{args.pkl}: subject name {subject!r} is not a plain file name")
+        arrays[subject] = as_vertices(args.pkl, subject, value)
+    counts = sorted({a.shape[0] for a in arrays.values()})
+    if len(counts) > 1:
+        by = {n: [s for s, a in arrays.items() if a.shape[0] == n][:3] for n in counts}
+        fail(f"{args.pkl}: subjects have different vertex counts: {by}")
+    os.makedirs(out, exist_ok=True)
+    targets = {s: os.path.join(out, s + ".npy") for s in arrays}
+    existing = [t for t in targets.values() if os.path.exists(t)]
+    if existing and not args.force:
+        fail(f"{existing[0]} exists ({len(existing)} of {len(targets)}); pass --force to replace")
+    for subject, array in sorted(arrays.items()):
+        tmp = targets[subject] + ".partial"
+        with open(tmp, "wb") as f:
+            np.save(f, array)
+        os.replace(tmp, targets[subject])
+    print(json.dumps({"templates": args.pkl, "out": out, "subjects": sorted(arrays),
+                      "vertices": counts[0]}))
+
+
+if __name__ == "__main__":
+    main()
