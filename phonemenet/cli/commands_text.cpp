@@ -1,6 +1,7 @@
 // `phonemenet g2p TEXT [--json] [--rate R] [--fps N]`: words, ARPAbet phones with stress,
 // durations in seconds and frames.
-// `phonemenet align --audio A.wav --text T.txt --out A.TextGrid [--voices V,..] [--max-cost C]`: a
+// `phonemenet align --audio A.wav --text T.txt --out A.TextGrid [--voices V,..] [--max-cost C]
+//  [--max-disagreement S]`: a
 // words/phones TextGrid in MFA's layout (text/align.h), a JSON summary on stdout.
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -107,6 +108,7 @@ int run_align(const AlignArgs& a) {
                       {"phones", al.timing.phones.size()},
                       {"cost", al.cost},
                       {"max_cost", o.max_cost},
+                      {"disagreement", al.disagreement},
                       {"voices", al.voices},
                       {"voice_costs", al.voice_costs},
                       {"speech_seconds", al.speech_seconds},
@@ -154,7 +156,10 @@ void add_text_commands(CLI::App& app, Context& ctx) {
   align->add_option("--out", al->out, "The TextGrid to write (MFA layout: words, phones)")->required();
   align->add_option("--voices", al->voices, "Reference flite voices, comma separated (kal, kal16, awb, rms, slt)")
       ->default_str(join(AlignOptions().voices, ","));
-  align->add_option("--max-cost", al->options.max_cost, "Refuse above this alignment cost (0 = never)")
+  align->add_option("--max-cost", al->options.max_cost, "Refuse above this alignment cost (0 = never refuse)")
+      ->capture_default_str();
+  align->add_option("--max-disagreement", al->options.max_disagreement,
+                    "Refuse when the voices put the boundaries further apart (seconds, median)")
       ->capture_default_str();
   align->callback([&ctx, al] { ctx.action = [al] { return commands_text_detail::run_align(*al); }; });
 }

@@ -10,7 +10,10 @@
 
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
+#include "phonemenet/formats/arkit.h"
 #include "phonemenet/formats/audio_input.h"
+#include "phonemenet/formats/mesh.h"
+#include "phonemenet/formats/npy.h"
 #include "phonemenet/formats/wav.h"
 #include "phonemenet/text/tokenizer.h"
 
@@ -29,6 +32,41 @@ int64_t subject_index(const LoadedRun& run, const std::string& name) {
   for (size_t i = 0; i < run.subjects.size(); ++i)
     if (run.subjects[i] == name) return static_cast<int64_t>(i);
   throw DataError("unknown subject " + quote(name) + "; the run knows " + subject_list(run));
+}
+
+// The mesh a run trained on a vocaset corpus animates for one subject: that subject's template
+// (DIR/templates/<subject>.obj|ply|off|npy, every vertex animated, no blendshapes), read again from the
+// corpus the run names, since its deltas are offsets from it.
+BlendshapeRig subject_template_rig(const LoadedRun& run, int64_t subject) {
+  namespace fs = std::filesystem;
+  const std::string root = run.info.value("data_root", std::string());
+  const std::string name = run.subjects.empty() ? "" : run.subjects.at(static_cast<size_t>(subject));
+  const fs::path dir = fs::path(root) / "templates";
+  torch::Tensor vertices, faces;
+  std::string file;
+  for (const char* ext : {".obj", ".ply", ".off", ".npy"}) {
+    if (!fs::is_regular_file(dir / (name + ext))) continue;
+    file = (dir / (name + ext)).string();
+    if (std::string(ext) == ".npy") {
+      vertices = read_npy(file).to(torch::kFloat32).reshape({-1, 3});
+    } else {
+      const Mesh m = read_mesh(file);
+      vertices = m.vertices.to(torch::kFloat32);
+      if (m.faces.size(0) > 0) faces = m.faces;
+    }
+    break;
+  }
+  if (file.empty())
+    throw DataError(run.dir + ": the run was trained on the vocaset corpus " + quote(root) +
+                    "; exporting subject " + quote(name) + " needs its template " + (dir / (name + ".obj")).string() +
+                    " (or .ply/.off/.npy), which is not there");
+  if (vertices.size(0) != run.vertices)
+    throw DataError(file + ": the template has " + std::to_string(vertices.size(0)) + " vertices, the run " +
+                    std::to_string(run.vertices));
+  const int64_t v = vertices.size(0);
+  return BlendshapeRig::from_parts("vocaset:" + name, vertices.contiguous(), faces, torch::arange(v, torch::kInt64),
+                                   torch::zeros({static_cast<int64_t>(kArkitCount), v * 3}),
+                                   std::vector<bool>(kArkitCount, false), {});
 }
 
 // Phone indices where a piece may start: the first phone of a word or a pause.
@@ -176,7 +214,9 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
       anim.deltas = r.deltas[k];
       anim.timing = r.timing;
       anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
-      ExportReport rep = export_animation(dir, *run.rig, anim, export_options);
+      const bool templated = run.info.value("format", std::string()) == "vocaset";
+      ExportReport rep = export_animation(
+          dir, templated ? synthesize_detail::subject_template_rig(run, r.subject) : *run.rig, anim, export_options);
       for (auto& f : rep.files) f = out.final_path(f);
       nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", out.final_path(dir)},
                              {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};

@@ -209,6 +209,7 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
     throw ConfigError("align: band_seconds must be > 0 and <= max_band_seconds");
   }
   if (!(options.max_cost >= 0)) throw ConfigError("align: max_cost must be >= 0 (0 = never refuse)");
+  if (!(options.max_disagreement > 0)) throw ConfigError("align: max_disagreement must be > 0 seconds");
   torch::Tensor x = samples.reshape({-1}).to(torch::kFloat32).contiguous();
   const int64_t n_samples = x.size(0);
   const double seconds = static_cast<double>(n_samples) / kRate;
@@ -260,10 +261,28 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
     timings.push_back(std::move(spoken.timing));
   }
   for (double c : out.voice_costs) out.cost += c / static_cast<double>(out.voice_costs.size());
-  if (options.max_cost > 0 && out.cost > options.max_cost) {
-    throw DataError(name + ": the transcript does not match the audio: alignment cost " + fmt(out.cost) +
-                    " > " + fmt(options.max_cost) + " (the cost is the path cost over that of the voices played backwards: " +
-                    "about 0.83 for matching speech, 1 for none; see docs/alignment.md)");
+  if (ends.size() > 1) {  // how far apart the voices put each boundary: the median range
+    std::vector<double> range;
+    for (size_t p = 0; p + 1 < ends[0].size(); ++p) {
+      double lo = ends[0][p], hi = ends[0][p];
+      for (const auto& e : ends) lo = std::min(lo, e[p]), hi = std::max(hi, e[p]);
+      range.push_back(hi - lo);
+    }
+    if (!range.empty()) {
+      std::nth_element(range.begin(), range.begin() + static_cast<std::ptrdiff_t>(range.size() / 2), range.end());
+      out.disagreement = range[range.size() / 2];
+    }
+  }
+  if (options.max_cost > 0 && (out.cost > options.max_cost || out.disagreement > options.max_disagreement)) {
+    const bool by_cost = out.cost > options.max_cost;
+    throw DataError(name + ": the transcript does not match the audio: " +
+                    (by_cost ? "alignment cost " + fmt(out.cost) + " > " + fmt(options.max_cost)
+                             : "the reference voices put its boundaries " + fmt(1000 * out.disagreement, 0) +
+                                   " ms apart (median; more than " + fmt(1000 * options.max_disagreement, 0) +
+                                   " ms), alignment cost " + fmt(out.cost)) +
+                    " (the cost is the path cost over that of the voices played backwards: about 0.82 for "
+                    "matching speech, 1 for none; --max-cost / data.align_max_cost, 0 = never refuse; see "
+                    "docs/alignment.md)");
   }
 
   // Median boundary over the voices, then strictly increasing by at least one frame where room allows.

@@ -35,6 +35,9 @@ struct AlignOptions {
   /// A transcript whose match cost (see above) exceeds this does not match the audio (refused; see
   /// docs/alignment.md for the measured costs of matching and mismatched pairs). 0 = never refuse.
   double max_cost = 0.93;
+  /// ... or whose boundaries the voices place further apart than this (seconds, the median over the
+  /// boundaries; refused too unless max_cost is 0).
+  double max_disagreement = 0.1;
   /// Half-width of the DTW band in seconds, at least; the band also covers the length difference
   /// and a quarter of the longer signal, up to `max_band_seconds`.
   double band_seconds = 1.0;
@@ -48,6 +51,7 @@ struct ForcedAlignment {
   /// `total_seconds` (= the recording's length), pauses as "sil"; frames at 30 fps.
   G2pResult timing;
   double cost = 0;            ///< match cost (see above): mean over the voices, 1 = no better than chance
+  double disagreement = 0;    ///< seconds: the median over boundaries of how far apart the voices put it
   double speech_seconds = 0;  ///< recording frames above the silence level, in seconds
   double peak_dbfs = 0;       ///< level of the loudest 25 ms frame
   std::vector<std::string> voices;  ///< the voices whose boundaries were used

@@ -86,6 +86,7 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
   out["snr_db"] = o.snr_db;
   std::vector<double> all_words, all_phones, all_match, all_mismatch;
   nlohmann::json worst = nlohmann::json::array();  // words off by more than 100 ms
+  std::vector<bool> match_refused, mismatch_refused;  // by the default thresholds
   double audio_seconds = 0, align_seconds = 0;
   int refused_matches = 0;
   for (const std::string& test : o.test_voices) {
@@ -130,6 +131,7 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
       align_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       audio_seconds += w.timing.total_seconds;
       match.push_back(a.cost);
+      match_refused.push_back(a.cost > AlignOptions().max_cost || a.disagreement > AlignOptions().max_disagreement);
       if (a.timing.words.size() != w.timing.words.size()) {
         throw DataError("bench align: sentence " + std::to_string(s) + " has " + std::to_string(w.timing.words.size()) +
                         " words for " + test + " and " + std::to_string(a.timing.words.size()) + " aligned");
@@ -171,13 +173,14 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
     for (size_t s = 0; s < sentences.size(); ++s) {
       const std::string& other = sentences[(s + 1) % sentences.size()];
       try {
-        mismatch.push_back(align_transcript(recordings[s], other, ao, "mismatch").cost);
+        const ForcedAlignment m = align_transcript(recordings[s], other, ao, "mismatch");
+        mismatch.push_back(m.cost);
+        mismatch_refused.push_back(m.cost > AlignOptions().max_cost || m.disagreement > AlignOptions().max_disagreement);
       } catch (const DataError& e) {
         mismatch.push_back(std::numeric_limits<double>::infinity());  // refused before the cost (length)
+        mismatch_refused.push_back(true);
       }
     }
-    AlignOptions defaults;
-    for (double c : match) refused_matches += c > defaults.max_cost ? 1 : 0;
     nlohmann::json v;
     v["aligner_voices"] = ao.voices;
     v["words"] = error_stats(words);
@@ -196,14 +199,16 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
     all_match.insert(all_match.end(), match.begin(), match.end());
     all_mismatch.insert(all_mismatch.end(), mismatch.begin(), mismatch.end());
   }
-  AlignOptions defaults;
-  int accepted_mismatch = 0;
-  for (double c : all_mismatch) accepted_mismatch += c <= defaults.max_cost ? 1 : 0;
+  const AlignOptions defaults;
+  refused_matches = static_cast<int>(std::count(match_refused.begin(), match_refused.end(), true));
+  const auto accepted_mismatch = static_cast<int>(std::count(mismatch_refused.begin(), mismatch_refused.end(), false));
   out["words"] = error_stats(all_words);
   out["phones"] = error_stats(all_phones);
   out["cost_match"] = cost_stats(all_match);
   out["cost_mismatch"] = cost_stats(all_mismatch);
   out["max_cost"] = defaults.max_cost;
+  out["max_disagreement"] = defaults.max_disagreement;
+  out["mismatches"] = mismatch_refused.size();
   out["matches_refused"] = refused_matches;
   out["mismatches_accepted"] = accepted_mismatch;
   out["real_time_factor"] = audio_seconds > 0 ? align_seconds / audio_seconds : 0.0;

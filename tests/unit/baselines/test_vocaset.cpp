@@ -162,7 +162,16 @@ run: {dir: )" + dir.file("run") + R"(, seed: 0, threads: 1}
   }
   const test::CliResult syn = test::run_cli({"synthesize", "--run", dir.file("run"), "--text", "The birch canoe.",
                                              "--subject", subjects[1], "--out", dir.file("out")});
-  EXPECT_EQ(syn.code, 0) << syn.err;
+  ASSERT_EQ(syn.code, 0) << syn.err;
+  {  // on the chosen subject's own template: vertices = template + deltas
+    const torch::Tensor verts = read_npy(dir.file("out/vertices.npy"));
+    const torch::Tensor deltas = read_npy(dir.file("out/deltas.npy"));
+    ASSERT_EQ(verts.size(0), deltas.size(0));
+    const torch::Tensor tpl = read_npy((root / "templates" / (subjects[1] + ".npy")).string());
+    EXPECT_TRUE(torch::allclose(verts.reshape({verts.size(0), kVertices, 3}) -
+                                    deltas.reshape({deltas.size(0), kVertices, 3}),
+                                tpl.unsqueeze(0).expand({verts.size(0), kVertices, 3}), 1e-5, 1e-6));
+  }
 
   o.stage = "codetalker";
   train_experiment(cfg, o, false);

@@ -161,7 +161,7 @@ TEST(Align, BadInputGetsOneClearError) {
 
 TEST(AlignCli, WritesTheTextGridAndRefusesUnreadableAudio) {
   test::TempDir dir("align");
-  const SpokenText s = speak_text(kSinger, "awb", 1.1);
+  const SpokenText s = speak_text(kSinger, "slt");
   write_wav(dir.file("take.wav"), s.audio);
   test::write_file(dir.file("take.txt"), std::string(kSinger) + "\n");
   const test::CliResult ok =
