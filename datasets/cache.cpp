@@ -95,8 +95,8 @@ std::string corpus_fingerprint(const DataConfig& d, const CorpusIndex& index) {
     << "\ntimecode_fps " << d.timecode_fps << "\nswap_jaw_mouth_lr " << d.swap_jaw_mouth_lr << "\nsubjects";
   for (const auto& s : d.subjects) o << ' ' << s;
   o << "\nstrict " << d.strict << "\nweight_tolerance " << d.weight_tolerance << "\nmax_gap_frames "
-    << d.max_gap_frames << "\ngap_policy " << d.gap_policy << "\nresolved_timecode_fps "
-    << index.timecode_fps << "\nalignments " << d.alignments << "\nalign_max_cost " << d.align_max_cost;
+    << d.max_gap_frames << "\ngap_policy " << d.gap_policy << "\nresolved_timecode_fps " << index.timecode_fps
+    << "\nalignments " << d.alignments << "\nalign_max_cost " << d.align_max_cost;
   if (d.format == "meshes") o << "\nrig " << d.rig;
   o << "\nresolved_split_file " << index.split_file << "\n";
   std::string text = o.str();

@@ -140,15 +140,15 @@ struct UtteranceFiles {
   std::string motion;      ///< .csv | .json | .npy file, or a folder of mesh frames
   std::string textgrid;    ///< "" when absent (allowed for vocaset only)
   std::string transcript;  ///< .txt or ""
-  std::string audio;       ///< the take's recording where the layout names one (Live Link Face: the .mov), else ""
+  std::string audio;  ///< the take's recording where the layout names one (Live Link Face: the .mov), else ""
 };
 
 /// What index_corpus found on disk.
 struct CorpusIndex {
   std::string root, format;
-  std::vector<std::string> subjects;             ///< sorted subject names with at least one utterance
-  std::vector<UtteranceFiles> utterances;        ///< sorted by id
-  std::vector<CorpusProblem> problems;           ///< missing partners, empty subjects, unknown subjects
+  std::vector<std::string> subjects;       ///< sorted subject names with at least one utterance
+  std::vector<UtteranceFiles> utterances;  ///< sorted by id
+  std::vector<CorpusProblem> problems;     ///< missing partners, empty subjects, unknown subjects
   /// Take folders left out by design (Live Link Face exports without what an utterance needs: no
   /// alignment and no transcript or audio to make one), with the reason; counted, never an error.
   std::vector<CorpusProblem> skipped;

@@ -84,11 +84,17 @@ ChunkAudio load_chunk_audio(const PreparedCorpus& corpus, const DataConfig& data
     auto it = files.find(id);
     const std::string path = it == files.end() ? "" : utterance_audio_file(index, *it->second);
     if (path.empty()) {
-      out.missing.push_back(
-          {it == files.end() ? id : it->second->motion, "no audio file (.wav, .flac or the take's .mov) for utterance " + id});
+      out.missing.push_back({it == files.end() ? id : it->second->motion,
+                             "no audio file (.wav, .flac or the take's .mov) for utterance " + id});
       continue;
     }
-    const SpeechAudio a = load_speech(path, kSpeechSampleRate, true);
+    SpeechAudio a;
+    try {
+      a = load_speech(path, kSpeechSampleRate, true);
+    } catch (const NoAudioStream& e) {  // a take recorded without sound
+      out.missing.push_back({path, e.what()});
+      continue;
+    }
     if (a.mixed_down || a.resampled) out.conversions.push_back(a.describe());
     const int64_t frames = utterance_frames[id];
     const double audio_frames = a.seconds() * fps;

@@ -11,7 +11,8 @@
 /// round(end·16000/fps)) of the utterance's audio (zero-padded past the end of the file), so the
 /// chunks of an utterance concatenate to its audio.
 ///
-/// Bad input: an utterance without an audio file, or a segment of a take split at a tracking gap
+/// Bad input: an utterance without an audio file (or whose .mov has no audio stream), or a segment of a take
+/// split at a tracking gap
 /// ("<utt>#k", whose time offset in the take is not kept), is listed in `missing` and its chunks have
 /// no audio (the caller skips them with a count). Audio whose length disagrees with the motion by more
 /// than `tolerance_frames` frames is a DataError naming every such utterance and both lengths.

@@ -1,4 +1,6 @@
 // Corpus indexing: the files of every utterance of the arkit/beat, meshes and vocaset layouts.
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <filesystem>
 #include <map>
@@ -6,8 +8,6 @@
 
 #include "datasets/corpus.h"
 #include "datasets/corpus_files.h"
-#include <nlohmann/json.hpp>
-
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
@@ -45,7 +45,8 @@ std::string names(const std::vector<fs::path>& files) {
 
 // One take folder as the app exports it (datasets/README.md, "Live Link Face export folders"). Returns
 // true when it became an utterance.
-bool index_take_folder(const fs::path& dir, const std::string& subject, const DataConfig& data, CorpusIndex& idx) {
+bool index_take_folder(const fs::path& dir, const std::string& subject, const DataConfig& data,
+                       CorpusIndex& idx) {
   std::vector<fs::path> plain, cal, raw, movies, wavs, txts, tgs;
   fs::path take_json;
   for (const fs::path& f : list_dir(dir, false)) {
@@ -74,11 +75,13 @@ bool index_take_folder(const fs::path& dir, const std::string& subject, const Da
   }
   const std::vector<fs::path>& csvs = !plain.empty() ? plain : !cal.empty() ? cal : raw;
   if (csvs.empty()) {
-    idx.skipped.push_back({dir.string(), "take " + id + " has no blendshape CSV (a MetaHuman Animator take?)"});
+    idx.skipped.push_back(
+        {dir.string(), "take " + id + " has no blendshape CSV (a MetaHuman Animator take?)"});
     return false;
   }
   if (csvs.size() > 1) {
-    idx.problems.push_back({dir.string(), "several blendshape CSVs, cannot tell which is the take: " + names(csvs)});
+    idx.problems.push_back(
+        {dir.string(), "several blendshape CSVs, cannot tell which is the take: " + names(csvs)});
     return false;
   }
   const fs::path csv = csvs.front();
@@ -105,12 +108,14 @@ bool index_take_folder(const fs::path& dir, const std::string& subject, const Da
       return false;
     }
     if (audio.empty()) {
-      idx.skipped.push_back({dir.string(), "take " + id + " has a transcript but no audio (.mov or .wav) to align it to"});
+      idx.skipped.push_back(
+          {dir.string(), "take " + id + " has a transcript but no audio (.mov or .wav) to align it to"});
       return false;
     }
     if (data.alignments != "auto") {
-      idx.problems.push_back({csv.string(), "no TextGrid for take " + id + " (set data.alignments: auto to align " +
-                                                txt.filename().string() + " to " + audio.filename().string() + ")"});
+      idx.problems.push_back(
+          {csv.string(), "no TextGrid for take " + id + " (set data.alignments: auto to align " +
+                             txt.filename().string() + " to " + audio.filename().string() + ")"});
       return false;
     }
   }
@@ -164,7 +169,8 @@ void index_take_corpus(const DataConfig& data, const CorpusYaml& yaml, CorpusInd
       const std::string motion = get(mext), tg = get(".textgrid"), txt = get(".txt");
       const std::string audio = !get(".wav").empty() ? get(".wav") : get(".flac");
       if (motion.empty() && tg.empty()) {
-        if (!txt.empty()) idx.problems.push_back({txt, "transcript without a " + mext + " take and a .TextGrid"});
+        if (!txt.empty())
+          idx.problems.push_back({txt, "transcript without a " + mext + " take and a .TextGrid"});
         continue;
       }
       if (motion.empty()) {
@@ -174,13 +180,15 @@ void index_take_corpus(const DataConfig& data, const CorpusYaml& yaml, CorpusInd
       std::string used_audio;
       if (tg.empty()) {
         if (data.alignments != "auto") {
-          idx.problems.push_back({motion, "missing TextGrid " + quote(stem + ".TextGrid") + " for this take" +
-                                              (!txt.empty() && !audio.empty() ? " (or set data.alignments: auto)" : "")});
+          idx.problems.push_back(
+              {motion, "missing TextGrid " + quote(stem + ".TextGrid") + " for this take" +
+                           (!txt.empty() && !audio.empty() ? " (or set data.alignments: auto)" : "")});
           continue;
         }
         if (txt.empty() || audio.empty()) {
           idx.problems.push_back({motion, "missing TextGrid " + quote(stem + ".TextGrid") + ", and no " +
-                                              (txt.empty() ? "transcript " + quote(stem + ".txt") : "audio " + quote(stem + ".wav")) +
+                                              (txt.empty() ? "transcript " + quote(stem + ".txt")
+                                                           : "audio " + quote(stem + ".wav")) +
                                               " to align (data.alignments: auto)"});
           continue;
         }
@@ -299,8 +307,12 @@ void index_vocaset(const DataConfig& data, CorpusIndex& idx) {
     }
     const fs::path tg = root / "textgrids" / (stem + ".TextGrid");
     const fs::path txt = root / "transcripts" / (stem + ".txt");
-    UtteranceFiles u{subject + "/" + sentence, subject, f.string(), fs::exists(tg) ? tg.string() : "",
-                     fs::exists(txt) ? txt.string() : "", ""};
+    UtteranceFiles u{subject + "/" + sentence,
+                     subject,
+                     f.string(),
+                     fs::exists(tg) ? tg.string() : "",
+                     fs::exists(txt) ? txt.string() : "",
+                     ""};
     const fs::path wav = root / "wav" / (stem + ".wav");
     if (u.textgrid.empty() && !u.transcript.empty() && data.alignments == "auto" && fs::exists(wav))
       idx.source_files.push_back(wav.string());  // aligned from it

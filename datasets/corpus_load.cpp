@@ -40,7 +40,7 @@ TextGrid derive_alignment(const UtteranceFiles& files, const std::string& audio,
     std::filesystem::create_directories(std::filesystem::path(tg_file).parent_path());
     write_file_atomic(tg_file, encode_textgrid(tg));
   }
-  report = {{"utterance", files.id}, {"audio", audio},         {"textgrid", tg_file},
+  report = {{"utterance", files.id}, {"audio", audio},     {"textgrid", tg_file},
             {"cost", a.cost},        {"voices", a.voices}, {"seconds", a.timing.total_seconds}};
   return tg;
 }
@@ -142,9 +142,12 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
     aligned = true;
   } else if (data.alignments == "auto" && !files.transcript.empty()) {
     const std::string audio = utterance_audio_file(index, files);
-    if (audio.empty()) throw DataError(files.motion + ": no TextGrid and no audio to align the transcript to");
+    if (audio.empty())
+      throw DataError(files.motion + ": no TextGrid and no audio to align the transcript to");
     const std::string tg_file =
-        data.alignment_dir.empty() ? "" : (std::filesystem::path(data.alignment_dir) / (files.id + ".TextGrid")).string();
+        data.alignment_dir.empty()
+            ? ""
+            : (std::filesystem::path(data.alignment_dir) / (files.id + ".TextGrid")).string();
     const TextGrid tg = d::derive_alignment(files, audio, data, tg_file, out.alignment);
     al = alignment_from_textgrid(tg, data.fps, tg_file.empty() ? audio : tg_file);
     aligned = true;
@@ -239,8 +242,8 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
       std::ostringstream m;
       m << files.motion << ": " << n << " frames at " << src_fps << " fps give " << t_motion << " frames at "
         << data.fps << " fps but the alignment "
-        << (derived ? "derived from " + out.alignment.value("audio", std::string()) : files.textgrid) << " covers " << T
-        << " (more than data.frame_tolerance = " << data.frame_tolerance << " apart)";
+        << (derived ? "derived from " + out.alignment.value("audio", std::string()) : files.textgrid)
+        << " covers " << T << " (more than data.frame_tolerance = " << data.frame_tolerance << " apart)";
       throw DataError(m.str());
     }
     s.words = std::move(al.words);
@@ -311,7 +314,8 @@ PreparedCorpus build_corpus(const DataConfig& data, const VertexLayout& layout) 
       if (!lu.alignment.is_null()) derived.push_back(std::move(lu.alignment));
     } catch (const NoAudioStream& e) {
       // A take recorded without sound and aligned from it: skipped, counted.
-      skipped.push_back({u.audio.empty() ? u.motion : u.audio, "take " + u.id + " cannot be aligned: " + e.what()});
+      skipped.push_back(
+          {u.audio.empty() ? u.motion : u.audio, "take " + u.id + " cannot be aligned: " + e.what()});
     } catch (const std::exception& e) {
       problems.push_back({u.motion, describe_exception(e)});
     }

@@ -1,7 +1,7 @@
 // Summaries of a prepared corpus (JSON for `data prepare`, text for the log).
-#include <set>
 #include <algorithm>
 #include <filesystem>
+#include <set>
 #include <sstream>
 
 #include "datasets/corpus.h"
@@ -131,7 +131,11 @@ std::string corpus_summary_text(const PreparedCorpus& c) {
     o << "  " << al["derived"] << " alignment(s) derived from audio and transcript (data.alignments: auto; "
       << "highest cost " << worst << ")";
     if (!al["takes"].empty() && !al["takes"][0].value("textgrid", std::string()).empty())
-      o << ", TextGrids in " << std::filesystem::path(al["takes"][0]["textgrid"].get<std::string>()).parent_path().parent_path().string();
+      o << ", TextGrids in "
+        << std::filesystem::path(al["takes"][0]["textgrid"].get<std::string>())
+               .parent_path()
+               .parent_path()
+               .string();
     o << "\n";
   }
   for (const auto& p : c.skipped) o << "  skipped " << p.file << ": " << p.reason << "\n";

@@ -87,14 +87,17 @@ void add_bench_command(CLI::App& app, Context& ctx) {
   });
 
   auto al = std::make_shared<AlignBenchOptions>();
-  CLI::App* align = bench->add_subcommand("align", "Forced-alignment accuracy on warped flite speech (cross-voice)");
+  CLI::App* align =
+      bench->add_subcommand("align", "Forced-alignment accuracy on warped flite speech (cross-voice)");
   align->add_option("--sentences", al->sentences, "Sentences per test voice")->capture_default_str();
-  align->add_option("--seed", al->seed, "Seed of the sentences, rates, warps and noise")->capture_default_str();
+  align->add_option("--seed", al->seed, "Seed of the sentences, rates, warps and noise")
+      ->capture_default_str();
   align->add_option("--test-voices", al->test_voices, "Voices that speak the recordings")
       ->delimiter(',')
       ->capture_default_str();
-  align->add_option("--aligner-voices", al->aligner_voices,
-                    "Reference voices (default: the aligner's, less the test voice's speaker)")
+  align
+      ->add_option("--aligner-voices", al->aligner_voices,
+                   "Reference voices (default: the aligner's, less the test voice's speaker)")
       ->delimiter(',');
   align->add_option("--max-speed", al->max_speed, "Time warp: the largest speed-up (and slow-down)")
       ->capture_default_str();

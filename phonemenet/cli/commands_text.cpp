@@ -94,7 +94,8 @@ int run_align(const AlignArgs& a) {
     throw ConfigError("align: give the transcript as --text FILE or --transcript TEXT (one of them)");
   }
   const std::string name = a.text_file.empty() ? "--transcript" : a.text_file;
-  const std::string text = a.text_file.empty() ? a.transcript : text_as_utf8(read_file_bytes(a.text_file), a.text_file);
+  const std::string text =
+      a.text_file.empty() ? a.transcript : text_as_utf8(read_file_bytes(a.text_file), a.text_file);
   if (trim(text).empty()) throw DataError(name + ": the transcript is empty");
   AlignOptions o = a.options;
   if (!a.voices.empty()) o.voices = split(a.voices, ',');
@@ -150,16 +151,20 @@ void add_text_commands(CLI::App& app, Context& ctx) {
   auto al = std::make_shared<commands_text_detail::AlignArgs>();
   CLI::App* align = app.add_subcommand(
       "align", "Forced alignment without MFA: a words/phones TextGrid for a recording and its transcript");
-  align->add_option("--audio", al->audio, "The recording (WAV, FLAC, OGG: any file libsndfile reads)")->required();
+  align->add_option("--audio", al->audio, "The recording (WAV, FLAC, OGG: any file libsndfile reads)")
+      ->required();
   align->add_option("--text", al->text_file, "The transcript (UTF-8 text file)");
   align->add_option("--transcript", al->transcript, "The transcript as an argument");
   align->add_option("--out", al->out, "The TextGrid to write (MFA layout: words, phones)")->required();
-  align->add_option("--voices", al->voices, "Reference flite voices, comma separated (kal, kal16, awb, rms, slt)")
+  align
+      ->add_option("--voices", al->voices,
+                   "Reference flite voices, comma separated (kal, kal16, awb, rms, slt)")
       ->default_str(join(AlignOptions().voices, ","));
   align->add_option("--max-cost", al->options.max_cost, "Refuse above this alignment cost (0 = never refuse)")
       ->capture_default_str();
-  align->add_option("--max-disagreement", al->options.max_disagreement,
-                    "Refuse when the voices put the boundaries further apart (seconds, median)")
+  align
+      ->add_option("--max-disagreement", al->options.max_disagreement,
+                   "Refuse when the voices put the boundaries further apart (seconds, median)")
       ->capture_default_str();
   align->callback([&ctx, al] { ctx.action = [al] { return commands_text_detail::run_align(*al); }; });
 }

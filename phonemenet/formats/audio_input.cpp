@@ -3,10 +3,9 @@
 #include "phonemenet/formats/audio_input.h"
 
 #include <samplerate.h>
-#include <unistd.h>
-#include <torch/torch.h>
-
 #include <stdlib.h>
+#include <torch/torch.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -120,7 +119,8 @@ std::string ffmpeg_audio_wav(const std::string& path) {
                     " (install Debian's ffmpeg, or set PHONEMENET_FFMPEG to its path)");
   }
   std::string dir = (fs::temp_directory_path() / "phonemenet-ffmpeg-XXXXXX").string();
-  if (::mkdtemp(dir.data()) == nullptr) throw DataError(path + ": cannot create a temporary folder for ffmpeg");
+  if (::mkdtemp(dir.data()) == nullptr)
+    throw DataError(path + ": cannot create a temporary folder for ffmpeg");
   const std::string wav = dir + "/audio.wav", log = dir + "/ffmpeg.log";
   // The first audio stream, as it is (channels and rate kept: the caller converts and reports).
   const int rc = run_program({ffmpeg, "-nostdin", "-v", "error", "-i", path, "-map", "0:a:0", "-vn", "-c:a",

@@ -58,15 +58,15 @@ BlendshapeRig subject_template_rig(const LoadedRun& run, int64_t subject) {
   }
   if (file.empty())
     throw DataError(run.dir + ": the run was trained on the vocaset corpus " + quote(root) +
-                    "; exporting subject " + quote(name) + " needs its template " + (dir / (name + ".obj")).string() +
-                    " (or .ply/.off/.npy), which is not there");
+                    "; exporting subject " + quote(name) + " needs its template " +
+                    (dir / (name + ".obj")).string() + " (or .ply/.off/.npy), which is not there");
   if (vertices.size(0) != run.vertices)
     throw DataError(file + ": the template has " + std::to_string(vertices.size(0)) + " vertices, the run " +
                     std::to_string(run.vertices));
   const int64_t v = vertices.size(0);
-  return BlendshapeRig::from_parts("vocaset:" + name, vertices.contiguous(), faces, torch::arange(v, torch::kInt64),
-                                   torch::zeros({static_cast<int64_t>(kArkitCount), v * 3}),
-                                   std::vector<bool>(kArkitCount, false), {});
+  return BlendshapeRig::from_parts(
+      "vocaset:" + name, vertices.contiguous(), faces, torch::arange(v, torch::kInt64),
+      torch::zeros({static_cast<int64_t>(kArkitCount), v * 3}), std::vector<bool>(kArkitCount, false), {});
 }
 
 // Phone indices where a piece may start: the first phone of a word or a pause.
@@ -216,7 +216,8 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
       anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
       const bool templated = run.info.value("format", std::string()) == "vocaset";
       ExportReport rep = export_animation(
-          dir, templated ? synthesize_detail::subject_template_rig(run, r.subject) : *run.rig, anim, export_options);
+          dir, templated ? synthesize_detail::subject_template_rig(run, r.subject) : *run.rig, anim,
+          export_options);
       for (auto& f : rep.files) f = out.final_path(f);
       nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", out.final_path(dir)},
                              {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};

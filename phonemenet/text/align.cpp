@@ -53,8 +53,8 @@ torch::Tensor dct_basis(int64_t n, int64_t k) {
 // Regression deltas over ±2 frames, edges replicated. x [T, D].
 torch::Tensor deltas(const torch::Tensor& x) {
   const int64_t t = x.size(0);
-  const torch::Tensor p = torch::cat({x.slice(0, 0, 1).expand({2, x.size(1)}), x,
-                                      x.slice(0, t - 1, t).expand({2, x.size(1)})});
+  const torch::Tensor p =
+      torch::cat({x.slice(0, 0, 1).expand({2, x.size(1)}), x, x.slice(0, t - 1, t).expand({2, x.size(1)})});
   return (p.slice(0, 3, t + 3) - p.slice(0, 1, t + 1) + 2 * (p.slice(0, 4, t + 4) - p.slice(0, 0, t))) / 10.0;
 }
 
@@ -98,7 +98,8 @@ Path dtw(const torch::Tensor& X, const torch::Tensor& Y, int64_t band, const std
     cur.assign(static_cast<size_t>(h - l + 1), inf);
     auto& st = step[static_cast<size_t>(i)];
     st.assign(static_cast<size_t>(h - l + 1), 0);
-    const int64_t pl = i > 0 ? lo[static_cast<size_t>(i - 1)] : 0, ph = i > 0 ? hi[static_cast<size_t>(i - 1)] : -1;
+    const int64_t pl = i > 0 ? lo[static_cast<size_t>(i - 1)] : 0,
+                  ph = i > 0 ? hi[static_cast<size_t>(i - 1)] : -1;
     const float* xi = x + i * d;
     for (int64_t j = l; j <= h; ++j) {
       const float* yj = y + j * d;
@@ -192,7 +193,7 @@ torch::Tensor alignment_features(const torch::Tensor& samples) {
   x = x + torch::randn({x.size(0)}, gen) * 3.16e-4f;
   const torch::Tensor emphasised = torch::cat({x.slice(0, 0, 1), x.slice(0, 1) - 0.97f * x.slice(0, 0, -1)});
   LogMel mel(AudioFrontendOptions().n_fft(400).hop(kHop).n_mels(40).f_min(60).f_max(7600));
-  const torch::Tensor logmel = mel->forward(emphasised.unsqueeze(0))[0];  // [T, 40]
+  const torch::Tensor logmel = mel->forward(emphasised.unsqueeze(0))[0];      // [T, 40]
   const torch::Tensor cep = logmel.matmul(dct_basis(40, kCoefficients + 1));  // c0..c5
   torch::Tensor f = torch::cat({cep, deltas(cep)}, 1);
   f = (f - f.mean(0, true)) / (f.std(0, false, true) + 1e-5);
@@ -202,7 +203,7 @@ torch::Tensor alignment_features(const torch::Tensor& samples) {
 }
 
 ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string& transcript,
-                           const AlignOptions& options, const std::string& name) {
+                                 const AlignOptions& options, const std::string& name) {
   using namespace align_detail;
   if (options.voices.empty()) throw ConfigError("align: no reference voices");
   if (!(options.band_seconds > 0) || !(options.max_band_seconds >= options.band_seconds)) {
@@ -214,7 +215,8 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
   const int64_t n_samples = x.size(0);
   const double seconds = static_cast<double>(n_samples) / kRate;
   if (!torch::isfinite(x).all().item<bool>()) throw DataError(name + ": the audio has non-finite samples");
-  if (seconds < 0.1) throw DataError(name + ": the audio is " + fmt(seconds) + " s long; at least 0.1 s is needed");
+  if (seconds < 0.1)
+    throw DataError(name + ": the audio is " + fmt(seconds) + " s long; at least 0.1 s is needed");
 
   ForcedAlignment out;
   const std::vector<double> levels = frame_levels(x.data_ptr<float>(), n_samples);
@@ -235,7 +237,8 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
   std::vector<std::vector<double>> ends;  // per used voice: transferred end of every phone
   for (const std::string& voice : options.voices) {
     SpokenText spoken = speak_text(transcript, voice);
-    if (!timings.empty() && phone_key(spoken.timing) != phone_key(timings.front())) continue;  // differing postlex
+    if (!timings.empty() && phone_key(spoken.timing) != phone_key(timings.front()))
+      continue;  // differing postlex
     const double ratio = seconds / spoken.timing.total_seconds;
     if (ratio > kMaxLengthRatio || ratio < 1.0 / kMaxLengthRatio) {
       throw DataError(name + ": the audio is " + fmt(seconds, 2) + " s, the transcript spoken is " +
@@ -254,7 +257,8 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
     const Path null_path = dtw(alignment_features(spoken.audio.samples.flip({-1})), rec, band, speech);
     const double cost = path.speech_cost / std::max(null_path.speech_cost, 1e-9);
     std::vector<double> e;
-    for (const G2pPhone& p : spoken.timing.phones) e.push_back(std::clamp(transfer(path, p.end), 0.0, seconds));
+    for (const G2pPhone& p : spoken.timing.phones)
+      e.push_back(std::clamp(transfer(path, p.end), 0.0, seconds));
     out.voices.push_back(voice);
     out.voice_costs.push_back(cost);
     ends.push_back(std::move(e));
@@ -269,7 +273,8 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
       range.push_back(hi - lo);
     }
     if (!range.empty()) {
-      std::nth_element(range.begin(), range.begin() + static_cast<std::ptrdiff_t>(range.size() / 2), range.end());
+      std::nth_element(range.begin(), range.begin() + static_cast<std::ptrdiff_t>(range.size() / 2),
+                       range.end());
       out.disagreement = range[range.size() / 2];
     }
   }
@@ -341,7 +346,8 @@ TextGrid alignment_textgrid(const G2pResult& timing) {
   return tg;
 }
 
-WarpedSpeech time_warp(const torch::Tensor& samples, const G2pResult& timing, double max_speed, uint64_t seed) {
+WarpedSpeech time_warp(const torch::Tensor& samples, const G2pResult& timing, double max_speed,
+                       uint64_t seed) {
   using namespace align_detail;
   if (!(max_speed > 1)) throw ConfigError("time_warp: max_speed must be > 1");
   const torch::Tensor x = samples.reshape({-1}).to(torch::kFloat32).contiguous();

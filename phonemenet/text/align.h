@@ -68,7 +68,7 @@ torch::Tensor alignment_features(const torch::Tensor& samples);
 /// recording more than 4× longer or shorter than the spoken transcript, and a transcript that does not
 /// match (naming the alignment cost and the threshold); ConfigError for bad options.
 ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string& transcript,
-                           const AlignOptions& options = {}, const std::string& name = "<audio>");
+                                 const AlignOptions& options = {}, const std::string& name = "<audio>");
 
 /// The TextGrid MFA writes for a timing: a "words" tier (word labels, "" for the gaps) and a "phones"
 /// tier (ARPAbet with stress, "" for silence), both spanning [0, timing.total_seconds].
@@ -82,6 +82,7 @@ struct WarpedSpeech {
   torch::Tensor samples;  ///< [1, N'] float32, 16 kHz
   G2pResult timing;
 };
-WarpedSpeech time_warp(const torch::Tensor& samples, const G2pResult& timing, double max_speed, uint64_t seed);
+WarpedSpeech time_warp(const torch::Tensor& samples, const G2pResult& timing, double max_speed,
+                       uint64_t seed);
 
 }  // namespace phonemenet

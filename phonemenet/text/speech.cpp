@@ -179,7 +179,8 @@ SpokenText speak_text(const std::string& text, const std::string& voice, double 
     utt_set_input_text(u.get(), ascii.c_str());
     utt_init(u.get(), v);
     feat_set_float(u->features, "duration_stretch", static_cast<float>(stretch));
-    if (utt_synth(u.get()) == nullptr) throw DataError("speak_text: flite synthesis failed for " + quote(text));
+    if (utt_synth(u.get()) == nullptr)
+      throw DataError("speak_text: flite synthesis failed for " + quote(text));
     const cst_wave* w = utt_wave(u.get());
     if (w == nullptr || w->num_channels != 1 || w->sample_rate <= 0 || w->num_samples <= 0) {
       throw DataError("speak_text: flite produced no mono waveform for " + quote(text));
@@ -201,7 +202,8 @@ SpokenText speak_text(const std::string& text, const std::string& voice, double 
   const auto n = static_cast<int64_t>(std::llround(out.timing.total_seconds * speech_detail::kOutputRate));
   torch::Tensor t = torch::zeros({1, n}, torch::kFloat32);
   float* dst = t.data_ptr<float>();
-  for (int64_t i = 0; i < n && static_cast<size_t>(i) < y.size(); ++i) dst[i] = std::clamp(y[static_cast<size_t>(i)], -1.0f, 1.0f);
+  for (int64_t i = 0; i < n && static_cast<size_t>(i) < y.size(); ++i)
+    dst[i] = std::clamp(y[static_cast<size_t>(i)], -1.0f, 1.0f);
   out.audio.samples = t;
   out.audio.sample_rate = speech_detail::kOutputRate;
   return out;

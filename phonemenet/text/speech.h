@@ -26,8 +26,8 @@ const std::vector<std::string>& flite_voices();
 
 /// Speech and its true timing: what `voice` says for `text` with flite's own durations.
 struct SpokenText {
-  Audio audio;        ///< samples [1, N] float32 at 16000 Hz, N == round(timing.total_seconds · 16000)
-  G2pResult timing;   ///< words and phones as the voice spoke them (flite's Segment end times), 30 fps
+  Audio audio;       ///< samples [1, N] float32 at 16000 Hz, N == round(timing.total_seconds · 16000)
+  G2pResult timing;  ///< words and phones as the voice spoke them (flite's Segment end times), 30 fps
   std::string voice;
 };
 

@@ -23,7 +23,9 @@ namespace phonemenet::bench {
 
 namespace bench_align_detail {
 
-std::string speaker_of(const std::string& voice) { return voice == "kal16" ? "kal" : voice; }
+std::string speaker_of(const std::string& voice) {
+  return voice == "kal16" ? "kal" : voice;
+}
 
 // Errors in ms → median, 95th percentile, share within 20/50/100 ms, count.
 nlohmann::json error_stats(std::vector<double> ms) {
@@ -31,7 +33,9 @@ nlohmann::json error_stats(std::vector<double> ms) {
   j["count"] = ms.size();
   if (ms.empty()) return j;
   std::sort(ms.begin(), ms.end());
-  auto q = [&](double f) { return ms[std::min(ms.size() - 1, static_cast<size_t>(f * (ms.size() - 1) + 0.5))]; };
+  auto q = [&](double f) {
+    return ms[std::min(ms.size() - 1, static_cast<size_t>(f * (ms.size() - 1) + 0.5))];
+  };
   auto within = [&](double t) {
     return static_cast<double>(std::upper_bound(ms.begin(), ms.end(), t) - ms.begin()) / ms.size();
   };
@@ -73,7 +77,8 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
   if (o.sentences < 2) throw ConfigError("bench align: --sentences must be at least 2");
   for (const auto& v : o.test_voices) {
     if (std::find(flite_voices().begin(), flite_voices().end(), v) == flite_voices().end()) {
-      throw ConfigError("bench align: unknown test voice " + quote(v) + " (known: " + join(flite_voices(), ", ") + ")");
+      throw ConfigError("bench align: unknown test voice " + quote(v) +
+                        " (known: " + join(flite_voices(), ", ") + ")");
     }
   }
   const std::vector<std::string> sentences = synth::corpus_sentences(o.sentences, o.seed);
@@ -85,7 +90,7 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
   out["stretch"] = o.stretch;
   out["snr_db"] = o.snr_db;
   std::vector<double> all_words, all_phones, all_match, all_mismatch;
-  nlohmann::json worst = nlohmann::json::array();  // words off by more than 100 ms
+  nlohmann::json worst = nlohmann::json::array();     // words off by more than 100 ms
   std::vector<bool> match_refused, mismatch_refused;  // by the default thresholds
   double audio_seconds = 0, align_seconds = 0;
   int refused_matches = 0;
@@ -131,10 +136,12 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
       align_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       audio_seconds += w.timing.total_seconds;
       match.push_back(a.cost);
-      match_refused.push_back(a.cost > AlignOptions().max_cost || a.disagreement > AlignOptions().max_disagreement);
+      match_refused.push_back(a.cost > AlignOptions().max_cost ||
+                              a.disagreement > AlignOptions().max_disagreement);
       if (a.timing.words.size() != w.timing.words.size()) {
-        throw DataError("bench align: sentence " + std::to_string(s) + " has " + std::to_string(w.timing.words.size()) +
-                        " words for " + test + " and " + std::to_string(a.timing.words.size()) + " aligned");
+        throw DataError("bench align: sentence " + std::to_string(s) + " has " +
+                        std::to_string(w.timing.words.size()) + " words for " + test + " and " +
+                        std::to_string(a.timing.words.size()) + " aligned");
       }
       for (size_t k = 0; k < a.timing.words.size(); ++k) {
         const double es = 1000 * std::abs(a.timing.words[k].start - w.timing.words[k].start);
@@ -161,12 +168,14 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
           for (size_t k = 0; k < t.phones.size(); ++k) {
             if (is_silence_phone(t.phones[k].phone)) continue;
             b.push_back(t.phones[k].start);
-            if (k + 1 == t.phones.size() || is_silence_phone(t.phones[k + 1].phone)) b.push_back(t.phones[k].end);
+            if (k + 1 == t.phones.size() || is_silence_phone(t.phones[k + 1].phone))
+              b.push_back(t.phones[k].end);
           }
           return b;
         };
         const auto pa = bounds(a.timing), pw = bounds(w.timing);
-        for (size_t k = 0; k < pa.size() && k < pw.size(); ++k) phones.push_back(1000 * std::abs(pa[k] - pw[k]));
+        for (size_t k = 0; k < pa.size() && k < pw.size(); ++k)
+          phones.push_back(1000 * std::abs(pa[k] - pw[k]));
       }
       recordings.push_back(w.samples);
     }
@@ -175,7 +184,8 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
       try {
         const ForcedAlignment m = align_transcript(recordings[s], other, ao, "mismatch");
         mismatch.push_back(m.cost);
-        mismatch_refused.push_back(m.cost > AlignOptions().max_cost || m.disagreement > AlignOptions().max_disagreement);
+        mismatch_refused.push_back(m.cost > AlignOptions().max_cost ||
+                                   m.disagreement > AlignOptions().max_disagreement);
       } catch (const DataError& e) {
         mismatch.push_back(std::numeric_limits<double>::infinity());  // refused before the cost (length)
         mismatch_refused.push_back(true);
@@ -189,11 +199,12 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
     v["cost_match"] = cost_stats(match);
     v["cost_mismatch"] = cost_stats(mismatch);
     out["voices"][test] = v;
-    spdlog::info("bench align: {} (aligned with {}): words median {:.1f} ms, p95 {:.1f} ms, {:.1f} % within 100 ms; "
-                 "phones median {:.1f} ms; cost {:.3f} (mismatch {:.3f})",
-                 test, join(ao.voices, ","), v["words"]["median_ms"].get<double>(), v["words"]["p95_ms"].get<double>(),
-                 100 * v["words"]["within_100ms"].get<double>(), v["phones"].value("median_ms", 0.0),
-                 v["cost_match"]["median"].get<double>(), v["cost_mismatch"]["median"].get<double>());
+    spdlog::info(
+        "bench align: {} (aligned with {}): words median {:.1f} ms, p95 {:.1f} ms, {:.1f} % within 100 ms; "
+        "phones median {:.1f} ms; cost {:.3f} (mismatch {:.3f})",
+        test, join(ao.voices, ","), v["words"]["median_ms"].get<double>(), v["words"]["p95_ms"].get<double>(),
+        100 * v["words"]["within_100ms"].get<double>(), v["phones"].value("median_ms", 0.0),
+        v["cost_match"]["median"].get<double>(), v["cost_mismatch"]["median"].get<double>());
     all_words.insert(all_words.end(), words.begin(), words.end());
     all_phones.insert(all_phones.end(), phones.begin(), phones.end());
     all_match.insert(all_match.end(), match.begin(), match.end());
@@ -201,7 +212,8 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
   }
   const AlignOptions defaults;
   refused_matches = static_cast<int>(std::count(match_refused.begin(), match_refused.end(), true));
-  const auto accepted_mismatch = static_cast<int>(std::count(mismatch_refused.begin(), mismatch_refused.end(), false));
+  const auto accepted_mismatch =
+      static_cast<int>(std::count(mismatch_refused.begin(), mismatch_refused.end(), false));
   out["words"] = error_stats(all_words);
   out["phones"] = error_stats(all_phones);
   out["cost_match"] = cost_stats(all_match);
@@ -217,7 +229,8 @@ nlohmann::json bench_align(const AlignBenchOptions& o) {
   });
   if (worst.size() > 20) worst.erase(worst.begin() + 20, worst.end());
   out["worst_words"] = worst;
-  out["target_met"] = out["words"]["median_ms"].get<double>() <= 30 && out["words"]["within_100ms"].get<double>() >= 0.95;
+  out["target_met"] =
+      out["words"]["median_ms"].get<double>() <= 30 && out["words"]["within_100ms"].get<double>() >= 0.95;
   return out;
 }
 

@@ -29,7 +29,6 @@ struct CheckpointMeta {
   torch::Tensor rng_cuda;   ///< CUDA generator state of the training device, or undefined
 };
 
-
 /// Serialises module + optimizer (may be null) + meta to bytes / to a file (atomically).
 std::string checkpoint_bytes(const torch::nn::Module& module, const torch::optim::Optimizer* optimizer,
                              const CheckpointMeta& meta);

@@ -36,8 +36,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string python() { return test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3"); }
-std::string source_dir() { return test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../.."); }
+std::string python() {
+  return test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
+}
+std::string source_dir() {
+  return test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../..");
+}
 int run_python(const std::string& args, const std::string& log) {
   if (!fs::exists(python())) return -1;
   const int rc = std::system((python() + " " + args + " > " + log + " 2>&1").c_str());
@@ -71,13 +75,16 @@ TEST(Vocaset, ReplicaConvertsPreparesAndTrainsOnAConvertedStage1) {
       const auto frames = static_cast<int64_t>(std::llround(spoken.timing.total_seconds * 60));
       const torch::Tensor env = torch::rand({frames, 1, 1}) * 0.01;
       const torch::Tensor lower = (tpl.select(1, 1) < 0).to(torch::kFloat32).view({1, kVertices, 1});
-      const torch::Tensor v = tpl.unsqueeze(0) + env * lower * torch::tensor({0.0f, -1.0f, 0.2f}).view({1, 1, 3});
-      write_npy((root / "vertices_npy" / (stem + ".npy")).string(), v.reshape({frames, kVertices * 3}).contiguous());
+      const torch::Tensor v =
+          tpl.unsqueeze(0) + env * lower * torch::tensor({0.0f, -1.0f, 0.2f}).view({1, 1, 3});
+      write_npy((root / "vertices_npy" / (stem + ".npy")).string(),
+                v.reshape({frames, kVertices * 3}).contiguous());
     }
   }
   const std::string maker = source_dir() + "/tests/reference/make_templates_pkl.py";
   const std::string convert = source_dir() + "/scripts/convert_vocaset_templates.py";
-  const int made = run_python(maker + " " + (root / "templates.pkl").string() + pkl_args, dir.file("pkl.log"));
+  const int made =
+      run_python(maker + " " + (root / "templates.pkl").string() + pkl_args, dir.file("pkl.log"));
   if (made == -1 || made == 77) GTEST_SKIP() << python() << " with numpy is not available";
   ASSERT_EQ(made, 0) << test::read_file(dir.file("pkl.log"));
 
@@ -94,24 +101,28 @@ TEST(Vocaset, ReplicaConvertsPreparesAndTrainsOnAConvertedStage1) {
   EXPECT_EQ(run_python(convert + " " + (root / "templates.pkl").string(), dir.file("again.log")), 1);
   EXPECT_NE(test::read_file(dir.file("again.log")).find("exists (2 of 2); pass --force"), std::string::npos);
   ASSERT_EQ(run_python(maker + " " + dir.file("list.pkl") + " --list", dir.file("l.log")), 0);
-  EXPECT_EQ(run_python(convert + " " + dir.file("list.pkl") + " --out " + dir.file("o1"), dir.file("l2.log")), 1);
+  EXPECT_EQ(run_python(convert + " " + dir.file("list.pkl") + " --out " + dir.file("o1"), dir.file("l2.log")),
+            1);
   EXPECT_NE(test::read_file(dir.file("l2.log")).find("expected a dict subject -> vertices [V, 3], got list"),
             std::string::npos);
   ASSERT_EQ(run_python(maker + " " + dir.file("flat.pkl") + " --flat X=" + dir.file(subjects[0] + "_tpl.npy"),
                        dir.file("f.log")),
             0);
-  EXPECT_EQ(run_python(convert + " " + dir.file("flat.pkl") + " --out " + dir.file("o2"), dir.file("f2.log")), 1);
-  EXPECT_NE(test::read_file(dir.file("f2.log")).find("subject 'X': expected vertices [V, 3], got shape [5023, 2]"),
-            std::string::npos);
+  EXPECT_EQ(run_python(convert + " " + dir.file("flat.pkl") + " --out " + dir.file("o2"), dir.file("f2.log")),
+            1);
+  EXPECT_NE(
+      test::read_file(dir.file("f2.log")).find("subject 'X': expected vertices [V, 3], got shape [5023, 2]"),
+      std::string::npos);
   EXPECT_FALSE(fs::exists(dir.file("o2/X.npy")));
 
   // A converted CodeTalker stage-1 checkpoint for 5,023 vertices (small sizes: CPU test time).
   write_safetensors(dir.file("in.safetensors"), {{"deltas", torch::randn({1, 4, kVertices * 3}) * 0.01}});
-  const int rc = run_python(source_dir() + "/tests/reference/codetalker_twin.py make-ckpt --compat --vertices 5023 " +
-                                "--hidden 32 --layers 1 --heads 4 --mlp 48 --fqn 4 --n-embed 16 --out " +
-                                dir.file("stage1.pth.tar") + " --inputs " + dir.file("in.safetensors") +
-                                " --expected " + dir.file("twin.safetensors"),
-                            dir.file("twin.log"));
+  const int rc =
+      run_python(source_dir() + "/tests/reference/codetalker_twin.py make-ckpt --compat --vertices 5023 " +
+                     "--hidden 32 --layers 1 --heads 4 --mlp 48 --fqn 4 --n-embed 16 --out " +
+                     dir.file("stage1.pth.tar") + " --inputs " + dir.file("in.safetensors") + " --expected " +
+                     dir.file("twin.safetensors"),
+                 dir.file("twin.log"));
   if (rc == 77) GTEST_SKIP() << python() << " with torch is not available";
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("twin.log"));
   ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("stage1.pth.tar") + " " +
@@ -120,23 +131,27 @@ TEST(Vocaset, ReplicaConvertsPreparesAndTrainsOnAConvertedStage1) {
             0)
       << test::read_file(dir.file("ct.log"));
 
-  const std::string yaml = R"(
-data: {root: )" + root.string() + R"(, format: vocaset, alignments: auto, max_frames: 60, split_ratios: [0.67, 0.33, 0.0]}
+  const std::string yaml =
+      R"(
+data: {root: )" +
+      root.string() + R"(, format: vocaset, alignments: auto, max_frames: 60, split_ratios: [0.67, 0.33, 0.0]}
 model:
   mode: multi
   text_encoder: {d_model: 16, layers: 1, heads: 2, ffn: 32}
   vqvae: {hidden: 32, layers: 1, heads: 4, mlp: 48, face_quan_num: 4, n_embed: 16, dropout: 0.0,
-          codetalker_compat: true, weights: )" + dir.file("stage1.safetensors") + R"(}
+          codetalker_compat: true, weights: )" +
+      dir.file("stage1.safetensors") + R"(}
   frontend: {channels: 16, conv_layers: 1, dropout: 0.0}
   codetalker: {d_model: 16, layers: 1, heads: 4, dropout: 0.0}
 train:
   phonemenet: {epochs: 1, max_steps: 2, val_every: 1}
   codetalker: {epochs: 1, max_steps: 2, val_every: 1}
-run: {dir: )" + dir.file("run") + R"(, seed: 0, threads: 1}
+run: {dir: )" +
+      dir.file("run") + R"(, seed: 0, threads: 1}
 )";
   const ExperimentConfig cfg = experiment_from_source(load_config_string(yaml, "vocaset.yaml"));
-  const PrepareResult prepared = prepare_corpus(cfg.data, corpus_cache_path(cfg.data, cfg.run.dir),
-                                                vertex_layout_for(cfg.data));
+  const PrepareResult prepared =
+      prepare_corpus(cfg.data, corpus_cache_path(cfg.data, cfg.run.dir), vertex_layout_for(cfg.data));
   const PreparedCorpus& pc = prepared.corpus;
   EXPECT_EQ(pc.subjects, subjects);
   EXPECT_EQ(pc.utterances, 6);
@@ -160,17 +175,18 @@ run: {dir: )" + dir.file("run") + R"(, seed: 0, threads: 1}
     ASSERT_NE(stored, nullptr) << name;
     EXPECT_TRUE(torch::equal(t, *stored)) << name << " changed: stage 1 must stay frozen";
   }
-  const test::CliResult syn = test::run_cli({"synthesize", "--run", dir.file("run"), "--text", "The birch canoe.",
-                                             "--subject", subjects[1], "--out", dir.file("out")});
+  const test::CliResult syn =
+      test::run_cli({"synthesize", "--run", dir.file("run"), "--text", "The birch canoe.", "--subject",
+                     subjects[1], "--out", dir.file("out")});
   ASSERT_EQ(syn.code, 0) << syn.err;
   {  // on the chosen subject's own template: vertices = template + deltas
     const torch::Tensor verts = read_npy(dir.file("out/vertices.npy"));
     const torch::Tensor deltas = read_npy(dir.file("out/deltas.npy"));
     ASSERT_EQ(verts.size(0), deltas.size(0));
     const torch::Tensor tpl = read_npy((root / "templates" / (subjects[1] + ".npy")).string());
-    EXPECT_TRUE(torch::allclose(verts.reshape({verts.size(0), kVertices, 3}) -
-                                    deltas.reshape({deltas.size(0), kVertices, 3}),
-                                tpl.unsqueeze(0).expand({verts.size(0), kVertices, 3}), 1e-5, 1e-6));
+    EXPECT_TRUE(torch::allclose(
+        verts.reshape({verts.size(0), kVertices, 3}) - deltas.reshape({deltas.size(0), kVertices, 3}),
+        tpl.unsqueeze(0).expand({verts.size(0), kVertices, 3}), 1e-5, 1e-6));
   }
 
   o.stage = "codetalker";

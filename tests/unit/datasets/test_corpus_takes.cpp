@@ -33,7 +33,13 @@ using test::write_file;
 
 // A .mov of `seconds` of grey video with `wav` as its AAC audio ("" = no audio stream).
 void make_mov(const std::string& out, const std::string& wav, double seconds, const std::string& log) {
-  std::vector<std::string> argv = {"/usr/bin/ffmpeg", "-nostdin", "-v", "error", "-f", "lavfi", "-i",
+  std::vector<std::string> argv = {"/usr/bin/ffmpeg",
+                                   "-nostdin",
+                                   "-v",
+                                   "error",
+                                   "-f",
+                                   "lavfi",
+                                   "-i",
                                    "color=c=gray:s=32x32:r=30:d=" + std::to_string(seconds)};
   if (!wav.empty()) argv.insert(argv.end(), {"-i", wav, "-c:a", "aac", "-shortest"});
   argv.insert(argv.end(), {"-c:v", "mpeg4", "-y", out});
@@ -58,14 +64,16 @@ std::vector<Source> synth_takes(const TempDir& dir, int sentences) {
     if (e.path().extension() != ".csv") continue;
     fs::path p = e.path();
     out.push_back({p.string(), fs::path(p).replace_extension(".txt").string(),
-                   fs::path(p).replace_extension(".wav").string(), fs::path(p).replace_extension(".TextGrid").string(),
-                   p.stem().string()});
+                   fs::path(p).replace_extension(".wav").string(),
+                   fs::path(p).replace_extension(".TextGrid").string(), p.stem().string()});
   }
   std::sort(out.begin(), out.end(), [](const Source& a, const Source& b) { return a.id < b.id; });
   return out;
 }
 
-double seconds_of(const std::string& wav) { return load_speech(wav, kSpeechSampleRate, false).seconds(); }
+double seconds_of(const std::string& wav) {
+  return load_speech(wav, kSpeechSampleRate, false).seconds();
+}
 
 TEST(LiveLinkExports, TakeFoldersPrepareWithAlignmentsFromTheirAudio) {
   TempDir dir("llfexport");
@@ -112,7 +120,8 @@ TEST(LiveLinkExports, TakeFoldersPrepareWithAlignmentsFromTheirAudio) {
   d.format = "arkit";
   d.split_ratios = {1.0, 0.0, 0.0};
   // Without data.alignments: auto the takes lacking a TextGrid are problems that say what to set.
-  PN_EXPECT_THROW_WITH(build_corpus(d), DataError, "set data.alignments: auto to align Slate_1_iPhone.txt to Slate_1_iPhone.mov");
+  PN_EXPECT_THROW_WITH(build_corpus(d), DataError,
+                       "set data.alignments: auto to align Slate_1_iPhone.txt to Slate_1_iPhone.mov");
 
   d.alignments = "auto";
   const PrepareResult r = prepare_corpus(d, dir.file("cache/corpus.pncache"));
@@ -135,7 +144,8 @@ TEST(LiveLinkExports, TakeFoldersPrepareWithAlignmentsFromTheirAudio) {
     const std::string id = "S01/Slate_" + std::to_string(k + 1) + "_iPhone";
     const fs::path tg_file = dir.path() / "cache" / "alignments" / (id + ".TextGrid");
     ASSERT_TRUE(fs::exists(tg_file)) << tg_file;
-    const TextGrid got = read_textgrid(tg_file.string()), truth = read_textgrid(src[static_cast<size_t>(k)].textgrid);
+    const TextGrid got = read_textgrid(tg_file.string()),
+                   truth = read_textgrid(src[static_cast<size_t>(k)].textgrid);
     std::vector<TextGridInterval> gw, tw;
     for (const auto& iv : got.tiers.at(0).intervals)
       if (!iv.text.empty()) gw.push_back(iv);
@@ -151,7 +161,8 @@ TEST(LiveLinkExports, TakeFoldersPrepareWithAlignmentsFromTheirAudio) {
     std::sort(err.begin(), err.end());
     EXPECT_LT(err[err.size() / 2], 0.05) << id;
     // The utterance carries the take's words.
-    const auto it = std::find_if(pc.samples.begin(), pc.samples.end(), [&](const Sample& s) { return s.utterance == id; });
+    const auto it = std::find_if(pc.samples.begin(), pc.samples.end(),
+                                 [&](const Sample& s) { return s.utterance == id; });
     ASSERT_NE(it, pc.samples.end()) << id;
     EXPECT_FALSE(it->phones.empty());
   }
@@ -164,6 +175,19 @@ TEST(LiveLinkExports, TakeFoldersPrepareWithAlignmentsFromTheirAudio) {
   EXPECT_TRUE(again.from_cache);
   EXPECT_EQ(corpus_summary_json(again.corpus)["alignments"]["derived"], 2);
   EXPECT_EQ(again.corpus.skipped.size(), 3u);
+
+  // The silent take with a TextGrid: an utterance (the alignment needs no sound), listed as having no
+  // audio for the audio-driven baselines.
+  fs::copy_file(src[3].textgrid, t4 / "Slate_4_iPhone.TextGrid");
+  const PreparedCorpus with4 = prepare_corpus(d, dir.file("cache/corpus.pncache")).corpus;
+  EXPECT_EQ(with4.utterances, 3);
+  EXPECT_EQ(with4.skipped.size(), 2u);
+  const ChunkAudio audio = load_chunk_audio(with4, d, {Split::kTrain}, 3);
+  EXPECT_EQ(audio.utterances, 2);
+  ASSERT_EQ(audio.missing.size(), 1u);
+  EXPECT_NE(audio.missing[0].reason.find("Slate_4_iPhone.mov: the file has no audio stream"),
+            std::string::npos)
+      << audio.missing[0].reason;
 }
 
 TEST(LiveLinkExports, LayoutsAndBadFolders) {

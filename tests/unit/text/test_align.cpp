@@ -38,7 +38,8 @@ TEST(Speech, FliteVoicesTimeWhatTheySay) {
     ASSERT_TRUE(is_silence_phone(s.timing.phones.front().phone));  // the edge pause is kept
     // The times are the wave's: the leading pause is quiet, every word is loud.
     const double pause = rms_db(s.audio.samples, 0, s.timing.phones.front().end);
-    for (const G2pWord& w : s.timing.words) EXPECT_GT(rms_db(s.audio.samples, w.start, w.end), pause + 20) << w.text;
+    for (const G2pWord& w : s.timing.words)
+      EXPECT_GT(rms_db(s.audio.samples, w.start, w.end), pause + 20) << w.text;
   }
   // A slower rate stretches the timing and the wave together.
   const SpokenText a = speak_text(kShelf, "rms"), b = speak_text(kShelf, "rms", 1.5);
@@ -59,7 +60,8 @@ TEST(Align, TimeWarpMapsTheTimingWithTheSamples) {
   for (int p = 0; p < k; ++p) {
     const double dur = 0.05 + 0.02 * (p % 4);
     t.phones.push_back({p % 3 ? "AA1" : "sil", start, start + dur, -1});
-    for (int i = 0; i < static_cast<int>(std::lround(dur * 16000)); ++i) x.push_back(0.01f * static_cast<float>(p + 1));
+    for (int i = 0; i < static_cast<int>(std::lround(dur * 16000)); ++i)
+      x.push_back(0.01f * static_cast<float>(p + 1));
     start += dur;
   }
   t.total_seconds = static_cast<double>(x.size()) / 16000;
@@ -136,13 +138,14 @@ TEST(Align, BadInputGetsOneClearError) {
                        "hum.wav: no speech");
   torch::Tensor bad = speech.clone();
   bad[0][100] = std::nanf("");
-  PN_EXPECT_THROW_WITH(align_transcript(bad, kSinger, {}, "nan.wav"), DataError, "nan.wav: the audio has non-finite samples");
+  PN_EXPECT_THROW_WITH(align_transcript(bad, kSinger, {}, "nan.wav"), DataError,
+                       "nan.wav: the audio has non-finite samples");
   PN_EXPECT_THROW_WITH(align_transcript(speech.slice(1, 0, 800), kSinger, {}, "short.wav"), DataError,
                        "short.wav: the audio is 0.050 s long");
   std::string six;
   for (int i = 0; i < 6; ++i) six += std::string(kShelf) + " ";
-  PN_EXPECT_THROW_WITH(align_transcript(speech, six, {}, "long.wav"),
-                       DataError, "x apart, so the transcript does not belong to this audio");
+  PN_EXPECT_THROW_WITH(align_transcript(speech, six, {}, "long.wav"), DataError,
+                       "x apart, so the transcript does not belong to this audio");
   PN_EXPECT_THROW_WITH(align_transcript(speech, kShelf, {}, "other.wav"), DataError,
                        "other.wav: the transcript does not match the audio: alignment cost");
   PN_EXPECT_THROW_WITH(align_transcript(speech, "...", {}, "x.wav"), DataError, "no pronounceable word");
@@ -164,8 +167,8 @@ TEST(AlignCli, WritesTheTextGridAndRefusesUnreadableAudio) {
   const SpokenText s = speak_text(kSinger, "slt");
   write_wav(dir.file("take.wav"), s.audio);
   test::write_file(dir.file("take.txt"), std::string(kSinger) + "\n");
-  const test::CliResult ok =
-      test::run_cli({"align", "--audio", dir.file("take.wav"), "--text", dir.file("take.txt"), "--out", dir.file("take.TextGrid")});
+  const test::CliResult ok = test::run_cli({"align", "--audio", dir.file("take.wav"), "--text",
+                                            dir.file("take.txt"), "--out", dir.file("take.TextGrid")});
   ASSERT_EQ(ok.code, 0) << ok.err;
   const nlohmann::json j = nlohmann::json::parse(ok.out);
   EXPECT_EQ(j["words"], 9);
@@ -175,19 +178,20 @@ TEST(AlignCli, WritesTheTextGridAndRefusesUnreadableAudio) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("take.TextGrid.partial")));
 
   test::write_file(dir.file("junk.wav"), "RIFF....WAVEjunk");
-  const test::CliResult junk =
-      test::run_cli({"align", "--audio", dir.file("junk.wav"), "--transcript", kSinger, "--out", dir.file("junk.TextGrid")});
+  const test::CliResult junk = test::run_cli({"align", "--audio", dir.file("junk.wav"), "--transcript",
+                                              kSinger, "--out", dir.file("junk.TextGrid")});
   EXPECT_NE(junk.code, 0);
   EXPECT_NE(junk.err.find("junk.wav"), std::string::npos) << junk.err;
   EXPECT_FALSE(std::filesystem::exists(dir.file("junk.TextGrid")));
 
-  const test::CliResult wrong =
-      test::run_cli({"align", "--audio", dir.file("take.wav"), "--transcript", kShelf, "--out", dir.file("w.TextGrid")});
+  const test::CliResult wrong = test::run_cli(
+      {"align", "--audio", dir.file("take.wav"), "--transcript", kShelf, "--out", dir.file("w.TextGrid")});
   EXPECT_NE(wrong.code, 0);
   EXPECT_NE(wrong.err.find("does not match the audio: alignment cost"), std::string::npos) << wrong.err;
   EXPECT_FALSE(std::filesystem::exists(dir.file("w.TextGrid")));
 
-  const test::CliResult both = test::run_cli({"align", "--audio", dir.file("take.wav"), "--out", dir.file("b.TextGrid")});
+  const test::CliResult both =
+      test::run_cli({"align", "--audio", dir.file("take.wav"), "--out", dir.file("b.TextGrid")});
   EXPECT_NE(both.code, 0);
   EXPECT_NE(both.err.find("--text FILE or --transcript TEXT"), std::string::npos) << both.err;
 }
