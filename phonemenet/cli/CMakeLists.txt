@@ -12,6 +12,7 @@ add_library(phonemenet_cli STATIC
   commands_evaluate.cpp
   commands_experiment.cpp
   commands_synthesize.cpp
+  commands_stream.cpp
   commands_bench.cpp)
 target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_pipeline phonemenet_evaluation
                       PRIVATE CLI11::CLI11 OpenMeshCore)

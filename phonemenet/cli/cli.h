@@ -42,6 +42,9 @@ void add_experiment_command(CLI::App& app, Context& ctx);
 void add_synthesize_command(CLI::App& app, Context& ctx);
 void add_render_command(CLI::App& app, Context& ctx);
 
+/// Registers `stream` and `listen` (commands_stream.cpp).
+void add_stream_commands(CLI::App& app, Context& ctx);
+
 /// Text of `phonemenet --version`: version + git describe, libtorch, BLAS in use.
 std::string version_text();
 

@@ -8,4 +8,5 @@ target_sources(phonemenet PRIVATE
   core/resources.cpp
   core/rng.cpp
   core/strings.cpp
-  core/timing.cpp)
+  core/timing.cpp
+  core/udp.cpp)

@@ -1,0 +1,178 @@
+// `phonemenet stream --run DIR [--text T]... [--text-file F] [--live-link HOST:PORT] [--json] [--no-pace]`:
+// sentences (arguments, a file, or stdin lines as they arrive) to paced ARKit frames: Live Link Face
+// UDP packets and/or JSON lines; a summary line at the end.
+// `phonemenet listen [--port 11111] [--host H] [--count N] [--timeout S] | --file CAPTURE`: decodes
+// Live Link Face packets, one JSON line each.
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "phonemenet/cli/cli.h"
+#include "phonemenet/core/bytes.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/core/udp.h"
+#include "phonemenet/formats/arkit.h"
+#include "phonemenet/formats/livelink.h"
+#include "phonemenet/infer/stream.h"
+
+namespace phonemenet::cli {
+
+namespace commands_stream_detail {
+
+struct StreamArgs {
+  std::string run, text_file, live_link, subject, livelink_subject, which = "best";
+  std::vector<std::string> texts;
+  bool json = false, no_pace = false;
+  uint64_t seed = 0;
+};
+
+nlohmann::json packet_json(const LiveLinkPacket& p) {
+  std::vector<float> w(p.values.begin(), p.values.begin() + kArkitCount);
+  std::vector<float> rot(p.values.begin() + kArkitCount, p.values.end());
+  return {{"device", p.device_id},
+          {"subject", p.subject},
+          {"frame", p.frame},
+          {"subframe", p.subframe},
+          {"rate", {p.rate_numerator, p.rate_denominator}},
+          {"seconds", p.seconds()},
+          {"weights", w},
+          {"rotations", rot}};
+}
+
+int run_stream(const StreamArgs& a, const Context& ctx) {
+  if (a.live_link.empty() && !a.json)
+    throw ConfigError("stream: nothing to stream to: give --live-link HOST:PORT and/or --json");
+  if (!a.texts.empty() && !a.text_file.empty())
+    throw ConfigError("stream: give --text or --text-file, not both");
+  std::unique_ptr<UdpSender> udp;
+  if (!a.live_link.empty()) udp = std::make_unique<UdpSender>(a.live_link);
+  RunConfig rc;
+  rc.threads = ctx.threads;
+  rc.seed = static_cast<int64_t>(a.seed);
+  setup_runtime(rc);
+  const LoadedRun run = load_run(a.run, "cpu", a.which);
+  StreamOptions o;
+  o.synthesis.subject(a.subject).seed(a.seed);
+  o.pace = !a.no_pace;
+  o.subject_name = a.livelink_subject;
+  TextStreamer streamer(run, o);
+  nlohmann::json sentences = nlohmann::json::array();
+  auto one = [&](const std::string& text) {
+    const SentenceReport r = streamer.stream(text, [&](const StreamedFrame& f) {
+      if (udp) udp->send(encode_livelink_packet(f.packet));
+      if (a.json) {
+        nlohmann::json j = packet_json(f.packet);
+        j["sentence"] = f.sentence;
+        std::cout << j.dump() << "\n";
+        std::cout.flush();
+      }
+    });
+    spdlog::info("stream: {} frames, first after {:.0f} ms, real-time factor {:.3f}{}: {}", r.frames,
+                 r.first_frame_ms, r.real_time_factor,
+                 r.late_frames ? fmt::format(", {} late", r.late_frames) : "", quote(text));
+    sentences.push_back({{"text", r.text},
+                         {"frames", r.frames},
+                         {"first_frame_ms", r.first_frame_ms},
+                         {"compute_seconds", r.compute_seconds},
+                         {"real_time_factor", r.real_time_factor},
+                         {"late_frames", r.late_frames},
+                         {"arkit_residual_rms", r.arkit_residual_rms}});
+  };
+  if (!a.texts.empty()) {
+    for (const std::string& t : a.texts) one(t);
+  } else if (!a.text_file.empty()) {
+    int n = 0;
+    for (const std::string& line : split_lines(read_file_bytes(a.text_file)))
+      if (!trim(line).empty()) one(trim(line)), ++n;
+    if (n == 0) throw DataError(a.text_file + ": no text (every line is empty)");
+  } else {
+    std::string line;
+    while (std::getline(std::cin, line))  // sentences as they arrive
+      if (!trim(line).empty()) one(trim(line));
+  }
+  const nlohmann::json summary = {{"run", run.dir},
+                                  {"sentences", sentences},
+                                  {"frames", streamer.frames_sent()},
+                                  {"live_link", a.live_link},
+                                  {"fps", run.fps}};
+  std::cout << nlohmann::json{{"summary", summary}}.dump() << "\n";
+  return 0;
+}
+
+struct ListenArgs {
+  std::string host = "127.0.0.1", file;
+  int port = 11111, count = 0;
+  double timeout = 0;
+};
+
+int run_listen(const ListenArgs& a) {
+  int64_t good = 0, bad = 0;
+  if (!a.file.empty()) {
+    for (const LiveLinkPacket& p : parse_livelink_capture(read_file_bytes(a.file), a.file)) {
+      std::cout << packet_json(p).dump() << "\n";
+      ++good;
+    }
+  } else {
+    UdpReceiver in(a.port, a.host);
+    spdlog::info("listen: Live Link Face packets on UDP {}:{}", a.host, in.port());
+    std::string d;
+    const int wait = a.timeout > 0 ? static_cast<int>(a.timeout * 1000) : -1;
+    while (a.count <= 0 || good + bad < a.count) {
+      if (!in.receive(&d, wait)) break;  // silent for --timeout seconds
+      try {
+        std::cout << packet_json(parse_livelink_packet(d, "packet " + std::to_string(good + bad + 1))).dump()
+                  << "\n";
+        std::cout.flush();
+        ++good;
+      } catch (const FormatError& e) {
+        spdlog::error("listen: {}", e.what());
+        ++bad;
+      }
+    }
+  }
+  std::cout << nlohmann::json{{"summary", {{"packets", good}, {"bad_packets", bad}}}}.dump() << "\n";
+  if (bad > 0)
+    throw DataError("listen: " + std::to_string(bad) + " packet(s) could not be decoded (listed above)");
+  return 0;
+}
+
+}  // namespace commands_stream_detail
+
+void add_stream_commands(CLI::App& app, Context& ctx) {
+  using namespace commands_stream_detail;
+  auto s = std::make_shared<StreamArgs>();
+  CLI::App* stream =
+      app.add_subcommand("stream", "Text to paced ARKit frames: Live Link Face UDP and/or JSON lines");
+  stream->add_option("--run", s->run, "A PhonemeNet run directory")->required();
+  stream->add_option("--text", s->texts, "A sentence (repeatable; default: stdin lines as they arrive)");
+  stream->add_option("--text-file", s->text_file, "One sentence per line");
+  stream->add_option("--live-link", s->live_link, "Send Live Link Face packets to HOST:PORT (Unreal: 11111)");
+  stream->add_flag("--json", s->json, "One JSON line per frame on stdout");
+  stream->add_flag("--no-pace", s->no_pace,
+                   "Hand frames out as fast as they are made (not at the frame rate)");
+  stream->add_option("--subject", s->subject, "Subject of a multi-subject run (default: the first)");
+  stream->add_option("--livelink-subject", s->livelink_subject,
+                     "Live Link subject name (default: the subject)");
+  stream->add_option("--seed", s->seed, "Seed of the latent samples")->capture_default_str();
+  stream->add_option("--checkpoint", s->which, "best | last | a checkpoint file")->capture_default_str();
+  stream->callback([&ctx, s] { ctx.action = [&ctx, s] { return run_stream(*s, ctx); }; });
+
+  auto l = std::make_shared<ListenArgs>();
+  CLI::App* listen = app.add_subcommand("listen", "Decode Live Link Face packets (UDP port or capture file)");
+  listen->add_option("--port", l->port, "UDP port")->capture_default_str();
+  listen->add_option("--host", l->host, "Address to bind (0.0.0.0: every interface)")->capture_default_str();
+  listen->add_option("--count", l->count, "Stop after N packets (0 = no limit)")->capture_default_str();
+  listen->add_option("--timeout", l->timeout, "Stop after S seconds without a packet (0 = wait forever)")
+      ->capture_default_str();
+  listen->add_option("--file", l->file, "Decode a raw capture (datagrams back to back) instead of a port");
+  listen->callback([&ctx, l] { ctx.action = [l] { return run_listen(*l); }; });
+}
+
+}  // namespace phonemenet::cli

@@ -1,0 +1,65 @@
+#pragma once
+/// Streaming text to ARKit frames (`phonemenet stream`): each sentence is animated as `synthesize`
+/// does, solved to ARKit weights with the rig (the `csv` export's solve), and handed out frame by
+/// frame, paced at the run's frame rate, as Live Link Face packets (formats/livelink.h).
+///
+///   TextStreamer s(run, StreamOptions());
+///   s.stream("Hello there.", [&](const StreamedFrame& f) { udp.send(encode_livelink_packet(f.packet)); });
+///
+/// Frame numbers continue across sentences; a sentence that is ready before the previous one has
+/// finished playing starts right after it, otherwise when it is ready. With the paper's non-causal VQ
+/// decoder a sentence is generated whole before its first frame (time to first frame = its generation
+/// time; SentenceReport::first_frame_ms), so the frames equal `synthesize`'s exactly.
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "phonemenet/export/arkit_solve.h"
+#include "phonemenet/formats/livelink.h"
+#include "phonemenet/infer/synthesize.h"
+
+namespace phonemenet {
+
+struct StreamOptions {
+  SynthesisOptions synthesis;  ///< one sample (samples must be 1)
+  ArkitSolveOptions solve = ExportOptions().solve;
+  bool pace = true;          ///< emit frame k at its slot (start + k / fps); false: as fast as possible
+  std::string subject_name;  ///< Live Link subject ("" = the run's subject, or "PhonemeNet")
+  std::string device_id = "phonemenet";
+};
+
+struct StreamedFrame {
+  int64_t frame = 0;      ///< stream frame number
+  int64_t sentence = 0;   ///< 0-based sentence count
+  double seconds = 0;     ///< stream time: frame / fps
+  LiveLinkPacket packet;  ///< the 52 weights (Apple order) and zero head/eye rotations
+};
+
+struct SentenceReport {
+  std::string text;
+  int64_t frames = 0;
+  double first_frame_ms = 0;    ///< from stream() being called to the first frame handed out
+  double compute_seconds = 0;   ///< G2P + model + solve
+  double real_time_factor = 0;  ///< compute_seconds / the sentence's seconds
+  int64_t late_frames = 0;      ///< paced frames handed out more than one frame after their slot
+  double arkit_residual_rms = 0;
+};
+
+class TextStreamer {
+ public:
+  /// DataError when the run's rig has no ARKit shapes (a vocaset run) or samples != 1.
+  TextStreamer(const LoadedRun& run, StreamOptions options);
+  /// Streams one sentence through `emit` (called in frame order, on this thread). DataError from G2P.
+  SentenceReport stream(const std::string& text, const std::function<void(const StreamedFrame&)>& emit);
+  int64_t frames_sent() const { return next_frame_; }
+
+ private:
+  const LoadedRun& run_;
+  StreamOptions options_;
+  int64_t next_frame_ = 0, sentences_ = 0;
+  std::chrono::steady_clock::time_point next_slot_{};
+  bool started_ = false;
+};
+
+}  // namespace phonemenet

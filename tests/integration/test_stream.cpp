@@ -1,0 +1,171 @@
+// `phonemenet stream` and `listen`: a sentence streamed over UDP on the loopback is decoded packet by
+// packet, and what arrives equals `synthesize` + the ARKit solve for the same text and seed.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include <chrono>
+#include <thread>
+
+#include "datasets/rig.h"
+#include "datasets/synthetic/corpus_writer.h"
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/config.h"
+#include "phonemenet/core/errors.h"
+#include "phonemenet/core/runtime.h"
+#include "phonemenet/core/strings.h"
+#include "phonemenet/core/udp.h"
+#include "phonemenet/export/arkit_solve.h"
+#include "phonemenet/formats/arkit.h"
+#include "phonemenet/formats/livelink.h"
+#include "phonemenet/infer/stream.h"
+#include "phonemenet/infer/synthesize.h"
+#include "phonemenet/train/family.h"
+#include "phonemenet/train/run_loader.h"
+#include "tests/support.h"
+
+namespace phonemenet {
+namespace {
+
+// A tiny trained run (2 subjects, procedural rig, a few steps of each stage).
+std::string tiny_run(const test::TempDir& dir) {
+  synth::SynthOptions so;
+  so.out = dir.file("corpus");
+  so.subjects = 2;
+  so.sentences = 4;
+  so.audio = false;
+  so.progress = false;
+  synth::synthesize_corpus(so);
+  const std::string yaml =
+      R"(
+data: {root: )" +
+      so.out + R"(, format: arkit, rig: procedural, max_frames: 60, split_ratios: [0.5, 0.25, 0.25]}
+model:
+  mode: multi
+  text_encoder: {d_model: 16, layers: 1, heads: 2, ffn: 32}
+  vqvae: {hidden: 16, layers: 1, heads: 2, mlp: 32, face_quan_num: 2, n_embed: 16, dropout: 0.0}
+  aligner: {d_model: 16, layers: 1, heads: 2, ffn: 32}
+  modulation: {latent_dim: 4, mlp_hidden: 8, local_layers: 1, local_heads: 2, local_ffn: 16}
+train:
+  vqvae: {epochs: 1, max_steps: 3, val_every: 1}
+  phonemenet: {epochs: 1, max_steps: 3, val_every: 1}
+run: {dir: )" +
+      dir.file("run") + R"(, seed: 0, threads: 1}
+)";
+  const ExperimentConfig cfg = experiment_from_source(load_config_string(yaml, "tiny.yaml"));
+  TrainRunOptions o;
+  o.progress = false;
+  o.handle_signals = false;
+  for (const char* stage : {"vqvae", "phonemenet"}) {
+    o.stage = stage;
+    train_experiment(cfg, o, false);
+  }
+  return dir.file("run");
+}
+
+TEST(Stream, LoopbackPacketsEqualSynthesizeAndListenDecodesThem) {
+  test::TempDir dir("stream");
+  const std::string run = tiny_run(dir);
+  const std::vector<std::string> texts = {"Bob met Pam.", "Hello there, world."};
+
+  // What synthesize and the csv export's solve give (one thread, as the CLI below).
+  set_threads(1);
+  const LoadedRun loaded = load_run(run);
+  std::vector<torch::Tensor> want;
+  int64_t frames = 0;
+  for (const auto& t : texts) {
+    const SynthesisResult r = synthesize_text(loaded, t, SynthesisOptions().subject("S02").seed(7));
+    want.push_back(solve_arkit_weights(r.deltas[0], *loaded.rig, ExportOptions().solve).weights);
+    frames += want.back().size(0);
+  }
+
+  UdpReceiver rx(0);
+  std::vector<std::string> got;
+  std::thread listener([&] {
+    std::string d;
+    while (static_cast<int64_t>(got.size()) < frames && rx.receive(&d, 20000)) got.push_back(d);
+  });
+  const test::CliResult s = test::run_cli(
+      {"--threads", "1", "stream", "--run", run, "--text", texts[0], "--text", texts[1], "--subject", "S02",
+       "--seed", "7", "--live-link", "127.0.0.1:" + std::to_string(rx.port()), "--no-pace", "--json"});
+  listener.join();
+  ASSERT_EQ(s.code, 0) << s.err;
+  ASSERT_EQ(static_cast<int64_t>(got.size()), frames);
+  int64_t k = 0;
+  std::string capture;
+  for (size_t u = 0; u < want.size(); ++u) {
+    for (int64_t t = 0; t < want[u].size(0); ++t, ++k) {
+      const LiveLinkPacket p = parse_livelink_packet(got[static_cast<size_t>(k)], "packet");
+      capture += got[static_cast<size_t>(k)];
+      ASSERT_EQ(p.frame, k);  // in order, numbered across sentences
+      EXPECT_EQ(p.subject, "S02");
+      EXPECT_EQ(p.rate_numerator, loaded.fps);
+      for (int w = 0; w < kArkitCount; ++w)
+        ASSERT_EQ(p.values[static_cast<size_t>(w)], want[u][t][w].item<float>())
+            << "frame " << k << " shape " << w;
+      for (int r = kArkitCount; r < kLiveLinkValues; ++r) EXPECT_EQ(p.values[static_cast<size_t>(r)], 0.0f);
+    }
+  }
+  // stdout: one JSON line per frame, then the summary.
+  const auto lines = split_lines(s.out);
+  int64_t json_frames = 0;
+  nlohmann::json summary;
+  for (const auto& l : lines) {
+    if (trim(l).empty()) continue;
+    const auto j = nlohmann::json::parse(l);
+    if (j.contains("summary")) {
+      summary = j["summary"];
+    } else {
+      EXPECT_EQ(j["frame"], json_frames);
+      EXPECT_EQ(j["weights"].size(), 52u);
+      ++json_frames;
+    }
+  }
+  EXPECT_EQ(json_frames, frames);
+  ASSERT_EQ(summary["sentences"].size(), 2u);
+  EXPECT_EQ(summary["frames"], frames);
+  EXPECT_GT(summary["sentences"][0]["first_frame_ms"].get<double>(), 0.0);
+
+  // listen decodes a raw capture of the same datagrams.
+  test::write_file(dir.file("capture.udp"), capture);
+  const test::CliResult l = test::run_cli({"listen", "--file", dir.file("capture.udp")});
+  ASSERT_EQ(l.code, 0) << l.err;
+  EXPECT_NE(l.out.find("\"packets\":" + std::to_string(frames)), std::string::npos) << l.out;
+  test::write_file(dir.file("cut.udp"), capture.substr(0, capture.size() - 3));
+  const test::CliResult cut = test::run_cli({"listen", "--file", dir.file("cut.udp")});
+  EXPECT_NE(cut.code, 0);
+  EXPECT_NE(cut.err.find("cut.udp"), std::string::npos) << cut.err;
+  EXPECT_NE(cut.err.find("truncated Live Link packet"), std::string::npos) << cut.err;
+}
+
+TEST(Stream, PacedFramesKeepTheFrameRateAndBadUsageIsOneError) {
+  test::TempDir dir("stream_pace");
+  const std::string run = tiny_run(dir);
+  const LoadedRun loaded = load_run(run);
+  TextStreamer streamer(loaded, StreamOptions());
+  std::vector<std::chrono::steady_clock::time_point> at;
+  const SentenceReport r = streamer.stream(
+      "Bob met Pam.", [&](const StreamedFrame&) { at.push_back(std::chrono::steady_clock::now()); });
+  ASSERT_EQ(static_cast<int64_t>(at.size()), r.frames);
+  ASSERT_GT(r.frames, 10);
+  const double span = std::chrono::duration<double>(at.back() - at.front()).count();
+  EXPECT_GE(span, (static_cast<double>(r.frames) - 1.5) / loaded.fps);  // paced, not all at once
+  EXPECT_LT(span, (static_cast<double>(r.frames) + 10) / loaded.fps);
+
+  const test::CliResult none = test::run_cli({"stream", "--run", run, "--text", "Hi."});
+  EXPECT_EQ(none.code, 1);
+  EXPECT_NE(none.err.find("nothing to stream to"), std::string::npos) << none.err;
+  const test::CliResult addr =
+      test::run_cli({"stream", "--run", run, "--text", "Hi.", "--live-link", "localhost"});
+  EXPECT_NE(addr.code, 0);
+  EXPECT_NE(addr.err.find("expected HOST:PORT"), std::string::npos) << addr.err;
+  const test::CliResult port =
+      test::run_cli({"stream", "--run", run, "--text", "Hi.", "--live-link", "127.0.0.1:70000"});
+  EXPECT_NE(port.err.find("the port must be a number in 1..65535"), std::string::npos) << port.err;
+  UdpReceiver taken(0);
+  PN_EXPECT_THROW_WITH(UdpReceiver(taken.port()), DataError,
+                       "cannot listen on UDP 127.0.0.1:" + std::to_string(taken.port()));
+}
+
+}  // namespace
+}  // namespace phonemenet
