@@ -22,6 +22,13 @@ std::string version_text() {
   std::string s = std::string("phonemenet ") + PHONEMENET_VERSION + " (" + PHONEMENET_GIT_DESCRIBE + ")\n";
   s += "libtorch " + torch_version() + "\n";
   s += "BLAS " + blas.str() + "\n";
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  const char* spin = std::getenv("GOMP_SPINCOUNT");
+  s += std::string("OpenMP wait: ") + (policy ? std::string("OMP_WAIT_POLICY=") + policy + " " : "") +
+       (spin     ? std::string("GOMP_SPINCOUNT=") + spin
+        : policy ? ""
+                 : "libgomp default (long spin)") +
+       "\n";
   if (blas.reference) {
     std::fprintf(
         stderr,
@@ -44,14 +51,16 @@ int run_cli(int argc, const char* const* argv) {
   // More threads than cores only make OpenMP pools spin (g2p went from 0.6 s to 36 s at 999 on 2 cores).
   const unsigned cores = std::max(1U, std::thread::hardware_concurrency());
   const int max_threads = static_cast<int>(std::max(64U, 4 * cores));
-  app.add_option("--threads", ctx.threads, "Intra-op threads (overrides run.threads; 0 = all cores)")
-      ->check(CLI::Validator(
+  app.add_option("--threads", ctx.threads,
+                 "Intra-op threads (overrides run.threads; auto or 0 = the cores other tasks leave free)")
+      ->transform(CLI::Validator(
           [max_threads, cores](std::string& v) -> std::string {
+            if (v == "auto") v = "0";
             char* end = nullptr;
             const long n = std::strtol(v.c_str(), &end, 10);
             if (end == v.c_str() || *end != '\0' || n < 0 || n > max_threads)
-              return "expected 0 (all cores) to " + std::to_string(max_threads) + " (this machine has " +
-                     std::to_string(cores) + " cores), got " + v;
+              return "expected auto, 0 (auto) or 1 to " + std::to_string(max_threads) +
+                     " (this machine has " + std::to_string(cores) + " cores), got " + v;
             return "";
           },
           "0.." + std::to_string(max_threads)));

@@ -64,7 +64,7 @@ RunConfig run_config_from(ConfigReader& r) {
   c.seed = r.get<int64_t>("seed", c.seed);
   c.threads = r.get<int>("threads", c.threads);
   if (c.threads < 0 || c.threads > 1024)
-    r.fail("threads", "expected 0 (all cores) or 1..1024, got " + std::to_string(c.threads));
+    r.fail("threads", "expected 0 (auto: the free cores) or 1..1024, got " + std::to_string(c.threads));
   c.device = r.get<std::string>("device", c.device);
   const bool cuda = c.device == "cuda" || (c.device.rfind("cuda:", 0) == 0 && c.device.size() > 5 &&
                                            c.device.find_first_not_of("0123456789", 5) == std::string::npos);

@@ -13,9 +13,12 @@
 #include <torch/utils.h>
 #include <torch/version.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <fstream>
 #include <limits>
+#include <string>
 #include <thread>
 
 #include "phonemenet/core/errors.h"
@@ -109,9 +112,39 @@ BlasInfo detect_blas(bool probe) {
   return info;
 }
 
+int auto_threads(std::string* why) {
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (const char* env = std::getenv("OMP_NUM_THREADS"); env != nullptr && std::atoi(env) > 0) {
+    if (why) *why = "OMP_NUM_THREADS=" + std::string(env);
+    return std::atoi(env);
+  }
+  // Runnable tasks now (the 4th field of /proc/loadavg, "running/total", counts this one too); the
+  // fewest of a few reads 5 ms apart, since a task that just woke up is not a load.
+  int others = -1;
+  for (int k = 0; k < 3; ++k) {
+    if (k > 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    std::ifstream in("/proc/loadavg");
+    std::string a, b, c, running;
+    if (!(in >> a >> b >> c >> running)) break;
+    const int r = std::atoi(running.c_str());
+    others = others < 0 ? r - 1 : std::min(others, r - 1);
+  }
+  if (others < 0) {
+    if (why) *why = "all " + std::to_string(cores) + " cores (no /proc/loadavg)";
+    return cores;
+  }
+  const int n = std::clamp(cores - others, 1, cores);
+  if (why)
+    *why =
+        std::to_string(cores) + " cores, " + std::to_string(std::max(0, others)) + " other runnable task(s)";
+  return n;
+}
+
 int set_threads(int threads) {
-  int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::string why;
+  const int n = threads > 0 ? threads : auto_threads(&why);
   at::set_num_threads(n);
+  if (threads <= 0) spdlog::debug("threads: auto -> {} ({})", n, why);
   return at::get_num_threads();
 }
 

@@ -44,8 +44,14 @@ struct RuntimeInfo {
 /// logs all of it at info level and warns loudly on the reference BLAS.
 RuntimeInfo setup_runtime(const RunConfig& run);
 
-/// Threads only (used by the CLI's --threads before any config is read). 0 = hardware threads.
+/// Threads only (used by the CLI's --threads before any config is read). 0 = auto_threads().
 int set_threads(int threads);
+
+/// The threads "auto" picks: OMP_NUM_THREADS when set, else the cores no other task is running on
+/// now (hardware threads minus the other runnable tasks of /proc/loadavg, at least 1), so two
+/// programs on the cores do not each start a full pool. `why` (optional) says what it saw.
+/// Thread counts change float summation order: give a fixed count for bit-reproducible runs.
+int auto_threads(std::string* why = nullptr);
 
 /// How freed memory goes back to the system (glibc only; a no-op elsewhere).
 ///   retain (default): large blocks come from the heap instead of fresh mmap'd pages and freed

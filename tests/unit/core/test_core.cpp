@@ -4,7 +4,9 @@
 #include <torch/cuda.h>
 #include <torch/types.h>
 
+#include <algorithm>
 #include <cstdlib>
+#include <thread>
 
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/errors.h"
@@ -103,6 +105,42 @@ TEST(Cli, HelpVersionAndUsageErrors) {
   EXPECT_NE(bad.err.find("error: "), std::string::npos);
   auto unknown = test::run_cli({"frobnicate"});
   EXPECT_EQ(unknown.code, 2);
+}
+
+// The computing commands run with libgomp's short spin (main.cpp re-executes them with
+// GOMP_SPINCOUNT=1000); light ones, and a policy the user set, are left alone.
+TEST(Cli, ComputingCommandsRunWithAShortOpenMPSpin) {
+  const std::string bin = test::phonemenet_bin();
+  ASSERT_FALSE(bin.empty());
+  test::TempDir dir("spin");
+  auto run = [&](const std::string& env, const std::string& args) {
+    const std::string out = dir.file("out.txt");
+    const int rc = std::system(
+        ("env -u GOMP_SPINCOUNT -u OMP_WAIT_POLICY " + env + " " + bin + " " + args + " > " + out + " 2>&1")
+            .c_str());
+    EXPECT_EQ(rc, 0) << args;
+    return test::read_file(out);
+  };
+  EXPECT_NE(run("", "train --version").find("OpenMP wait: GOMP_SPINCOUNT=1000"), std::string::npos);
+  EXPECT_NE(run("", "--version").find("OpenMP wait: libgomp default"), std::string::npos);
+  EXPECT_NE(run("OMP_WAIT_POLICY=passive", "train --version").find("OMP_WAIT_POLICY=passive"),
+            std::string::npos);
+  EXPECT_EQ(run("OMP_WAIT_POLICY=passive", "train --version").find("GOMP_SPINCOUNT"), std::string::npos);
+}
+
+TEST(Runtime, AutoThreadsTakeOmpNumThreadsOrTheFreeCores) {
+  const char* old = std::getenv("OMP_NUM_THREADS");
+  const std::string saved = old ? old : "";
+  ::setenv("OMP_NUM_THREADS", "3", 1);
+  std::string why;
+  EXPECT_EQ(auto_threads(&why), 3);
+  EXPECT_EQ(why, "OMP_NUM_THREADS=3");
+  ::unsetenv("OMP_NUM_THREADS");
+  const int n = auto_threads(&why);
+  EXPECT_GE(n, 1);
+  EXPECT_LE(n, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  EXPECT_NE(why.find("other runnable task"), std::string::npos) << why;
+  if (!saved.empty()) ::setenv("OMP_NUM_THREADS", saved.c_str(), 1);
 }
 
 TEST(Cli, VersionWarnsOnReferenceBlas) {
