@@ -35,6 +35,14 @@ std::vector<fs::path> list_dir(const fs::path& dir, bool folders) {
   return out;
 }
 
+bool is_take_folder(const std::filesystem::path& dir) {
+  for (const std::filesystem::path& f : list_dir(dir, false)) {
+    if (to_lower(f.filename().string()) == "take.json" || has_ext(f, ".mov") || has_ext(f, ".mp4"))
+      return true;
+  }
+  return false;
+}
+
 bool frame_less(const fs::path& a, const fs::path& b) {
   auto number = [](const std::string& s) -> long long {
     size_t e = s.find_last_of("0123456789");

@@ -15,6 +15,8 @@ bool has_ext(const std::filesystem::path& p, const std::string& ext);
 bool is_mesh_file(const std::filesystem::path& p);
 /// Sorted regular files (folders = false) or folders of a directory (hidden entries skipped).
 std::vector<std::filesystem::path> list_dir(const std::filesystem::path& dir, bool folders);
+/// A Live Link Face export folder: the app writes take.json and the take's .mov (or .mp4) beside the CSV.
+bool is_take_folder(const std::filesystem::path& dir);
 /// Natural order for frame files: by the number in the stem when both have one, else by name.
 bool frame_less(const std::filesystem::path& a, const std::filesystem::path& b);
 

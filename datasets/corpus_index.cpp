@@ -20,17 +20,9 @@ namespace fs = std::filesystem;
 using corpus_detail::CorpusYaml;
 using corpus_detail::has_ext;
 using corpus_detail::is_mesh_file;
+using corpus_detail::is_take_folder;
 using corpus_detail::list_dir;
 using corpus_detail::motion_exts;
-
-// A Live Link Face export folder: the app writes take.json and the take's .mov beside the CSV.
-bool is_take_folder(const fs::path& dir) {
-  for (const fs::path& f : list_dir(dir, false)) {
-    const std::string name = to_lower(f.filename().string());
-    if (name == "take.json" || has_ext(f, ".mov") || has_ext(f, ".mp4")) return true;
-  }
-  return false;
-}
 
 bool ends_with_ci(const std::string& s, const std::string& suffix) {
   const std::string l = to_lower(s);

@@ -215,8 +215,16 @@ nlohmann::json inspect_corpus_json(const std::string& dir, const InspectOptions&
   DataConfig data;
   data.root = dir;
   data.strict = options.strict;
+  // One Live Link Face take folder: its parent indexed, only this take reported; with a transcript
+  // and audio it is usable (aligned, as data.alignments: auto would).
+  const bool one_take = corpus_detail::is_take_folder(dir);
+  if (one_take) data.alignments = "auto";
+  const std::string take_dir = fs::absolute(dir).lexically_normal().string();
+  if (one_take) data.root = fs::absolute(dir).lexically_normal().parent_path().string();
   static const std::set<std::string> known{"arkit", "beat", "meshes", "vocaset"};
-  if (known.count(yaml.format)) {
+  if (one_take) {
+    data.format = "arkit";
+  } else if (known.count(yaml.format)) {
     data.format = yaml.format;
   } else if (fs::is_directory(fs::path(dir) / "vertices_npy")) {
     data.format = "vocaset";
@@ -227,19 +235,41 @@ nlohmann::json inspect_corpus_json(const std::string& dir, const InspectOptions&
     const fs::path sdir =
         fs::is_directory(fs::path(dir) / "subjects") ? fs::path(dir) / "subjects" : fs::path(dir);
     int64_t csv = 0, json = 0;
-    for (const auto& d : corpus_detail::list_dir(sdir, true))
-      for (const auto& f : corpus_detail::list_dir(d, false)) {
-        csv += corpus_detail::has_ext(f, ".csv");
-        json += corpus_detail::has_ext(f, ".json");
-      }
+    for (const auto& d : corpus_detail::list_dir(sdir, true)) {
+      std::vector<fs::path> folders = {d};  // a subject folder, its take folders, or a take folder
+      for (const auto& t : corpus_detail::list_dir(d, true))
+        if (corpus_detail::is_take_folder(t)) folders.push_back(t);
+      for (const auto& folder : folders)
+        for (const auto& f : corpus_detail::list_dir(folder, false)) {
+          csv += corpus_detail::has_ext(f, ".csv");
+          json += corpus_detail::has_ext(f, ".json") && f.filename() != "take.json";
+        }
+    }
     if (csv == 0 && json == 0)
       throw DataError(quote(dir) + ": no corpus layout recognised (see datasets/README.md)");
     data.format = json > csv ? "beat" : "arkit";
   }
-  const CorpusIndex idx = index_corpus(data);
+  CorpusIndex idx = index_corpus(data);
+  if (one_take) {
+    auto inside = [&](const std::string& f) {
+      const std::string a = fs::absolute(f).lexically_normal().string();
+      return a == take_dir || a.rfind(take_dir + "/", 0) == 0;
+    };
+    std::vector<UtteranceFiles> u;
+    for (const auto& x : idx.utterances)
+      if (inside(x.motion)) u.push_back(x);
+    idx.utterances = u;
+    std::vector<CorpusProblem> problems, skipped;
+    for (const auto& p : idx.problems)
+      if (inside(p.file)) problems.push_back(p);
+    for (const auto& p : idx.skipped)
+      if (inside(p.file)) skipped.push_back(p);
+    idx.problems = problems;
+    idx.skipped = skipped;
+  }
   nlohmann::json j;
   j["path"] = dir;
-  j["kind"] = "corpus";
+  j["kind"] = one_take ? "take folder" : "corpus";
   j["format"] = data.format;
   nlohmann::json subjects = nlohmann::json::object();
   for (const auto& u : idx.utterances) subjects[u.subject] = subjects.value(u.subject, 0) + 1;
@@ -271,6 +301,14 @@ nlohmann::json inspect_corpus_json(const std::string& dir, const InspectOptions&
   j["frames"] = frames;
   j["subject_frames"] = subject_frames;
   j["problems"] = problems;
+  nlohmann::json skipped = nlohmann::json::array();
+  for (const auto& p : idx.skipped) skipped.push_back({{"file", p.file}, {"reason", p.reason}});
+  j["skipped"] = skipped;
+  if (one_take && !idx.utterances.empty()) {
+    const UtteranceFiles& t = idx.utterances.front();
+    j["files"] = {
+        {"csv", t.motion}, {"textgrid", t.textgrid}, {"transcript", t.transcript}, {"audio", t.audio}};
+  }
   return j;
 }
 

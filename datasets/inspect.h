@@ -11,7 +11,12 @@
 ///   `procedural`, an ICT-FaceKit folder, a folder with rig.yaml, a rig manifest .yaml
 ///                               vertices, masked vertices, shapes present / absent, per-shape max
 ///                               displacement, regions with sizes
-///   any other folder            a corpus (inspect_corpus_json)
+///   a Live Link Face take folder (take.json / .mov beside the CSV)
+///                               kind "take folder": the files chosen (CSV, TextGrid, transcript,
+///                               audio), frames (aligned from the audio when there is no TextGrid),
+///                               problems, and why it would be skipped
+///   any other folder            a corpus (inspect_corpus_json): subjects, utterances, frames,
+///                               problems, skipped take folders
 #include <nlohmann/json.hpp>
 
 #include <string>

@@ -17,6 +17,7 @@
 #include "datasets/cache.h"
 #include "datasets/corpus.h"
 #include "datasets/corpus_audio.h"
+#include "datasets/inspect.h"
 #include "datasets/synthetic/corpus_writer.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/process.h"
@@ -211,6 +212,13 @@ TEST(LiveLinkExports, LayoutsAndBadFolders) {
   EXPECT_EQ(pc.subjects, (std::vector<std::string>{"ana"}));
   EXPECT_EQ(pc.utterances, 2);
   EXPECT_EQ(pc.samples.front().utterance.rfind("ana/Take_", 0), 0u) << pc.samples.front().utterance;
+
+  // `data inspect` of one take folder, and of the tree.
+  const nlohmann::json one = inspect_corpus_json((root / "Take_0").string());
+  EXPECT_EQ(one["kind"], "take folder");
+  EXPECT_EQ(one["utterances"], 1);
+  EXPECT_EQ(fs::path(one["files"]["csv"].get<std::string>()).filename(), "Take_0.csv");
+  EXPECT_EQ(inspect_corpus_json(root.string())["utterances"], 2);
 
   // Damaged take.json: a problem naming the file and the parser's message.
   write_file((root / "Take_1" / "take.json").string(), "{\"slateName\": ");
