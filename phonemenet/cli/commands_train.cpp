@@ -50,8 +50,10 @@ int launch_train_workers(const TrainArgs& args, const Context& ctx, const Experi
         "--nproc: WORLD_SIZE is already set in the environment (this is a worker of a launched "
         "run); use either --nproc or the RANK/WORLD_SIZE/MASTER_* variables");
   if (ctx.threads == 0 && cfg.run.threads == 0)
-    spdlog::warn("--nproc {}: run.threads is 0 (all cores) in every worker; set --threads or run.threads",
-                 args.nproc);
+    spdlog::warn(
+        "--nproc {}: run.threads is 0 (auto) in every worker: each takes the cores free when it "
+        "starts, which the others are about to use; set --threads or run.threads to cores / workers",
+        args.nproc);
   std::vector<std::string> argv = {self_executable()};
   if (ctx.verbosity < 0) argv.emplace_back("-q");
   for (int i = 0; i < ctx.verbosity; ++i) argv.emplace_back("-v");

@@ -95,6 +95,8 @@ VqVaeSection vqvae_from(ConfigReader& r) {
   o.code_projection(r.get<bool>("code_projection", o.code_projection()));
   o.output_bias(r.get<bool>("output_bias", o.output_bias()));
   o.max_frames(positive(r, "max_frames", o.max_frames()));
+  o.causal(r.get<bool>("causal", o.causal()));
+  o.lookback(positive(r, "lookback", o.lookback(), 0));
   c.weights = r.get<std::string>("weights", c.weights);
   r.finish();
   return c;

@@ -29,6 +29,7 @@ struct TextEncoderSection {
 struct VqVaeSection {
   VqVaeOptions options;  ///< keys: vertices hidden layers heads mlp face_quan_num code_dim n_embed beta
                          ///< neg_slope dropout codetalker_compat code_projection output_bias max_frames
+                         ///< causal lookback
   /// `weights`: a converted stage-1 file (scripts/convert_codetalker.py) used as the frozen stage 1 of
   /// PhonemeNet and CodeTalker instead of a stage-1 run (as given; "" = a stage-1 run).
   std::string weights;

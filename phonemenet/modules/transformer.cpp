@@ -329,11 +329,12 @@ void CtAttentionImpl::reset() {
   to_out = register_module("to_out", torch::nn::Linear(channels, channels));
 }
 
-torch::Tensor CtAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+torch::Tensor CtAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding,
+                                       const torch::Tensor& blocked) {
   std::vector<torch::Tensor> qkv = to_qkv(x).chunk(3, -1);
   torch::Tensor out =
       attention(split_heads(qkv[0], heads), split_heads(qkv[1], heads), split_heads(qkv[2], heads), scale,
-                torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
+                torch::Tensor(), blocked, key_padding, 0.0, false);
   return to_out(merge_heads(out));
 }
 
@@ -363,9 +364,22 @@ void CtNormImpl::reset() {
     mlp = register_module("fn", CtMlp(channels, mlp_hidden));
 }
 
-torch::Tensor CtNormImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+torch::Tensor CtNormImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding,
+                                  const torch::Tensor& blocked) {
   torch::Tensor y = norm(x);
-  return attention ? attention(y, key_padding) : mlp(y);
+  return attention ? attention(y, key_padding, blocked) : mlp(y);
+}
+
+// The keys each query may not see under a look-back window: blocked[i][j] = j > q_i or j < q_i − window,
+// q_i = first_query + i. [queries, keys] bool; undefined for window < 0.
+torch::Tensor window_blocked(int64_t first_query, int64_t queries, int64_t keys, int64_t window,
+                             const torch::Device& device) {
+  if (window < 0) return torch::Tensor();
+  const torch::Tensor q =
+      torch::arange(first_query, first_query + queries, torch::dtype(torch::kInt64).device(device));
+  const torch::Tensor k = torch::arange(keys, torch::dtype(torch::kInt64).device(device));
+  const torch::Tensor d = q.unsqueeze(1) - k.unsqueeze(0);  // query − key
+  return (d < 0) | (d > window);
 }
 
 CtResidualImpl::CtResidualImpl(int64_t c, int64_t h, double s, int64_t m)
@@ -394,9 +408,11 @@ void CtTransformerImpl::reset() {
 }
 
 torch::Tensor CtTransformerImpl::forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
+  const torch::Tensor blocked =
+      transformer_detail::window_blocked(0, x.size(1), x.size(1), window, x.device());
   torch::Tensor y = x;
   for (size_t i = 0; i < blocks->size(); ++i)
-    y = blocks[i]->as<transformer_detail::CtResidualImpl>()->forward(y, key_padding);
+    y = blocks[i]->as<transformer_detail::CtResidualImpl>()->forward(y, key_padding, blocked);
   return y;
 }
 
@@ -408,7 +424,8 @@ torch::Tensor CtTransformerImpl::forward_at(const torch::Tensor& x, const torch:
   if (blocks->size() < 2) return x.select(1, index);
   torch::Tensor y = x;
   const size_t last = blocks->size() - 2;
-  for (size_t i = 0; i < last; ++i) y = blocks[i]->as<CtResidualImpl>()->forward(y, key_padding);
+  const torch::Tensor blocked = window_blocked(0, x.size(1), x.size(1), window, x.device());
+  for (size_t i = 0; i < last; ++i) y = blocks[i]->as<CtResidualImpl>()->forward(y, key_padding, blocked);
   CtNormImpl& att_block = *blocks[last]->as<CtResidualImpl>()->fn;
   CtAttentionImpl& att = *att_block.attention;
   const int64_t c = channels;
@@ -417,7 +434,8 @@ torch::Tensor CtTransformerImpl::forward_at(const torch::Tensor& x, const torch:
   torch::Tensor q = dense(h.narrow(1, index, 1), att.to_qkv->weight.slice(0, 0, c), torch::Tensor());
   std::vector<torch::Tensor> k_v = kv.chunk(2, -1);
   torch::Tensor o = attention(split_heads(q, heads), split_heads(k_v[0], heads), split_heads(k_v[1], heads),
-                              scale, torch::Tensor(), torch::Tensor(), key_padding, 0.0, false);
+                              scale, torch::Tensor(), window_blocked(index, 1, x.size(1), window, x.device()),
+                              key_padding, 0.0, false);
   torch::Tensor row = y.narrow(1, index, 1) + dense(merge_heads(o), att.to_out->weight, att.to_out->bias);
   CtNormImpl& mlp_block = *blocks[last + 1]->as<CtResidualImpl>()->fn;  // [B, 1, C] rows: GEMV when B = 1
   const CtMlpImpl& mlp = *mlp_block.mlp;

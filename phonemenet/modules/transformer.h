@@ -183,7 +183,9 @@ class CtAttentionImpl : public torch::nn::Cloneable<CtAttentionImpl> {
  public:
   CtAttentionImpl(int64_t channels, int64_t heads, double scale);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding);
+  /// blocked [Tq, Tk] bool (true = not attended; may be undefined).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding,
+                        const torch::Tensor& blocked = torch::Tensor());
   int64_t channels, heads;
   double scale;
   torch::nn::Linear to_qkv{nullptr}, to_out{nullptr};
@@ -206,7 +208,8 @@ class CtNormImpl : public torch::nn::Cloneable<CtNormImpl> {
  public:
   CtNormImpl(int64_t channels, int64_t heads, double scale, int64_t mlp_hidden);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding,
+                        const torch::Tensor& blocked = torch::Tensor());
   int64_t channels, heads, mlp_hidden;
   double scale;
   torch::nn::LayerNorm norm{nullptr};
@@ -220,8 +223,9 @@ class CtResidualImpl : public torch::nn::Cloneable<CtResidualImpl> {
  public:
   CtResidualImpl(int64_t channels, int64_t heads, double scale, int64_t mlp_hidden);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding) {
-    return x + fn(x, key_padding);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& key_padding,
+                        const torch::Tensor& blocked = torch::Tensor()) {
+    return x + fn(x, key_padding, blocked);
   }
   int64_t channels, heads, mlp_hidden;
   double scale;
@@ -244,6 +248,9 @@ class CtTransformerImpl : public torch::nn::Cloneable<CtTransformerImpl> {
   torch::Tensor forward_at(const torch::Tensor& x, const torch::Tensor& key_padding, int64_t index);
   int64_t num_layers, channels, heads, mlp_hidden;
   double scale;
+  /// -1: every frame attends to every frame (CodeTalker). >= 0: frame t attends to t − window .. t
+  /// only (the causal VQ decoder, VqVaeOptions::causal).
+  int64_t window = -1;
   torch::nn::ModuleList blocks{nullptr};
 };
 TORCH_MODULE(CtTransformer);

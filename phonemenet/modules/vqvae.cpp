@@ -29,6 +29,7 @@ void check_options(const VqVaeOptions& o) {
   TORCH_CHECK(o.n_embed() >= 2, "vqvae.n_embed must be >= 2, got ", o.n_embed());
   TORCH_CHECK(o.layers() >= 0 && o.mlp() >= 1, "vqvae: layers ", o.layers(), " / mlp ", o.mlp(),
               " out of range");
+  TORCH_CHECK(o.lookback() >= 0, "vqvae.lookback must be >= 0, got ", o.lookback());
 }
 
 double attention_scale(const VqVaeOptions& o) {
@@ -37,11 +38,14 @@ double attention_scale(const VqVaeOptions& o) {
 }
 
 // Conv1d k5 (replicate padding per sequence) → LeakyReLU → InstanceNorm (masked), over x [B, T, C].
+// causal: output t sees inputs t − 4 .. t (padded k − 1 on both sides, the first T outputs kept), no norm.
 torch::Tensor conv_block(torch::nn::Conv1d conv, const torch::Tensor& x, const torch::Tensor& lengths,
-                         const torch::Tensor& mask, const VqVaeOptions& o) {
-  const int64_t pad = (conv->options.kernel_size()->at(0) - 1) / 2;
+                         const torch::Tensor& mask, const VqVaeOptions& o, bool causal = false) {
+  const int64_t k = conv->options.kernel_size()->at(0);
+  const int64_t pad = causal ? k - 1 : (k - 1) / 2;
   torch::Tensor xt = replicate_pad_channels_first(x.transpose(1, 2), lengths, pad);
   torch::Tensor y = F::leaky_relu(conv->forward(xt), F::LeakyReLUFuncOptions().negative_slope(o.neg_slope()));
+  if (causal) return y.narrow(2, 0, x.size(1)).transpose(1, 2);
   return masked_instance_norm(y, mask, o.norm_eps()).transpose(1, 2);
 }
 
@@ -185,6 +189,7 @@ void VqDecoderImpl::reset() {
   decoder_transformer =
       register_module("decoder_transformer",
                       CtTransformer(o.layers(), h, o.heads(), o.mlp(), vqvae_detail::attention_scale(o)));
+  decoder_transformer->window = o.causal() ? o.lookback() : -1;
   vertice_map_reverse =
       register_module("vertice_map_reverse",
                       torch::nn::Linear(torch::nn::LinearOptions(h, o.vertices() * 3).bias(o.output_bias())));
@@ -209,7 +214,7 @@ TrunkInput trunk_input(VqDecoderImpl& d, const torch::Tensor& features, const to
   in.mask = frame_mask_of(frame_lengths, features.size(1));
   in.padding = in.mask.defined() ? ~in.mask : torch::Tensor();
   torch::Tensor x = d.decoder_linear_embedding_pre ? d.decoder_linear_embedding_pre(features) : features;
-  x = conv_block(d.conv, x, frame_lengths, in.mask, o);
+  x = conv_block(d.conv, x, frame_lengths, in.mask, o, o.causal());
   in.x = add_position(d.decoder_linear_embedding(x), o, d.is_training());
   return in;
 }

@@ -6,7 +6,7 @@
 ///     ─► LeakyReLU ─► InstanceNorm, no affine) ─► encoder_linear_embedding ─► + PE, dropout
 ///     ─► encoder_transformer (pre-LN, tanh-GELU) [─► encoder_linear_embedding_post] ─► z_e [B, T·F, d]
 ///   z_e ─► quantize (nearest of n_embed codes by squared L2, β commitment, straight-through)
-///   z_q ─► [decoder_linear_embedding_pre] ─► expander (Conv1d k5 ─► LeakyReLU ─► IN)
+///   z_q ─► [decoder_linear_embedding_pre] ─► expander (Conv1d k5 ─► LeakyReLU ─► IN; causal: see options)
 ///     ─► decoder_linear_embedding ─► + PE ─► decoder_transformer ─► vertice_map_reverse ─► [B, T, V·3]
 ///
 /// Token k of frame t sits at sequence index t·F + k (the frame's F·d features split consecutively).
@@ -77,6 +77,15 @@ struct VqVaeOptions {
   TORCH_ARG(bool, output_bias) = true;
   /// Longest sequence accepted, in frames (longer input: one error naming both numbers).
   TORCH_ARG(int64_t, max_frames) = 3600;
+  /// A causal decoder: frame t is decoded from the codes of frames ≤ t only, reaching back at most
+  /// layers · lookback + 4 frames, so the frames of a prefix of the codes are the first frames of the
+  /// whole decode (streaming).
+  /// The expander's conv looks back 4 frames instead of 2 each way, its InstanceNorm (statistics over
+  /// the whole sequence) is left out, and attention is masked to the window. The encoder is unchanged.
+  /// false = the paper's (CodeTalker's) decoder.
+  TORCH_ARG(bool, causal) = false;
+  /// Causal decoder: frames of attention look-back (>= 0).
+  TORCH_ARG(int64_t, lookback) = 30;
 };
 
 /// What the quantizer returns for z [B, N, d].

@@ -114,6 +114,50 @@ TEST(Generate, ExactEqualsReferenceLoop) {
   }
 }
 
+// With model.vqvae.causal the frames the generation loop has made are final: decoding the codes made
+// so far gives the first frames of the finished utterance exactly, so they can be streamed out as
+// they come. The paper's decoder changes earlier frames when later codes arrive.
+TEST(Generate, CausalDecoderMakesEveryGeneratedPrefixFinal) {
+  for (bool causal : {true, false}) {
+    SCOPED_TRACE(causal ? "causal" : "paper");
+    torch::manual_seed(21);
+    PhonemeNetOptions o = small_net(SubjectMode::kSingle);
+    o.vqvae.causal(causal).lookback(4);
+    PhonemeNet net(o);
+    VqVae stage1(o.vqvae);
+    randomize(*stage1, 0.3);
+    {
+      torch::NoGradGuard g;
+      stage1->quantize_->embedding->weight.normal_(0.0, 1.0);
+    }
+    net->load_vqvae(stage1);
+    randomize(*net->aligner, 0.2);
+    randomize(*net->text_encoder, 0.1);
+    net->eval();
+    Batch b = batch();
+    b.ids = b.ids.slice(0, 0, 1);
+    b.phone_lengths = b.phone_lengths.slice(0, 0, 1);
+    b.durations = b.durations.slice(0, 0, 1);
+    b.subject = b.subject.slice(0, 0, 1);
+    const GenerateOutput out = run(net, b, GenerateOptions().mode(GenerateMode::kExact));
+    const torch::Tensor indices = out.indices[0];  // [1, T·F]
+    const int64_t F = o.vqvae.face_quan_num(), T = out.deltas.size(2);
+    double worst = 0;
+    torch::NoGradGuard g;
+    for (int64_t t = 1; t < T; t += 3) {
+      const torch::Tensor prefix = net->vqvae->decode_indices(indices.slice(1, 0, t * F), torch::Tensor());
+      worst = std::max(worst, max_abs(prefix[0], out.deltas[0][0].slice(0, 0, t)));
+    }
+    const double scale = out.deltas.abs().max().item<double>();
+    ASSERT_GT(scale, 1e-3);
+    RecordProperty(causal ? "causal_prefix_gap" : "paper_prefix_gap", std::to_string(worst / scale));
+    if (causal)
+      EXPECT_LE(worst, 1e-5 * scale) << "scale " << scale;  // float rounding only
+    else
+      EXPECT_GT(worst, 1e-2 * scale) << "scale " << scale;
+  }
+}
+
 TEST(Generate, ExactEqualsReferenceWithoutVqPrior) {
   PhonemeNet net = make_net(SubjectMode::kSingle, false);
   {

@@ -77,5 +77,15 @@ TEST(TextEncoderConfig, StrictKeysAndRanges) {
                        "model.text_encoder.ffn: expected at most 65536");
 }
 
+TEST(VqVaeConfig, CausalDecoderKeys) {
+  EXPECT_FALSE(config_from("  vqvae: {}\n").model.vqvae.options.causal());
+  const ExperimentConfig c = config_from("  vqvae: {causal: true, lookback: 12}\n");
+  EXPECT_TRUE(c.model.vqvae.options.causal());
+  EXPECT_EQ(c.model.vqvae.options.lookback(), 12);
+  PN_EXPECT_THROW_WITH(config_from("  vqvae: {causal: true, lookback: -1}\n"), ConfigError,
+                       "model.vqvae.lookback");
+  PN_EXPECT_THROW_WITH(config_from("  vqvae: {causal: maybe}\n"), ConfigError, "model.vqvae.causal");
+}
+
 }  // namespace model_config_test
 }  // namespace phonemenet

@@ -150,6 +150,49 @@ TEST(VqVae, PaddedBatchEqualsSingleSequences) {
   EXPECT_EQ(ob.recon[1].slice(0, 5).abs().max().item<float>(), 0.f);
 }
 
+// model.vqvae.causal: the frames decoded from a prefix of the codes are the first frames of the whole
+// decode, and a frame's output depends on no code later than it nor more than layers · lookback + 4
+// frames earlier. The paper's decoder has neither property (so this test can tell them apart).
+TEST(VqVae, CausalDecoderFramesDependOnlyOnEarlierCodesWithinTheWindow) {
+  torch::manual_seed(4);
+  const int64_t layers = 2, lookback = 3, reach = layers * lookback + 4;
+  VqVae causal(tiny_vq(false).layers(layers).causal(true).lookback(lookback).dropout(0.0));
+  VqVae paper(tiny_vq(false).layers(layers).dropout(0.0));
+  randomize(*causal);
+  randomize(*paper);
+  causal->eval();
+  paper->eval();
+  torch::NoGradGuard g;
+  const int64_t T = 24;
+  const torch::Tensor codes = torch::randint(0, 16, {1, T * 4}, torch::kLong);
+  const torch::Tensor whole = causal->decode_indices(codes, torch::Tensor());  // [1, T, 30]
+  const torch::Tensor whole_paper = paper->decode_indices(codes, torch::Tensor());
+  double paper_prefix_gap = 0;
+  for (int64_t t : {1, 5, 13, 23}) {
+    const torch::Tensor prefix = causal->decode_indices(codes.slice(1, 0, t * 4), torch::Tensor());
+    EXPECT_LE(max_abs(prefix[0], whole[0].slice(0, 0, t)), 1e-5) << "prefix of " << t << " frames";
+    const torch::Tensor pp = paper->decode_indices(codes.slice(1, 0, t * 4), torch::Tensor());
+    paper_prefix_gap = std::max(paper_prefix_gap, max_abs(pp[0], whole_paper[0].slice(0, 0, t)));
+  }
+  EXPECT_GT(paper_prefix_gap, 1e-3);  // the non-causal decoder's frames move when later codes arrive
+  // Change frame 0's codes: frames up to `reach` may move, later ones may not.
+  torch::Tensor other = codes.clone();
+  other.slice(1, 0, 4).copy_((codes.slice(1, 0, 4) + 1) % 16);
+  const torch::Tensor moved = (causal->decode_indices(other, torch::Tensor()) - whole).abs().amax({0, 2});
+  EXPECT_GT(moved[0].item<float>(), 1e-4);
+  EXPECT_LE(moved.slice(0, reach + 1).max().item<float>(), 1e-6) << moved;
+  // The padded batch and trunk_at keep the mask.
+  const torch::Tensor z = causal->quantize_->lookup(codes).reshape({1, T, -1});
+  const torch::Tensor trunk = causal->decoder->trunk(z, torch::Tensor());
+  for (int64_t t : {0, 9, 23})
+    EXPECT_LE(max_abs(causal->decoder->trunk_at(z, torch::Tensor(), t), trunk.select(1, t)), 1e-5) << t;
+  const torch::Tensor batch =
+      torch::cat({z, torch::cat({z.slice(1, 0, 10), torch::zeros({1, T - 10, z.size(2)})}, 1)});
+  const torch::Tensor out = causal->decoder(batch, longs({T, 10}));
+  EXPECT_LE(max_abs(out[1].slice(0, 0, 10), whole[0].slice(0, 0, 10)), 1e-5);
+  EXPECT_THROW(VqVae(tiny_vq(false).causal(true).lookback(-1)), c10::Error);
+}
+
 // Unmeasured frames (CorpusBatch::loss_mask false) do not count: whatever the target holds there,
 // both losses equal the loss over the measured frames alone.
 TEST(Losses, LossMaskSkipsUnmeasuredFrames) {
