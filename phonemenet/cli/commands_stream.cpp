@@ -80,6 +80,7 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
     sentences.push_back({{"text", r.text},
                          {"frames", r.frames},
                          {"first_frame_ms", r.first_frame_ms},
+                         {"streamed", r.streamed},
                          {"compute_seconds", r.compute_seconds},
                          {"real_time_factor", r.real_time_factor},
                          {"late_frames", r.late_frames},

@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <cmath>
 #include <thread>
 
 #include "datasets/rig.h"
@@ -34,24 +35,25 @@ SentenceReport TextStreamer::stream(const std::string& text,
   const auto arrived = clock::now();
   SentenceReport rep;
   rep.text = text;
-  const SynthesisResult r = synthesize_text(run_, text, options_.synthesis);
-  const torch::Tensor deltas = r.deltas[0];
-  const ArkitSolveResult solved = solve_arkit_weights(deltas, *run_.rig, options_.solve);
-  rep.arkit_residual_rms = solved.rms_error;
-  const torch::Tensor w = solved.weights.contiguous();
-  const auto ready = clock::now();
-  rep.compute_seconds = std::chrono::duration<double>(ready - arrived).count();
-  rep.frames = w.size(0);
   const int fps = run_.fps;
-  rep.real_time_factor = rep.frames > 0 ? rep.compute_seconds / (static_cast<double>(rep.frames) / fps) : 0.0;
   const auto frame_period =
       std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(1.0 / fps));
-  if (!started_ || next_slot_ < ready) next_slot_ = ready;  // play right after the previous sentence, or now
-  started_ = true;
-  const float* data = w.data_ptr<float>();
-  for (int64_t t = 0; t < rep.frames; ++t) {
-    const auto slot = next_slot_ + t * frame_period;
-    if (options_.pace) std::this_thread::sleep_until(slot);
+  clock::time_point base{};
+  int64_t t = 0;
+  double slept = 0;  // seconds waiting for frame slots
+  // Frame t of this sentence: paced at its slot (after the previous sentence, or when the first frame
+  // is ready), numbered on from the stream's count.
+  auto hand_out = [&](const float* w) {
+    if (t == 0) {
+      base = std::max(started_ ? next_slot_ : clock::time_point{}, clock::now());
+      started_ = true;
+    }
+    const auto slot = base + t * frame_period;
+    if (options_.pace) {
+      const auto before = clock::now();
+      std::this_thread::sleep_until(slot);
+      slept += std::chrono::duration<double>(clock::now() - before).count();
+    }
     StreamedFrame f;
     f.frame = next_frame_;
     f.sentence = sentences_;
@@ -61,14 +63,40 @@ SentenceReport TextStreamer::stream(const std::string& text,
     f.packet.frame = static_cast<int32_t>(next_frame_);
     f.packet.rate_numerator = fps;
     f.packet.rate_denominator = 1;
-    for (int k = 0; k < kArkitCount; ++k) f.packet.values[static_cast<size_t>(k)] = data[t * kArkitCount + k];
+    for (int k = 0; k < kArkitCount; ++k) f.packet.values[static_cast<size_t>(k)] = w[k];
     emit(f);
     const auto now = clock::now();
     if (t == 0) rep.first_frame_ms = 1000 * std::chrono::duration<double>(now - arrived).count();
     if (options_.pace && now > slot + frame_period) ++rep.late_frames;
     ++next_frame_;
+    ++t;
+  };
+  // A causal decoder's frames are final as they are made: each goes out at once, solved on its own
+  // (no temporal smoothing, which would need the frames after it).
+  SynthesisOptions so = options_.synthesis;
+  ArkitSolveOptions per_frame = options_.solve;
+  per_frame.smoothing = 0;
+  double residual2 = 0;
+  so.on_frame([&](int64_t, const torch::Tensor& d) {
+    const ArkitSolveResult one =
+        solve_arkit_weights(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}), *run_.rig, per_frame);
+    residual2 += one.rms_error * one.rms_error;
+    hand_out(one.weights.contiguous().data_ptr<float>());
+  });
+  const SynthesisResult r = synthesize_text(run_, text, so);
+  rep.streamed = r.streamed;
+  rep.frames = r.deltas.size(1);
+  if (r.streamed) {
+    rep.arkit_residual_rms = rep.frames > 0 ? std::sqrt(residual2 / static_cast<double>(rep.frames)) : 0.0;
+  } else {
+    const ArkitSolveResult solved = solve_arkit_weights(r.deltas[0], *run_.rig, options_.solve);
+    rep.arkit_residual_rms = solved.rms_error;
+    const torch::Tensor w = solved.weights.contiguous();
+    for (int64_t k = 0; k < rep.frames; ++k) hand_out(w.data_ptr<float>() + k * kArkitCount);
   }
-  next_slot_ += rep.frames * frame_period;
+  rep.compute_seconds = std::max(0.0, std::chrono::duration<double>(clock::now() - arrived).count() - slept);
+  rep.real_time_factor = rep.frames > 0 ? rep.compute_seconds / (static_cast<double>(rep.frames) / fps) : 0.0;
+  next_slot_ = base + rep.frames * frame_period;
   ++sentences_;
   return rep;
 }

@@ -7,9 +7,13 @@
 ///   s.stream("Hello there.", [&](const StreamedFrame& f) { udp.send(encode_livelink_packet(f.packet)); });
 ///
 /// Frame numbers continue across sentences; a sentence that is ready before the previous one has
-/// finished playing starts right after it, otherwise when it is ready. With the paper's non-causal VQ
-/// decoder a sentence is generated whole before its first frame (time to first frame = its generation
-/// time; SentenceReport::first_frame_ms), so the frames equal `synthesize`'s exactly.
+/// finished playing starts right after it, otherwise when its first frame is ready.
+///
+/// With the paper's non-causal VQ decoder a sentence is generated whole before its first frame (time
+/// to first frame = its generation time; SentenceReport::first_frame_ms), and the weights are the
+/// `csv` export's exactly. With a causal decoder (model.vqvae.causal) and a sentence within
+/// data.max_frames, each frame goes out as the exact loop makes it (`streamed`), solved on its own
+/// (the export's temporal smoothing would need the later frames); its deltas are `synthesize`'s.
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -40,10 +44,11 @@ struct SentenceReport {
   std::string text;
   int64_t frames = 0;
   double first_frame_ms = 0;    ///< from stream() being called to the first frame handed out
-  double compute_seconds = 0;   ///< G2P + model + solve
+  double compute_seconds = 0;   ///< G2P + model + solve (time spent waiting for frame slots left out)
   double real_time_factor = 0;  ///< compute_seconds / the sentence's seconds
   int64_t late_frames = 0;      ///< paced frames handed out more than one frame after their slot
   double arkit_residual_rms = 0;
+  bool streamed = false;  ///< frames went out as they were made (causal decoder), not after the sentence
 };
 
 class TextStreamer {

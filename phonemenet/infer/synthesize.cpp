@@ -111,7 +111,8 @@ torch::Tensor generate_timing(const LoadedRun& run, const std::vector<std::strin
                                          .samples(options.samples())
                                          .mode(options.mode())
                                          .fast_sweeps(options.fast_sweeps())
-                                         .fast_chunk(options.fast_chunk()));
+                                         .fast_chunk(options.fast_chunk())
+                                         .on_frame(options.on_frame()));
   return g.deltas.select(1, 0).to(torch::kCPU, torch::kFloat).contiguous();
 }
 
@@ -143,8 +144,13 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
   std::vector<int64_t> cum(frames.size() + 1, 0);  // cum[i] = first frame of phone i
   for (size_t i = 0; i < frames.size(); ++i) cum[i + 1] = cum[i] + frames[i];
   const auto P = static_cast<int64_t>(phones.size());
+  const bool streamable = options.on_frame() && options.mode() == GenerateMode::kExact &&
+                          options.samples() == 1 && run.model->options.vqvae.causal() && run.model->vqvae;
   if (T <= max_frames) {
-    r.deltas = generate_timing(run, phones, frames, r.subject, options);
+    SynthesisOptions o = options;
+    if (!streamable) o.on_frame(nullptr);
+    r.streamed = streamable;
+    r.deltas = generate_timing(run, phones, frames, r.subject, o);
   } else {
     const std::vector<int64_t> starts = synthesize_detail::piece_starts(r.timing);
     torch::Tensor out;
@@ -171,7 +177,9 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
       }
       const std::vector<std::string> ph(phones.begin() + ctx, phones.begin() + end);
       const std::vector<int64_t> fr(frames.begin() + ctx, frames.begin() + end);
-      torch::Tensor piece = generate_timing(run, ph, fr, r.subject, options);  // [K, F, D]
+      SynthesisOptions plain = options;  // pieces are cross-faded afterwards: nothing is final while made
+      plain.on_frame(nullptr);
+      torch::Tensor piece = generate_timing(run, ph, fr, r.subject, plain);  // [K, F, D]
       if (!out.defined()) {
         out = torch::zeros({piece.size(0), T, piece.size(2)}, torch::kFloat);
       }

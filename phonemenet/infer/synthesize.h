@@ -54,14 +54,19 @@ struct SynthesisOptions {
   /// Fast mode: sweeps per chunk and frames per chunk (GenerateOptions).
   TORCH_ARG(int64_t, fast_sweeps) = 2;
   TORCH_ARG(int64_t, fast_chunk) = 50;
+  /// Runs with a causal VQ decoder, exact mode, text within max_frames (one piece): each frame's
+  /// deltas [1, Vm*3] as soon as it is made (GenerateOptions::on_frame). Otherwise not called
+  /// (SynthesisResult::streamed false).
+  TORCH_ARG(FrameCallback, on_frame) = nullptr;
 };
 
 struct SynthesisResult {
-  G2pResult timing;      ///< phones, words, frames (sum = T) at the run's fps
-  torch::Tensor deltas;  ///< [K, T, Vm*3] float32 on the CPU
-  int64_t subject = 0;   ///< row of the subject table used
-  int64_t pieces = 1;    ///< generation passes (1 unless the text was split)
-  double seconds = 0;    ///< wall time of the model part
+  G2pResult timing;       ///< phones, words, frames (sum = T) at the run's fps
+  torch::Tensor deltas;   ///< [K, T, Vm*3] float32 on the CPU
+  int64_t subject = 0;    ///< row of the subject table used
+  int64_t pieces = 1;     ///< generation passes (1 unless the text was split)
+  double seconds = 0;     ///< wall time of the model part
+  bool streamed = false;  ///< on_frame was called for every frame
 };
 
 /// The valid subject names of a run, for messages.

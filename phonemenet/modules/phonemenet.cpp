@@ -300,7 +300,8 @@ std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_reference(
 }
 
 std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_exact(const ModulationOutput& cond,
-                                                                       const torch::Tensor& frame_lengths) {
+                                                                       const torch::Tensor& frame_lengths,
+                                                                       const FrameCallback& on_frame) {
   const int64_t batch = cond.hidden.size(0), frames = cond.hidden.size(1);
   torch::Tensor mask = lengths_to_mask(frame_lengths, frames).to(cond.hidden.device());
   AlignerCache cache = aligner->start_diagonal(cond.hidden, frame_lengths);
@@ -325,10 +326,14 @@ std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_exact(const Mod
       torch::Tensor h = vqvae->decode_trunk_at(codes.narrow(1, 0, (t + 1) * f), prefix_lengths, t);
       torch::Tensor e = dense(h, w_fused, b_fused);                 // [B, d]
       emb = torch::where(mask.select(1, t).unsqueeze(1), e, b_in);  // a padded frame feeds zeros
+      if (on_frame)  // causal decoder: frame t is final already
+        on_frame(t, vqvae->decoder->vertice_map_reverse(h) * mask.select(1, t).unsqueeze(1).to(h.dtype()));
     }
   }
   QuantizerOutput q = vqvae->quantize(codes, frame_lengths);
-  return {vqvae->decode(q.z_q, frame_lengths), q.indices};
+  torch::Tensor deltas = vqvae->decode(q.z_q, frame_lengths);
+  if (on_frame) on_frame(frames - 1, deltas.select(1, frames - 1));
+  return {deltas, q.indices};
 }
 
 std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_fast(const ModulationOutput& cond,
@@ -409,9 +414,12 @@ GenerateOutput PhonemeNetImpl::generate(const torch::Tensor& phone_ids, const to
   ModulationOutput cond;
   cond.hidden = distinct == 1 ? hidden[0] : torch::cat(hidden, 0);  // [K·B, T, C], sample-major
   const torch::Tensor lengths = distinct == 1 ? frame_lengths : frame_lengths.repeat({distinct});
+  TORCH_CHECK(!g.on_frame() || (g.mode() == GenerateMode::kExact && vqvae && options.vqvae.causal()),
+              "on_frame needs the exact mode and a causal VQ decoder (model.vqvae.causal): the frames of the "
+              "paper's decoder change when later codes arrive");
   auto [deltas, indices] = g.mode() == GenerateMode::kFast
                                ? generate_fast(cond, lengths, g.fast_sweeps(), g.fast_chunk())
-                               : generate_exact(cond, lengths);
+                               : generate_exact(cond, lengths, g.on_frame());
   auto per_sample = [&](const torch::Tensor& x) {
     std::vector<int64_t> shape{distinct, batch};
     shape.insert(shape.end(), x.sizes().begin() + 1, x.sizes().end());

@@ -17,6 +17,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <functional>
 #include <ostream>
 #include <string>
 #include <utility>
@@ -138,6 +139,9 @@ enum class GenerateMode {
 std::string generate_mode_name(GenerateMode mode);
 GenerateMode parse_generate_mode(const std::string& name);
 
+/// Called by the exact loop with each frame as it is made: (frame t, deltas [K·B, V·3], sample-major).
+using FrameCallback = std::function<void(int64_t, const torch::Tensor&)>;
+
 /// Inference settings.
 struct GenerateOptions {
   TORCH_ARG(LatentMode, latent) = LatentMode::kPosterior;
@@ -150,6 +154,9 @@ struct GenerateOptions {
   TORCH_ARG(int64_t, fast_sweeps) = 2;
   /// Frames per chunk of the fast mode (>= 0; 0 = the whole sequence).
   TORCH_ARG(int64_t, fast_chunk) = 50;
+  /// Exact mode with a causal VQ decoder (VqVaeOptions::causal) only: each frame, final, as soon as
+  /// the loop has made it (the frames equal the returned deltas up to float rounding). Streaming.
+  TORCH_ARG(FrameCallback, on_frame) = nullptr;
 };
 
 struct GenerateOutput {
@@ -215,7 +222,8 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
   std::pair<torch::Tensor, torch::Tensor> generate_reference(const ModulationOutput& cond,
                                                              const torch::Tensor& frame_lengths);
   std::pair<torch::Tensor, torch::Tensor> generate_exact(const ModulationOutput& cond,
-                                                         const torch::Tensor& frame_lengths);
+                                                         const torch::Tensor& frame_lengths,
+                                                         const FrameCallback& on_frame = nullptr);
   std::pair<torch::Tensor, torch::Tensor> generate_fast(const ModulationOutput& cond,
                                                         const torch::Tensor& frame_lengths, int64_t sweeps,
                                                         int64_t chunk);

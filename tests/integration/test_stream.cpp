@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include <array>
 #include <chrono>
 #include <thread>
 
@@ -28,7 +29,7 @@ namespace phonemenet {
 namespace {
 
 // A tiny trained run (2 subjects, procedural rig, a few steps of each stage).
-std::string tiny_run(const test::TempDir& dir) {
+std::string tiny_run(const test::TempDir& dir, bool causal = false) {
   synth::SynthOptions so;
   so.out = dir.file("corpus");
   so.subjects = 2;
@@ -43,7 +44,8 @@ data: {root: )" +
 model:
   mode: multi
   text_encoder: {d_model: 16, layers: 1, heads: 2, ffn: 32}
-  vqvae: {hidden: 16, layers: 1, heads: 2, mlp: 32, face_quan_num: 2, n_embed: 16, dropout: 0.0}
+  vqvae: {hidden: 16, layers: 1, heads: 2, mlp: 32, face_quan_num: 2, n_embed: 16, dropout: 0.0, causal: )" +
+      (causal ? "true" : "false") + R"(}
   aligner: {d_model: 16, layers: 1, heads: 2, ffn: 32}
   modulation: {latent_dim: 4, mlp_hidden: 8, local_layers: 1, local_heads: 2, local_ffn: 16}
 train:
@@ -136,6 +138,48 @@ TEST(Stream, LoopbackPacketsEqualSynthesizeAndListenDecodesThem) {
   EXPECT_NE(cut.code, 0);
   EXPECT_NE(cut.err.find("cut.udp"), std::string::npos) << cut.err;
   EXPECT_NE(cut.err.find("truncated Live Link packet"), std::string::npos) << cut.err;
+}
+
+// A causal decoder: every frame goes out as the loop makes it (before the sentence is finished), and
+// its deltas are synthesize's; each frame's weights are solved on their own (no smoothing).
+TEST(Stream, CausalRunsHandFramesOutAsTheyAreMade) {
+  test::TempDir dir("stream_causal");
+  const std::string run = tiny_run(dir, true);
+  set_threads(1);
+  const LoadedRun loaded = load_run(run);
+  ASSERT_TRUE(loaded.model->options.vqvae.causal());
+  const std::string text = "Bob met Pam at the park.";
+  const SynthesisResult offline = synthesize_text(loaded, text, SynthesisOptions().seed(3));
+  ArkitSolveOptions each = ExportOptions().solve;
+  each.smoothing = 0;
+  const torch::Tensor want = solve_arkit_weights(offline.deltas[0], *loaded.rig, each).weights;
+
+  StreamOptions o;
+  o.synthesis.seed(3);
+  o.pace = false;
+  TextStreamer streamer(loaded, o);
+  std::vector<std::array<float, kLiveLinkValues>> got;
+  std::chrono::steady_clock::time_point first{};
+  const auto start = std::chrono::steady_clock::now();
+  const SentenceReport r = streamer.stream(text, [&](const StreamedFrame& f) {
+    if (got.empty()) first = std::chrono::steady_clock::now();
+    got.push_back(f.packet.values);
+  });
+  const auto end = std::chrono::steady_clock::now();
+  EXPECT_TRUE(r.streamed);
+  ASSERT_EQ(static_cast<int64_t>(got.size()), want.size(0));
+  for (int64_t t = 0; t < want.size(0); ++t)
+    for (int k = 0; k < kArkitCount; ++k)
+      ASSERT_NEAR(got[static_cast<size_t>(t)][static_cast<size_t>(k)], want[t][k].item<float>(), 2e-4)
+          << "frame " << t << " shape " << k;
+  // The first frame went out while the rest were still being made.
+  EXPECT_LT(first - start, (end - start) / 2);
+  // A sentence longer than data.max_frames (60) is generated in cross-faded pieces: after it.
+  const SentenceReport long_one = streamer.stream(
+      "Bob met Pam at the park, and then they walked all the way home along the river in the rain.",
+      [](const StreamedFrame&) {});
+  EXPECT_GT(long_one.frames, 60);
+  EXPECT_FALSE(long_one.streamed);
 }
 
 TEST(Stream, PacedFramesKeepTheFrameRateAndBadUsageIsOneError) {

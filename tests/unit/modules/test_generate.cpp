@@ -155,6 +155,20 @@ TEST(Generate, CausalDecoderMakesEveryGeneratedPrefixFinal) {
       EXPECT_LE(worst, 1e-5 * scale) << "scale " << scale;  // float rounding only
     else
       EXPECT_GT(worst, 1e-2 * scale) << "scale " << scale;
+    // on_frame hands each frame out as the loop makes it: the causal decoder's are the final frames.
+    std::vector<torch::Tensor> streamed;
+    const GenerateOptions live =
+        GenerateOptions().mode(GenerateMode::kExact).on_frame([&](int64_t t, const torch::Tensor& d) {
+          EXPECT_EQ(t, static_cast<int64_t>(streamed.size()));
+          streamed.push_back(d.clone());
+        });
+    if (!causal) {
+      EXPECT_THROW(run(net, b, live), c10::Error);
+      continue;
+    }
+    const GenerateOutput again = run(net, b, live);
+    ASSERT_EQ(static_cast<int64_t>(streamed.size()), T);
+    EXPECT_LE(max_abs(torch::stack(streamed, 1)[0], again.deltas[0][0]), 1e-5 * scale);
   }
 }
 
