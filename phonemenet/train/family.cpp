@@ -164,9 +164,19 @@ Stage1 load_stage1(const ExperimentConfig& cfg, const std::string& located, int6
     ExperimentConfig vq_cfg;
     s.model = load_vqvae_run(located, &vq_cfg, &s.info);
     s.config_yaml = vq_cfg.resolved_yaml;
+    // Stage 2 takes stage 1's decoder as it was trained; asking for a causal one it lacks is an error,
+    // not a setting to drop.
+    if (cfg.model.vqvae.options.causal() && !s.model->options.causal())
+      throw ConfigError("model.vqvae.causal: true, but the stage-1 run " + located +
+                        " was trained with the paper's (non-causal) decoder; train stage 1 with "
+                        "model.vqvae.causal: true");
     return s;
   }
   s.from_file = true;
+  if (cfg.model.vqvae.options.causal())
+    throw ConfigError("model.vqvae.causal: true, but model.vqvae.weights " + located +
+                      " is a stage 1 trained elsewhere (CodeTalker's decoder is not causal); train stage 1 "
+                      "here with model.vqvae.causal: true");
   const SafetensorsFile f = read_safetensors(located);
   const VqVaeOptions o = vqvae_options(cfg.model, vertices);
   const auto source = f.metadata.find("source");

@@ -206,6 +206,14 @@ TEST(Stream, PacedFramesKeepTheFrameRateAndBadUsageIsOneError) {
   const test::CliResult port =
       test::run_cli({"stream", "--run", run, "--text", "Hi.", "--live-link", "127.0.0.1:70000"});
   EXPECT_NE(port.err.find("the port must be a number in 1..65535"), std::string::npos) << port.err;
+  // Stage 2 cannot ask for a causal decoder its stage-1 run lacks (it would silently be non-causal).
+  const test::CliResult causal2 =
+      test::run_cli({"-q", "train", "--config", run + "/phonemenet/config.yaml", "--stage", "phonemenet",
+                     "--set", "model.vqvae.causal=true", "--set", "run.dir=" + dir.file("run2"), "--set",
+                     "model.vqvae_run=" + run + "/vqvae"});
+  EXPECT_NE(causal2.code, 0);
+  EXPECT_NE(causal2.err.find("was trained with the paper's (non-causal) decoder"), std::string::npos)
+      << causal2.err;
   UdpReceiver taken(0);
   PN_EXPECT_THROW_WITH(UdpReceiver(taken.port()), DataError,
                        "cannot listen on UDP 127.0.0.1:" + std::to_string(taken.port()));

@@ -248,6 +248,9 @@ TEST(BaselineTrain, Stage1FromAFileServesPhonemeNetAndCodeTalker) {
                                                     {"model.vqvae.weights=" + dir.file("other.safetensors")}),
                                         o, false),
                        DataError, "the stage 1 models " + std::to_string(other.vertices()) + " vertices");
+  PN_EXPECT_THROW_WITH(
+      train_experiment(tiny_config(dir.file("r5"), corpus, {sets[0], "model.vqvae.causal=true"}), o, false),
+      ConfigError, "CodeTalker's decoder is not causal");
 }
 
 std::string experiments_dir() {
