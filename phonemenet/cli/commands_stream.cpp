@@ -1,12 +1,14 @@
-// `phonemenet stream --run DIR [--text T]... [--text-file F] [--live-link HOST:PORT] [--json] [--no-pace]`:
-// sentences (arguments, a file, or stdin lines as they arrive) to paced ARKit frames: Live Link Face
-// UDP packets and/or JSON lines; a summary line at the end.
+// `phonemenet stream --run DIR [--text T]... [--text-file F] [--live-link HOST:PORT] [--json] [--wav F]
+// [--no-pace]`: sentences (arguments, a file, or stdin lines as they arrive) to paced ARKit frames: Live Link
+// Face UDP packets, JSON lines and/or the speech as a WAV in sync with the frames; a summary line at the end.
 // `phonemenet listen [--port 11111] [--host H] [--count N] [--timeout S] | --file CAPTURE`: decodes
 // Live Link Face packets, one JSON line each.
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <torch/torch.h>
 
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -19,15 +21,18 @@
 #include "phonemenet/core/strings.h"
 #include "phonemenet/core/udp.h"
 #include "phonemenet/formats/arkit.h"
+#include "phonemenet/formats/audio_input.h"
 #include "phonemenet/formats/livelink.h"
+#include "phonemenet/formats/wav.h"
 #include "phonemenet/infer/stream.h"
+#include "phonemenet/text/speech.h"
 
 namespace phonemenet::cli {
 
 namespace commands_stream_detail {
 
 struct StreamArgs {
-  std::string run, text_file, live_link, subject, livelink_subject, which = "best";
+  std::string run, text_file, live_link, subject, livelink_subject, wav, which = "best";
   std::vector<std::string> texts;
   bool json = false, no_pace = false;
   uint64_t seed = 0;
@@ -47,8 +52,8 @@ nlohmann::json packet_json(const LiveLinkPacket& p) {
 }
 
 int run_stream(const StreamArgs& a, const Context& ctx) {
-  if (a.live_link.empty() && !a.json)
-    throw ConfigError("stream: nothing to stream to: give --live-link HOST:PORT and/or --json");
+  if (a.live_link.empty() && !a.json && a.wav.empty())
+    throw ConfigError("stream: nothing to stream to: give --live-link HOST:PORT, --json and/or --wav FILE");
   if (!a.texts.empty() && !a.text_file.empty())
     throw ConfigError("stream: give --text or --text-file, not both");
   std::unique_ptr<UdpSender> udp;
@@ -64,6 +69,11 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   o.subject_name = a.livelink_subject;
   TextStreamer streamer(run, o);
   nlohmann::json sentences = nlohmann::json::array();
+  // --wav: the speech of every sentence, frame for frame: sentence k's audio covers exactly its frames
+  // (flite speaking the timing the frames were made from), so sample n sounds with frame n·fps/16000.
+  std::vector<float> speech;
+  const int64_t per_frame_num = kSpeechSampleRate, per_frame_den = run.fps;
+  int64_t frames_so_far = 0;
   auto one = [&](const std::string& text) {
     const SentenceReport r = streamer.stream(text, [&](const StreamedFrame& f) {
       if (udp) udp->send(encode_livelink_packet(f.packet));
@@ -74,6 +84,15 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
         std::cout.flush();
       }
     });
+    if (!a.wav.empty()) {
+      const Audio spoken = synthesize_speech(r.timing);
+      const int64_t from = frames_so_far * per_frame_num / per_frame_den;
+      frames_so_far += r.frames;
+      const int64_t to = frames_so_far * per_frame_num / per_frame_den;
+      const float* x = spoken.samples.data_ptr<float>();
+      const int64_t have = spoken.samples.size(1);
+      for (int64_t i = 0; i < to - from; ++i) speech.push_back(i < have ? x[i] : 0.0f);
+    }
     spdlog::info("stream: {} frames, first after {:.0f} ms, real-time factor {:.3f}{}: {}", r.frames,
                  r.first_frame_ms, r.real_time_factor,
                  r.late_frames ? fmt::format(", {} late", r.late_frames) : "", quote(text));
@@ -98,11 +117,23 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
     while (std::getline(std::cin, line))  // sentences as they arrive
       if (!trim(line).empty()) one(trim(line));
   }
-  const nlohmann::json summary = {{"run", run.dir},
-                                  {"sentences", sentences},
-                                  {"frames", streamer.frames_sent()},
-                                  {"live_link", a.live_link},
-                                  {"fps", run.fps}};
+  if (!a.wav.empty()) {
+    Audio out;
+    out.sample_rate = kSpeechSampleRate;
+    out.samples =
+        torch::from_blob(speech.data(), {1, static_cast<int64_t>(speech.size())}, torch::kFloat32).clone();
+    const std::string partial = a.wav + ".partial";
+    write_wav(partial, out);
+    std::error_code ec;
+    std::filesystem::rename(partial, a.wav, ec);  // complete or absent
+    if (ec) {
+      std::filesystem::remove(partial, ec);
+      throw DataError(a.wav + ": cannot move the finished WAV into place");
+    }
+  }
+  const nlohmann::json summary = {
+      {"run", run.dir},           {"sentences", sentences}, {"frames", streamer.frames_sent()},
+      {"live_link", a.live_link}, {"wav", a.wav},           {"fps", run.fps}};
   std::cout << nlohmann::json{{"summary", summary}}.dump() << "\n";
   return 0;
 }
@@ -156,6 +187,7 @@ void add_stream_commands(CLI::App& app, Context& ctx) {
   stream->add_option("--text-file", s->text_file, "One sentence per line");
   stream->add_option("--live-link", s->live_link, "Send Live Link Face packets to HOST:PORT (Unreal: 11111)");
   stream->add_flag("--json", s->json, "One JSON line per frame on stdout");
+  stream->add_option("--wav", s->wav, "Write the speech of every sentence, in sync with the frames (16 kHz)");
   stream->add_flag("--no-pace", s->no_pace,
                    "Hand frames out as fast as they are made (not at the frame rate)");
   stream->add_option("--subject", s->subject, "Subject of a multi-subject run (default: the first)");

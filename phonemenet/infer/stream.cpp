@@ -86,6 +86,7 @@ SentenceReport TextStreamer::stream(const std::string& text,
   const SynthesisResult r = synthesize_text(run_, text, so);
   rep.streamed = r.streamed;
   rep.frames = r.deltas.size(1);
+  rep.timing = r.timing;
   if (r.streamed) {
     rep.arkit_residual_rms = rep.frames > 0 ? std::sqrt(residual2 / static_cast<double>(rep.frames)) : 0.0;
   } else {

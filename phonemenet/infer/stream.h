@@ -49,6 +49,7 @@ struct SentenceReport {
   int64_t late_frames = 0;      ///< paced frames handed out more than one frame after their slot
   double arkit_residual_rms = 0;
   bool streamed = false;  ///< frames went out as they were made (causal decoder), not after the sentence
+  G2pResult timing;       ///< the sentence's phones and words at the run's fps (frames sum to `frames`)
 };
 
 class TextStreamer {

@@ -19,6 +19,7 @@
 #include "phonemenet/export/arkit_solve.h"
 #include "phonemenet/formats/arkit.h"
 #include "phonemenet/formats/livelink.h"
+#include "phonemenet/formats/wav.h"
 #include "phonemenet/infer/stream.h"
 #include "phonemenet/infer/synthesize.h"
 #include "phonemenet/train/family.h"
@@ -127,6 +128,15 @@ TEST(Stream, LoopbackPacketsEqualSynthesizeAndListenDecodesThem) {
   ASSERT_EQ(summary["sentences"].size(), 2u);
   EXPECT_EQ(summary["frames"], frames);
   EXPECT_GT(summary["sentences"][0]["first_frame_ms"].get<double>(), 0.0);
+
+  // --wav: the speech, exactly as long as the frames (in sync frame for frame).
+  const test::CliResult w = test::run_cli({"--threads", "1", "stream", "--run", run, "--text", texts[0],
+                                           "--text", texts[1], "--no-pace", "--wav", dir.file("speech.wav")});
+  ASSERT_EQ(w.code, 0) << w.err;
+  const Audio speech = read_wav(dir.file("speech.wav"));
+  EXPECT_EQ(speech.sample_rate, 16000);
+  EXPECT_EQ(speech.samples.size(1), frames * 16000 / loaded.fps);
+  EXPECT_GT(speech.samples.abs().max().item<float>(), 0.05f);
 
   // listen decodes a raw capture of the same datagrams.
   test::write_file(dir.file("capture.udp"), capture);
