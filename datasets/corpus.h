@@ -160,6 +160,10 @@ struct CorpusIndex {
   std::string split_file;                        ///< resolve_split_file(data): "" = split ratios
 };
 
+/// vocaset: the template of `subject`, ROOT/templates/<subject>.obj|.ply|.off|.npy (the first that
+/// exists), or "" when there is none.
+std::string vocaset_template_file(const std::string& root, const std::string& subject);
+
 /// Lists the utterances of data.root for data.format (data.subjects filters subjects).
 /// Throws DataError when the root is missing or has no recognisable layout.
 CorpusIndex index_corpus(const DataConfig& data);

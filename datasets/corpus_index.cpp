@@ -129,17 +129,17 @@ void index_take_corpus(const DataConfig& data, const CorpusYaml& yaml, CorpusInd
   std::string root_subject =
       yaml.subject.empty() ? fs::absolute(root).lexically_normal().filename().string() : yaml.subject;
   if (root_subject.empty()) root_subject = "subject";
+  const bool root_wanted = wanted.empty() || wanted.count(root_subject);
+  bool root_folders = false;  // take folders of the root subject were found
   int64_t root_takes = 0;
-  bool root_wanted = true;
   for (const fs::path& dir : list_dir(sdir, true)) {
-    if (!llf || !is_take_folder(dir)) continue;
-    root_wanted = wanted.empty() || wanted.count(root_subject);
-    if (!root_wanted) break;
-    seen.insert(root_subject);
-    root_takes += index_take_folder(dir, root_subject, data, idx) ? 1 : 0;
-  }
-  for (const fs::path& dir : list_dir(sdir, true)) {
-    if (llf && is_take_folder(dir)) continue;
+    if (llf && is_take_folder(dir)) {
+      if (!root_wanted) continue;
+      root_folders = true;
+      seen.insert(root_subject);
+      root_takes += index_take_folder(dir, root_subject, data, idx) ? 1 : 0;
+      continue;
+    }
     const std::string subject = dir.filename().string();
     if (!wanted.empty() && !wanted.count(subject)) continue;
     seen.insert(subject);
@@ -195,7 +195,7 @@ void index_take_corpus(const DataConfig& data, const CorpusYaml& yaml, CorpusInd
     if (count == 0)
       idx.problems.push_back({dir.string(), "subject " + quote(subject) + " has no utterances"});
   }
-  if (root_wanted && seen.count(root_subject) && root_takes == 0)
+  if (root_folders && root_takes == 0)
     idx.problems.push_back({sdir.string(), "subject " + quote(root_subject) + " has no usable take folder"});
   for (const auto& s : wanted)
     if (!seen.count(s))
@@ -283,13 +283,10 @@ void index_vocaset(const DataConfig& data, CorpusIndex& idx) {
     if (!wanted.empty() && !wanted.count(subject)) continue;
     seen.insert(subject);
     if (!idx.templates.count(subject)) {
-      for (const char* e : {".obj", ".ply", ".off", ".npy"}) {
-        const fs::path t = root / "templates" / (subject + e);
-        if (fs::exists(t)) {
-          idx.templates[subject] = t.string();
-          idx.source_files.push_back(t.string());
-          break;
-        }
+      const std::string t = vocaset_template_file(data.root, subject);
+      if (!t.empty()) {
+        idx.templates[subject] = t;
+        idx.source_files.push_back(t);
       }
     }
     if (!idx.templates.count(subject)) {
@@ -320,6 +317,15 @@ void index_vocaset(const DataConfig& data, CorpusIndex& idx) {
 }
 
 }  // namespace corpus_index_detail
+
+std::string vocaset_template_file(const std::string& root, const std::string& subject) {
+  namespace fs = std::filesystem;
+  for (const char* e : {".obj", ".ply", ".off", ".npy"}) {
+    const fs::path t = fs::path(root) / "templates" / (subject + e);
+    if (fs::exists(t)) return t.string();
+  }
+  return "";
+}
 
 CorpusIndex index_corpus(const DataConfig& data) {
   namespace fs = std::filesystem;

@@ -24,18 +24,20 @@ namespace phonemenet {
 
 namespace corpus_load_detail {
 
-// data.alignments: auto. The transcript aligned to the take's audio (text/align.h), as a TextGrid in
+// data.alignments: auto. The transcript (the bytes of files.transcript) aligned to the take's audio
+// (text/align.h), as a TextGrid in
 // MFA's layout, written to `tg_file` (when given, complete or not at all); `report` gets {utterance,
 // audio, textgrid, cost, voices, seconds}.
-TextGrid derive_alignment(const UtteranceFiles& files, const std::string& audio, const DataConfig& data,
-                          const std::string& tg_file, nlohmann::json& report) {
-  const std::string text = text_as_utf8(read_file_bytes(files.transcript), files.transcript);
+TextGrid derive_alignment(const UtteranceFiles& files, const std::string& transcript_bytes,
+                          const std::string& audio, const DataConfig& data, const std::string& tg_file,
+                          nlohmann::json& report) {
+  const std::string text = text_as_utf8(transcript_bytes, files.transcript);
   if (trim(text).empty()) throw DataError(files.transcript + ": the transcript is empty");
   const SpeechAudio speech = load_speech(audio, kSpeechSampleRate, /*normalize=*/false);
   AlignOptions o;
   o.max_cost = data.align_max_cost;
   const ForcedAlignment a = align_transcript(speech.samples, text, o, audio);
-  TextGrid tg = alignment_textgrid(a.timing);
+  TextGrid tg = timing_textgrid(a.timing);
   if (!tg_file.empty()) {
     std::filesystem::create_directories(std::filesystem::path(tg_file).parent_path());
     write_file_atomic(tg_file, encode_textgrid(tg));
@@ -137,6 +139,7 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
   bool aligned = false;
   LoadedUtterance out;
   Alignment al;
+  const std::string transcript = files.transcript.empty() ? "" : read_file_bytes(files.transcript);
   if (!files.textgrid.empty()) {
     al = alignment_from_textgrid(read_textgrid(files.textgrid), data.fps, files.textgrid);
     aligned = true;
@@ -148,7 +151,7 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
         data.alignment_dir.empty()
             ? ""
             : (std::filesystem::path(data.alignment_dir) / (files.id + ".TextGrid")).string();
-    const TextGrid tg = d::derive_alignment(files, audio, data, tg_file, out.alignment);
+    const TextGrid tg = d::derive_alignment(files, transcript, audio, data, tg_file, out.alignment);
     al = alignment_from_textgrid(tg, data.fps, tg_file.empty() ? audio : tg_file);
     aligned = true;
   }
@@ -156,7 +159,7 @@ LoadedUtterance load_utterance(const CorpusIndex& index, const UtteranceFiles& f
   // Transcript.
   const std::string words = normalize_transcript(corpus_detail::join_words(al.words));
   if (!files.transcript.empty()) {
-    s.text = normalize_transcript(read_file_bytes(files.transcript));
+    s.text = normalize_transcript(transcript);
     // A derived alignment's words are the transcript's as flite reads them ("3" → "three").
     if (aligned && !derived && !al.words.empty() && s.text != words)
       throw DataError(files.transcript + ": transcript " + quote(s.text) +

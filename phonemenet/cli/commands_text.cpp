@@ -101,7 +101,7 @@ int run_align(const AlignArgs& a) {
   if (!a.voices.empty()) o.voices = split(a.voices, ',');
   const SpeechAudio audio = load_speech(a.audio, kSpeechSampleRate, /*normalize=*/false);
   const ForcedAlignment al = align_transcript(audio.samples, text, o, a.audio);
-  write_file_atomic(a.out, encode_textgrid(alignment_textgrid(al.timing)));  // complete or absent
+  write_file_atomic(a.out, encode_textgrid(timing_textgrid(al.timing)));  // complete or absent
   nlohmann::json j = {{"audio", a.audio},
                       {"textgrid", a.out},
                       {"seconds", al.timing.total_seconds},

@@ -31,32 +31,6 @@ bool has(const std::vector<std::string>& formats, const std::string& f) {
   return std::find(formats.begin(), formats.end(), f) != formats.end();
 }
 
-TextGrid timing_textgrid(const G2pResult& timing) {
-  TextGrid tg;
-  tg.xmin = 0;
-  tg.xmax = timing.total_seconds;
-  TextGridTier words{"words", true, 0, timing.total_seconds, {}, {}};
-  double at = 0;
-  for (const G2pWord& w : timing.words) {
-    if (w.end <= w.start) continue;
-    if (w.start > at + 1e-9) words.intervals.push_back({at, w.start, ""});
-    words.intervals.push_back({std::max(at, w.start), w.end, w.text});
-    at = w.end;
-  }
-  if (at < timing.total_seconds - 1e-9 || words.intervals.empty()) {
-    words.intervals.push_back({at, timing.total_seconds, ""});
-  }
-  TextGridTier phones{"phones", true, 0, timing.total_seconds, {}, {}};
-  for (const G2pPhone& p : timing.phones) {
-    if (p.end <= p.start) continue;
-    phones.intervals.push_back({p.start, p.end, is_silence_label(p.phone) ? "" : p.phone});
-  }
-  if (phones.intervals.empty()) phones.intervals.push_back({0, timing.total_seconds, ""});
-  phones.intervals.back().xmax = timing.total_seconds;
-  tg.tiers = {words, phones};
-  return tg;
-}
-
 std::vector<PhoneSpan> phone_spans(const G2pResult& timing) {
   std::vector<PhoneSpan> out;
   for (const G2pPhone& p : timing.phones) out.push_back({p.phone, p.start, p.end});
@@ -356,7 +330,7 @@ ExportReport export_animation(const std::string& dir, const BlendshapeRig& rig, 
   auto add = [&](const fs::path& p) { report.files.push_back(p.string()); };
 
   if (has_timing) {
-    write_textgrid((root / "phones.TextGrid").string(), exporters_detail::timing_textgrid(timing));
+    write_textgrid((root / "phones.TextGrid").string(), timing_textgrid(timing));
     add(root / "phones.TextGrid");
   }
   if (exporters_detail::has(formats, "npy")) {

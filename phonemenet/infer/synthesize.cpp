@@ -7,7 +7,9 @@
 #include <chrono>
 #include <filesystem>
 #include <numeric>
+#include <optional>
 
+#include "datasets/corpus.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/arkit.h"
@@ -38,28 +40,22 @@ int64_t subject_index(const LoadedRun& run, const std::string& name) {
 // (DIR/templates/<subject>.obj|ply|off|npy, every vertex animated, no blendshapes), read again from the
 // corpus the run names, since its deltas are offsets from it.
 BlendshapeRig subject_template_rig(const LoadedRun& run, int64_t subject) {
-  namespace fs = std::filesystem;
   const std::string root = run.info.value("data_root", std::string());
   const std::string name = run.subjects.empty() ? "" : run.subjects.at(static_cast<size_t>(subject));
-  const fs::path dir = fs::path(root) / "templates";
-  torch::Tensor vertices, faces;
-  std::string file;
-  for (const char* ext : {".obj", ".ply", ".off", ".npy"}) {
-    if (!fs::is_regular_file(dir / (name + ext))) continue;
-    file = (dir / (name + ext)).string();
-    if (std::string(ext) == ".npy") {
-      vertices = read_npy(file).to(torch::kFloat32).reshape({-1, 3});
-    } else {
-      const Mesh m = read_mesh(file);
-      vertices = m.vertices.to(torch::kFloat32);
-      if (m.faces.size(0) > 0) faces = m.faces;
-    }
-    break;
-  }
+  const std::string file = vocaset_template_file(root, name);
   if (file.empty())
     throw DataError(run.dir + ": the run was trained on the vocaset corpus " + quote(root) +
                     "; exporting subject " + quote(name) + " needs its template " +
-                    (dir / (name + ".obj")).string() + " (or .ply/.off/.npy), which is not there");
+                    (std::filesystem::path(root) / "templates" / (name + ".obj")).string() +
+                    " (or .ply/.off/.npy), which is not there");
+  torch::Tensor vertices, faces;
+  if (std::filesystem::path(file).extension() == ".npy") {
+    vertices = read_npy(file).to(torch::kFloat32).reshape({-1, 3});
+  } else {
+    const Mesh m = read_mesh(file);
+    vertices = m.vertices.to(torch::kFloat32);
+    if (m.faces.size(0) > 0) faces = m.faces;
+  }
   if (vertices.size(0) != run.vertices)
     throw DataError(file + ": the template has " + std::to_string(vertices.size(0)) + " vertices, the run " +
                     std::to_string(run.vertices));
@@ -153,6 +149,8 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
     r.deltas = generate_timing(run, phones, frames, r.subject, o);
   } else {
     const std::vector<int64_t> starts = synthesize_detail::piece_starts(r.timing);
+    SynthesisOptions plain = options;  // pieces are cross-faded afterwards: nothing is final while made
+    plain.on_frame(nullptr);
     torch::Tensor out;
     int64_t begin = 0;  // first phone this piece owns
     int64_t pieces = 0;
@@ -177,8 +175,6 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
       }
       const std::vector<std::string> ph(phones.begin() + ctx, phones.begin() + end);
       const std::vector<int64_t> fr(frames.begin() + ctx, frames.begin() + end);
-      SynthesisOptions plain = options;  // pieces are cross-faded afterwards: nothing is final while made
-      plain.on_frame(nullptr);
       torch::Tensor piece = generate_timing(run, ph, fr, r.subject, plain);  // [K, F, D]
       if (!out.defined()) {
         out = torch::zeros({piece.size(0), T, piece.size(2)}, torch::kFloat);
@@ -214,6 +210,11 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
     SynthesisResult r = synthesize_text(run, texts[u], options);
     total_compute += r.seconds;
     subject_row = r.subject;
+    // A vocaset run animates the subject's own template; every other run its rig.
+    std::optional<BlendshapeRig> template_rig;
+    if (run.info.value("format", std::string()) == "vocaset")
+      template_rig = synthesize_detail::subject_template_rig(run, r.subject);
+    const BlendshapeRig& rig = template_rig ? *template_rig : *run.rig;
     for (int64_t k = 0; k < r.deltas.size(0); ++k) {
       std::string dir = out.path();
       if (texts.size() > 1) dir = (fs::path(dir) / ("utt" + std::to_string(u + 1))).string();
@@ -222,10 +223,7 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
       anim.deltas = r.deltas[k];
       anim.timing = r.timing;
       anim.label = run.subjects.empty() ? "PhonemeNet" : run.subjects[static_cast<size_t>(r.subject)];
-      const bool templated = run.info.value("format", std::string()) == "vocaset";
-      ExportReport rep = export_animation(
-          dir, templated ? synthesize_detail::subject_template_rig(run, r.subject) : *run.rig, anim,
-          export_options);
+      ExportReport rep = export_animation(dir, rig, anim, export_options);
       for (auto& f : rep.files) f = out.final_path(f);
       nlohmann::json item = {{"text", texts[u]},   {"sample", k},          {"dir", out.final_path(dir)},
                              {"files", rep.files}, {"frames", rep.frames}, {"seconds", rep.seconds}};

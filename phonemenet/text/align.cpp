@@ -322,30 +322,6 @@ ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string
   return out;
 }
 
-TextGrid alignment_textgrid(const G2pResult& timing) {
-  const double span = timing.total_seconds;
-  TextGrid tg;
-  tg.xmin = 0;
-  tg.xmax = span;
-  TextGridTier words{"words", true, 0, span, {}, {}};
-  TextGridTier phones{"phones", true, 0, span, {}, {}};
-  for (const G2pPhone& p : timing.phones) {
-    if (p.end <= p.start) continue;  // zero-length phones have no interval (the neighbours meet)
-    phones.intervals.push_back({p.start, p.end, is_silence_phone(p.phone) ? "" : p.phone});
-  }
-  double cursor = 0;
-  for (const G2pWord& w : timing.words) {
-    if (w.num_phones <= 0 || w.end <= w.start) continue;
-    if (w.start > cursor) words.intervals.push_back({cursor, w.start, ""});
-    words.intervals.push_back({w.start, w.end, w.text});
-    cursor = w.end;
-  }
-  if (cursor < span) words.intervals.push_back({cursor, span, ""});
-  tg.tiers.push_back(std::move(words));
-  tg.tiers.push_back(std::move(phones));
-  return tg;
-}
-
 WarpedSpeech time_warp(const torch::Tensor& samples, const G2pResult& timing, double max_speed,
                        uint64_t seed) {
   using namespace align_detail;

@@ -4,7 +4,7 @@
 /// recording are aligned by dynamic time warping; each boundary is carried across the warping path.
 ///
 ///   ForcedAlignment a = align_transcript(samples, "Hello there.", AlignOptions(), "take.wav");
-///   write_textgrid("take.TextGrid", alignment_textgrid(a.timing));   // MFA's words/phones layout
+///   write_textgrid("take.TextGrid", timing_textgrid(a.timing));   // MFA's words/phones layout (g2p.h)
 ///
 /// Features: white dither at −70 dBFS (fixed seed), pre-emphasis 0.97, 40 HTK mel bands (60–7600 Hz)
 /// from 25 ms Hann frames every 10 ms, log, DCT-II → c0..c5 and their deltas (±2 frames), each
@@ -24,7 +24,6 @@
 #include <string>
 #include <vector>
 
-#include "phonemenet/formats/textgrid.h"
 #include "phonemenet/text/g2p.h"
 
 namespace phonemenet {
@@ -69,10 +68,6 @@ torch::Tensor alignment_features(const torch::Tensor& samples);
 /// match (naming the alignment cost and the threshold); ConfigError for bad options.
 ForcedAlignment align_transcript(const torch::Tensor& samples, const std::string& transcript,
                                  const AlignOptions& options = {}, const std::string& name = "<audio>");
-
-/// The TextGrid MFA writes for a timing: a "words" tier (word labels, "" for the gaps) and a "phones"
-/// tier (ARPAbet with stress, "" for silence), both spanning [0, timing.total_seconds].
-TextGrid alignment_textgrid(const G2pResult& timing);
 
 /// A randomly time-warped copy of speech, for the alignment benchmark and tests: the playback speed
 /// varies smoothly (three random sinusoids in log-speed, 0.2–1.2 Hz) between about 1/`max_speed` and

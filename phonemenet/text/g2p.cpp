@@ -472,6 +472,32 @@ std::vector<int64_t> durations_to_frames(const std::vector<double>& seconds, int
   return round_cumulative(seconds, fps, "durations_to_frames");
 }
 
+TextGrid timing_textgrid(const G2pResult& timing) {
+  TextGrid tg;
+  tg.xmin = 0;
+  tg.xmax = timing.total_seconds;
+  TextGridTier words{"words", true, 0, timing.total_seconds, {}, {}};
+  double at = 0;
+  for (const G2pWord& w : timing.words) {
+    if (w.end <= w.start) continue;
+    if (w.start > at + 1e-9) words.intervals.push_back({at, w.start, ""});
+    words.intervals.push_back({std::max(at, w.start), w.end, w.text});
+    at = w.end;
+  }
+  if (at < timing.total_seconds - 1e-9 || words.intervals.empty()) {
+    words.intervals.push_back({at, timing.total_seconds, ""});
+  }
+  TextGridTier phones{"phones", true, 0, timing.total_seconds, {}, {}};
+  for (const G2pPhone& p : timing.phones) {
+    if (p.end <= p.start) continue;
+    phones.intervals.push_back({p.start, p.end, is_silence_label(p.phone) ? "" : p.phone});
+  }
+  if (phones.intervals.empty()) phones.intervals.push_back({0, timing.total_seconds, ""});
+  phones.intervals.back().xmax = timing.total_seconds;
+  tg.tiers = {words, phones};
+  return tg;
+}
+
 G2pResult text_to_phones(const std::string& text, const G2pOptions& options) {
   g2p_detail::check_options(options);
   const std::string ascii = flite_detail::flite_text(text);

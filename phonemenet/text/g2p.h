@@ -24,6 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/formats/textgrid.h"
+
 namespace phonemenet {
 
 struct G2pOptions {
@@ -68,6 +70,12 @@ G2pResult text_to_phones(const std::string& text, const G2pOptions& options = {}
 /// Sum == round(sum(seconds) * fps). Throws DataError for a negative or non-finite duration,
 /// ConfigError for fps <= 0.
 std::vector<int64_t> durations_to_frames(const std::vector<double>& seconds, int fps);
+
+/// The TextGrid of a timing in the layout MFA writes: a "words" tier (word labels, "" for the gaps)
+/// and a "phones" tier (ARPAbet with stress, "" for silence), both spanning [0, total_seconds];
+/// zero-length words and phones have no interval (their neighbours meet). Written by `synthesize`
+/// beside its exports and by `phonemenet align`.
+TextGrid timing_textgrid(const G2pResult& timing);
 
 /// One word (letters and apostrophes, any case) -> stressed ARPAbet from the CMU lexicon,
 /// letter-to-sound rules for unknown words ("cat" -> K AE1 T). Throws DataError for an

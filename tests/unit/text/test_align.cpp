@@ -112,7 +112,7 @@ TEST(Align, CrossVoiceWarpedSpeechLandsOnTheTrueBoundaries) {
 
 TEST(Align, TextGridInMfaLayoutRoundTrips) {
   const SpokenText s = speak_text("Hello, world.", "rms");
-  const TextGrid tg = alignment_textgrid(s.timing);
+  const TextGrid tg = timing_textgrid(s.timing);
   ASSERT_EQ(tg.tiers.size(), 2u);
   EXPECT_EQ(tg.tiers[0].name, "words");
   EXPECT_EQ(tg.tiers[1].name, "phones");
