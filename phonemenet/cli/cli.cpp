@@ -72,6 +72,7 @@ int run_cli(int argc, const char* const* argv) {
   add_model_commands(app, ctx);
   add_train_command(app, ctx);
   add_plot_command(app, ctx);
+  add_pretrain_command(app, ctx);
   add_evaluate_command(app, ctx);
   add_experiment_command(app, ctx);
   add_synthesize_command(app, ctx);

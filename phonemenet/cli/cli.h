@@ -34,6 +34,8 @@ void add_bench_command(CLI::App& app, Context& ctx);
 /// Registers `train` and `plot` (commands_train.cpp).
 void add_train_command(CLI::App& app, Context& ctx);
 void add_plot_command(CLI::App& app, Context& ctx);
+/// Registers `pretrain encoder` (commands_train.cpp).
+void add_pretrain_command(CLI::App& app, Context& ctx);
 /// Registers `evaluate` (commands_evaluate.cpp).
 void add_evaluate_command(CLI::App& app, Context& ctx);
 /// Registers `experiment run` (commands_experiment.cpp).

@@ -15,6 +15,7 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/train/bench.h"
+#include "phonemenet/train/family.h"
 
 namespace phonemenet::cli {
 
@@ -61,7 +62,7 @@ int run_summary(const SummaryArgs& args) {
     throw ConfigError("model summary: give --vertices (model.vqvae.vertices is 0 = taken from the data)");
   PhonemeNetOptions opts = phonemenet_options(cfg.model, vertices, args.subjects);
   PhonemeNet net(opts);
-  if (cfg.model.text_encoder.frozen) net->text_encoder->set_frozen(true);
+  const nlohmann::json te_info = load_text_encoder_weights(*net->text_encoder, cfg.model.text_encoder);
   const PhonemeNetOptions& o = net->options;  // with the derived aligner/modulation sizes
   VqVae vq_model(o.vqvae);
   const double t = static_cast<double>(args.frames > 0 ? args.frames : cfg.data.max_frames);
@@ -73,6 +74,8 @@ int run_summary(const SummaryArgs& args) {
   j["subjects"] = args.subjects;
   j["mode"] = subject_mode_name(o.mode());
   j["use_vq_prior"] = o.use_vq_prior();
+  j["text_encoder"] = {{"weights", te_info.is_null() ? nlohmann::json(nullptr) : te_info},
+                       {"frozen", cfg.model.text_encoder.frozen}};
   j["stage1"] = tree("vqvae", *vq_model, 2);
   j["stage2"] = tree("phonemenet", *net, 2);
   j["gflop"] = {{"frames", static_cast<int64_t>(t)},

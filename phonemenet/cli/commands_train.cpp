@@ -1,6 +1,8 @@
 // `phonemenet train --config CFG --stage STAGE [--set k=v]... [--resume] [--nproc N]` (a model family's
 // stage: vqvae | phonemenet | faceformer | codetalker, train/family.h) and
-// `phonemenet plot RUN_DIR... [--out FILE.png]`.
+// `phonemenet plot RUN_DIR... [--out FILE.png]` and
+// `phonemenet pretrain encoder --config CFG --out DIR [--scale S] [--set k=v]... [--resume]`
+// (FastSpeech 2 on flite speech, train/pretrain_encoder.h).
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -23,6 +25,7 @@
 #include "phonemenet/core/version_stamp.h"
 #include "phonemenet/train/distributed.h"
 #include "phonemenet/train/family.h"
+#include "phonemenet/train/pretrain_encoder.h"
 #include "phonemenet/train/train_run.h"
 
 namespace phonemenet::cli {
@@ -137,7 +140,60 @@ int run_plot(const PlotArgs& args) {
   return 0;
 }
 
+struct PretrainArgs {
+  std::string config, out, scale;
+  std::vector<std::string> overrides;
+  bool resume = false, no_progress = false;
+};
+
+int run_pretrain(const PretrainArgs& args, const Context& ctx) {
+  PretrainConfig cfg = load_pretrain_config(args.config, args.scale, args.overrides);
+  if (ctx.threads > 0) cfg.run.threads = ctx.threads;
+  cfg.run.dir = args.out;
+  setup_runtime(cfg.run);
+  PretrainOptions o;
+  o.out = args.out;
+  o.resume = args.resume;
+  o.progress = !args.no_progress;
+  o.git_revision = PHONEMENET_GIT_DESCRIBE;
+  if (const char* env = std::getenv("PHONEMENET_PYTHON"); env != nullptr && *env != '\0') o.python = env;
+  const nlohmann::json r = pretrain_encoder(cfg, o);
+  nlohmann::json shown = r;
+  shown.erase("data");
+  std::printf("%s\n", shown.dump(2).c_str());
+  std::fflush(stdout);
+  if (r.value("interrupted", false)) {
+    std::string again = "phonemenet pretrain encoder --config " + shell_quote(args.config) + " --out " +
+                        shell_quote(args.out);
+    if (!args.scale.empty()) again += " --scale " + shell_quote(args.scale);
+    for (const auto& kv : args.overrides) again += " --set " + shell_quote(kv);
+    std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n",
+                 args.out.c_str(), again.c_str());
+    return 130;
+  }
+  return 0;
+}
+
 }  // namespace train_detail
+
+void add_pretrain_command(CLI::App& app, Context& ctx) {
+  CLI::App* pre = app.add_subcommand("pretrain", "Pretrain a part of the model");
+  pre->require_subcommand(1);
+  CLI::App* enc = pre->add_subcommand(
+      "encoder",
+      "FastSpeech 2 as TTS on flite speech; writes encoder.safetensors for model.text_encoder.weights");
+  auto args = std::make_shared<train_detail::PretrainArgs>();
+  enc->add_option("--config", args->config, "Pretraining config (experiments/pretrain_encoder.yaml)")
+      ->required();
+  enc->add_option("--out", args->out, "Output folder (run files, encoder.safetensors, probe.json, figures/)")
+      ->required();
+  enc->add_option("--scale", args->scale, "A key of the config's scales: (tiny | small | paper)");
+  enc->add_option("--set", args->overrides, "Override key.path=value (repeatable)");
+  enc->add_flag("--resume", args->resume, "Resume from DIR/checkpoints/last.pt");
+  enc->add_flag("--no-progress", args->no_progress, "No progress bars");
+  enc->callback(
+      [&ctx, args] { ctx.action = [&ctx, args] { return train_detail::run_pretrain(*args, ctx); }; });
+}
 
 void add_train_command(CLI::App& app, Context& ctx) {
   CLI::App* train = app.add_subcommand(

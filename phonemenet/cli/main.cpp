@@ -15,7 +15,8 @@ int main(int argc, char** argv) {
   // Only the commands that compute for a while pay for the second start (about 0.3 s).
   bool heavy = false;
   for (int i = 1; i < argc && !heavy; ++i)
-    for (const char* c : {"train", "synthesize", "stream", "evaluate", "experiment", "bench", "render"})
+    for (const char* c :
+         {"train", "pretrain", "synthesize", "stream", "evaluate", "experiment", "bench", "render"})
       heavy = heavy || std::strcmp(argv[i], c) == 0;
   if (heavy && std::getenv("OMP_WAIT_POLICY") == nullptr && std::getenv("GOMP_SPINCOUNT") == nullptr) {
     ::setenv("GOMP_SPINCOUNT", "1000", 1);

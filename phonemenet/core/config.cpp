@@ -188,6 +188,40 @@ ConfigSource load_config_string(const std::string& text, const std::string& name
   return src;
 }
 
+void apply_config_overlay(ConfigSource& source, const std::string& section, const std::string& name) {
+  const YAML::Node all = source.root[section];
+  const std::string where = source.locate(section).str();
+  if (!all.IsDefined() || all.IsNull() || !all.IsMap())
+    throw ConfigError(where + ": " + section + ": no such section, so there is no " + quote(name) +
+                      " to choose");
+  std::vector<std::string> names;
+  for (auto it = all.begin(); it != all.end(); ++it) names.push_back(it->first.Scalar());
+  const YAML::Node over = all[name];
+  if (!over.IsDefined()) {
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+    throw ConfigError(where + ": " + section + ": unknown " + quote(name) + " (choices: " + list + ")");
+  }
+  const std::string path = section + "." + name;
+  if (over.IsNull()) return;  // an empty entry: the rest as it is
+  if (!over.IsMap())
+    throw ConfigError(source.locate(path).str() + ": " + path + ": expected a map of overrides");
+  // Replaced (non-merged) keys lose their old sub-locations, as with base includes.
+  for (auto it = over.begin(); it != over.end(); ++it) {
+    const std::string key = it->first.Scalar();
+    const YAML::Node existing = source.root[key];
+    if (!(existing.IsDefined() && existing.IsMap() && it->second.IsMap()))
+      config_detail::erase_below(source.locations, key);
+  }
+  source.root = config_detail::merge(source.root, over);
+  const std::string pre = path + ".";
+  std::vector<std::pair<std::string, ConfigLocation>> moved;
+  for (auto it = source.locations.lower_bound(pre);
+       it != source.locations.end() && it->first.compare(0, pre.size(), pre) == 0; ++it)
+    moved.emplace_back(it->first.substr(pre.size()), it->second);
+  for (auto& kv : moved) source.locations[kv.first] = kv.second;
+}
+
 void apply_override(ConfigSource& source, const std::string& assignment) {
   const std::string where = "--set " + assignment;
   auto eq = assignment.find('=');

@@ -53,6 +53,11 @@ ConfigSource load_config_string(const std::string& text, const std::string& name
 /// assignment has no '=' or an empty key, or when it descends into a non-map value.
 void apply_override(ConfigSource& source, const std::string& assignment);
 
+/// Merges the map `section.name` (e.g. `scales.tiny`) over the root, maps deeply as `base:` does, so
+/// one file can carry variants of itself; the merged keys keep their file:line. ConfigError naming the
+/// section and listing its entries when `name` is not one of them (or there is no such section).
+void apply_config_overlay(ConfigSource& source, const std::string& section, const std::string& name);
+
 /// Edit distance (byte-wise, adjacent transpositions count 1), for did-you-mean suggestions.
 size_t edit_distance(const std::string& a, const std::string& b);
 

@@ -7,6 +7,7 @@
 #include <filesystem>
 
 #include "datasets/cache.h"
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/safetensors.h"
@@ -195,6 +196,45 @@ Stage1 load_stage1(const ExperimentConfig& cfg, const std::string& located, int6
   s.model->eval();
   s.config_yaml = cfg.resolved_yaml;
   return s;
+}
+
+nlohmann::json load_text_encoder_weights(TextEncoderImpl& encoder, const TextEncoderSection& te) {
+  if (!te.weights.empty()) {
+    if (!std::filesystem::is_regular_file(te.weights))
+      throw ConfigError("model.text_encoder.weights: file not found: " + quote(te.weights) +
+                        " (make one with `phonemenet pretrain encoder`, or convert SpeechBrain's with "
+                        "scripts/convert_speechbrain_fastspeech2.py)");
+  }
+  nlohmann::json info;
+  if (!te.weights.empty()) {
+    const std::string bytes = read_file_bytes(te.weights);
+    const SafetensorsFile f = parse_safetensors(bytes, te.weights);
+    const auto sym = f.metadata.find("symbols");
+    if (sym != f.metadata.end() && sym->second != symbol_table_name(te.symbols))
+      throw ConfigError("model.text_encoder.weights: " + te.weights + " was made for the " +
+                        quote(sym->second) + " symbol table, model.text_encoder.symbols is " +
+                        quote(symbol_table_name(te.symbols)));
+    try {
+      load_named_tensors(encoder, f.tensors, te.weights);
+    } catch (const DataError& e) {
+      std::string sizes;
+      for (const char* k : {"d_model", "layers", "heads", "ffn"})
+        if (const auto it = f.metadata.find(k); it != f.metadata.end())
+          sizes += std::string(sizes.empty() ? "" : ", ") + k + " " + it->second;
+      throw DataError(std::string(e.what()) + (sizes.empty() ? "" : " (the file's encoder: " + sizes + ")") +
+                      "; model.text_encoder has d_model " + std::to_string(encoder.options.d_model()) +
+                      ", layers " + std::to_string(encoder.options.layers()) + ", heads " +
+                      std::to_string(encoder.options.heads()) + ", ffn " +
+                      std::to_string(encoder.options.ffn_dim()));
+    }
+    nlohmann::json meta = nlohmann::json::object();
+    for (const auto& [k, v] : f.metadata) meta[k] = v;
+    info = {{"file", te.weights}, {"checksum", hex64(fnv1a_64(bytes))}, {"metadata", meta}};
+    spdlog::info("text encoder: weights {} ({} tensors, checksum {}){}", te.weights, f.tensors.size(),
+                 info["checksum"].get<std::string>(), te.frozen ? ", frozen" : ", fine-tuned");
+  }
+  encoder.set_frozen(te.frozen);
+  return info;
 }
 
 nlohmann::json stage_run_info(const ExperimentConfig& cfg, const TrainRunOptions& o, const BlendshapeRig& rig,

@@ -25,6 +25,7 @@
 #include "datasets/corpus.h"
 #include "datasets/rig.h"
 #include "phonemenet/config/experiment.h"
+#include "phonemenet/config/model_config.h"
 #include "phonemenet/train/run_loader.h"
 #include "phonemenet/train/train_run.h"
 
@@ -125,6 +126,13 @@ std::string locate_stage1(const ExperimentConfig& cfg, const std::string& who);
 /// vertex count or does not fit model.vqvae (every mis-shaped, missing or unexpected key listed);
 /// ConfigError for a converted CodeTalker file without model.vqvae.codetalker_compat: true.
 Stage1 load_stage1(const ExperimentConfig& cfg, const std::string& located, int64_t vertices);
+
+/// model.text_encoder.weights into `encoder` (a converted SpeechBrain checkpoint or a
+/// `pretrain encoder` file; "" = nothing to load), then model.text_encoder.frozen. ConfigError when the
+/// file is missing or was made for another symbol table; DataError when its tensors do not fit the
+/// encoder's sizes (every missing, unexpected or mis-shaped key listed, with the sizes the file's
+/// metadata records). Returns the file's facts for run.json ({file, checksum, metadata}; null for "").
+nlohmann::json load_text_encoder_weights(TextEncoderImpl& encoder, const TextEncoderSection& section);
 
 /// The run.json facts every stage records: git, vertices, motion_dim, rig (spec, name, vertex count),
 /// fps, data_root, format and the subjects with their ids.

@@ -122,10 +122,10 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   to.run_info = info;
   PhonemeNet net(po);
   const auto& te = cfg.model.text_encoder;
-  if (!te.weights.empty()) {
-    const SafetensorsFile f = read_safetensors(te.weights);
-    load_named_tensors(*net->text_encoder, f.tensors, te.weights);
-  }
+  const nlohmann::json te_info = load_text_encoder_weights(*net->text_encoder, te);
+  if (!te_info.is_null()) info["text_encoder_weights"] = te_info;
+  info["text_encoder_frozen"] = te.frozen;
+  to.run_info = info;
   if (vq) net->load_vqvae(vq);
   net->to(device);
   PhonemeNetStage stage(net, tc, te.frozen);

@@ -33,7 +33,8 @@ std::vector<ExperimentConfig> all_configs() {
   std::vector<std::string> scales = yaml_files("/scales");
   for (const auto& sub : {std::string(), std::string("/scales")})
     for (const auto& path : yaml_files(sub)) {
-      if (fs::path(path).filename() == "table2.yaml") continue;
+      if (fs::path(path).filename() == "table2.yaml" || fs::path(path).filename() == "pretrain_encoder.yaml")
+        continue;
       SCOPED_TRACE(path);
       out.push_back(load_experiment(path, {}));
     }
