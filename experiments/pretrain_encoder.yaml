@@ -12,7 +12,8 @@
 # docs/pretraining.md has the measured runs. Resume an interrupted run with --resume.
 pretrain:
   voices: [kal16, awb, rms, slt]   # flite voices (kal 8 kHz diphone, kal16, awb, rms, slt)
-  sentences: 1000                  # distinct texts; every voice speaks every one
+  sentences: 2000                  # distinct texts; every voice speaks every one
+  sentence_source: builtin         # builtin | corpus (the synthetic corpus' material) | a file
   held_out: 0.1                    # half validation (held-out loss, probe fit), half test (probe score, mel figure)
   sentence_seed: 0
   stretch: 1.0                     # flite duration_stretch
@@ -24,7 +25,7 @@ model:
   variance: {kernel: 3, dropout: 0.5}
   n_mels: 80
 train:
-  epochs: 12
+  epochs: 20
   optimizer: adam
   lr: 2.0e-3
   schedule: cosine

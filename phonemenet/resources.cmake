@@ -6,6 +6,7 @@ set(PHONEMENET_RESOURCES
   phonemenet/text/symbols/ipa_to_arpabet.tsv
   phonemenet/text/symbols/speechbrain.txt
   datasets/rigs/ict_facekit_regions.txt  # ICT-FaceKit vertex regions (scripts/derive_ict_regions.py)
+  datasets/synthetic/pretrain_sentences.txt  # pretrain encoder: its default sentence source
   datasets/synthetic/sentences.txt  # synthetic corpus: sentence list, templates, word lists
   datasets/synthetic/visemes.tsv    # synthetic corpus: phone -> ARKit viseme targets
   scripts/plot_experiment.py  # `phonemenet experiment run` figures (/usr/bin/python3 + matplotlib)

@@ -56,6 +56,44 @@ StageTrainConfig default_encoder_train_config() {
   return c;
 }
 
+/// pretrain.sentence_source → parsed material (PretrainConfig::sentence_source).
+std::shared_ptr<const synth::SentenceMaterial> sentence_material(const std::string& source,
+                                                                 const std::string& config_dir, ConfigReader& p) {
+  if (source == "builtin" || source == "corpus") {
+    const std::string name =
+        source == "builtin" ? "datasets/synthetic/pretrain_sentences.txt" : "datasets/synthetic/sentences.txt";
+    return std::make_shared<const synth::SentenceMaterial>(
+        synth::parse_sentence_material(std::string(resource(name)), name));
+  }
+  std::string file = source;
+  if (!fs::is_regular_file(file) && fs::path(file).is_relative() && fs::is_regular_file(fs::path(config_dir) / file))
+    file = (fs::path(config_dir) / file).string();
+  if (!fs::is_regular_file(file))
+    p.fail("sentence_source", "expected builtin, corpus or a file; no file " + quote(source));
+  const std::string text = text_as_utf8(read_file_bytes(file), file);
+  bool sections = false;
+  for (const auto& line : split_lines(text)) {
+    const std::string t = trim(line);
+    if (!t.empty() && t[0] == '[') sections = true;
+  }
+  auto m = std::make_shared<synth::SentenceMaterial>();
+  if (sections) {
+    try {
+      *m = synth::parse_sentence_material(text, file);
+    } catch (const Error& e) {
+      p.fail("sentence_source", describe_exception(e));
+    }
+  } else {
+    for (const auto& line : split_lines(text)) {
+      const std::string t = trim(line);
+      if (!t.empty() && t[0] != '#') m->sentences.push_back(t);
+    }
+  }
+  if (m->sentences.empty() && m->templates.empty())
+    p.fail("sentence_source", file + " is an empty sentence source (no sentences, no templates)");
+  return m;
+}
+
 }  // namespace pretrain_detail
 
 using namespace pretrain_detail;
@@ -91,6 +129,8 @@ PretrainConfig load_pretrain_config(const std::string& path, const std::string& 
     if (c.sentences < 4)
       p.fail("sentences", "expected at least 4 sentences (training, validation and test need some), got " +
                               std::to_string(c.sentences));
+    c.sentence_source = p.get<std::string>("sentence_source", c.sentence_source);
+    c.material = sentence_material(c.sentence_source, fs::path(path).parent_path().string(), p);
     c.held_out = p.get<double>("held_out", c.held_out);
     if (!(c.held_out > 0 && c.held_out <= 0.5)) p.fail("held_out", "expected a share in (0, 0.5]");
     c.sentence_seed = static_cast<uint64_t>(p.get<int64_t>("sentence_seed", 0));
@@ -315,9 +355,11 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool progress) {
   const auto t0 = std::chrono::steady_clock::now();
   SpeechCorpus sc;
   try {
-    sc.sentences = synth::corpus_sentences(cfg.sentences, cfg.sentence_seed);
+    sc.sentences = synth::corpus_sentences(cfg.sentences, cfg.sentence_seed, *cfg.material);
   } catch (const Error& e) {
-    throw ConfigError(cfg.source_file + ": pretrain.sentences: " + describe_exception(e));
+    throw ConfigError(cfg.source_file + ": pretrain.sentences: " + std::to_string(cfg.sentences) +
+                      " sentences from pretrain.sentence_source " + quote(cfg.sentence_source) + ": " +
+                      describe_exception(e));
   }
   if (sc.sentences.empty())
     throw ConfigError(cfg.source_file + ": pretrain.sentences: the sentence source is empty");

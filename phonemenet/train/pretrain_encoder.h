@@ -4,8 +4,8 @@
 /// downloading one. docs/pretraining.md has the measured runs.
 ///
 /// Data (built in memory, deterministically, from the config alone):
-///   text     `pretrain.sentences` distinct sentences from the synthetic corpus' sentence material
-///            (datasets/synthetic/sentences.txt: hand-written ones, then templates), split by sentence
+///   text     `pretrain.sentences` distinct sentences from `pretrain.sentence_source` (by default
+///            datasets/synthetic/pretrain_sentences.txt: hand-written ones, then templates), split by sentence
 ///            into train / validation / test (`pretrain.held_out`: half validation, half test);
 ///   speech   every sentence spoken by every voice of `pretrain.voices` (flite, text/speech.h), with
 ///            flite's own durations (so phone durations are known exactly, not aligned);
@@ -31,6 +31,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -41,10 +42,20 @@
 
 namespace phonemenet {
 
+namespace synth {
+struct SentenceMaterial;
+}
+
 /// The pretraining config (experiments/pretrain_encoder.yaml documents every key).
 struct PretrainConfig {
   std::vector<std::string> voices = {"kal16", "awb", "rms", "slt"};  ///< pretrain.voices (flite_voices())
-  int sentences = 1000;        ///< pretrain.sentences (distinct texts, ≥ 4)
+  int sentences = 2000;        ///< pretrain.sentences (distinct texts, ≥ 4)
+  /// pretrain.sentence_source: `builtin` (datasets/synthetic/pretrain_sentences.txt), `corpus` (the
+  /// synthetic corpus' datasets/synthetic/sentences.txt), or a file: sentence material in that format
+  /// ([sentences] / [templates] / [words NAME]) or plain text, one sentence a line ('#' lines skipped);
+  /// a relative path is looked up from the working directory, then beside the config file.
+  std::string sentence_source = "builtin";
+  std::shared_ptr<const synth::SentenceMaterial> material;  ///< what sentence_source names (parsed)
   double held_out = 0.1;       ///< pretrain.held_out: share of sentences held out, (0, 0.5]
   uint64_t sentence_seed = 0;  ///< pretrain.sentence_seed: template draws and the split
   double stretch = 1.0;        ///< pretrain.stretch: flite duration_stretch (> 0)

@@ -8,7 +8,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
+#include "datasets/synthetic/corpus_writer.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/safetensors.h"
@@ -168,6 +170,9 @@ TEST(PretrainConfig, ScalesAndClearErrors) {
   EXPECT_EQ(small.model.encoder().d_model(), 64);
   EXPECT_EQ(tiny.model.encoder().d_model(), 16);
   EXPECT_EQ(tiny.voices, (std::vector<std::string>{"kal16", "slt"}));
+  // The built-in source gives the small scale's sentences, distinct.
+  const auto texts = synth::corpus_sentences(small.sentences, small.sentence_seed, *small.material);
+  EXPECT_EQ(static_cast<int>(std::set<std::string>(texts.begin(), texts.end()).size()), small.sentences);
   // The small encoder has the sizes of the configs that load it (quickstart = scales/small.yaml).
   const ExperimentConfig quick = load_experiment(experiments("quickstart.yaml"), {});
   EXPECT_EQ(quick.model.text_encoder.options.d_model(), small.model.encoder().d_model());
@@ -196,6 +201,18 @@ TEST(PretrainConfig, ScalesAndClearErrors) {
   EXPECT_NE(scale.find("tiny, small, paper"), std::string::npos) << scale;
   const std::string key = message("tiny", {"model.decoder.layer=2"});
   EXPECT_NE(key.find("did you mean 'layers'"), std::string::npos) << key;
+  // Sentence sources: a file with no sentence, a missing file, plain text lines.
+  TempDir dir("pretrain_cfg");
+  test::write_file(dir.file("empty.txt"), "# nothing here\n\n");
+  const std::string empty_src = message("tiny", {"pretrain.sentence_source=" + dir.file("empty.txt")});
+  EXPECT_NE(empty_src.find("empty sentence source"), std::string::npos) << empty_src;
+  EXPECT_NE(empty_src.find("empty.txt"), std::string::npos) << empty_src;
+  const std::string missing_src = message("tiny", {"pretrain.sentence_source=" + dir.file("nope.txt")});
+  EXPECT_NE(missing_src.find("pretrain.sentence_source"), std::string::npos) << missing_src;
+  test::write_file(dir.file("lines.txt"), "One small step.\nTwo big ones.\n# a comment\nThree more.\nAnd four.\n");
+  const PretrainConfig lines = load_pretrain_config(file, "tiny", {"pretrain.sentence_source=" + dir.file("lines.txt")});
+  ASSERT_TRUE(lines.material);
+  EXPECT_EQ(lines.material->sentences.size(), 4u);
   const std::string weights = message("tiny", {"model.text_encoder.weights=x.safetensors"});
   EXPECT_NE(weights.find("random weights"), std::string::npos) << weights;
 }
