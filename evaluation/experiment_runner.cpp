@@ -72,6 +72,9 @@ struct FigureSpec {
 
 struct ScaleSpec {
   std::string config;  ///< absolute path
+  /// `sets: {METHOD: [key=value, ...]}`: overrides of one method at this scale (after its overlay),
+  /// e.g. the pretrained encoder of the scale's sizes.
+  std::map<std::string, std::vector<std::string>> sets;
   SynthSpec synth;
   EvalSpec evaluate;
   FigureSpec figures;
@@ -138,6 +141,8 @@ std::vector<std::string> map_keys(const YAML::Node& n) {
   return keys;
 }
 
+std::string override_key(const std::string& kv);
+
 Spec load_spec(const std::string& path) {
   if (!fs::is_regular_file(path)) throw ConfigError(path + ": experiment spec not found");
   const ConfigSource src = load_config_file(path);
@@ -171,6 +176,22 @@ Spec load_spec(const std::string& path) {
       read_evaluate(sc.section("evaluate"), ss.evaluate);
       ss.figures = figures;
       read_figures(sc.section("figures"), ss.figures);
+      if (sc.has("sets")) {
+        ConfigReader sets = sc.section("sets");
+        for (const auto& method : map_keys(src.root["scales"][name]["sets"])) {
+          const auto kvs = sets.required<std::vector<std::string>>(method);
+          for (const auto& kv : kvs) {
+            const std::string key = override_key(kv);
+            if (key.empty()) sets.fail(method, "expected key=value, got " + quote(kv));
+            for (const char* owned :
+                 {"run.dir", "run.seed", "model.vqvae_run", "data.cache_dir", "data.root"})
+              if (key == owned)
+                sets.fail(method, quote(kv) + ": " + owned + " is set by the experiment runner");
+          }
+          ss.sets[method] = kvs;
+        }
+        sets.finish();
+      }
       sc.finish();
       s.scales[name] = ss;
       s.scale_names.push_back(name);
@@ -203,6 +224,12 @@ Spec load_spec(const std::string& path) {
     methods.finish();
     if (s.methods.empty()) root.fail("methods", "at least one method is required");
   }
+  for (const auto& [scale_name, scale] : s.scales)
+    for (const auto& [method, kvs] : scale.sets)
+      if (std::none_of(s.methods.begin(), s.methods.end(),
+                       [&](const MethodSpec& m) { return m.name == method; }))
+        throw ConfigError(src.locate("scales." + scale_name + ".sets." + method).str() + ": scales." +
+                          scale_name + ".sets." + method + ": not one of the methods");
   s.reference = root.get<std::string>("reference", s.methods.front().name);
   if (std::none_of(s.methods.begin(), s.methods.end(),
                    [&](const MethodSpec& m) { return m.name == s.reference; }))
@@ -222,13 +249,15 @@ std::string override_key(const std::string& kv) {
 
 ExperimentConfig layered_config(const Spec& spec, const ScaleSpec& scale, const std::string& overlay,
                                 const std::string& name, const std::vector<std::string>& runner_sets,
-                                const std::vector<std::string>& user_sets) {
+                                const std::vector<std::string>& user_sets, const std::string& method = "") {
   YAML::Node doc(YAML::NodeType::Map);
   YAML::Node bases(YAML::NodeType::Sequence);
   bases.push_back(scale.config);
   if (!overlay.empty()) bases.push_back(overlay);
   doc["base"] = bases;
   ConfigSource src = load_config_string(emit_yaml(doc), spec.file + " (" + name + ")", spec.dir);
+  if (const auto it = scale.sets.find(method); it != scale.sets.end())
+    for (const auto& kv : it->second) apply_override(src, kv);
   for (const auto& kv : runner_sets) apply_override(src, kv);
   for (const auto& kv : user_sets) apply_override(src, kv);
   ExperimentConfig cfg = experiment_from_source(src);
@@ -434,7 +463,7 @@ void Runner::plan() {
       j.stage = m.stage;
       j.run_dir = seed_dir + "/" + name;
       j.cfg = layered_config(spec_, scale_, m.overlay, name,
-                             runner_sets(s, j.run_dir, seed_dir + "/stage1/vqvae"), o_.overrides);
+                             runner_sets(s, j.run_dir, seed_dir + "/stage1/vqvae"), o_.overrides, name);
       j.stage_dir = stage_run_dir(j.cfg, j.stage);
       if (run_finished(j.stage_dir)) {
         const std::string diff =
@@ -508,8 +537,8 @@ void Runner::calibrate() {
     const MethodSpec* ms = nullptr;
     for (const auto& m : spec_.methods)
       if (m.name == j.method) ms = &m;
-    ExperimentConfig cfg =
-        layered_config(spec_, scale_, ms ? ms->overlay : "", j.method + " (calibration)", sets, o_.overrides);
+    ExperimentConfig cfg = layered_config(spec_, scale_, ms ? ms->overlay : "", j.method + " (calibration)",
+                                          sets, o_.overrides, j.method);
     const std::string dir = stage_run_dir(cfg, j.stage);
     fs::remove_all(dir);
     TrainRunOptions to;

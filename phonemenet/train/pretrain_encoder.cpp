@@ -58,15 +58,17 @@ StageTrainConfig default_encoder_train_config() {
 
 /// pretrain.sentence_source → parsed material (PretrainConfig::sentence_source).
 std::shared_ptr<const synth::SentenceMaterial> sentence_material(const std::string& source,
-                                                                 const std::string& config_dir, ConfigReader& p) {
+                                                                 const std::string& config_dir,
+                                                                 ConfigReader& p) {
   if (source == "builtin" || source == "corpus") {
-    const std::string name =
-        source == "builtin" ? "datasets/synthetic/pretrain_sentences.txt" : "datasets/synthetic/sentences.txt";
+    const std::string name = source == "builtin" ? "datasets/synthetic/pretrain_sentences.txt"
+                                                 : "datasets/synthetic/sentences.txt";
     return std::make_shared<const synth::SentenceMaterial>(
         synth::parse_sentence_material(std::string(resource(name)), name));
   }
   std::string file = source;
-  if (!fs::is_regular_file(file) && fs::path(file).is_relative() && fs::is_regular_file(fs::path(config_dir) / file))
+  if (!fs::is_regular_file(file) && fs::path(file).is_relative() &&
+      fs::is_regular_file(fs::path(config_dir) / file))
     file = (fs::path(config_dir) / file).string();
   if (!fs::is_regular_file(file))
     p.fail("sentence_source", "expected builtin, corpus or a file; no file " + quote(source));

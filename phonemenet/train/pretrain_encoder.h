@@ -5,8 +5,8 @@
 ///
 /// Data (built in memory, deterministically, from the config alone):
 ///   text     `pretrain.sentences` distinct sentences from `pretrain.sentence_source` (by default
-///            datasets/synthetic/pretrain_sentences.txt: hand-written ones, then templates), split by sentence
-///            into train / validation / test (`pretrain.held_out`: half validation, half test);
+///            datasets/synthetic/pretrain_sentences.txt: hand-written ones, then templates), split by
+///            sentence into train / validation / test (`pretrain.held_out`: half validation, half test);
 ///   speech   every sentence spoken by every voice of `pretrain.voices` (flite, text/speech.h), with
 ///            flite's own durations (so phone durations are known exactly, not aligned);
 ///   targets  per 10 ms frame (16 kHz, hop 160): the 80-band log-mel of the baselines' front end
@@ -49,7 +49,7 @@ struct SentenceMaterial;
 /// The pretraining config (experiments/pretrain_encoder.yaml documents every key).
 struct PretrainConfig {
   std::vector<std::string> voices = {"kal16", "awb", "rms", "slt"};  ///< pretrain.voices (flite_voices())
-  int sentences = 2000;        ///< pretrain.sentences (distinct texts, ≥ 4)
+  int sentences = 2000;  ///< pretrain.sentences (distinct texts, ≥ 4)
   /// pretrain.sentence_source: `builtin` (datasets/synthetic/pretrain_sentences.txt), `corpus` (the
   /// synthetic corpus' datasets/synthetic/sentences.txt), or a file: sentence material in that format
   /// ([sentences] / [templates] / [words NAME]) or plain text, one sentence a line ('#' lines skipped);

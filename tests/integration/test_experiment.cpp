@@ -111,5 +111,54 @@ TEST(ExperimentIntegration, Table2AtTinyScaleWithTwoSeeds) {
   EXPECT_NE(c.err.find("lr:"), std::string::npos) << c.err;
 }
 
+/// Restores the working directory at scope exit.
+struct InDirectory {
+  explicit InDirectory(const std::string& dir) : old(fs::current_path()) { fs::current_path(dir); }
+  ~InDirectory() { fs::current_path(old); }
+  fs::path old;
+};
+
+// experiments/encoder.yaml as its header says, from a folder standing in for the repository root:
+// `pretrain encoder --scale tiny --out results/pretrain/tiny`, then the three encoder rows.
+TEST(ExperimentIntegration, EncoderRowsWithThePretrainedEncoderAtTinyScale) {
+  test::TempDir dir("encoder_rows");
+  const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", ".");
+  const std::string spec = fs::absolute(src + "/experiments/encoder.yaml").string();
+  const std::string pre = fs::absolute(src + "/experiments/pretrain_encoder.yaml").string();
+  InDirectory cd(dir.path().string());
+  // Without the pretrained file the runner stops before training, naming it and how to make it.
+  const std::vector<std::string> run = {"--threads", "2",       "experiment", "run",   spec, "--scale",
+                                        "tiny",      "--seeds", "1",          "--out", "enc"};
+  const auto missing = test::run_cli(run);
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_NE(missing.err.find("results/pretrain/tiny/encoder.safetensors"), std::string::npos) << missing.err;
+  EXPECT_NE(missing.err.find("pretrain encoder"), std::string::npos) << missing.err;
+  fs::remove_all("enc");
+
+  const auto p = test::run_cli({"--threads", "2", "pretrain", "encoder", "--config", pre, "--scale", "tiny",
+                                "--out", "results/pretrain/tiny", "--no-progress"});
+  ASSERT_EQ(p.code, 0) << p.err;
+  const auto r = test::run_cli(run);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json res = nlohmann::json::parse(read_file_bytes("enc/results.json"));
+  for (const char* m : {"pretrained_frozen", "scratch", "random_frozen", "zero", "phoneme_mean"})
+    EXPECT_TRUE(res["methods"].contains(m)) << m;
+  EXPECT_TRUE(res["methods"]["scratch"]["metrics"]["LVE"]["vs_reference"]["p_value"].is_number());
+  auto info = [](const std::string& m) {
+    return nlohmann::json::parse(read_file_bytes("enc/seed_0/" + m + "/phonemenet/run.json"));
+  };
+  const nlohmann::json pf = info("pretrained_frozen"), sc = info("scratch"), rf = info("random_frozen");
+  EXPECT_TRUE(pf["text_encoder_frozen"].get<bool>());
+  EXPECT_EQ(pf["text_encoder_weights"]["file"], "results/pretrain/tiny/encoder.safetensors");
+  EXPECT_EQ(pf["text_encoder_weights"]["metadata"]["format"], "phonemenet-text-encoder");
+  EXPECT_FALSE(sc["text_encoder_frozen"].get<bool>());
+  EXPECT_FALSE(sc.contains("text_encoder_weights"));
+  EXPECT_TRUE(rf["text_encoder_frozen"].get<bool>());
+  EXPECT_FALSE(rf.contains("text_encoder_weights"));
+  const std::string md = read_file_bytes("enc/table.md");
+  for (const char* m : {"pretrained_frozen", "scratch", "random_frozen"})
+    EXPECT_NE(md.find(std::string("| ") + m + " |"), std::string::npos) << m;
+}
+
 }  // namespace
 }  // namespace phonemenet

@@ -1,6 +1,7 @@
 // Every experiment config in experiments/ loads strictly and builds its models; Table 1's values.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+#include <yaml-cpp/yaml.h>
 
 #include <filesystem>
 
@@ -33,12 +34,15 @@ std::vector<ExperimentConfig> all_configs() {
   std::vector<std::string> scales = yaml_files("/scales");
   for (const auto& sub : {std::string(), std::string("/scales")})
     for (const auto& path : yaml_files(sub)) {
-      if (fs::path(path).filename() == "table2.yaml" || fs::path(path).filename() == "pretrain_encoder.yaml")
-        continue;
+      // Experiment specs (table2.yaml, encoder.yaml: `methods:`) and the pretraining config are not configs.
+      const YAML::Node top = YAML::LoadFile(path);
+      if (top["methods"] || top["pretrain"]) continue;
       SCOPED_TRACE(path);
       out.push_back(load_experiment(path, {}));
     }
-  for (const auto& overlay : yaml_files("/ablations"))
+  std::vector<std::string> overlays = yaml_files("/ablations");
+  for (const auto& o : yaml_files("/encoder")) overlays.push_back(o);
+  for (const auto& overlay : overlays)
     for (const auto& scale : scales) {
       SCOPED_TRACE(overlay + " on " + scale);
       const std::string text = "base: [\"" + scale + "\", \"" + overlay + "\"]\n";
@@ -49,7 +53,8 @@ std::vector<ExperimentConfig> all_configs() {
 
 TEST(Experiments, EveryConfigLoadsAndBuildsItsModels) {
   const auto configs = all_configs();
-  ASSERT_GE(configs.size(), 3u + 3u + 5u * 3u);  // configs, scales, 5 overlays x 3 scales
+  ASSERT_GE(configs.size(),
+            3u + 3u + 7u * 3u);  // configs, scales, 5 ablation + 2 encoder overlays x 3 scales
   for (const auto& cfg : configs) {
     SCOPED_TRACE(cfg.source_file + " " + cfg.run.dir);
     EXPECT_FALSE(cfg.resolved_yaml.empty());

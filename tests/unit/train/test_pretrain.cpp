@@ -209,8 +209,10 @@ TEST(PretrainConfig, ScalesAndClearErrors) {
   EXPECT_NE(empty_src.find("empty.txt"), std::string::npos) << empty_src;
   const std::string missing_src = message("tiny", {"pretrain.sentence_source=" + dir.file("nope.txt")});
   EXPECT_NE(missing_src.find("pretrain.sentence_source"), std::string::npos) << missing_src;
-  test::write_file(dir.file("lines.txt"), "One small step.\nTwo big ones.\n# a comment\nThree more.\nAnd four.\n");
-  const PretrainConfig lines = load_pretrain_config(file, "tiny", {"pretrain.sentence_source=" + dir.file("lines.txt")});
+  test::write_file(dir.file("lines.txt"),
+                   "One small step.\nTwo big ones.\n# a comment\nThree more.\nAnd four.\n");
+  const PretrainConfig lines =
+      load_pretrain_config(file, "tiny", {"pretrain.sentence_source=" + dir.file("lines.txt")});
   ASSERT_TRUE(lines.material);
   EXPECT_EQ(lines.material->sentences.size(), 4u);
   const std::string weights = message("tiny", {"model.text_encoder.weights=x.safetensors"});
