@@ -25,16 +25,17 @@ model:
   variance: {kernel: 3, dropout: 0.5}
   n_mels: 80
 train:
-  epochs: 20
-  optimizer: adam
-  lr: 2.0e-3
-  schedule: cosine
-  warmup_steps: 100
-  min_lr: 1.0e-4
-  clip: 1.0
-  batch_size: 16
-  val_every: 1
-  log_every: 20
+  encoder:                         # the Trainer's keys (as train.vqvae of an experiment config)
+    epochs: 20
+    optimizer: adam
+    lr: 2.0e-3
+    schedule: cosine
+    warmup_steps: 100
+    min_lr: 1.0e-4
+    clip: 1.0
+    batch_size: 16
+    val_every: 1
+    log_every: 20
 run:
   seed: 0
   threads: 2
@@ -46,11 +47,11 @@ scales:
       text_encoder: {d_model: 16, layers: 1, heads: 2, ffn: 32}
       decoder: {layers: 1}
       n_mels: 20
-    train: {epochs: 2, batch_size: 4, warmup_steps: 2, log_every: 2}
+    train: {encoder: {epochs: 2, batch_size: 4, warmup_steps: 2, log_every: 2}}
   small: {}                        # the sizes above: measured on 2 CPU cores in docs/pretraining.md
   paper:                           # SpeechBrain's LJSpeech FastSpeech 2 sizes (= scales/paper.yaml's encoder)
     pretrain: {sentences: 6000}
     model:
       text_encoder: {d_model: 384, layers: 4, heads: 2, ffn: 1024, dropout: 0.2}
       decoder: {layers: 4}
-    train: {epochs: 60, lr: 1.0e-3, warmup_steps: 4000, batch_size: 32}
+    train: {encoder: {epochs: 60, lr: 1.0e-3, warmup_steps: 4000, batch_size: 32}}

@@ -133,7 +133,13 @@ TrainConfig train_config_from(ConfigReader& r) {
 }
 
 const std::vector<std::string>& safe_resume_keys() {
-  static const std::vector<std::string> keys = {"train.vqvae.epochs",
+  static const std::vector<std::string> keys = {"train.encoder.epochs",  // pretrain encoder
+                                                "train.encoder.max_steps",
+                                                "train.encoder.log_every",
+                                                "train.encoder.val_every",
+                                                "train.encoder.checkpoint_every",
+                                                "train.encoder.checkpoint_steps",
+                                                "train.vqvae.epochs",
                                                 "train.vqvae.max_steps",
                                                 "train.vqvae.log_every",
                                                 "train.vqvae.val_every",

@@ -169,7 +169,9 @@ PretrainConfig load_pretrain_config(const std::string& path, const std::string& 
   }
   {
     ConfigReader t = root.section("train");
-    c.train = stage_train_config_from(t, c.train, "encoder");
+    ConfigReader e = t.section("encoder");
+    c.train = stage_train_config_from(e, c.train, "encoder");
+    t.finish();
   }
   {
     ConfigReader r = root.section("run");
@@ -353,7 +355,7 @@ std::vector<int64_t> phone_frames(const G2pResult& timing) {
   return d;
 }
 
-SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool progress) {
+SpeechCorpus build_speech_corpus(const PretrainConfig& cfg) {
   const auto t0 = std::chrono::steady_clock::now();
   SpeechCorpus sc;
   try {
@@ -439,7 +441,7 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool progress) {
       pc->samples.push_back(std::move(s));
       pc->splits.push_back(split);
       ++done;
-      if (progress && total >= 10 && done >= next_report) {
+      if (total >= 10 && done >= next_report) {
         spdlog::info(
             "pretrain: speech {}/{} ({:.0f} s of speech, {})", done, total, seconds,
             format_duration(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()));
@@ -661,7 +663,7 @@ nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions
   const torch::Device device(cfg.run.device);
   spdlog::info("pretrain encoder: {} sentences x {} voices ({}), scale {}, -> {}", cfg.sentences,
                cfg.voices.size(), join(cfg.voices, ", "), cfg.scale.empty() ? "(none)" : cfg.scale, o.out);
-  SpeechCorpus sc = build_speech_corpus(cfg, o.progress);
+  SpeechCorpus sc = build_speech_corpus(cfg);
   spdlog::info("pretrain encoder: {} utterances, {:.0f} s of speech built in {}",
                sc.stats["utterances"].get<int64_t>(), sc.stats["speech_seconds"].get<double>(),
                format_duration(sc.stats["build_seconds"].get<double>()));

@@ -245,7 +245,21 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
   EXPECT_EQ(f.metadata.at("symbols"), "speechbrain");
   EXPECT_EQ(f.metadata.at("d_model"), "16");
 
+  // --resume continues the finished run with more epochs (train.encoder.epochs may change on resume).
+  const CliResult more = run_cli({"--threads", "1", "pretrain", "encoder", "--config",
+                                  experiments("pretrain_encoder.yaml"), "--scale", "tiny", "--out", out,
+                                  "--no-progress", "--resume", "--set", "train.encoder.epochs=3"});
+  ASSERT_EQ(more.code, 0) << more.err;
+  EXPECT_EQ(nlohmann::json::parse(test::read_file(out + "/pretrain.json"))["train"]["epochs"].get<int64_t>(),
+            3);
+  // Without --resume the folder is refused (it has checkpoints).
+  const CliResult again = run_cli({"pretrain", "encoder", "--config", experiments("pretrain_encoder.yaml"),
+                                   "--scale", "tiny", "--out", out, "--no-progress"});
+  EXPECT_EQ(again.code, 1);
+  EXPECT_NE(again.err.find("--resume"), std::string::npos) << again.err;
+
   // model.text_encoder.weights loads it (tiny scale's sizes), frozen, bit for bit.
+  const SafetensorsFile g = read_safetensors(out + "/encoder.safetensors");
   const ExperimentConfig cfg = load_experiment(
       experiments("scales/tiny.yaml"), {"model.text_encoder.weights=" + out + "/encoder.safetensors"});
   EXPECT_TRUE(cfg.model.text_encoder.frozen);  // frozen by default with weights
@@ -254,10 +268,10 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
   EXPECT_EQ(info["metadata"]["format"], "phonemenet-text-encoder");
   EXPECT_TRUE(net->text_encoder->frozen());
   const auto loaded = named_tensors(*net->text_encoder);
-  ASSERT_EQ(loaded.size(), f.tensors.size());
+  ASSERT_EQ(loaded.size(), g.tensors.size());
   for (size_t i = 0; i < loaded.size(); ++i) {
-    EXPECT_EQ(loaded[i].first, f.tensors[i].first);
-    EXPECT_TRUE(torch::equal(loaded[i].second, f.tensors[i].second)) << loaded[i].first;
+    EXPECT_EQ(loaded[i].first, g.tensors[i].first);
+    EXPECT_TRUE(torch::equal(loaded[i].second, g.tensors[i].second)) << loaded[i].first;
     EXPECT_FALSE(loaded[i].second.requires_grad()) << loaded[i].first;
   }
 
