@@ -28,5 +28,5 @@ figures: {phone: SH, panel: 256, video: false}
 reference: pretrained_frozen
 methods:
   pretrained_frozen: {stage: phonemenet, config: encoder/pretrained_frozen.yaml}
-  scratch: {stage: phonemenet}
+  scratch: {stage: phonemenet, config: encoder/scratch.yaml}
   random_frozen: {stage: phonemenet, config: encoder/random_frozen.yaml}

@@ -4,6 +4,10 @@
 # batch 1). Stage 1 follows CodeTalker's VOCASET recipe (AdamW 1e-4, StepLR 20 / 0.5) with d = 384.
 #   phonemenet train --config experiments/multi_subject.yaml --stage vqvae --set data.root=DIR
 #   phonemenet train --config experiments/multi_subject.yaml --stage phonemenet --set data.root=DIR
+# The paper's frozen, TTS-pretrained FastSpeech 2 encoder (model.text_encoder.weights) is made here
+# first, from the repository root (docs/pretraining.md; a GPU: add --set run.device=cuda):
+#   phonemenet pretrain encoder --config experiments/pretrain_encoder.yaml --scale paper --out results/pretrain/paper
+# To train the encoder from scratch instead: --set model.text_encoder.weights=""
 data:
   root: data/comocap
   format: arkit
@@ -13,7 +17,7 @@ data:
 model:
   mode: multi
   text_encoder:
-    weights: ""                   # converted FastSpeech 2 safetensors; when given it is frozen (paper)
+    weights: results/pretrain/paper/encoder.safetensors   # pretrain encoder --scale paper; frozen (paper)
   adapter: {mode: interpolate}
   vqvae: {hidden: 384, layers: 6, heads: 8, mlp: 1536, face_quan_num: 16, n_embed: 256, beta: 0.25}
   aligner: {d_model: 1024, layers: 6, heads: 4, ffn: 2048, dropout: 0.1, period: 30}

@@ -1,6 +1,10 @@
 # PhonemeNet, single subject (paper Table 1 and §3.7): mesh sequences of one subject (|V| = 7,474 in
 # the paper), codebook 128, no modulation, 1k / 4k epochs, stage-2 learning rate 1e-5 (Adam
 # 0.9/0.999, eps 1e-8, no weight decay, warm-up + cosine, clipping, batch 1).
+# The paper's frozen, TTS-pretrained FastSpeech 2 encoder (model.text_encoder.weights) is made here
+# first, from the repository root (docs/pretraining.md; a GPU: add --set run.device=cuda):
+#   phonemenet pretrain encoder --config experiments/pretrain_encoder.yaml --scale paper --out results/pretrain/paper
+# To train the encoder from scratch instead: --set model.text_encoder.weights=""
 data:
   root: data/single_subject
   format: meshes                  # DIR/neutral.obj, DIR/<utt>/*.obj or DIR/<utt>.npy, DIR/<utt>.TextGrid
@@ -10,7 +14,7 @@ data:
 model:
   mode: single
   text_encoder:
-    weights: ""
+    weights: results/pretrain/paper/encoder.safetensors   # pretrain encoder --scale paper; frozen (paper)
   adapter: {mode: interpolate}
   vqvae: {hidden: 384, layers: 6, heads: 8, mlp: 1536, face_quan_num: 16, n_embed: 128, beta: 0.25}
   aligner: {d_model: 1024, layers: 6, heads: 4, ffn: 2048, dropout: 0.1, period: 30}

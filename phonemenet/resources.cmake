@@ -10,5 +10,6 @@ set(PHONEMENET_RESOURCES
   datasets/synthetic/sentences.txt  # synthetic corpus: sentence list, templates, word lists
   datasets/synthetic/visemes.tsv    # synthetic corpus: phone -> ARKit viseme targets
   scripts/plot_experiment.py  # `phonemenet experiment run` figures (/usr/bin/python3 + matplotlib)
+  scripts/plot_probe.py  # `phonemenet pretrain encoder` figures/probe.png
   scripts/plot_runs.py  # `phonemenet plot` (run with /usr/bin/python3 + matplotlib)
 )

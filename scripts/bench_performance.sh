@@ -18,9 +18,9 @@ mkdir -p "$OUT"
 pn() { "$B" -q --threads "$T" "$@"; }
 echo "bench: ceiling, training steps (fused / stock optimizer, retained / system malloc) ..." >&2
 pn bench ceiling >"$OUT/ceiling.json"
-pn bench train --config "$SINGLE" --stage both --repeats 6 >"$OUT/train.json"
-pn bench train --config "$SINGLE" --stage both --repeats 6 --optimizer stock >"$OUT/train_stock_optimizer.json"
-PHONEMENET_MALLOC=system pn bench train --config "$SINGLE" --stage both --repeats 6 >"$OUT/train_system_malloc.json"
+pn bench train --config "$SINGLE" --set model.text_encoder.weights= --stage both --repeats 6 >"$OUT/train.json"
+pn bench train --config "$SINGLE" --set model.text_encoder.weights= --stage both --repeats 6 --optimizer stock >"$OUT/train_stock_optimizer.json"
+PHONEMENET_MALLOC=system pn bench train --config "$SINGLE" --set model.text_encoder.weights= --stage both --repeats 6 >"$OUT/train_system_malloc.json"
 echo "bench: inference at the paper sizes ..." >&2
 pn bench inference --config "$SINGLE" --modes exact,fast --repeats 3 >"$OUT/inference.json"
 for cs in "30 2" "0 2"; do

@@ -11,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <set>
+#include <tuple>
 
 #include "datasets/corpus.h"
 #include "datasets/synthetic/corpus_writer.h"
@@ -767,17 +768,21 @@ nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions
     report["mel_figure"] = {{"file", o.out + "/figures/mel.png"}, {"utterance", s.utterance}, {"l1", l1}};
     break;
   }
-  // figures/loss.png through `phonemenet plot`'s script (skipped with a warning without matplotlib).
-  {
-    const std::string script = o.out + "/figures/.plot_runs.py";
-    write_file_bytes(script, std::string(resource("scripts/plot_runs.py")));
-    const int rc = run_program({o.python, script, o.out, "--out", o.out + "/figures/loss.png"});
+  // figures/loss.png through `phonemenet plot`'s script, figures/probe.png (skipped with a warning
+  // without matplotlib).
+  for (const auto& [script_name, input, figure] :
+       std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"plot_runs.py", o.out, "loss"}, {"plot_probe.py", o.out + "/probe.json", "probe"}}) {
+    const std::string script = o.out + "/figures/." + script_name;
+    write_file_bytes(script, std::string(resource("scripts/" + script_name)));
+    const std::string png = o.out + "/figures/" + figure + ".png";
+    const int rc = run_program({o.python, script, input, "--out", png});
     fs::remove(script);
     if (rc != 0)
-      spdlog::warn("pretrain encoder: figures/loss.png not drawn ({} exit {}; needs python3-matplotlib)",
-                   o.python, rc);
+      spdlog::warn("pretrain encoder: {} not drawn ({} exit {}; needs python3-matplotlib)", png, o.python,
+                   rc);
     else
-      report["loss_figure"] = o.out + "/figures/loss.png";
+      report[figure + "_figure"] = png;
   }
   write_file_atomic(o.out + "/pretrain.json", report.dump(2) + "\n");
   return report;

@@ -226,8 +226,9 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
       run_cli({"--threads", "1", "pretrain", "encoder", "--config", experiments("pretrain_encoder.yaml"),
                "--scale", "tiny", "--out", out, "--no-progress"});
   ASSERT_EQ(r.code, 0) << r.err;
-  for (const char* f : {"encoder.safetensors", "probe.json", "pretrain.json", "metrics.jsonl", "config.yaml",
-                        "run.json", "figures/mel.png", "checkpoints/best.pt"})
+  for (const char* f :
+       {"encoder.safetensors", "probe.json", "pretrain.json", "metrics.jsonl", "config.yaml", "run.json",
+        "figures/mel.png", "figures/probe.png", "figures/loss.png", "checkpoints/best.pt"})
     EXPECT_TRUE(fs::is_regular_file(out + "/" + f)) << f;
   const nlohmann::json report = nlohmann::json::parse(test::read_file(out + "/pretrain.json"));
   EXPECT_EQ(report["data"]["utterances"].get<int64_t>(), 24);  // 12 sentences x 2 voices
