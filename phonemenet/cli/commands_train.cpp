@@ -174,6 +174,25 @@ int run_pretrain(const PretrainArgs& args, const Context& ctx) {
   return 0;
 }
 
+struct ProbeArgs {
+  std::string config, scale, encoder, out;
+  std::vector<std::string> overrides;
+};
+
+int run_probe(const ProbeArgs& args, const Context& ctx) {
+  PretrainConfig cfg = load_pretrain_config(args.config, args.scale, args.overrides);
+  if (ctx.threads > 0) cfg.run.threads = ctx.threads;
+  cfg.run.dir = args.out;
+  setup_runtime(cfg.run);
+  if (!std::filesystem::is_regular_file(args.encoder))
+    throw ConfigError("pretrain probe: --encoder: file not found: " + quote(args.encoder));
+  const nlohmann::json probe = probe_encoder_file(cfg, args.encoder);
+  const char* env = std::getenv("PHONEMENET_PYTHON");
+  write_probe_report(probe, args.out, env != nullptr && *env != '\0' ? env : "/usr/bin/python3");
+  std::printf("%s\n", probe.dump(2).c_str());
+  return 0;
+}
+
 }  // namespace train_detail
 
 void add_pretrain_command(CLI::App& app, Context& ctx) {
@@ -193,6 +212,17 @@ void add_pretrain_command(CLI::App& app, Context& ctx) {
   enc->add_flag("--no-progress", args->no_progress, "No progress bars");
   enc->callback(
       [&ctx, args] { ctx.action = [&ctx, args] { return train_detail::run_pretrain(*args, ctx); }; });
+  CLI::App* probe = pre->add_subcommand(
+      "probe", "Phone probes of an encoder file against the random initialisation (held-out sentences)");
+  auto pa = std::make_shared<train_detail::ProbeArgs>();
+  probe->add_option("--config", pa->config, "Pretraining config (sentences, voices, encoder sizes, seed)")
+      ->required();
+  probe->add_option("--encoder", pa->encoder, "encoder.safetensors (pretrain encoder, or a converted one)")
+      ->required();
+  probe->add_option("--out", pa->out, "Folder for probe.json and figures/probe.png")->required();
+  probe->add_option("--scale", pa->scale, "A key of the config's scales: (tiny | small | paper)");
+  probe->add_option("--set", pa->overrides, "Override key.path=value (repeatable)");
+  probe->callback([&ctx, pa] { ctx.action = [&ctx, pa] { return train_detail::run_probe(*pa, ctx); }; });
 }
 
 void add_train_command(CLI::App& app, Context& ctx) {

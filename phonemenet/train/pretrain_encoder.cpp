@@ -356,7 +356,9 @@ std::vector<int64_t> phone_frames(const G2pResult& timing) {
   return d;
 }
 
-SpeechCorpus build_speech_corpus(const PretrainConfig& cfg) {
+/// The speech of every sentence and voice, normalised (training statistics). `probe_only`: only the
+/// held-out sentences of the first voice, not normalised (what the probes need).
+SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = false) {
   const auto t0 = std::chrono::steady_clock::now();
   SpeechCorpus sc;
   try {
@@ -380,7 +382,10 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg) {
   LogMel logmel(mo);
   logmel->eval();
   const int64_t m = cfg.model.n_mels();
-  const size_t total = sc.sentences.size() * cfg.voices.size();
+  size_t total = sc.sentences.size() * cfg.voices.size();
+  if (probe_only)
+    total = static_cast<size_t>(
+        std::count_if(splits.begin(), splits.end(), [](const std::string& x) { return x != "train"; }));
   size_t done = 0, next_report = total / 10;
   double seconds = 0;
   int64_t padded_frames = 0, voiced_frames = 0, all_frames = 0;
@@ -388,7 +393,8 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg) {
   torch::NoGradGuard no_grad;
   for (size_t i = 0; i < sc.sentences.size(); ++i) {
     const Split split = split_from_name(splits[i]);
-    for (size_t v = 0; v < cfg.voices.size(); ++v) {
+    if (probe_only && split == Split::kTrain) continue;
+    for (size_t v = 0; v < (probe_only ? 1 : cfg.voices.size()); ++v) {
       SpokenText st;
       try {
         st = speak_text(sc.sentences[i], cfg.voices[v], cfg.stretch);
@@ -449,6 +455,10 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg) {
         next_report += total / 10;
       }
     }
+  }
+  if (probe_only) {
+    sc.corpus = pc;
+    return sc;
   }
   // Normalisation from the training split.
   std::vector<torch::Tensor> train_rows;
@@ -612,12 +622,34 @@ torch::Tensor embed(TextEncoder& enc, const std::vector<int64_t>& ids, const tor
   return enc->encode(tokens, len).hidden.squeeze(0).to(torch::kCPU);
 }
 
-/// Probes of one encoder: identity, previous and next phone, trained on the validation sentences and
-/// scored on the test sentences (first voice's utterances; tokens do not depend on the voice).
+/// Ridge regression (λ = 1e-3 · rows, features standardised) of targets [N, K] from features [N, C]
+/// fitted on `train` rows, scored on the others: R² per column (about the held rows' mean), averaged.
+double ridge_r2(const torch::Tensor& features, const torch::Tensor& targets, const torch::Tensor& train) {
+  torch::NoGradGuard g;
+  const torch::Tensor tr = train.to(torch::kBool), te = tr.logical_not();
+  const torch::Tensor x = features.to(torch::kDouble);
+  const torch::Tensor y = targets.to(torch::kDouble).reshape({features.size(0), -1});
+  const torch::Tensor mean = x.index({tr}).mean(0), std = x.index({tr}).std(0).clamp_min(1e-6);
+  const torch::Tensor xs = torch::cat({(x - mean) / std, torch::ones({x.size(0), 1}, x.options())}, 1);
+  const torch::Tensor a = xs.index({tr}), b = y.index({tr});
+  const double lambda = 1e-3 * static_cast<double>(a.size(0));
+  torch::Tensor reg = torch::eye(a.size(1), x.options()) * lambda;
+  reg.index_put_({a.size(1) - 1, a.size(1) - 1}, 0.0);  // no penalty on the intercept
+  const torch::Tensor w = torch::linalg_solve(a.t().matmul(a) + reg, a.t().matmul(b));
+  const torch::Tensor pred = xs.index({te}).matmul(w), truth = y.index({te});
+  const torch::Tensor sse = (pred - truth).pow(2).sum(0);
+  const torch::Tensor sst = (truth - truth.mean(0)).pow(2).sum(0).clamp_min(1e-12);
+  return (1 - sse / sst).mean().item<double>();
+}
+
+/// Probes of one encoder (fitted on the validation sentences, scored on the test sentences; the first
+/// voice's utterances, whose tokens are every voice's): linear classifiers of the phone, the previous and
+/// the next phone, and ridge regressions of the phone's mean log-mel (`mel`, R² over the bands) and its
+/// log duration (`duration`) from its embedding.
 nlohmann::json probe_encoder(TextEncoder& enc, const PreparedCorpus& pc, const Tokenizer& tok, int limit,
-                             const torch::Device& device) {
+                             const torch::Device& device, int64_t n_mels) {
   enc->eval();
-  std::vector<torch::Tensor> feats;
+  std::vector<torch::Tensor> feats, mels, durs;
   std::vector<int64_t> ident, prev, next;
   std::vector<bool> is_train;
   int used_val = 0, used_test = 0;
@@ -629,6 +661,9 @@ nlohmann::json probe_encoder(TextEncoder& enc, const PreparedCorpus& pc, const T
     (tr ? used_val : used_test)++;
     const std::vector<int64_t> ids = tok.encode(s.phones);
     feats.push_back(embed(enc, ids, device));
+    const torch::Tensor d = torch::tensor(s.durations, torch::kLong);
+    mels.push_back(phone_means(s.deltas.narrow(1, 0, n_mels), d));
+    durs.push_back(torch::log1p(d.to(torch::kFloat)));
     for (size_t k = 0; k < ids.size(); ++k) {
       ident.push_back(ids[k]);
       prev.push_back(k == 0 ? tok.pad_id() : ids[k - 1]);
@@ -649,12 +684,68 @@ nlohmann::json probe_encoder(TextEncoder& enc, const PreparedCorpus& pc, const T
                {"test_rows", s.test_rows},
                {"classes", s.classes}};
   }
+  // Regressions over the phones that have frames (a 0-frame phone has no mel).
+  const torch::Tensor has = torch::cat(durs).gt(0);
+  const torch::Tensor xr = x.index({has}), trr = train.index({has});
+  const int64_t rows = has.sum().item<int64_t>();
+  j["mel"] = {{"r2", ridge_r2(xr, torch::cat(mels).index({has}), trr)}, {"rows", rows}};
+  j["duration"] = {{"r2", ridge_r2(xr, torch::cat(durs).index({has}), trr)}, {"rows", rows}};
   return j;
 }
 
 }  // namespace pretrain_detail
 
 // ---------------------------------------------------------------------------------------------
+
+nlohmann::json probe_encoder_file(const PretrainConfig& cfg, const std::string& encoder_file) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const torch::Device device(cfg.run.device);
+  const SafetensorsFile f = read_safetensors(encoder_file);
+  if (const auto it = f.metadata.find("symbols");
+      it != f.metadata.end() && it->second != symbol_table_name(cfg.symbols))
+    throw ConfigError(encoder_file + " was made for the " + quote(it->second) +
+                      " symbol table, the config's is " + quote(symbol_table_name(cfg.symbols)));
+  const Tokenizer tok(cfg.symbols);
+  TextEncoderOptions eo = cfg.model.encoder();
+  eo.vocab_size(tok.size()).padding_idx(tok.pad_id());
+  // The random encoder the pretraining started from: FastSpeech2 builds its TextEncoder first, right
+  // after pretrain_encoder seeds torch with run.seed.
+  torch::manual_seed(static_cast<uint64_t>(cfg.run.seed));
+  TextEncoder random(eo);
+  TextEncoder pretrained(eo);
+  load_named_tensors(*pretrained, f.tensors, encoder_file);
+  random->to(device);
+  pretrained->to(device);
+  spdlog::info("probe: speech of the held-out sentences ({})", cfg.voices.front());
+  const SpeechCorpus sc = build_speech_corpus(cfg, true);
+  const int64_t m = cfg.model.n_mels();
+  nlohmann::json j = {
+      {"encoder", encoder_file},
+      {"voice", cfg.voices.front()},
+      {"pretrained", probe_encoder(pretrained, *sc.corpus, tok, cfg.probe_sentences, device, m)},
+      {"random", probe_encoder(random, *sc.corpus, tok, cfg.probe_sentences, device, m)}};
+  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const char* k : {"identity", "previous", "next"})
+    spdlog::info("probe: {:<8} accuracy pretrained {:.3f}  random {:.3f}  (majority {:.3f})", k,
+                 j["pretrained"][k]["accuracy"].get<double>(), j["random"][k]["accuracy"].get<double>(),
+                 j["pretrained"][k]["majority"].get<double>());
+  for (const char* k : {"mel", "duration"})
+    spdlog::info("probe: {:<8} R2 pretrained {:.3f}  random {:.3f}", k,
+                 j["pretrained"][k]["r2"].get<double>(), j["random"][k]["r2"].get<double>());
+  return j;
+}
+
+void write_probe_report(const nlohmann::json& probe, const std::string& dir, const std::string& python) {
+  fs::create_directories(dir + "/figures");
+  write_file_atomic(dir + "/probe.json", probe.dump(2) + "\n");
+  const std::string script = dir + "/figures/.plot_probe.py";
+  write_file_bytes(script, std::string(resource("scripts/plot_probe.py")));
+  const int rc = run_program({python, script, dir + "/probe.json", "--out", dir + "/figures/probe.png"});
+  fs::remove(script);
+  if (rc != 0)
+    spdlog::warn("probe: {}/figures/probe.png not drawn ({} exit {}; needs python3-matplotlib)", dir, python,
+                 rc);
+}
 
 nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions& o) {
   if (o.out.empty()) throw ConfigError("pretrain encoder: --out is required");
@@ -673,11 +764,9 @@ nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions
   TextEncoderOptions eo = mo.encoder();
   eo.vocab_size(tokenizer->size()).padding_idx(tokenizer->pad_id());
   mo.encoder(eo);
-  // The randomly initialised encoder the pretraining starts from (the probe's baseline): the same seed.
+  // Seeded here so that probe_encoder_file rebuilds the same random initialisation (the probes' baseline).
   torch::manual_seed(static_cast<uint64_t>(cfg.run.seed));
   FastSpeech2 model(mo);
-  TextEncoder random_encoder(eo);
-  load_named_tensors(*random_encoder, named_tensors(*model->text_encoder), "the initial encoder");
   model->to(device);
   EncoderStage stage(model, mo.n_mels());
   CorpusDataset train(sc.corpus, Split::kTrain, nullptr, tokenizer, true);
@@ -731,19 +820,9 @@ nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions
   report["encoder"] = o.out + "/encoder.safetensors";
   report["checkpoint"] = chosen;
   // Probes: the pretrained encoder against the random one it started from.
-  const auto t_probe = std::chrono::steady_clock::now();
-  random_encoder->to(device);
-  nlohmann::json probe = {
-      {"pretrained", probe_encoder(model->text_encoder, *sc.corpus, *tokenizer, cfg.probe_sentences, device)},
-      {"random", probe_encoder(random_encoder, *sc.corpus, *tokenizer, cfg.probe_sentences, device)},
-      {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t_probe).count()}};
-  write_file_atomic(o.out + "/probe.json", probe.dump(2) + "\n");
+  const nlohmann::json probe = probe_encoder_file(cfg, o.out + "/encoder.safetensors");
+  write_probe_report(probe, o.out, o.python);
   report["probe"] = probe;
-  for (const char* k : {"identity", "previous", "next"})
-    spdlog::info("pretrain encoder: probe {:<8} pretrained {:.3f}  random {:.3f}  (majority {:.3f})", k,
-                 probe["pretrained"][k]["accuracy"].get<double>(),
-                 probe["random"][k]["accuracy"].get<double>(),
-                 probe["pretrained"][k]["majority"].get<double>());
   // figures/mel.png: the first test utterance, flite's mel above the model's (true durations, predicted
   // pitch and energy).
   fs::create_directories(o.out + "/figures");
@@ -771,8 +850,7 @@ nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions
   // figures/loss.png through `phonemenet plot`'s script, figures/probe.png (skipped with a warning
   // without matplotlib).
   for (const auto& [script_name, input, figure] :
-       std::vector<std::tuple<std::string, std::string, std::string>>{
-           {"plot_runs.py", o.out, "loss"}, {"plot_probe.py", o.out + "/probe.json", "probe"}}) {
+       std::vector<std::tuple<std::string, std::string, std::string>>{{"plot_runs.py", o.out, "loss"}}) {
     const std::string script = o.out + "/figures/." + script_name;
     write_file_bytes(script, std::string(resource("scripts/" + script_name)));
     const std::string png = o.out + "/figures/" + figure + ".png";

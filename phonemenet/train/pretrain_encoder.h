@@ -88,6 +88,17 @@ struct PretrainOptions {
 /// `interrupted` in it is true when a signal stopped training (rerun with resume to continue).
 nlohmann::json pretrain_encoder(const PretrainConfig& config, const PretrainOptions& options);
 
+/// The probes of an encoder file (`pretrain encoder`'s encoder.safetensors, or any file in that layout of
+/// the config's encoder sizes) against the random initialisation the pretraining starts from (the config's
+/// run.seed), on the held-out sentences of the config as its first voice says them (their speech is made
+/// again): linear classifiers of the phone, the previous and the next phone (accuracy; majority = chance),
+/// ridge regressions of the phone's mean log-mel and log duration (R²), fitted on the validation sentences
+/// and scored on the test sentences. `phonemenet pretrain probe` and the end of pretrain_encoder.
+nlohmann::json probe_encoder_file(const PretrainConfig& config, const std::string& encoder_file);
+
+/// DIR/probe.json and DIR/figures/probe.png (scripts/plot_probe.py; a warning without matplotlib).
+void write_probe_report(const nlohmann::json& probe, const std::string& dir, const std::string& python);
+
 // ---------------------------------------------------------------------------------------------
 // Building blocks (public for tests).
 

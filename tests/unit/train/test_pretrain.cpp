@@ -146,6 +146,15 @@ TEST(FastSpeech2, ShapesMasksAndTheEncoderNames) {
       m->forward(tokens.narrow(0, 0, 1), torch::tensor({3L}), frames.narrow(0, 0, 1), torch::tensor({0L}));
   EXPECT_TRUE(torch::allclose(one.mel[0], o.mel[0], 1e-5, 1e-5));
   EXPECT_THROW(m->forward(tokens, torch::tensor({3L, 2L}), frames, torch::tensor({0L, 3L})), c10::Error);
+  // Its encoder is the first thing it builds: seeded alike, a lone TextEncoder is the same random encoder
+  // (the probes' baseline is the initialisation the pretraining started from).
+  torch::manual_seed(11);
+  FastSpeech2 a(FastSpeech2Options(eo).voices(2));
+  torch::manual_seed(11);
+  TextEncoder b(eo);
+  const auto ta = named_tensors(*a->text_encoder), tb = named_tensors(*b);
+  ASSERT_EQ(ta.size(), tb.size());
+  for (size_t i = 0; i < ta.size(); ++i) EXPECT_TRUE(torch::equal(ta[i].second, tb[i].second)) << ta[i].first;
 }
 
 TEST(Probe, SeparableAndRandomLabels) {
@@ -236,11 +245,28 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
   const double first = report["train"]["first_val"].get<double>(),
                best = report["train"]["best_val"].get<double>();
   EXPECT_LT(best, first);  // the held-out loss fell
-  for (const char* which : {"pretrained", "random"})
+  for (const char* which : {"pretrained", "random"}) {
     for (const char* probe : {"identity", "previous", "next"}) {
       const double acc = report["probe"][which][probe]["accuracy"].get<double>();
       EXPECT_TRUE(acc >= 0 && acc <= 1) << which << " " << probe;
     }
+    for (const char* probe : {"mel", "duration"}) {
+      const double r2 = report["probe"][which][probe]["r2"].get<double>();
+      EXPECT_TRUE(std::isfinite(r2) && r2 <= 1) << which << " " << probe;
+    }
+  }
+  // `pretrain probe` on the same file gives the same probes (the same held-out speech and random init).
+  const CliResult probe =
+      run_cli({"--threads", "1", "pretrain", "probe", "--config", experiments("pretrain_encoder.yaml"),
+               "--scale", "tiny", "--encoder", out + "/encoder.safetensors", "--out", dir.file("probe")});
+  ASSERT_EQ(probe.code, 0) << probe.err;
+  const nlohmann::json again_probe =
+      nlohmann::json::parse(test::read_file(dir.file("probe") + "/probe.json"));
+  for (const char* which : {"pretrained", "random"}) {
+    EXPECT_EQ(again_probe[which]["next"], report["probe"][which]["next"]) << which;
+    EXPECT_EQ(again_probe[which]["mel"], report["probe"][which]["mel"]) << which;
+  }
+  EXPECT_TRUE(fs::is_regular_file(dir.file("probe") + "/figures/probe.png"));
   const SafetensorsFile f = read_safetensors(out + "/encoder.safetensors");
   EXPECT_EQ(f.metadata.at("format"), "phonemenet-text-encoder");
   EXPECT_EQ(f.metadata.at("symbols"), "speechbrain");
