@@ -30,6 +30,7 @@
 #include "phonemenet/modules/weights.h"
 #include "phonemenet/text/speech.h"
 #include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/family.h"
 #include "phonemenet/train/stages.h"
 #include "phonemenet/train/trainer.h"
 
@@ -700,11 +701,6 @@ nlohmann::json probe_encoder(TextEncoder& enc, const PreparedCorpus& pc, const T
 nlohmann::json probe_encoder_file(const PretrainConfig& cfg, const std::string& encoder_file) {
   const auto t0 = std::chrono::steady_clock::now();
   const torch::Device device(cfg.run.device);
-  const SafetensorsFile f = read_safetensors(encoder_file);
-  if (const auto it = f.metadata.find("symbols");
-      it != f.metadata.end() && it->second != symbol_table_name(cfg.symbols))
-    throw ConfigError(encoder_file + " was made for the " + quote(it->second) +
-                      " symbol table, the config's is " + quote(symbol_table_name(cfg.symbols)));
   const Tokenizer tok(cfg.symbols);
   TextEncoderOptions eo = cfg.model.encoder();
   eo.vocab_size(tok.size()).padding_idx(tok.pad_id());
@@ -713,7 +709,12 @@ nlohmann::json probe_encoder_file(const PretrainConfig& cfg, const std::string& 
   torch::manual_seed(static_cast<uint64_t>(cfg.run.seed));
   TextEncoder random(eo);
   TextEncoder pretrained(eo);
-  load_named_tensors(*pretrained, f.tensors, encoder_file);
+  TextEncoderSection section;  // checked as model.text_encoder.weights is: symbols, layout
+  section.options = eo;
+  section.weights = encoder_file;
+  section.frozen = true;
+  section.symbols = cfg.symbols;
+  load_text_encoder_weights(*pretrained, section);
   random->to(device);
   pretrained->to(device);
   spdlog::info("probe: speech of the held-out sentences ({})", cfg.voices.front());

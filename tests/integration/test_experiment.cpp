@@ -134,6 +134,19 @@ TEST(ExperimentIntegration, EncoderRowsWithThePretrainedEncoderAtTinyScale) {
   EXPECT_NE(missing.err.find("results/pretrain/tiny/encoder.safetensors"), std::string::npos) << missing.err;
   EXPECT_NE(missing.err.find("pretrain encoder"), std::string::npos) << missing.err;
   fs::remove_all("enc");
+  // A scale's `sets` must name a method and may not set the runner's keys.
+  for (const auto& [sets, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"{nobody: [train.phonemenet.lr=0.1]}", "sets.nobody: not one of the methods"},
+           {"{a: [run.seed=3]}", "run.seed is set by the experiment runner"},
+           {"{a: [just-text]}", "expected key=value"}}) {
+    test::write_file("bad.yaml", "scales:\n  tiny:\n    config: " + src +
+                                     "/experiments/scales/tiny.yaml\n    sets: " + sets +
+                                     "\nmethods:\n  a: {stage: phonemenet}\n");
+    const auto bad =
+        test::run_cli({"experiment", "run", "bad.yaml", "--scale", "tiny", "--out", "bad", "--dry-run"});
+    EXPECT_EQ(bad.code, 1) << sets;
+    EXPECT_NE(bad.err.find(expected), std::string::npos) << bad.err;
+  }
 
   const auto p = test::run_cli({"--threads", "2", "pretrain", "encoder", "--config", pre, "--scale", "tiny",
                                 "--out", "results/pretrain/tiny", "--no-progress"});
