@@ -84,6 +84,15 @@ int launch_train_workers(const TrainArgs& args, const Context& ctx, const Experi
   return launch_local_workers(argv, args.nproc, port);
 }
 
+/// A stopped run is not a finished one (`train ... && touch stage.done` must not mark it done): prints
+/// where the checkpoint is and the command that resumes it (`command` + the overrides + --resume), 130.
+int interrupted_exit(std::string command, const std::vector<std::string>& overrides, const std::string& dir) {
+  for (const auto& kv : overrides) command += " --set " + shell_quote(kv);
+  std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n", dir.c_str(),
+               command.c_str());
+  return 130;
+}
+
 int run_train(const TrainArgs& args, const Context& ctx) {
   ExperimentConfig cfg = load_experiment(args.config, args.overrides);
   if (args.nproc > 1) return launch_train_workers(args, ctx, cfg);
@@ -101,15 +110,10 @@ int run_train(const TrainArgs& args, const Context& ctx) {
     std::printf("%s\n", j.dump(2).c_str());
     std::fflush(stdout);
   }
-  if (r.interrupted) {
-    // A stopped run is not a finished one: `train ... && touch stage.done` must not mark it done.
-    std::string again =
-        "phonemenet train --config " + shell_quote(args.config) + " --stage " + shell_quote(args.stage);
-    for (const auto& kv : args.overrides) again += " --set " + shell_quote(kv);
-    std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n",
-                 r.dir.c_str(), again.c_str());
-    return 130;
-  }
+  if (r.interrupted)
+    return interrupted_exit(
+        "phonemenet train --config " + shell_quote(args.config) + " --stage " + shell_quote(args.stage),
+        args.overrides, r.dir);
   return 0;
 }
 
@@ -162,15 +166,11 @@ int run_pretrain(const PretrainArgs& args, const Context& ctx) {
   shown.erase("data");
   std::printf("%s\n", shown.dump(2).c_str());
   std::fflush(stdout);
-  if (r.value("interrupted", false)) {
-    std::string again = "phonemenet pretrain encoder --config " + shell_quote(args.config) + " --out " +
-                        shell_quote(args.out);
-    if (!args.scale.empty()) again += " --scale " + shell_quote(args.scale);
-    for (const auto& kv : args.overrides) again += " --set " + shell_quote(kv);
-    std::fprintf(stderr, "error: interrupted; the checkpoint is in %s; resume with: %s --resume\n",
-                 args.out.c_str(), again.c_str());
-    return 130;
-  }
+  if (r.value("interrupted", false))
+    return interrupted_exit("phonemenet pretrain encoder --config " + shell_quote(args.config) + " --out " +
+                                shell_quote(args.out) +
+                                (args.scale.empty() ? "" : " --scale " + shell_quote(args.scale)),
+                            args.overrides, args.out);
   return 0;
 }
 
