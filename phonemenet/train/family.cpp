@@ -233,7 +233,8 @@ nlohmann::json load_text_encoder_weights(TextEncoderImpl& encoder, const TextEnc
     spdlog::info("text encoder: weights {} ({} tensors, checksum {}){}", te.weights, f.tensors.size(),
                  info["checksum"].get<std::string>(), te.frozen ? ", frozen" : ", fine-tuned");
   }
-  encoder.set_frozen(te.frozen);
+  // Frozen only: an unfrozen encoder keeps what its owner froze (PhonemeNet's duration predictor).
+  if (te.frozen) encoder.set_frozen(true);
   return info;
 }
 

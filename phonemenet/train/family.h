@@ -128,8 +128,9 @@ std::string locate_stage1(const ExperimentConfig& cfg, const std::string& who);
 Stage1 load_stage1(const ExperimentConfig& cfg, const std::string& located, int64_t vertices);
 
 /// model.text_encoder.weights into `encoder` (a converted SpeechBrain checkpoint or a
-/// `pretrain encoder` file; "" = nothing to load), then model.text_encoder.frozen. ConfigError when the
-/// file is missing or was made for another symbol table; DataError when its tensors do not fit the
+/// `pretrain encoder` file; "" = nothing to load), then model.text_encoder.frozen: true freezes it
+/// (false leaves the parameters as they are: PhonemeNet's duration predictor stays frozen). ConfigError when
+/// the file is missing or was made for another symbol table; DataError when its tensors do not fit the
 /// encoder's sizes (every missing, unexpected or mis-shaped key listed, with the sizes the file's
 /// metadata records). Returns the file's facts for run.json ({file, checksum, metadata}; null for "").
 nlohmann::json load_text_encoder_weights(TextEncoderImpl& encoder, const TextEncoderSection& section);

@@ -302,6 +302,17 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
     EXPECT_FALSE(loaded[i].second.requires_grad()) << loaded[i].first;
   }
 
+  // Trained from scratch (no weights, not frozen): the encoder trains, PhonemeNet's duration predictor
+  // stays frozen as PhonemeNet made it.
+  {
+    const ExperimentConfig scratch = load_experiment(experiments("scales/tiny.yaml"), {});
+    PhonemeNet fresh(phonemenet_options(scratch.model, 8, 1));
+    EXPECT_TRUE(load_text_encoder_weights(*fresh->text_encoder, scratch.model.text_encoder).is_null());
+    for (const auto& p : fresh->text_encoder->encoder->parameters()) EXPECT_TRUE(p.requires_grad());
+    for (const auto& p : fresh->text_encoder->duration_predictor->parameters())
+      EXPECT_FALSE(p.requires_grad());
+  }
+
   // `model summary` shows the encoder frozen with those weights.
   const CliResult summary =
       run_cli({"model", "summary", "--config", experiments("scales/tiny.yaml"), "--vertices", "8", "--set",
