@@ -287,7 +287,7 @@ torch::Tensor phone_means(const torch::Tensor& values, const torch::Tensor& fram
   const int64_t total = frames.sum().item<int64_t>();
   TORCH_CHECK(values.size(0) == total, "phone_means: ", values.size(0),
               " frames of values, durations sum to ", total);
-  const torch::Tensor idx = torch::repeat_interleave(torch::arange(frames.size(0)), frames);
+  const torch::Tensor idx = torch::repeat_interleave(torch::arange(frames.size(0), frames.options()), frames);
   std::vector<int64_t> shape = values.sizes().vec();
   shape[0] = frames.size(0);
   torch::Tensor sums = torch::zeros(shape, values.options());
@@ -345,18 +345,6 @@ struct SpeechCorpus {
   torch::Tensor mel_mean, mel_std;
 };
 
-/// Frames per phone at 100 fps by cumulative rounding of the phone end times.
-std::vector<int64_t> phone_frames(const G2pResult& timing) {
-  std::vector<int64_t> d;
-  int64_t prev = 0;
-  for (const auto& p : timing.phones) {
-    const int64_t c = std::llround(p.end * kFps);
-    d.push_back(c - prev);
-    prev = c;
-  }
-  return d;
-}
-
 /// The speech of every sentence and voice, normalised (training statistics). `probe_only`: only the
 /// held-out sentences of the first voice, not normalised (what the probes need).
 SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = false) {
@@ -412,7 +400,9 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = fa
       s.utterance = cfg.voices[v] + "/sent_" + std::to_string(i + 1);
       s.text = sc.sentences[i];
       s.phones = st.timing.phone_symbols();
-      s.durations = phone_frames(st.timing);
+      std::vector<double> phone_seconds;
+      for (const auto& p : st.timing.phones) phone_seconds.push_back(p.end - p.start);
+      s.durations = durations_to_frames(phone_seconds, static_cast<int>(kFps));
       s.fps = static_cast<int>(kFps);
       int64_t t = 0;
       for (int64_t d : s.durations) t += d;
@@ -516,27 +506,14 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = fa
 
 /// Per-phone means of the pitch and energy columns of a batch ([B, T, m + 2]) → [B, S] each.
 std::pair<torch::Tensor, torch::Tensor> batch_phone_variance(const CorpusBatch& b, int64_t m) {
-  const int64_t batch = b.durations.size(0), phones = b.durations.size(1), frames = b.motion.size(1);
-  const torch::Tensor d = b.durations.to(torch::kCPU);
-  std::vector<int64_t> index(static_cast<size_t>(batch * frames), phones);
-  const torch::Tensor dc = d.contiguous();
-  const int64_t* dp = dc.data_ptr<int64_t>();
-  for (int64_t i = 0; i < batch; ++i) {
-    int64_t t = 0;
-    for (int64_t s = 0; s < phones; ++s)
-      for (int64_t k = 0; k < dp[i * phones + s] && t < frames; ++k)
-        index[static_cast<size_t>(i * frames + t++)] = s;
+  // Each row's durations sum to its frames (CorpusBatch); padded phones have 0 frames, so mean 0.
+  std::vector<torch::Tensor> rows;
+  for (int64_t i = 0; i < b.durations.size(0); ++i) {
+    const torch::Tensor d = b.durations[i];
+    rows.push_back(phone_means(b.motion[i].narrow(0, 0, d.sum().item<int64_t>()).narrow(1, m, 2), d));
   }
-  const torch::Tensor idx =
-      torch::from_blob(index.data(), {batch, frames}, torch::kLong).clone().to(b.motion.device());
-  const torch::Tensor counts = b.durations.to(torch::kFloat).clamp_min(1);
-  auto mean_of = [&](int64_t column) {
-    const torch::Tensor vals = b.motion.select(2, column) * b.frame_mask.to(torch::kFloat);
-    torch::Tensor sums = torch::zeros({batch, phones + 1}, vals.options());
-    sums.scatter_add_(1, idx, vals);
-    return sums.narrow(1, 0, phones) / counts;
-  };
-  return {mean_of(m), mean_of(m + 1)};
+  const torch::Tensor v = torch::stack(rows);  // [B, S, 2]
+  return {v.select(2, 0), v.select(2, 1)};
 }
 
 class EncoderStage : public TrainStage {
@@ -652,7 +629,7 @@ nlohmann::json probe_encoder(TextEncoder& enc, const PreparedCorpus& pc, const T
   enc->eval();
   std::vector<torch::Tensor> feats, mels, durs;
   std::vector<int64_t> ident, prev, next;
-  std::vector<bool> is_train;
+  std::vector<int64_t> is_train;  // 1 = a validation sentence's phone (fits the probes)
   int used_val = 0, used_test = 0;
   for (size_t i = 0; i < pc.samples.size(); ++i) {
     const Sample& s = pc.samples[i];
@@ -673,8 +650,7 @@ nlohmann::json probe_encoder(TextEncoder& enc, const PreparedCorpus& pc, const T
     }
   }
   const torch::Tensor x = torch::cat(feats);
-  std::vector<uint8_t> trb(is_train.begin(), is_train.end());
-  const torch::Tensor train = torch::tensor(std::vector<int64_t>(trb.begin(), trb.end())).to(torch::kBool);
+  const torch::Tensor train = torch::tensor(is_train).to(torch::kBool);
   nlohmann::json j = {{"val_sentences", used_val}, {"test_sentences", used_test}};
   for (const auto& [name, labels] : std::vector<std::pair<std::string, std::vector<int64_t>*>>{
            {"identity", &ident}, {"previous", &prev}, {"next", &next}}) {
