@@ -208,10 +208,10 @@ Spec load_spec(const std::string& path) {
       ConfigReader m = methods.section(name);
       MethodSpec ms;
       ms.name = name;
-      if (name == "GT" || name == "zero" || name == "phoneme_mean" || name == "stage1" || name == "eval" ||
-          name.find('/') != std::string::npos || name.empty() || name[0] == '.')
+      if (name == "GT" || name == "zero" || name == "phoneme_mean" || name.rfind("stage1", 0) == 0 ||
+          name == "eval" || name.find('/') != std::string::npos || name.empty() || name[0] == '.')
         m.fail("", "the method name " + quote(name) +
-                       " is reserved or not a folder name (GT, zero, phoneme_mean, stage1, eval; no '/')");
+                       " is reserved or not a folder name (GT, zero, phoneme_mean, stage1*, eval; no '/')");
       ms.stage = m.choice("stage", "phonemenet", family_names);
       if (const auto o = m.optional<std::string>("config"); o && !o->empty()) {
         ms.overlay = spec_path(s.dir, *o);
@@ -338,10 +338,13 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 struct Job {
   int64_t seed = 0;
-  std::string method, stage;  ///< method "stage1" for the shared VQ-VAE
+  /// "stage1" for the shared VQ-VAE, "stage1_NAME" for method NAME's own one (its stage-1 keys differ)
+  std::string method, stage;
+  std::string spec_method;  ///< the method whose overlay and sets it takes ("" for the shared stage 1)
   ExperimentConfig cfg;
   std::string run_dir, stage_dir;
-  std::string state;  ///< finished | resume | new
+  std::string rel_run, rel_vq;  ///< its run folder and the stage 1 it reads, relative to seed_S
+  std::string state;            ///< finished | resume | new
   double estimate_s = kNaN, measured_s = kNaN;
 };
 
@@ -378,7 +381,8 @@ class Runner {
   std::vector<Job> jobs_;
   std::map<std::string, Estimate> estimates_;  ///< by method
   std::map<std::string, std::string> stage_of_;
-  nlohmann::json previous_;  ///< experiment.json of an earlier invocation (measured times)
+  std::vector<std::string> own_stage1_;  ///< the methods training their own stage 1
+  nlohmann::json previous_;              ///< experiment.json of an earlier invocation (measured times)
   std::vector<std::string> figures_;
   std::vector<std::string> warnings_;
 };
@@ -446,24 +450,29 @@ void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
   write_file_atomic(marker, want.dump(2) + "\n");
 }
 
+/// The keys that decide what stage 1 is: its model and its training. Two configs that agree here
+/// share one stage 1; a method whose overlay or sets change them (model.vqvae.causal) gets its own.
+std::string stage1_keys(const ExperimentConfig& cfg) {
+  const YAML::Node n = YAML::Load(cfg.resolved_yaml);
+  YAML::Node k(YAML::NodeType::Map);
+  k["model.vqvae"] = n["model"]["vqvae"];
+  k["train.vqvae"] = n["train"]["vqvae"];
+  return emit_yaml(k);
+}
+
 void Runner::plan() {
   // Stage 1 is planned for every seed; methods without the VQ prior simply do not read it.
   for (int64_t s = 0; s < o_.seeds; ++s) {
     const std::string seed_dir = out_ + "/seed_" + std::to_string(s);
-    std::vector<std::pair<std::string, MethodSpec>> rows;
-    MethodSpec stage1;
-    stage1.name = "stage1";
-    stage1.stage = "vqvae";
-    rows.emplace_back("stage1", stage1);
-    for (const auto& m : spec_.methods) rows.emplace_back(m.name, m);
-    for (const auto& [name, m] : rows) {
-      Job j;
+    auto add = [&](Job j) {
       j.seed = s;
-      j.method = name;
-      j.stage = m.stage;
-      j.run_dir = seed_dir + "/" + name;
-      j.cfg = layered_config(spec_, scale_, m.overlay, name,
-                             runner_sets(s, j.run_dir, seed_dir + "/stage1/vqvae"), o_.overrides, name);
+      j.run_dir = seed_dir + "/" + j.rel_run;
+      const MethodSpec* ms = nullptr;
+      for (const auto& m : spec_.methods)
+        if (m.name == j.spec_method) ms = &m;
+      j.cfg =
+          layered_config(spec_, scale_, ms ? ms->overlay : "", j.method,
+                         runner_sets(s, j.run_dir, seed_dir + "/" + j.rel_vq), o_.overrides, j.spec_method);
       j.stage_dir = stage_run_dir(j.cfg, j.stage);
       if (run_finished(j.stage_dir)) {
         const std::string diff =
@@ -475,8 +484,39 @@ void Runner::plan() {
       } else {
         j.state = fs::exists(j.stage_dir + "/checkpoints/last.pt") ? "resume" : "new";
       }
-      stage_of_[name] = m.stage;
+      stage_of_[j.method] = j.stage;
       jobs_.push_back(std::move(j));
+      return jobs_.back().cfg;
+    };
+    Job shared;
+    shared.method = "stage1";
+    shared.stage = "vqvae";
+    shared.rel_run = "stage1";
+    shared.rel_vq = "stage1/vqvae";
+    const std::string shared_keys = stage1_keys(add(shared));
+    for (const auto& m : spec_.methods) {
+      Job j;
+      j.method = m.name;
+      j.spec_method = m.name;
+      j.stage = m.stage;
+      j.rel_run = m.name;
+      j.rel_vq = "stage1/vqvae";
+      const ExperimentConfig probe = layered_config(
+          spec_, scale_, m.overlay, m.name,
+          runner_sets(s, seed_dir + "/" + m.name, seed_dir + "/" + j.rel_vq), o_.overrides, m.name);
+      if (stage1_keys(probe) != shared_keys) {
+        // Its own stage 1, in its run folder next to its final stage (seed_S/NAME/vqvae).
+        Job own;
+        own.method = "stage1_" + m.name;
+        own.spec_method = m.name;
+        own.stage = "vqvae";
+        own.rel_run = m.name;
+        own.rel_vq = m.name + "/vqvae";
+        add(own);
+        j.rel_vq = own.rel_vq;
+        if (s == 0) own_stage1_.push_back(m.name);
+      }
+      add(j);
     }
   }
   // Measured times of an earlier invocation.
@@ -529,16 +569,16 @@ void Runner::calibrate() {
   };
   if (needed.empty()) return copy_estimates();
   auto calibrate_one = [&](const Job& j) {
-    std::vector<std::string> sets = runner_sets(0, cal + "/" + j.method, cal + "/stage1/vqvae");
+    std::vector<std::string> sets = runner_sets(0, cal + "/" + j.rel_run, cal + "/" + j.rel_vq);
     const std::string sec = "train." + j.stage + ".";
     sets.push_back(sec + "max_steps=" + std::to_string(kSteps));
     sets.push_back(sec + "log_every=6");
     sets.push_back(sec + "checkpoint_every=0");
     const MethodSpec* ms = nullptr;
     for (const auto& m : spec_.methods)
-      if (m.name == j.method) ms = &m;
+      if (m.name == j.spec_method) ms = &m;
     ExperimentConfig cfg = layered_config(spec_, scale_, ms ? ms->overlay : "", j.method + " (calibration)",
-                                          sets, o_.overrides, j.method);
+                                          sets, o_.overrides, j.spec_method);
     const std::string dir = stage_run_dir(cfg, j.stage);
     fs::remove_all(dir);
     TrainRunOptions to;
@@ -585,15 +625,15 @@ void Runner::calibrate() {
   std::vector<const Job*> todo;
   for (const auto& j : jobs_)
     if (j.seed == 0 && needed.count(j.method) && !reused.count(j.method)) todo.push_back(&j);
-  // Stage 1 first: the other calibrations decode through it (so it is trained even when reused).
-  const bool stage2 =
-      std::any_of(todo.begin(), todo.end(), [](const Job* j) { return j->method != "stage1"; });
+  // Stage 1 first (the shared one and the methods' own): the other calibrations decode through it,
+  // so it is trained even when its estimate is reused.
+  const bool stage2 = std::any_of(todo.begin(), todo.end(), [](const Job* j) { return j->stage != "vqvae"; });
   for (const auto& j : jobs_)
-    if (j.seed == 0 && j.method == "stage1" &&
+    if (j.seed == 0 && j.stage == "vqvae" &&
         (stage2 || std::find(todo.begin(), todo.end(), &j) != todo.end()))
       calibrate_one(j);
   for (const Job* j : todo)
-    if (j->method != "stage1") calibrate_one(*j);
+    if (j->stage != "vqvae") calibrate_one(*j);
   if (!todo.empty())
     spdlog::info("experiment: measured the step time of {} run kinds ({} steps each, in {}, removed)",
                  todo.size(), kSteps, cal);
@@ -751,13 +791,20 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   std::ostringstream md;
   md << "# Experiment: " << fs::path(spec_.file).filename().string() << ", scale " << o_.scale << "\n\n";
   md << "Corpus `" << corpus_root_ << "`; " << t.seeds.size() << " seeds; " << t.utterances
-     << " test utterances; stage 1 trained once per seed and shared by every method of that seed. Command: `"
-     << o_.command_line << "`.\n\n";
+     << " test utterances; stage 1 trained once per seed and shared by every method of that seed";
+  if (!own_stage1_.empty())
+    md << " except " << join(own_stage1_, ", ")
+       << ", whose stage-1 keys (model.vqvae, train.vqvae) differ: each trains its own (seed_S/NAME/vqvae)";
+  md << ". Command: `" << o_.command_line << "`.\n\n";
   md << experiment_table_markdown(t);
   md << "\nTraining time per method (this machine; per seed):\n\n| Method | Stage | Parameters | Estimate | "
         "Measured (mean over seeds) |\n|---|---|---:|---:|---:|\n";
   std::vector<std::string> order = {"stage1"};
-  for (const auto& m : spec_.methods) order.push_back(m.name);
+  for (const auto& m : spec_.methods) {
+    if (std::find(own_stage1_.begin(), own_stage1_.end(), m.name) != own_stage1_.end())
+      order.push_back("stage1_" + m.name);
+    order.push_back(m.name);
+  }
   double total = 0;
   for (const auto& name : order) {
     const auto e = estimates_.find(name);

@@ -13,6 +13,8 @@
 ///   cache/                   the prepared corpus, shared by every run
 ///   seed_S/stage1/vqvae/     stage 1 of seed S, shared by every method of that seed (as the paper)
 ///   seed_S/NAME/<stage>/     method NAME of seed S (its run folder: config.yaml, run.json, checkpoints)
+///   seed_S/NAME/vqvae/       NAME's own stage 1, when its model.vqvae or train.vqvae differ from the
+///                            shared one's (experiments/causal.yaml: model.vqvae.causal: true)
 ///   seed_S/eval/             `evaluate` of every method of seed S (table.md, results.json, plots)
 ///   table.md, table.csv, results.json   the seeds together (experiment_table.h)
 ///   figures/                 bars.png (a panel per metric, error bars = std over seeds),

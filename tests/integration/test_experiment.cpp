@@ -173,5 +173,49 @@ TEST(ExperimentIntegration, EncoderRowsWithThePretrainedEncoderAtTinyScale) {
     EXPECT_NE(md.find(std::string("| ") + m + " |"), std::string::npos) << m;
 }
 
+// experiments/causal.yaml: the causal method's overlay changes model.vqvae, so it trains its own
+// stage 1 (seed_0/causal/vqvae, causal) while paper_decoder reads the shared one; both rows, with
+// their stage-1 reconstructions, are in the table.
+TEST(ExperimentIntegration, CausalDecoderRowTrainsItsOwnStage1) {
+  test::TempDir dir("causal_rows");
+  const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", ".");
+  const std::string out = dir.file("c");
+  const std::vector<std::string> run = {
+      "--threads", "2", "experiment", "run", src + "/experiments/causal.yaml", "--scale", "tiny",
+      "--seeds",   "1", "--out",      out};
+  const auto r = test::run_cli(run);
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto json = [&](const std::string& rel) { return nlohmann::json::parse(read_file_bytes(out + "/" + rel)); };
+  const std::string own = out + "/seed_0/causal/vqvae", shared = out + "/seed_0/stage1/vqvae";
+  EXPECT_NE(read_file_bytes(own + "/config.yaml").find("causal: true"), std::string::npos);
+  EXPECT_NE(read_file_bytes(shared + "/config.yaml").find("causal: false"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out + "/seed_0/paper_decoder/vqvae"));
+  EXPECT_EQ(json("seed_0/causal/phonemenet/run.json")["vqvae_run"].get<std::string>(), own);
+  EXPECT_EQ(json("seed_0/paper_decoder/phonemenet/run.json")["vqvae_run"].get<std::string>(), shared);
+  const nlohmann::json res = json("results.json");
+  for (const char* m : {"paper_decoder", "causal", "paper_decoder/vq_recon", "causal/vq_recon"})
+    EXPECT_TRUE(res["methods"].contains(m)) << m;
+  EXPECT_TRUE(res["methods"]["causal"]["metrics"]["LVE"]["vs_reference"]["p_value"].is_number());
+  EXPECT_EQ(res["experiment"]["jobs"]["seed_0"]["stage1_causal"]["dir"].get<std::string>(), own);
+  EXPECT_TRUE(res["training_time"]["stage1_causal"]["measured_s"][0].is_number());
+  const std::string md = read_file_bytes(out + "/table.md");
+  EXPECT_NE(md.find("| stage1_causal | vqvae |"), std::string::npos) << md;
+  EXPECT_NE(md.find("except causal"), std::string::npos) << md;
+  // A second call trains nothing: both stage 1s are found finished with the same configs.
+  const auto again = test::run_cli(run);
+  ASSERT_EQ(again.code, 0) << again.err;
+  const nlohmann::json plan = json("experiment.json");
+  for (const char* j : {"stage1", "stage1_causal", "paper_decoder", "causal"})
+    EXPECT_EQ(plan["jobs"]["seed_0"][j]["state"], "finished") << j;
+  // A method may not take a stage-1 job's name.
+  test::write_file(dir.file("bad.yaml"),
+                   "scales:\n  tiny:\n    config: " + src +
+                       "/experiments/scales/tiny.yaml\nmethods:\n  stage1_x: {stage: phonemenet}\n");
+  const auto bad = test::run_cli(
+      {"experiment", "run", dir.file("bad.yaml"), "--scale", "tiny", "--out", dir.file("bad"), "--dry-run"});
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("is reserved"), std::string::npos) << bad.err;
+}
+
 }  // namespace
 }  // namespace phonemenet

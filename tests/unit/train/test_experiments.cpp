@@ -42,6 +42,7 @@ std::vector<ExperimentConfig> all_configs() {
     }
   std::vector<std::string> overlays = yaml_files("/ablations");
   for (const auto& o : yaml_files("/encoder")) overlays.push_back(o);
+  for (const auto& o : yaml_files("/causal")) overlays.push_back(o);
   for (const auto& overlay : overlays)
     for (const auto& scale : scales) {
       SCOPED_TRACE(overlay + " on " + scale);
@@ -54,7 +55,7 @@ std::vector<ExperimentConfig> all_configs() {
 TEST(Experiments, EveryConfigLoadsAndBuildsItsModels) {
   const auto configs = all_configs();
   ASSERT_GE(configs.size(),
-            3u + 3u + 7u * 3u);  // configs, scales, 5 ablation + 2 encoder overlays x 3 scales
+            3u + 3u + 8u * 3u);  // configs, scales, 5 ablation + 3 encoder + 1 causal overlays x 3 scales
   for (const auto& cfg : configs) {
     SCOPED_TRACE(cfg.source_file + " " + cfg.run.dir);
     EXPECT_FALSE(cfg.resolved_yaml.empty());
