@@ -10,6 +10,8 @@ PACKAGES=(
   # core libraries
   libtorch-dev libopenmesh-dev libyaml-cpp-dev libspdlog-dev libfmt-dev
   nlohmann-json3-dev libcli11-dev flite1-dev libsndfile1-dev libsamplerate0-dev
+  # sound output (stream --play); optional at build time
+  libasound2-dev
   # c10d's ProcessGroupGloo.hpp includes the Gloo headers (data-parallel training, docs/distributed.md)
   libgloo-dev
   # tests and benchmarks

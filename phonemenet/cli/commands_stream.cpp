@@ -1,6 +1,7 @@
 // `phonemenet stream --run DIR [--text T]... [--text-file F] [--live-link HOST:PORT] [--json] [--wav F]
-// [--no-pace]`: sentences (arguments, a file, or stdin lines as they arrive) to paced ARKit frames: Live Link
-// Face UDP packets, JSON lines and/or the speech as a WAV in sync with the frames; a summary line at the end.
+// [--play [--sound-device D]] [--no-pace]`: sentences (arguments, a file, or stdin lines as they arrive) to
+// paced ARKit frames: Live Link Face UDP packets, JSON lines, and the speech in sync with the frames as a
+// WAV and/or on the sound card; a summary line at the end.
 // `phonemenet listen [--port 11111] [--host H] [--count N] [--timeout S] | --file CAPTURE`: decodes
 // Live Link Face packets, one JSON line each.
 #include <CLI/CLI.hpp>
@@ -9,6 +10,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -18,6 +20,7 @@
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/runtime.h"
+#include "phonemenet/core/sound.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/core/udp.h"
 #include "phonemenet/formats/arkit.h"
@@ -33,8 +36,9 @@ namespace commands_stream_detail {
 
 struct StreamArgs {
   std::string run, text_file, live_link, subject, livelink_subject, wav, which = "best";
+  std::string sound_device = "default";
   std::vector<std::string> texts;
-  bool json = false, no_pace = false;
+  bool json = false, no_pace = false, play = false;
   uint64_t seed = 0;
 };
 
@@ -52,12 +56,19 @@ nlohmann::json packet_json(const LiveLinkPacket& p) {
 }
 
 int run_stream(const StreamArgs& a, const Context& ctx) {
-  if (a.live_link.empty() && !a.json && a.wav.empty())
-    throw ConfigError("stream: nothing to stream to: give --live-link HOST:PORT, --json and/or --wav FILE");
+  if (a.live_link.empty() && !a.json && a.wav.empty() && !a.play)
+    throw ConfigError(
+        "stream: nothing to stream to: give --live-link HOST:PORT, --json, --wav FILE and/or --play");
   if (!a.texts.empty() && !a.text_file.empty())
     throw ConfigError("stream: give --text or --text-file, not both");
+  if (a.play && a.no_pace)
+    throw ConfigError(
+        "stream: --play plays the speech at the frame rate; it cannot be combined with --no-pace");
   std::unique_ptr<UdpSender> udp;
   if (!a.live_link.empty()) udp = std::make_unique<UdpSender>(a.live_link);
+  // The device is opened first: a missing sound card is reported before the model loads.
+  std::unique_ptr<SoundPlayer> player;
+  if (a.play) player = std::make_unique<SoundPlayer>(a.sound_device, kSpeechSampleRate);
   RunConfig rc;
   rc.threads = ctx.threads;
   rc.seed = static_cast<int64_t>(a.seed);
@@ -69,30 +80,45 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   o.subject_name = a.livelink_subject;
   TextStreamer streamer(run, o);
   nlohmann::json sentences = nlohmann::json::array();
-  // --wav: the speech of every sentence, frame for frame: sentence k's audio covers exactly its frames
+  // The speech of every sentence, frame for frame: sentence k's audio covers exactly its frames
   // (flite speaking the timing the frames were made from), so sample n sounds with frame n·fps/16000.
-  std::vector<float> speech;
+  // --wav collects it; --play starts each sentence's audio at its first frame's slot.
+  std::vector<float> speech, clip;
   const int64_t per_frame_num = kSpeechSampleRate, per_frame_den = run.fps;
   int64_t frames_so_far = 0;
+  auto sentence_audio = [&](const G2pResult& timing) {
+    int64_t frames = 0;
+    for (int64_t f : timing.frames) frames += f;
+    const Audio spoken = synthesize_speech(timing);
+    const int64_t from = frames_so_far * per_frame_num / per_frame_den;
+    const int64_t to = (frames_so_far + frames) * per_frame_num / per_frame_den;
+    const float* x = spoken.samples.data_ptr<float>();
+    const int64_t have = spoken.samples.size(1);
+    std::vector<float> out(static_cast<size_t>(to - from), 0.0f);
+    for (int64_t i = 0; i < to - from && i < have; ++i) out[static_cast<size_t>(i)] = x[i];
+    return out;
+  };
+  std::function<void(const G2pResult&)> on_timing;
+  if (player) on_timing = [&](const G2pResult& timing) { clip = sentence_audio(timing); };
   auto one = [&](const std::string& text) {
-    const SentenceReport r = streamer.stream(text, [&](const StreamedFrame& f) {
-      if (udp) udp->send(encode_livelink_packet(f.packet));
-      if (a.json) {
-        nlohmann::json j = packet_json(f.packet);
-        j["sentence"] = f.sentence;
-        std::cout << j.dump() << "\n";
-        std::cout.flush();
-      }
-    });
+    const SentenceReport r = streamer.stream(
+        text,
+        [&](const StreamedFrame& f) {
+          if (player && f.index == 0) player->play_at(clip, f.slot);
+          if (udp) udp->send(encode_livelink_packet(f.packet));
+          if (a.json) {
+            nlohmann::json j = packet_json(f.packet);
+            j["sentence"] = f.sentence;
+            std::cout << j.dump() << "\n";
+            std::cout.flush();
+          }
+        },
+        on_timing);
     if (!a.wav.empty()) {
-      const Audio spoken = synthesize_speech(r.timing);
-      const int64_t from = frames_so_far * per_frame_num / per_frame_den;
-      frames_so_far += r.frames;
-      const int64_t to = frames_so_far * per_frame_num / per_frame_den;
-      const float* x = spoken.samples.data_ptr<float>();
-      const int64_t have = spoken.samples.size(1);
-      for (int64_t i = 0; i < to - from; ++i) speech.push_back(i < have ? x[i] : 0.0f);
+      if (!player) clip = sentence_audio(r.timing);
+      speech.insert(speech.end(), clip.begin(), clip.end());
     }
+    frames_so_far += r.frames;
     spdlog::info("stream: {} frames, first after {:.0f} ms, real-time factor {:.3f}{}: {}", r.frames,
                  r.first_frame_ms, r.real_time_factor,
                  r.late_frames ? fmt::format(", {} late", r.late_frames) : "", quote(text));
@@ -131,9 +157,24 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
       throw DataError(a.wav + ": cannot move the finished WAV into place");
     }
   }
-  const nlohmann::json summary = {
+  nlohmann::json summary = {
       {"run", run.dir},           {"sentences", sentences}, {"frames", streamer.frames_sent()},
       {"live_link", a.live_link}, {"wav", a.wav},           {"fps", run.fps}};
+  if (player) {
+    const SoundStats st = player->finish();
+    const double ms = 1000.0 / static_cast<double>(st.sample_rate);
+    summary["play"] = {{"device", st.device},
+                       {"clips", st.clips},
+                       {"samples", st.samples_queued},
+                       {"samples_played", st.samples_played},
+                       {"late_samples", st.late_samples},
+                       {"max_late_ms", static_cast<double>(st.max_late_samples) * ms},
+                       {"underruns", st.underruns}};
+    if (st.underruns > 0 || st.max_late_samples * ms > 40)
+      spdlog::warn(
+          "stream --play: {} underrun(s), up to {:.0f} ms of a sentence's start dropped to stay in sync",
+          st.underruns, static_cast<double>(st.max_late_samples) * ms);
+  }
   std::cout << nlohmann::json{{"summary", summary}}.dump() << "\n";
   return 0;
 }
@@ -188,6 +229,11 @@ void add_stream_commands(CLI::App& app, Context& ctx) {
   stream->add_option("--live-link", s->live_link, "Send Live Link Face packets to HOST:PORT (Unreal: 11111)");
   stream->add_flag("--json", s->json, "One JSON line per frame on stdout");
   stream->add_option("--wav", s->wav, "Write the speech of every sentence, in sync with the frames (16 kHz)");
+  stream->add_flag("--play", s->play, "Play the speech on the sound card, in sync with the frames (ALSA)");
+  stream
+      ->add_option("--sound-device", s->sound_device,
+                   "ALSA device for --play (default: the system's; `aplay -L` lists them)")
+      ->capture_default_str();
   stream->add_flag("--no-pace", s->no_pace,
                    "Hand frames out as fast as they are made (not at the frame rate)");
   stream->add_option("--subject", s->subject, "Subject of a multi-subject run (default: the first)");

@@ -9,4 +9,5 @@ target_sources(phonemenet PRIVATE
   core/rng.cpp
   core/strings.cpp
   core/timing.cpp
+  core/sound.cpp
   core/udp.cpp)

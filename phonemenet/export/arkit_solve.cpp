@@ -23,28 +23,41 @@ ArkitSolveResult solve_arkit_weights(const torch::Tensor& deltas, const Blendsha
 
 ArkitSolveResult solve_arkit_weights(const torch::Tensor& deltas, const torch::Tensor& basis,
                                      const ArkitSolveOptions& options) {
-  if (basis.dim() != 2 || deltas.dim() != 2 || deltas.size(1) != basis.size(1)) {
-    throw DataError("arkit solve: deltas [T, D] and basis [K, D] must share D");
-  }
+  return ArkitSolver(basis, options).solve(deltas);
+}
+
+ArkitSolver::ArkitSolver(const BlendshapeRig& rig, ArkitSolveOptions options)
+    : ArkitSolver(rig.basis(), options) {}
+
+ArkitSolver::ArkitSolver(const torch::Tensor& basis, ArkitSolveOptions options) : options_(options) {
+  if (basis.dim() != 2) throw DataError("arkit solve: the basis must be [K, D]");
   if (!(options.smoothing >= 0) || options.sweeps < 1 || !(options.tolerance >= 0)) {
     throw DataError("arkit solve: smoothing and tolerance must be >= 0 and sweeps >= 1");
   }
+  basis_ = basis.to(torch::kCPU, torch::kFloat64).contiguous();
+  gram_ = torch::mm(basis_, basis_.t()).contiguous();  // [K, K]
+  const int64_t K = basis_.size(0);
+  const double* G = gram_.data_ptr<double>();
+  for (int64_t i = 0; i < K; ++i) mean_diag_ += G[i * K + i];
+  mean_diag_ /= static_cast<double>(std::max<int64_t>(K, 1));
+}
+
+ArkitSolveResult ArkitSolver::solve(const torch::Tensor& deltas) const {
+  if (deltas.dim() != 2 || deltas.size(1) != basis_.size(1)) {
+    throw DataError("arkit solve: deltas [T, D] and basis [K, D] must share D");
+  }
   if (!torch::isfinite(deltas).all().item<bool>()) throw DataError("arkit solve: deltas contain NaN or Inf");
-  const int64_t T = deltas.size(0), K = basis.size(0);
-  torch::Tensor b = basis.to(torch::kFloat64).contiguous();
-  torch::Tensor d = deltas.to(torch::kFloat64).contiguous();
-  torch::Tensor gram = torch::mm(b, b.t()).contiguous();  // [K, K]
+  const int64_t T = deltas.size(0), K = basis_.size(0);
+  const torch::Tensor& b = basis_;
+  torch::Tensor d = deltas.to(torch::kCPU, torch::kFloat64).contiguous();
   torch::Tensor proj = torch::mm(d, b.t()).contiguous();  // [T, K]
-  const double* G = gram.data_ptr<double>();
+  const double* G = gram_.data_ptr<double>();
   const double* H = proj.data_ptr<double>();
-  double mean_diag = 0;
-  for (int64_t i = 0; i < K; ++i) mean_diag += G[i * K + i];
-  mean_diag /= std::max<int64_t>(K, 1);
-  const double lambda = options.smoothing * mean_diag;
+  const double lambda = options_.smoothing * mean_diag_;
 
   std::vector<double> w(static_cast<size_t>(T * K), 0.0), gw(static_cast<size_t>(T * K), 0.0);
   ArkitSolveResult result;
-  for (int64_t sweep = 0; sweep < options.sweeps; ++sweep) {
+  for (int64_t sweep = 0; sweep < options_.sweeps; ++sweep) {
     double moved = 0;
     for (int64_t i = 0; i < K; ++i) {
       const double gii = G[i * K + i];
@@ -69,7 +82,7 @@ ArkitSolveResult solve_arkit_weights(const torch::Tensor& deltas, const torch::T
       }
     }
     result.sweeps = sweep + 1;
-    if (moved <= options.tolerance) break;
+    if (moved <= options_.tolerance) break;
   }
   torch::Tensor weights = torch::from_blob(w.data(), {T, K}, torch::kFloat64).clone();
   result.weights = weights.to(torch::kFloat32);

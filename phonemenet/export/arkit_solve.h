@@ -50,4 +50,22 @@ ArkitSolveResult solve_arkit_weights(const torch::Tensor& deltas, const Blendsha
 ArkitSolveResult solve_arkit_weights(const torch::Tensor& deltas, const torch::Tensor& basis,
                                      const ArkitSolveOptions& options = {});
 
+/// The solve with its basis prepared once (float64 copy and the Gram matrix B Bᵀ), for callers that
+/// solve many short pieces with one rig: `stream` solves every frame on its own, and re-deriving the
+/// Gram matrix of a [52, 28,227] basis per frame cost more than the frame's generation. solve() gives
+/// the same result as solve_arkit_weights. Throws DataError as it does.
+class ArkitSolver {
+ public:
+  explicit ArkitSolver(const torch::Tensor& basis, ArkitSolveOptions options = {});
+  ArkitSolver(const BlendshapeRig& rig, ArkitSolveOptions options = {});
+  /// deltas [T, D] float (any device; solved on the CPU in float64).
+  ArkitSolveResult solve(const torch::Tensor& deltas) const;
+  int64_t width() const { return basis_.size(1); }
+
+ private:
+  torch::Tensor basis_, gram_;  ///< float64 [K, D] and [K, K]
+  ArkitSolveOptions options_;
+  double mean_diag_ = 0;
+};
+
 }  // namespace phonemenet

@@ -27,10 +27,14 @@ TextStreamer::TextStreamer(const LoadedRun& run, StreamOptions options)
                                 ? (run_.subjects.empty() ? "PhonemeNet" : run_.subjects.front())
                                 : options_.synthesis.subject();
   }
+  ArkitSolveOptions per_frame = options_.solve;
+  per_frame.smoothing = 0;
+  frame_solver_ = std::make_unique<ArkitSolver>(*run_.rig, per_frame);
 }
 
 SentenceReport TextStreamer::stream(const std::string& text,
-                                    const std::function<void(const StreamedFrame&)>& emit) {
+                                    const std::function<void(const StreamedFrame&)>& emit,
+                                    const std::function<void(const G2pResult&)>& on_timing) {
   using clock = std::chrono::steady_clock;
   const auto arrived = clock::now();
   SentenceReport rep;
@@ -58,6 +62,8 @@ SentenceReport TextStreamer::stream(const std::string& text,
     f.frame = next_frame_;
     f.sentence = sentences_;
     f.seconds = static_cast<double>(next_frame_) / fps;
+    f.index = t;
+    f.slot = slot;
     f.packet.device_id = options_.device_id;
     f.packet.subject = options_.subject_name;
     f.packet.frame = static_cast<int32_t>(next_frame_);
@@ -74,12 +80,10 @@ SentenceReport TextStreamer::stream(const std::string& text,
   // A causal decoder's frames are final as they are made: each goes out at once, solved on its own
   // (no temporal smoothing, which would need the frames after it).
   SynthesisOptions so = options_.synthesis;
-  ArkitSolveOptions per_frame = options_.solve;
-  per_frame.smoothing = 0;
+  if (on_timing) so.on_timing(on_timing);
   double residual2 = 0;
   so.on_frame([&](int64_t, const torch::Tensor& d) {
-    const ArkitSolveResult one =
-        solve_arkit_weights(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}), *run_.rig, per_frame);
+    const ArkitSolveResult one = frame_solver_->solve(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}));
     residual2 += one.rms_error * one.rms_error;
     hand_out(one.weights.contiguous().data_ptr<float>());
   });

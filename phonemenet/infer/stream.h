@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 
 #include "phonemenet/export/arkit_solve.h"
@@ -34,9 +35,13 @@ struct StreamOptions {
 };
 
 struct StreamedFrame {
-  int64_t frame = 0;      ///< stream frame number
-  int64_t sentence = 0;   ///< 0-based sentence count
-  double seconds = 0;     ///< stream time: frame / fps
+  int64_t frame = 0;     ///< stream frame number
+  int64_t sentence = 0;  ///< 0-based sentence count
+  double seconds = 0;    ///< stream time: frame / fps
+  int64_t index = 0;     ///< frame of its sentence (0 = the sentence's first)
+  /// When the frame is due (paced): the sentence's first frame's slot + index / fps. A caller that
+  /// plays the speech starts the sentence's audio at the slot of index 0 (`stream --play`).
+  std::chrono::steady_clock::time_point slot{};
   LiveLinkPacket packet;  ///< the 52 weights (Apple order) and zero head/eye rotations
 };
 
@@ -57,12 +62,16 @@ class TextStreamer {
   /// DataError when the run's rig has no ARKit shapes (a vocaset run) or samples != 1.
   TextStreamer(const LoadedRun& run, StreamOptions options);
   /// Streams one sentence through `emit` (called in frame order, on this thread). DataError from G2P.
-  SentenceReport stream(const std::string& text, const std::function<void(const StreamedFrame&)>& emit);
+  /// `on_timing`, when given, is called once with the sentence's phone timing before its first frame
+  /// (to synthesise its speech); its time counts towards the first frame's latency.
+  SentenceReport stream(const std::string& text, const std::function<void(const StreamedFrame&)>& emit,
+                        const std::function<void(const G2pResult&)>& on_timing = nullptr);
   int64_t frames_sent() const { return next_frame_; }
 
  private:
   const LoadedRun& run_;
   StreamOptions options_;
+  std::unique_ptr<ArkitSolver> frame_solver_;  ///< the per-frame solve (no smoothing), prepared once
   int64_t next_frame_ = 0, sentences_ = 0;
   std::chrono::steady_clock::time_point next_slot_{};
   bool started_ = false;

@@ -134,6 +134,7 @@ SynthesisResult synthesize_text(const LoadedRun& run, const std::string& text,
   const std::vector<int64_t>& frames = r.timing.frames;
   const int64_t T = std::accumulate(frames.begin(), frames.end(), int64_t{0});
   if (T < 1) throw DataError("text " + quote(text) + " gives no frames");
+  if (options.on_timing()) options.on_timing()(r.timing);
   const int64_t max_frames = options.max_frames() > 0 ? options.max_frames() : run.config.data.max_frames;
   const auto t0 = std::chrono::steady_clock::now();
 

@@ -18,6 +18,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -58,6 +59,8 @@ struct SynthesisOptions {
   /// deltas [1, Vm*3] as soon as it is made (GenerateOptions::on_frame). Otherwise not called
   /// (SynthesisResult::streamed false).
   TORCH_ARG(FrameCallback, on_frame) = nullptr;
+  /// Called once with the text's phone timing at the run's fps, after G2P and before generation.
+  TORCH_ARG(std::function<void(const G2pResult&)>, on_timing) = nullptr;
 };
 
 struct SynthesisResult {

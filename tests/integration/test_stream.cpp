@@ -14,6 +14,7 @@
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/runtime.h"
+#include "phonemenet/core/sound.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/core/udp.h"
 #include "phonemenet/export/arkit_solve.h"
@@ -227,6 +228,64 @@ TEST(Stream, PacedFramesKeepTheFrameRateAndBadUsageIsOneError) {
   UdpReceiver taken(0);
   PN_EXPECT_THROW_WITH(UdpReceiver(taken.port()), DataError,
                        "cannot listen on UDP 127.0.0.1:" + std::to_string(taken.port()));
+}
+
+// --play: each sentence's speech is queued at its first frame's slot and played from there; a clip
+// queued after its moment loses its late start (counted) instead of lagging the frames. ALSA's `null`
+// device stands in for a sound card (none here).
+TEST(Stream, PlayStartsEachSentenceAtItsFirstFrameOnTheSoundDevice) {
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
+  EXPECT_EQ(samples_until(t0 + std::chrono::milliseconds(250), t0, 16000), 4000);
+  EXPECT_EQ(samples_until(t0, t0 + std::chrono::milliseconds(50), 16000), -800);
+  test::TempDir dir("stream_play");
+  const std::string run = tiny_run(dir, true);
+  if (!SoundPlayer::available()) {
+    const test::CliResult off = test::run_cli({"stream", "--run", run, "--text", "Hi.", "--play"});
+    EXPECT_EQ(off.code, 1);
+    EXPECT_NE(off.err.find("install libasound2-dev"), std::string::npos) << off.err;
+    GTEST_SKIP() << "built without ALSA";
+  }
+  {
+    SoundPlayer p("null", 16000);
+    const auto now = clock::now();
+    p.play_at(std::vector<float>(1600, 0.25f), now + std::chrono::milliseconds(60));  // ahead: on time
+    p.play_at(std::vector<float>(1600, 0.25f), now - std::chrono::milliseconds(50));  // 50 ms late
+    const SoundStats st = p.finish();
+    EXPECT_EQ(st.clips, 2);
+    EXPECT_EQ(st.samples_queued, 3200);
+    EXPECT_EQ(st.samples_played + st.late_samples, 3200);
+    // The second was due 50 ms before it was queued and could start only after the first (due 60 ms
+    // ahead): over 100 ms late, so all of its 1600 samples are dropped rather than heard behind the frames.
+    EXPECT_GE(st.late_samples, 1600 - 1);
+    EXPECT_EQ(st.underruns, 0);
+  }
+  const test::CliResult s =
+      test::run_cli({"--threads", "1", "stream", "--run", run, "--text", "Hi.", "--text", "Bob met Pam.",
+                     "--play", "--sound-device", "null", "--wav", dir.file("speech.wav")});
+  ASSERT_EQ(s.code, 0) << s.err;
+  const nlohmann::json summary = nlohmann::json::parse(s.out.substr(s.out.rfind("{\"summary\"")))["summary"];
+  const nlohmann::json& play = summary["play"];
+  EXPECT_EQ(play["device"], "null");
+  EXPECT_EQ(play["clips"], 2);
+  const Audio speech = read_wav(dir.file("speech.wav"));
+  EXPECT_EQ(play["samples"].get<int64_t>(), speech.samples.size(1));  // the same speech as --wav
+  EXPECT_EQ(play["samples"].get<int64_t>(),
+            summary["frames"].get<int64_t>() * 16000 / summary["fps"].get<int64_t>());
+  EXPECT_EQ(play["samples_played"].get<int64_t>() + play["late_samples"].get<int64_t>(), play["samples"]);
+  EXPECT_LT(play["max_late_ms"].get<double>(), 40.0);  // each sentence queued at its first frame
+  EXPECT_EQ(play["underruns"], 0);
+
+  const test::CliResult fast = test::run_cli(
+      {"stream", "--run", run, "--text", "Hi.", "--play", "--sound-device", "null", "--no-pace"});
+  EXPECT_EQ(fast.code, 1);
+  EXPECT_NE(fast.err.find("cannot be combined with --no-pace"), std::string::npos) << fast.err;
+  const test::CliResult none =
+      test::run_cli({"stream", "--run", run, "--text", "Hi.", "--play", "--sound-device", "nosuch"});
+  EXPECT_EQ(none.code, 1);
+  EXPECT_NE(none.err.find("sound output 'nosuch': cannot open the ALSA device"), std::string::npos)
+      << none.err;
+  EXPECT_EQ(none.err.find("ALSA lib"), std::string::npos) << none.err;  // one message, ours
 }
 
 }  // namespace
