@@ -84,6 +84,7 @@ add_subdirectory(phonemenet)
 add_subdirectory(datasets)
 add_subdirectory(phonemenet/train)
 add_subdirectory(evaluation)
+add_subdirectory(phonemenet/view)
 add_subdirectory(phonemenet/cli)
 
 if(PHONEMENET_BUILD_TESTS)

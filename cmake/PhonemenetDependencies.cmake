@@ -22,3 +22,11 @@ if(NOT TARGET SampleRate::samplerate)
 endif()
 find_package(Flite REQUIRED)
 find_package(ZLIB REQUIRED)            # PNG writer (export/image.cpp)
+# Sound output for `stream --play` (optional: without libasound2-dev, --play says what to install).
+find_package(ALSA QUIET)
+# The HTTP server of `phonemenet view`: Debian's split cpp-httplib (header + libcpp-httplib.so); its
+# pkg-config flags carry the defines the library was built with.
+if(NOT TARGET PkgConfig::PHONEMENET_HTTPLIB)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(PHONEMENET_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+endif()

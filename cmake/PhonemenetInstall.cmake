@@ -2,7 +2,8 @@
 # downstream project can `find_package(phonemenet)` and link phonemenet::phonemenet.
 include(CMakePackageConfigHelpers)
 
-set(_pn_targets phonemenet phonemenet_datasets phonemenet_pipeline phonemenet_evaluation phonemenet_cli phonemenet_exe)
+set(_pn_targets phonemenet phonemenet_datasets phonemenet_pipeline phonemenet_evaluation phonemenet_view phonemenet_cli
+                phonemenet_exe)
 install(TARGETS ${_pn_targets} EXPORT phonemenetTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -26,8 +26,7 @@ target_link_libraries(phonemenet
   PRIVATE OpenMeshCore SndFile::sndfile SampleRate::samplerate Flite::Flite ${CMAKE_DL_LIBS})
 # Sound output (`stream --play`) when ALSA's headers are present (libasound2-dev); without them the
 # build still works and --play says what to install.
-find_package(ALSA QUIET)
-if(ALSA_FOUND)
+if(ALSA_FOUND)  # cmake/PhonemenetDependencies.cmake
   target_link_libraries(phonemenet PRIVATE ALSA::ALSA)
   set_source_files_properties(core/sound.cpp PROPERTIES COMPILE_DEFINITIONS PHONEMENET_HAVE_ALSA=1)
   message(STATUS "PhonemeNet: sound output through ALSA ${ALSA_VERSION_STRING}")

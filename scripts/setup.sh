@@ -12,6 +12,8 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev flite1-dev libsndfile1-dev libsamplerate0-dev
   # sound output (stream --play); optional at build time
   libasound2-dev
+  # phonemenet view: its HTTP server, the page bundled with node/npm, and the browser tests
+  libcpp-httplib-dev nodejs chromium
   # c10d's ProcessGroupGloo.hpp includes the Gloo headers (data-parallel training, docs/distributed.md)
   libgloo-dev
   # tests and benchmarks
@@ -48,6 +50,12 @@ else
   $SUDO apt-get update -qq
   $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
   echo "setup: installed ${missing[*]}"
+fi
+
+# npm: part of nodejs where it comes from NodeSource, a package of its own in Debian's archive.
+if ! command -v npm >/dev/null 2>&1; then
+  echo "setup: installing npm (the viewer page is bundled with it at build time)"
+  $SUDO apt-get install -y -qq --no-install-recommends npm
 fi
 
 # Make sure the OpenMP OpenBLAS is the selected libblas.so.3 (reference BLAS is ~50x slower).

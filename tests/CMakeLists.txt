@@ -52,6 +52,13 @@ add_test(NAME install_downstream
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run.cmake)
 set_tests_properties(install_downstream PROPERTIES LABELS "integration" TIMEOUT 600)
 
+# `phonemenet view` in headless Chromium (tests/browser/viewer.test.mjs; skipped when it is absent).
+if(PHONEMENET_VIEWER_BUILT)
+  add_test(NAME viewer_browser COMMAND ${PHONEMENET_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/viewer.test.mjs)
+  set_tests_properties(viewer_browser PROPERTIES LABELS "integration;browser" SKIP_RETURN_CODE 77 TIMEOUT 300
+                       ENVIRONMENT "${PHONEMENET_TEST_ENV};PHONEMENET_VIEWER_NPM=${PROJECT_BINARY_DIR}/viewer_npm")
+endif()
+
 if(PHONEMENET_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()

@@ -13,8 +13,10 @@ add_library(phonemenet_cli STATIC
   commands_experiment.cpp
   commands_synthesize.cpp
   commands_stream.cpp
+  commands_view.cpp
   commands_bench.cpp)
 target_link_libraries(phonemenet_cli PUBLIC phonemenet phonemenet_datasets phonemenet_pipeline phonemenet_evaluation
+                      phonemenet_view
                       PRIVATE CLI11::CLI11 OpenMeshCore)
 add_dependencies(phonemenet_cli phonemenet_version_stamp)
 phonemenet_warnings(phonemenet_cli)

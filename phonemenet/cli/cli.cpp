@@ -78,6 +78,7 @@ int run_cli(int argc, const char* const* argv) {
   add_synthesize_command(app, ctx);
   add_render_command(app, ctx);
   add_stream_commands(app, ctx);
+  add_view_commands(app, ctx);
   add_bench_command(app, ctx);
 
   try {

@@ -46,6 +46,7 @@ void add_render_command(CLI::App& app, Context& ctx);
 
 /// Registers `stream` and `listen` (commands_stream.cpp).
 void add_stream_commands(CLI::App& app, Context& ctx);
+void add_view_commands(CLI::App& app, Context& ctx);
 
 /// Text of `phonemenet --version`: version + git describe, libtorch, BLAS in use.
 std::string version_text();
