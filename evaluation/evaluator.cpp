@@ -17,6 +17,13 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/process.h"
 #include "phonemenet/core/rng.h"
+#include "phonemenet/export/arkit_solve.h"
+#include "phonemenet/export/exporters.h"
+#include "phonemenet/export/gltf.h"
+#include "phonemenet/formats/textgrid.h"
+#include "phonemenet/formats/wav.h"
+#include "phonemenet/text/g2p.h"
+#include "phonemenet/text/speech.h"
 
 namespace phonemenet {
 
@@ -605,6 +612,15 @@ std::map<std::string, Interval> method_intervals(const MethodResult& mr, const M
 }
 
 /// The scoring loop: one utterance at a time, every method, only the per-sequence numbers kept.
+/// The first test utterance as every method made it, for `phonemenet view EVAL_DIR` (write_view).
+struct ViewTake {
+  bool active = false;
+  TestSequence seq;
+  torch::Tensor gt;                                          ///< [T, V*3]
+  std::vector<std::pair<std::string, torch::Tensor>> preds;  ///< sample 0 of each method [T, V*3]
+  std::vector<nlohmann::json> metrics;                       ///< MVE / LVE of each, as the table shows them
+};
+
 class Scorer {
  public:
   Scorer(const Setup& setup, const EvaluateOptions& options, std::vector<std::unique_ptr<Method>>& methods,
@@ -634,10 +650,17 @@ class Scorer {
   }
 
   /// Scores every method on one utterance (`plotted`: keep its curves for the plots).
-  void utterance(const TestSequence& seq, bool plotted, GroundTruthWriter* gt_writer) {
+  void utterance(const TestSequence& seq, bool plotted, GroundTruthWriter* gt_writer,
+                 ViewTake* view = nullptr) {
     const EvalSpace& space = setup_.space;
     const torch::Tensor gt = space.ground_truth(seq);
     if (gt_writer) gt_writer->write(seq, gt);
+    view_ = view;
+    if (view_) {
+      view_->active = true;
+      view_->seq = seq;
+      view_->gt = gt;
+    }
     // Unmeasured ground-truth frames (masked tracking gaps) are left out of the metrics: the
     // frame indices that stay, within the ground-truth length.
     const torch::Tensor measured = space.measured_frames(seq);
@@ -684,6 +707,7 @@ class Scorer {
   }
 
   const nlohmann::json& plots() const { return plots_; }
+  ViewTake* view_ = nullptr;  ///< collecting the current utterance for view/ (else null)
   bool lipsync() const { return lipsync_; }
 
  private:
@@ -703,6 +727,15 @@ class Scorer {
       sm = sequence_metrics(seq.id, gt, pred, space.regions, options_.metrics);
     }
     acc_[i].add(sm);
+    if (view_) {
+      const double mm = space.mm_per_unit > 0 ? space.mm_per_unit : 1.0;
+      const double lve_scale = options_.metrics.lip_error == LipError::kMaxSquared ? mm * mm : mm;
+      const double T = static_cast<double>(std::max<int64_t>(sm.frames, 1));
+      view_->preds.emplace_back(m.name(), pred[0].to(torch::kCPU, torch::kFloat).clone());
+      const bool in_mm = space.mm_per_unit > 0;
+      view_->metrics.push_back({{in_mm ? "MVE (mm)" : "MVE", sm.mve_sum / T * mm},
+                                {in_mm ? "LVE (mm²)" : "LVE", sm.lve_sum / T * lve_scale}});
+    }
     std::vector<double> gap;
     if (lipsync_) {
       gap = lip_gap_curve(pred[0], lc.tpl, space.lipsync);
@@ -842,6 +875,120 @@ nlohmann::json summary_json(const EvaluationResult& result, const EvaluateOption
 
 }  // namespace evaluator_detail
 
+namespace evaluator_detail {
+
+/// OUT/view/: the rig as a .glb (its neutral and 52 ARKit targets), each method's and GT's weights
+/// (the rig's ARKit solve of the deltas, JSON [T][52]), the utterance's phones (TextGrid) and flite
+/// speech with that timing, and view.json naming the panels with their MVE / LVE. "" or a warning.
+std::string write_view(const std::string& dir, const EvalSpace& space, const ViewTake& v, int fps) {
+  namespace fs = std::filesystem;
+  if (!v.active) return "";
+  if (!space.rig || !space.rig->faces().defined() || space.rig->faces().numel() == 0)
+    return "view/ skipped: the rig has no faces to draw";
+  const auto& present = space.rig->present();
+  if (std::none_of(present.begin(), present.end(), [](bool b) { return b; }))
+    return "view/ skipped: rig " + quote(space.rig->name()) + " has no ARKit shapes to drive a .glb with";
+  if (v.gt.size(1) != space.rig->basis().size(1))
+    return "view/ skipped: the deltas (" + std::to_string(v.gt.size(1) / 3) +
+           " vertices) are not the rig's " + std::to_string(space.rig->basis().size(1) / 3) +
+           " masked vertices";
+  const std::string partial = dir + ".partial";
+  fs::remove_all(partial);
+  fs::create_directories(partial);
+  const ArkitSolver solver(*space.rig, ExportOptions().solve);
+  write_glb(partial + "/rig.glb", *space.rig, torch::zeros({1, 52}), GlbOptions{static_cast<double>(fps)});
+  nlohmann::json panels = nlohmann::json::array();
+  auto add = [&](const std::string& name, const torch::Tensor& deltas, nlohmann::json metrics, bool gt) {
+    const ArkitSolveResult r = solver.solve(deltas);
+    const torch::Tensor w = r.weights.contiguous();
+    nlohmann::json rows = nlohmann::json::array();
+    const float* x = w.data_ptr<float>();
+    for (int64_t t = 0; t < w.size(0); ++t) {
+      nlohmann::json row = nlohmann::json::array();
+      for (int64_t k = 0; k < 52; ++k) row.push_back(std::round(1e5 * x[t * 52 + k]) / 1e5);
+      rows.push_back(row);
+    }
+    const std::string file = std::to_string(panels.size()) + ".json";
+    write_file_bytes(partial + "/" + file, rows.dump() + "\n");
+    metrics["ARKit residual"] = r.rms_error;
+    panels.push_back({{"name", name},
+                      {"weights", file},
+                      {"frames", w.size(0)},
+                      {"ground_truth", gt},
+                      {"subject", v.seq.subject_name},
+                      {"metrics", metrics}});
+  };
+  add("GT", v.gt, nlohmann::json::object(), true);
+  for (size_t i = 0; i < v.preds.size(); ++i) add(v.preds[i].first, v.preds[i].second, v.metrics[i], false);
+  // The utterance's timing (the corpus alignment the methods were driven by), with its words where
+  // flite's G2P of the transcript has the same phones.
+  const std::vector<std::string>& ph = v.seq.aligned_phones.empty() ? v.seq.phones : v.seq.aligned_phones;
+  const std::vector<int64_t>& du = v.seq.aligned_phones.empty() ? v.seq.durations : v.seq.aligned_durations;
+  G2pResult timing;
+  timing.fps = fps;
+  int64_t f = 0;
+  for (size_t k = 0; k < ph.size(); ++k) {
+    G2pPhone p;
+    p.phone = ph[k];
+    p.start = static_cast<double>(f) / fps;
+    f += du[k];
+    p.end = static_cast<double>(f) / fps;
+    timing.phones.push_back(p);
+    timing.frames.push_back(du[k]);
+  }
+  timing.total_seconds = static_cast<double>(f) / fps;
+  try {
+    G2pOptions go;
+    go.fps = fps;
+    const G2pResult said = text_to_phones(v.seq.text, go);
+    std::vector<size_t> spoken;  // indices of non-silence phones
+    for (size_t k = 0; k < timing.phones.size(); ++k)
+      if (!is_silence_label(timing.phones[k].phone) && timing.phones[k].phone != "sil") spoken.push_back(k);
+    size_t n = 0;
+    bool same = true;
+    std::vector<G2pWord> words;
+    for (const G2pWord& w : said.words) {
+      if (n + static_cast<size_t>(w.num_phones) > spoken.size()) {
+        same = false;
+        break;
+      }
+      G2pWord out = w;
+      out.first_phone = static_cast<int>(spoken[n]);
+      out.start = timing.phones[spoken[n]].start;
+      out.end = timing.phones[spoken[n + static_cast<size_t>(w.num_phones) - 1]].end;
+      for (int j = 0; j < w.num_phones; ++j)
+        timing.phones[spoken[n + static_cast<size_t>(j)]].word = static_cast<int>(words.size());
+      words.push_back(out);
+      n += static_cast<size_t>(w.num_phones);
+    }
+    if (same && n == spoken.size())
+      timing.words = words;
+    else
+      for (auto& p : timing.phones) p.word = -1;
+  } catch (const Error&) {
+    for (auto& p : timing.phones) p.word = -1;
+  }
+  write_textgrid(partial + "/phones.TextGrid", timing_textgrid(timing));
+  try {
+    write_wav(partial + "/speech.wav", synthesize_speech(timing));
+  } catch (const Error&) {
+    // no speech for this timing (flite): the page plays without sound
+  }
+  const nlohmann::json vj = {{"title", v.seq.id + ": " + quote(v.seq.text, 80)},
+                             {"utterance", v.seq.id},
+                             {"text", v.seq.text},
+                             {"fps", fps},
+                             {"rig", "rig.glb"},
+                             {"weights_from", "the rig's ARKit solve of each method's vertex deltas"},
+                             {"panels", panels}};
+  write_file_bytes(partial + "/view.json", vj.dump(2) + "\n");
+  fs::remove_all(dir);
+  fs::rename(partial, dir);
+  return "";
+}
+
+}  // namespace evaluator_detail
+
 EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions& options) {
   namespace fs = std::filesystem;
   namespace d = evaluator_detail;
@@ -856,8 +1003,10 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   result.units = setup.space.units;
   result.mm_per_unit = setup.space.mm_per_unit;
   d::Scorer scorer(setup, options, methods, result);
+  d::ViewTake view;
   for (size_t s = 0; s < setup.seqs.size(); ++s)
-    scorer.utterance(setup.seqs[s], static_cast<int64_t>(s) < options.plot_sequences, gt_writer.get());
+    scorer.utterance(setup.seqs[s], static_cast<int64_t>(s) < options.plot_sequences, gt_writer.get(),
+                     s == 0 && options.view ? &view : nullptr);
   scorer.finish();
   result.metrics = options.metrics;
   result.corpus = config.data.root;
@@ -875,7 +1024,9 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   const std::vector<std::string> plots =
       d::render_plots(result, setup, options, scorer.plots(), scorer.lipsync(), plot_warning);
   std::vector<std::string> warnings;
-  for (const std::string& w : {plot_warning, result.lipsync_warning, setup.cache_warning})
+  const std::string view_warning = d::write_view((out / "view").string(), setup.space, view,
+                                                 static_cast<int>(std::lround(setup.corpus->fps)));
+  for (const std::string& w : {plot_warning, result.lipsync_warning, setup.cache_warning, view_warning})
     if (!w.empty()) warnings.push_back(w);
   if (!warnings.empty()) rj["warnings"] = warnings;
   write_file_bytes((out / "results.json").string(), rj.dump(2) + "\n");

@@ -57,6 +57,9 @@ struct EvaluateOptions {
   bool diversity_styles = false;
   std::string lip_region = "lips", upper_region = "upper_face";
   int64_t plot_sequences = 3;  ///< sequences in the per-frame LVE / lip-opening plots (0 = no plots)
+  /// OUT/view/: the first test utterance as GT and every method made it, for `phonemenet view OUT`
+  /// (the rig's .glb, each one's ARKit weights, phones, speech and per-utterance MVE / LVE).
+  bool view = true;
   std::string python = "/usr/bin/python3";
   RunMethodFactory run_factory;
   /// Lip-sync metrics (lipsync.h): bilabial padding, lag range, τ's fraction (fps: the corpus').

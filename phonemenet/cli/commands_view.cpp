@@ -78,8 +78,7 @@ int run_view(const ViewArgs& a, const Context& ctx) {
       SynthesisOptions so;
       so.subject(subject).seed(a.seed);
       StagedDir out((fs::path(tmp.path) / name).string());
-      synthesize_texts_to_dir(run, {a.text}, so, eo, out);
-      out.commit();
+      synthesize_texts_to_dir(run, {a.text}, so, eo, out);  // commits the folder
       dirs.push_back((fs::path(tmp.path) / name).string());
     }
     ViewSession made = build_view_session(dirs);

@@ -259,6 +259,50 @@ test('panels of different lengths are shown with a warning', async () => {
   }
 });
 
+test('an evaluation folder: GT and every method on its first test utterance, with its metrics', async () => {
+  const evalDir = join(work, 'eval');
+  cli('evaluate', '--config', join(work, 'tiny.yaml'), '--run', join(work, 'A'), '--out', evalDir, '--samples', '1');
+  const view = JSON.parse(readFileSync(join(evalDir, 'view', 'view.json'), 'utf8'));
+  const results = JSON.parse(readFileSync(join(evalDir, 'results.json'), 'utf8'));
+  const { url, proc } = await serve(evalDir);
+  try {
+    const page = await open(url);
+    const panels = await page.evaluate(() => phonemenetViewer.panels);
+    assert.deepEqual(panels.map((p) => p.name), ['GT', 'zero', 'phoneme_mean', 'A']);
+    assert.equal(panels[0].ground_truth, true);
+    // The per-utterance LVE is results.json's for that utterance (here in mm², the table's unit).
+    const own = results.methods.A.per_sequence[view.utterance].LVE;
+    const shown = panels[3].metrics['LVE (mm²)'];
+    assert.ok(Math.abs(shown - 100 * own) < 1e-9 * Math.max(1, shown), `LVE ${shown} vs ${own} (rig units)`);
+    const labels = await page.$$eval('.label', (l) => l.map((x) => x.textContent));
+    assert.ok(labels[3].includes('LVE (mm²)'), labels[3]);
+    // Each panel's weights at frame k are its weights file's row k.
+    const k = 9;
+    const got = await page.evaluate((t) => { phonemenetViewer.seek(t); return [0, 1, 2, 3].map((i) => phonemenetViewer.weights(i)); }, k / 30);
+    for (const [i, p] of view.panels.entries()) {
+      const want = JSON.parse(readFileSync(join(evalDir, 'view', p.weights), 'utf8'))[k];
+      const d = Math.max(...got[i].map((x, j) => Math.abs(x - want[j])));
+      assert.ok(d < 1e-6, `${p.name} frame ${k}: off by ${d}`);
+    }
+    await page.close();
+  } finally {
+    proc.kill('SIGTERM');
+  }
+});
+
+test('a run and a sentence: synthesised, then shown', async () => {
+  const { url, proc } = await serve('--run', join(work, 'A'), '--text', 'Bob met Pam.', '--subject', 'S01', '--subject', 'S02');
+  try {
+    const page = await open(url);
+    const panels = await page.evaluate(() => phonemenetViewer.panels);
+    assert.deepEqual(panels.map((p) => [p.name, p.subject]), [['A S01', 'S01'], ['A S02', 'S02']]);
+    assert.ok(panels[0].wav, 'the speech is served');
+    await page.close();
+  } finally {
+    proc.kill('SIGTERM');
+  }
+});
+
 test('bad input: one clear error each', async () => {
   const glb = readFileSync(join(exports, 'A', 'animation.glb'));
   writeFileSync(join(work, 'cut.glb'), glb.subarray(0, glb.length - 100));

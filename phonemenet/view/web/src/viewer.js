@@ -93,9 +93,33 @@ class Viewer {
     requestAnimationFrame(loop);
   }
 
+  /** A panel's glTF: its own .glb, or (evaluation panels) a clone of the shared rig .glb whose weights
+   * come as JSON [T][52] and become the clip here. */
+  async panelGltf(loader, p) {
+    if (p.info.glb) return loader.loadAsync(p.info.glb);
+    if (!p.info.rig || !p.info.weights) throw new Error('the panel has neither a .glb nor weights on a rig');
+    this.rigs = this.rigs || {};
+    if (!this.rigs[p.info.rig]) this.rigs[p.info.rig] = loader.loadAsync(p.info.rig);
+    const [rig, weights] = await Promise.all([this.rigs[p.info.rig],
+      fetch(p.info.weights).then((r) => { if (!r.ok) throw new Error(`${p.info.weights}: HTTP ${r.status}`); return r.json(); })]);
+    const scene = rig.scene.clone();  // shares the geometry; its own morph weights
+    let mesh = null;
+    scene.traverse((o) => { if (o.isMesh && o.morphTargetInfluences && !mesh) mesh = o; });
+    if (!mesh) throw new Error('no mesh with morph targets in the rig .glb');
+    const K = mesh.morphTargetInfluences.length, fps = p.info.fps;
+    const times = new Float32Array(weights.length), values = new Float32Array(weights.length * K);
+    weights.forEach((row, t) => {
+      if (row.length !== K) throw new Error(`${p.info.weights}: frame ${t} has ${row.length} weights, the rig ${K} targets`);
+      times[t] = t / fps;
+      values.set(row, t * K);
+    });
+    const track = new THREE.NumberKeyframeTrack(`${mesh.uuid}.morphTargetInfluences`, times, values);
+    return { scene, animations: [new THREE.AnimationClip(p.info.name, -1, [track])] };
+  }
+
   async loadPanel(loader, p) {
     try {
-      const gltf = await loader.loadAsync(p.info.glb);
+      const gltf = await this.panelGltf(loader, p);
       const scene = new THREE.Scene();
       scene.background = new THREE.Color(0x30343b);
       scene.add(new THREE.HemisphereLight(0xffffff, 0x404040, 1.6));
@@ -117,7 +141,7 @@ class Viewer {
       action.play();
       Object.assign(p, { scene, mesh, mixer, action, clip: gltf.animations[0], root: gltf.scene });
     } catch (e) {
-      p.error = `${p.info.glb}: ${e.message || e}`;
+      p.error = `${p.info.glb || p.info.weights}: ${e.message || e}`;
       console.error(p.error);
     }
     this.updateLabel(p);
