@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "datasets/rig.h"
@@ -42,7 +43,7 @@ ArkitSolver::ArkitSolver(const torch::Tensor& basis, ArkitSolveOptions options) 
   mean_diag_ /= static_cast<double>(std::max<int64_t>(K, 1));
 }
 
-ArkitSolveResult ArkitSolver::solve(const torch::Tensor& deltas) const {
+ArkitSolveResult ArkitSolver::solve(const torch::Tensor& deltas, bool vertex_errors) const {
   if (deltas.dim() != 2 || deltas.size(1) != basis_.size(1)) {
     throw DataError("arkit solve: deltas [T, D] and basis [K, D] must share D");
   }
@@ -86,7 +87,16 @@ ArkitSolveResult ArkitSolver::solve(const torch::Tensor& deltas) const {
   }
   torch::Tensor weights = torch::from_blob(w.data(), {T, K}, torch::kFloat64).clone();
   result.weights = weights.to(torch::kFloat32);
-  if (T > 0 && d.size(1) % 3 == 0) {
+  if (T > 0 && d.size(1) % 3 == 0 && !vertex_errors) {
+    const double n = static_cast<double>(T) * static_cast<double>(d.size(1) / 3);  // frames × vertices
+    const double dd = d.pow(2).sum().item<double>();
+    const double wgw = (torch::mm(weights, gram_) * weights).sum().item<double>();
+    const double wh = (weights * proj).sum().item<double>();
+    result.rms_error = std::sqrt(std::max(0.0, wgw - 2 * wh + dd) / n);
+    result.max_error = std::numeric_limits<double>::quiet_NaN();
+    const double rms_mag = std::sqrt(dd / n);
+    result.relative_error = rms_mag > 0 ? result.rms_error / rms_mag : 0.0;
+  } else if (T > 0 && d.size(1) % 3 == 0) {
     torch::Tensor err = (torch::mm(weights, b) - d).view({T, -1, 3}).norm(2, -1);  // [T, Vm]
     torch::Tensor mag = d.view({T, -1, 3}).norm(2, -1);
     result.rms_error = err.pow(2).mean().sqrt().item<double>();

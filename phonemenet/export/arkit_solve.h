@@ -58,8 +58,10 @@ class ArkitSolver {
  public:
   explicit ArkitSolver(const torch::Tensor& basis, ArkitSolveOptions options = {});
   ArkitSolver(const BlendshapeRig& rig, ArkitSolveOptions options = {});
-  /// deltas [T, D] float (any device; solved on the CPU in float64).
-  ArkitSolveResult solve(const torch::Tensor& deltas) const;
+  /// deltas [T, D] float (any device; solved on the CPU in float64). vertex_errors false: rms_error
+  /// and relative_error from the Gram matrix (||wB − d||² = wGwᵀ − 2 w·dBᵀ + ||d||², no [T, D]
+  /// product), max_error NaN; the per-frame solve of `stream` takes that path.
+  ArkitSolveResult solve(const torch::Tensor& deltas, bool vertex_errors = true) const;
   int64_t width() const { return basis_.size(1); }
 
  private:

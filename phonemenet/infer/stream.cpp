@@ -83,7 +83,8 @@ SentenceReport TextStreamer::stream(const std::string& text,
   if (on_timing) so.on_timing(on_timing);
   double residual2 = 0;
   so.on_frame([&](int64_t, const torch::Tensor& d) {
-    const ArkitSolveResult one = frame_solver_->solve(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}));
+    const ArkitSolveResult one =
+        frame_solver_->solve(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}), false);
     residual2 += one.rms_error * one.rms_error;
     hand_out(one.weights.contiguous().data_ptr<float>());
   });

@@ -318,9 +318,26 @@ std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_exact(const Mod
   const auto [w_fused, b_fused] = fused_input_embedding();
   const int64_t f = options.vqvae.face_quan_num(), d = options.vqvae.resolved_code_dim();
   torch::Tensor codes = torch::empty({batch, frames * f, d}, cond.hidden.options());
+  // A causal decoder's trunk row t depends on frames <= t only: made one frame at a time, its cost does
+  // not grow with t. The paper's decoder re-decodes the prefix for each frame.
+  const bool causal = options.vqvae.causal() && !options.vqvae.codetalker_compat();
+  VqDecoderImpl::CausalState state;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor out = aligner->step_embedded(emb, cache);  // [B, F·d]
     codes.narrow(1, t * f, f).copy_(vqvae->quantize(out.view({batch, f, d}), torch::Tensor()).z_q);
+    if (causal) {
+      // Frame t's trunk row is final (padded frames of shorter items are masked out below); the last
+      // frame comes from the whole decode after the loop.
+      if (t + 1 < frames) {
+        torch::Tensor h =
+            vqvae->decoder->step_causal(codes.narrow(1, t * f, f).reshape({batch, f * d}), state);
+        torch::Tensor e = dense(h, w_fused, b_fused);
+        emb = torch::where(mask.select(1, t).unsqueeze(1), e, b_in);
+        if (on_frame)
+          on_frame(t, vqvae->decoder->vertice_map_reverse(h) * mask.select(1, t).unsqueeze(1).to(h.dtype()));
+      }
+      continue;
+    }
     if (t + 1 < frames) {  // the prefix's trunk (non-causal), its frame t only, through the fused map
       torch::Tensor prefix_lengths = torch::clamp_max(frame_lengths, t + 1);
       torch::Tensor h = vqvae->decode_trunk_at(codes.narrow(1, 0, (t + 1) * f), prefix_lengths, t);

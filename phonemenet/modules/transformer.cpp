@@ -443,6 +443,41 @@ torch::Tensor CtTransformerImpl::forward_at(const torch::Tensor& x, const torch:
   return (row + dense(m, mlp.l2->weight, mlp.l2->bias)).squeeze(1);
 }
 
+torch::Tensor CtTransformerImpl::step(const torch::Tensor& x, std::vector<torch::Tensor>& keys,
+                                      std::vector<torch::Tensor>& values) {
+  using namespace transformer_detail;
+  TORCH_CHECK(window >= 0, "CtTransformer::step needs a look-back window (the causal decoder)");
+  TORCH_CHECK(x.dim() == 2 && x.size(1) == channels, "CtTransformer::step expects x [B, ", channels,
+              "], got ", x.sizes());
+  const size_t n_att = blocks->size() / 2;
+  if (keys.empty()) keys.resize(n_att), values.resize(n_att);
+  TORCH_CHECK(keys.size() == n_att && values.size() == n_att, "CtTransformer::step: ", keys.size(),
+              " caches for ", n_att, " attention blocks");
+  const int64_t c = channels;
+  torch::Tensor row = x.unsqueeze(1);  // [B, 1, C]
+  for (size_t l = 0; l < n_att; ++l) {
+    CtNormImpl& att_block = *blocks[2 * l]->as<CtResidualImpl>()->fn;
+    CtAttentionImpl& att = *att_block.attention;
+    torch::Tensor qkv = dense(att_block.norm(row), att.to_qkv->weight, torch::Tensor());  // [B, 1, 3C]
+    torch::Tensor k = split_heads(qkv.narrow(2, c, c), heads),
+                  v = split_heads(qkv.narrow(2, 2 * c, c), heads);
+    keys[l] = keys[l].defined() ? torch::cat({keys[l], k}, 2) : k;
+    values[l] = values[l].defined() ? torch::cat({values[l], v}, 2) : v;
+    if (keys[l].size(2) > window + 1) {  // frame t sees t − window .. t
+      keys[l] = keys[l].narrow(2, keys[l].size(2) - window - 1, window + 1).contiguous();
+      values[l] = values[l].narrow(2, values[l].size(2) - window - 1, window + 1).contiguous();
+    }
+    torch::Tensor o = attention(split_heads(qkv.narrow(2, 0, c), heads), keys[l], values[l], scale,
+                                torch::Tensor(), torch::Tensor(), torch::Tensor(), 0.0, false);
+    row = row + dense(merge_heads(o), att.to_out->weight, att.to_out->bias);
+    CtNormImpl& mlp_block = *blocks[2 * l + 1]->as<CtResidualImpl>()->fn;
+    const CtMlpImpl& mlp = *mlp_block.mlp;
+    row = row + dense(gelu_tanh(dense(mlp_block.norm(row), mlp.l1->weight, mlp.l1->bias)), mlp.l2->weight,
+                      mlp.l2->bias);
+  }
+  return row.squeeze(1);
+}
+
 torch::Tensor decode_layers(torch::nn::ModuleList& layers, torch::Tensor x, const torch::Tensor& memory,
                             int64_t heads, int64_t period, const torch::Tensor& padding,
                             const torch::Tensor& memory_padding, bool shortcut) {

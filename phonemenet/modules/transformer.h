@@ -246,6 +246,12 @@ class CtTransformerImpl : public torch::nn::Cloneable<CtTransformerImpl> {
   /// forward(x, key_padding).select(1, index) → [B, C], computing only what that row needs: the last
   /// block's queries, output projection and MLP run for frame `index` alone (keys/values for all).
   torch::Tensor forward_at(const torch::Tensor& x, const torch::Tensor& key_padding, int64_t index);
+  /// One frame of a windowed (causal) stack, incrementally: x [B, C], the next frame's input →
+  /// its output [B, C] = forward(all frames so far).select(1, last) (to float rounding). `keys` and
+  /// `values` hold each attention block's last window + 1 rows [B, H, n, C/H] (start empty: one entry
+  /// per block, appended and trimmed here). Needs window >= 0 (forward_at is the general path).
+  torch::Tensor step(const torch::Tensor& x, std::vector<torch::Tensor>& keys,
+                     std::vector<torch::Tensor>& values);
   int64_t num_layers, channels, heads, mlp_hidden;
   double scale;
   /// -1: every frame attends to every frame (CodeTalker). >= 0: frame t attends to t − window .. t

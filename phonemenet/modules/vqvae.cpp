@@ -232,6 +232,31 @@ torch::Tensor VqDecoderImpl::trunk_at(const torch::Tensor& features, const torch
   return decoder_transformer->forward_at(in.x, in.padding, index);
 }
 
+torch::Tensor VqDecoderImpl::step_causal(const torch::Tensor& features, CausalState& s) {
+  const VqVaeOptions& o = options;
+  TORCH_CHECK(o.causal(), "step_causal needs a causal decoder (model.vqvae.causal)");
+  const int64_t width = o.face_quan_num() * o.resolved_code_dim();
+  TORCH_CHECK(features.dim() == 2 && features.size(1) == width, "step_causal expects features [B, ", width,
+              "], got ", features.sizes());
+  TORCH_CHECK(s.t < o.max_frames(), "VQ decoder: frame ", s.t, " is past vqvae.max_frames ", o.max_frames());
+  torch::Tensor x =
+      decoder_linear_embedding_pre ? decoder_linear_embedding_pre(features) : features;  // [B, h]
+  const int64_t k = conv->options.kernel_size()->at(0);
+  torch::Tensor col = x.unsqueeze(2);  // [B, h, 1]
+  // The conv sees frames t − k + 1 .. t; before the start, frame 0 (conv_block's replicate padding).
+  s.conv_in = s.t == 0 ? col.expand({col.size(0), col.size(1), k}).contiguous()
+                       : torch::cat({s.conv_in.narrow(2, 1, k - 1), col}, 2);
+  torch::Tensor y = torch::nn::functional::leaky_relu(
+      conv->forward(s.conv_in), torch::nn::functional::LeakyReLUFuncOptions().negative_slope(o.neg_slope()));
+  y = decoder_linear_embedding(y.squeeze(2));  // [B, h]
+  const int64_t c = y.size(1);
+  const torch::Tensor pe = o.codetalker_compat() ? sinusoidal_positions(1, c, y.device())[0]
+                                                 : sinusoidal_positions(s.t + 1, c, y.device())[s.t];
+  y = y + pe.unsqueeze(0).to(y.dtype());
+  ++s.t;
+  return decoder_transformer->step(y, s.keys, s.values);
+}
+
 torch::Tensor VqDecoderImpl::forward(const torch::Tensor& features, const torch::Tensor& frame_lengths) {
   vqvae_detail::TrunkInput in = vqvae_detail::trunk_input(*this, features, frame_lengths);
   torch::Tensor x = vertice_map_reverse(decoder_transformer(in.x, in.padding));

@@ -31,6 +31,7 @@
 
 #include <cstdint>
 #include <ostream>
+#include <vector>
 
 #include "phonemenet/modules/transformer.h"
 
@@ -159,6 +160,16 @@ class VqDecoderImpl : public torch::nn::Cloneable<VqDecoderImpl> {
   /// trunk(features, frame_lengths).select(1, index) → [B, hidden], with the last transformer block
   /// evaluated for frame `index` alone (CtTransformer::forward_at).
   torch::Tensor trunk_at(const torch::Tensor& features, const torch::Tensor& frame_lengths, int64_t index);
+  /// A causal decoder's trunk, one frame at a time (options.causal): the state of the frames so far,
+  /// then step_causal(features of frame t [B, F·d], state) → trunk row t [B, hidden], the same as
+  /// trunk(frames 0..t).select(1, t) to float rounding, at a cost that does not grow with t (the conv's
+  /// last 5 inputs and each attention block's last lookback + 1 keys and values are kept).
+  struct CausalState {
+    int64_t t = 0;
+    torch::Tensor conv_in;  ///< [B, hidden, 5] the conv's inputs (frame 0 replicated before the start)
+    std::vector<torch::Tensor> keys, values;
+  };
+  torch::Tensor step_causal(const torch::Tensor& features, CausalState& state);
   VqVaeOptions options;
   vqvae_detail::LinearEmbedding decoder_linear_embedding_pre{nullptr};  // only with code projection
   torch::nn::ModuleList expander{nullptr};                              // 0.0: Conv1d(hidden, hidden, 5)

@@ -191,6 +191,15 @@ TEST(VqVae, CausalDecoderFramesDependOnlyOnEarlierCodesWithinTheWindow) {
   const torch::Tensor out = causal->decoder(batch, longs({T, 10}));
   EXPECT_LE(max_abs(out[1].slice(0, 0, 10), whole[0].slice(0, 0, 10)), 1e-5);
   EXPECT_THROW(VqVae(tiny_vq(false).causal(true).lookback(-1)), c10::Error);
+  // One frame at a time (step_causal, the generation loop's path): trunk row t for every t, also
+  // well past the window (T = 24 > reach = 10), from the frames' codes alone.
+  VqDecoderImpl::CausalState state;
+  for (int64_t t = 0; t < T; ++t)
+    ASSERT_LE(max_abs(causal->decoder->step_causal(z.select(1, t), state), trunk.select(1, t)), 1e-5) << t;
+  EXPECT_EQ(state.keys.size(), static_cast<size_t>(layers));
+  EXPECT_EQ(state.keys[0].size(2), lookback + 1);  // only the window is kept
+  VqDecoderImpl::CausalState none;
+  EXPECT_THROW(paper->decoder->step_causal(z.select(1, 0), none), c10::Error);
 }
 
 // Unmeasured frames (CorpusBatch::loss_mask false) do not count: whatever the target holds there,

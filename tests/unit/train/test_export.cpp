@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <limits>
@@ -98,6 +99,14 @@ TEST(ArkitSolve, RecoversKnownWeightsAndReportsResidual) {
             << "\n";
   EXPECT_GT(rn.rms_error, r.rms_error);
   EXPECT_GT(rn.rms_error, 0.03);
+  // The prepared solver gives the same weights; its Gram-matrix residual (stream's per-frame path,
+  // no [T, D] product) equals the per-vertex one.
+  const ArkitSolver solver(rig, ArkitSolveOptions{});
+  const ArkitSolveResult quick = solver.solve(noisy, false);
+  EXPECT_TRUE(torch::equal(quick.weights, rn.weights));
+  EXPECT_NEAR(quick.rms_error, rn.rms_error, 1e-9 * rn.rms_error);
+  EXPECT_NEAR(quick.relative_error, rn.relative_error, 1e-9);
+  EXPECT_TRUE(std::isnan(quick.max_error));
 
   // Out-of-range targets are clamped to the box: 2x a weight-1 shape gives weight 1.
   torch::Tensor one = torch::zeros({1, 52});
