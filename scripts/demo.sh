@@ -97,7 +97,7 @@ step "render corpus take" "$out/corpus_S01_vs_S02.mp4" \
 
 step "train stage 1 (VQ-VAE)" "$run/stage1.done" do_train vqvae "$run/stage1.done"
 step "train stage 2 (PhonemeNet)" "$run/stage2.done" do_train phonemenet "$run/stage2.done"
-step "evaluate" "$out/eval/table.md" "$bin" evaluate "${cfg[@]}" --run "$run" --diagnose --out "$out/eval"
+step "evaluate" "$out/eval/view/view.json" "$bin" evaluate "${cfg[@]}" --run "$run" --diagnose --out "$out/eval"
 for subject in S01 S02; do
   step "synthesize $subject" "$out/$subject/video.mp4" \
     "$bin" synthesize --run "$run" --text "$text" --subject "$subject" --out "$out/$subject" \
@@ -118,3 +118,5 @@ echo "  run               $run"
 echo "  evaluation        $out/eval  (table.md, table.csv, results.json, plots)"
 echo "  synthesis         $out/S01 $out/S02  (deltas/vertices .npy, arkit.csv, speech.wav, animation.glb, video.mp4, contact_sheet.png)"
 echo "  side by side      $out/synth_S01_vs_S02.mp4"
+echo "  in the browser    $bin view $out          (S01 and S02, with the speech; docs/viewer.md)"
+echo "                    $bin view $out/eval     (GT and every method on a test utterance, with metrics)"

@@ -63,27 +63,32 @@ void UdpSender::send(const std::string& bytes) {
   if (n < 0 && errno != ECONNREFUSED) throw DataError("sending to " + address_ + ": " + std::strerror(errno));
 }
 
-UdpReceiver::UdpReceiver(int port, const std::string& host) {
-  if (port < 0 || port > 65535) throw ConfigError("port " + std::to_string(port) + " is outside 0..65535");
+AddrInfoList resolve_passive(const std::string& host, int port, int socktype) {
   addrinfo hints{};
   hints.ai_family = AF_UNSPEC;
-  hints.ai_socktype = SOCK_DGRAM;
+  hints.ai_socktype = socktype;
   hints.ai_flags = AI_PASSIVE;
   addrinfo* res = nullptr;
   const std::string ps = std::to_string(port);
   const int rc = ::getaddrinfo(host.c_str(), ps.c_str(), &hints, &res);
   if (rc != 0 || res == nullptr) throw DataError("cannot resolve " + quote(host) + ": " + ::gai_strerror(rc));
+  return AddrInfoList(res, ::freeaddrinfo);
+}
+
+UdpReceiver::UdpReceiver(int port, const std::string& host) {
+  if (port < 0 || port > 65535) throw ConfigError("port " + std::to_string(port) + " is outside 0..65535");
+  const AddrInfoList list = resolve_passive(host, port, SOCK_DGRAM);
+  const addrinfo* res = list.get();
+  const std::string ps = std::to_string(port);
   fd_ = ::socket(res->ai_family, res->ai_socktype, res->ai_protocol);
   if (fd_ < 0 || ::bind(fd_, res->ai_addr, res->ai_addrlen) != 0) {
     const std::string why = std::strerror(errno);
-    ::freeaddrinfo(res);
     if (fd_ >= 0) ::close(fd_);
     fd_ = -1;
     throw DataError(
         "cannot listen on UDP " + host + ":" + ps + ": " + why +
         (why.find("in use") != std::string::npos ? " (another program has the port; choose --port)" : ""));
   }
-  ::freeaddrinfo(res);
   sockaddr_storage bound{};
   socklen_t len = sizeof bound;
   ::getsockname(fd_, reinterpret_cast<sockaddr*>(&bound), &len);

@@ -6,10 +6,19 @@
 ///   UdpReceiver in(0);                          // 0 = any free port, see port()
 ///   std::string d;
 ///   if (in.receive(&d, 500)) ...               // false after 500 ms without a datagram
+#include <netdb.h>
+
 #include <cstdint>
+#include <memory>
 #include <string>
 
 namespace phonemenet {
+
+/// The addresses to bind a passive socket of `socktype` (SOCK_DGRAM, SOCK_STREAM) to host:port,
+/// freed with freeaddrinfo. DataError naming the host when it does not resolve. (UdpReceiver and the
+/// TCP server of `phonemenet view`.)
+using AddrInfoList = std::unique_ptr<addrinfo, void (*)(addrinfo*)>;
+AddrInfoList resolve_passive(const std::string& host, int port, int socktype);
 
 class UdpSender {
  public:

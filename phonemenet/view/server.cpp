@@ -14,6 +14,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/udp.h"
 
 namespace phonemenet {
 
@@ -27,16 +28,10 @@ bool page_ok(const fs::path& dir) {
 
 /// Binds a TCP socket to host:port the way the server will, to get the reason when it cannot.
 void probe_port(const std::string& host, int port) {
-  addrinfo hints{};
-  hints.ai_family = AF_UNSPEC;
-  hints.ai_socktype = SOCK_STREAM;
-  hints.ai_flags = AI_PASSIVE;
-  addrinfo* res = nullptr;
+  const AddrInfoList list = resolve_passive(host, port, SOCK_STREAM);
   const std::string service = std::to_string(port);
-  if (const int rc = getaddrinfo(host.c_str(), service.c_str(), &hints, &res); rc != 0)
-    throw DataError("view: cannot listen on " + host + ":" + service + ": " + gai_strerror(rc));
   std::string why;
-  for (addrinfo* a = res; a; a = a->ai_next) {
+  for (const addrinfo* a = list.get(); a; a = a->ai_next) {
     const int s = ::socket(a->ai_family, a->ai_socktype, a->ai_protocol);
     if (s < 0) continue;
     int yes = 1;
@@ -44,15 +39,11 @@ void probe_port(const std::string& host, int port) {
     const int rc = ::bind(s, a->ai_addr, a->ai_addrlen);
     const int err = errno;
     ::close(s);
-    if (rc == 0) {
-      freeaddrinfo(res);
-      return;
-    }
+    if (rc == 0) return;
     why = err == EADDRINUSE
               ? "the port is in use (another `phonemenet view`? give --port N, or --port 0 for any free one)"
               : std::strerror(err);
   }
-  freeaddrinfo(res);
   throw DataError("view: cannot listen on " + host + ":" + service + ": " +
                   (why.empty() ? "no address" : why));
 }
