@@ -232,8 +232,8 @@ ViewSession build_view_session(const std::vector<std::string>& paths) {
     if (subs.empty()) {
       const bool evaluation = fs::is_regular_file(p / "results.json");
       throw DataError(
-          path + (evaluation ? ": an evaluation folder without view/ (evaluate it again: it now writes "
-                               "view/ for the first plotted utterance; --view-sequences)"
+          path + (evaluation ? ": an evaluation folder without view/ (written by evaluate since the viewer "
+                               "came: evaluate it again)"
                              : ": no animation.glb here or in its subfolders (export with --formats glb)"));
     }
     for (const auto& sub : subs) s.panels.push_back(glb_panel(sub / "animation.glb", folder_name(sub), path));
