@@ -156,6 +156,10 @@ test('two exports side by side: weights, phones, sync and a reference screenshot
     const fps = 30, T = want[0].frames.length;
     assert.ok(T > 20, `${T} frames`);
     assert.equal(await page.evaluate(() => document.getElementById('warnings').children.length), 0);
+    // The speech (the first panel's speech.wav) is decoded and as long as the frames.
+    await page.waitForFunction(() => phonemenetViewer.audioSeconds() !== null, { timeout: 20000 });
+    const speech = await page.evaluate(() => phonemenetViewer.audioSeconds());
+    assert.ok(Math.abs(speech - T / fps) < 1 / fps, `speech ${speech} s for ${T} frames`);
 
     // The morph weights at frame k's time are the .glb's samples of frame k, in both panels.
     for (const k of [0, 7, Math.floor(T / 2), T - 1]) {

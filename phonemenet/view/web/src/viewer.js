@@ -399,6 +399,8 @@ window.phonemenetViewer = {
   seek: (t) => viewer.seek(t),
   time: () => viewer.time(),
   duration: () => viewer.clock.duration,
+  /** Seconds of the decoded speech that drives the clock (null: none chosen, or not decoded yet). */
+  audioSeconds: () => (viewer.clock.audio ? viewer.clock.audio.buffer.duration : null),
   frame: () => viewer.frame(),
   weights: (k) => viewer.weights(k),
   targetNames: (k) => viewer.targetNames(k),
