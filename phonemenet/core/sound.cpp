@@ -42,8 +42,9 @@ struct SoundPlayer::Impl {
   std::deque<Clip> queue;
   std::mutex m;
   std::condition_variable cv;
-  bool stop = false;
-  std::string error;  ///< set by the thread when the device failed
+  bool stop = false;    ///< finish(): play what is queued, then end
+  bool cancel = false;  ///< the destructor: end now (the queue stays until the thread has joined)
+  std::string error;    ///< set by the thread when the device failed
   std::thread thread;
   std::vector<int16_t> silence;
 
@@ -98,6 +99,7 @@ struct SoundPlayer::Impl {
     try {
       while (true) {
         std::unique_lock<std::mutex> lk(m);
+        if (cancel) return;
         if (queue.empty()) {
           if (stop) return;
           lk.unlock();
@@ -106,7 +108,7 @@ struct SoundPlayer::Impl {
           if (d < low_water) write_silence(low_water - d);
           lk.lock();
           cv.wait_for(lk, std::chrono::duration<double>(0.5 * static_cast<double>(period) / rate),
-                      [&] { return stop || !queue.empty(); });
+                      [&] { return stop || cancel || !queue.empty(); });
           continue;
         }
         Clip& c = queue.front();  // only this thread pops; push_back keeps references valid
@@ -189,7 +191,7 @@ SoundPlayer::~SoundPlayer() {
   {
     std::lock_guard<std::mutex> lk(impl_->m);
     impl_->stop = true;
-    impl_->queue.clear();
+    impl_->cancel = true;  // the thread may be writing from the queue's front clip: it ends, then we free
   }
   impl_->cv.notify_all();
   if (impl_->thread.joinable()) impl_->thread.join();
