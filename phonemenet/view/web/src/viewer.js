@@ -163,8 +163,7 @@ class Viewer {
     p.label.innerHTML = '';
     const add = (cls, text) => { const d = document.createElement('div'); d.className = cls; d.textContent = text; p.label.appendChild(d); };
     add('name', i.name);
-    if (i.subject) add('subject', `subject ${i.subject}`);
-    add('frames', `${i.frames} frames at ${i.fps} fps`);
+    add('facts', `${i.subject ? `${i.subject} · ` : ''}${i.frames} frames · ${i.fps} fps`);
     if (m) add('metrics', m);
     if (p.error) add('error', p.error);
   }
@@ -187,26 +186,33 @@ class Viewer {
     const center = box.getCenter(new THREE.Vector3());
     const radius = box.getSize(new THREE.Vector3()).length() / 2;
     this.views.face = { target: center.clone(), distance: radius * 2.6 };
-    // The mouth: the vertices jawOpen moves most (any rig with ARKit targets), else the lower front.
+    // The mouth: the vertices the lip shapes move most (any rig with ARKit targets), else the lower front.
     const mouth = this.mouthCenter(first) || new THREE.Vector3(center.x, box.min.y + 0.3 * (box.max.y - box.min.y), box.max.z);
     this.views.mouth = { target: mouth, distance: radius * 1.2 };
     this.applyView();
   }
 
   mouthCenter(p) {
+    // The lip shapes (not jawOpen, which moves the chin most): their displacements weight the centroid.
+    const lips = ['mouthFunnel', 'mouthPucker', 'mouthRollLower', 'mouthRollUpper', 'mouthSmileLeft',
+      'mouthSmileRight', 'mouthPressLeft', 'mouthPressRight', 'mouthClose'];
     const names = this.targetNames(this.panels.indexOf(p));
-    const k = names.indexOf('jawOpen');
+    let ks = lips.map((n) => names.indexOf(n)).filter((k) => k >= 0);
+    if (!ks.length && names.indexOf('jawOpen') >= 0) ks = [names.indexOf('jawOpen')];
     const geo = p.mesh.geometry;
-    if (k < 0 || !geo.morphAttributes.position || !geo.morphAttributes.position[k]) return null;
-    const d = geo.morphAttributes.position[k], pos = geo.attributes.position;
-    const relative = geo.morphTargetsRelative;
+    if (!ks.length || !geo.morphAttributes.position) return null;
+    const pos = geo.attributes.position, relative = geo.morphTargetsRelative;
     let sw = 0; const c = new THREE.Vector3(), v = new THREE.Vector3(), m = new THREE.Vector3();
-    for (let i = 0; i < pos.count; ++i) {
-      v.fromBufferAttribute(pos, i);
-      m.fromBufferAttribute(d, i);
-      if (!relative) m.sub(v);
-      const w = m.lengthSq();
-      if (w > 0) { c.addScaledVector(v, w); sw += w; }
+    for (const k of ks) {
+      const d = geo.morphAttributes.position[k];
+      if (!d) continue;
+      for (let i = 0; i < pos.count; ++i) {
+        v.fromBufferAttribute(pos, i);
+        m.fromBufferAttribute(d, i);
+        if (!relative) m.sub(v);
+        const w = m.lengthSq();
+        if (w > 0) { c.addScaledVector(v, w); sw += w; }
+      }
     }
     if (!(sw > 0)) return null;
     c.multiplyScalar(1 / sw);
