@@ -30,6 +30,14 @@ TextStreamer::TextStreamer(const LoadedRun& run, StreamOptions options)
   ArkitSolveOptions per_frame = options_.solve;
   per_frame.smoothing = 0;
   frame_solver_ = std::make_unique<ArkitSolver>(*run_.rig, per_frame);
+  if (options_.warm_up) {
+    SynthesisOptions so = options_.synthesis;
+    so.on_frame([this](int64_t, const torch::Tensor& d) {
+      frame_solver_->solve(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}), false);
+    });
+    const SynthesisResult r = synthesize_text(run_, "Hello there.", so);
+    if (!r.streamed) solve_arkit_weights(r.deltas[0], *run_.rig, options_.solve);
+  }
 }
 
 SentenceReport TextStreamer::stream(const std::string& text,

@@ -32,6 +32,10 @@ struct StreamOptions {
   bool pace = true;          ///< emit frame k at its slot (start + k / fps); false: as fast as possible
   std::string subject_name;  ///< Live Link subject ("" = the run's subject, or "PhonemeNet")
   std::string device_id = "phonemenet";
+  /// Animate a short sentence once at construction (results dropped), so that the first sentence
+  /// that arrives does not pay for the first pass through every operator (151 → ~60 ms to its first
+  /// frame at paper sizes). Outputs do not change: each sentence seeds its own generator.
+  bool warm_up = true;
 };
 
 struct StreamedFrame {
