@@ -611,7 +611,6 @@ std::map<std::string, Interval> method_intervals(const MethodResult& mr, const M
   return out;
 }
 
-/// The scoring loop: one utterance at a time, every method, only the per-sequence numbers kept.
 /// The first test utterance as every method made it, for `phonemenet view EVAL_DIR` (write_view).
 struct ViewTake {
   bool active = false;
@@ -621,6 +620,7 @@ struct ViewTake {
   std::vector<nlohmann::json> metrics;                       ///< MVE / LVE of each, as the table shows them
 };
 
+/// The scoring loop: one utterance at a time, every method, only the per-sequence numbers kept.
 class Scorer {
  public:
   Scorer(const Setup& setup, const EvaluateOptions& options, std::vector<std::unique_ptr<Method>>& methods,
@@ -707,10 +707,10 @@ class Scorer {
   }
 
   const nlohmann::json& plots() const { return plots_; }
-  ViewTake* view_ = nullptr;  ///< collecting the current utterance for view/ (else null)
   bool lipsync() const { return lipsync_; }
 
  private:
+  ViewTake* view_ = nullptr;  ///< collecting the current utterance for view/ (else null)
   void method_on(size_t i, const TestSequence& seq, const torch::Tensor& gt, const torch::Tensor& keep,
                  const LipCurves& lc, nlohmann::json* pj) {
     const EvalSpace& space = setup_.space;
@@ -727,9 +727,10 @@ class Scorer {
       sm = sequence_metrics(seq.id, gt, pred, space.regions, options_.metrics);
     }
     acc_[i].add(sm);
+    // Rig units to the table's: mm for MVE, mm² for the squared lip error (1 when the rig has no scale).
+    const double mm = space.mm_per_unit > 0 ? space.mm_per_unit : 1.0;
+    const double lve_scale = options_.metrics.lip_error == LipError::kMaxSquared ? mm * mm : mm;
     if (view_) {
-      const double mm = space.mm_per_unit > 0 ? space.mm_per_unit : 1.0;
-      const double lve_scale = options_.metrics.lip_error == LipError::kMaxSquared ? mm * mm : mm;
       const double T = static_cast<double>(std::max<int64_t>(sm.frames, 1));
       view_->preds.emplace_back(m.name(), pred[0].to(torch::kCPU, torch::kFloat).clone());
       const bool in_mm = space.mm_per_unit > 0;
@@ -743,10 +744,8 @@ class Scorer {
           lc.score(seq.id, gap, mouth_width_curve(pred[0], lc.tpl, space.lipsync), lip_options_));
     }
     if (pj != nullptr) {
-      const double mm = space.mm_per_unit > 0 ? space.mm_per_unit : 1.0;
-      const double scale = options_.metrics.lip_error == LipError::kMaxSquared ? mm * mm : mm;
       std::vector<double> lve = sm.lve_per_frame;
-      for (double& x : lve) x *= scale;
+      for (double& x : lve) x *= lve_scale;
       (*pj)["lve"][m.name()] = lve;
       if (lipsync_) (*pj)["lip_opening"][m.name()] = gap;
     } else {

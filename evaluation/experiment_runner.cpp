@@ -362,6 +362,8 @@ class Runner {
 
  private:
   void check_overrides() const;
+  /// The spec's method `name` (nullptr for "": the shared stage 1).
+  const MethodSpec* method_spec(const std::string& name) const;
   std::vector<std::string> runner_sets(int64_t seed, const std::string& run_dir,
                                        const std::string& vq_run) const;
   void prepare_corpus_dir(const ExperimentConfig& probe);
@@ -381,8 +383,7 @@ class Runner {
   std::vector<Job> jobs_;
   std::map<std::string, Estimate> estimates_;  ///< by method
   std::map<std::string, std::string> stage_of_;
-  std::vector<std::string> own_stage1_;  ///< the methods training their own stage 1
-  nlohmann::json previous_;              ///< experiment.json of an earlier invocation (measured times)
+  nlohmann::json previous_;  ///< experiment.json of an earlier invocation (measured times)
   std::vector<std::string> figures_;
   std::vector<std::string> warnings_;
 };
@@ -397,6 +398,12 @@ void Runner::check_overrides() const {
             " is set by the experiment runner (DIR/seed_S/METHOD, the seed, the shared stage 1, "
             "DIR/cache); choose --out and --seeds instead");
   }
+}
+
+const MethodSpec* Runner::method_spec(const std::string& name) const {
+  for (const auto& m : spec_.methods)
+    if (m.name == name) return &m;
+  return nullptr;
 }
 
 /// The keys the runner owns (experiment_runner.h): corpus, shared cache, run folder, seed, stage 1.
@@ -467,9 +474,7 @@ void Runner::plan() {
     auto add = [&](Job j) {
       j.seed = s;
       j.run_dir = seed_dir + "/" + j.rel_run;
-      const MethodSpec* ms = nullptr;
-      for (const auto& m : spec_.methods)
-        if (m.name == j.spec_method) ms = &m;
+      const MethodSpec* ms = method_spec(j.spec_method);
       j.cfg =
           layered_config(spec_, scale_, ms ? ms->overlay : "", j.method,
                          runner_sets(s, j.run_dir, seed_dir + "/" + j.rel_vq), o_.overrides, j.spec_method);
@@ -514,7 +519,6 @@ void Runner::plan() {
         own.rel_vq = m.name + "/vqvae";
         add(own);
         j.rel_vq = own.rel_vq;
-        if (s == 0) own_stage1_.push_back(m.name);
       }
       add(j);
     }
@@ -574,9 +578,7 @@ void Runner::calibrate() {
     sets.push_back(sec + "max_steps=" + std::to_string(kSteps));
     sets.push_back(sec + "log_every=6");
     sets.push_back(sec + "checkpoint_every=0");
-    const MethodSpec* ms = nullptr;
-    for (const auto& m : spec_.methods)
-      if (m.name == j.spec_method) ms = &m;
+    const MethodSpec* ms = method_spec(j.spec_method);
     ExperimentConfig cfg = layered_config(spec_, scale_, ms ? ms->overlay : "", j.method + " (calibration)",
                                           sets, o_.overrides, j.spec_method);
     const std::string dir = stage_run_dir(cfg, j.stage);
@@ -789,22 +791,23 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   for (const auto& j : jobs_)
     if (std::isfinite(j.measured_s)) measured[j.method].push_back(j.measured_s);
   std::ostringstream md;
+  // The jobs of one seed, in training order: stage1, then each method (after its own stage 1, if any).
+  std::vector<std::string> order, own_stage1;
+  for (const auto& j : jobs_)
+    if (j.seed == 0) {
+      order.push_back(j.method);
+      if (j.stage == "vqvae" && !j.spec_method.empty()) own_stage1.push_back(j.spec_method);
+    }
   md << "# Experiment: " << fs::path(spec_.file).filename().string() << ", scale " << o_.scale << "\n\n";
   md << "Corpus `" << corpus_root_ << "`; " << t.seeds.size() << " seeds; " << t.utterances
      << " test utterances; stage 1 trained once per seed and shared by every method of that seed";
-  if (!own_stage1_.empty())
-    md << " except " << join(own_stage1_, ", ")
+  if (!own_stage1.empty())
+    md << " except " << join(own_stage1, ", ")
        << ", whose stage-1 keys (model.vqvae, train.vqvae) differ: each trains its own (seed_S/NAME/vqvae)";
   md << ". Command: `" << o_.command_line << "`.\n\n";
   md << experiment_table_markdown(t);
   md << "\nTraining time per method (this machine; per seed):\n\n| Method | Stage | Parameters | Estimate | "
         "Measured (mean over seeds) |\n|---|---|---:|---:|---:|\n";
-  std::vector<std::string> order = {"stage1"};
-  for (const auto& m : spec_.methods) {
-    if (std::find(own_stage1_.begin(), own_stage1_.end(), m.name) != own_stage1_.end())
-      order.push_back("stage1_" + m.name);
-    order.push_back(m.name);
-  }
   double total = 0;
   for (const auto& name : order) {
     const auto e = estimates_.find(name);

@@ -90,8 +90,8 @@ struct SoundPlayer::Impl {
     }
   }
 
-  void sleep_half_period() {
-    std::this_thread::sleep_for(std::chrono::duration<double>(0.5 * static_cast<double>(period) / rate));
+  std::chrono::duration<double> half_period() const {
+    return std::chrono::duration<double>(0.5 * static_cast<double>(period) / static_cast<double>(rate));
   }
 
   void loop() {
@@ -107,8 +107,7 @@ struct SoundPlayer::Impl {
           const int64_t d = delay();
           if (d < low_water) write_silence(low_water - d);
           lk.lock();
-          cv.wait_for(lk, std::chrono::duration<double>(0.5 * static_cast<double>(period) / rate),
-                      [&] { return stop || cancel || !queue.empty(); });
+          cv.wait_for(lk, half_period(), [&] { return stop || cancel || !queue.empty(); });
           continue;
         }
         Clip& c = queue.front();  // only this thread pops; push_back keeps references valid
@@ -120,7 +119,8 @@ struct SoundPlayer::Impl {
           const int64_t n = samples_until(c.start, heard, rate);
           if (n > 0) {
             write_silence(std::min<int64_t>(n, static_cast<int64_t>(period)));
-            if (delay() < low_water) sleep_half_period();  // a device that does not buffer (null)
+            if (delay() < low_water)
+              std::this_thread::sleep_for(half_period());  // a device that does not buffer (null)
             continue;
           }
           const auto drop =

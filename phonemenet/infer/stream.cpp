@@ -30,13 +30,14 @@ TextStreamer::TextStreamer(const LoadedRun& run, StreamOptions options)
   ArkitSolveOptions per_frame = options_.solve;
   per_frame.smoothing = 0;
   frame_solver_ = std::make_unique<ArkitSolver>(*run_.rig, per_frame);
+  sentence_solver_ = std::make_unique<ArkitSolver>(*run_.rig, options_.solve);
   if (options_.warm_up) {
     SynthesisOptions so = options_.synthesis;
     so.on_frame([this](int64_t, const torch::Tensor& d) {
       frame_solver_->solve(d.to(torch::kCPU, torch::kFloat).reshape({1, -1}), false);
     });
     const SynthesisResult r = synthesize_text(run_, "Hello there.", so);
-    if (!r.streamed) solve_arkit_weights(r.deltas[0], *run_.rig, options_.solve);
+    if (!r.streamed) sentence_solver_->solve(r.deltas[0]);
   }
 }
 
@@ -103,7 +104,7 @@ SentenceReport TextStreamer::stream(const std::string& text,
   if (r.streamed) {
     rep.arkit_residual_rms = rep.frames > 0 ? std::sqrt(residual2 / static_cast<double>(rep.frames)) : 0.0;
   } else {
-    const ArkitSolveResult solved = solve_arkit_weights(r.deltas[0], *run_.rig, options_.solve);
+    const ArkitSolveResult solved = sentence_solver_->solve(r.deltas[0]);
     rep.arkit_residual_rms = solved.rms_error;
     const torch::Tensor w = solved.weights.contiguous();
     for (int64_t k = 0; k < rep.frames; ++k) hand_out(w.data_ptr<float>() + k * kArkitCount);

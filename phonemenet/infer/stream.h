@@ -75,7 +75,8 @@ class TextStreamer {
  private:
   const LoadedRun& run_;
   StreamOptions options_;
-  std::unique_ptr<ArkitSolver> frame_solver_;  ///< the per-frame solve (no smoothing), prepared once
+  std::unique_ptr<ArkitSolver> frame_solver_;     ///< the per-frame solve (no smoothing), prepared once
+  std::unique_ptr<ArkitSolver> sentence_solver_;  ///< the whole-sentence solve (options.solve)
   int64_t next_frame_ = 0, sentences_ = 0;
   std::chrono::steady_clock::time_point next_slot_{};
   bool started_ = false;

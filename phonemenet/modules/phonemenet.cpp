@@ -320,7 +320,7 @@ std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::generate_exact(const Mod
   torch::Tensor codes = torch::empty({batch, frames * f, d}, cond.hidden.options());
   // A causal decoder's trunk row t depends on frames <= t only: made one frame at a time, its cost does
   // not grow with t. The paper's decoder re-decodes the prefix for each frame.
-  const bool causal = options.vqvae.causal() && !options.vqvae.codetalker_compat();
+  const bool causal = options.vqvae.causal();
   VqDecoderImpl::CausalState state;
   for (int64_t t = 0; t < frames; ++t) {
     torch::Tensor out = aligner->step_embedded(emb, cache);  // [B, F·d]

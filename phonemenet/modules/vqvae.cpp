@@ -249,10 +249,9 @@ torch::Tensor VqDecoderImpl::step_causal(const torch::Tensor& features, CausalSt
   torch::Tensor y = torch::nn::functional::leaky_relu(
       conv->forward(s.conv_in), torch::nn::functional::LeakyReLUFuncOptions().negative_slope(o.neg_slope()));
   y = decoder_linear_embedding(y.squeeze(2));  // [B, h]
-  const int64_t c = y.size(1);
-  const torch::Tensor pe = o.codetalker_compat() ? sinusoidal_positions(1, c, y.device())[0]
-                                                 : sinusoidal_positions(s.t + 1, c, y.device())[s.t];
-  y = y + pe.unsqueeze(0).to(y.dtype());
+  if (s.t == 0)  // add_position's rows: one constant row (CodeTalker), else one per frame
+    s.positions = sinusoidal_positions(o.codetalker_compat() ? 1 : o.max_frames(), y.size(1), y.device());
+  y = y + s.positions[o.codetalker_compat() ? 0 : s.t].unsqueeze(0).to(y.dtype());
   ++s.t;
   return decoder_transformer->step(y, s.keys, s.values);
 }

@@ -166,7 +166,8 @@ class VqDecoderImpl : public torch::nn::Cloneable<VqDecoderImpl> {
   /// last 5 inputs and each attention block's last lookback + 1 keys and values are kept).
   struct CausalState {
     int64_t t = 0;
-    torch::Tensor conv_in;  ///< [B, hidden, 5] the conv's inputs (frame 0 replicated before the start)
+    torch::Tensor conv_in;    ///< [B, hidden, 5] the conv's inputs (frame 0 replicated before the start)
+    torch::Tensor positions;  ///< the positional table add_position uses, built at frame 0
     std::vector<torch::Tensor> keys, values;
   };
   torch::Tensor step_causal(const torch::Tensor& features, CausalState& state);

@@ -94,8 +94,7 @@ bool add_evaluation_panels(const fs::path& dir, ViewSession& s) {
     throw DataError(vj + ": not valid JSON (" + e.what() + ")");
   }
   const std::string rig = (view / j.value("rig", std::string("rig.glb"))).string();
-  const GlbAnimationInfo rig_info = inspect_glb_animation(rig);
-  (void)rig_info;
+  inspect_glb_animation(rig);  // checked before it is served
   const fs::path tg = view / "phones.TextGrid";
   std::vector<ViewSpan> phones, words;
   if (fs::is_regular_file(tg)) {
@@ -253,13 +252,7 @@ ViewSession build_view_session(const std::vector<std::string>& paths) {
 }
 
 void finish_view_session(ViewSession& s) {
-  s.warnings.erase(std::remove_if(s.warnings.begin(), s.warnings.end(),
-                                  [](const std::string& w) {
-                                    return w.rfind("frames differ", 0) == 0 ||
-                                           w.rfind("frame rates differ", 0) == 0 ||
-                                           w.rfind("phone timings differ", 0) == 0;
-                                  }),
-                   s.warnings.end());
+  s.warnings.clear();  // every warning is derived from the panels: recomputed
   if (s.panels.empty()) return;
   s.fps = 0;
   for (const auto& p : s.panels)
@@ -289,12 +282,7 @@ void finish_view_session(ViewSession& s) {
     w.back() = ';';
     s.warnings.push_back(w + " each plays at its own rate; frame steps use " + std::to_string(s.fps));
   }
-  const ViewPanel* timing = nullptr;
-  for (const auto& p : s.panels)
-    if (!p.phones.empty()) {
-      timing = &p;
-      break;
-    }
+  const ViewPanel* timing = s.timeline_panel();
   if (timing)
     for (const auto& p : s.panels) {
       if (p.phones.empty() || &p == timing) continue;
@@ -306,6 +294,12 @@ void finish_view_session(ViewSession& s) {
         s.warnings.push_back("phone timings differ: the timeline shows " + timing->name + "'s; " + p.name +
                              " has other phones or times");
     }
+}
+
+const ViewPanel* ViewSession::timeline_panel() const {
+  for (const auto& p : panels)
+    if (!p.phones.empty()) return &p;
+  return nullptr;
 }
 
 nlohmann::json ViewSession::to_json() const {
@@ -334,11 +328,8 @@ nlohmann::json ViewSession::to_json() const {
     panels.push_back(j);
   }
   nlohmann::json timeline = {{"phones", nlohmann::json::array()}, {"words", nlohmann::json::array()}};
-  for (const auto& p : this->panels)
-    if (!p.phones.empty()) {
-      timeline = {{"phones", spans(p.phones)}, {"words", spans(p.words)}, {"from", p.name}};
-      break;
-    }
+  if (const ViewPanel* p = timeline_panel())
+    timeline = {{"phones", spans(p->phones)}, {"words", spans(p->words)}, {"from", p->name}};
   return {{"title", title},       {"fps", fps},       {"duration", duration},
           {"warnings", warnings}, {"panels", panels}, {"timeline", timeline}};
 }

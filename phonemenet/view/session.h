@@ -48,6 +48,8 @@ struct ViewSession {
   /// /api/session: panels with their file URLs (files/<k>/glb|wav|weights|rig), the timeline (the first
   /// panel with phones), fps, duration, warnings.
   nlohmann::json to_json() const;
+  /// The panel whose phones the timeline shows: the first with any (nullptr when none has).
+  const ViewPanel* timeline_panel() const;
 };
 
 /// Facts of a .glb animation: frames and rate (from the sampler's times) and the morph target count.
@@ -63,8 +65,9 @@ GlbAnimationInfo inspect_glb_animation(const std::string& path);
 /// The panels of `paths` (see above), checked. DataError naming the path when it is none of these.
 ViewSession build_view_session(const std::vector<std::string>& paths);
 
-/// Adds the warnings about panels that do not line up (frame counts, rates, phone timings) and sets
-/// fps and duration. build_view_session calls it; a caller that adds panels calls it again.
+/// Sets the warnings about panels that do not line up (frame counts, rates, phone timings; recomputed
+/// from the panels) and fps and duration. build_view_session calls it; a caller that adds panels calls
+/// it again.
 void finish_view_session(ViewSession& s);
 
 }  // namespace phonemenet

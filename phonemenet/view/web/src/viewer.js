@@ -387,7 +387,10 @@ class Viewer {
     const x = tl.offsetLeft + (tl.clientWidth * t) / Math.max(this.clock.duration, 1e-6);
     $('cursor').style.left = `${x}px`;
     const cur = this.phoneAt(t);
-    tl.querySelectorAll('span').forEach((s, k) => s.classList.toggle('current', cur === this.tiers().phones[k]));
+    if (cur !== this.shownPhone) {  // the highlight moves only when the phone changes
+      this.shownPhone = cur;
+      tl.querySelectorAll('span').forEach((s, k) => s.classList.toggle('current', cur === this.tiers().phones[k]));
+    }
     if (!this.clock.playing) $('play').textContent = 'Play';
   }
 }
