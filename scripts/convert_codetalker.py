@@ -19,6 +19,11 @@ it is `--heads` (default 8, the value of CodeTalker's VOCASET and BIWI stage-1 c
 A size that cannot be read from the weights (no transformer blocks, encoder and decoder of different
 depth, no feed-forward layer) is an error. phonemenet then reports every missing, unexpected or
 mis-shaped key when it loads the file (model.vqvae.weights: FILE). Exit 0 on success, 1 with "error: ...".
+
+The checkpoint is loaded without running code (scripts/safe_pickle.py: torch.load(weights_only=True) or a
+restricted unpickler; only tensors and plain data such as the optimizer state): a file whose pickle names
+any other function is refused with that name. --trust loads it unrestricted, which runs whatever the file
+says.
 """
 import argparse
 import collections
@@ -28,7 +33,8 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors  # noqa: E402
+import safe_pickle  # noqa: E402
+from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors, load_checkpoint  # noqa: E402
 
 KEEP_PREFIXES = ("encoder.", "decoder.", "quantize.")
 DROP_SUFFIX = "_pos_embedding.pe"
@@ -111,13 +117,10 @@ def main(argv=None):
     ap.add_argument("--heads", type=int, default=8,
                     help="attention heads of the stage-1 transformer (not in the weights; CodeTalker's "
                          "VOCASET and BIWI configs: 8)")
+    ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
     try:
-        import torch
-        try:
-            obj = torch.load(args.checkpoint, map_location="cpu")
-        except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-            raise ConversionError("not a torch checkpoint: %s" % e)
+        obj = load_checkpoint(args.checkpoint, args.trust)
         kept, sizes, summary = select(state_dict_of(obj), args.heads)
         metadata = {"format": "phonemenet.vqvae", "source": "codetalker.stage1",
                     "source_file": os.path.basename(args.checkpoint)}

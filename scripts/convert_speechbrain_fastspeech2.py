@@ -14,6 +14,10 @@ SpeechBrain's.
 
 The output is written by hand (8-byte little endian header size, JSON header, raw bytes); the
 safetensors package is not needed. Exit code 0 on success, 1 with "error: ..." on stderr.
+
+The checkpoint is loaded without running code (scripts/safe_pickle.py: torch.load(weights_only=True) or a
+restricted unpickler; only tensors and plain data): a file whose pickle names any other function is
+refused with that name. --trust loads it unrestricted, which runs whatever the file says.
 """
 import argparse
 import collections
@@ -22,6 +26,9 @@ import math
 import os
 import re
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safe_pickle  # noqa: E402
 
 KEEP_PREFIXES = ("encPreNet.", "encoder.", "durPred.")
 PE_KEY = "sinusoidal_positional_embed_encoder.pe"
@@ -40,6 +47,14 @@ DTYPES = {"float32": ("F32", "<f4"), "float64": ("F64", "<f8"), "float16": ("F16
 
 class ConversionError(Exception):
     pass
+
+
+def load_checkpoint(path, trust=False):
+    """torch.load without running code unless trust (scripts/safe_pickle.py); errors as ConversionError."""
+    try:
+        return safe_pickle.load_torch(path, trust=trust)
+    except safe_pickle.LoadError as e:
+        raise ConversionError(str(e))
 
 
 def find_state_dict(obj):
@@ -127,14 +142,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoint", help="SpeechBrain FastSpeech 2 model.ckpt")
     ap.add_argument("output", help="output .safetensors")
+    ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
     try:
-        import torch
-        try:
-            obj = torch.load(args.checkpoint, map_location="cpu")
-        except Exception as e:  # noqa: BLE001 - report any unreadable file the same way
-            raise ConversionError("not a torch checkpoint: %s" % e)
-        kept, summary = select(find_state_dict(obj))
+        kept, summary = select(find_state_dict(load_checkpoint(args.checkpoint, args.trust)))
         metadata = {"format": "phonemenet.text_encoder", "source": "speechbrain.fastspeech2",
                     "source_file": os.path.basename(args.checkpoint), "symbols": "speechbrain"}
         metadata.update({k: json.dumps(v) for k, v in summary.items()

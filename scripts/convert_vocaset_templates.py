@@ -11,35 +11,37 @@ pickle, the folder `data prepare` looks in), and prints a JSON summary on stdout
 
 Refused, with the file and the offending subject or value, exit status 1 (nothing is written):
 not a pickle, not a dict, a subject name that is not a plain file name, vertices that are not
-[V, 3] (or [V*3]) numbers, non-finite coordinates, subjects with different vertex counts, and existing
-files in OUT unless --force. Each file is written to a temporary name and renamed into place.
+[V, 3] (or [V*3]) floating-point numbers (an integer index array, such as a masks pickle, is not
+vertices), non-finite coordinates, subjects with different vertex counts, and existing files in OUT
+unless --force. Each file is written to a temporary name and renamed into place.
 
-pickle.load runs whatever the file says: convert only templates.pkl files from the dataset you
-downloaded.
+The pickle is read by a restricted unpickler (scripts/safe_pickle.py) that builds numpy arrays and plain
+containers only: a file that names any other function (os.system, eval, ...) is refused with that name
+before anything runs. --trust reads it with the unrestricted pickle.load, which runs whatever the file
+says.
 """
 import argparse
 import json
 import os
-import pickle
 import re
 import sys
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safe_pickle  # noqa: E402
+
 
 def fail(message):
-    print(f"convert_vocaset_templates: {message}", file=sys.stderr)
+    print(f"error: {message}", file=sys.stderr)
     sys.exit(1)
 
 
-def load_templates(path):
+def load_templates(path, trust=False):
     try:
-        with open(path, "rb") as f:
-            data = pickle.load(f, encoding="latin1")
-    except FileNotFoundError:
-        fail(f"{path}: no such file")
-    except Exception as e:  # pickle raises many kinds for damaged input
-        fail(f"{path}: not a readable pickle: {type(e).__name__}: {e}")
+        data = safe_pickle.load_pickle(path, encoding="latin1", trust=trust)
+    except safe_pickle.LoadError as e:
+        fail(f"{path}: {e}")
     if not isinstance(data, dict):
         fail(f"{path}: expected a dict subject -> vertices [V, 3], got {type(data).__name__}")
     if not data:
@@ -49,9 +51,14 @@ def load_templates(path):
 
 def as_vertices(path, subject, value):
     try:
-        v = np.asarray(value, dtype=np.float64)
+        v = np.asarray(value)
     except (TypeError, ValueError) as e:
         fail(f"{path}: subject {subject!r}: vertices are not numbers ({e})")
+    if v.dtype.kind != "f":
+        what = "integers (an index array, e.g. a masks pickle?)" if v.dtype.kind in "iub" else "not numbers"
+        fail(f"{path}: subject {subject!r}: vertices must be floating-point [V, 3], got {v.dtype} "
+             f"shape {list(v.shape)}: {what}")
+    v = v.astype(np.float64)
     if v.ndim == 1 and v.size % 3 == 0 and v.size > 0:
         v = v.reshape(-1, 3)
     if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
@@ -69,10 +76,11 @@ def main():
     ap.add_argument("pkl", help="templates.pkl (VOCASET or BIWI, as FaceFormer/CodeTalker ship it)")
     ap.add_argument("--out", help="output folder (default: templates/ beside the pickle)")
     ap.add_argument("--force", action="store_true", help="replace existing <subject>.npy files")
+    ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args()
     out = args.out or os.path.join(os.path.dirname(os.path.abspath(args.pkl)), "templates")
 
-    data = load_templates(args.pkl)
+    data = load_templates(args.pkl, args.trust)
     arrays = {}
     for key, value in data.items():
         subject = key.decode("latin1") if isinstance(key, bytes) else key

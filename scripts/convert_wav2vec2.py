@@ -20,6 +20,11 @@ Accepted layouts (detected from the key names, never guessed from the file name)
 Only the "group"-norm feature extractor with the post-LN encoder (wav2vec2-base, base-960h) is
 supported: a "layer"-norm (large-lv60) checkpoint, a fairseq checkpoint or anything else is refused
 with its keys listed. Exit code 0 on success (a JSON summary on stdout), 1 with "error: ..." on stderr.
+
+A torch checkpoint is loaded without running code (scripts/safe_pickle.py: torch.load(weights_only=True)
+or a restricted unpickler; only tensors and plain data): a file whose pickle names any other function is
+refused with that name. --trust loads it unrestricted, which runs whatever the file says. A .safetensors
+file holds no code and is read as it is.
 """
 import argparse
 import collections
@@ -29,7 +34,8 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors  # noqa: E402
+import safe_pickle  # noqa: E402
+from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors, load_checkpoint  # noqa: E402
 
 HF_HEADS = ("lm_head.", "quantizer.", "project_q.", "project_hid.", "projector.", "classifier.")
 HF_PREFIX = "wav2vec2."
@@ -71,33 +77,37 @@ def read_safetensors(path):
         raise ConversionError("safetensors header is not JSON: %s" % e)
     out = collections.OrderedDict()
     base = 8 + n
+    if not isinstance(header, dict):
+        raise ConversionError("safetensors header is not a JSON object")
     for name, info in header.items():
         if name == "__metadata__":
             continue
-        begin, end = info["data_offsets"]
-        raw = data[base + begin:base + end]
-        if info["dtype"] == "BF16":
-            u = np.frombuffer(raw, dtype="<u2").astype(np.uint32) << 16
-            arr = u.view(np.float32)
-        elif info["dtype"] in SAFETENSORS_DTYPES:
-            arr = np.frombuffer(raw, dtype=SAFETENSORS_DTYPES[info["dtype"]])
-        else:
-            raise ConversionError("%s: unsupported dtype %s" % (name, info["dtype"]))
-        out[name] = torch.from_numpy(arr.copy()).reshape(info["shape"])
+        try:
+            begin, end = info["data_offsets"]
+            if not (0 <= begin <= end <= len(data) - base):
+                raise ValueError("data_offsets [%s, %s] outside the %d data bytes" % (begin, end, len(data) - base))
+            raw = data[base + begin:base + end]
+            if info["dtype"] == "BF16":
+                u = np.frombuffer(raw, dtype="<u2").astype(np.uint32) << 16
+                arr = u.view(np.float32)
+            elif info["dtype"] in SAFETENSORS_DTYPES:
+                arr = np.frombuffer(raw, dtype=SAFETENSORS_DTYPES[info["dtype"]])
+            else:
+                raise ConversionError("%s: unsupported dtype %s" % (name, info["dtype"]))
+            out[name] = torch.from_numpy(arr.copy()).reshape(info["shape"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise ConversionError("%s: damaged safetensors entry (%s: %s)" % (name, type(e).__name__, e))
     return out
 
 
-def load_state(path):
+def load_state(path, trust=False):
     """The tensor mapping of a .safetensors file or a torch checkpoint (plain or {'state_dict'/'model'})."""
     with open(path, "rb") as f:
         head = f.read(16)
     if path.endswith(".safetensors") or (len(head) >= 9 and head[8:9] == b"{"):
         return read_safetensors(path)
     import torch
-    try:
-        obj = torch.load(path, map_location="cpu")
-    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-        raise ConversionError("neither safetensors nor a torch checkpoint: %s" % e)
+    obj = load_checkpoint(path, trust)
     for key in ("state_dict", "model"):
         if isinstance(obj, dict) and key in obj and isinstance(obj[key], dict):
             obj = obj[key]
@@ -194,9 +204,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoint", help="pytorch_model.bin, model.safetensors or a torchaudio state dict")
     ap.add_argument("output", help="output .safetensors")
+    ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
     try:
-        out, summary = convert(load_state(args.checkpoint))
+        out, summary = convert(load_state(args.checkpoint, args.trust))
         metadata = {"format": "phonemenet.wav2vec2", "source": summary["layout"],
                     "source_file": os.path.basename(args.checkpoint),
                     "notes": "; ".join(summary["notes"])}

@@ -45,6 +45,12 @@ set(PHONEMENET_TEST_LIBS)
 include(integration/sources.cmake)
 phonemenet_add_test(integration LABELS integration SOURCES ${PHONEMENET_TEST_SOURCES} LIBS ${PHONEMENET_TEST_LIBS})
 
+# The Python converters run no code from the files they read (scripts/safe_pickle.py); 77: no torch/numpy.
+add_test(NAME converters_security
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/reference/test_converters_security.py)
+set_tests_properties(converters_security PROPERTIES LABELS "unit" ENVIRONMENT "${PHONEMENET_TEST_ENV}"
+                     SKIP_RETURN_CODE 77 TIMEOUT 600)
+
 # The installed CMake package works for a downstream project.
 add_test(NAME install_downstream
          COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/downstream

@@ -13,6 +13,7 @@
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/audio_input.h"
 #include "phonemenet/text/align.h"
@@ -99,9 +100,11 @@ int run_align(const AlignArgs& a) {
   if (trim(text).empty()) throw DataError(name + ": the transcript is empty");
   AlignOptions o = a.options;
   if (!a.voices.empty()) o.voices = split(a.voices, ',');
+  check_output_path(a.out, "align --out");  // before the work: a folder or block device is refused now
   const SpeechAudio audio = load_speech(a.audio, kSpeechSampleRate, /*normalize=*/false);
   const ForcedAlignment al = align_transcript(audio.samples, text, o, a.audio);
-  write_file_atomic(a.out, encode_textgrid(timing_textgrid(al.timing)));  // complete or absent
+  write_output(a.out,
+               encode_textgrid(timing_textgrid(al.timing)));  // complete or absent; a FIFO is written into
   nlohmann::json j = {{"audio", a.audio},
                       {"textgrid", a.out},
                       {"seconds", al.timing.total_seconds},

@@ -11,19 +11,9 @@
 #include <sstream>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 
 namespace phonemenet {
-
-namespace bytes_detail {
-
-void fsync_path(const std::string& path, bool directory) {
-  const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
-  if (fd < 0) return;
-  ::fsync(fd);
-  ::close(fd);
-}
-
-}  // namespace bytes_detail
 
 std::string read_file_bytes(const std::string& path) {
   std::error_code ec;
@@ -48,35 +38,7 @@ void write_file_bytes(const std::string& path, const std::string& bytes) {
 }
 
 void write_file_atomic(const std::string& path, const std::string& bytes) {
-  namespace fs = std::filesystem;
-  const fs::path p(path);
-  std::error_code ec;
-  if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw DataError(tmp + ": cannot open for writing: " + std::strerror(errno));
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw DataError(tmp + ": write failed: " + why);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    ::unlink(tmp.c_str());
-    throw DataError(tmp + ": fsync/close failed: " + std::strerror(errno));
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string why = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    throw DataError(path + ": cannot rename the temporary file into place: " + why);
-  }
-  bytes_detail::fsync_path(p.has_parent_path() ? p.parent_path().string() : ".", true);
+  write_output(path, bytes, OutputLink::kReplace);
 }
 
 uint64_t fnv1a_64(const std::string& bytes, uint64_t h) {

@@ -13,8 +13,9 @@ std::string read_file_bytes(const std::string& path);
 /// "path: write failed".
 void write_file_bytes(const std::string& path, const std::string& bytes);
 
-/// Writes `bytes` to `path` complete or not at all: `path.tmp.<pid>` + fsync + rename + fsync(dir).
-/// Creates the parent folder. Throws DataError naming the path on failure.
+/// Writes `bytes` to `path` complete or not at all (write_output with OutputLink::kReplace, see
+/// core/output.h: a temporary file beside it + fsync + rename + fsync(dir); a FIFO or device node is
+/// written into, never replaced). Creates the parent folder. Throws DataError naming the path on failure.
 void write_file_atomic(const std::string& path, const std::string& bytes);
 
 /// 64-bit FNV-1a hash of `bytes`, continuing from `h` (chain calls to hash several strings).

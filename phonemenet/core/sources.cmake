@@ -1,5 +1,6 @@
 target_sources(phonemenet PRIVATE
   core/bytes.cpp
+  core/output.cpp
   core/errors.cpp
   core/config.cpp
   core/runtime.cpp

@@ -9,6 +9,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 
 namespace phonemenet {
 
@@ -153,7 +154,7 @@ std::string encode_png(const Image& image) {
 }
 
 void write_png(const std::string& path, const Image& image) {
-  write_file_bytes(path, encode_png(image));
+  write_output(path, encode_png(image), OutputLink::kReplace);  // complete or absent
 }
 
 Image decode_png(const std::string& bytes, const std::string& name) {

@@ -18,6 +18,7 @@
 #include <sstream>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/strings.h"
 
 namespace phonemenet {
@@ -324,70 +325,57 @@ int64_t render_video(const std::vector<RenderTrack>& tracks, const std::string& 
         t.faces, t.framing.defined() ? t.framing : t.vertices[0], options.width, options.height));
   }
   const int W = options.width * static_cast<int>(tracks.size()), H = options.height;
-  if (auto parent = std::filesystem::path(mp4_path).parent_path(); !parent.empty()) {
-    std::filesystem::create_directories(parent);
-  }
-  // ffmpeg writes a partial file beside the target, renamed into place only when every frame is in:
-  // a killed render never leaves a short video under the final name.
-  const std::filesystem::path target(mp4_path);
-  const std::string partial = (target.parent_path() / ("." + target.stem().string() + ".partial-" +
-                                                       std::to_string(::getpid()) + ".mp4"))
-                                  .string();
-  std::ostringstream cmd;
-  cmd << shell_quote(ffmpeg) << " -y -loglevel error -f rawvideo -pix_fmt rgb24 -s " << W << "x" << H
-      << " -r " << options.fps << " -i -";
-  if (!wav_path.empty()) cmd << " -i " << shell_quote(wav_path);
-  cmd << " -map 0:v" << (wav_path.empty() ? "" : " -map 1:a -c:a aac -b:a 128k")
-      << " -c:v libx264 -preset veryfast -crf " << options.crf << " -pix_fmt yuv420p -movflags +faststart "
-      << shell_quote(partial);
-  auto previous = std::signal(SIGPIPE, SIG_IGN);
-  FILE* pipe = popen(cmd.str().c_str(), "w");
-  if (!pipe) {
-    std::signal(SIGPIPE, previous);
-    throw DataError("render: cannot start ffmpeg (" + ffmpeg + ")");
-  }
-  bool write_ok = true;
-  const int scale = std::max(1, options.height / 240);
-  try {
-    for (int64_t f = 0; f < frames && write_ok; ++f) {
-      Image frame(W, H);
-      for (size_t k = 0; k < tracks.size(); ++k) {
-        Image panel = renderers[k]->render(tracks[k].vertices[f]);
-        if (options.overlay) {
-          const double t = f / options.fps;
-          draw_text(panel, 6 * scale, 6 * scale, tracks[k].label, scale, 240, 240, 240);
-          if (k == 0) {
-            std::string bottom = render_detail::seconds_text(t);
-            std::string ph = render_detail::phone_at(phones, t);
-            if (!ph.empty()) bottom = ph + "  " + bottom;
-            draw_text(panel, 6 * scale, H - 6 * scale - text_height(scale), bottom, scale, 255, 220, 120);
-          }
-        }
-        blit(frame, panel, static_cast<int>(k) * options.width, 0);
-      }
-      write_ok = std::fwrite(frame.rgb.data(), 1, frame.rgb.size(), pipe) == frame.rgb.size();
+  check_output_path(mp4_path, "render --out");
+  // ffmpeg writes a partial file beside the target, renamed into place only when every frame is in
+  // (core/output.h): a killed render never leaves a short video under the final name, and a FIFO or
+  // device given as the output is written into, never replaced.
+  write_output_with(mp4_path, [&](const std::string& partial) {
+    std::ostringstream cmd;
+    cmd << shell_quote(ffmpeg) << " -y -loglevel error -f rawvideo -pix_fmt rgb24 -s " << W << "x" << H
+        << " -r " << options.fps << " -i -";
+    if (!wav_path.empty()) cmd << " -i " << shell_quote(wav_path);
+    cmd << " -map 0:v" << (wav_path.empty() ? "" : " -map 1:a -c:a aac -b:a 128k")
+        << " -c:v libx264 -preset veryfast -crf " << options.crf << " -pix_fmt yuv420p -movflags +faststart "
+        << shell_quote(partial);
+    auto previous = std::signal(SIGPIPE, SIG_IGN);
+    FILE* pipe = popen(cmd.str().c_str(), "w");
+    if (!pipe) {
+      std::signal(SIGPIPE, previous);
+      throw DataError("render: cannot start ffmpeg (" + ffmpeg + ")");
     }
-  } catch (...) {
-    pclose(pipe);
+    bool write_ok = true;
+    const int scale = std::max(1, options.height / 240);
+    try {
+      for (int64_t f = 0; f < frames && write_ok; ++f) {
+        Image frame(W, H);
+        for (size_t k = 0; k < tracks.size(); ++k) {
+          Image panel = renderers[k]->render(tracks[k].vertices[f]);
+          if (options.overlay) {
+            const double t = f / options.fps;
+            draw_text(panel, 6 * scale, 6 * scale, tracks[k].label, scale, 240, 240, 240);
+            if (k == 0) {
+              std::string bottom = render_detail::seconds_text(t);
+              std::string ph = render_detail::phone_at(phones, t);
+              if (!ph.empty()) bottom = ph + "  " + bottom;
+              draw_text(panel, 6 * scale, H - 6 * scale - text_height(scale), bottom, scale, 255, 220, 120);
+            }
+          }
+          blit(frame, panel, static_cast<int>(k) * options.width, 0);
+        }
+        write_ok = std::fwrite(frame.rgb.data(), 1, frame.rgb.size(), pipe) == frame.rgb.size();
+      }
+    } catch (...) {
+      pclose(pipe);
+      std::signal(SIGPIPE, previous);
+      throw;
+    }
+    const int status = pclose(pipe);
     std::signal(SIGPIPE, previous);
-    std::error_code ec;
-    std::filesystem::remove(partial, ec);
-    throw;
-  }
-  const int status = pclose(pipe);
-  std::signal(SIGPIPE, previous);
-  std::error_code ec;
-  if (!write_ok || status != 0) {
-    std::filesystem::remove(partial, ec);
-    throw DataError("render: ffmpeg failed writing " + quote(mp4_path) + " (exit status " +
-                    std::to_string(status) + ")");
-  }
-  std::filesystem::rename(partial, mp4_path, ec);
-  if (ec) {
-    std::filesystem::remove(partial, ec);
-    throw DataError("render: cannot move the finished video into place at " + quote(mp4_path) + ": " +
-                    ec.message());
-  }
+    if (!write_ok || status != 0) {
+      throw DataError("render: ffmpeg failed writing " + quote(mp4_path) + " (exit status " +
+                      std::to_string(status) + ")");
+    }
+  });
   return frames;
 }
 

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -24,7 +25,11 @@ namespace phonemenet {
 
 std::string SpeechAudio::describe() const {
   std::string s;
-  if (mixed_down) s += std::to_string(source_channels) + " channels mixed down to mono";
+  if (mixed_down && cancelled_channel >= 0)
+    s += std::to_string(source_channels) + " channels cancel when mixed (opposite polarity): channel " +
+         std::to_string(cancelled_channel + 1) + " used alone";
+  else if (mixed_down)
+    s += std::to_string(source_channels) + " channels mixed down to mono";
   if (resampled) {
     if (!s.empty()) s += ", ";
     s += std::to_string(source_rate) + " Hz resampled to " + std::to_string(sample_rate) + " Hz";
@@ -32,7 +37,49 @@ std::string SpeechAudio::describe() const {
   return s.empty() ? s : file + ": " + s;
 }
 
+namespace audio_input_detail {
+
+uint32_t le32(const std::string& b, size_t at) {
+  return static_cast<uint32_t>(static_cast<unsigned char>(b[at])) |
+         static_cast<uint32_t>(static_cast<unsigned char>(b[at + 1])) << 8 |
+         static_cast<uint32_t>(static_cast<unsigned char>(b[at + 2])) << 16 |
+         static_cast<uint32_t>(static_cast<unsigned char>(b[at + 3])) << 24;
+}
+
+/// A RIFF/WAVE file whose data chunk promises more bytes than the file holds was cut (a copy or a
+/// download that stopped): libsndfile reads what is there without a word, and an aligner would then
+/// place the missing words in the audio that is left. FormatError naming the file and both lengths.
+/// Recorders that stream write 0 or 0xFFFFFFFF ("unknown") as the size: those read as they are.
+void check_wav_not_cut(const std::string& b, const std::string& name) {
+  if (b.size() < 12 || b.compare(0, 4, "RIFF") != 0 || b.compare(8, 4, "WAVE") != 0) return;
+  uint32_t byte_rate = 0;
+  size_t at = 12;
+  while (at <= b.size() - 8) {
+    const std::string id = b.substr(at, 4);
+    const uint64_t size = le32(b, at + 4), body = at + 8;
+    if (id == "fmt " && size >= 16 && body + 16 <= b.size()) byte_rate = le32(b, body + 8);
+    if (id == "data") {
+      const uint64_t have = b.size() - body;
+      if (size == 0 || size == 0xFFFFFFFFu || size <= have + 1) return;
+      auto secs = [&](uint64_t n) {
+        if (byte_rate == 0) return std::string();
+        char buf[48];
+        std::snprintf(buf, sizeof buf, " (%.2f s)", static_cast<double>(n) / byte_rate);
+        return std::string(buf);
+      };
+      throw FormatError::at_offset(name, static_cast<int64_t>(at),
+                                   "the file is cut: its data chunk promises " + std::to_string(size) +
+                                       " bytes of audio" + secs(size) + " but the file holds " +
+                                       std::to_string(have) + secs(have) + "; copy or export it again");
+    }
+    at = body + size + (size & 1);  // chunks are padded to an even size
+  }
+}
+
+}  // namespace audio_input_detail
+
 torch::Tensor decode_audio(const std::string& bytes, const std::string& name, int* sample_rate) {
+  audio_input_detail::check_wav_not_cut(bytes, name);
   Audio a = decode_sound(bytes, name, [&](const SoundHeader& h) {
     if (h.channels < 1 || h.channels > 64)
       throw FormatError(name, 0, "unsupported channel count " + std::to_string(h.channels));
@@ -151,6 +198,16 @@ SpeechAudio load_speech(const std::string& path, int rate, bool normalize) {
   a.source_frames = raw.size(1);
   a.mixed_down = a.source_channels > 1;
   torch::Tensor mono = mixdown_mono(raw);
+  if (a.mixed_down) {
+    // Channels in opposite polarity (a miswired or phase-inverted microphone) cancel in the mean:
+    // the mix is then far quieter than its channels, and the loudest channel alone is the speech.
+    const torch::Tensor channel_rms = raw.pow(2).mean(1).sqrt();
+    const double loudest = channel_rms.max().item<double>(), mix = mono.pow(2).mean().sqrt().item<double>();
+    if (loudest > 1e-4 && mix < 0.1 * loudest) {
+      a.cancelled_channel = static_cast<int>(channel_rms.argmax().item<int64_t>());
+      mono = raw[a.cancelled_channel].contiguous();
+    }
+  }
   a.resampled = a.source_rate != rate;
   mono = resample_audio(mono, a.source_rate, rate, path);
   a.sample_rate = rate;

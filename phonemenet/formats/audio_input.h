@@ -19,13 +19,14 @@ namespace phonemenet {
 constexpr int kSpeechSampleRate = 16000;
 
 struct SpeechAudio {
-  torch::Tensor samples;      ///< [N] float32 mono at `sample_rate` (normalised when asked for)
-  int sample_rate = 0;        ///< rate of `samples` (kSpeechSampleRate after load_speech)
-  int source_rate = 0;        ///< rate of the file
-  int source_channels = 0;    ///< channels of the file
-  int64_t source_frames = 0;  ///< sample frames of the file (per channel)
-  bool mixed_down = false;    ///< the file had more than one channel (averaged)
-  bool resampled = false;     ///< source_rate != sample_rate
+  torch::Tensor samples;       ///< [N] float32 mono at `sample_rate` (normalised when asked for)
+  int sample_rate = 0;         ///< rate of `samples` (kSpeechSampleRate after load_speech)
+  int source_rate = 0;         ///< rate of the file
+  int source_channels = 0;     ///< channels of the file
+  int64_t source_frames = 0;   ///< sample frames of the file (per channel)
+  bool mixed_down = false;     ///< the file had more than one channel (averaged)
+  int cancelled_channel = -1;  ///< >= 0: the channels cancelled when averaged; this one was used alone
+  bool resampled = false;      ///< source_rate != sample_rate
   std::string file;
   /// Seconds of audio (source_frames / source_rate).
   double seconds() const { return source_rate > 0 ? static_cast<double>(source_frames) / source_rate : 0.0; }
@@ -35,7 +36,8 @@ struct SpeechAudio {
 
 /// Decodes any container libsndfile reads from bytes (`name` in messages) into samples [C, N] float32
 /// and its rate. Throws FormatError naming `name` and libsndfile's message for unreadable bytes,
-/// non-finite samples or a bad header.
+/// non-finite samples or a bad header, and for a WAV whose data chunk promises more bytes than the
+/// file holds (a cut file; libsndfile alone would read the half that is there).
 torch::Tensor decode_audio(const std::string& bytes, const std::string& name, int* sample_rate);
 
 /// Mean over channels: [C, N] → [N].
@@ -68,7 +70,9 @@ class NoAudioStream : public DataError {
 /// ffmpeg's first message line (or the missing program).
 std::string ffmpeg_audio_wav(const std::string& path);
 
-/// Reads `path` (libsndfile; needs_ffmpeg() files through ffmpeg_audio_wav), mixes down, resamples
+/// Reads `path` (libsndfile; needs_ffmpeg() files through ffmpeg_audio_wav), mixes down (channels
+/// that cancel when averaged, more than 20 dB below the loudest one, are not averaged: the loudest
+/// channel is used and cancelled_channel says so), resamples
 /// to `rate` and (when `normalize`) normalises. Throws FormatError / DataError naming the file.
 SpeechAudio load_speech(const std::string& path, int rate = kSpeechSampleRate, bool normalize = true);
 

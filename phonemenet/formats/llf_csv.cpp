@@ -129,20 +129,23 @@ std::string format_float(float v) {
   return std::string(buf, r.ptr);
 }
 
-/// Sample rate from the median row delta (in timecode frames): a whole number of timecode frames per
-/// row (or rows per frame) gives an exact ratio of the timecode rate (30 on 60, 29.97 on 29.97, 59.94
-/// on 29.97); otherwise the raw rate, rounded when within 0.5% of an integer (25 on 60: 2.4 frames).
-double snap_fps(double timecode_fps, double median_frames) {
-  auto near_int = [](double x, double& k) {
-    k = std::round(x);
-    return k >= 1 && std::abs(x - k) <= 0.01 * k;
-  };
-  double k = 0;
-  if (near_int(median_frames, k)) return timecode_fps / k;
-  if (near_int(1.0 / median_frames, k)) return timecode_fps * k;
-  const double raw = timecode_fps / median_frames;
-  const double r = std::round(raw);
-  return r >= 1 && std::abs(raw - r) <= 0.005 * r ? r : raw;
+/// Sample rate from the row period (timecode frames per sample): a known rate within 0.05% (a whole
+/// number of timecode frames per row or rows per frame: 30 on 60, 29.97 on 29.97, 59.94 on 29.97; the
+/// NTSC rates; the usual integer rates) is taken exactly; otherwise the measured rate is kept (a phone
+/// that records at 59.90 Hz on a 60 fps timecode stays 59.90 Hz, resampled downstream, instead of
+/// being read as 60 Hz with rows dropped as duplicates).
+double snap_fps(double timecode_fps, double period_frames) {
+  const double raw = timecode_fps / period_frames;
+  std::vector<double> known;
+  for (int k = 1; k <= 8; ++k) known.push_back(timecode_fps / k), known.push_back(timecode_fps * k);
+  for (double r : {24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 90.0, 100.0, 120.0, 240.0}) known.push_back(r);
+  for (double r : {24.0, 30.0, 60.0, 120.0}) known.push_back(r * 1000.0 / 1001.0);
+  double best = raw, dist = 5e-4;
+  for (double c : known) {
+    const double d = std::abs(raw - c) / c;
+    if (d <= dist) best = c, dist = d;
+  }
+  return best;
 }
 
 /// Weights within this distance of [0, 1] are clamped in strict mode (float noise).
@@ -406,6 +409,19 @@ double median_period(const RawRows& rows) {
   return deltas[(deltas.size() - 1) / 2];
 }
 
+/// The row period refined from the median: the mean of the deltas within half a median of it (gaps,
+/// repeats and jitter left out). Deltas telescope, so the mean is exact to the timecode's resolution
+/// over the take (the median of quantised deltas is not: 1.001 or 1.002 for a 59.90 Hz take).
+double refined_period(const RawRows& rows, double median) {
+  double sum = 0;
+  int64_t n = 0;
+  for (size_t t = 1; t < rows.pos.size(); ++t) {
+    const double d = rows.pos[t] - rows.pos[t - 1];
+    if (std::abs(d - median) <= 0.5 * median) sum += d, ++n;
+  }
+  return n > 0 ? sum / static_cast<double>(n) : median;
+}
+
 /// Today's strict checks of the time axis: increasing, every delta within half a sample of the median.
 void check_strict_axis(const RawRows& rows, double median, const std::string& name) {
   for (size_t t = 1; t < rows.pos.size(); ++t) {
@@ -472,8 +488,10 @@ LlfTake repair_time_axis(RawRows& rows, const HeaderMap& h, const std::string& n
   const double median = median_period(rows);
   LlfTake take;
   take.timecode_fps = options.timecode_fps;
-  take.fps = median > 0 ? snap_fps(options.timecode_fps, median) : options.timecode_fps;
+  take.fps = median > 0 ? snap_fps(options.timecode_fps, refined_period(rows, median)) : options.timecode_fps;
   if (options.strict) check_strict_axis(rows, median, name);
+  // Timecode frames per sample at the take's rate: rows are placed on this grid.
+  const double step = median > 0 ? options.timecode_fps / take.fps : 0;
 
   // Sample index of every row; drop rows that repeat a sample; backwards is an error.
   std::vector<int64_t> k(R, 0);
@@ -488,7 +506,7 @@ LlfTake repair_time_axis(RawRows& rows, const HeaderMap& h, const std::string& n
                             " goes backwards (previous row " + quote(rows.timecode[last_row]) + ")");
     // Strict: the checks above passed, every row is the next sample (the reader's original model).
     k[t] = options.strict ? static_cast<int64_t>(t)
-           : median > 0   ? static_cast<int64_t>(std::llround((rows.pos[t] - rows.pos[0]) / median))
+           : step > 0     ? static_cast<int64_t>(std::llround((rows.pos[t] - rows.pos[0]) / step))
                           : 0;
     if (t > 0 && k[t] <= last_k) {
       keep[t] = false;
@@ -560,8 +578,8 @@ LlfTake repair_time_axis(RawRows& rows, const HeaderMap& h, const std::string& n
     const int64_t a = s - 1, b = e;  // tracked neighbours (a < 0 or b == N at the ends)
     for (int64_t q = s; q < e; ++q)
       times[static_cast<size_t>(q)] =
-          a >= 0 ? times[static_cast<size_t>(a)] + (q - a) * median / options.timecode_fps
-                 : times[static_cast<size_t>(b)] - (b - q) * median / options.timecode_fps;
+          a >= 0 ? times[static_cast<size_t>(a)] + static_cast<double>(q - a) * step / options.timecode_fps
+                 : times[static_cast<size_t>(b)] - static_cast<double>(b - q) * step / options.timecode_fps;
     if (a < 0 || b >= N) {  // leading/trailing: hold the nearest tracked sample
       const int64_t src = a < 0 ? b : a;
       for (int64_t q = s; q < e; ++q) {

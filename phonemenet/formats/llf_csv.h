@@ -8,8 +8,12 @@
 /// variants, files without tongueOut and files without rotation columns read too.
 ///
 /// `Timecode` is `HH:MM:SS:FF.fff`: FF is a frame counter at `timecode_fps` and `.fff` a sub-frame
-/// fraction. The true sample rate is inferred from the median timecode delta (a 30 Hz take on a
-/// 60 fps timecode advances FF by 2 per row, so fps = 30).
+/// fraction. The true sample rate is inferred from the timecode (a 30 Hz take on a 60 fps timecode
+/// advances FF by 2 per row, so fps = 30): the mean of the regular row deltas (those within half a
+/// median delta of the median), snapped to a known rate (timecode_fps·k or /k, the NTSC rates,
+/// 24/25/30/50/60/120...) only when within 0.05% of it. A take whose timecode advances steadily at
+/// 59.90 Hz keeps 59.90 (and is resampled to the corpus rate downstream) rather than being read as
+/// 60 Hz with "duplicate" rows dropped.
 ///
 /// Repair policy (default; `strict` turns every repair back into the error it replaces). Real takes
 /// always contain some of these, so the reader repairs them, counts every repair in LlfRepairs and
@@ -20,7 +24,7 @@
 ///   - Tracking-loss rows (a timecode, BlendShapeCount 0, no values: 2 cells as Live Link Face
 ///     writes them, or a full row whose value cells are all empty or 0) are removed and counted; the
 ///     frames they stood for become a gap.
-///   - Rows are placed on the true time axis: frame k = round((timecode - first) / median delta).
+///   - Rows are placed on the true time axis: frame k = round((timecode - first) / (timecode_fps / fps)).
 ///     Dropped frames (a delta of 2, 3 ... samples) and tracking-loss runs are gaps on that axis.
 ///     Gaps of at most `max_gap_frames` samples (at the take's rate) are filled by interpolation:
 ///     cubic (Catmull-Rom) where every filled weight stays in [0, 1], linear otherwise; a gap at the
@@ -96,9 +100,9 @@ struct LlfTake {
   torch::Tensor
       rotations;  ///< [T, 9] float32 in llf_rotation_names() order, or undefined when the file has none
   std::vector<double> times;  ///< T timestamps in seconds: each row's timecode; filled samples on the axis
-  double fps = 0;             ///< sample rate from the median timecode delta (timecode_fps when T == 1)
-  double timecode_fps = 60;   ///< the FF rate used to read the timecodes
-  std::vector<bool> valid;    ///< T flags: false on the samples of gaps longer than max_gap_frames
+  double fps = 0;  ///< sample rate from the timecode (see the file comment; timecode_fps when T == 1)
+  double timecode_fps = 60;  ///< the FF rate used to read the timecodes
+  std::vector<bool> valid;   ///< T flags: false on the samples of gaps longer than max_gap_frames
   /// [begin, end) sample ranges of valid data between long gaps (one range for the whole take when
   /// there is none, or when mask_gaps is set).
   std::vector<std::pair<int64_t, int64_t>> segments;

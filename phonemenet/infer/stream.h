@@ -71,6 +71,8 @@ class TextStreamer {
   SentenceReport stream(const std::string& text, const std::function<void(const StreamedFrame&)>& emit,
                         const std::function<void(const G2pResult&)>& on_timing = nullptr);
   int64_t frames_sent() const { return next_frame_; }
+  /// The options as resolved (subject_name filled in from the run when it was empty).
+  const StreamOptions& options() const { return options_; }
 
  private:
   const LoadedRun& run_;

@@ -9,6 +9,7 @@
 #include <torch/torch.h>
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -186,12 +187,62 @@ CheckpointMeta read_meta(torch::serialize::InputArchive& archive, const std::str
   return meta;
 }
 
+uint32_t le(const std::string& b, size_t at, int n) {
+  uint32_t v = 0;
+  for (int i = n - 1; i >= 0; --i) v = v << 8 | static_cast<unsigned char>(b[at + static_cast<size_t>(i)]);
+  return v;
+}
+
+/// The first zip entry of a checkpoint whose bytes fail their CRC-32 (the writer stores one per entry),
+/// as "'name'"; "" when every entry checks out or the central directory cannot be read.
+std::string first_damaged_entry(const std::string& b) {
+  if (b.size() < 22) return "";
+  size_t eocd = std::string::npos;
+  for (size_t at = b.size() - 22;; --at) {
+    if (le(b, at, 4) == 0x06054b50u) {
+      eocd = at;
+      break;
+    }
+    if (at == 0 || b.size() - at > 22 + 65535) break;
+  }
+  if (eocd == std::string::npos) return "";
+  const uint64_t entries = le(b, eocd + 10, 2), cd = le(b, eocd + 16, 4);
+  size_t at = cd;
+  for (uint64_t k = 0; k < entries; ++k) {
+    if (at + 46 > b.size() || le(b, at, 4) != 0x02014b50u) return "";
+    const uint32_t crc = le(b, at + 16, 4), method = le(b, at + 10, 2);
+    const uint64_t csize = le(b, at + 20, 4), name_len = le(b, at + 28, 2), extra = le(b, at + 30, 2),
+                   comment = le(b, at + 32, 2), local = le(b, at + 42, 4);
+    if (at + 46 + name_len > b.size()) return "";
+    const std::string name = b.substr(at + 46, name_len);
+    at += 46 + name_len + extra + comment;
+    if (method != 0 || local + 30 > b.size() || le(b, local, 4) != 0x04034b50u) continue;  // stored only
+    const uint64_t data = local + 30 + le(b, local + 26, 2) + le(b, local + 28, 2);
+    if (data + csize > b.size()) return quote(name) + " (cut short)";
+    const uLong got = crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(b.data() + data),
+                            static_cast<uInt>(csize));
+    if (got != crc) return quote(name);
+  }
+  return "";
+}
+
 void open_archive_bytes(torch::serialize::InputArchive& archive, const std::string& bytes,
                         const std::string& path) {
+  // Every entry's CRC-32 first: a flipped bit in data.pkl (the config, the trainer state) would
+  // otherwise load as a different value or make PyTorch's reader fail in ways it calls its own bugs
+  // ("INTERNAL ASSERT FAILED ... please report a bug to PyTorch").
+  const std::string entry = first_damaged_entry(bytes);
+  if (!entry.empty())
+    throw DataError(path + ": the checkpoint is damaged: its entry " + entry +
+                    " fails its CRC-32 check (the file changed on disk or in transfer); use another "
+                    "checkpoint of the run (last.pt / best.pt) or copy it again");
   try {
     archive.load_from(bytes.data(), bytes.size(), torch::Device(torch::kCPU));
   } catch (const c10::Error& e) {
-    throw DataError(path + ": unreadable checkpoint: " + describe_exception(e));
+    std::string why = describe_exception(e);
+    if (why.find("INTERNAL ASSERT") != std::string::npos || why.find("report a bug") != std::string::npos)
+      why = "its contents do not decode (damaged, or not written by phonemenet)";
+    throw DataError(path + ": unreadable checkpoint: " + why);
   }
 }
 

@@ -65,6 +65,44 @@ TEST(AudioInput, StereoFileIsMixedDownResampledNormalisedAndReported) {
   EXPECT_EQ(sm.describe(), "");
 }
 
+// Channels in opposite polarity cancel when averaged: the mix is not called silence, the loudest
+// channel is used alone and describe() says so.
+TEST(AudioInput, ChannelsThatCancelWhenMixedUseTheLoudestChannel) {
+  test::TempDir dir("audio_cancel");
+  Audio a;
+  a.sample_rate = 16000;
+  const torch::Tensor x = sine(8000, 220, 16000, 0.5);
+  a.samples = torch::stack({x, -x});
+  write_wav(dir.file("inv.wav"), a, WavEncoding::kFloat32);
+  const SpeechAudio s = load_speech(dir.file("inv.wav"), 16000, false);
+  EXPECT_EQ(s.cancelled_channel, 0);
+  EXPECT_NEAR(s.samples.abs().max().item<double>(), 0.5, 1e-3);
+  EXPECT_NE(s.describe().find("2 channels cancel when mixed (opposite polarity): channel 1 used alone"),
+            std::string::npos)
+      << s.describe();
+}
+
+// A WAV cut in half (its header promises twice the audio the file holds) is an error naming both
+// lengths, not half a recording read without a word; a streaming recorder's "unknown" size reads.
+TEST(AudioInput, ACutWavIsRefusedWithBothLengths) {
+  test::TempDir dir("audio_cut");
+  Audio a;
+  a.sample_rate = 16000;
+  a.samples = sine(16000, 220, 16000, 0.5).unsqueeze(0);
+  write_wav(dir.file("whole.wav"), a);  // 16-bit PCM: 32,000 bytes of data, 1 s
+  const std::string whole = test::read_file(dir.file("whole.wav"));
+  test::write_file(dir.file("cut.wav"), whole.substr(0, whole.size() / 2));
+  PN_EXPECT_THROW_WITH(
+      load_speech(dir.file("cut.wav")), FormatError,
+      "the file is cut: its data chunk promises 32000 bytes of audio (1.00 s) but the file holds");
+  std::string unknown = whole.substr(0, whole.size() / 2);
+  const size_t data = unknown.find("data");
+  ASSERT_NE(data, std::string::npos);
+  for (int i = 0; i < 4; ++i) unknown[data + 4 + static_cast<size_t>(i)] = '\xff';
+  test::write_file(dir.file("streamed.wav"), unknown);
+  EXPECT_NO_THROW(load_speech(dir.file("streamed.wav")));
+}
+
 TEST(AudioInput, NormalisationAndBadBytes) {
   const torch::Tensor x = torch::tensor({1.f, 2.f, 3.f, 4.f});
   const torch::Tensor y = normalize_speech(x);

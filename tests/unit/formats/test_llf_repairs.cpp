@@ -173,6 +173,36 @@ TEST(LlfRepairs, DuplicatedRowIsDroppedAndCounted) {
                        "duplicated_row.csv:7: column 'Timecode': timecode '00:00:00:08.000' repeats");
 }
 
+// A phone that records at 59.90 Hz on a 60 fps timecode: every row is one timecode frame and a
+// little more after the last (none repeats). The take keeps its true rate, with no row removed as
+// a "duplicate" (reading it as 60 Hz would drop one every ~10 s and drift 50 ms over 30 s); 29.97 on a
+// 30 fps timecode and a plain 60 Hz take still snap to their exact rates.
+TEST(LlfRepairs, ATakeAt5990HzOnA60fpsTimecodeKeepsItsRate) {
+  auto take_at = [](double rate, double timecode_fps, int rows) {
+    std::string csv = "Timecode,BlendShapeCount";
+    for (const std::string& n : arkit_names()) csv += "," + n;
+    csv += "\n";
+    for (int t = 0; t < rows; ++t) {
+      csv += format_llf_timecode(3600.0 + t / rate, timecode_fps) + ",52";
+      for (int k = 0; k < kArkitCount; ++k) csv += k == arkit_index("jawOpen") ? ",0.5" : ",0";
+      csv += "\n";
+    }
+    LlfReadOptions o;
+    o.timecode_fps = timecode_fps;
+    return parse_llf_csv(csv, "take.csv", o);
+  };
+  const LlfTake slow = take_at(59.90, 60, 1797);  // 30 s
+  EXPECT_NEAR(slow.fps, 59.90, 0.005);
+  EXPECT_EQ(slow.weights.size(0), 1797);
+  EXPECT_EQ(slow.repairs.duplicate_rows, 0);
+  EXPECT_TRUE(slow.repairs.empty());
+  EXPECT_EQ(take_at(30000.0 / 1001.0, 30, 300).fps, 30000.0 / 1001.0);
+  const LlfTake exact = take_at(60, 60, 600);
+  EXPECT_EQ(exact.fps, 60.0);
+  EXPECT_TRUE(exact.repairs.empty());
+  EXPECT_EQ(take_at(30, 60, 100).fps, 30.0);
+}
+
 TEST(LlfRepairs, TimecodeWrapsAtTheSecondMinuteHourAndMidnight) {
   const LlfTake take = read("wrap_second.csv");
   EXPECT_TRUE(take.repairs.empty());

@@ -190,6 +190,27 @@ TEST(AlignCli, WritesTheTextGridAndRefusesUnreadableAudio) {
   EXPECT_NE(wrong.err.find("does not match the audio: alignment cost"), std::string::npos) << wrong.err;
   EXPECT_FALSE(std::filesystem::exists(dir.file("w.TextGrid")));
 
+  // A take cut in half (its header promises the whole sentence) is refused: aligning it would place
+  // words that are not in the audio.
+  const std::string whole = test::read_file(dir.file("take.wav"));
+  test::write_file(dir.file("cut.wav"), whole.substr(0, whole.size() / 2));
+  const test::CliResult cut = test::run_cli({"align", "--audio", dir.file("cut.wav"), "--text",
+                                             dir.file("take.txt"), "--out", dir.file("cut.TextGrid")});
+  EXPECT_EQ(cut.code, 1);
+  EXPECT_NE(cut.err.find("cut.wav@"), std::string::npos) << cut.err;
+  EXPECT_NE(cut.err.find("the file is cut"), std::string::npos) << cut.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("cut.TextGrid")));
+  // --out into a device node writes into it (never replaces it); a folder is refused before the work.
+  const test::CliResult null = test::run_cli(
+      {"align", "--audio", dir.file("take.wav"), "--text", dir.file("take.txt"), "--out", "/dev/null"});
+  EXPECT_EQ(null.code, 0) << null.err;
+  EXPECT_TRUE(std::filesystem::is_character_file("/dev/null"));
+  const test::CliResult folder = test::run_cli({"align", "--audio", dir.file("take.wav"), "--text",
+                                                dir.file("take.txt"), "--out", dir.path().string()});
+  EXPECT_EQ(folder.code, 1);
+  EXPECT_NE(folder.err.find("align --out " + dir.path().string() + ": is a folder"), std::string::npos)
+      << folder.err;
+
   const test::CliResult both =
       test::run_cli({"align", "--audio", dir.file("take.wav"), "--out", dir.file("b.TextGrid")});
   EXPECT_NE(both.code, 0);

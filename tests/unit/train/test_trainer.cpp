@@ -465,9 +465,20 @@ TEST(Checkpoint, ChecksumAndFiniteWeightsAreVerifiedOnLoad) {
   bytes[at + 2] = static_cast<char>(bytes[at + 2] ^ 0x10);  // one bit of one weight
   write_file_atomic(dir.file("flipped.pt"), bytes);
   test::TinyNet b;
+  // The zip entry's CRC-32 catches it first, naming the entry.
   PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("flipped.pt"), *b, nullptr), DataError,
-                       "flipped.pt: model checksum mismatch");
+                       "flipped.pt: the checkpoint is damaged: its entry '");
   EXPECT_NO_THROW(load_checkpoint(dir.file("a.pt"), *b, nullptr));
+  // One flipped bit inside data.pkl (the config, the state) is the same clear error, not PyTorch's
+  // "INTERNAL ASSERT FAILED ... please report a bug" nor a silently different config.
+  std::string pkl = read_file_bytes(dir.file("a.pt"));
+  const size_t cfg = pkl.find("a: 1");
+  ASSERT_NE(cfg, std::string::npos);
+  pkl[cfg] = static_cast<char>(pkl[cfg] ^ 0x01);
+  write_file_atomic(dir.file("pkl.pt"), pkl);
+  PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("pkl.pt"), *b, nullptr), DataError,
+                       "data.pkl' fails its CRC-32 check");
+  PN_EXPECT_THROW_WITH(read_checkpoint_meta(dir.file("pkl.pt")), DataError, "the checkpoint is damaged");
   {
     torch::NoGradGuard g;
     a->enc->weight[0][1] = std::numeric_limits<float>::quiet_NaN();
