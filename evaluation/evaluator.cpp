@@ -13,8 +13,10 @@
 #include <sstream>
 
 #include "datasets/cache.h"
+#include "evaluation/experiment_output.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/process.h"
 #include "phonemenet/core/rng.h"
 #include "phonemenet/export/arkit_solve.h"
@@ -474,6 +476,8 @@ struct Setup {
 
 Setup load_setup(const ExperimentConfig& config, const EvaluateOptions& options) {
   if (options.out.empty()) throw ConfigError("evaluate: --out is required");
+  // A folder of the user's (a table.md or results.json without our marker) is refused before any work.
+  check_report_folder(options.out, ReportFolder::kEvaluation, "evaluate --out");
   if (options.samples < 1)
     throw ConfigError("evaluate: --samples must be >= 1, got " + std::to_string(options.samples));
   check_diversity_samples(options.samples, options.metrics, "--samples");
@@ -824,8 +828,8 @@ std::vector<std::string> render_plots(const EvaluationResult& result, const Setu
   pd["length_unit"] = setup.space.units.empty() ? "rig units" : setup.space.units;
   pd["sequences"] = plot_seqs;
   if (lipsync && std::isfinite(result.gt_lipsync.tau)) pd["tau"] = result.gt_lipsync.tau;
-  write_file_bytes((out / "plots.json").string(), pd.dump() + "\n");
-  write_file_bytes((out / "plot_eval.py").string(), kPlotScript);
+  write_output((out / "plots.json").string(), pd.dump() + "\n", OutputLink::kReplace);
+  write_output((out / "plot_eval.py").string(), kPlotScript, OutputLink::kReplace);
   const int rc = run_program(
       {options.python, (out / "plot_eval.py").string(), (out / "plots.json").string(), out.string()},
       (out / "plot_eval.log").string());
@@ -1014,10 +1018,10 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   // Reports.
-  fs::create_directories(options.out);
+  claim_report_folder(options.out, ReportFolder::kEvaluation, "evaluate --out");  // checked again, marked
   const fs::path out(options.out);
-  write_file_bytes((out / "table.md").string(), results_table_markdown(result));
-  write_file_bytes((out / "table.csv").string(), results_table_csv(result));
+  write_output((out / "table.md").string(), results_table_markdown(result), OutputLink::kReplace);
+  write_output((out / "table.csv").string(), results_table_csv(result), OutputLink::kReplace);
   nlohmann::json rj = results_json(result);
   std::string plot_warning;
   const std::vector<std::string> plots =
@@ -1028,7 +1032,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   for (const std::string& w : {plot_warning, result.lipsync_warning, setup.cache_warning, view_warning})
     if (!w.empty()) warnings.push_back(w);
   if (!warnings.empty()) rj["warnings"] = warnings;
-  write_file_bytes((out / "results.json").string(), rj.dump(2) + "\n");
+  write_output((out / "results.json").string(), rj.dump(2) + "\n", OutputLink::kReplace);
   result.summary = d::summary_json(result, options, rj, plots, warnings, scorer.lipsync());
   return result;
 }

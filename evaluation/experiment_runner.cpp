@@ -21,6 +21,7 @@
 #include "datasets/synthetic/corpus_writer.h"
 #include "evaluation/evaluator.h"
 #include "evaluation/experiment_figures.h"
+#include "evaluation/experiment_output.h"
 #include "evaluation/experiment_table.h"
 #include "evaluation/run_method.h"
 #include "phonemenet/config/experiment.h"
@@ -28,6 +29,7 @@
 #include "phonemenet/core/config.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/process.h"
 #include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
@@ -100,6 +102,8 @@ void read_synth(ConfigReader r, SynthSpec& s) {
   s.rate = r.get<int>("rate", s.rate);
   s.held_out = r.get<double>("held_out", s.held_out);
   s.audio = r.get<bool>("audio", s.audio);
+  // The generator takes an unsigned seed: a negative one would wrap to 2^64 - |seed| silently.
+  if (s.seed < 0) r.fail("seed", "expected a seed >= 0, got " + std::to_string(s.seed));
   if (s.subjects < 1 || s.subjects > 999)
     r.fail("subjects", "expected 1..999, got " + std::to_string(s.subjects));
   if (s.sentences < 4 || s.sentences > 100000)
@@ -370,6 +374,7 @@ class Runner {
   void plan();
   void calibrate();
   bool train_all();
+  nlohmann::json evaluation_inputs(int64_t seed, const ExperimentConfig& cfg) const;
   std::vector<SeedEvaluation> evaluate_all();
   void report(const std::vector<SeedEvaluation>& seeds);
   void write_plan() const;
@@ -383,7 +388,8 @@ class Runner {
   std::vector<Job> jobs_;
   std::map<std::string, Estimate> estimates_;  ///< by method
   std::map<std::string, std::string> stage_of_;
-  nlohmann::json previous_;  ///< experiment.json of an earlier invocation (measured times)
+  nlohmann::json previous_;        ///< experiment.json of an earlier invocation (measured times)
+  std::string seed0_fingerprint_;  ///< seed 0's evaluation inputs (the figures are drawn from its runs)
   std::vector<std::string> figures_;
   std::vector<std::string> warnings_;
 };
@@ -433,7 +439,12 @@ void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
                                {"audio", s.audio}, {"rig", probe.data.rig}};
   const std::string marker = out_ + "/corpus.json";
   if (fs::exists(corpus_root_ + "/corpus.yaml") && fs::exists(marker)) {
-    const nlohmann::json have = read_json_file(marker);
+    const nlohmann::json have = nlohmann::json::parse(read_file_bytes(marker), nullptr, false);
+    if (have.is_discarded())
+      throw DataError(marker + ": damaged (not valid JSON), so which corpus " + corpus_root_ +
+                      " holds is unknown; delete " + corpus_root_ + " and " + marker +
+                      " to generate it again (the runs trained on it then belong to another corpus: "
+                      "use another --out)");
     if (have == want) return;
     throw DataError(out_ + ": its corpus was generated with " + have.dump() +
                     ", this spec and scale ask for " + want.dump() +
@@ -454,7 +465,7 @@ void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
                s.sentences, probe.data.rig, corpus_root_);
   const synth::SynthSummary sum = synth::synthesize_corpus(so);
   spdlog::info("experiment: corpus: {} utterances, {} test sentences", sum.utterances, sum.test_sentences);
-  write_file_atomic(marker, want.dump(2) + "\n");
+  write_output(marker, want.dump(2) + "\n", OutputLink::kReplace);
 }
 
 /// The keys that decide what stage 1 is: its model and its training. Two configs that agree here
@@ -525,7 +536,14 @@ void Runner::plan() {
   }
   // Measured times of an earlier invocation.
   if (fs::exists(out_ + "/experiment.json")) {
-    previous_ = read_json_file(out_ + "/experiment.json");
+    previous_ = nlohmann::json::parse(read_file_bytes(out_ + "/experiment.json"), nullptr, false);
+    if (!previous_.is_object()) {
+      spdlog::warn(
+          "experiment: {}/experiment.json is damaged (not a JSON object); its measured times and "
+          "estimates are not reused (it is written again)",
+          out_);
+      previous_ = nlohmann::json::object();
+    }
     for (auto& j : jobs_) {
       const auto p = nlohmann::json::json_pointer("/jobs/seed_" + std::to_string(j.seed) + "/" + j.method +
                                                   "/measured_s");
@@ -675,7 +693,7 @@ nlohmann::json Runner::plan_json() const {
 }
 
 void Runner::write_plan() const {
-  write_file_atomic(out_ + "/experiment.json", plan_json().dump(2) + "\n");
+  write_output(out_ + "/experiment.json", plan_json().dump(2) + "\n", OutputLink::kReplace);
 }
 
 bool Runner::train_all() {
@@ -721,22 +739,57 @@ bool Runner::train_all() {
   return true;
 }
 
+/// What seed `s`'s evaluation depends on (recorded as results.json's "inputs"; evaluation_staleness
+/// compares it with what this invocation would evaluate): the spec's evaluate settings, the
+/// evaluation config (the scale's config with the runner's keys and --set), each method's stage,
+/// diagnose flag and resolved config, and the content checksum of every checkpoint the evaluation
+/// can load (each run's best.pt, else last.pt, stage 1 included). "fingerprint" hashes the rest.
+nlohmann::json Runner::evaluation_inputs(int64_t s, const ExperimentConfig& cfg) const {
+  nlohmann::json in;
+  in["evaluate"] = {{"samples", scale_.evaluate.samples},
+                    {"diversity_pairs", scale_.evaluate.diversity_pairs},
+                    {"plot_sequences", scale_.evaluate.plot_sequences}};
+  in["config"] = hex64(fnv1a_64(cfg.resolved_yaml));
+  nlohmann::json methods = nlohmann::json::object();
+  for (const auto& m : spec_.methods) {
+    std::string config;
+    for (const auto& j : jobs_)
+      if (j.seed == s && j.method == m.name) config = hex64(fnv1a_64(j.cfg.resolved_yaml));
+    methods[m.name] = {{"stage", m.stage}, {"diagnose", m.diagnose}, {"config", config}};
+  }
+  in["methods"] = methods;
+  nlohmann::json checkpoints = nlohmann::json::object();
+  for (const auto& j : jobs_) {
+    if (j.seed != s) continue;
+    for (const char* which : {"best.pt", "last.pt"}) {
+      const fs::path ck = fs::path(j.stage_dir) / "checkpoints" / which;
+      if (!fs::is_regular_file(ck)) continue;
+      checkpoints[ck.lexically_relative(out_).string()] = file_checksum(ck.string());
+      break;  // the one load_run picks ("best", else "last")
+    }
+  }
+  in["checkpoints"] = checkpoints;
+  in["fingerprint"] = hex64(fnv1a_64(in.dump()));
+  return in;
+}
+
 std::vector<SeedEvaluation> Runner::evaluate_all() {
   std::vector<SeedEvaluation> out;
+  std::vector<std::string> rows = {"zero", "phoneme_mean"};
+  for (const auto& m : spec_.methods) rows.push_back(m.name);
   for (int64_t s = 0; s < o_.seeds; ++s) {
     const std::string seed_dir = out_ + "/seed_" + std::to_string(s);
     const std::string eval_dir = seed_dir + "/eval";
     const std::string results = eval_dir + "/results.json";
-    // Up to date when results.json is newer than every run of this seed.
-    bool fresh = fs::exists(results);
-    for (const auto& j : jobs_)
-      if (fresh && j.seed == s && fs::exists(j.stage_dir + "/metrics.jsonl") &&
-          fs::last_write_time(j.stage_dir + "/metrics.jsonl") > fs::last_write_time(results))
-        fresh = false;
-    if (!fresh) {
-      ExperimentConfig cfg =
-          layered_config(spec_, scale_, "", "evaluation",
-                         runner_sets(s, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"), o_.overrides);
+    ExperimentConfig cfg =
+        layered_config(spec_, scale_, "", "evaluation",
+                       runner_sets(s, seed_dir + "/stage1", seed_dir + "/stage1/vqvae"), o_.overrides);
+    // Up to date when results.json parses, has every row and records the inputs evaluated now.
+    const nlohmann::json inputs = evaluation_inputs(s, cfg);
+    nlohmann::json have;
+    const std::string stale = evaluation_staleness(results, inputs, rows, have);
+    if (!stale.empty()) {
+      spdlog::info("experiment: seed {} is evaluated{}: {}", s, fs::exists(results) ? " again" : "", stale);
       {
         TrainingLogScope logs(true);
         setup_runtime(cfg.run);
@@ -760,10 +813,17 @@ std::vector<SeedEvaluation> Runner::evaluate_all() {
       eo.metrics.diversity_pairs = scale_.evaluate.diversity_pairs;
       eo.plot_sequences = scale_.evaluate.plot_sequences;
       eo.python = o_.python;
+      // seed_S/eval belongs to this experiment (its folder is ours): marked as an evaluation's, so
+      // that evaluate() takes it whatever an earlier, interrupted or damaged one left there.
+      mark_report_folder(eval_dir, ReportFolder::kEvaluation);
       const auto t0 = std::chrono::steady_clock::now();
       const EvaluationResult r = evaluate(cfg, eo);
       spdlog::info("experiment: seed {} evaluated ({} methods, {} utterances) in {}", s, r.methods.size(),
                    r.sequences, format_duration(seconds_since(t0)));
+      // The record of what was evaluated, in the same file (replaced whole).
+      have = read_json_file(results);
+      have["inputs"] = inputs;
+      write_output(results, have.dump(2) + "\n", OutputLink::kReplace);
       if (r.summary.contains("warnings"))
         for (const auto& w : r.summary["warnings"])
           warnings_.push_back("seed " + std::to_string(s) + ": " +
@@ -771,10 +831,11 @@ std::vector<SeedEvaluation> Runner::evaluate_all() {
     } else {
       spdlog::info("experiment: seed {} evaluation is up to date ({})", s, results);
     }
+    if (s == 0) seed0_fingerprint_ = inputs["fingerprint"].get<std::string>();
     SeedEvaluation se;
     se.seed = base_seed_ + s;
     se.file = results;
-    se.results = read_json_file(results);
+    se.results = std::move(have);
     out.push_back(std::move(se));
   }
   return out;
@@ -854,13 +915,13 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   }
   rj["training_time"] = timing;
   if (!warnings_.empty()) rj["warnings"] = warnings_;
-  write_file_atomic(out_ + "/results.json", rj.dump(2) + "\n");
-  write_file_atomic(out_ + "/table.csv", experiment_table_csv(t));
+  write_output(out_ + "/results.json", rj.dump(2) + "\n", OutputLink::kReplace);
+  write_output(out_ + "/table.csv", experiment_table_csv(t), OutputLink::kReplace);
   // Figures: bars per metric (from results.json) and the lip-opening plot of seed 0.
   const fs::path fig = fs::path(out_) / "figures";
   fs::create_directories(fig);
-  write_file_bytes((fig / "plot_experiment.py").string(),
-                   std::string(resource("scripts/plot_experiment.py")));
+  write_output((fig / "plot_experiment.py").string(), std::string(resource("scripts/plot_experiment.py")),
+               OutputLink::kReplace);
   const int rc =
       run_program({o_.python, (fig / "plot_experiment.py").string(), out_ + "/results.json", fig.string()},
                   (fig / "plot_experiment.log").string());
@@ -870,12 +931,21 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
     warnings_.push_back("figures skipped: " + o_.python + " plot_experiment.py failed (see " +
                         (fig / "plot_experiment.log").string() + "; needs python3-matplotlib)");
   }
-  // Figures 7 and 8 from seed 0's runs (redrawn when seed 0 was evaluated again).
+  // Figures 7 and 8 from seed 0's runs.
   if (scale_.figures.enabled) {
     const std::string seed_dir = out_ + "/seed_0";
+    // Drawn again when seed 0's evaluation inputs or the spec's figures settings differ from the
+    // ones recorded in .figures_done (or it is missing or damaged).
     const std::string done = (fig / ".figures_done").string();
-    const bool fresh =
-        fs::exists(done) && fs::last_write_time(done) >= fs::last_write_time(seed_dir + "/eval/results.json");
+    const nlohmann::json want = {{"evaluation", seed0_fingerprint_},
+                                 {"figures",
+                                  {{"phone", scale_.figures.phone},
+                                   {"panel", scale_.figures.panel},
+                                   {"video", scale_.figures.video}}}};
+    nlohmann::json drawn;
+    if (fs::exists(done)) drawn = nlohmann::json::parse(read_file_bytes(done), nullptr, false);
+    const bool fresh = drawn.is_object() && drawn.value("inputs", nlohmann::json()) == want &&
+                       drawn.contains("files") && drawn["files"].is_array();
     if (!fresh) {
       ComparisonFigureOptions fo;
       fo.out = fig.string();
@@ -890,19 +960,21 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
         const auto t0 = std::chrono::steady_clock::now();
         const ComparisonFigures f = render_comparison_figures(cfg, fo);
         for (const auto& w : f.warnings) warnings_.push_back(w);
-        write_file_atomic(done, nlohmann::json(f.files).dump() + "\n");
+        drawn = {{"inputs", want}, {"files", f.files}};
+        write_output(done, drawn.dump() + "\n", OutputLink::kReplace);
         spdlog::info("experiment: figures 7 and 8 ({}) drawn in {}", f.utterance,
                      format_duration(seconds_since(t0)));
       } catch (const DataError& e) {
         warnings_.push_back(std::string("figures 7 and 8 skipped: ") + e.what());
       }
     }
-    if (fs::exists(done))
-      for (const auto& f : read_json_file(done)) figures_.push_back(f.get<std::string>());
+    if (drawn.is_object() && drawn.contains("files") && drawn["files"].is_array())
+      for (const auto& f : drawn["files"])
+        if (f.is_string()) figures_.push_back(f.get<std::string>());
   }
   const fs::path lip = fs::path(out_) / "seed_0" / "eval" / "lip_opening.png";
   if (fs::exists(lip)) {
-    fs::copy_file(lip, fig / "lip_opening.png", fs::copy_options::overwrite_existing);
+    write_output((fig / "lip_opening.png").string(), read_file_bytes(lip.string()), OutputLink::kReplace);
     figures_.push_back((fig / "lip_opening.png").string());
   }
   if (!figures_.empty()) {
@@ -914,7 +986,7 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
     md << "\nWarnings:\n\n";
     for (const auto& w : warnings_) md << "- " << w << "\n";
   }
-  write_file_atomic(out_ + "/table.md", md.str());
+  write_output(out_ + "/table.md", md.str(), OutputLink::kReplace);
 }
 
 ExperimentRunResult Runner::run() {
@@ -930,9 +1002,9 @@ ExperimentRunResult Runner::run() {
   check_overrides();
   out_ = fs::absolute(o_.out).lexically_normal().string();
   if (!out_.empty() && out_.back() == '/') out_.pop_back();
-  if (fs::exists(out_) && !fs::is_directory(out_))
-    throw DataError(out_ + ": --out exists and is not a folder");
-  fs::create_directories(out_);
+  // An existing folder is ours (its marker, or an experiment.json of an earlier run) or empty: the
+  // user's own table.md or results.json are never replaced (nothing is written when refused).
+  claim_report_folder(out_, ReportFolder::kExperiment, "experiment run --out");
   const std::unique_ptr<RunDirLock> lock = lock_run_dir(out_, "experiment run");
   const auto t0 = std::chrono::steady_clock::now();
   // The scale's config with the user's overrides, for the corpus' rig and the first seed.

@@ -21,6 +21,12 @@
 ///                            lip_opening.png (every method, seed 0), timing.png
 ///   experiment.json          the plan: scale, seeds, methods, estimates, measured times, commands
 ///
+/// DIR must be new, empty or an earlier experiment's (its .phonemenet-experiment marker, or an
+/// experiment.json from before the markers): any other folder is refused before anything is written.
+/// A seed's evaluation is reused while the inputs recorded in its results.json ("inputs": the spec's
+/// evaluate settings, the evaluation config, each method's stage and resolved config, the checkpoints'
+/// content checksums, and their fingerprint) equal what it would evaluate now; otherwise, or when
+/// that file does not parse or lacks them, it is evaluated again and the log says why.
 /// A finished run (metrics.jsonl ends with its `end` line) is skipped after its config.yaml is
 /// compared with the one the spec gives now (ConfigError naming the first differing line when they
 /// differ: the folder belongs to another experiment); an interrupted one is resumed. Before training,

@@ -8,4 +8,5 @@ set(PHONEMENET_EVALUATION_SOURCES
   run_method.cpp  # a trained PhonemeNet run as a Method (`evaluate --run DIR`)
   experiment_table.cpp   # the table over seeds: mean ± std, intervals, paired comparisons
   experiment_figures.cpp # Figures 7 and 8: every method side by side (MP4, contact sheet, a phone's grid)
+  experiment_output.cpp  # the folders evaluate / experiment run write (markers), evaluation inputs
   experiment_runner.cpp) # `experiment run`: plan, calibrate, train, evaluate per seed, report

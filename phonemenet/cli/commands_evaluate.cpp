@@ -119,13 +119,17 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
   ev->add_flag("--diversity-styles", a->diversity_styles,
                "Also the Diversity across subject conditions (multi-subject runs; results.json DivStyles)");
   ev->add_flag("--no-baselines", a->no_baselines, "Do not score the zero and phoneme_mean baselines");
-  ev->add_option("--seed", a->seed, "Seed of the Diversity pairing (default 0)");
+  ev->add_option("--seed", a->seed, "Seed of the Diversity pairing (default 0)")
+      ->check(CLI::NonNegativeNumber);  // unsigned: "-5" would wrap to 2^64 - 5
   ev->add_option("--frame-tolerance", a->frame_tolerance,
                  "Frames an external prediction may be short of GT (default data.frame_tolerance)");
   ev->add_option("--plot-sequences", a->plot_sequences, "Sequences in the plots (0 = no plots; default 3)");
   ev->add_option("--lip-region", a->lip_region, "Rig region of the lip metrics (default lips)");
   ev->add_option("--upper-region", a->upper_region, "Rig region of FDD (default upper_face)");
-  ev->add_option("--out", a->out, "Output directory")->required();
+  ev->add_option("--out", a->out,
+                 "Output folder: new, empty, or an earlier evaluate's (its .phonemenet-evaluate marker); "
+                 "any other folder is refused, so a table.md or results.json of yours is never replaced")
+      ->required();
   ev->callback([&ctx, a] { ctx.action = [&ctx, a] { return evaluate_detail::run_evaluate(*a, ctx); }; });
 }
 

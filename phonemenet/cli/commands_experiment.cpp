@@ -45,7 +45,10 @@ void add_experiment_command(CLI::App& app, Context& ctx) {
       "run", "Every method of SPEC (stage 1 shared per seed), evaluated per seed, one table with statistics");
   auto o = std::make_shared<ExperimentRunOptions>();
   run->add_option("spec", o->spec, "Experiment spec (YAML; e.g. experiments/table2.yaml)")->required();
-  run->add_option("--out", o->out, "Output folder (runs, per-seed evaluations, table, figures)")->required();
+  run->add_option("--out", o->out,
+                  "Output folder (runs, per-seed evaluations, table, figures): new, empty, or an earlier "
+                  "experiment run's (its .phonemenet-experiment marker); any other folder is refused")
+      ->required();
   run->add_option("--scale", o->scale, "A scale of the spec (table2.yaml: tiny | small | paper)")
       ->capture_default_str();
   run->add_option("--seeds", o->seeds, "Seeds (stage 1 and every method trained once per seed)")

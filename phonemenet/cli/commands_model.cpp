@@ -3,8 +3,10 @@
 // training step of each stage, as JSON on stdout (a readable tree on stderr).
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
 
 #include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -13,6 +15,7 @@
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/train/bench.h"
 #include "phonemenet/train/family.h"
@@ -62,7 +65,22 @@ int run_summary(const SummaryArgs& args) {
     throw ConfigError("model summary: give --vertices (model.vqvae.vertices is 0 = taken from the data)");
   PhonemeNetOptions opts = phonemenet_options(cfg.model, vertices, args.subjects);
   PhonemeNet net(opts);
-  const nlohmann::json te_info = load_text_encoder_weights(*net->text_encoder, cfg.model.text_encoder);
+  // A summary needs no weights: a configured encoder file that is absent is reported (and what makes
+  // it), the shapes and counts are the same without it. `train` refuses it as before.
+  const TextEncoderSection& te = cfg.model.text_encoder;
+  nlohmann::json te_info;
+  if (!te.weights.empty() && !std::filesystem::exists(te.weights)) {
+    te_info = {{"file", te.weights},
+               {"present", false},
+               {"note",
+                "absent: make it with `phonemenet pretrain encoder` (see the config's header) or "
+                "scripts/convert_speechbrain_fastspeech2.py; training refuses to start without it"}};
+    spdlog::warn(
+        "model summary: model.text_encoder.weights {} is absent (counted without it; train needs it)",
+        quote(te.weights));
+  } else {
+    te_info = load_text_encoder_weights(*net->text_encoder, te);
+  }
   const PhonemeNetOptions& o = net->options;  // with the derived aligner/modulation sizes
   VqVae vq_model(o.vqvae);
   const double t = static_cast<double>(args.frames > 0 ? args.frames : cfg.data.max_frames);

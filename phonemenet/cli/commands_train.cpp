@@ -18,6 +18,7 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/process.h"
 #include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
@@ -132,15 +133,26 @@ int run_plot(const PlotArgs& args) {
   if (fd < 0) throw DataError("plot: cannot create a temporary file");
   ::close(fd);
   write_file_bytes(tmpl, std::string(resource("scripts/plot_runs.py")));
-  std::vector<std::string> argv_s = {python, tmpl};
-  for (const auto& r : args.runs) argv_s.push_back(r);
-  argv_s.push_back("--out");
-  argv_s.push_back(out);
-  const int rc = run_program(argv_s);
+  check_output_path(out, "plot --out");
+  // The figure is written beside --out and moved into place complete (a device node is written into).
+  try {
+    write_output_with(out, [&](const std::string& partial) {
+      std::vector<std::string> argv_s = {python, tmpl};
+      for (const auto& r : args.runs) argv_s.push_back(r);
+      argv_s.push_back("--out");
+      argv_s.push_back(partial);
+      argv_s.push_back("--name");
+      argv_s.push_back(out);
+      const int rc = run_program(argv_s);
+      if (rc != 0)
+        throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +
+                        "; needs python3-matplotlib, see scripts/setup.sh)");
+    });
+  } catch (...) {
+    std::remove(tmpl);
+    throw;
+  }
   std::remove(tmpl);
-  if (rc != 0)
-    throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +
-                    "; needs python3-matplotlib, see scripts/setup.sh)");
   return 0;
 }
 

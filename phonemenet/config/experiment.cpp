@@ -29,6 +29,8 @@ DataConfig data_config_from(ConfigReader& r) {
   }
   c.split_file = r.get<std::string>("split_file", c.split_file);
   c.split_seed = r.get<int64_t>("split_seed", c.split_seed);
+  if (c.split_seed < 0)  // hashed as an unsigned number: a negative seed would wrap silently
+    r.fail("split_seed", "expected a seed >= 0, got " + std::to_string(c.split_seed));
   c.skip_invalid = r.get<bool>("skip_invalid", c.skip_invalid);
   c.frame_tolerance = r.get<int>("frame_tolerance", c.frame_tolerance);
   if (c.frame_tolerance < 0)
@@ -62,6 +64,8 @@ RunConfig run_config_from(ConfigReader& r) {
   c.dir = r.get<std::string>("dir", c.dir);
   if (c.dir.empty()) r.fail("dir", "must not be empty");
   c.seed = r.get<int64_t>("seed", c.seed);
+  if (c.seed < 0)  // torch takes an unsigned seed: a negative one would wrap to 2^64 - |seed| silently
+    r.fail("seed", "expected a seed >= 0, got " + std::to_string(c.seed));
   c.threads = r.get<int>("threads", c.threads);
   if (c.threads < 0 || c.threads > 1024)
     r.fail("threads", "expected 0 (auto: the free cores) or 1..1024, got " + std::to_string(c.threads));

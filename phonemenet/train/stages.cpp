@@ -1,5 +1,6 @@
 #include "phonemenet/train/stages.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
 #include "phonemenet/modules/weights.h"
@@ -94,31 +95,43 @@ void PhonemeNetStage::set_training(bool training) {
   if (freeze_text_encoder_) model_->text_encoder->eval();
 }
 
+torch::Tensor stage2_feed(PhonemeNet& model, const CorpusBatch& b, const std::string& feedback,
+                          double scheduled_sampling, at::Generator* pick_gen) {
+  const bool prefix = feedback == "prefix" && model->vqvae;
+  if (!prefix && !(scheduled_sampling > 0)) return {};
+  torch::NoGradGuard no_grad;
+  const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
+  PhonemeNetOutput own;  // the model's teacher-forced prediction
+  torch::Tensor pick;    // [B, T] frames fed from `own`
+  if (scheduled_sampling > 0) {
+    own = model->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
+    const std::vector<int64_t> size = {b.motion.size(0), b.motion.size(1)};
+    const torch::Tensor u =
+        pick_gen != nullptr
+            ? torch::rand(size, *pick_gen, b.motion.options().device(torch::kCPU)).to(b.motion.device())
+            : torch::rand(size, b.motion.options());
+    pick = u < scheduled_sampling;
+  }
+  if (!prefix) return torch::where(pick.unsqueeze(2), own.deltas_pred, b.motion);
+  VqVae& vq = model->vqvae;
+  torch::Tensor codes = vq->quantize(vq->encode(b.motion, b.frame_lengths), b.frame_lengths).z_q;
+  if (pick.defined()) {
+    const int64_t f = model->options.vqvae.face_quan_num();
+    const torch::Tensor own_codes = vq->quantize(own.feat_pred, b.frame_lengths).z_q;
+    codes = torch::where(pick.repeat_interleave(f, 1).unsqueeze(2), own_codes, codes);
+  }
+  return model->prefix_feedback(codes, b.frame_lengths);
+}
+
 LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
   const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
   torch::Tensor feed;  // undefined: the ground truth (teacher forcing)
-  const bool prefix = train_.feedback == "prefix" && model_->vqvae;
-  if (model_->is_training() && (prefix || train_.scheduled_sampling > 0)) {
-    torch::NoGradGuard no_grad;
-    PhonemeNetOutput own;  // the model's teacher-forced prediction
-    torch::Tensor pick;    // [B, T] frames fed from `own`
-    if (train_.scheduled_sampling > 0) {
-      own = model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject);
-      pick =
-          torch::rand({b.motion.size(0), b.motion.size(1)}, b.motion.options()) < train_.scheduled_sampling;
-    }
-    if (!prefix) {
-      feed = torch::where(pick.unsqueeze(2), own.deltas_pred, b.motion);
-    } else {
-      VqVae& vq = model_->vqvae;
-      torch::Tensor codes = vq->quantize(vq->encode(b.motion, b.frame_lengths), b.frame_lengths).z_q;
-      if (pick.defined()) {
-        const int64_t f = model_->options.vqvae.face_quan_num();
-        const torch::Tensor own_codes = vq->quantize(own.feat_pred, b.frame_lengths).z_q;
-        codes = torch::where(pick.repeat_interleave(f, 1).unsqueeze(2), own_codes, codes);
-      }
-      feed = model_->prefix_feedback(codes, b.frame_lengths);
-    }
+  if (model_->is_training()) {
+    feed = stage2_feed(model_, b, train_.feedback, train_.scheduled_sampling);
+  } else {
+    // Validation sees the input training uses (not the raw ground truth), drawn from a fixed seed.
+    at::Generator g = at::detail::createCPUGenerator(0x5eed);
+    feed = stage2_feed(model_, b, train_.feedback, train_.scheduled_sampling, &g);
   }
   const PhonemeNetOutput out =
       model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);

@@ -45,6 +45,16 @@ class VqVaeStage : public TrainStage {
   CodeUsage usage_;
 };
 
+/// The aligner's input as stage-2 training builds it from a batch (train.phonemenet.feedback and
+/// scheduled_sampling), computed without gradient. Undefined means teacher forcing (forward feeds the
+/// ground-truth deltas). With feedback "prefix" (and a VQ prior): the VQ decoder's prefix decode of the
+/// ground truth's codes, where a share `scheduled_sampling` of the frames take the codes the model's own
+/// teacher-forced pass quantizes to instead; without "prefix", scheduled_sampling > 0 mixes the model's
+/// teacher-forced deltas into the ground truth frame by frame. The frames are drawn from `pick`
+/// (nullptr: the global generator, as training draws them). Result [B, T, V*3] like batch.motion.
+torch::Tensor stage2_feed(PhonemeNet& model, const CorpusBatch& batch, const std::string& feedback,
+                          double scheduled_sampling, at::Generator* pick = nullptr);
+
 class PhonemeNetStage : public TrainStage {
  public:
   /// `model` already holds the frozen stage-1 VQ-VAE (load_vqvae) when it uses the VQ prior;
@@ -54,7 +64,9 @@ class PhonemeNetStage : public TrainStage {
   torch::nn::Module& module() override { return *model_; }
   std::vector<torch::Tensor> trainable_parameters() override;
   void set_training(bool training) override;
-  /// Teacher-forced forward; total = motion + feature_weight·feature + kl_weight·kl (Eq. 7–10, weights
+  /// Forward on training's feed (stage2_feed), in training and at validation alike (validation draws
+  /// the scheduled-sampling frames from a fixed seed, so its loss is repeatable and measures the input
+  /// training uses); total = motion + feature_weight·feature + kl_weight·kl (Eq. 7–10, weights
   /// from the model options: model.feature_weight, model.kl_weight).
   /// Terms: motion, feature, kl_global, kl_local, kl.
   LossTerms loss(const CorpusBatch& batch) override;

@@ -5,7 +5,9 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <iterator>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "phonemenet/core/bytes.h"
@@ -215,6 +217,108 @@ TEST(ExperimentIntegration, CausalDecoderRowTrainsItsOwnStage1) {
       {"experiment", "run", dir.file("bad.yaml"), "--scale", "tiny", "--out", dir.file("bad"), "--dry-run"});
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.err.find("is reserved"), std::string::npos) << bad.err;
+}
+
+// --out of the user's is refused (experiment run and evaluate); the experiment's own folder is reused;
+// a seed's evaluation is redone, saying why, when the spec's evaluate section changes, a method is
+// removed or its results.json is cut short, and is up to date otherwise. Two tiny PhonemeNet methods
+// and one seed (no audio, no plots, no figures 7/8) keep it short.
+TEST(ExperimentIntegration, OutputFolderAndEvaluationFreshness) {
+  test::TempDir dir("freshness");
+  const std::string src = fs::absolute(test::env_or("PHONEMENET_SOURCE_DIR", ".")).string();
+  const std::string spec = dir.file("spec.yaml");
+  auto write_spec = [&](const std::string& evaluate, const std::string& methods) {
+    test::write_file(spec,
+                     "scales:\n  tiny:\n    config: " + src +
+                         "/experiments/scales/tiny.yaml\n"
+                         "    corpus: {synth: {subjects: 2, sentences: 10, held_out: 0.4, audio: false}}\n"
+                         "    evaluate: " +
+                         evaluate + "\n    figures: {enabled: false}\nmethods:\n" + methods);
+  };
+  const std::string two = "  a: {stage: phonemenet}\n  b: {stage: phonemenet}\n";
+  write_spec("{samples: 2, diversity_pairs: 1, plot_sequences: 0}", two);
+  const std::string out = dir.file("x");
+  const std::vector<std::string> run = {"--threads", "2",       "experiment", "run",   spec, "--scale",
+                                        "tiny",      "--seeds", "1",          "--out", out};
+  auto json = [&](const std::string& rel) { return nlohmann::json::parse(read_file_bytes(out + "/" + rel)); };
+
+  // A folder with the user's table.md: refused before any work, the table untouched, nothing beside it.
+  const std::string mine = dir.file("mine");
+  fs::create_directories(mine);
+  test::write_file(mine + "/table.md", "my table\n");
+  auto theirs = run;
+  theirs.back() = mine;
+  const auto refused = test::run_cli(theirs);
+  EXPECT_EQ(refused.code, 1);
+  EXPECT_NE(
+      refused.err.find("error: experiment run --out " + mine + ": the folder holds '" + mine + "/table.md'"),
+      std::string::npos)
+      << refused.err;
+  EXPECT_EQ(read_file_bytes(mine + "/table.md"), "my table\n");
+  EXPECT_EQ(std::distance(fs::directory_iterator(mine), fs::directory_iterator()), 1);
+
+  const auto first = test::run_cli(run);
+  ASSERT_EQ(first.code, 0) << first.err;
+  EXPECT_TRUE(fs::exists(out + "/.phonemenet-experiment"));
+  EXPECT_TRUE(fs::exists(out + "/seed_0/eval/.phonemenet-evaluate"));
+  const nlohmann::json inputs = json("seed_0/eval/results.json")["inputs"];
+  EXPECT_TRUE(inputs["fingerprint"].is_string());
+  EXPECT_EQ(inputs["evaluate"]["samples"], 2);
+  EXPECT_EQ(inputs["checkpoints"].size(), 3u);  // stage 1, a, b
+
+  // evaluate --out into the user's folder, or into the experiment's (its table.md): refused, untouched.
+  const std::string cfg = out + "/seed_0/a/phonemenet/config.yaml";
+  const std::string table = read_file_bytes(out + "/table.md");
+  for (const auto& [folder, expected] : std::vector<std::pair<std::string, std::string>>{
+           {mine, "the folder holds '" + mine + "/table.md'"},
+           {out, "was written by phonemenet experiment run (.phonemenet-experiment)"}}) {
+    const auto ev = test::run_cli({"-q", "evaluate", "--config", cfg, "--plot-sequences", "0", "--samples",
+                                   "2", "--diversity-pairs", "1", "--out", folder});
+    EXPECT_EQ(ev.code, 1);
+    EXPECT_NE(ev.err.find(expected), std::string::npos) << ev.err;
+  }
+  EXPECT_EQ(read_file_bytes(mine + "/table.md"), "my table\n");
+  EXPECT_EQ(read_file_bytes(out + "/table.md"), table);
+  // An unsigned seed given as a negative number is bad usage, not 2^64 - 5.
+  EXPECT_EQ(test::run_cli({"evaluate", "--config", cfg, "--seed", "-5", "--out", dir.file("e")}).code, 2);
+  EXPECT_FALSE(fs::exists(dir.file("e")));
+
+  // Its own folder again: nothing trained, the evaluation up to date.
+  const auto again = test::run_cli(run);
+  ASSERT_EQ(again.code, 0) << again.err;
+  EXPECT_NE(again.err.find("seed 0 evaluation is up to date"), std::string::npos) << again.err;
+
+  // The spec's evaluation settings change: evaluated again, saying which.
+  write_spec("{samples: 4, diversity_pairs: 2, plot_sequences: 0}", two);
+  const auto settings = test::run_cli(run);
+  ASSERT_EQ(settings.code, 0) << settings.err;
+  EXPECT_NE(settings.err.find("seed 0 is evaluated again: the spec's evaluate section changed ("),
+            std::string::npos)
+      << settings.err;
+  EXPECT_NE(settings.err.find("samples 2 -> 4"), std::string::npos) << settings.err;
+  EXPECT_EQ(json("seed_0/eval/results.json")["inputs"]["evaluate"]["samples"], 4);
+  EXPECT_EQ(json("seed_0/eval/results.json")["methods"]["a"]["samples"], 4);
+
+  // A method removed: evaluated again without it.
+  write_spec("{samples: 4, diversity_pairs: 2, plot_sequences: 0}", "  a: {stage: phonemenet}\n");
+  const auto removed = test::run_cli(run);
+  ASSERT_EQ(removed.code, 0) << removed.err;
+  EXPECT_NE(removed.err.find("seed 0 is evaluated again: method b was removed"), std::string::npos)
+      << removed.err;
+  EXPECT_FALSE(json("seed_0/eval/results.json")["methods"].contains("b"));
+  EXPECT_FALSE(json("results.json")["methods"].contains("b"));
+  EXPECT_TRUE(json("results.json")["methods"].contains("a"));
+
+  // A results.json cut short is damaged: redone, not stuck.
+  const std::string results = out + "/seed_0/eval/results.json";
+  const std::string whole = read_file_bytes(results);
+  test::write_file(results, whole.substr(0, whole.size() / 2));
+  const auto cut = test::run_cli(run);
+  ASSERT_EQ(cut.code, 0) << cut.err;
+  EXPECT_NE(cut.err.find("seed 0 is evaluated again: " + results + " is damaged"), std::string::npos)
+      << cut.err;
+  EXPECT_EQ(json("seed_0/eval/results.json")["inputs"]["fingerprint"],
+            nlohmann::json::parse(whole)["inputs"]["fingerprint"]);
 }
 
 }  // namespace

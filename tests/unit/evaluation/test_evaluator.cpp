@@ -13,6 +13,8 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "datasets/cache.h"
 #include "datasets/synthetic/corpus_writer.h"
@@ -449,6 +451,26 @@ TEST_F(EvaluatorTest, RunFactoryAndStyleDiversity) {
   EvaluateOptions none = options("out7");
   none.runs = {"runs/x"};
   PN_EXPECT_THROW_WITH(evaluate(*cfg_, none), ConfigError, "--run 'runs/x'");
+}
+
+// --out: a folder holding the user's table.md is refused before any work and left as it was; the
+// evaluator's own folder (its marker) is evaluated into again.
+TEST_F(EvaluatorTest, OutputFolderOfTheUserIsRefusedItsOwnIsReused) {
+  EvaluateOptions o = options("users");
+  fs::create_directories(o.out);
+  test::write_file(o.out + "/table.md", "my own table\n");
+  PN_EXPECT_THROW_WITH(evaluate(*cfg_, o), DataError,
+                       "evaluate --out " + o.out + ": the folder holds '" + o.out + "/table.md'");
+  EXPECT_EQ(test::read_file(o.out + "/table.md"), "my own table\n");
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(o.out)) names.push_back(e.path().filename().string());
+  EXPECT_EQ(names, std::vector<std::string>{"table.md"});  // nothing written beside it
+  EvaluateOptions own = options("own");
+  evaluate(*cfg_, own);
+  EXPECT_TRUE(fs::exists(own.out + "/.phonemenet-evaluate"));
+  test::write_file(own.out + "/table.md", "stale\n");
+  evaluate(*cfg_, own);  // its own folder: replaced
+  EXPECT_NE(test::read_file(own.out + "/table.md").find("| zero |"), std::string::npos);
 }
 
 }  // namespace test_evaluator_detail

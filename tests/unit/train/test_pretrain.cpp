@@ -330,6 +330,18 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
     }
   EXPECT_TRUE(found);
 
+  // The paper configs run as shipped: their pretrained encoder file need not exist for a summary (it
+  // says the file is absent and what makes it); the counts are the model's.
+  const CliResult paper =
+      run_cli({"model", "summary", "--config", experiments("single_subject.yaml"), "--vertices", "8", "--set",
+               "model.text_encoder.weights=" + out + "/absent.safetensors"});
+  ASSERT_EQ(paper.code, 0) << paper.err;
+  const nlohmann::json pj = nlohmann::json::parse(paper.out);
+  EXPECT_FALSE(pj["text_encoder"]["weights"]["present"].get<bool>());
+  EXPECT_NE(pj["text_encoder"]["weights"]["note"].get<std::string>().find("phonemenet pretrain encoder"),
+            std::string::npos);
+  EXPECT_NE(paper.err.find("absent.safetensors' is absent"), std::string::npos) << paper.err;
+
   // Weights of the wrong layout: the quickstart's (64-wide) encoder refuses the tiny file, naming both sizes.
   const CliResult wrong =
       run_cli({"model", "summary", "--config", experiments("quickstart.yaml"), "--vertices", "8", "--set",

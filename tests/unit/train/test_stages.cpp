@@ -181,7 +181,8 @@ double loss_with_feed(PhonemeNet& net, const CorpusBatch& b, const torch::Tensor
 }
 
 // Scheduled sampling at probability 1: the trained pass sees the model's own teacher-forced
-// prediction instead of the ground truth (and validation, in eval mode, stays teacher-forced).
+// prediction instead of the ground truth, and so does validation (in eval mode): the validation loss
+// measures the input training uses, not the raw ground truth it never sees.
 TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
   torch::manual_seed(6);
   StageTrainConfig tc;
@@ -205,7 +206,17 @@ TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
   ASSERT_GT(std::abs(teacher - sampled), 1e-4 * std::abs(teacher));  // the two feeds differ
   EXPECT_NEAR(stage.loss(b).total.item<double>(), sampled, 1e-5 * std::abs(sampled));
   stage.set_training(false);
-  EXPECT_NEAR(stage.loss(b).total.item<double>(), teacher, 1e-5 * std::abs(teacher));
+  torch::Tensor own_eval;
+  {
+    torch::NoGradGuard ng;
+    own_eval =
+        net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject).deltas_pred;
+  }
+  const double validated = loss_fed(own_eval);
+  EXPECT_NEAR(stage.loss(b).total.item<double>(), validated, 1e-5 * std::abs(validated));
+  EXPECT_GT(std::abs(stage.loss(b).total.item<double>() - teacher), 1e-4 * std::abs(teacher));
+  EXPECT_TRUE(torch::allclose(stage2_feed(net, b, "teacher", 1.0), own_eval));
+  EXPECT_FALSE(stage2_feed(net, b, "teacher", 0.0).defined());  // teacher forcing: the ground truth
   // A feed of another shape is one clear error.
   PN_EXPECT_THROW_WITH(net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject,
                                     own.narrow(1, 0, 2)),
@@ -246,6 +257,11 @@ TEST(Stages, PrefixFeedbackFeedsPrefixDecodesOfTheCodes) {
     stage.set_training(true);
     const double expected = p == 0.0 ? truth : own;
     EXPECT_NEAR(stage.loss(b).total.item<double>(), expected, 1e-5 * std::abs(expected)) << "p = " << p;
+    // Validation (eval mode) feeds the same prefix decodes as training (tiny_pn has no dropout, so the
+    // model's own codes are the same in both modes), not the raw ground truth.
+    stage.set_training(false);
+    EXPECT_NEAR(stage.loss(b).total.item<double>(), expected, 1e-5 * std::abs(expected)) << "p = " << p;
+    EXPECT_GT(std::abs(stage.loss(b).total.item<double>() - teacher), 1e-4 * std::abs(teacher));
   }
 }
 
