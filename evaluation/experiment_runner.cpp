@@ -373,6 +373,7 @@ class Runner {
   void prepare_corpus_dir(const ExperimentConfig& probe);
   void plan();
   void calibrate();
+  std::set<std::string> absent_encoders_;  ///< encoder files a dry run estimates without (run())
   bool train_all();
   nlohmann::json evaluation_inputs(int64_t seed, const ExperimentConfig& cfg) const;
   std::vector<SeedEvaluation> evaluate_all();
@@ -596,9 +597,12 @@ void Runner::calibrate() {
     sets.push_back(sec + "max_steps=" + std::to_string(kSteps));
     sets.push_back(sec + "log_every=6");
     sets.push_back(sec + "checkpoint_every=0");
+    std::vector<std::string> user_sets = o_.overrides;
+    if (absent_encoders_.count(j.cfg.model.text_encoder.weights))
+      user_sets.push_back("model.text_encoder.weights=");  // dry run only (see run()): same shapes and time
     const MethodSpec* ms = method_spec(j.spec_method);
     ExperimentConfig cfg = layered_config(spec_, scale_, ms ? ms->overlay : "", j.method + " (calibration)",
-                                          sets, o_.overrides, j.spec_method);
+                                          sets, user_sets, j.spec_method);
     const std::string dir = stage_run_dir(cfg, j.stage);
     fs::remove_all(dir);
     TrainRunOptions to;
@@ -1023,6 +1027,27 @@ ExperimentRunResult Runner::run() {
   prepare_corpus_dir(probe);
   plan();
   for (const auto& j : jobs_) refuse_stage1_file(j.cfg, j.method + ": ");
+  // A pretrained encoder file (the paper configs' model.text_encoder.weights) that is absent: a dry run
+  // and its estimate go on with a random frozen encoder of the same shape (the same step time) and say
+  // so; a real run refuses before anything is trained.
+  std::map<std::string, std::vector<std::string>> absent;  // file -> methods
+  for (const auto& j : jobs_) {
+    const std::string& w = j.cfg.model.text_encoder.weights;
+    if (j.stage == "phonemenet" && j.state != "finished" && !w.empty() && !fs::exists(w)) {
+      auto& who = absent[w];
+      if (std::find(who.begin(), who.end(), j.method) == who.end()) who.push_back(j.method);
+    }
+  }
+  for (const auto& [file, methods] : absent) {
+    const std::string what = "model.text_encoder.weights " + quote(file) + " (methods " +
+                             join(methods, ", ") +
+                             ") does not exist; make it with `phonemenet pretrain encoder` (the config's "
+                             "header says how) or convert SpeechBrain's with "
+                             "scripts/convert_speechbrain_fastspeech2.py";
+    if (!o_.dry_run) throw ConfigError("experiment run: " + what);
+    spdlog::warn("experiment --dry-run: {}; estimated with a random frozen encoder of the same shape", what);
+    absent_encoders_.insert(file);
+  }
   calibrate();
   // The estimate, per method and in all.
   double total = 0;

@@ -45,7 +45,9 @@ void add_common(CLI::App* c, BenchOptions& a) {
   c->add_option("--vertices", a.vertices, "V when model.vqvae.vertices is 0")->capture_default_str();
   c->add_option("--frames", a.frames, "Frames of the clip / training sequence")->capture_default_str();
   c->add_option("--repeats", a.repeats, "Timed repetitions (min reported)")->capture_default_str();
-  c->add_option("--seed", a.seed, "Seed of the random weights and inputs")->capture_default_str();
+  c->add_option("--seed", a.seed, "Seed of the random weights and inputs")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   c->add_option("--profile", a.profile,
                 "After timing, profile one more run and print the top N ops (0 = off)")
       ->capture_default_str();
@@ -91,6 +93,7 @@ void add_bench_command(CLI::App& app, Context& ctx) {
       bench->add_subcommand("align", "Forced-alignment accuracy on warped flite speech (cross-voice)");
   align->add_option("--sentences", al->sentences, "Sentences per test voice")->capture_default_str();
   align->add_option("--seed", al->seed, "Seed of the sentences, rates, warps and noise")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   align->add_option("--test-voices", al->test_voices, "Voices that speak the recordings")
       ->delimiter(',')

@@ -40,6 +40,7 @@ void add_data_synth_command(CLI::App& data, Context& ctx) {
   synth->add_option("--rig", o.rig, "Rig: 'procedural', an ICT-FaceKit folder or a manifest .yaml")
       ->capture_default_str();
   synth->add_option("--seed", o.seed, "Random seed (same seed and options: byte-identical output)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   synth->add_option("--held-out", o.held_out_fraction, "Share of sentences held out for val + test")
       ->check(CLI::Range(0.0, 0.9))

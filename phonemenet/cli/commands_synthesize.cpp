@@ -208,7 +208,9 @@ void add_synthesize_command(CLI::App& app, Context& ctx) {
       ->capture_default_str();
   synthesize->add_option("--chunk", args->chunk, "--fast: frames decoded together (1 = exact, 0 = all)")
       ->capture_default_str();
-  synthesize->add_option("--seed", args->seed, "Seed of the latent samples")->capture_default_str();
+  synthesize->add_option("--seed", args->seed, "Seed of the latent samples")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   synthesize->add_option("--latent", args->latent, "posterior | prior | mean")
       ->check(CLI::IsMember({"posterior", "prior", "mean"}))
       ->capture_default_str();

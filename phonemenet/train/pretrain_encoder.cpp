@@ -137,7 +137,10 @@ PretrainConfig load_pretrain_config(const std::string& path, const std::string& 
     c.material = sentence_material(c.sentence_source, fs::path(path).parent_path().string(), p);
     c.held_out = p.get<double>("held_out", c.held_out);
     if (!(c.held_out > 0 && c.held_out <= 0.5)) p.fail("held_out", "expected a share in (0, 0.5]");
-    c.sentence_seed = static_cast<uint64_t>(p.get<int64_t>("sentence_seed", 0));
+    const int64_t sentence_seed = p.get<int64_t>("sentence_seed", 0);
+    if (sentence_seed < 0)
+      p.fail("sentence_seed", "expected a seed >= 0, got " + std::to_string(sentence_seed));
+    c.sentence_seed = static_cast<uint64_t>(sentence_seed);
     c.stretch = p.get<double>("stretch", c.stretch);
     if (!(c.stretch > 0 && std::isfinite(c.stretch))) p.fail("stretch", "expected a positive number");
     c.probe_sentences = p.get<int>("probe_sentences", c.probe_sentences);

@@ -319,6 +319,24 @@ TEST(ExperimentIntegration, OutputFolderAndEvaluationFreshness) {
       << cut.err;
   EXPECT_EQ(json("seed_0/eval/results.json")["inputs"]["fingerprint"],
             nlohmann::json::parse(whole)["inputs"]["fingerprint"]);
+
+  // An encoder file that is absent (as the paper configs' pretrained one is on a fresh machine): a dry
+  // run estimates with a random frozen encoder of the same shape and says so; a real run refuses
+  // before training anything.
+  const std::vector<std::string> enc = {
+      "experiment",    "run",   spec,
+      "--scale",       "tiny",  "--out",
+      dir.file("enc"), "--set", "model.text_encoder.weights=" + dir.file("absent.safetensors")};
+  std::vector<std::string> dry = enc;
+  dry.push_back("--dry-run");
+  const auto d = test::run_cli(dry);
+  ASSERT_EQ(d.code, 0) << d.err;
+  EXPECT_NE(d.err.find("absent.safetensors' (methods a) does not exist"), std::string::npos) << d.err;
+  EXPECT_NE(d.err.find("estimated with a random frozen encoder"), std::string::npos) << d.err;
+  const auto real = test::run_cli(enc);
+  EXPECT_EQ(real.code, 1);
+  EXPECT_NE(real.err.find("phonemenet pretrain encoder"), std::string::npos) << real.err;
+  EXPECT_FALSE(fs::exists(dir.file("enc/seed_0/a")));
 }
 
 }  // namespace

@@ -499,6 +499,16 @@ TEST(SynthCli, PrintsJsonSummary) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("c/subjects/S02/sent_0002.wav")));
   auto bad = test::run_cli({"data", "synth", "--out", dir.file("d"), "--kind", "both"});
   EXPECT_EQ(bad.code, 2);
+  // A negative seed is bad usage (it used to wrap to 2^64 - 5 and exit 0), here and on every --seed.
+  for (const std::vector<std::string>& cmd :
+       {std::vector<std::string>{"data", "synth", "--out", dir.file("d"), "--seed", "-5"},
+        std::vector<std::string>{"synthesize", "--run", dir.file("none"), "--text", "a", "--out",
+                                 dir.file("d"), "--seed", "-5"}}) {
+    const auto neg = test::run_cli(cmd);
+    EXPECT_EQ(neg.code, 2) << cmd[0];
+    EXPECT_NE(neg.err.find("-5"), std::string::npos) << neg.err;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("d")));
+  }
   std::filesystem::create_directories(dir.file("e"));
   test::write_file(dir.file("e/x.txt"), "x");
   auto refused = test::run_cli({"data", "synth", "--out", dir.file("e"), "--sentences", "1"});
