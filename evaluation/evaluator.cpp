@@ -1,5 +1,6 @@
 #include "evaluation/evaluator.h"
 
+#include <spdlog/spdlog.h>
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -412,6 +413,7 @@ nlohmann::json results_json(const EvaluationResult& r) {
     e["deterministic"] = det;
     e["source"] = mr.source;
     e["lipsync"] = evaluator_detail::lipsync_json(mr.lipsync);
+    if (!mr.diagnostics.is_null()) e["diagnostics"] = mr.diagnostics;
     nlohmann::json iv = nlohmann::json::object();
     for (const auto& [metric, interval] : mr.intervals)
       iv[metric] = {json_number(interval.lo), json_number(interval.hi)};
@@ -1011,6 +1013,14 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
     scorer.utterance(setup.seqs[s], static_cast<int64_t>(s) < options.plot_sequences, gt_writer.get(),
                      s == 0 && options.view ? &view : nullptr);
   scorer.finish();
+  for (size_t i = 0; i < methods.size(); ++i) {
+    result.methods[i].diagnostics = methods[i]->diagnostics();
+    const nlohmann::json& dj = result.methods[i].diagnostics;
+    if (dj.is_object() && dj.contains("code_accuracy"))
+      spdlog::info(
+          "evaluate: {}: code accuracy {:.3f} (frames x code slots whose code is the ground truth's)",
+          result.methods[i].name, dj["code_accuracy"].get<double>());
+  }
   result.metrics = options.metrics;
   result.corpus = config.data.root;
   result.durations = options.durations_tts ? "TTS (flite G2P)" : "alignments";

@@ -82,6 +82,9 @@ struct MethodResult {
   /// seeded by --seed and the method's name), by metric: MVE, LVE, FDD, and MEE, CE for stochastic
   /// methods; closure_rate, gap_mae when lip sync was measured. In the rig's units like the values.
   std::map<std::string, Interval> intervals;
+  /// What the method measured beside the metrics (Method::diagnostics: a PhonemeNet run's code
+  /// accuracy), null when nothing.
+  nlohmann::json diagnostics;
 };
 
 struct EvaluationResult {

@@ -849,7 +849,8 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   // Rows: the baselines, then the spec's methods, each followed by its diagnostic rows.
   std::vector<std::string> rows = {"zero", "phoneme_mean"};
   for (const auto& m : spec_.methods)
-    for (const char* suffix : {"", "/teacher_forced", "/vq_recon"}) rows.push_back(m.name + suffix);
+    for (const char* suffix : {"", "/teacher_forced", "/train_fed", "/vq_recon"})
+      rows.push_back(m.name + suffix);
   const ExperimentTable t = aggregate_seeds(seeds, spec_.reference, rows);
   // Times per method (all seeds), for the report.
   std::map<std::string, std::vector<double>> measured;

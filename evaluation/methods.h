@@ -7,6 +7,7 @@
 /// Vertex space: every tensor here is a delta from the subject's neutral template on the D/3
 /// vertices of the prepared corpus' delta rows (the rig's masked vertices for ARKit corpora and
 /// rig-masked mesh corpora; all template vertices otherwise), D = 3 * vertices.
+#include <nlohmann/json.hpp>
 #include <torch/types.h>
 
 #include <cstdint>
@@ -127,6 +128,10 @@ class Method {
   /// Subject conditions the method can be driven with other than the sequence's own (multi-subject
   /// models: the training subjects); empty when it cannot (Diversity across styles is then N/A).
   virtual std::vector<std::string> conditions() const { return {}; }
+  /// Diagnostics the method measured while predicting (a PhonemeNet run: code accuracy, the share of
+  /// frames x code slots whose quantized code equals the ground truth's, overall and per utterance);
+  /// null when it has none. Written beside the metrics in results.json.
+  virtual nlohmann::json diagnostics() const { return nullptr; }
   /// One prediction [T, D] of the sequence conditioned on subject `condition` (one of conditions()).
   virtual torch::Tensor predict_condition(const TestSequence& seq, const std::string& condition) {
     (void)condition;

@@ -370,4 +370,11 @@ MethodMetrics MetricAccumulator::result() const {
   return m;
 }
 
+double code_accuracy(const torch::Tensor& predicted, const torch::Tensor& truth) {
+  TORCH_CHECK(predicted.dim() >= 1 && truth.dim() >= 1 && predicted.size(-1) == truth.size(-1),
+              "code_accuracy: predicted ", predicted.sizes(), " vs truth ", truth.sizes());
+  if (predicted.numel() == 0) return std::numeric_limits<double>::quiet_NaN();
+  return predicted.eq(truth.to(predicted.device())).to(torch::kFloat64).mean().item<double>();
+}
+
 }  // namespace phonemenet

@@ -133,4 +133,9 @@ class MetricAccumulator {
   int64_t div_n_ = 0, div_all_n_ = 0;
 };
 
+/// Code accuracy: the share of positions where the code indices `predicted` equal `truth` (int64,
+/// the same shape: [T*F] for one sequence, or [K, T*F] for K samples against the same truth
+/// broadcast). NaN when empty. TORCH_CHECK on shapes that do not broadcast.
+double code_accuracy(const torch::Tensor& predicted, const torch::Tensor& truth);
+
 }  // namespace phonemenet

@@ -1,15 +1,19 @@
 #include "evaluation/run_method.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <filesystem>
 #include <map>
+#include <numeric>
+#include <set>
 
 #include "datasets/corpus_audio.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/train/family.h"
 #include "phonemenet/train/run_loader.h"
+#include "phonemenet/train/stages.h"
 
 namespace phonemenet {
 
@@ -25,6 +29,7 @@ class RunMethod : public Method {
     name_ = p.filename().string();
     if (name_ == "phonemenet") name_ = p.parent_path().filename().string();
     if (o.variant == RunVariant::kTeacherForced) name_ += "/teacher_forced";
+    if (o.variant == RunVariant::kTrainFed) name_ += "/train_fed";
     if (o.variant == RunVariant::kReconstruction) {
       name_ += "/vq_recon";
       if (!run_.model->vqvae)
@@ -46,6 +51,17 @@ class RunMethod : public Method {
     return !multi_ || latent_ == LatentMode::kMean || options_.variant != RunVariant::kGenerate;
   }
   std::string source() const override { return run_.checkpoint; }
+
+  nlohmann::json diagnostics() const override {
+    if (code_hits_.empty()) return nullptr;
+    double hits = 0, total = 0;
+    nlohmann::json per = nlohmann::json::object();
+    for (const auto& [id, ht] : code_hits_) {
+      hits += ht.first, total += ht.second;
+      per[id] = ht.first / ht.second;
+    }
+    return {{"code_accuracy", hits / total}, {"code_accuracy_per_sequence", per}};
+  }
 
   torch::Tensor predict(const TestSequence& seq, int64_t k) override {
     torch::NoGradGuard ng;
@@ -82,12 +98,18 @@ class RunMethod : public Method {
                           "(--durations alignment)");
       pieces.emplace_back(seq.phones, seq.durations);
     }
-    if (options_.variant != RunVariant::kGenerate) return predict_from_truth(seq, subject);
+    if (options_.variant != RunVariant::kGenerate) {
+      torch::Tensor r = predict_from_truth(seq, subject);
+      counted_.insert(seq.id);
+      return r;
+    }
     const int64_t K = deterministic() ? 1 : k;
     GenerateOptions go;
     go.latent(latent_).temperature(options_.temperature).samples(K);
     const torch::Device device(options_.device);
     std::vector<torch::Tensor> parts;
+    torch::Tensor gt;  // the ground truth [T, D], for the code accuracy of aligned pieces
+    int64_t at = 0;
     for (const auto& [phones, durations] : pieces) {
       const std::vector<int64_t> ids = tokenizer_.encode(phones);
       const auto S = static_cast<int64_t>(ids.size());
@@ -97,7 +119,15 @@ class RunMethod : public Method {
       const torch::Tensor subj_t = torch::tensor({subject}, torch::kInt64).to(device);
       const GenerateOutput g = run_.model->generate(id_t, len_t, dur_t, subj_t, go);
       parts.push_back(g.deltas.select(1, 0).to(torch::kCPU, torch::kFloat));  // [K, T_piece, D]
+      if (aligned && g.indices.defined()) {
+        const int64_t T =
+            static_cast<int64_t>(std::accumulate(durations.begin(), durations.end(), int64_t{0}));
+        if (!gt.defined()) gt = space_.ground_truth(seq);
+        count_codes(seq.id, g.indices.select(1, 0), truth_codes(gt.narrow(0, at, T)));
+        at += T;
+      }
     }
+    counted_.insert(seq.id);
     return torch::cat(parts, 1).contiguous();
   }
 
@@ -120,19 +150,52 @@ class RunMethod : public Method {
       }
       const std::vector<int64_t> ids = tokenizer_.encode(s.phones);
       const auto S = static_cast<int64_t>(ids.size());
+      CorpusBatch b;
+      b.phone_ids = torch::tensor(ids, torch::kInt64).view({1, S}).to(device);
+      b.phone_mask = torch::ones({1, S}, torch::TensorOptions().dtype(torch::kBool).device(device));
+      b.durations = torch::tensor(s.durations, torch::kInt64).view({1, S}).to(device);
+      b.frame_lengths = lengths;
+      b.motion = target;
+      b.frame_mask = torch::ones({1, T}, torch::TensorOptions().dtype(torch::kBool).device(device));
+      b.subject = torch::tensor({subject}, torch::kInt64).to(device);
+      torch::Tensor feed;  // teacher forcing: the ground truth
+      if (options_.variant == RunVariant::kTrainFed) {
+        const StageTrainConfig& tc = run_.config.train.stage("phonemenet");
+        at::Generator g = at::detail::createCPUGenerator(0x5eed);
+        feed = stage2_feed(run_.model, b, tc.feedback, tc.scheduled_sampling, &g);
+      }
       const PhonemeNetOutput out =
-          run_.model->forward(torch::tensor(ids, torch::kInt64).view({1, S}).to(device),
-                              torch::tensor({S}, torch::kInt64).to(device),
-                              torch::tensor(s.durations, torch::kInt64).view({1, S}).to(device), lengths,
-                              target, torch::tensor({subject}, torch::kInt64).to(device));
+          run_.model->forward(b.phone_ids, torch::tensor({S}, torch::kInt64).to(device), b.durations, lengths,
+                              target, b.subject, feed);
       parts.push_back(out.deltas_pred.squeeze(0).to(torch::kCPU));
+      if (out.indices.defined()) count_codes(seq.id, out.indices, truth_codes(target.squeeze(0)));
     }
     return torch::cat(parts, 0).to(torch::kFloat).unsqueeze(0).contiguous();
+  }
+
+  /// The stage-1 codes of ground-truth deltas [T, D]: [1, T*F] int64.
+  torch::Tensor truth_codes(const torch::Tensor& gt) {
+    VqVae& vq = run_.model->vqvae;
+    const torch::Device device(options_.device);
+    const torch::Tensor x = gt.unsqueeze(0).to(device, torch::kFloat);
+    const torch::Tensor len = torch::tensor({gt.size(0)}, torch::kInt64).to(device);
+    return vq->quantize(vq->encode(x, len), len).indices;
+  }
+  /// Adds the matches of predicted codes [K or 1, N] against the truth [1, N] to utterance `id`'s count
+  /// (the first predict() of an utterance counts: predict_condition's other subjects do not).
+  void count_codes(const std::string& id, const torch::Tensor& predicted, const torch::Tensor& truth) {
+    if (counted_.count(id)) return;
+    const double n = static_cast<double>(predicted.numel());
+    auto& ht = code_hits_[id];
+    ht.first += code_accuracy(predicted, truth) * n;
+    ht.second += n;
   }
 
   const EvalSpace& space_;
   RunMethodOptions options_;
   LoadedRun run_;
+  std::map<std::string, std::pair<double, double>> code_hits_;  ///< utterance -> (matches, positions)
+  std::set<std::string> counted_;                               ///< utterances whose predict() finished
   Tokenizer tokenizer_;
   std::string name_;
   bool multi_ = false;
@@ -185,6 +248,7 @@ class SpeechRunMethod : public Method {
   const std::string& name() const override { return name_; }
   bool deterministic() const override { return true; }
   std::string source() const override { return run_.checkpoint; }
+
   std::vector<std::string> conditions() const override { return run_.subjects; }
 
   torch::Tensor predict(const TestSequence& seq, int64_t) override {
@@ -244,7 +308,7 @@ std::vector<std::unique_ptr<Method>> make_run_methods(const std::string& dir, co
   options.variant = RunVariant::kGenerate;
   rows.push_back(make_run_method(dir, space, options));
   if (diagnose && !run_method_detail::speech_driven(dir)) {
-    for (RunVariant v : {RunVariant::kTeacherForced, RunVariant::kReconstruction}) {
+    for (RunVariant v : {RunVariant::kTeacherForced, RunVariant::kTrainFed, RunVariant::kReconstruction}) {
       options.variant = v;
       rows.push_back(make_run_method(dir, space, options));
     }

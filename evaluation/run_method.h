@@ -13,6 +13,7 @@ namespace phonemenet {
 enum class RunVariant {
   kGenerate,       ///< the model's own autoregressive inference (the run's row)
   kTeacherForced,  ///< one teacher-forced pass: the aligner sees the ground-truth previous frames
+  kTrainFed,       ///< one pass on training's own feed (train.phonemenet.feedback: stage2_feed)
   kReconstruction  ///< the stage-1 VQ-VAE's reconstruction of the ground truth (the code space's bound)
 };
 
@@ -35,11 +36,16 @@ struct RunMethodOptions {
 /// the run's subject table does not contain it) and are stochastic (K samples); single-subject runs
 /// are deterministic. DataError when the run's vertex count or rig differs from the evaluated corpus.
 ///
-/// Variants (PhonemeNet runs only, alignment durations only; named "<run>/teacher_forced" and
-/// "<run>/vq_recon", deterministic): kTeacherForced runs the training forward pass on each test
-/// chunk (a posterior latent sample) and kReconstruction decodes the quantised stage-1 encoding of the
-/// ground truth; with kGenerate they split a run's error into what the code space loses, what the
-/// aligner loses given the true past, and what autoregressive feedback adds. ConfigError for a
+/// Variants (PhonemeNet runs only, alignment durations only; named "<run>/teacher_forced",
+/// "<run>/train_fed" and "<run>/vq_recon", deterministic): kTeacherForced runs the forward pass on each
+/// test chunk with the ground truth fed (a posterior latent sample), kTrainFed the same pass on the
+/// input training fed it (train.phonemenet.feedback / scheduled_sampling: the prefix decodes of the
+/// codes, drawn from a fixed seed; equal to teacher_forced for a run trained with teacher forcing),
+/// and kReconstruction decodes the quantised stage-1 encoding of the ground truth; with kGenerate they
+/// split a run's error into what the code space loses, what the aligner loses given the true past or
+/// training's own input, and what autoregressive feedback adds. Runs with the VQ prior measure the code
+/// accuracy of each row (Method::diagnostics: the share of frames x code slots whose quantized code is
+/// the ground truth's code, per utterance and overall). ConfigError for a
 /// baseline run, a run without the VQ prior (kReconstruction) or TTS durations.
 ///
 /// Runs of a speech-driven family (FaceFormer, CodeTalker: train/family.h) are loaded by their family: each
@@ -51,7 +57,7 @@ std::unique_ptr<Method> make_run_method(const std::string& dir, const EvalSpace&
                                         const RunMethodOptions& options = {});
 
 /// The rows of `evaluate --run DIR`: the run's own row and, with `diagnose` and a PhonemeNet run,
-/// its RUN/teacher_forced and RUN/vq_recon rows (options.variant is ignored).
+/// its RUN/teacher_forced, RUN/train_fed and RUN/vq_recon rows (options.variant is ignored).
 std::vector<std::unique_ptr<Method>> make_run_methods(const std::string& dir, const EvalSpace& space,
                                                       RunMethodOptions options, bool diagnose);
 

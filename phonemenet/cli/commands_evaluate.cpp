@@ -100,8 +100,10 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
                  "Trained run directory (repeatable): PhonemeNet (ablations included) or an audio-driven "
                  "baseline (faceformer / codetalker, by the family in run.json)");
   ev->add_flag("--diagnose", a->diagnose,
-               "Per PhonemeNet run also the rows RUN/teacher_forced (aligner fed the true past frames) and "
-               "RUN/vq_recon (stage-1 reconstruction of the ground truth): where the error comes from");
+               "Per PhonemeNet run also the rows RUN/teacher_forced (aligner fed the true past frames), "
+               "RUN/train_fed (fed what training fed it: train.phonemenet.feedback) and RUN/vq_recon "
+               "(stage-1 reconstruction of the ground truth): where the error comes from; each row's code "
+               "accuracy is in results.json (diagnostics)");
   ev->add_option("--samples", a->samples, "Samples per utterance K for stochastic methods (default 10)");
   ev->add_option("--method", a->methods,
                  "NAME=PRED_DIR external predictions (repeatable; see evaluation/README.md)");

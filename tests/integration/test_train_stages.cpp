@@ -215,9 +215,18 @@ TEST(TrainIntegration, BothStagesOnASynthesisedCorpus) {
     ASSERT_EQ(ev.code, 0) << ev.err;
     const auto methods =
         nlohmann::json::parse(read_file_bytes(dir.file("eval") + "/results.json"))["methods"];
-    for (const char* row : {"run", "run/teacher_forced", "run/vq_recon"}) {
+    for (const char* row : {"run", "run/teacher_forced", "run/train_fed", "run/vq_recon"}) {
       ASSERT_TRUE(methods.contains(row)) << row << " in " << methods.dump();
       EXPECT_TRUE(std::isfinite(methods[row]["MVE"].get<double>())) << row;
+    }
+    // Code accuracy of the rows that predict codes: a share, per utterance too.
+    for (const char* row : {"run", "run/teacher_forced", "run/train_fed"}) {
+      const auto& d = methods[row]["diagnostics"];
+      ASSERT_TRUE(d.is_object()) << row << ": " << methods[row].dump();
+      const double acc = d["code_accuracy"].get<double>();
+      EXPECT_GE(acc, 0.0) << row;
+      EXPECT_LE(acc, 1.0) << row;
+      EXPECT_EQ(d["code_accuracy_per_sequence"].size(), methods[row]["per_sequence"].size()) << row;
     }
     EXPECT_NE(methods["run"]["MVE"], methods["run/vq_recon"]["MVE"]);
     const auto tts = evaluate(dir.file("eval_tts"), {"--durations", "tts"});

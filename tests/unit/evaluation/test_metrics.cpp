@@ -40,6 +40,17 @@ double rel(double a, double b) {
   return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300});
 }
 
+// Code accuracy on a hand-built case: 2 frames x 2 code slots, 3 of 4 codes right; two samples
+// against one truth pool their positions; empty is NaN, not 0.
+TEST(Metrics, CodeAccuracyIsTheShareOfMatchingCodes) {
+  const torch::Tensor truth = torch::tensor({5, 7, 1, 1}, torch::kInt64);
+  EXPECT_DOUBLE_EQ(code_accuracy(torch::tensor({5, 7, 2, 1}, torch::kInt64), truth), 0.75);
+  const torch::Tensor two = torch::tensor({{5, 7, 1, 1}, {0, 0, 0, 1}}, torch::kInt64);
+  EXPECT_DOUBLE_EQ(code_accuracy(two, truth.unsqueeze(0)), 5.0 / 8.0);
+  EXPECT_TRUE(std::isnan(code_accuracy(torch::zeros({0}, torch::kInt64), torch::zeros({0}, torch::kInt64))));
+  EXPECT_THROW(code_accuracy(truth, torch::tensor({1, 2}, torch::kInt64)), c10::Error);
+}
+
 TEST(Metrics, ConstantOffsetGivesNormAndSquaredNorm) {
   // 6 vertices, 5 frames; every vertex of every frame of every sample is moved by δ = (0.5, -0.25, 1).
   const int64_t V = 6, T = 5;
