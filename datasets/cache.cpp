@@ -13,6 +13,7 @@
 #include <tuple>
 
 #include "phonemenet/core/bytes.h"
+#include "phonemenet/core/checked.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -325,9 +326,10 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
   auto array = [&](const char* key, size_t elem) -> std::pair<const char*, int64_t> {
     const json& a = h.at("arrays").at(key);
     const size_t off = a.at("offset").get<size_t>(), nbytes = a.at("bytes").get<size_t>();
-    if (base + off + nbytes > bytes.size())
+    size_t start = 0, end = 0;  // checked: an offset near 2^64 must not wrap back into the file
+    if (!checked_add(base, off, &start) || !checked_add(start, nbytes, &end) || end > bytes.size())
       throw FormatError::at_offset(
-          name, static_cast<int64_t>(base + off),
+          name, static_cast<int64_t>(start > 0 ? std::min<size_t>(start, INT64_MAX) : base),
           std::string("array '") + key + "' runs past the end of the file (truncated?)");
     if (elem > 1 && nbytes % elem != 0)
       throw FormatError::at_offset(name, static_cast<int64_t>(base + off),
@@ -347,7 +349,9 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
   } else {
     std::tie(mp, mn) = array("motion", 4);
   }
-  if (sn % cache_detail::kSampleFields != 0 || pn != dn || wn % 3 != 0 || on < 1 || mn != total_frames * dim)
+  int64_t motion_values = 0;  // checked: frames × dim must not wrap to the array's size
+  if (sn % cache_detail::kSampleFields != 0 || pn != dn || wn % 3 != 0 || on < 1 ||
+      !checked_mul(total_frames, dim, &motion_values) || mn != motion_values)
     throw FormatError::at_offset(name, static_cast<int64_t>(base), "inconsistent array sizes");
   std::vector<int64_t> samples(sn), durations(dn), words(wn);
   std::vector<int32_t> phones(pn);
@@ -358,7 +362,7 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
   std::memcpy(words.data(), wp, wn * 8);
   std::memcpy(str_off.data(), op, on * 8);
   auto str = [&](int64_t k) {
-    if (k < 0 || k + 1 >= on || str_off[k + 1] > static_cast<uint64_t>(bn) || str_off[k] > str_off[k + 1])
+    if (k < 0 || k >= on - 1 || str_off[k + 1] > static_cast<uint64_t>(bn) || str_off[k] > str_off[k + 1])
       throw FormatError::at_offset(name, static_cast<int64_t>(base), "bad string index " + std::to_string(k));
     return std::string(bp + str_off[k], bp + str_off[k + 1]);
   };
@@ -398,9 +402,12 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
   for (int64_t i = 0; i < n; ++i) {
     const int64_t* r = &samples[i * cache_detail::kSampleFields];
     Sample& s = c.samples[i];
+    // [start, start + length) inside [0, size), without the sum (values from the file can overflow it).
+    auto within = [](int64_t start, int64_t length, int64_t size) {
+      return start >= 0 && length >= 0 && start <= size && length <= size - start;
+    };
     const bool ok = r[0] >= 0 && r[0] < static_cast<int64_t>(c.subjects.size()) && r[2] >= 0 && r[2] <= 2 &&
-                    r[4] >= 0 && r[5] >= 0 && r[4] + r[5] <= total_frames && r[6] >= 0 && r[7] >= 0 &&
-                    r[6] + r[7] <= pn && r[8] >= 0 && r[9] >= 0 && (r[8] + r[9]) * 3 <= wn;
+                    within(r[4], r[5], total_frames) && within(r[6], r[7], pn) && within(r[8], r[9], wn / 3);
     if (!ok)
       throw FormatError::at_offset(name, static_cast<int64_t>(base),
                                    "bad sample record " + std::to_string(i));
@@ -428,7 +435,8 @@ PreparedCorpus parse(const std::string& bytes, const std::string& name, std::str
   try {
     for (const auto& m : h.at("masked")) {
       const int64_t i = m.at(0).get<int64_t>(), t = m.at(1).get<int64_t>(), len = m.at(2).get<int64_t>();
-      if (i < 0 || i >= n || t < 0 || len < 1 || t + len > c.samples[static_cast<size_t>(i)].num_frames())
+      if (i < 0 || i >= n || t < 0 || len < 1 || t > c.samples[static_cast<size_t>(i)].num_frames() ||
+          len > c.samples[static_cast<size_t>(i)].num_frames() - t)
         throw FormatError::at_offset(name, 24, "bad masked run " + m.dump());
       Sample& s = c.samples[static_cast<size_t>(i)];
       if (!s.valid.defined()) s.valid = torch::ones({s.num_frames()}, torch::kBool);

@@ -3,12 +3,17 @@
 // paced ARKit frames: Live Link Face UDP packets, JSON lines, and the speech in sync with the frames as a
 // WAV and/or on the sound card; a summary line at the end.
 // `phonemenet listen [--port 11111] [--host H] [--count N] [--timeout S] | --file CAPTURE`: decodes
-// Live Link Face packets, one JSON line each.
+// Live Link Face packets, one JSON line each; a packet that cannot be decoded or whose names are not UTF-8
+// is listed on stderr (names escaped) and counted, never the end of the listener (exit 1 if any).
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <functional>
 #include <iostream>
@@ -19,6 +24,7 @@
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/sound.h"
 #include "phonemenet/core/strings.h"
@@ -55,6 +61,39 @@ nlohmann::json packet_json(const LiveLinkPacket& p) {
           {"rotations", rot}};
 }
 
+/// SIGINT/SIGTERM during `stream`: the sentence being streamed stops at its next frame, stdin is no
+/// longer read, and what was streamed is kept (the WAV and the summary), then exit 130.
+volatile std::sig_atomic_t g_stream_stop = 0;
+extern "C" void on_stream_signal(int) {
+  g_stream_stop = 1;
+}
+
+struct StreamInterrupted {};
+
+/// Installs the handlers without SA_RESTART (a blocked read of stdin returns) and restores the old ones.
+class StreamSignals {
+ public:
+  StreamSignals() {
+    g_stream_stop = 0;
+    struct sigaction sa {};
+    sa.sa_handler = on_stream_signal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = 0;
+    sigaction(SIGINT, &sa, &old_int_);
+    sigaction(SIGTERM, &sa, &old_term_);
+  }
+  ~StreamSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+  StreamSignals(const StreamSignals&) = delete;
+  StreamSignals& operator=(const StreamSignals&) = delete;
+
+ private:
+  struct sigaction old_int_ {
+  }, old_term_{};
+};
+
 int run_stream(const StreamArgs& a, const Context& ctx) {
   if (a.live_link.empty() && !a.json && a.wav.empty() && !a.play)
     throw ConfigError(
@@ -64,6 +103,9 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   if (a.play && a.no_pace)
     throw ConfigError(
         "stream: --play plays the speech at the frame rate; it cannot be combined with --no-pace");
+  // Every output is checked before the model loads: a folder or a device that cannot take the WAV is
+  // reported now, not after the session.
+  if (!a.wav.empty()) check_output_path(a.wav, "stream --wav");
   std::unique_ptr<UdpSender> udp;
   if (!a.live_link.empty()) udp = std::make_unique<UdpSender>(a.live_link);
   // The device is opened first: a missing sound card is reported before the model loads.
@@ -79,68 +121,94 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   o.pace = !a.no_pace;
   o.subject_name = a.livelink_subject;
   TextStreamer streamer(run, o);
-  nlohmann::json sentences = nlohmann::json::array();
+  // Unreal's Live Link source drops packets over 774 bytes: a long subject name is refused up front.
+  if (udp) check_livelink_names(streamer.options().device_id, streamer.options().subject_name);
+  nlohmann::json sentences = nlohmann::json::array(), failed = nlohmann::json::array();
   // The speech of every sentence, frame for frame: sentence k's audio covers exactly its frames
   // (flite speaking the timing the frames were made from), so sample n sounds with frame n·fps/16000.
   // --wav collects it; --play starts each sentence's audio at its first frame's slot.
   std::vector<float> speech, clip;
   const int64_t per_frame_num = kSpeechSampleRate, per_frame_den = run.fps;
   int64_t frames_so_far = 0;
+  auto samples_for = [&](int64_t frames) {
+    return (frames_so_far + frames) * per_frame_num / per_frame_den -
+           frames_so_far * per_frame_num / per_frame_den;
+  };
   auto sentence_audio = [&](const G2pResult& timing) {
     int64_t frames = 0;
     for (int64_t f : timing.frames) frames += f;
     const Audio spoken = synthesize_speech(timing);
-    const int64_t from = frames_so_far * per_frame_num / per_frame_den;
-    const int64_t to = (frames_so_far + frames) * per_frame_num / per_frame_den;
+    const int64_t n = samples_for(frames);
     const float* x = spoken.samples.data_ptr<float>();
     const int64_t have = spoken.samples.size(1);
-    std::vector<float> out(static_cast<size_t>(to - from), 0.0f);
-    for (int64_t i = 0; i < to - from && i < have; ++i) out[static_cast<size_t>(i)] = x[i];
+    std::vector<float> out(static_cast<size_t>(n), 0.0f);
+    for (int64_t i = 0; i < n && i < have; ++i) out[static_cast<size_t>(i)] = x[i];
     return out;
   };
   std::function<void(const G2pResult&)> on_timing;
   if (player) on_timing = [&](const G2pResult& timing) { clip = sentence_audio(timing); };
+  StreamSignals signals;
   auto one = [&](const std::string& text) {
-    const SentenceReport r = streamer.stream(
-        text,
-        [&](const StreamedFrame& f) {
-          if (player && f.index == 0) player->play_at(clip, f.slot);
-          if (udp) udp->send(encode_livelink_packet(f.packet));
-          if (a.json) {
-            nlohmann::json j = packet_json(f.packet);
-            j["sentence"] = f.sentence;
-            std::cout << j.dump() << "\n";
-            std::cout.flush();
-          }
-        },
-        on_timing);
-    if (!a.wav.empty()) {
-      if (!player) clip = sentence_audio(r.timing);
-      speech.insert(speech.end(), clip.begin(), clip.end());
+    const int64_t sent_before = streamer.frames_sent();
+    try {
+      const SentenceReport r = streamer.stream(
+          text,
+          [&](const StreamedFrame& f) {
+            if (g_stream_stop) throw StreamInterrupted{};
+            if (player && f.index == 0) player->play_at(clip, f.slot);
+            if (udp) udp->send(encode_livelink_packet(f.packet));
+            if (a.json) {
+              nlohmann::json j = packet_json(f.packet);
+              j["sentence"] = f.sentence;
+              std::cout << j.dump() << "\n";
+              std::cout.flush();
+            }
+          },
+          on_timing);
+      if (!a.wav.empty()) {
+        if (!player) clip = sentence_audio(r.timing);
+        speech.insert(speech.end(), clip.begin(), clip.end());
+      }
+      frames_so_far += r.frames;
+      spdlog::info("stream: {} frames, first after {:.0f} ms, real-time factor {:.3f}{}: {}", r.frames,
+                   r.first_frame_ms, r.real_time_factor,
+                   r.late_frames ? fmt::format(", {} late", r.late_frames) : "", quote(text));
+      sentences.push_back({{"text", r.text},
+                           {"frames", r.frames},
+                           {"first_frame_ms", r.first_frame_ms},
+                           {"streamed", r.streamed},
+                           {"compute_seconds", r.compute_seconds},
+                           {"real_time_factor", r.real_time_factor},
+                           {"late_frames", r.late_frames},
+                           {"arkit_residual_rms", r.arkit_residual_rms}});
+      return;
+    } catch (const StreamInterrupted&) {
+      spdlog::warn("stream: interrupted during {}", quote(text));
+      failed.push_back({{"text", text}, {"error", "interrupted"}});
+    } catch (const std::exception& e) {
+      // One bad line (text G2P cannot read, say) does not end the session or lose what was streamed.
+      spdlog::error("stream: sentence {} not streamed: {}", quote(text), e.what());
+      failed.push_back({{"text", text}, {"error", e.what()}});
     }
-    frames_so_far += r.frames;
-    spdlog::info("stream: {} frames, first after {:.0f} ms, real-time factor {:.3f}{}: {}", r.frames,
-                 r.first_frame_ms, r.real_time_factor,
-                 r.late_frames ? fmt::format(", {} late", r.late_frames) : "", quote(text));
-    sentences.push_back({{"text", r.text},
-                         {"frames", r.frames},
-                         {"first_frame_ms", r.first_frame_ms},
-                         {"streamed", r.streamed},
-                         {"compute_seconds", r.compute_seconds},
-                         {"real_time_factor", r.real_time_factor},
-                         {"late_frames", r.late_frames},
-                         {"arkit_residual_rms", r.arkit_residual_rms}});
+    // Frames of the failed sentence that went out are kept in step with silence in the WAV.
+    const int64_t partial = streamer.frames_sent() - sent_before;
+    if (partial > 0) {
+      if (!a.wav.empty()) speech.resize(speech.size() + static_cast<size_t>(samples_for(partial)), 0.0f);
+      frames_so_far += partial;
+      failed.back()["frames"] = partial;
+    }
   };
   if (!a.texts.empty()) {
-    for (const std::string& t : a.texts) one(t);
+    for (const std::string& t : a.texts)
+      if (!g_stream_stop) one(t);
   } else if (!a.text_file.empty()) {
     int n = 0;
     for (const std::string& line : split_lines(read_file_bytes(a.text_file)))
-      if (!trim(line).empty()) one(trim(line)), ++n;
-    if (n == 0) throw DataError(a.text_file + ": no text (every line is empty)");
+      if (!g_stream_stop && !trim(line).empty()) one(trim(line)), ++n;
+    if (n == 0 && !g_stream_stop) throw DataError(a.text_file + ": no text (every line is empty)");
   } else {
     std::string line;
-    while (std::getline(std::cin, line))  // sentences as they arrive
+    while (!g_stream_stop && std::getline(std::cin, line))  // sentences as they arrive
       if (!trim(line).empty()) one(trim(line));
   }
   if (!a.wav.empty()) {
@@ -148,18 +216,16 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
     out.sample_rate = kSpeechSampleRate;
     out.samples =
         torch::from_blob(speech.data(), {1, static_cast<int64_t>(speech.size())}, torch::kFloat32).clone();
-    const std::string partial = a.wav + ".partial";
-    write_wav(partial, out);
-    std::error_code ec;
-    std::filesystem::rename(partial, a.wav, ec);  // complete or absent
-    if (ec) {
-      std::filesystem::remove(partial, ec);
-      throw DataError(a.wav + ": cannot move the finished WAV into place");
-    }
+    write_output_with(a.wav, [&](const std::string& tmp) { write_wav(tmp, out); });  // complete or absent
   }
-  nlohmann::json summary = {
-      {"run", run.dir},           {"sentences", sentences}, {"frames", streamer.frames_sent()},
-      {"live_link", a.live_link}, {"wav", a.wav},           {"fps", run.fps}};
+  nlohmann::json summary = {{"run", run.dir},
+                            {"sentences", sentences},
+                            {"frames", streamer.frames_sent()},
+                            {"live_link", a.live_link},
+                            {"wav", a.wav},
+                            {"fps", run.fps},
+                            {"failed", failed},
+                            {"interrupted", g_stream_stop != 0}};
   if (player) {
     const SoundStats st = player->finish();
     const double ms = 1000.0 / static_cast<double>(st.sample_rate);
@@ -176,7 +242,27 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
           st.underruns, static_cast<double>(st.max_late_samples) * ms);
   }
   std::cout << nlohmann::json{{"summary", summary}}.dump() << "\n";
+  std::cout.flush();
+  if (g_stream_stop) {
+    spdlog::warn("stream: interrupted; {} frame(s) of {} sentence(s) kept{}", streamer.frames_sent(),
+                 sentences.size(), a.wav.empty() ? "" : " in " + a.wav);
+    return 130;
+  }
+  const size_t bad = failed.size();
+  if (bad > 0)
+    throw DataError("stream: " + std::to_string(bad) + " sentence(s) could not be streamed (listed above; " +
+                    "the others were streamed" + (a.wav.empty() ? "" : " and written to " + a.wav) + ")");
   return 0;
+}
+
+/// "" when `v` is a finite number in [0, max], else the message CLI11 prints (exit 2), naming `v`.
+std::string listen_number(const std::string& v, double max, const char* expected) {
+  char* end = nullptr;
+  errno = 0;
+  const double x = std::strtod(v.c_str(), &end);
+  if (v.empty() || end != v.c_str() + v.size() || errno == ERANGE || !std::isfinite(x) || x < 0 || x > max)
+    return std::string("expected ") + expected + ", got " + quote(v);
+  return "";
 }
 
 struct ListenArgs {
@@ -185,29 +271,51 @@ struct ListenArgs {
   double timeout = 0;
 };
 
+/// Prints one decoded packet (true), or lists it on stderr when its names are not UTF-8 (false: JSON
+/// cannot hold them; the message shows them escaped).
+bool print_packet(const LiveLinkPacket& p, const std::string& where) {
+  const std::string problem = livelink_text_problem(p);
+  if (!problem.empty()) {
+    spdlog::error("listen: {}: {}", where, problem);
+    return false;
+  }
+  std::cout << packet_json(p).dump() << "\n";
+  std::cout.flush();
+  return true;
+}
+
 int run_listen(const ListenArgs& a) {
   int64_t good = 0, bad = 0;
+  // One packet: decoded, then printed (or listed as bad). Any error is that packet's, never the listener's.
+  auto handle = [&](const std::string& where, const std::function<LiveLinkPacket()>& decode) {
+    try {
+      (print_packet(decode(), where) ? good : bad) += 1;
+      return true;
+    } catch (const std::exception& e) {
+      spdlog::error("listen: {}", describe_exception(e));
+      ++bad;
+      return false;
+    }
+  };
   if (!a.file.empty()) {
-    for (const LiveLinkPacket& p : parse_livelink_capture(read_file_bytes(a.file), a.file)) {
-      std::cout << packet_json(p).dump() << "\n";
-      ++good;
+    const std::string bytes = read_file_bytes(a.file);
+    // A capture's packets follow from their strings: after one that cannot be decoded, where the next
+    // starts is unknown, so decoding stops there.
+    for (size_t at = 0, used = 0; at < bytes.size(); at += used) {
+      const std::string where = a.file + ": packet " + std::to_string(good + bad + 1);
+      if (!handle(where, [&] { return parse_livelink_packet(bytes, a.file, at, &used); })) break;
     }
   } else {
     UdpReceiver in(a.port, a.host);
     spdlog::info("listen: Live Link Face packets on UDP {}:{}", a.host, in.port());
     std::string d;
-    const int wait = a.timeout > 0 ? static_cast<int>(a.timeout * 1000) : -1;
+    // Milliseconds for receive(): at least 1 for any positive --timeout (checked finite, >= 0).
+    const int wait =
+        a.timeout > 0 ? static_cast<int>(std::min(std::ceil(a.timeout * 1000), 2147483647.0)) : -1;
     while (a.count <= 0 || good + bad < a.count) {
       if (!in.receive(&d, wait)) break;  // silent for --timeout seconds
-      try {
-        std::cout << packet_json(parse_livelink_packet(d, "packet " + std::to_string(good + bad + 1))).dump()
-                  << "\n";
-        std::cout.flush();
-        ++good;
-      } catch (const FormatError& e) {
-        spdlog::error("listen: {}", e.what());
-        ++bad;
-      }
+      const std::string where = "packet " + std::to_string(good + bad + 1);
+      handle(where, [&] { return parse_livelink_packet(d, where); });
     }
   }
   std::cout << nlohmann::json{{"summary", {{"packets", good}, {"bad_packets", bad}}}}.dump() << "\n";
@@ -239,17 +347,31 @@ void add_stream_commands(CLI::App& app, Context& ctx) {
   stream->add_option("--subject", s->subject, "Subject of a multi-subject run (default: the first)");
   stream->add_option("--livelink-subject", s->livelink_subject,
                      "Live Link subject name (default: the subject)");
-  stream->add_option("--seed", s->seed, "Seed of the latent samples")->capture_default_str();
+  stream->add_option("--seed", s->seed, "Seed of the latent samples")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   stream->add_option("--checkpoint", s->which, "best | last | a checkpoint file")->capture_default_str();
   stream->callback([&ctx, s] { ctx.action = [&ctx, s] { return run_stream(*s, ctx); }; });
 
   auto l = std::make_shared<ListenArgs>();
   CLI::App* listen = app.add_subcommand("listen", "Decode Live Link Face packets (UDP port or capture file)");
-  listen->add_option("--port", l->port, "UDP port")->capture_default_str();
+  listen->add_option("--port", l->port, "UDP port (0: any free one)")
+      ->capture_default_str()
+      ->check(CLI::Validator([](std::string& v) { return listen_number(v, 65535, "a UDP port 0..65535"); },
+                             "0..65535"));
   listen->add_option("--host", l->host, "Address to bind (0.0.0.0: every interface)")->capture_default_str();
-  listen->add_option("--count", l->count, "Stop after N packets (0 = no limit)")->capture_default_str();
+  listen->add_option("--count", l->count, "Stop after N packets (0 = no limit)")
+      ->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& v) { return listen_number(v, 2147483647.0, "a packet count >= 0 (0: no limit)"); },
+          ""));
   listen->add_option("--timeout", l->timeout, "Stop after S seconds without a packet (0 = wait forever)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            return listen_number(v, 1e9, "a finite number of seconds >= 0 (0: wait forever)");
+          },
+          ""));
   listen->add_option("--file", l->file, "Decode a raw capture (datagrams back to back) instead of a port");
   listen->callback([&ctx, l] { ctx.action = [l] { return run_listen(*l); }; });
 }

@@ -7,7 +7,10 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <csignal>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -65,9 +68,12 @@ int run_view(const ViewArgs& a, const Context& ctx) {
     rc.seed = static_cast<int64_t>(a.seed);
     setup_runtime(rc);
     const LoadedRun run = load_run(a.run, "cpu", a.which);
-    tmp.path = (fs::temp_directory_path() / ("phonemenet-view-" + std::to_string(::getpid()))).string();
-    fs::remove_all(tmp.path);
-    fs::create_directories(tmp.path);
+    // A fresh private folder (mkdtemp: mode 0700, a name no other user can take first).
+    std::string pattern = (fs::temp_directory_path() / "phonemenet-view-XXXXXX").string();
+    if (!::mkdtemp(pattern.data()))
+      throw DataError("view: cannot make a temporary folder in " + fs::temp_directory_path().string() + ": " +
+                      std::strerror(errno));
+    tmp.path = pattern;
     std::vector<std::string> subjects = a.subjects;
     if (subjects.empty()) subjects.push_back(run.subjects.empty() ? "" : run.subjects.front());
     std::vector<std::string> dirs;
@@ -99,11 +105,28 @@ int run_view(const ViewArgs& a, const Context& ctx) {
   ViewServerOptions so;
   so.host = a.host;
   so.port = a.port;
+  const std::vector<std::string> folders = session.folders();
+  size_t files = 0;
+  for (const auto& p : session.panels)
+    for (const std::string* f : {&p.glb, &p.wav, &p.weights, &p.rig_glb}) files += f->empty() ? 0 : 1;
   ViewServer server(std::move(session), so);
   g_server = &server;
   std::signal(SIGINT, stop_view);
   std::signal(SIGTERM, stop_view);
   std::cout << nlohmann::json{{"url", server.url()}, {"port", server.port()}}.dump() << std::endl;
+  if (!server.loopback()) {
+    // Beyond this machine: say what is exposed, and to whom.
+    std::string where, hosts;
+    for (const auto& f : folders) where += (where.empty() ? "" : ", ") + f;
+    for (const auto& h : server.allowed_hosts()) hosts += (hosts.empty() ? "" : ", ") + h;
+    const bool every = a.host == "0.0.0.0" || a.host == "::" || a.host.empty();
+    spdlog::warn(
+        "view: --host {} is not loopback: {} file{} from {} (and the panels' names, paths and metrics) are "
+        "served to anyone who can reach {} and has the URL above (it holds this session's token; keep it "
+        "private). The default --host 127.0.0.1 keeps them on this machine.",
+        a.host, files, files == 1 ? "" : "s", where.empty() ? "no folder" : where,
+        every ? "this machine on any interface (" + hosts + ")" : hosts);
+  }
   spdlog::info("view: open {} (Ctrl-C stops)", server.url());
   server.run();
   g_server = nullptr;
@@ -120,11 +143,15 @@ void add_view_commands(CLI::App& app, Context& ctx) {
   view->add_option("--run", a->run, "A PhonemeNet run: animate --text with it (more panels)");
   view->add_option("--text", a->text, "The sentence for --run");
   view->add_option("--subject", a->subjects, "Subjects of --run, a panel each (default: the first)");
-  view->add_option("--seed", a->seed, "Seed of --run's latent samples")->capture_default_str();
+  view->add_option("--seed", a->seed, "Seed of --run's latent samples")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   view->add_option("--checkpoint", a->which, "best | last | a checkpoint file (--run)")
       ->capture_default_str();
   view->add_option("--port", a->port, "TCP port (0: any free one)")->capture_default_str();
-  view->add_option("--host", a->host, "Address to bind (0.0.0.0: every interface)")->capture_default_str();
+  view->add_option("--host", a->host,
+                   "Address to bind (0.0.0.0: every interface; beyond loopback the URL carries a token)")
+      ->capture_default_str();
   view->add_flag("--print-session", a->print_session, "Print the panels as JSON and exit (no server)");
   view->callback([&ctx, a] { ctx.action = [&ctx, a] { return run_view(*a, ctx); }; });
 }

@@ -44,12 +44,6 @@ std::pair<nlohmann::json, nlohmann::json> vec3_bounds(const torch::Tensor& v) {
   return {a, b};
 }
 
-uint32_t read_u32(const std::string& s, size_t at) {
-  uint32_t v = 0;
-  std::memcpy(&v, s.data() + at, 4);  // little endian hosts only (x86, ARM)
-  return v;
-}
-
 void append_u32(std::string& s, uint32_t v) {
   s.append(reinterpret_cast<const char*>(&v), 4);
 }
@@ -130,6 +124,10 @@ std::string encode_glb(const BlendshapeRig& rig, const torch::Tensor& weights, c
 
   std::string json = doc.dump();
   while (json.size() % 4) json.push_back(' ');
+  // The header's lengths are 32-bit: a larger file would wrap to a short, corrupt one.
+  if (12 + 8 + json.size() + 8 + bin.size() > 0xFFFFFFFFu)
+    throw DataError("encode_glb: " + std::to_string(12 + 8 + json.size() + 8 + bin.size()) +
+                    " bytes, more than a .glb can hold (4 GiB): export fewer frames or a smaller rig");
   std::string glb;
   gltf_detail::append_u32(glb, 0x46546C67u);  // "glTF"
   gltf_detail::append_u32(glb, 2);
@@ -146,45 +144,6 @@ std::string encode_glb(const BlendshapeRig& rig, const torch::Tensor& weights, c
 void write_glb(const std::string& path, const BlendshapeRig& rig, const torch::Tensor& weights,
                const GlbOptions& options) {
   write_file_bytes(path, encode_glb(rig, weights, options));
-}
-
-GlbChunks parse_glb(const std::string& bytes, const std::string& name) {
-  if (bytes.size() < 20) throw FormatError::at_offset(name, 0, "too short for a .glb header");
-  if (gltf_detail::read_u32(bytes, 0) != 0x46546C67u)
-    throw FormatError::at_offset(name, 0, "bad magic (not glTF)");
-  if (gltf_detail::read_u32(bytes, 4) != 2) {
-    throw FormatError::at_offset(
-        name, 4, "version " + std::to_string(gltf_detail::read_u32(bytes, 4)) + ", expected 2");
-  }
-  if (gltf_detail::read_u32(bytes, 8) != bytes.size()) {
-    throw FormatError::at_offset(name, 8,
-                                 "length " + std::to_string(gltf_detail::read_u32(bytes, 8)) +
-                                     " but the file has " + std::to_string(bytes.size()) + " bytes");
-  }
-  GlbChunks out;
-  size_t at = 12;
-  int chunk = 0;
-  while (at < bytes.size()) {
-    if (at + 8 > bytes.size())
-      throw FormatError::at_offset(name, static_cast<int64_t>(at), "truncated chunk header");
-    const uint32_t len = gltf_detail::read_u32(bytes, at), type = gltf_detail::read_u32(bytes, at + 4);
-    if (at + 8 + len > bytes.size() || len % 4) {
-      throw FormatError::at_offset(name, static_cast<int64_t>(at),
-                                   "chunk length " + std::to_string(len) + " is bad");
-    }
-    if (chunk == 0 && type != 0x4E4F534Au)
-      throw FormatError::at_offset(name, static_cast<int64_t>(at), "first chunk is not JSON");
-    if (chunk == 0) {
-      out.json = bytes.substr(at + 8, len);
-      while (!out.json.empty() && out.json.back() == ' ') out.json.pop_back();
-    } else if (chunk == 1 && type == 0x004E4942u) {
-      out.bin = bytes.substr(at + 8, len);
-    }
-    at += 8 + len;
-    ++chunk;
-  }
-  if (chunk == 0) throw FormatError::at_offset(name, 12, "no JSON chunk");
-  return out;
 }
 
 }  // namespace phonemenet

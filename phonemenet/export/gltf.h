@@ -9,6 +9,8 @@
 
 #include <string>
 
+#include "phonemenet/export/gltf_read.h"  // parse_glb, inspect_glb_bytes: the reader
+
 namespace phonemenet {
 
 class BlendshapeRig;
@@ -28,14 +30,5 @@ std::string encode_glb(const BlendshapeRig& rig, const torch::Tensor& weights,
 /// Writes encode_glb() to `path`.
 void write_glb(const std::string& path, const BlendshapeRig& rig, const torch::Tensor& weights,
                const GlbOptions& options = {});
-
-/// The two chunks of a .glb file.
-struct GlbChunks {
-  std::string json;  ///< the JSON chunk (trailing space padding removed)
-  std::string bin;   ///< the BIN chunk ("" when absent)
-};
-/// Splits a .glb into its chunks, checking the header (magic "glTF", version 2, total length) and
-/// the chunk types. FormatError naming `name` and the byte offset otherwise.
-GlbChunks parse_glb(const std::string& bytes, const std::string& name);
 
 }  // namespace phonemenet

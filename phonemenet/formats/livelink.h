@@ -25,6 +25,12 @@ namespace phonemenet {
 
 constexpr uint8_t kLiveLinkVersion = 6;
 constexpr int kLiveLinkValues = 61;  ///< 52 ARKit weights + 9 head/eye rotations
+/// The largest datagram Unreal's Live Link Face source accepts (its receive buffer): longer packets are
+/// dropped there without a word. A packet is 270 bytes + the device id + the subject name, so the two
+/// names may hold 504 bytes together.
+constexpr size_t kLiveLinkMaxPacketBytes = 774;
+/// The bytes of a packet whose names are `device_id` and `subject` (270 + both lengths).
+size_t livelink_packet_bytes(const std::string& device_id, const std::string& subject);
 
 struct LiveLinkPacket {
   uint8_t version = kLiveLinkVersion;
@@ -39,7 +45,13 @@ struct LiveLinkPacket {
   double seconds() const;
 };
 
-/// One datagram. Throws DataError for names longer than 64 KiB, a non-positive rate or non-finite values.
+/// Throws DataError when a packet with these names cannot reach Unreal: longer than
+/// kLiveLinkMaxPacketBytes (naming the subject, its byte length and the maximum), or a name that is
+/// not valid UTF-8. `stream` calls it once before the first frame.
+void check_livelink_names(const std::string& device_id, const std::string& subject);
+
+/// One datagram. Throws DataError for names check_livelink_names refuses, a non-positive rate or
+/// non-finite values.
 std::string encode_livelink_packet(const LiveLinkPacket& packet);
 
 /// Decodes one datagram. Throws FormatError naming `name` and the byte offset for: a truncated packet,
@@ -49,6 +61,15 @@ std::string encode_livelink_packet(const LiveLinkPacket& packet);
 /// its length is stored there.
 LiveLinkPacket parse_livelink_packet(const std::string& bytes, const std::string& name, size_t start = 0,
                                      size_t* consumed = nullptr);
+
+/// "" when the packet's device id and subject name are valid UTF-8 (as Unreal reads them), else what is
+/// wrong, e.g. "the device id 'ab\xff' is not UTF-8" (invalid bytes written as \xNN). The parser
+/// keeps the bytes as they came; `listen` counts such a packet as bad.
+std::string livelink_text_problem(const LiveLinkPacket& packet);
+
+/// `s` with every byte that is not part of a valid UTF-8 sequence written as \xNN (so the result is
+/// valid UTF-8 and can go into JSON).
+std::string escape_invalid_utf8(const std::string& s);
 
 /// The packets of a raw capture (datagrams written back to back, as `nc -ul 11111 > file` saves them;
 /// each packet's length follows from its strings). FormatError naming `name` and the offset.

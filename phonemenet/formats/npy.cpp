@@ -257,12 +257,20 @@ torch::Tensor parse_npy(const std::string& bytes, const std::string& name) {
 
   const size_t data_start = header_start + header_len;
   const uint64_t available = bytes.size() - data_start;
+  std::string shape_text;
+  for (int64_t s : h.shape) shape_text += (shape_text.empty() ? "" : ", ") + std::to_string(s);
+  if (!d::empty_shape_fits(h.shape, dc.itemsize)) {
+    const size_t shape_at = header.find("shape");
+    throw FormatError::at_offset(
+        name, static_cast<int64_t>(header_start + (shape_at == std::string::npos ? 0 : shape_at)),
+        "shape (" + shape_text + ") of " + quote(h.descr) +
+            " is empty, but its other dimensions multiply past 2^63 bytes (no array can have "
+            "that shape)");
+  }
   const int64_t numel = d::bounded_numel(h.shape, available / static_cast<uint64_t>(dc.itemsize) + 1);
   const uint64_t needed = numel < 0 ? std::numeric_limits<uint64_t>::max()
                                     : static_cast<uint64_t>(numel) * static_cast<uint64_t>(dc.itemsize);
   if (needed != available) {
-    std::string shape_text;
-    for (int64_t s : h.shape) shape_text += (shape_text.empty() ? "" : ", ") + std::to_string(s);
     throw FormatError::at_offset(name, static_cast<int64_t>(data_start),
                                  "shape (" + shape_text + ") of " + quote(h.descr) + " needs " +
                                      (numel < 0 ? std::string("more") : std::to_string(needed)) +

@@ -216,6 +216,12 @@ StEntry read_st_entry(const std::string& key, const OrderedJson& entry, const St
   }
   if (out.shape.size() > 64)
     throw FormatError::at_offset(name, at, where + "too many dimensions: " + dump_short(js));
+  if (!empty_shape_fits(out.shape, out.dtype.itemsize))
+    throw FormatError::at_offset(
+        name, at,
+        where + "shape " + dump_short(js) +
+            " is empty, but its other dimensions multiply past 2^63 bytes (no array can have "
+            "that shape)");
   const auto& jo = entry["data_offsets"];
   if (!jo.is_array() || jo.size() != 2 || !jo[0].is_number_unsigned() || !jo[1].is_number_unsigned()) {
     throw FormatError::at_offset(

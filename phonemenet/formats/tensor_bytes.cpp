@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstring>
 
+#include "phonemenet/core/checked.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -30,6 +31,14 @@ int64_t bounded_numel(const std::vector<int64_t>& shape, uint64_t limit) {
     n *= ud;
   }
   return static_cast<int64_t>(n);
+}
+
+bool empty_shape_fits(const std::vector<int64_t>& shape, int64_t itemsize) {
+  if (std::find(shape.begin(), shape.end(), 0) == shape.end()) return true;
+  int64_t n = itemsize;
+  for (int64_t d : shape)
+    if (!checked_mul(n, std::max<int64_t>(d, 1), &n)) return false;
+  return true;
 }
 
 // Copies `count` elements of `itemsize` bytes into a fresh tensor, swapping bytes if asked;

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "phonemenet/core/bytes.h"
+#include "phonemenet/core/checked.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -36,8 +37,14 @@ sf_count_t vio_seek(sf_count_t offset, int whence, void* user) {
   sf_count_t base = 0;
   if (whence == SEEK_CUR) base = b->pos;
   if (whence == SEEK_END) base = size;
-  const sf_count_t target = base + offset;
-  if (target < 0) return -1;
+  // offset comes from the file's chunk sizes: base + offset must not overflow (checked, in int64).
+  sf_count_t target = 0;
+  if (offset >= 0) {
+    if (!checked_add<sf_count_t>(base, offset, &target)) return -1;
+  } else {
+    if (offset < -base) return -1;  // before the start (base is 0..size)
+    target = base + offset;
+  }
   b->pos = std::min(target, size);
   return b->pos;
 }
@@ -116,7 +123,8 @@ Audio decode_sound(const std::string& bytes, const std::string& name,
   d::SndCloser closer{f};
   check(SoundHeader{info.format & SF_FORMAT_TYPEMASK, info.channels, info.samplerate, info.frames});
   const int64_t frames = info.frames, channels = info.channels;
-  std::vector<float> interleaved(static_cast<size_t>(frames * channels));
+  std::vector<float> interleaved(checked_cast<size_t>(
+      checked_mul<int64_t>(frames, channels, name, "frames * channels"), name, "frames * channels"));
   const sf_count_t got = frames > 0 ? sf_readf_float(f, interleaved.data(), frames) : 0;
   if (got != frames) {
     const std::string err = sf_strerror(f);

@@ -5,8 +5,26 @@
 ///
 ///   ViewServer s(build_view_session({"demo/S01", "demo/S02"}), ViewServerOptions());
 ///   std::cout << s.url();  s.run();  // until stop() or the process ends
+///
+/// What it sends, and to whom:
+/// - only the page's own files, the session JSON and the files the session resolved when it was built
+///   (ViewPanel: canonical paths inside the folders given), by index. Each file is opened again per
+///   request from its folder one component at a time without following symlinks, so a file swapped
+///   for a symlink (or a folder for a link out) after the start is refused (404), not followed;
+/// - only to requests whose Host names the bound address (127.0.0.1:PORT, localhost:PORT,
+///   [::1]:PORT on loopback; the address given, or with 0.0.0.0 every local address and the host
+///   name), and for /api/ and /files/ whose Origin, when sent, is that same origin and whose
+///   Sec-Fetch-Site is not another site's: 403 otherwise (DNS rebinding, other sites' pages);
+/// - on an address other than loopback, only under /<token>/ (token(): 128 random bits, hex): url()
+///   carries it, everything else is 403;
+/// - GET and HEAD only (405 otherwise), no request bodies (413), the request line and headers within
+///   max_request_bytes (431) and within request_timeout_ms of the connection (408): one request per
+///   connection, at most max_connections_per_client at once from one address (503), `threads`
+///   connections served at once and max_queued waiting (more are closed at once).
+#include <cstddef>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "phonemenet/view/session.h"
 
@@ -14,8 +32,14 @@ namespace phonemenet {
 
 struct ViewServerOptions {
   std::string host = "127.0.0.1";
-  int port = 8080;   ///< 0: any free port (port() tells which)
-  std::string page;  ///< the built page folder ("" = find_viewer_page())
+  int port = 8080;                      ///< 0: any free port (port() tells which)
+  std::string page;                     ///< the built page folder ("" = find_viewer_page())
+  int request_timeout_ms = 10000;       ///< the request line and headers arrive within this
+  int response_timeout_ms = 120000;     ///< one response is sent within this
+  int max_connections_per_client = 16;  ///< connections served at once for one client address
+  int threads = 32;                     ///< connections served at once
+  int max_queued = 256;                 ///< connections waiting for a thread (more are closed)
+  size_t max_request_bytes = 16384;     ///< the request line and headers
 };
 
 /// The built page: $PHONEMENET_VIEWER_DIR, else <this executable>/../share/phonemenet/viewer. DataError
@@ -30,7 +54,16 @@ class ViewServer {
   ViewServer(const ViewServer&) = delete;
   ViewServer& operator=(const ViewServer&) = delete;
   int port() const;
+  /// The page's address: loopback as given ("http://127.0.0.1:PORT/"); otherwise the bound address
+  /// (with 0.0.0.0: this machine's first address other than loopback) and the token:
+  /// "http://192.168.1.5:PORT/<token>/".
   std::string url() const;
+  /// Whether the bound address is loopback (no token needed).
+  bool loopback() const;
+  /// "" on loopback; else the 32 hex digits every URL starts with (/<token>/).
+  const std::string& token() const;
+  /// The Host values requests must carry (host:port), lower case.
+  std::vector<std::string> allowed_hosts() const;
   /// Serves until stop() (from another thread or a signal handler).
   void run();
   void stop();

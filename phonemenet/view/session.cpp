@@ -18,29 +18,6 @@ namespace fs = std::filesystem;
 
 namespace view_session_detail {
 
-int64_t component_bytes(int64_t type) {
-  switch (type) {
-    case 5120:
-    case 5121:
-      return 1;
-    case 5122:
-    case 5123:
-      return 2;
-    case 5125:
-    case 5126:
-      return 4;
-    default:
-      return 0;
-  }
-}
-
-int64_t components(const std::string& type) {
-  static const std::map<std::string, int64_t> n = {{"SCALAR", 1}, {"VEC2", 2}, {"VEC3", 3}, {"VEC4", 4},
-                                                   {"MAT2", 4},   {"MAT3", 9}, {"MAT4", 16}};
-  const auto it = n.find(type);
-  return it == n.end() ? 0 : it->second;
-}
-
 std::vector<ViewSpan> tier_spans(const TextGrid& tg, const std::string& kind) {
   std::vector<ViewSpan> out;
   const TextGridTier* t = tg.find_tier(kind);
@@ -49,25 +26,57 @@ std::vector<ViewSpan> tier_spans(const TextGrid& tg, const std::string& kind) {
   return out;
 }
 
-/// The first existing file of `names` in `dir` ("" when none).
-std::string first_existing(const fs::path& dir, const std::vector<std::string>& names) {
+/// Whether the canonical `path` is the canonical folder `root` or lies inside it (by components:
+/// /a/bc is not inside /a/b).
+bool is_within(const fs::path& path, const fs::path& root) {
+  auto p = path.begin();
+  for (auto r = root.begin(); r != root.end(); ++r, ++p)
+    if (p == path.end() || *p != *r) return false;
+  return true;
+}
+
+/// Whether anything is at `file` (a dangling symlink counts: it is refused, not skipped).
+bool present(const fs::path& file) {
+  std::error_code ec;
+  return fs::symlink_status(file, ec).type() != fs::file_type::not_found && !ec;
+}
+
+/// `file` resolved (symlinks followed): its canonical path, which must be a regular file inside the
+/// canonical folder `root`. DataError naming `file` (and where it leads) otherwise.
+std::string resolve_inside(const fs::path& file, const fs::path& root) {
+  std::error_code ec;
+  const fs::path real = fs::canonical(file, ec);
+  if (ec)
+    throw DataError(file.string() + ": " + (fs::is_symlink(file) ? "a symlink to nothing" : "not found"));
+  if (!is_within(real, root))
+    throw DataError(file.string() + ": resolves to " + real.string() + ", outside " + root.string() +
+                    " (view serves only files inside the folders it is given)");
+  if (!fs::is_regular_file(real)) throw DataError(file.string() + ": not a regular file");
+  return real.string();
+}
+
+/// The first of `names` present in `dir`, resolved inside `root` ("" when none is there).
+std::string first_present(const fs::path& dir, const std::vector<std::string>& names, const fs::path& root) {
   for (const auto& n : names)
-    if (fs::is_regular_file(dir / n)) return (dir / n).string();
+    if (present(dir / n)) return resolve_inside(dir / n, root);
   return "";
 }
 
-ViewPanel glb_panel(const fs::path& glb, const std::string& name, const std::string& source) {
+/// A panel for `glb` (a path inside the canonical `root`), with the TextGrid and WAV beside it.
+ViewPanel glb_panel(const fs::path& glb, const std::string& name, const std::string& source,
+                    const fs::path& root) {
   ViewPanel p;
   p.name = name;
   p.source = source;
-  p.glb = fs::absolute(glb).lexically_normal().string();
+  p.root = root.string();
+  p.glb = resolve_inside(glb, root);
   const GlbAnimationInfo info = inspect_glb_animation(p.glb);
   p.frames = info.frames;
   p.fps = info.fps;
-  const fs::path dir = fs::path(p.glb).parent_path();
+  const fs::path dir = glb.parent_path();
   const std::string stem = glb.stem().string();
-  p.textgrid = first_existing(dir, {stem + ".TextGrid", "phones.TextGrid"});
-  p.wav = first_existing(dir, {stem + ".wav", "speech.wav"});
+  p.textgrid = first_present(dir, {stem + ".TextGrid", "phones.TextGrid"}, root);
+  p.wav = first_present(dir, {stem + ".wav", "speech.wav"}, root);
   if (!p.textgrid.empty()) {
     const TextGrid tg = read_textgrid(p.textgrid);
     p.phones = tier_spans(tg, "phones");
@@ -82,126 +91,113 @@ std::string folder_name(const fs::path& p) {
   return q.filename().string();
 }
 
-/// An evaluation folder's view/: panels per method (weights on the shared rig .glb) and GT.
-bool add_evaluation_panels(const fs::path& dir, ViewSession& s) {
-  const fs::path view = dir / "view";
-  if (!fs::is_regular_file(view / "view.json")) return false;
-  const std::string vj = (view / "view.json").string();
+/// view.json's string `key` of `obj` (`fallback` when absent); DataError naming `where` otherwise.
+std::string json_string(const std::string& vj, const nlohmann::json& obj, const std::string& key,
+                        const std::string& fallback, const std::string& where) {
+  if (!obj.contains(key)) return fallback;
+  if (!obj[key].is_string())
+    throw DataError(vj + ": " + where + " = " + quote(obj[key].dump()) + ": expected a string");
+  return obj[key].get<std::string>();
+}
+
+/// The file that view.json's `key` of `obj` names (`fallback` when absent), a relative path resolved
+/// against the canonical `view` folder: DataError naming view.json, the key (`where`) and the value
+/// when it is absolute, climbs out with `..`, resolves outside `view`, or is no regular file.
+std::string view_json_file(const std::string& vj, const nlohmann::json& obj, const std::string& key,
+                           const std::string& fallback, const std::string& where, const fs::path& view) {
+  const std::string v = json_string(vj, obj, key, fallback, where);
+  const std::string at = vj + ": " + where + " = " + quote(v, 200);
+  if (v.empty()) throw DataError(at + ": names no file");
+  const fs::path rel(v);
+  if (rel.has_root_name() || rel.has_root_directory())
+    throw DataError(at + ": an absolute path (view.json names files inside view/ by relative paths)");
+  const fs::path norm = rel.lexically_normal();
+  if (!norm.empty() && *norm.begin() == "..") throw DataError(at + ": leaves view/ (`..`)");
+  std::error_code ec;
+  const fs::path real = fs::canonical(view / rel, ec);
+  if (ec) throw DataError(at + ": missing (" + (view / rel).string() + ")");
+  if (!is_within(real, view))
+    throw DataError(at + ": resolves to " + real.string() + ", outside " + view.string() +
+                    " (view serves only files inside the folders it is given)");
+  if (!fs::is_regular_file(real)) throw DataError(at + ": not a regular file");
+  return real.string();
+}
+
+/// An evaluation folder's view/: panels per method (weights on the shared rig .glb) and GT. `root`
+/// is the folder's canonical path; every file lies inside its view/.
+bool add_evaluation_panels(const fs::path& dir, const fs::path& root, ViewSession& s) {
+  if (!present(root / "view" / "view.json")) return false;
+  std::error_code ec;
+  const fs::path view = fs::canonical(root / "view", ec);
+  if (ec || !is_within(view, root))
+    throw DataError((root / "view").string() + ": resolves to " + (ec ? "nothing" : view.string()) +
+                    ", outside " + root.string() +
+                    " (view serves only files inside the folders it is given)");
+  const std::string vj = resolve_inside(view / "view.json", view);
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(read_file_bytes(vj));
   } catch (const nlohmann::json::exception& e) {
     throw DataError(vj + ": not valid JSON (" + e.what() + ")");
   }
-  const std::string rig = (view / j.value("rig", std::string("rig.glb"))).string();
+  if (!j.is_object()) throw DataError(vj + ": expected a JSON object");
+  const std::string rig = view_json_file(vj, j, "rig", "rig.glb", "rig", view);
   inspect_glb_animation(rig);  // checked before it is served
-  const fs::path tg = view / "phones.TextGrid";
+  std::string tg = first_present(view, {"phones.TextGrid"}, view);
   std::vector<ViewSpan> phones, words;
-  if (fs::is_regular_file(tg)) {
-    const TextGrid g = read_textgrid(tg.string());
+  if (!tg.empty()) {
+    const TextGrid g = read_textgrid(tg);
     phones = tier_spans(g, "phones");
     words = tier_spans(g, "words");
   }
-  const std::string wav = fs::is_regular_file(view / "speech.wav") ? (view / "speech.wav").string() : "";
+  const std::string wav = first_present(view, {"speech.wav"}, view);
   if (!j.contains("panels") || !j["panels"].is_array() || j["panels"].empty())
     throw DataError(vj + ": no panels");
-  for (const auto& pj : j["panels"]) {
+  double fps = 0;
+  if (j.contains("fps")) {
+    if (!j["fps"].is_number())
+      throw DataError(vj + ": fps = " + quote(j["fps"].dump()) + ": expected a number");
+    fps = j["fps"].get<double>();
+  }
+  for (size_t k = 0; k < j["panels"].size(); ++k) {
+    const auto& pj = j["panels"][k];
+    const std::string at = "panels[" + std::to_string(k) + "]";
+    if (!pj.is_object()) throw DataError(vj + ": " + at + ": expected an object");
     ViewPanel p;
-    p.name = pj.value("name", std::string());
+    p.name = json_string(vj, pj, "name", "", at + ".name");
     p.source = dir.string();
-    p.subject = pj.value("subject", std::string());
-    p.weights = (view / pj.value("weights", std::string())).string();
-    if (!fs::is_regular_file(p.weights))
-      throw DataError(vj + ": panel " + quote(p.name) + ": missing " + p.weights);
+    p.root = root.string();
+    p.subject = json_string(vj, pj, "subject", "", at + ".subject");
+    p.weights = view_json_file(vj, pj, "weights", "", at + ".weights", view);
     p.rig_glb = rig;
+    if (pj.contains("frames") && !pj["frames"].is_number_integer())
+      throw DataError(vj + ": " + at + ".frames = " + quote(pj["frames"].dump()) + ": expected an integer");
     p.frames = pj.value("frames", int64_t{0});
-    p.fps = j.value("fps", 0.0);
+    p.fps = fps;
     p.metrics = pj.contains("metrics") ? pj["metrics"] : nlohmann::json();
+    if (pj.contains("ground_truth") && !pj["ground_truth"].is_boolean())
+      throw DataError(vj + ": " + at + ".ground_truth = " + quote(pj["ground_truth"].dump()) +
+                      ": expected true or false");
     p.ground_truth = pj.value("ground_truth", false);
-    p.textgrid = fs::is_regular_file(tg) ? tg.string() : "";
+    p.textgrid = tg;
     p.phones = phones;
     p.words = words;
     p.wav = wav;
     s.panels.push_back(std::move(p));
   }
-  s.title = j.value("title", folder_name(dir));
+  s.title = json_string(vj, j, "title", folder_name(dir), "title");
   return true;
 }
 
 }  // namespace view_session_detail
 
 GlbAnimationInfo inspect_glb_animation(const std::string& path) {
-  using namespace view_session_detail;
   if (!fs::exists(path)) throw DataError(path + ": file not found");
   if (!fs::is_regular_file(path)) throw DataError(path + ": not a file");
-  GlbChunks c;
-  try {
-    c = parse_glb(read_file_bytes(path), path);
-  } catch (const FormatError& e) {
-    throw DataError(std::string(e.what()) + " (not a complete .glb: re-export it)");
-  }
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(c.json);
-  } catch (const nlohmann::json::exception& e) {
-    throw DataError(path + ": the JSON chunk is not valid JSON (" + e.what() + ")");
-  }
-  auto fail = [&](const std::string& what) { throw DataError(path + ": " + what); };
-  const auto& views = j.value("bufferViews", nlohmann::json::array());
-  const auto& accessors = j.value("accessors", nlohmann::json::array());
-  for (size_t k = 0; k < views.size(); ++k) {
-    const int64_t off = views[k].value("byteOffset", int64_t{0}),
-                  len = views[k].value("byteLength", int64_t{0});
-    if (off < 0 || len < 0 || off + len > static_cast<int64_t>(c.bin.size()))
-      fail("bufferView " + std::to_string(k) + " (bytes " + std::to_string(off) + ".." +
-           std::to_string(off + len) + ") runs past the BIN chunk (" + std::to_string(c.bin.size()) +
-           " bytes): the file is cut or corrupt");
-  }
-  for (size_t k = 0; k < accessors.size(); ++k) {
-    const auto& a = accessors[k];
-    if (!a.contains("bufferView")) continue;
-    const int64_t v = a["bufferView"].get<int64_t>();
-    if (v < 0 || v >= static_cast<int64_t>(views.size()))
-      fail("accessor " + std::to_string(k) + ": no bufferView " + std::to_string(v));
-    const int64_t bytes =
-        a.value("byteOffset", int64_t{0}) + a.value("count", int64_t{0}) *
-                                                component_bytes(a.value("componentType", int64_t{0})) *
-                                                components(a.value("type", std::string()));
-    if (bytes > views[static_cast<size_t>(v)].value("byteLength", int64_t{0}))
-      fail("accessor " + std::to_string(k) + " needs " + std::to_string(bytes) +
-           " bytes, its bufferView has " +
-           std::to_string(views[static_cast<size_t>(v)].value("byteLength", int64_t{0})));
-  }
-  GlbAnimationInfo info;
-  for (const auto& m : j.value("meshes", nlohmann::json::array()))
-    for (const auto& prim : m.value("primitives", nlohmann::json::array()))
-      info.targets = std::max<int64_t>(
-          info.targets, static_cast<int64_t>(prim.value("targets", nlohmann::json::array()).size()));
-  if (info.targets == 0) fail("no mesh with morph targets (the viewer animates morph-target weights)");
-  for (const auto& an : j.value("animations", nlohmann::json::array())) {
-    for (const auto& ch : an.value("channels", nlohmann::json::array())) {
-      if (ch.value("/target/path"_json_pointer, std::string()) != "weights") continue;
-      const int64_t si = ch.value("sampler", int64_t{-1});
-      const auto& samplers = an.value("samplers", nlohmann::json::array());
-      if (si < 0 || si >= static_cast<int64_t>(samplers.size()))
-        fail("an animation channel names no sampler");
-      const int64_t in = samplers[static_cast<size_t>(si)].value("input", int64_t{-1});
-      if (in < 0 || in >= static_cast<int64_t>(accessors.size()))
-        fail("an animation sampler names no input accessor");
-      const auto& acc = accessors[static_cast<size_t>(in)];
-      info.frames = acc.value("count", int64_t{0});
-      double last = 0;
-      if (acc.contains("max") && acc["max"].is_array() && !acc["max"].empty())
-        last = acc["max"][0].get<double>();
-      // The times are float32 (t / fps): the rate to a thousandth (29.97 stays 29.97).
-      if (info.frames > 1 && last > 0)
-        info.fps = std::round(1000.0 * static_cast<double>(info.frames - 1) / last) / 1000.0;
-      if (info.frames < 1) fail("the weights animation has no keyframes");
-      return info;
-    }
-  }
-  fail("no animation of the morph-target weights");
-  return info;
+  // A .glb's length field is 32-bit: a larger file is not one (and is not read into memory to say so).
+  if (const uintmax_t size = fs::file_size(path); size > 0xFFFFFFFFu)
+    throw DataError(path + ": " + std::to_string(size) + " bytes, more than a .glb can hold (4 GiB)");
+  return inspect_glb_bytes(read_file_bytes(path), path);
 }
 
 ViewSession build_view_session(const std::vector<std::string>& paths) {
@@ -212,21 +208,28 @@ ViewSession build_view_session(const std::vector<std::string>& paths) {
   for (const std::string& path : paths) {
     const fs::path p(path);
     if (!fs::exists(p)) throw DataError(path + ": not found");
+    // The folder given (the .glb's, for a .glb): every file served is resolved inside it.
     if (fs::is_regular_file(p)) {
       if (p.extension() != ".glb")
         throw DataError(path + ": not a .glb (give a .glb, an export folder or an evaluation folder)");
+      const fs::path real = fs::canonical(p);
       const std::string parent = folder_name(fs::absolute(p).parent_path());
-      s.panels.push_back(glb_panel(p, p.stem() == "animation" ? parent : p.stem().string(), path));
+      s.panels.push_back(
+          glb_panel(real, p.stem() == "animation" ? parent : p.stem().string(), path, real.parent_path()));
       continue;
     }
-    if (fs::is_regular_file(p / "animation.glb")) {
-      s.panels.push_back(glb_panel(p / "animation.glb", folder_name(p), path));
+    if (!fs::is_directory(p))
+      throw DataError(path +
+                      ": not a file or folder (give a .glb, an export folder or an evaluation folder)");
+    const fs::path root = fs::canonical(p);
+    if (present(root / "animation.glb")) {
+      s.panels.push_back(glb_panel(root / "animation.glb", folder_name(p), path, root));
       continue;
     }
-    if (add_evaluation_panels(p, s)) continue;
+    if (add_evaluation_panels(p, root, s)) continue;
     std::vector<fs::path> subs;
-    for (const auto& e : fs::directory_iterator(p))
-      if (e.is_directory() && fs::is_regular_file(e.path() / "animation.glb")) subs.push_back(e.path());
+    for (const auto& e : fs::directory_iterator(root))
+      if (e.is_directory() && present(e.path() / "animation.glb")) subs.push_back(e.path());
     std::sort(subs.begin(), subs.end());
     if (subs.empty()) {
       const bool evaluation = fs::is_regular_file(p / "results.json");
@@ -235,7 +238,8 @@ ViewSession build_view_session(const std::vector<std::string>& paths) {
                                "came: evaluate it again)"
                              : ": no animation.glb here or in its subfolders (export with --formats glb)"));
     }
-    for (const auto& sub : subs) s.panels.push_back(glb_panel(sub / "animation.glb", folder_name(sub), path));
+    for (const auto& sub : subs)
+      s.panels.push_back(glb_panel(sub / "animation.glb", folder_name(sub), path, root));
   }
   // Panels named alike (two runs' S01): the PATH tells them apart.
   std::map<std::string, int> count;
@@ -294,6 +298,13 @@ void finish_view_session(ViewSession& s) {
         s.warnings.push_back("phone timings differ: the timeline shows " + timing->name + "'s; " + p.name +
                              " has other phones or times");
     }
+}
+
+std::vector<std::string> ViewSession::folders() const {
+  std::vector<std::string> out;
+  for (const auto& p : panels)
+    if (!p.root.empty() && std::find(out.begin(), out.end(), p.root) == out.end()) out.push_back(p.root);
+  return out;
 }
 
 const ViewPanel* ViewSession::timeline_panel() const {

@@ -11,6 +11,11 @@
 ///   - an evaluation folder (`evaluate --out`, or an experiment's seed_S/eval) with view/: one panel per
 ///     method and GT for the utterance it holds (EvaluateOptions::view_sequences), with that
 ///     utterance's metrics (MVE, LVE) from results.json.
+/// Only files inside the folders given are served: every file a panel shows is resolved once, here
+/// (fs::canonical, symlinks followed), and must be a regular file inside its PATH's folder (the .glb's
+/// folder for a .glb PATH); view.json names files by relative paths inside view/. A file that
+/// resolves elsewhere (`..`, an absolute path, a symlink that leaves the folder) is a DataError naming
+/// it, never served.
 /// Every .glb is checked before it is served (header, chunks, the morph targets and one weights
 /// animation within the BIN chunk): DataError naming the file and what is wrong. Panels whose frame
 /// counts or rates differ are kept and the difference is a warning the page shows.
@@ -19,6 +24,8 @@
 #include <cstdint>
 #include <string>
 #include <vector>
+
+#include "phonemenet/export/gltf_read.h"
 
 namespace phonemenet {
 
@@ -29,10 +36,13 @@ struct ViewSpan {
 
 struct ViewPanel {
   std::string name, subject, source;  ///< source: the PATH (or folder) it came from
-  std::string glb;                    ///< the animation (.glb) served for it
-  std::string weights;                ///< or: a JSON weights track [T][52] on `rig_glb` (evaluation panels)
-  std::string rig_glb;                ///< the mesh those weights drive
-  std::string wav, textgrid;          ///< "" when absent
+  /// The canonical folder every file below lies in (the PATH's folder; the .glb's for a .glb PATH).
+  std::string root;
+  // Canonical paths inside `root` (resolved and checked by build_view_session):
+  std::string glb;            ///< the animation (.glb) served for it
+  std::string weights;        ///< or: a JSON weights track [T][52] on `rig_glb` (evaluation panels)
+  std::string rig_glb;        ///< the mesh those weights drive
+  std::string wav, textgrid;  ///< "" when absent
   int64_t frames = 0;
   double fps = 0;
   std::vector<ViewSpan> phones, words;
@@ -50,16 +60,13 @@ struct ViewSession {
   nlohmann::json to_json() const;
   /// The panel whose phones the timeline shows: the first with any (nullptr when none has).
   const ViewPanel* timeline_panel() const;
+  /// The panels' roots, each once, in panel order: the folders whose files the server may send.
+  std::vector<std::string> folders() const;
 };
 
-/// Facts of a .glb animation: frames and rate (from the sampler's times) and the morph target count.
-struct GlbAnimationInfo {
-  int64_t frames = 0, targets = 0;
-  double fps = 0;  ///< 0 when the animation has a single frame
-};
 /// Reads and checks a .glb written by `export` (or any glTF 2.0 binary with one morph-target mesh and
-/// one weights animation). DataError naming the path: missing, not a .glb, truncated, no morph
-/// targets, no weights animation, an accessor past the BIN chunk.
+/// one weights animation): inspect_glb_bytes (export/gltf_read.h, GlbAnimationInfo) on the file's
+/// bytes. DataError naming the path: missing, not a file, and everything inspect_glb_bytes refuses.
 GlbAnimationInfo inspect_glb_animation(const std::string& path);
 
 /// The panels of `paths` (see above), checked. DataError naming the path when it is none of these.

@@ -9,6 +9,7 @@ endif()
 set(_pn_fuzz_flags -fsanitize=address,undefined -fno-sanitize-recover=undefined)
 add_library(phonemenet_codecs_fuzz STATIC
   ${PROJECT_SOURCE_DIR}/phonemenet/core/bytes.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/core/output.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/errors.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/strings.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/arkit.cpp
@@ -19,7 +20,9 @@ add_library(phonemenet_codecs_fuzz STATIC
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/wav.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/llf_csv.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/formats/beat_json.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/textgrid.cpp)
+  ${PROJECT_SOURCE_DIR}/phonemenet/formats/textgrid.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/formats/livelink.cpp
+  ${PROJECT_SOURCE_DIR}/phonemenet/export/gltf_read.cpp)
 set_target_properties(phonemenet_codecs_fuzz PROPERTIES UNITY_BUILD OFF)
 target_include_directories(phonemenet_codecs_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_options(phonemenet_codecs_fuzz PRIVATE ${_pn_fuzz_flags} -fsanitize=fuzzer-no-link)

@@ -1,11 +1,16 @@
 // `phonemenet stream` and `listen`: a sentence streamed over UDP on the loopback is decoded packet by
 // packet, and what arrives equals `synthesize` + the ARKit solve for the same text and seed.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <torch/torch.h>
+#include <unistd.h>
 
 #include <array>
 #include <chrono>
+#include <csignal>
 #include <thread>
 
 #include "datasets/rig.h"
@@ -228,6 +233,159 @@ TEST(Stream, PacedFramesKeepTheFrameRateAndBadUsageIsOneError) {
   UdpReceiver taken(0);
   PN_EXPECT_THROW_WITH(UdpReceiver(taken.port()), DataError,
                        "cannot listen on UDP 127.0.0.1:" + std::to_string(taken.port()));
+}
+
+/// The phonemenet binary as a child process with stdin, stdout and stderr on pipes.
+struct Child {
+  pid_t pid = -1;
+  int in = -1, out = -1, err = -1;
+  explicit Child(const std::vector<std::string>& args) {
+    int pi[2], po[2], pe[2];
+    if (::pipe(pi) != 0 || ::pipe(po) != 0 || ::pipe(pe) != 0) throw std::runtime_error("pipe");
+    pid = ::fork();
+    if (pid == 0) {
+      ::dup2(pi[0], 0), ::dup2(po[1], 1), ::dup2(pe[1], 2);
+      for (int fd : {pi[0], pi[1], po[0], po[1], pe[0], pe[1]}) ::close(fd);
+      std::vector<std::string> all = {test::phonemenet_bin()};
+      all.insert(all.end(), args.begin(), args.end());
+      std::vector<char*> argv;
+      for (auto& a : all) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      ::execv(argv[0], argv.data());
+      ::_exit(127);
+    }
+    ::close(pi[0]), ::close(po[1]), ::close(pe[1]);
+    in = pi[1], out = po[0], err = pe[0];
+  }
+  void write(const std::string& s) const {
+    ASSERT_EQ(::write(in, s.data(), s.size()), static_cast<ssize_t>(s.size()));
+  }
+  void close_in() {
+    ::close(in);
+    in = -1;
+  }
+  /// Reads stdout until `what` appears (or EOF); returns what was read.
+  std::string read_until(const std::string& what) const {
+    std::string got;
+    char buf[4096];
+    while (got.find(what) == std::string::npos) {
+      const ssize_t n = ::read(out, buf, sizeof buf);
+      if (n <= 0) break;
+      got.append(buf, static_cast<size_t>(n));
+    }
+    return got;
+  }
+  static std::string drain(int fd) {
+    std::string got;
+    char buf[4096];
+    ssize_t n;
+    while ((n = ::read(fd, buf, sizeof buf)) > 0) got.append(buf, static_cast<size_t>(n));
+    return got;
+  }
+  int wait() const {
+    int status = 0;
+    ::waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+};
+
+nlohmann::json summary_of(const std::string& out) {
+  for (const auto& l : split_lines(out)) {
+    if (trim(l).empty()) continue;
+    const auto j = nlohmann::json::parse(l, nullptr, false);
+    if (j.is_object() && j.contains("summary")) return j["summary"];
+  }
+  return nullptr;
+}
+
+// A stdin session keeps what it streamed: a line G2P cannot read (an emoji) is reported and skipped,
+// the sentences around it are streamed, and the WAV and the summary are written (then exit 1, naming
+// the failure). Ctrl-C (the way such a session ends) keeps the same and exits 130. --wav into a FIFO
+// or a device node writes into it and never replaces it; a folder is refused before any work.
+TEST(Stream, KeepsWhatItStreamedOnABadLineAndOnCtrlC) {
+  test::TempDir dir("stream_keep");
+  const std::string run = tiny_run(dir);
+  const LoadedRun loaded = load_run(run);
+  {
+    Child c(
+        {"--threads", "1", "-q", "stream", "--run", run, "--no-pace", "--json", "--wav", dir.file("a.wav")});
+    c.write("Bob met Pam.\n\xF0\x9F\x98\x80\nHi Bob.\n");
+    c.close_in();
+    const std::string out = Child::drain(c.out), err = Child::drain(c.err);
+    EXPECT_EQ(c.wait(), 1) << err;
+    EXPECT_NE(err.find("1 sentence(s) could not be streamed"), std::string::npos) << err;
+    const nlohmann::json summary = summary_of(out);
+    ASSERT_TRUE(summary.is_object()) << out;
+    ASSERT_EQ(summary["sentences"].size(), 2u);
+    ASSERT_EQ(summary["failed"].size(), 1u);
+    const int64_t frames = summary["frames"].get<int64_t>();
+    EXPECT_EQ(frames, summary["sentences"][0]["frames"].get<int64_t>() +
+                          summary["sentences"][1]["frames"].get<int64_t>());
+    const Audio speech = read_wav(dir.file("a.wav"));
+    EXPECT_EQ(speech.samples.size(1), frames * 16000 / loaded.fps);
+  }
+  {
+    Child c(
+        {"--threads", "1", "-q", "stream", "--run", run, "--no-pace", "--json", "--wav", dir.file("b.wav")});
+    c.write("Bob met Pam.\n");
+    const std::string first = c.read_until("\"sentence\":0");  // a frame is out; stdin stays open
+    ASSERT_NE(first.find("\"frame\""), std::string::npos);
+    // Wait for the whole first sentence (its last JSON line) before the interrupt.
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    ::kill(c.pid, SIGINT);
+    const std::string out = first + Child::drain(c.out), err = Child::drain(c.err);
+    EXPECT_EQ(c.wait(), 130) << err;
+    const nlohmann::json summary = summary_of(out);
+    ASSERT_TRUE(summary.is_object()) << out;
+    EXPECT_TRUE(summary["interrupted"].get<bool>());
+    const int64_t frames = summary["frames"].get<int64_t>();
+    EXPECT_GT(frames, 0);
+    const Audio speech = read_wav(dir.file("b.wav"));
+    EXPECT_EQ(speech.samples.size(1), frames * 16000 / loaded.fps);
+  }
+  {
+    const std::string fifo = dir.file("speech.fifo");
+    ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+    std::string got;
+    std::thread reader([&] {
+      const int fd = ::open(fifo.c_str(), O_RDONLY);
+      got = Child::drain(fd);
+      ::close(fd);
+    });
+    const test::CliResult f = test::run_cli(
+        {"--threads", "1", "stream", "--run", run, "--text", "Hi.", "--no-pace", "--wav", fifo});
+    reader.join();
+    ASSERT_EQ(f.code, 0) << f.err;
+    struct stat st {};
+    ASSERT_EQ(::lstat(fifo.c_str(), &st), 0);
+    EXPECT_TRUE(S_ISFIFO(st.st_mode));  // written into, not replaced
+    EXPECT_EQ(got.substr(0, 4), "RIFF");
+    const test::CliResult null = test::run_cli(
+        {"--threads", "1", "stream", "--run", run, "--text", "Hi.", "--no-pace", "--wav", "/dev/null"});
+    EXPECT_EQ(null.code, 0) << null.err;
+    ASSERT_EQ(::stat("/dev/null", &st), 0);
+    EXPECT_TRUE(S_ISCHR(st.st_mode));
+    const test::CliResult full = test::run_cli(
+        {"--threads", "1", "stream", "--run", run, "--text", "Hi.", "--no-pace", "--wav", "/dev/full"});
+    EXPECT_EQ(full.code, 1);
+    EXPECT_NE(full.err.find("/dev/full: write failed"), std::string::npos) << full.err;
+    ASSERT_EQ(::stat("/dev/full", &st), 0);
+    EXPECT_TRUE(S_ISCHR(st.st_mode));
+    const test::CliResult folder = test::run_cli({"--threads", "1", "stream", "--run", run, "--text", "Hi.",
+                                                  "--no-pace", "--wav", dir.path().string()});
+    EXPECT_EQ(folder.code, 1);
+    EXPECT_NE(folder.err.find("is a folder"), std::string::npos) << folder.err;
+    // Unreal's Live Link source drops datagrams over 774 bytes: a subject name that makes them longer
+    // is refused before anything is sent (it used to send 1,280-byte packets and exit 0).
+    UdpReceiver rx(0);
+    const test::CliResult longname = test::run_cli(
+        {"--threads", "1", "stream", "--run", run, "--text", "Hi.", "--no-pace", "--live-link",
+         "127.0.0.1:" + std::to_string(rx.port()), "--livelink-subject", std::string(1000, 'S')});
+    EXPECT_EQ(longname.code, 1);
+    EXPECT_NE(longname.err.find("774"), std::string::npos) << longname.err;
+    std::string d;
+    EXPECT_FALSE(rx.receive(&d, 200));
+  }
 }
 
 // --play: each sentence's speech is queued at its first frame's slot and played from there; a clip

@@ -5,4 +5,5 @@ list(APPEND PHONEMENET_TEST_SOURCES
   unit/train/test_experiments.cpp
   unit/train/test_export.cpp
   unit/train/test_distributed.cpp
-  unit/train/test_pretrain.cpp)
+  unit/train/test_pretrain.cpp
+  unit/train/test_view_security.cpp)
