@@ -53,6 +53,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--format", default=None, help="image format (default: from --out's extension)")
     ap.add_argument("--name", default=None, help="what --out stands for in the JSON (the CLI writes a temporary file)")
     args = ap.parse_args()
     runs = []
@@ -111,7 +112,7 @@ def main():
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    fig.savefig(args.out, dpi=90)
+    fig.savefig(args.out, dpi=90, format=args.format)
     print(json.dumps({"png": args.name or args.out, "runs": [r[0] for r in runs], "panels": panels, "loss": summary}))
 
 

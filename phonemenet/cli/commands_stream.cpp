@@ -81,18 +81,29 @@ class StreamSignals {
     sa.sa_flags = 0;
     sigaction(SIGINT, &sa, &old_int_);
     sigaction(SIGTERM, &sa, &old_term_);
+    // A reader that goes away (`| head -1`) makes writes fail with EPIPE instead of killing the
+    // process before the WAV is written.
+    struct sigaction ign {};
+    ign.sa_handler = SIG_IGN;
+    sigemptyset(&ign.sa_mask);
+    sigaction(SIGPIPE, &ign, &old_pipe_);
   }
   ~StreamSignals() {
     sigaction(SIGINT, &old_int_, nullptr);
     sigaction(SIGTERM, &old_term_, nullptr);
+    sigaction(SIGPIPE, &old_pipe_, nullptr);
   }
   StreamSignals(const StreamSignals&) = delete;
   StreamSignals& operator=(const StreamSignals&) = delete;
 
  private:
   struct sigaction old_int_ {
-  }, old_term_{};
+  }, old_term_{}, old_pipe_{};
 };
+
+/// stdout stopped taking the JSON lines (a closed pipe, a full disk): the session ends as on Ctrl-C,
+/// keeping the WAV, and exits 1 naming it.
+struct StdoutFailed {};
 
 int run_stream(const StreamArgs& a, const Context& ctx) {
   if (a.live_link.empty() && !a.json && a.wav.empty() && !a.play)
@@ -148,6 +159,7 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   std::function<void(const G2pResult&)> on_timing;
   if (player) on_timing = [&](const G2pResult& timing) { clip = sentence_audio(timing); };
   StreamSignals signals;
+  bool stdout_failed = false;
   auto one = [&](const std::string& text) {
     const int64_t sent_before = streamer.frames_sent();
     try {
@@ -162,6 +174,7 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
               j["sentence"] = f.sentence;
               std::cout << j.dump() << "\n";
               std::cout.flush();
+              if (!std::cout) throw StdoutFailed{};
             }
           },
           on_timing);
@@ -183,12 +196,16 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
                            {"arkit_residual_rms", r.arkit_residual_rms}});
       return;
     } catch (const StreamInterrupted&) {
-      spdlog::warn("stream: interrupted during {}", quote(text));
-      failed.push_back({{"text", text}, {"error", "interrupted"}});
+      spdlog::warn("stream: interrupted during {}", quote(escape_invalid_utf8(text)));
+      failed.push_back({{"text", escape_invalid_utf8(text)}, {"error", "interrupted"}});
+    } catch (const StdoutFailed&) {
+      stdout_failed = true;
+      failed.push_back({{"text", escape_invalid_utf8(text)}, {"error", "stdout write failed"}});
     } catch (const std::exception& e) {
       // One bad line (text G2P cannot read, say) does not end the session or lose what was streamed.
-      spdlog::error("stream: sentence {} not streamed: {}", quote(text), e.what());
-      failed.push_back({{"text", text}, {"error", e.what()}});
+      spdlog::error("stream: sentence {} not streamed: {}", quote(escape_invalid_utf8(text)),
+                    escape_invalid_utf8(e.what()));
+      failed.push_back({{"text", escape_invalid_utf8(text)}, {"error", escape_invalid_utf8(e.what())}});
     }
     // Frames of the failed sentence that went out are kept in step with silence in the WAV.
     const int64_t partial = streamer.frames_sent() - sent_before;
@@ -200,15 +217,15 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   };
   if (!a.texts.empty()) {
     for (const std::string& t : a.texts)
-      if (!g_stream_stop) one(t);
+      if (!g_stream_stop && !stdout_failed) one(t);
   } else if (!a.text_file.empty()) {
     int n = 0;
     for (const std::string& line : split_lines(read_file_bytes(a.text_file)))
-      if (!g_stream_stop && !trim(line).empty()) one(trim(line)), ++n;
+      if (!g_stream_stop && !stdout_failed && !trim(line).empty()) one(trim(line)), ++n;
     if (n == 0 && !g_stream_stop) throw DataError(a.text_file + ": no text (every line is empty)");
   } else {
     std::string line;
-    while (!g_stream_stop && std::getline(std::cin, line))  // sentences as they arrive
+    while (!g_stream_stop && !stdout_failed && std::getline(std::cin, line))  // sentences as they arrive
       if (!trim(line).empty()) one(trim(line));
   }
   if (!a.wav.empty()) {
@@ -241,17 +258,26 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
           "stream --play: {} underrun(s), up to {:.0f} ms of a sentence's start dropped to stay in sync",
           st.underruns, static_cast<double>(st.max_late_samples) * ms);
   }
-  std::cout << nlohmann::json{{"summary", summary}}.dump() << "\n";
+  std::cout << nlohmann::json{{"summary", summary}}.dump(-1, ' ', false,
+                                                         nlohmann::json::error_handler_t::replace)
+            << "\n";
   std::cout.flush();
+  if (stdout_failed || !std::cout)
+    throw DataError("stream: stdout stopped taking the output (closed pipe or full disk) after " +
+                    std::to_string(streamer.frames_sent()) + " frame(s)" +
+                    (a.wav.empty() ? std::string() : "; the speech of what was streamed is in " + a.wav));
   if (g_stream_stop) {
     spdlog::warn("stream: interrupted; {} frame(s) of {} sentence(s) kept{}", streamer.frames_sent(),
                  sentences.size(), a.wav.empty() ? "" : " in " + a.wav);
     return 130;
   }
   const size_t bad = failed.size();
+  if (bad > 0 && sentences.empty())
+    throw DataError("stream: no sentence could be streamed (" + std::to_string(bad) + " listed above)");
   if (bad > 0)
     throw DataError("stream: " + std::to_string(bad) + " sentence(s) could not be streamed (listed above; " +
-                    "the others were streamed" + (a.wav.empty() ? "" : " and written to " + a.wav) + ")");
+                    "the other " + std::to_string(sentences.size()) + " were streamed" +
+                    (a.wav.empty() ? "" : " and written to " + a.wav) + ")");
   return 0;
 }
 

@@ -143,6 +143,11 @@ int run_plot(const PlotArgs& args) {
       argv_s.push_back(partial);
       argv_s.push_back("--name");
       argv_s.push_back(out);
+      // The format from --out's name (the temporary file's name may have none: a device, /dev/stdout).
+      std::string ext = std::filesystem::path(out).extension().string();
+      if (ext.size() > 1) ext = ext.substr(1);
+      argv_s.push_back("--format");
+      argv_s.push_back(ext.size() > 1 && ext != "partial" ? ext : "png");
       const int rc = run_program(argv_s);
       if (rc != 0)
         throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +

@@ -60,6 +60,10 @@ Target resolve(const std::string& path, const std::string& what, OutputLink link
     std::error_code ec;
     if (!parent.empty() && fs::exists(parent, ec) && !fs::is_directory(parent, ec))
       throw DataError(what + " " + path + ": " + parent.string() + " is not a folder");
+    // A dangling link is written through only into a folder that exists (no folders made for it).
+    if (t.path != path && !parent.empty() && !fs::is_directory(parent, ec))
+      throw DataError(what + " " + path + ": is a symbolic link to " + t.path + ", whose folder " +
+                      parent.string() + " does not exist");
     return t;
   }
   const std::string shown = t.path == path ? path : path + " (-> " + t.path + ")";

@@ -31,8 +31,9 @@ enum class OutputKind {
 };
 
 /// How `path` will be written (the rules above), checked before any work. DataError naming the path
-/// and `what` ("--wav", "align --out") for a folder, a block device, a socket, a dangling link under
-/// kFollow, or a parent that is not a folder.
+/// and `what` ("--wav", "align --out") for a folder, a block device, a socket, a link under kFollow
+/// whose target's folder does not exist (no folders are made for a link), a link loop, or a parent
+/// that is not a folder.
 OutputKind check_output_path(const std::string& path, const std::string& what = "output",
                              OutputLink link = OutputLink::kFollow);
 

@@ -193,10 +193,20 @@ uint32_t le(const std::string& b, size_t at, int n) {
   return v;
 }
 
-/// The first zip entry of a checkpoint whose bytes fail their CRC-32 (the writer stores one per entry),
-/// as "'name'"; "" when every entry checks out or the central directory cannot be read.
-std::string first_damaged_entry(const std::string& b) {
-  if (b.size() < 22) return "";
+uint64_t le64(const std::string& b, size_t at) {
+  return static_cast<uint64_t>(le(b, at, 4)) | static_cast<uint64_t>(le(b, at + 4, 4)) << 32;
+}
+
+/// What is wrong with a checkpoint's zip archive before PyTorch reads it, "" when nothing is:
+///   - an entry whose bytes fail their CRC-32 (the writer stores one per entry): damage;
+///   - TorchScript code that defines methods. A phonemenet checkpoint's code/ entries only declare
+///     the attribute containers (`class Module(Module): __parameters__ = [] ...`); a `def` there
+///     (`__setstate__`, `forward`) is code torch::jit::load would run while loading the file.
+/// Offsets are read from the end-of-central-directory record as the loader (miniz) reads them, so this
+/// sees the same archive it will load; zip64 records are followed. A file that is not a zip is left
+/// to PyTorch's reader (its error is kept).
+std::string checkpoint_zip_problem(const std::string& b) {
+  if (b.size() < 64) return "";  // not a zip PyTorch wrote: its reader says what is wrong
   size_t eocd = std::string::npos;
   for (size_t at = b.size() - 22;; --at) {
     if (le(b, at, 4) == 0x06054b50u) {
@@ -206,36 +216,87 @@ std::string first_damaged_entry(const std::string& b) {
     if (at == 0 || b.size() - at > 22 + 65535) break;
   }
   if (eocd == std::string::npos) return "";
-  const uint64_t entries = le(b, eocd + 10, 2), cd = le(b, eocd + 16, 4);
-  size_t at = cd;
+  uint64_t entries = le(b, eocd + 10, 2), cd = le(b, eocd + 16, 4);
+  if ((entries == 0xFFFF || cd == 0xFFFFFFFFu) && eocd >= 20 && le(b, eocd - 20, 4) == 0x07064b50u) {
+    const uint64_t rec = le64(b, eocd - 20 + 8);  // the zip64 end-of-central-directory record
+    if (rec > b.size() - 56 || le(b, static_cast<size_t>(rec), 4) != 0x06064b50u)
+      return "its zip64 directory is damaged";
+    entries = le64(b, static_cast<size_t>(rec) + 32);
+    cd = le64(b, static_cast<size_t>(rec) + 48);
+  }
+  if (cd > b.size()) return "its zip directory lies past the end of the file (cut short)";
+  size_t at = static_cast<size_t>(cd);
   for (uint64_t k = 0; k < entries; ++k) {
-    if (at + 46 > b.size() || le(b, at, 4) != 0x02014b50u) return "";
+    if (at > b.size() - 46 || le(b, at, 4) != 0x02014b50u) return "its zip directory is damaged";
     const uint32_t crc = le(b, at + 16, 4), method = le(b, at + 10, 2);
-    const uint64_t csize = le(b, at + 20, 4), name_len = le(b, at + 28, 2), extra = le(b, at + 30, 2),
-                   comment = le(b, at + 32, 2), local = le(b, at + 42, 4);
-    if (at + 46 + name_len > b.size()) return "";
+    const uint64_t csize = le(b, at + 20, 4), usize = le(b, at + 24, 4), name_len = le(b, at + 28, 2),
+                   extra = le(b, at + 30, 2), comment = le(b, at + 32, 2), local = le(b, at + 42, 4);
+    if (name_len > b.size() - at - 46) return "its zip directory is damaged";
     const std::string name = b.substr(at + 46, name_len);
     at += 46 + name_len + extra + comment;
-    if (method != 0 || local + 30 > b.size() || le(b, local, 4) != 0x04034b50u) continue;  // stored only
+    if (at > b.size()) return "its zip directory is damaged";
+    const bool code = name.find("/code/") != std::string::npos && name.size() > 3 &&
+                      name.compare(name.size() - 3, 3, ".py") == 0;
+    if (csize == 0xFFFFFFFFu || usize == 0xFFFFFFFFu ||
+        local == 0xFFFFFFFFu) {  // zip64 sizes: a weight, never code
+      if (code) return "its entry " + quote(name) + " is too large to be a checkpoint's declarations";
+      continue;
+    }
+    if (local > b.size() - 30 || le(b, local, 4) != 0x04034b50u)
+      return "its entry " + quote(name) + " has no local header (damaged)";
     const uint64_t data = local + 30 + le(b, local + 26, 2) + le(b, local + 28, 2);
-    if (data + csize > b.size()) return quote(name) + " (cut short)";
-    const uLong got = crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(b.data() + data),
-                            static_cast<uInt>(csize));
-    if (got != crc) return quote(name);
+    if (data > b.size() || csize > b.size() - data) return "its entry " + quote(name) + " is cut short";
+    std::string inflated;  // a deflated entry's bytes (method 8); stored entries are read in place
+    if (method == 8) {
+      if (usize > (uint64_t{1} << 31)) continue;  // a large weight: its CRC is PyTorch's to check
+      inflated.resize(static_cast<size_t>(usize));
+      z_stream zs{};
+      if (inflateInit2(&zs, -MAX_WBITS) != Z_OK) return "";
+      zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(b.data() + data));
+      zs.avail_in = static_cast<uInt>(csize);
+      zs.next_out = reinterpret_cast<Bytef*>(inflated.data());
+      zs.avail_out = static_cast<uInt>(usize);
+      const int rc = inflate(&zs, Z_FINISH);
+      const bool ok = rc == Z_STREAM_END && zs.total_out == usize;
+      inflateEnd(&zs);
+      if (!ok) return "its entry " + quote(name) + " does not inflate (damaged)";
+    } else if (method != 0) {
+      return "its entry " + quote(name) + " uses zip method " + std::to_string(method) + " (damaged)";
+    }
+    const char* bytes_at = method == 8 ? inflated.data() : b.data() + data;
+    const uint64_t n = method == 8 ? inflated.size() : csize;
+    const uLong got =
+        crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(bytes_at), static_cast<uInt>(n));
+    if (got != crc)
+      return "its entry " + quote(name) +
+             " fails its CRC-32 check (the file changed on disk or in transfer); use another checkpoint of "
+             "the run (last.pt / best.pt) or copy it again";
+    if (code) {
+      const std::string text(bytes_at, static_cast<size_t>(n));
+      for (const std::string& line : split_lines(text)) {
+        const std::string t = trim(line);
+        if (t.compare(0, 4, "def ") == 0 || t.compare(0, 1, "@") == 0 || t.find("import") == 0)
+          return "it holds TorchScript code (" + quote(name) + ": " + quote(t) +
+                 ") that loading would run; phonemenet checkpoints hold no code, so it was not written by "
+                 "phonemenet and is not loaded";
+      }
+    }
   }
   return "";
 }
 
 void open_archive_bytes(torch::serialize::InputArchive& archive, const std::string& bytes,
                         const std::string& path) {
-  // Every entry's CRC-32 first: a flipped bit in data.pkl (the config, the trainer state) would
-  // otherwise load as a different value or make PyTorch's reader fail in ways it calls its own bugs
-  // ("INTERNAL ASSERT FAILED ... please report a bug to PyTorch").
-  const std::string entry = first_damaged_entry(bytes);
-  if (!entry.empty())
-    throw DataError(path + ": the checkpoint is damaged: its entry " + entry +
-                    " fails its CRC-32 check (the file changed on disk or in transfer); use another "
-                    "checkpoint of the run (last.pt / best.pt) or copy it again");
+  // The archive is checked first: every entry's CRC-32 (a flipped bit in data.pkl, the config or the
+  // trainer state, would otherwise load as a different value or make PyTorch's reader fail in ways it
+  // calls its own bugs: "INTERNAL ASSERT FAILED ... please report a bug to PyTorch"), and no TorchScript
+  // methods (torch::jit::load runs a module's __setstate__ while loading: a downloaded run could run code).
+  const std::string problem = checkpoint_zip_problem(bytes);
+  if (!problem.empty()) {
+    const bool damage = problem.find("TorchScript code") == std::string::npos;
+    throw DataError(path + (damage ? ": the checkpoint is damaged: " : ": refusing the checkpoint: ") +
+                    problem);
+  }
   try {
     archive.load_from(bytes.data(), bytes.size(), torch::Device(torch::kCPU));
   } catch (const c10::Error& e) {

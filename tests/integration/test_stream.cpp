@@ -309,15 +309,16 @@ TEST(Stream, KeepsWhatItStreamedOnABadLineAndOnCtrlC) {
   {
     Child c(
         {"--threads", "1", "-q", "stream", "--run", run, "--no-pace", "--json", "--wav", dir.file("a.wav")});
-    c.write("Bob met Pam.\n\xF0\x9F\x98\x80\nHi Bob.\n");
+    c.write("Bob met Pam.\n\xF0\x9F\x98\x80\n\xff\xfe\nHi Bob.\n");  // an emoji, then bytes that are not UTF-8
     c.close_in();
     const std::string out = Child::drain(c.out), err = Child::drain(c.err);
     EXPECT_EQ(c.wait(), 1) << err;
-    EXPECT_NE(err.find("1 sentence(s) could not be streamed"), std::string::npos) << err;
+    EXPECT_NE(err.find("2 sentence(s) could not be streamed"), std::string::npos) << err;
     const nlohmann::json summary = summary_of(out);
     ASSERT_TRUE(summary.is_object()) << out;
     ASSERT_EQ(summary["sentences"].size(), 2u);
-    ASSERT_EQ(summary["failed"].size(), 1u);
+    ASSERT_EQ(summary["failed"].size(), 2u);
+    EXPECT_EQ(summary["failed"][1]["text"], "\\xff\\xfe");  // escaped, so the summary is valid JSON
     const int64_t frames = summary["frames"].get<int64_t>();
     EXPECT_EQ(frames, summary["sentences"][0]["frames"].get<int64_t>() +
                           summary["sentences"][1]["frames"].get<int64_t>());
@@ -342,6 +343,20 @@ TEST(Stream, KeepsWhatItStreamedOnABadLineAndOnCtrlC) {
     EXPECT_GT(frames, 0);
     const Audio speech = read_wav(dir.file("b.wav"));
     EXPECT_EQ(speech.samples.size(1), frames * 16000 / loaded.fps);
+  }
+  {
+    // The reader of stdout goes away after one line (`| head -1`): no SIGPIPE death, the WAV of what
+    // was streamed is written and the exit is 1, naming stdout.
+    Child c({"--threads", "1", "-q", "stream", "--run", run, "--no-pace", "--json", "--text", "Bob met Pam.",
+             "--text", "Hello there, world.", "--wav", dir.file("p.wav")});
+    c.close_in();
+    const std::string first = c.read_until("\n");
+    ASSERT_NE(first.find("\"frame\""), std::string::npos) << first;
+    ::close(c.out);
+    const std::string err = Child::drain(c.err);
+    EXPECT_EQ(c.wait(), 1) << err;
+    EXPECT_NE(err.find("stdout stopped taking the output"), std::string::npos) << err;
+    EXPECT_GT(read_wav(dir.file("p.wav")).samples.size(1), 0);
   }
   {
     const std::string fifo = dir.file("speech.fifo");

@@ -104,6 +104,9 @@ TEST(Output, ALinkTheUserNamedIsFollowedALinkInsideAnOutputIsReplaced) {
   write_output(dir.file("to_null"), "x");
   EXPECT_TRUE(S_ISLNK(mode_of(dir.file("to_null"))));
   EXPECT_TRUE(S_ISCHR(mode_of("/dev/null")));
+  fs::create_symlink(dir.file("nowhere/x.txt"), dir.file("dangling"));  // no folders made for a link
+  PN_EXPECT_THROW_WITH(write_output(dir.file("dangling"), "x"), DataError, "does not exist");
+  EXPECT_FALSE(fs::exists(dir.file("nowhere")));
   fs::create_symlink("loop", dir.file("loop"));
   PN_EXPECT_THROW_WITH(write_output(dir.file("loop"), "x"), DataError, "too many levels of symbolic links");
 }

@@ -445,6 +445,61 @@ TEST(Checkpoint, LoadChecksNamesAndShapes) {
   PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("junk.pt"), *b, nullptr), DataError, "unreadable");
 }
 
+// A checkpoint is TorchScript's zip layout, and torch::jit::load runs a module's methods (__setstate__)
+// while it loads. phonemenet's own code entries only declare attribute containers, so any method is
+// refused before PyTorch sees the file: a downloaded run cannot run code (the archive rewritten with
+// fresh CRC-32s, so only the code check can catch it), and neither can a real TorchScript file whose
+// __setstate__ would create a marker.
+TEST(Checkpoint, TorchScriptCodeInAFileIsRefusedBeforeItCanRun) {
+  TempDir dir("ck_code");
+  test::TinyNet a;
+  CheckpointMeta meta;
+  meta.stage = "vqvae";
+  meta.config_yaml = "a: 1\n";
+  save_checkpoint(dir.file("a.pt"), *a, nullptr, meta);
+  const std::string python = test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
+  // The checkpoint rewritten by Python's zipfile (fresh CRCs) with a method in its code.
+  const std::string rezip = dir.file("rezip.py");
+  test::write_file(rezip,
+                   "import sys, zipfile\n"
+                   "src, dst = zipfile.ZipFile(sys.argv[1]), zipfile.ZipFile(sys.argv[2], 'w')\n"
+                   "for i in src.infolist():\n"
+                   "    data = src.read(i.filename)\n"
+                   "    if i.filename.endswith('code/__torch__.py'):\n"
+                   "        data += b'  def __setstate__(self, state: int):\\n    pass\\n'\n"
+                   "    dst.writestr(i.filename, data)\n"
+                   "dst.close()\n");
+  if (std::system((python + " " + rezip + " " + dir.file("a.pt") + " " + dir.file("code.pt")).c_str()) != 0)
+    GTEST_SKIP() << "no python3 to rewrite the archive";
+  test::TinyNet b;
+  EXPECT_NO_THROW(load_checkpoint(dir.file("a.pt"), *b, nullptr));  // its own code declares only
+  PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("code.pt"), *b, nullptr), DataError,
+                       "code.pt: refusing the checkpoint: it holds TorchScript code");
+  PN_EXPECT_THROW_WITH(read_checkpoint_meta(dir.file("code.pt")), DataError, "def __setstate__");
+
+  const std::string marker = dir.file("PWNED");
+  const std::string script = dir.file("mk.py");
+  test::write_file(
+      script,
+      "import sys, torch\n"
+      "class M(torch.nn.Module):\n"
+      "    def __init__(self):\n        super().__init__()\n        self.x = 1\n"
+      "    def forward(self, a: int) -> int:\n        return a\n"
+      "    @torch.jit.export\n    def __getstate__(self):\n        return (self.x, self.training)\n"
+      "    @torch.jit.export\n    def __setstate__(self, state: tuple[int, bool]):\n"
+      "        t = torch.from_file('" +
+          marker +
+          "', True, 6, dtype=torch.uint8)\n"
+          "        self.x = state[0]\n        self.training = state[1]\n"
+          "torch.jit.save(torch.jit.script(M()), sys.argv[1])\n");
+  if (std::system((python + " " + script + " " + dir.file("ts.pt") + " 2>/dev/null").c_str()) != 0)
+    GTEST_SKIP() << "no python3-torch to make a TorchScript file";
+  ASSERT_FALSE(std::filesystem::exists(marker));
+  PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("ts.pt"), *b, nullptr), DataError,
+                       "ts.pt: refusing the checkpoint: it holds TorchScript code");
+  EXPECT_FALSE(std::filesystem::exists(marker)) << "the file's __setstate__ ran";
+}
+
 // A checkpoint carries a content checksum: one flipped bit in a weight is an error naming the file,
 // and so is a NaN weight (a diverged or corrupted run), before anything reaches the module.
 TEST(Checkpoint, ChecksumAndFiniteWeightsAreVerifiedOnLoad) {
