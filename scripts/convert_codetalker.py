@@ -20,10 +20,12 @@ A size that cannot be read from the weights (no transformer blocks, encoder and 
 depth, no feed-forward layer) is an error. phonemenet then reports every missing, unexpected or
 mis-shaped key when it loads the file (model.vqvae.weights: FILE). Exit 0 on success, 1 with "error: ...".
 
-The checkpoint is loaded without running code (scripts/safe_pickle.py: torch.load(weights_only=True) or a
-restricted unpickler; only tensors and plain data such as the optimizer state): a file whose pickle names
-any other function is refused with that name. --trust loads it unrestricted, which runs whatever the file
-says.
+The checkpoint is loaded without running code (scripts/safe_pickle.py: a restricted unpickler, never
+torch.load; only tensors and plain data such as the optimizer state): a file whose pickle names any other
+function is refused with that name, and so are TorchScript archives and zip archives another reader could
+see differently. --trust loads it unrestricted, which runs whatever the file says. The output is written by
+scripts/safe_output.py (a temporary file renamed into place; a FIFO or device is written into; a folder
+is refused).
 """
 import argparse
 import collections
@@ -33,6 +35,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safe_output  # noqa: E402
 import safe_pickle  # noqa: E402
 from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors, load_checkpoint  # noqa: E402
 
@@ -120,17 +123,21 @@ def main(argv=None):
     ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
     try:
+        safe_output.check_output(args.output)
         obj = load_checkpoint(args.checkpoint, args.trust)
         kept, sizes, summary = select(state_dict_of(obj), args.heads)
         metadata = {"format": "phonemenet.vqvae", "source": "codetalker.stage1",
                     "source_file": os.path.basename(args.checkpoint)}
         data = encode_safetensors(kept, metadata)
-        tmp = args.output + ".tmp"
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, args.output)
+        safe_output.write_output(args.output, data)
     except ConversionError as e:
         print("error: %s: %s" % (args.checkpoint, e), file=sys.stderr)
+        return 1
+    except safe_output.OutputError as e:
+        print("error: %s" % e, file=sys.stderr)
+        return 1
+    except OSError as e:
+        print("error: %s: %s" % (e.filename or args.checkpoint, e.strerror or e), file=sys.stderr)
         return 1
     model_vqvae = dict(sizes, weights=args.output)
     print("model:\n  vqvae:", file=sys.stderr)

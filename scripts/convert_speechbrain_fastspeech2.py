@@ -15,9 +15,12 @@ SpeechBrain's.
 The output is written by hand (8-byte little endian header size, JSON header, raw bytes); the
 safetensors package is not needed. Exit code 0 on success, 1 with "error: ..." on stderr.
 
-The checkpoint is loaded without running code (scripts/safe_pickle.py: torch.load(weights_only=True) or a
-restricted unpickler; only tensors and plain data): a file whose pickle names any other function is
-refused with that name. --trust loads it unrestricted, which runs whatever the file says.
+The checkpoint is loaded without running code (scripts/safe_pickle.py: a restricted unpickler, never
+torch.load; only tensors and plain data): a file whose pickle names any other function is refused with
+that name, and so are TorchScript archives and zip archives another reader could see differently.
+--trust loads it unrestricted, which runs whatever the file says. The output is written by
+scripts/safe_output.py (a temporary file renamed into place; a FIFO or device is written into; a folder
+is refused).
 """
 import argparse
 import collections
@@ -28,6 +31,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safe_output  # noqa: E402
 import safe_pickle  # noqa: E402
 
 KEEP_PREFIXES = ("encPreNet.", "encoder.", "durPred.")
@@ -50,7 +54,7 @@ class ConversionError(Exception):
 
 
 def load_checkpoint(path, trust=False):
-    """torch.load without running code unless trust (scripts/safe_pickle.py); errors as ConversionError."""
+    """The checkpoint, without running code unless trust (scripts/safe_pickle.py); errors as ConversionError."""
     try:
         return safe_pickle.load_torch(path, trust=trust)
     except safe_pickle.LoadError as e:
@@ -145,18 +149,22 @@ def main(argv=None):
     ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
     try:
+        safe_output.check_output(args.output)
         kept, summary = select(find_state_dict(load_checkpoint(args.checkpoint, args.trust)))
         metadata = {"format": "phonemenet.text_encoder", "source": "speechbrain.fastspeech2",
                     "source_file": os.path.basename(args.checkpoint), "symbols": "speechbrain"}
         metadata.update({k: json.dumps(v) for k, v in summary.items()
                          if k in ("vocab_size", "d_model", "layers", "ffn", "kernels", "duration_kernel")})
         data = encode_safetensors(kept, metadata)
-        tmp = args.output + ".tmp"
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, args.output)
+        safe_output.write_output(args.output, data)
     except ConversionError as e:
         print("error: %s: %s" % (args.checkpoint, e), file=sys.stderr)
+        return 1
+    except safe_output.OutputError as e:
+        print("error: %s" % e, file=sys.stderr)
+        return 1
+    except OSError as e:
+        print("error: %s: %s" % (e.filename or args.checkpoint, e.strerror or e), file=sys.stderr)
         return 1
     print(json.dumps(dict(summary, output=args.output, tensors=len(kept))))
     return 0

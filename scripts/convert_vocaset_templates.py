@@ -13,7 +13,10 @@ Refused, with the file and the offending subject or value, exit status 1 (nothin
 not a pickle, not a dict, a subject name that is not a plain file name, vertices that are not
 [V, 3] (or [V*3]) floating-point numbers (an integer index array, such as a masks pickle, is not
 vertices), non-finite coordinates, subjects with different vertex counts, and existing files in OUT
-unless --force. Each file is written to a temporary name and renamed into place.
+unless --force. Each file is written to a temporary file created with an unpredictable name (never
+through a link planted in OUT) and renamed into place (scripts/safe_output.py); a link already named
+<subject>.npy is replaced, not followed. A pickle declaring arrays larger than itself is refused before
+anything is allocated.
 
 The pickle is read by a restricted unpickler (scripts/safe_pickle.py) that builds numpy arrays and plain
 containers only: a file that names any other function (os.system, eval, ...) is refused with that name
@@ -21,6 +24,7 @@ before anything runs. --trust reads it with the unrestricted pickle.load, which 
 says.
 """
 import argparse
+import io
 import json
 import os
 import re
@@ -29,6 +33,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safe_output  # noqa: E402
 import safe_pickle  # noqa: E402
 
 
@@ -71,6 +76,22 @@ def as_vertices(path, subject, value):
     return v.astype(np.float32)
 
 
+def read_arrays(pkl, trust):
+    """(subject -> float32 [V, 3], vertex counts) of a templates.pkl; fail()s on anything else."""
+    data = load_templates(pkl, trust)
+    arrays = {}
+    for key, value in data.items():
+        subject = key.decode("latin1") if isinstance(key, bytes) else key
+        if not isinstance(subject, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", subject):
+            fail(f"{pkl}: subject name {subject!r} is not a plain file name")
+        arrays[subject] = as_vertices(pkl, subject, value)
+    counts = sorted({a.shape[0] for a in arrays.values()})
+    if len(counts) > 1:
+        by = {n: [s for s, a in arrays.items() if a.shape[0] == n][:3] for n in counts}
+        fail(f"{pkl}: subjects have different vertex counts: {by}")
+    return arrays, counts
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("pkl", help="templates.pkl (VOCASET or BIWI, as FaceFormer/CodeTalker ship it)")
@@ -80,27 +101,26 @@ def main():
     args = ap.parse_args()
     out = args.out or os.path.join(os.path.dirname(os.path.abspath(args.pkl)), "templates")
 
-    data = load_templates(args.pkl, args.trust)
-    arrays = {}
-    for key, value in data.items():
-        subject = key.decode("latin1") if isinstance(key, bytes) else key
-        if not isinstance(subject, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", subject):
-            fail(f"{args.pkl}: subject name {subject!r} is not a plain file name")
-        arrays[subject] = as_vertices(args.pkl, subject, value)
-    counts = sorted({a.shape[0] for a in arrays.values()})
-    if len(counts) > 1:
-        by = {n: [s for s, a in arrays.items() if a.shape[0] == n][:3] for n in counts}
-        fail(f"{args.pkl}: subjects have different vertex counts: {by}")
-    os.makedirs(out, exist_ok=True)
-    targets = {s: os.path.join(out, s + ".npy") for s in arrays}
-    existing = [t for t in targets.values() if os.path.exists(t)]
-    if existing and not args.force:
-        fail(f"{existing[0]} exists ({len(existing)} of {len(targets)}); pass --force to replace")
-    for subject, array in sorted(arrays.items()):
-        tmp = targets[subject] + ".partial"
-        with open(tmp, "wb") as f:
-            np.save(f, array)
-        os.replace(tmp, targets[subject])
+    try:
+        arrays, counts = read_arrays(args.pkl, args.trust)
+    except MemoryError:
+        fail(f"{args.pkl}: not enough memory for the arrays it declares")
+    try:
+        os.makedirs(out, exist_ok=True)
+        targets = {s: os.path.join(out, s + ".npy") for s in arrays}
+        existing = [t for t in targets.values() if os.path.lexists(t)]
+        if existing and not args.force:
+            fail(f"{existing[0]} exists ({len(existing)} of {len(targets)}); pass --force to replace")
+        for t in targets.values():  # a link in the folder is replaced, never followed; a folder is refused
+            safe_output.check_output(t, follow=False)
+        for subject, array in sorted(arrays.items()):
+            buf = io.BytesIO()
+            np.save(buf, array)
+            safe_output.write_output(targets[subject], buf.getvalue(), follow=False)
+    except safe_output.OutputError as e:
+        fail(str(e))
+    except OSError as e:
+        fail(f"{e.filename or out}: {e.strerror or e}")
     print(json.dumps({"templates": args.pkl, "out": out, "subjects": sorted(arrays),
                       "vertices": counts[0]}))
 

@@ -21,10 +21,12 @@ Only the "group"-norm feature extractor with the post-LN encoder (wav2vec2-base,
 supported: a "layer"-norm (large-lv60) checkpoint, a fairseq checkpoint or anything else is refused
 with its keys listed. Exit code 0 on success (a JSON summary on stdout), 1 with "error: ..." on stderr.
 
-A torch checkpoint is loaded without running code (scripts/safe_pickle.py: torch.load(weights_only=True)
-or a restricted unpickler; only tensors and plain data): a file whose pickle names any other function is
-refused with that name. --trust loads it unrestricted, which runs whatever the file says. A .safetensors
-file holds no code and is read as it is.
+A torch checkpoint is loaded without running code (scripts/safe_pickle.py: a restricted unpickler, never
+torch.load; only tensors and plain data): a file whose pickle names any other function is refused with
+that name, and so are TorchScript archives and zip archives another reader could see differently. --trust
+loads it unrestricted, which runs whatever the file says. A .safetensors file holds no code and is read as
+it is. The output is written by scripts/safe_output.py (a temporary file renamed into place; a FIFO or
+device is written into; a folder is refused).
 """
 import argparse
 import collections
@@ -34,6 +36,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safe_output  # noqa: E402
 import safe_pickle  # noqa: E402
 from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors, load_checkpoint  # noqa: E402
 
@@ -207,17 +210,21 @@ def main(argv=None):
     ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
     try:
+        safe_output.check_output(args.output)
         out, summary = convert(load_state(args.checkpoint, args.trust))
         metadata = {"format": "phonemenet.wav2vec2", "source": summary["layout"],
                     "source_file": os.path.basename(args.checkpoint),
                     "notes": "; ".join(summary["notes"])}
         data = encode_safetensors(out, metadata)
-        tmp = args.output + ".tmp"
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, args.output)
-    except (ConversionError, OSError) as e:
+        safe_output.write_output(args.output, data)
+    except ConversionError as e:
         print("error: %s: %s" % (args.checkpoint, e), file=sys.stderr)
+        return 1
+    except safe_output.OutputError as e:
+        print("error: %s" % e, file=sys.stderr)
+        return 1
+    except OSError as e:
+        print("error: %s: %s" % (e.filename or args.checkpoint, e.strerror or e), file=sys.stderr)
         return 1
     for note in summary["notes"]:
         print("warning: %s" % note, file=sys.stderr)

@@ -7,12 +7,14 @@ allowlist: numpy array and scalar reconstruction, collections.OrderedDict, set/f
 Anything else is refused before it is called (RefusedGlobal, naming module.name), and the loaded data is
 checked to hold only dicts, lists, tuples, strings, numbers, arrays and tensors (check_plain).
 
-PyTorch checkpoints: a zip archive (PyTorch >= 1.6) first has its data.pkl scanned for globals (the
-refusal names the first one outside the allowlist; nothing is unpickled), then is loaded with
-torch.load(weights_only=True) where the installed torch has it, else (or when that reader lacks an
-opcode: PyTorch 1.13's cannot read floats) with this module's restricted unpickler, which reads the
-storages (archive/data/<key>) itself. A legacy (pre-1.6, not zip) checkpoint needs weights_only.
-A TorchScript archive is refused (it holds code). A damaged file gives UnreadableFile.
+PyTorch checkpoints are never given to torch.load unless trust (torch < 2.6 hands a TorchScript archive
+to torch.jit.load even with weights_only=True, CVE-2025-32434). A zip archive (PyTorch >= 1.6) must be
+laid out exactly as torch.save writes it (entries from offset 0, nothing unlisted, no offset that
+Python's zipfile would have to correct: otherwise another zip reader could see other entries) and hold
+no TorchScript parts (code/, constants.pkl, *.debug_pkl); its data.pkl is scanned for globals (the
+refusal names the first one outside the allowlist; nothing is unpickled), then read by this module's
+restricted unpickler, which reads the storages (archive/data/<key>) itself. A legacy (pre-1.6, not zip)
+checkpoint is read the same way (its storages follow the pickles). A damaged file gives UnreadableFile.
 `trust=True` is the opt-out: the unrestricted pickle.load / torch.load, for files the user trusts.
 
 Errors are LoadError subclasses whose str() is one line meant to follow "error: FILE: ".
@@ -61,7 +63,9 @@ def _latin1_encode(text, encoding="latin1"):
     return text.encode("latin1")
 
 
-def _numpy_globals():
+def _numpy_globals(limit=None):
+    """numpy's reconstruction functions; arrays declared larger than `limit` bytes (the file's size: their
+    data must be in the file) are refused before anything is allocated."""
     import numpy as np
     try:
         from numpy._core import multiarray  # numpy >= 2
@@ -74,12 +78,35 @@ def _numpy_globals():
             raise RefusedGlobal("numpy.dtype of Python objects (%s)" % (args[0] if args else d))
         return d
 
-    found = {"_reconstruct": multiarray._reconstruct, "scalar": multiarray.scalar}
+    def check_size(shape, of):
+        dims = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
+        count = 1
+        for n in dims:
+            count *= max(int(n), 0)
+        nbytes = count * np.dtype(of).itemsize
+        if limit is not None and nbytes > limit:
+            raise UnreadableFile("an array of shape %s (%d bytes) is declared in a file of %d bytes"
+                                 % (list(dims), nbytes, limit))
+
+    def ndarray(shape, dtype=float, buffer=None, offset=0, strides=None, order=None):
+        """numpy.ndarray called by the pickle: never uninitialized memory."""
+        if buffer is None:
+            check_size(shape, dtype)
+            return np.zeros(shape, dtype, order=order or "C")
+        return np.ndarray(shape, dtype, buffer, offset, strides, order)
+
+    def reconstruct(cls, shape, of):
+        if cls is not ndarray:
+            raise RefusedGlobal("numpy _reconstruct of %.60r" % (cls,))
+        check_size(shape, of)
+        return multiarray._reconstruct(np.ndarray, shape, of)
+
+    found = {"_reconstruct": reconstruct, "scalar": multiarray.scalar}
     table = {}
     for mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
         for name, fn in found.items():
             table[mod + "." + name] = fn
-    table["numpy.ndarray"] = np.ndarray
+    table["numpy.ndarray"] = ndarray
     table["numpy.dtype"] = dtype
     return table
 
@@ -163,7 +190,9 @@ def load_pickle(path, encoding="latin1", trust=False):
         with open(path, "rb") as f:
             if trust:
                 return pickle.load(f, encoding=encoding)
-            allowed = dict(_plain_globals(), **_numpy_globals())
+            f.seek(0, 2)
+            allowed = dict(_plain_globals(), **_numpy_globals(limit=f.tell()))
+            f.seek(0)
             data = RestrictedUnpickler(f, allowed, encoding=encoding).load()
     except LoadError:
         raise
@@ -269,14 +298,82 @@ def _is_legacy(f):
         return False
 
 
+TORCHSCRIPT_PART = re.compile(r"(^|/)code/|(^|/)constants\.pkl$|\.debug_pkl$")  # code, not weights
+
+
+def _check_zip_structure(f, zf):
+    """Refuses an archive that another zip reader could read differently from Python's zipfile (which is
+    what the restricted loader uses): data before the first entry or between entries, a central
+    directory that is not where the end record says (zipfile silently corrects such offsets; PyTorch's
+    miniz does not), local headers whose names disagree with the central directory, duplicate names,
+    or anything after the end record. A checkpoint torch.save writes is exactly: entries from offset 0,
+    the central directory, (zip64 end record and locator,) the end record."""
+    import struct
+
+    def bad(what):
+        return UnreadableFile("not a readable PyTorch checkpoint (%s: the zip archive could be read "
+                              "differently by another reader)" % what)
+
+    f.seek(0, 2)
+    file_size = f.tell()
+    f.seek(0)
+    if f.read(4) != b"PK\x03\x04":
+        raise bad("data before the first zip entry")
+    f.seek(0)
+    endrec = zipfile._EndRecData(f)
+    if not endrec:
+        raise bad("no zip end record")
+    concat = zf.start_dir - endrec[zipfile._ECD_OFFSET]
+    if concat:
+        raise bad("the central directory is %d bytes away from where the end record says" % concat)
+    tail = endrec[zipfile._ECD_SIZE] + 22 + len(endrec[zipfile._ECD_COMMENT])
+    if endrec[zipfile._ECD_SIGNATURE] == zipfile.stringEndArchive64:
+        tail += zipfile.sizeEndCentDir64 + zipfile.sizeEndCentDir64Locator
+    if zf.start_dir + tail != file_size:
+        raise bad("%d unexpected bytes around the central directory" % (file_size - zf.start_dir - tail))
+    names = zf.namelist()
+    if len(set(names)) != len(names):
+        raise bad("duplicate entry names")
+    pos = 0
+    for info in sorted(zf.infolist(), key=lambda i: i.header_offset):
+        if info.header_offset != pos:
+            raise bad("%d unlisted bytes before entry %r" % (info.header_offset - pos, info.filename))
+        f.seek(pos)
+        head = f.read(30)
+        if info.compress_type != zipfile.ZIP_STORED:  # torch.save stores; a compressed entry could be a bomb
+            raise UnreadableFile("not a readable PyTorch checkpoint (entry %r is compressed)" % info.filename)
+        if len(head) != 30 or head[:4] != b"PK\x03\x04":
+            raise bad("no local header for entry %r" % info.filename)
+        nlen, xlen = struct.unpack("<HH", head[26:30])
+        raw_name = f.read(nlen)
+        if raw_name.decode("utf-8" if info.flag_bits & 0x800 else "cp437", "replace") != info.orig_filename:
+            raise bad("entry %r is named %r in its local header" % (info.filename, raw_name[:80]))
+        pos += 30 + nlen + xlen + info.compress_size
+        if info.flag_bits & 0x08:  # a data descriptor follows the data (PyTorch's writer uses them)
+            f.seek(pos)
+            desc = f.read(24)
+            skip = 4 if desc[:4] == b"PK\x07\x08" else 0
+            for width, fmt in ((12, "<III"), (20, "<IQQ")):
+                if len(desc) >= skip + width and struct.unpack(fmt, desc[skip:skip + width]) == (
+                        info.CRC, info.compress_size, info.file_size):
+                    pos += skip + width
+                    break
+            else:
+                raise bad("a damaged data descriptor after entry %r" % info.filename)
+    if pos != zf.start_dir:
+        raise bad("%d unlisted bytes before the central directory" % (zf.start_dir - pos))
+
+
 def _zip_layout(zf):
     """(prefix, data.pkl name) of a PyTorch zip checkpoint; raises UnreadableFile otherwise."""
     names = zf.namelist()
     if not names:
         raise UnreadableFile("not a readable PyTorch checkpoint (an empty zip archive)")
-    prefix = names[0].split("/")[0]
-    if prefix + "/constants.pkl" in names or any(n.startswith(prefix + "/code/") for n in names):
+    if any(TORCHSCRIPT_PART.search(n) for n in names):
         raise UnreadableFile("a TorchScript archive (it holds code), not a checkpoint of tensors; " + TRUST_HINT)
+    prefix = names[0].split("/")[0]
+    if any(n.split("/")[0] != prefix or "/" not in n for n in names):
+        raise UnreadableFile("not a readable PyTorch checkpoint (the zip archive has entries outside %s/)" % prefix)
     if prefix + "/data.pkl" not in names:
         raise UnreadableFile("not a readable PyTorch checkpoint (no %s/data.pkl in the zip archive)" % prefix)
     return prefix, prefix + "/data.pkl"
@@ -295,47 +392,36 @@ class _StorageType:
         self.np_dtype, self.torch_dtype = STORAGES.get(name, ("u1", "uint8"))
 
 
-def _torch_zip_load(zf, prefix, pkl):
-    """The restricted unpickler for PyTorch's zip format: storages read from PREFIX/data/<key>."""
-    import numpy as np
-    import torch
-    storages = {}
+class _Pending:
+    """A storage of a legacy checkpoint before its bytes are read (the first of two passes)."""
 
-    def storage(pid):
-        if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] in ("storage", b"storage")
+
+def _torch_unpickle(data, storage):
+    """The restricted unpickler for a checkpoint's object pickle: `storage(stype, key, numel)` gives the
+    flat tensor of a persistent id (or a _Pending, whose tensors unpickle as None)."""
+    import torch
+
+    def persistent(pid):
+        if not (isinstance(pid, tuple) and len(pid) in (5, 6) and pid[0] in ("storage", b"storage")
                 and isinstance(pid[1], _StorageType)):
             raise UnreadableFile("not a readable PyTorch checkpoint (data.pkl: unexpected persistent id %.80r)"
                                  % (pid,))
+        if len(pid) == 6 and pid[5] is not None:
+            raise UnreadableFile("not a readable PyTorch checkpoint (a storage view of pre-1.0 PyTorch); "
+                                 + TRUST_HINT)
         stype, key, numel = pid[1], str(pid[2]), pid[4]  # pid[3]: the device, always read to the CPU
-        if key not in storages:
-            if not re.fullmatch(r"\w+", key) or type(numel) is not int or numel < 0:
-                raise UnreadableFile("not a readable PyTorch checkpoint (storage %.40r of %r elements)"
-                                     % (key, numel))
-            record = "%s/data/%s" % (prefix, key)
-            try:
-                size = zf.getinfo(record).file_size
-            except KeyError:
-                raise UnreadableFile("not a readable PyTorch checkpoint (no %s in the archive)" % record)
-            itemsize = np.dtype(stype.np_dtype).itemsize
-            if stype.name == "UntypedStorage":  # numel counts bytes
-                itemsize = 1
-            if size != numel * itemsize:
-                raise UnreadableFile("not a readable PyTorch checkpoint (data/%s holds %d bytes, data.pkl says "
-                                     "%d x %d)" % (key, size, numel, itemsize))
-            flat = torch.from_numpy(np.frombuffer(zf.read(record), dtype=stype.np_dtype).copy())
-            if stype.torch_dtype == "bfloat16":
-                flat = flat.view(torch.int16).view(torch.bfloat16)
-            elif stype.torch_dtype == "bool":
-                flat = flat.to(torch.bool)
-            storages[key] = flat
-        return storages[key]
+        if not re.fullmatch(r"\w+", key) or type(numel) is not int or numel < 0:
+            raise UnreadableFile("not a readable PyTorch checkpoint (storage %.40r of %r elements)" % (key, numel))
+        return storage(stype, key, numel)
 
     def rebuild(flat, offset, size, stride, *rest):
         if not (type(offset) is int and isinstance(size, tuple) and isinstance(stride, tuple)
                 and len(size) == len(stride) and all(type(v) is int and v >= 0 for v in size + stride)
-                and offset >= 0 and isinstance(flat, torch.Tensor)):
+                and offset >= 0 and isinstance(flat, (torch.Tensor, _Pending))):
             raise UnreadableFile("not a readable PyTorch checkpoint (a tensor of size %.60r stride %.60r)"
                                  % (size, stride))
+        if isinstance(flat, _Pending):
+            return None
         end = offset + sum((n - 1) * s for n, s in zip(size, stride)) if all(size) else offset - 1
         if end >= flat.numel():
             raise UnreadableFile("not a readable PyTorch checkpoint (a tensor of size %s past its storage of %d)"
@@ -343,11 +429,11 @@ def _torch_zip_load(zf, prefix, pkl):
         return flat.as_strided(size, stride, offset)
 
     def parameter(data, requires_grad=False, *rest):
-        if not isinstance(data, torch.Tensor):
+        if not isinstance(data, torch.Tensor) and data is not None:
             raise UnreadableFile("not a readable PyTorch checkpoint (a parameter of %s)" % type(data).__name__)
         return data
 
-    allowed = dict(_plain_globals(), **_numpy_globals())
+    allowed = dict(_plain_globals(), **_numpy_globals(limit=len(data)))
     allowed.update({"torch._utils._rebuild_tensor": rebuild, "torch._utils._rebuild_tensor_v2": rebuild,
                     "torch._utils._rebuild_parameter": parameter,
                     "torch._utils._rebuild_parameter_with_state": parameter,
@@ -359,45 +445,128 @@ def _torch_zip_load(zf, prefix, pkl):
 
     class Unpickler(RestrictedUnpickler):
         def persistent_load(self, pid):
-            return storage(pid)
+            return persistent(pid)
 
-    return Unpickler(io.BytesIO(zf.read(pkl)), allowed, encoding="utf-8").load()
+    return Unpickler(io.BytesIO(data), allowed, encoding="utf-8").load()
 
 
-def _refused_by_torch(e):
-    m = re.search(r"Unsupported (?:class|global: GLOBAL) ([\w.]+)", str(e))
-    return m.group(1) if m else None
+def _flat_tensor(stype, raw):
+    import numpy as np
+    import torch
+    flat = torch.from_numpy(np.frombuffer(raw, dtype=stype.np_dtype).copy())
+    if stype.torch_dtype == "bfloat16":
+        flat = flat.view(torch.int16).view(torch.bfloat16)
+    elif stype.torch_dtype == "bool":
+        flat = flat.to(torch.bool)
+    return flat
+
+
+def _itemsize(stype):
+    import numpy as np
+    return 1 if stype.name == "UntypedStorage" else np.dtype(stype.np_dtype).itemsize  # untyped: numel = bytes
+
+
+def _torch_zip_load(zf, prefix, pkl):
+    """PyTorch's zip format: data.pkl, its storages read from PREFIX/data/<key>."""
+    storages = {}
+
+    def storage(stype, key, numel):
+        if key not in storages:
+            record = "%s/data/%s" % (prefix, key)
+            try:
+                size = zf.getinfo(record).file_size
+            except KeyError:
+                raise UnreadableFile("not a readable PyTorch checkpoint (no %s in the archive)" % record)
+            if size != numel * _itemsize(stype):
+                raise UnreadableFile("not a readable PyTorch checkpoint (data/%s holds %d bytes, data.pkl says "
+                                     "%d x %d)" % (key, size, numel, _itemsize(stype)))
+            storages[key] = _flat_tensor(stype, zf.read(record))
+        return storages[key]
+
+    return _torch_unpickle(zf.read(pkl), storage)
+
+
+def _torch_legacy_load(f):
+    """PyTorch's legacy (pre-1.6, not zip) format: pickles of the magic number, the protocol version and
+    the system info, the object pickle, the list of storage keys, then each storage as its element count
+    (int64) and raw little endian bytes. The object pickle is read twice: once to learn the storages'
+    types and sizes, once with the storages."""
+    import struct
+    f.seek(0, 2)
+    file_size = f.tell()
+    f.seek(0)
+    plain = _plain_globals()
+    header = [RestrictedUnpickler(f, plain).load() for _ in range(3)]
+    if header[0] != LEGACY_MAGIC or header[1] != 1001 or not isinstance(header[2], dict):
+        raise UnreadableFile("not a readable PyTorch checkpoint (a legacy header %.80r)" % (header,))
+    if not header[2].get("little_endian", True):
+        raise UnreadableFile("not a readable PyTorch checkpoint (saved on a big endian machine)")
+    begin = f.tell()
+    try:
+        end = [pos for _, _, pos in pickletools.genops(f)][-1] + 1  # genops: positions in f, STOP last
+    except (ValueError, IndexError) as e:
+        raise UnreadableFile("not a readable PyTorch checkpoint (%s)" % _reason(e))
+    f.seek(begin)
+    obj_pickle = f.read(end - begin)
+    found = collections.OrderedDict()
+
+    def learn(stype, key, numel):
+        if numel * _itemsize(stype) > file_size:
+            raise UnreadableFile("not a readable PyTorch checkpoint (storage %s of %d elements, more than the "
+                                 "file holds)" % (key, numel))
+        found.setdefault(key, (stype, numel))
+        return _Pending()
+
+    _torch_unpickle(obj_pickle, learn)
+    f.seek(begin + len(obj_pickle))
+    keys = RestrictedUnpickler(f, plain).load()
+    if not isinstance(keys, list) or sorted(map(str, keys)) != sorted(found):
+        raise UnreadableFile("not a readable PyTorch checkpoint (the storage list %.80r does not match the "
+                             "object's storages)" % (keys,))
+    storages = {}
+    for key in keys:
+        stype, numel = found[str(key)]
+        count = f.read(8)
+        if len(count) != 8 or struct.unpack("<q", count)[0] != numel:
+            raise UnreadableFile("not a readable PyTorch checkpoint (storage %s: a wrong element count)" % key)
+        raw = f.read(numel * _itemsize(stype))
+        if len(raw) != numel * _itemsize(stype):
+            raise UnreadableFile("not a readable PyTorch checkpoint (storage %s is cut short)" % key)
+        storages[str(key)] = _flat_tensor(stype, raw)
+    return _torch_unpickle(obj_pickle, lambda stype, key, numel: storages[key])
 
 
 def load_torch(path, trust=False, weights_only=None):
-    """A PyTorch checkpoint, restricted to tensors and plain data unless trust. weights_only=None uses
-    torch.load(weights_only=True) when the installed torch has it; False forces the restricted unpickler."""
+    """A PyTorch checkpoint, restricted to tensors and plain data unless trust. Without trust torch.load is
+    never called (torch < 2.6 hands a TorchScript archive to torch.jit.load even with weights_only=True,
+    CVE-2025-32434): this module's restricted unpickler reads the archive. `weights_only` is accepted
+    for compatibility and ignored."""
     import torch
-    has_weights_only = _weights_only_supported(torch)
     if trust:
-        kwargs = {"weights_only": False} if has_weights_only else {}
+        kwargs = {"weights_only": False} if _weights_only_supported(torch) else {}
         try:
             return torch.load(path, map_location="cpu", **kwargs)
         except FileNotFoundError:
             raise UnreadableFile("no such file")
         except Exception as e:  # noqa: BLE001
             raise UnreadableFile("not a readable PyTorch checkpoint (%s)" % _reason(e))
-    if weights_only is None:
-        weights_only = has_weights_only
     try:
-        is_zip = zipfile.is_zipfile(path)
         with open(path, "rb") as f:
-            if is_zip:
-                with zipfile.ZipFile(f) as zf:
+            if f.read(4) == b"PK\x03\x04" or zipfile.is_zipfile(f):
+                f.seek(0)
+                try:
+                    zf = zipfile.ZipFile(f)
+                except zipfile.BadZipFile as e:
+                    raise UnreadableFile("not a readable PyTorch checkpoint (a damaged zip archive: %s)" % e)
+                with zf:
                     prefix, pkl = _zip_layout(zf)
+                    _check_zip_structure(f, zf)
                     refused = scan_globals(io.BytesIO(zf.read(pkl)), torch_global_allowed)
                     if refused:
                         raise RefusedGlobal(refused)
-                    if not weights_only:
-                        data = _torch_zip_load(zf, prefix, pkl)
-                        check_plain(data, allow_tensors=True)
-                        return data
+                    data = _torch_zip_load(zf, prefix, pkl)
             else:
+                f.seek(0)
                 if not _is_legacy(f):
                     raise UnreadableFile("not a readable PyTorch checkpoint (neither a zip archive nor PyTorch's "
                                          "legacy format)")
@@ -410,22 +579,11 @@ def load_torch(path, trust=False, weights_only=None):
                         break  # not a pickle here (tar, raw storage bytes)
                     if refused:
                         raise RefusedGlobal(refused)
-                if not weights_only:
-                    raise UnreadableFile("a legacy (pre-1.6, not zip) checkpoint, which this PyTorch cannot load "
-                                         "without unpickling everything; " + TRUST_HINT)
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except pickle.UnpicklingError as e:
-            name = _refused_by_torch(e)
-            if name and not torch_global_allowed(name):
-                raise RefusedGlobal(name)
-            if not is_zip:
-                raise UnreadableFile("a legacy (pre-1.6, not zip) checkpoint that PyTorch's weights-only reader "
-                                     "cannot read (%s); %s" % (str(e).split("error: ")[-1][:200], TRUST_HINT))
-            # torch's weights-only reader lacks an opcode or a global this module allows (1.13: floats,
-            # numpy scalars): the restricted unpickler reads the same archive.
-            with zipfile.ZipFile(path) as zf:
-                data = _torch_zip_load(zf, prefix, pkl)
+                f.seek(0)
+                if f.read(1) != b"\x80":  # the tar form of PyTorch < 0.4
+                    raise UnreadableFile("a tar checkpoint of PyTorch < 0.4, which is read only unrestricted; "
+                                         + TRUST_HINT)
+                data = _torch_legacy_load(f)
         check_plain(data, allow_tensors=True)
         return data
     except LoadError:

@@ -480,6 +480,370 @@ class SafePickleCheckpoints(unittest.TestCase):
         self.assertEqual(safe_pickle._reason(ValueError("a\nb")), "ValueError: a")
 
 
+# ---------------------------------------------------------------------------------------------------
+# Zip archives that another reader (PyTorch's miniz) reads differently, and TorchScript
+
+
+TORCHSCRIPT_MAKER = r"""
+import sys
+import torch
+
+
+class Scripted(torch.nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.x = 1
+
+    def forward(self, a: int) -> int:
+        return a
+
+    @torch.jit.export
+    def __getstate__(self):
+        return (self.x, self.training)
+
+    @torch.jit.export
+    def __setstate__(self, state: tuple[int, bool]):
+        t = torch.from_file(%r, True, 4, dtype=torch.uint8)  # creates the marker file
+        self.x = state[0] + int(t.sum())
+        self.training = state[1]
+
+
+torch.jit.save(torch.jit.script(Scripted()), sys.argv[1])
+"""
+
+
+def torchscript_file(path, marker):
+    """A TorchScript archive whose __setstate__ (run by torch.jit.load) creates `marker`."""
+    maker = path + ".maker.py"
+    with open(maker, "w") as f:
+        f.write(TORCHSCRIPT_MAKER % marker)
+    subprocess.run([PYTHON, maker, path], env=ENV, check=True)
+
+
+def zip_local(name, data):
+    import zlib
+    return struct.pack("<IHHHHHIIIHH", 0x04034b50, 20, 0, 0, 0, 0, zlib.crc32(data), len(data), len(data),
+                       len(name), 0) + name + data
+
+
+def zip_central(name, data, offset, comment=b""):
+    import zlib
+    return struct.pack("<IHHHHHHIIIHHHHHII", 0x02014b50, 20, 20, 0, 0, 0, 0, zlib.crc32(data), len(data),
+                       len(data), len(name), 0, len(comment), 0, 0, 0, offset) + name + comment
+
+
+def zip_polyglot(path, for_zipfile, for_offsets):
+    """A zip whose end record points (by its offset) at the central directory of `for_offsets` (what a
+    reader that trusts offsets, such as miniz, sees) while Python's zipfile, which corrects offsets by
+    where the central directory actually ends, sees `for_zipfile`. Both are lists of (name, data)."""
+    b_local, b_offsets = b"", []
+    for name, data in for_offsets:
+        b_offsets.append(len(b_local))
+        b_local += zip_local(name, data)
+    a_local = b"".join(zip_local(n, d) for n, d in for_zipfile)
+    size_a = sum(len(zip_central(n, d, 0)) for n, d in for_zipfile)
+    size_b = sum(len(zip_central(n, d, 0)) for n, d in for_offsets)
+    size = max(size_a, size_b)  # both directories padded (the last comment) to one size
+
+    def directory(entries, offsets, pad):
+        return b"".join(zip_central(n, d, o, b" " * pad if i == len(entries) - 1 else b"")
+                        for i, ((n, d), o) in enumerate(zip(entries, offsets)))
+
+    b_local += b"\0" * max(0, len(a_local) - len(b_local))  # keeps A's recorded offsets >= 0
+    b_dir_at = len(b_local)
+    a_at = b_dir_at + size
+    concat = a_at + len(a_local) - b_dir_at  # what zipfile adds to every offset
+    a_offsets, pos = [], a_at
+    for name, data in for_zipfile:
+        a_offsets.append(pos - concat)
+        pos += len(zip_local(name, data))
+    out = (b_local + directory(for_offsets, b_offsets, size - size_b) + a_local
+           + directory(for_zipfile, a_offsets, size - size_a)
+           + struct.pack("<IHHHHIIH", 0x06054b50, 0, 0, len(for_offsets), len(for_offsets), size, b_dir_at, 0))
+    with open(path, "wb") as f:
+        f.write(out)
+
+
+def zip_entries(path):
+    with zipfile.ZipFile(path) as z:
+        return [(i.filename.encode(), z.read(i)) for i in z.infolist()]
+
+
+class ZipReadersAgree(unittest.TestCase):
+    """A checkpoint is read only when every zip reader would see the same entries, and never holds
+    TorchScript (torch.load on torch < 2.6 hands TorchScript to torch.jit.load, which runs its code,
+    even with weights_only=True: CVE-2025-32434)."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.marker = tmp("ts_marker")
+        cls.ts = tmp("scripted_evil.pt")
+        torchscript_file(cls.ts, cls.marker)
+        cls.benign = tmp("benign.pt")
+        torch.save({"w": torch.ones(3)}, cls.benign)
+
+    def setUp(self):
+        if os.path.exists(self.marker):
+            os.remove(self.marker)
+
+    def assert_refused(self, path, *wants):
+        for i, script in enumerate(TORCH_CONVERTERS):
+            with self.subTest(script, file=os.path.basename(path)):
+                out = tmp("zr_%s_%d.st" % (os.path.basename(path), i))
+                rc, stdout, stderr = run(script, path, out, *TORCH_CONVERTERS[script][0])
+                self.assertEqual(rc, 1, stderr)
+                error_line(self, stderr, path, *wants)
+                self.assertEqual(stdout, "")
+                self.assertFalse(os.path.exists(self.marker), "the file's TorchScript ran")
+                self.assertFalse(os.path.exists(out))
+        for weights_only in (None, False):
+            with self.assertRaises(safe_pickle.UnreadableFile):
+                safe_pickle.load_torch(path, weights_only=weights_only)
+            self.assertFalse(os.path.exists(self.marker))
+
+    def test_the_torchscript_file_is_live(self):
+        torch.jit.load(self.ts)
+        self.assertTrue(os.path.exists(self.marker))
+
+    def test_torchscript_is_refused(self):
+        self.assert_refused(self.ts, "a TorchScript archive (it holds code)", "--trust")
+
+    def test_polyglot_zipfile_sees_a_checkpoint_torch_sees_torchscript(self):
+        path = tmp("polyglot.pt")
+        zip_polyglot(path, zip_entries(self.benign), zip_entries(self.ts))
+        with zipfile.ZipFile(path) as z:  # Python's zipfile sees the harmless checkpoint
+            self.assertTrue(all(n.startswith("benign/") for n in z.namelist()), z.namelist())
+        self.assert_refused(path, "not a readable PyTorch checkpoint (the central directory is",
+                            "could be read differently by another reader")
+        torch.jit.load(path)  # PyTorch's reader sees the TorchScript, and runs it
+        self.assertTrue(os.path.exists(self.marker))
+
+    def test_data_before_or_between_entries_is_refused(self):
+        with open(self.benign, "rb") as f:
+            raw = f.read()
+        prepended = tmp("prepended.pt")
+        with open(prepended, "wb") as f:
+            f.write(b"\0" * 64 + raw)
+        with zipfile.ZipFile(prepended) as z:  # zipfile corrects the offsets and reads it
+            self.assertEqual(len(z.read("benign/data.pkl")) > 0, True)
+        self.assert_refused(prepended, "could be read differently")
+        # An entry hidden between two listed ones (the central directory skips it).
+        entries = zip_entries(self.benign)
+        hidden = zip_local(b"benign/code/__torch__.py", b"def f(): pass\n")
+        blob, offsets = b"", []
+        for i, (name, data) in enumerate(entries):
+            offsets.append(len(blob))
+            blob += zip_local(name, data) + (hidden if i == 0 else b"")
+        directory = b"".join(zip_central(n, d, o) for (n, d), o in zip(entries, offsets))
+        gap = tmp("gap.pt")
+        with open(gap, "wb") as f:
+            f.write(blob + directory + struct.pack("<IHHHHIIH", 0x06054b50, 0, 0, len(entries), len(entries),
+                                                   len(directory), len(blob), 0))
+        self.assertEqual(safe_pickle.load_torch(tmp("benign.pt"))["w"].tolist(), [1.0, 1.0, 1.0])
+        self.assert_refused(gap, "unlisted bytes before entry")
+
+    def test_torchscript_parts_in_a_checkpoint_are_refused(self):
+        prefix, members = zip_members(self.benign)
+        for part in ("code/__torch__.py", "constants.pkl", "data.debug_pkl"):
+            path = tmp("part_%s.pt" % part.replace("/", "_"))
+            write_zip(path, dict(members, **{part: b"x"}), prefix)
+            self.assert_refused(path, "a TorchScript archive (it holds code)")
+
+    def test_torch_load_is_never_called_without_trust(self):
+        sd = collections.OrderedDict(a=torch.randn(3, 2), b=torch.arange(4), c=torch.randn(2).bfloat16())
+        paths = []
+        for zip_format in (True, False):
+            paths.append(tmp("no_torch_load_%s.pth" % zip_format))
+            torch.save(training_checkpoint(sd), paths[-1], _use_new_zipfile_serialization=zip_format)
+        real = torch.load
+
+        def forbidden(*args, **kwargs):
+            raise AssertionError("torch.load called without --trust")
+
+        torch.load = forbidden
+        try:
+            for path in paths:
+                with self.subTest(os.path.basename(path)):
+                    got = safe_pickle.load_torch(path)
+                    self.assertEqual(got["epoch"], 3)
+                    for k, t in sd.items():
+                        self.assertEqual(got["state_dict"][k].dtype, t.dtype)
+                        self.assertTrue(torch.equal(got["state_dict"][k], t))
+        finally:
+            torch.load = real
+
+
+# ---------------------------------------------------------------------------------------------------
+# Outputs (scripts/safe_output.py: the rules of phonemenet/core/output.h)
+
+
+class Outputs(unittest.TestCase):
+    """Where the converters write: planted links are not followed, FIFOs and devices are written into
+    (never replaced), folders are refused before any work, a link the user named writes its target."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.ckpt = tmp("out_w2v.pth")
+        torch.save(wav2vec2_checkpoint(), cls.ckpt)
+        cls.reference = tmp("out_reference.st")
+        rc, _, stderr = run("convert_wav2vec2.py", cls.ckpt, cls.reference)
+        assert rc == 0, stderr
+        with open(cls.reference, "rb") as f:
+            cls.expected = f.read()
+
+    def setUp(self):
+        self.dir = tempfile.mkdtemp(dir=TMP.name)
+        self.victim = os.path.join(self.dir, "victim.txt")
+        with open(self.victim, "w") as f:
+            f.write("precious\n")
+
+    def assert_victim_intact(self):
+        with open(self.victim) as f:
+            self.assertEqual(f.read(), "precious\n")
+
+    def test_links_planted_at_temporary_names_are_not_followed(self):
+        for i, script in enumerate(TORCH_CONVERTERS):
+            with self.subTest(script):
+                out = os.path.join(self.dir, "out_%d.st" % i)
+                os.symlink(self.victim, out + ".tmp")  # the old temporary name
+                path = tmp("out_valid_%d.pth" % i)
+                torch.save(state_dict(script), path)
+                rc, _, stderr = run(script, path, out, *TORCH_CONVERTERS[script][0])
+                self.assertEqual(rc, 0, stderr)
+                self.assert_victim_intact()
+                self.assertTrue(os.path.isfile(out) and not os.path.islink(out))
+                self.assertGreater(len(read_safetensors(out)), 10)
+        # templates: <subject>.npy.partial was the temporary name
+        pkl = os.path.join(self.dir, "templates.pkl")
+        with open(pkl, "wb") as f:
+            pickle.dump({"S1": np.zeros((4, 3)), "S2": np.ones((4, 3))}, f, protocol=2)
+        out = os.path.join(self.dir, "templates")
+        os.makedirs(out)
+        os.symlink(self.victim, os.path.join(out, "S1.npy.partial"))
+        rc, _, stderr = run("convert_vocaset_templates.py", pkl, "--out", out)
+        self.assertEqual(rc, 0, stderr)
+        self.assert_victim_intact()
+        self.assertTrue(np.array_equal(np.load(os.path.join(out, "S1.npy")), np.zeros((4, 3), np.float32)))
+        # a link already named S1.npy inside the folder is replaced as a name (--force), never followed
+        os.remove(os.path.join(out, "S1.npy"))
+        os.symlink(self.victim, os.path.join(out, "S1.npy"))
+        rc, _, stderr = run("convert_vocaset_templates.py", pkl, "--out", out, "--force")
+        self.assertEqual(rc, 0, stderr)
+        self.assert_victim_intact()
+        self.assertFalse(os.path.islink(os.path.join(out, "S1.npy")))
+        self.assertEqual(sorted(os.listdir(out)), ["S1.npy", "S1.npy.partial", "S2.npy"])  # no temporaries left
+
+    def test_a_fifo_gets_the_bytes_and_stays_a_fifo(self):
+        import select
+        import stat
+        import threading
+        fifo = os.path.join(self.dir, "out.fifo")
+        os.mkfifo(fifo)
+        fd = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)  # a reader that never blocks the writer's open
+        got, done = bytearray(), threading.Event()
+
+        def reader():
+            while True:
+                ready, _, _ = select.select([fd], [], [], 0.05)
+                if ready:
+                    got.extend(os.read(fd, 1 << 16))
+                elif done.is_set():
+                    return
+
+        thread = threading.Thread(target=reader)
+        thread.start()
+        try:
+            rc, _, stderr = run("convert_wav2vec2.py", self.ckpt, fifo)
+        finally:
+            done.set()
+            thread.join()
+            os.close(fd)
+        self.assertEqual(rc, 0, stderr)
+        self.assertTrue(stat.S_ISFIFO(os.lstat(fifo).st_mode), "the FIFO was replaced")
+        self.assertEqual(bytes(got), self.expected)
+
+    def test_a_character_device_stays_a_device(self):
+        import stat
+        null = os.path.join(self.dir, "null")
+        try:
+            os.mknod(null, stat.S_IFCHR | 0o666, os.makedev(1, 3))  # a copy of /dev/null
+        except (PermissionError, OSError) as e:
+            self.skipTest("mknod: %s" % e)
+        rc, stdout, stderr = run("convert_wav2vec2.py", self.ckpt, null)
+        self.assertEqual(rc, 0, stderr)
+        self.assertIn('"tensors": ', stdout)
+        self.assertTrue(stat.S_ISCHR(os.lstat(null).st_mode), "the device was replaced by a regular file")
+        self.assertEqual(sorted(os.listdir(self.dir)), ["null", "victim.txt"])
+
+    def test_a_named_link_writes_its_target(self):
+        target = os.path.join(self.dir, "real.st")
+        link = os.path.join(self.dir, "link.st")
+        os.symlink("real.st", link)
+        rc, _, stderr = run("convert_wav2vec2.py", self.ckpt, link)
+        self.assertEqual(rc, 0, stderr)
+        self.assertTrue(os.path.islink(link), "the link was replaced")
+        with open(target, "rb") as f:
+            self.assertEqual(f.read(), self.expected)
+        # into an existing file too
+        os.symlink("victim.txt", os.path.join(self.dir, "to_victim.st"))
+        rc, _, stderr = run("convert_wav2vec2.py", self.ckpt, os.path.join(self.dir, "to_victim.st"))
+        self.assertEqual(rc, 0, stderr)
+        with open(self.victim, "rb") as f:
+            self.assertEqual(f.read(), self.expected)
+
+    def test_folders_and_sockets_are_refused_before_any_work(self):
+        import socket
+        sock_path = os.path.join(self.dir, "s.sock")
+        sock = socket.socket(socket.AF_UNIX)
+        sock.bind(sock_path)
+        try:
+            for out, want in ((self.dir, "is a folder"), (sock_path, "is a socket")):
+                for script in TORCH_CONVERTERS:
+                    with self.subTest(script, out=want):
+                        # a missing checkpoint: the output is checked first
+                        rc, stdout, stderr = run(script, tmp("missing.pth"), out)
+                        self.assertEqual(rc, 1, stderr)
+                        error_line(self, stderr, out, want)
+                        self.assertEqual(stdout, "")
+        finally:
+            sock.close()
+        self.assertEqual(sorted(os.listdir(self.dir)), ["s.sock", "victim.txt"])
+        pkl = os.path.join(self.dir, "templates.pkl")
+        with open(pkl, "wb") as f:
+            pickle.dump({"S1": np.zeros((4, 3))}, f, protocol=2)
+        out = os.path.join(self.dir, "templates")
+        os.makedirs(os.path.join(out, "S1.npy"))
+        rc, _, stderr = run("convert_vocaset_templates.py", pkl, "--out", out, "--force")
+        self.assertEqual(rc, 1, stderr)
+        error_line(self, stderr, os.path.join(out, "S1.npy"), "is a folder")
+
+
+class TemplatesSizes(unittest.TestCase):
+    """A pickle declaring arrays larger than itself is one error line, before any allocation."""
+
+    def test_declared_size_beyond_the_file_is_refused(self):
+        for rows in (2 ** 27, 2 ** 40):
+            with self.subTest(rows=rows):
+                # {'S1': numpy.ndarray((rows, 3))}: no data, numpy would allocate rows * 24 bytes
+                data = (b"\x80\x02}q\x00X\x02\x00\x00\x00S1q\x01cnumpy\nndarray\nq\x02(\x8a\x08"
+                        + struct.pack("<q", rows) + b"K\x03\x86q\x03tq\x04Rq\x05s.")
+                pkl = tmp("declared_%d.pkl" % rows)
+                with open(pkl, "wb") as f:
+                    f.write(data)
+                rc, stdout, stderr = run("convert_vocaset_templates.py", pkl, "--out", tmp("declared_out"))
+                self.assertEqual(rc, 1, stderr)
+                error_line(self, stderr, pkl, "an array of shape [%d, 3] (%d bytes) is declared in a file of %d "
+                           "bytes" % (rows, rows * 24, len(data)))
+                self.assertNotIn("MemoryError", stderr)
+                self.assertFalse(os.path.exists(tmp("declared_out")))
+
+    def test_an_array_without_data_is_zeros_not_uninitialized_memory(self):
+        pkl = tmp("nodata.pkl")
+        with open(pkl, "wb") as f:  # numpy.ndarray((2, 2)), filled by nothing
+            f.write(b"\x80\x02}q\x00X\x02\x00\x00\x00S1q\x01cnumpy\nndarray\nq\x02K\x02K\x02\x86q\x03\x85q\x04Rq\x05s.")
+        self.assertTrue(np.array_equal(safe_pickle.load_pickle(pkl)["S1"], np.zeros((2, 2))))
+
+
 if __name__ == "__main__":
     result = unittest.main(exit=False, verbosity=2 if "-v" in sys.argv else 1).result
     TMP.cleanup()
