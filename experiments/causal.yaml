@@ -16,7 +16,8 @@ scales:
     corpus: {synth: {subjects: 2, sentences: 10, held_out: 0.4}}
     evaluate: {samples: 2, diversity_pairs: 1, plot_sequences: 1}
     figures: {panel: 128}
-  quickstart:                # the demo recipe (experiments/quickstart.yaml: stage 1 for 12 epochs)
+  quickstart:                # the demo recipe (experiments/quickstart.yaml; stage 1 for 12 epochs
+                             # when docs/results.md's causal rows were measured, 24 since)
     config: quickstart.yaml
   small:                     # table2's small scale (stage 1 for 24 epochs)
     config: scales/small.yaml

@@ -24,7 +24,10 @@ model:
   modulation: {latent_dim: 8, mlp_hidden: 64, chunk: 10, local_layers: 1, local_heads: 2, local_ffn: 96}
 train:
   vqvae:
-    epochs: 12
+    # 24, not 12: at 12 the code space itself lost to the per-phoneme mean on the procedural rig
+    # (reconstruction LVE 7.52 vs 7.07 mm²) and so did the demo's model (8.50); at 24 the model beats
+    # the mean on MVE (0.438 vs 0.582 mm) and LVE (6.75 vs 7.07 mm²): docs/results.md, "Fidelity".
+    epochs: 24
     optimizer: adamw
     lr: 1.0e-3
     weight_decay: 0.01
