@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <iterator>
 #include <limits>
@@ -194,11 +195,13 @@ void check_extensions(const Reader& r, const Json& doc) {
 }
 
 struct ViewFacts {
-  int64_t length = 0, stride = 0;  ///< stride 0: tightly packed
+  int64_t offset = 0, length = 0, stride = 0;  ///< stride 0: tightly packed
 };
 
 struct AccessorFacts {
   int64_t count = 0, component_type = 0;
+  int64_t view = -1, offset = 0;  ///< view -1: no bufferView (zeros)
+  bool sparse = false;
   std::string type;
   const Json* json = nullptr;
 };
@@ -269,7 +272,7 @@ std::vector<ViewFacts> check_buffer_views(const Reader& r, const Json& doc, cons
                        (end >= offset ? std::to_string(end) : std::string("(past 2^63)")) +
                        " run past the BIN chunk (" + std::to_string(bin_size) +
                        " bytes): the file is cut or corrupt");
-    out[k] = {length, stride};
+    out[k] = {offset, length, stride};
   }
   return out;
 }
@@ -315,6 +318,8 @@ std::vector<AccessorFacts> check_accessors(const Reader& r, const Json& doc,
         r.index_member(a, "bufferView", path + ".bufferView", views.size(), "bufferViews", true);
     const int64_t offset = r.count_member(a, "byteOffset", path + ".byteOffset", 0);
     if (view >= 0) check_range(r, path, views, view, offset, f.count, element, true);
+    f.view = view;
+    f.offset = offset;
     // (No bufferView: zeros, bounded by the element count above.)
     for (const char* bound : {"min", "max"}) {
       const Json& b = r.array(a, bound, path + "." + bound);
@@ -323,6 +328,7 @@ std::vector<AccessorFacts> check_accessors(const Reader& r, const Json& doc,
     }
     const Json* sparse = r.object_member(a, "sparse", path + ".sparse");
     if (sparse == nullptr) continue;
+    f.sparse = true;
     const std::string sp = path + ".sparse";
     const int64_t n = r.count_member(*sparse, "count", sp + ".count", -1, f.count);
     const Json* idx = r.object_member(*sparse, "indices", sp + ".indices");
@@ -345,10 +351,10 @@ std::vector<AccessorFacts> check_accessors(const Reader& r, const Json& doc,
   return out;
 }
 
-/// The morph target count of the meshes (their accessor indices checked).
-int64_t check_meshes(const Reader& r, const Json& doc, size_t accessors) {
+/// The morph target count of each mesh (their accessor indices checked).
+std::vector<int64_t> check_meshes(const Reader& r, const Json& doc, size_t accessors) {
   const Json& meshes = r.array(doc, "meshes", "meshes");
-  int64_t targets = 0;
+  std::vector<int64_t> targets(meshes.size());
   auto check_attributes = [&](const Json& attrs, const std::string& path) {
     r.object(attrs, path);
     for (const auto& [key, value] : attrs.items()) {
@@ -367,10 +373,72 @@ int64_t check_meshes(const Reader& r, const Json& doc, size_t accessors) {
       r.index_member(prim, "indices", pp + ".indices", accessors, "accessors", true);
       const Json& t = r.array(prim, "targets", pp + ".targets");
       for (size_t k = 0; k < t.size(); ++k) check_attributes(t[k], item(pp + ".targets", k));
-      targets = std::max<int64_t>(targets, static_cast<int64_t>(t.size()));
+      targets[m] = std::max<int64_t>(targets[m], static_cast<int64_t>(t.size()));
     }
   }
   return targets;
+}
+
+/// A time for a message: the float32 value to 9 significant digits.
+std::string show_time(double t) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.9g", t);
+  return b;
+}
+
+struct TimesFacts {
+  double first = 0, last = 0;
+};
+
+/// The key times of accessor `index` (a sampler's input, `path`), read from the BIN chunk: float32
+/// SCALAR, in a bufferView, finite, non-negative and strictly increasing, with a `min`/`max` (when
+/// given) that agree with them to float rounding. `total` counts the key times read so far.
+TimesFacts check_times(const Reader& r, const std::string& path, size_t index, const AccessorFacts& a,
+                       const std::vector<ViewFacts>& views, const std::string& bin, int64_t* total) {
+  const std::string acc = item("accessors", index);
+  if (a.component_type != 5126 || a.type != "SCALAR")
+    r.fail(path, "the key times must be a SCALAR float accessor (glTF 2.0), got " + a.type + " of type " +
+                     std::to_string(a.component_type));
+  if (a.count > kGlbMaxKeyframes || *total + a.count > kGlbMaxKeyframes)
+    r.fail(path, acc + " holds " + std::to_string(a.count) + " key times" +
+                     (*total > 0 ? " (" + std::to_string(*total + a.count) + " in all the samplers)" : "") +
+                     ", more than the " + std::to_string(kGlbMaxKeyframes) + " this reader accepts");
+  *total += a.count;
+  if (a.view < 0)
+    r.fail(path, acc +
+                     " has no bufferView: key times must be stored (an accessor without data is all "
+                     "zeros, which do not increase)");
+  if (a.sparse) r.fail(path, acc + " is sparse, which this reader does not read for key times; re-export it");
+  TimesFacts out;
+  if (a.count == 0) return out;
+  const ViewFacts& v = views[static_cast<size_t>(a.view)];
+  // In range: check_buffer_views and check_range bounded offset + (count - 1) * stride + 4 by the chunk.
+  const int64_t base = v.offset + a.offset, step = v.stride > 0 ? v.stride : 4;
+  double previous = 0;
+  for (int64_t i = 0; i < a.count; ++i) {
+    float t = 0;
+    std::memcpy(&t, bin.data() + base + i * step, 4);
+    const double d = t;
+    const auto at = [&] { return acc + " key time [" + std::to_string(i) + "] is " + show_time(d); };
+    if (!std::isfinite(d) || d < 0)
+      r.fail(path, at() + ": key times must be finite and non-negative seconds");
+    if (i > 0 && !(d > previous))
+      r.fail(path, at() + ", not after key time [" + std::to_string(i - 1) + "] (" + show_time(previous) +
+                       "): key times must increase");
+    if (i == 0) out.first = d;
+    previous = d;
+  }
+  out.last = previous;
+  // min/max are the reader's duration elsewhere (three.js): they must be the data's, to float rounding.
+  for (const char* bound : {"min", "max"}) {
+    const Json& b = r.array(*a.json, bound, acc + "." + bound);
+    if (b.empty()) continue;
+    const double said = b[0].get<double>(), is = bound[1] == 'i' ? out.first : out.last;
+    if (!(std::fabs(said - is) <= 1e-6 * std::max(1.0, std::fabs(is))))
+      r.fail(path, acc + "." + bound + " says " + show_time(said) + ", but the " +
+                       (bound[1] == 'i' ? "first" : "last") + " key time is " + show_time(is));
+  }
+  return out;
 }
 
 }  // namespace gltf_read_detail
@@ -435,23 +503,42 @@ GlbAnimationInfo inspect_glb_bytes(const std::string& bytes, const std::string& 
   const std::vector<ViewFacts> views = check_buffer_views(r, doc, c);
   const std::vector<AccessorFacts> accessors = check_accessors(r, doc, views);
   GlbAnimationInfo info;
-  info.targets = check_meshes(r, doc, accessors.size());
-  const size_t nodes = r.array(doc, "nodes", "nodes").size();
+  const std::vector<int64_t> mesh_targets = check_meshes(r, doc, accessors.size());
+  for (const int64_t t : mesh_targets) info.targets = std::max(info.targets, t);
+  const Json& nodes = r.array(doc, "nodes", "nodes");
   // Every animation checked (the page loads them all); the first weights channel gives the facts.
   const Json& animations = r.array(doc, "animations", "animations");
-  const AccessorFacts* times = nullptr;
-  std::string times_path;
+  std::vector<TimesFacts> times(accessors.size());
+  std::vector<bool> read(accessors.size(), false);
+  int64_t keyframes = 0;
+  const AccessorFacts* first = nullptr;
+  TimesFacts first_times;
   for (size_t a = 0; a < animations.size(); ++a) {
     const std::string path = item("animations", a);
     const Json& an = r.object(animations[a], path);
     const Json& samplers = r.array(an, "samplers", path + ".samplers");
-    std::vector<int64_t> inputs(samplers.size());
+    struct Sampler {
+      int64_t input = 0, output = 0, per_key = 1;  ///< per_key: 3 for CUBICSPLINE (in-tangent, value, out)
+      std::string interpolation;
+    };
+    std::vector<Sampler> sampler_facts(samplers.size());
     for (size_t s = 0; s < samplers.size(); ++s) {
       const std::string sp = item(path + ".samplers", s);
       const Json& sampler = r.object(samplers[s], sp);
-      inputs[s] = r.index_member(sampler, "input", sp + ".input", accessors.size(), "accessors");
-      r.index_member(sampler, "output", sp + ".output", accessors.size(), "accessors");
-      r.string_member(sampler, "interpolation", sp + ".interpolation", false);
+      Sampler& f = sampler_facts[s];
+      f.input = r.index_member(sampler, "input", sp + ".input", accessors.size(), "accessors");
+      f.output = r.index_member(sampler, "output", sp + ".output", accessors.size(), "accessors");
+      f.interpolation = r.string_member(sampler, "interpolation", sp + ".interpolation", false);
+      if (f.interpolation.empty()) f.interpolation = "LINEAR";
+      if (f.interpolation == "CUBICSPLINE")
+        f.per_key = 3;
+      else if (f.interpolation != "LINEAR" && f.interpolation != "STEP")
+        r.fail(sp + ".interpolation", "expected LINEAR, STEP or CUBICSPLINE, got " + quote(f.interpolation));
+      const auto in = static_cast<size_t>(f.input);
+      if (!read[in]) {
+        times[in] = check_times(r, sp + ".input", in, accessors[in], views, c.bin, &keyframes);
+        read[in] = true;
+      }
     }
     const Json& channels = r.array(an, "channels", path + ".channels");
     for (size_t k = 0; k < channels.size(); ++k) {
@@ -461,28 +548,47 @@ GlbAnimationInfo inspect_glb_bytes(const std::string& bytes, const std::string& 
       const Json* target = Reader::find(ch, "target");
       if (target == nullptr) r.fail(cp + ".target", "missing");
       r.object(*target, cp + ".target");
-      r.index_member(*target, "node", cp + ".target.node", nodes, "nodes", true);
-      if (r.string_member(*target, "path", cp + ".target.path", true) != "weights" || times != nullptr)
-        continue;
-      times = &accessors[static_cast<size_t>(inputs[static_cast<size_t>(s)])];
-      times_path = item(path + ".samplers", static_cast<size_t>(s)) + ".input";
+      const int64_t node = r.index_member(*target, "node", cp + ".target.node", nodes.size(), "nodes", true);
+      if (r.string_member(*target, "path", cp + ".target.path", true) != "weights" || node < 0)
+        continue;  // (a channel without a node animates nothing: glTF 2.0 says to ignore it)
+      // The node's mesh: its morph target count is how many weights each key time needs.
+      const std::string np = item("nodes", static_cast<size_t>(node));
+      const Json& n = r.object(nodes[static_cast<size_t>(node)], np);
+      const int64_t mesh = r.index_member(n, "mesh", np + ".mesh", mesh_targets.size(), "meshes", true);
+      const int64_t targets = mesh < 0 ? 0 : mesh_targets[static_cast<size_t>(mesh)];
+      if (targets == 0)
+        r.fail(cp + ".target.node",
+               "animates the weights of " + np + ", which has no mesh with morph targets");
+      const Sampler& f = sampler_facts[static_cast<size_t>(s)];
+      const std::string sp = item(path + ".samplers", static_cast<size_t>(s));
+      const AccessorFacts& in = accessors[static_cast<size_t>(f.input)];
+      const AccessorFacts& out = accessors[static_cast<size_t>(f.output)];
+      if (out.type != "SCALAR")
+        r.fail(sp + ".output", "the weights must be a SCALAR accessor (glTF 2.0), got " + out.type);
+      int64_t need = 0;
+      if (!checked_mul(in.count, targets, &need) || !checked_mul(need, f.per_key, &need) || out.count != need)
+        r.fail(sp, "its output (" + item("accessors", static_cast<size_t>(f.output)) + ") holds " +
+                       std::to_string(out.count) + " weights, but its input's " + std::to_string(in.count) +
+                       " key times x " + std::to_string(targets) + " morph targets" +
+                       (f.per_key == 3 ? " x 3 (CUBICSPLINE)" : "") + " need " +
+                       (need > 0 || in.count == 0 ? std::to_string(need) : std::string("more")) +
+                       ": the file is cut or corrupt");
+      if (first == nullptr) {
+        first = &in;
+        first_times = times[static_cast<size_t>(f.input)];
+      }
     }
   }
   if (info.targets == 0)
     throw DataError(name + ": no mesh with morph targets (the viewer animates morph-target weights)");
-  if (times == nullptr) throw DataError(name + ": no animation of the morph-target weights");
-  if (times->component_type != 5126 || times->type != "SCALAR")
-    r.fail(times_path, "the key times must be a SCALAR float accessor (glTF 2.0), got " + times->type +
-                           " of type " + std::to_string(times->component_type));
-  info.frames = times->count;
+  if (first == nullptr) throw DataError(name + ": no animation of the morph-target weights");
+  info.frames = first->count;
   if (info.frames < 1) throw DataError(name + ": the weights animation has no keyframes");
-  double last = 0;
-  const Json& max = r.array(*times->json, "max", times_path + ".max");
-  if (!max.empty()) last = max[0].get<double>();
-  // The times are float32 (t / fps): the rate to a thousandth (29.97 stays 29.97).
-  if (info.frames > 1 && std::isfinite(last) && last > 0)
-    info.fps = std::round(1000.0 * static_cast<double>(info.frames - 1) / last) / 1000.0;
-  if (!std::isfinite(info.fps)) info.fps = 0;  // times too close to 0 for a rate
+  // The rate of the key times read (float32 t / fps): to a thousandth (29.97 stays 29.97).
+  const double span = first_times.last - first_times.first;
+  if (info.frames > 1 && span > 0)
+    info.fps = std::round(1000.0 * static_cast<double>(info.frames - 1) / span) / 1000.0;
+  if (!std::isfinite(info.fps)) info.fps = 0;  // times too close together for a rate
   return info;
 }
 

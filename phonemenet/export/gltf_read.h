@@ -24,8 +24,12 @@ GlbChunks parse_glb(const std::string& bytes, const std::string& name);
 /// The most elements (count × components) one accessor may hold. glTF lets an accessor without a
 /// bufferView stand for zeros, so its count is the only bound on what a reader allocates for it.
 constexpr int64_t kGlbMaxAccessorElements = int64_t{1} << 31;
+/// The most key times the animations of one file may hold together (each is read and checked):
+/// 10 million, 92 hours at 30 fps.
+constexpr int64_t kGlbMaxKeyframes = 10000000;
 
-/// Facts of a .glb animation: frames and rate (from the sampler's times) and the morph target count.
+/// Facts of a .glb animation: frames and rate (from the key times read from the BIN chunk) and the
+/// morph target count.
 struct GlbAnimationInfo {
   int64_t frames = 0, targets = 0;
   double fps = 0;  ///< 0 when the animation has a single frame
@@ -40,7 +44,10 @@ struct GlbAnimationInfo {
 /// compressed in EXT_meshopt_compression (its fallback holds no bytes), a required mesh compression
 /// (EXT_meshopt_compression, KHR_draco_mesh_compression) or another required extension the viewer
 /// does not read (KHR_mesh_quantization and the like are read), no morph targets, no weights
-/// animation, key times that are not SCALAR float.
+/// animation, key times that are not SCALAR float in a bufferView, not finite, negative or not
+/// increasing (the message names the first bad index), more than kGlbMaxKeyframes of them, a `min` or
+/// `max` that is not the data's (to float rounding), a weights channel on a node without morph targets,
+/// or a weights output whose count is not key times × morph targets (× 3 for CUBICSPLINE).
 GlbAnimationInfo inspect_glb_bytes(const std::string& bytes, const std::string& name);
 
 }  // namespace phonemenet

@@ -54,7 +54,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   try {
     const phonemenet::GlbAnimationInfo info = phonemenet::inspect_glb_bytes(bytes, "fuzz.glb");
-    if (info.frames < 1 || info.frames > phonemenet::kGlbMaxAccessorElements || info.targets < 1 ||
+    if (info.frames < 1 || info.frames > phonemenet::kGlbMaxKeyframes || info.targets < 1 ||
         !std::isfinite(info.fps) || info.fps < 0)
       __builtin_trap();
   } catch (const phonemenet::DataError& e) {

@@ -309,7 +309,8 @@ TEST(Stream, KeepsWhatItStreamedOnABadLineAndOnCtrlC) {
   {
     Child c(
         {"--threads", "1", "-q", "stream", "--run", run, "--no-pace", "--json", "--wav", dir.file("a.wav")});
-    c.write("Bob met Pam.\n\xF0\x9F\x98\x80\n\xff\xfe\nHi Bob.\n");  // an emoji, then bytes that are not UTF-8
+    c.write(
+        "Bob met Pam.\n\xF0\x9F\x98\x80\n\xff\xfe\nHi Bob.\n");  // an emoji, then bytes that are not UTF-8
     c.close_in();
     const std::string out = Child::drain(c.out), err = Child::drain(c.err);
     EXPECT_EQ(c.wait(), 1) << err;

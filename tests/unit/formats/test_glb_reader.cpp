@@ -238,6 +238,127 @@ TEST(GlbReader, WrongJsonTypesNameTheFileAndThePath) {
     PN_EXPECT_THROW_WITH(inspect_glb_bytes(tiny_with(change), "a.glb"), DataError, message);
 }
 
+/// Key time `k` of the tiny file (bufferView 3, from byte 108 of the BIN chunk) set to `t`.
+void set_time(Glb& g, size_t k, float t) {
+  std::memcpy(&g.bin[108 + 4 * k], &t, 4);
+}
+
+TEST(GlbReader, AWeightsOutputHoldsKeyTimesTimesTargets) {
+  // 4 weights for 3 key times of 2 targets: the page would read past the samples it was given.
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(tiny_with([](json& d) { d["accessors"][4]["count"] = 4; }), "a.glb"), DataError,
+      "a.glb: animations[0].samplers[0]: its output (accessors[4]) holds 4 weights, but its input's 3 key "
+      "times x 2 morph targets need 6");
+  // CUBICSPLINE stores an in-tangent, a value and an out-tangent per key: three times as many.
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(
+          tiny_with([](json& d) { d["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE"; }),
+          "a.glb"),
+      DataError, "holds 6 weights, but its input's 3 key times x 2 morph targets x 3 (CUBICSPLINE) need 18");
+  EXPECT_EQ(
+      inspect_glb_bytes(
+          tiny_with([](json& d) { d["animations"][0]["samplers"][0]["interpolation"] = "STEP"; }), "s.glb")
+          .frames,
+      3);
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(
+          tiny_with([](json& d) { d["animations"][0]["samplers"][0]["interpolation"] = "SMOOTH"; }), "a.glb"),
+      DataError, "a.glb: animations[0].samplers[0].interpolation: expected LINEAR, STEP or CUBICSPLINE");
+  // The count is per node: a weights channel on a node without morph targets animates nothing.
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(tiny_with([](json& d) {
+                          d["nodes"].push_back({{"name", "empty"}});
+                          d["animations"][0]["channels"][0]["target"]["node"] = 1;
+                        }),
+                        "a.glb"),
+      DataError,
+      "a.glb: animations[0].channels[0].target.node: animates the weights of nodes[1], which has "
+      "no mesh with morph targets");
+}
+
+TEST(GlbReader, KeyTimesAreReadFromTheBinChunk) {
+  // The rate comes from the times themselves: 0, 0.5, 1 s is 2 fps, with or without min/max.
+  Glb g = load("tiny_morph.glb");
+  set_time(g, 1, 0.5f);
+  set_time(g, 2, 1.0f);
+  g.doc["accessors"][3].erase("min");
+  g.doc["accessors"][3].erase("max");
+  const GlbAnimationInfo two = inspect_glb_bytes(bytes_of(g), "t.glb");
+  EXPECT_EQ(two.frames, 3);
+  EXPECT_DOUBLE_EQ(two.fps, 2);
+  // Strided: the times 0, 0.25, 0.5 every 8 bytes (a float of something else between).
+  Glb s = load("tiny_morph.glb");
+  const size_t at = s.bin.size();
+  for (const float t : {0.0f, -7.0f, 0.25f, -7.0f, 0.5f, -7.0f})
+    s.bin.append(reinterpret_cast<const char*>(&t), 4);
+  s.doc["buffers"][0]["byteLength"] = s.bin.size();
+  s.doc["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", 24}, {"byteStride", 8}});
+  s.doc["accessors"][3]["bufferView"] = 5;
+  s.doc["accessors"][3]["max"] = {0.5};
+  EXPECT_DOUBLE_EQ(inspect_glb_bytes(bytes_of(s), "s.glb").fps, 4);
+  // A `max` of 1000 s over times that end at 2/30 s: a duration of 1000 s and 0.002 fps, before.
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(tiny_with([](json& d) { d["accessors"][3]["max"] = {1000}; }), "a.glb"), DataError,
+      "a.glb: animations[0].samplers[0].input: accessors[3].max says 1000, but the last key time is "
+      "0.0666666701");
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(tiny_with([](json& d) { d["accessors"][3]["min"] = {-1}; }), "a.glb"), DataError,
+      "accessors[3].min says -1, but the first key time is 0");
+  // Times that repeat, go back, are not numbers or are negative: the first bad index is named.
+  const std::vector<std::pair<std::vector<float>, std::string>> bad = {
+      {{0, 0.5f, 0.5f},
+       "accessors[3] key time [2] is 0.5, not after key time [1] (0.5): key times must increase"},
+      {{0, 0.5f, 0.25f}, "accessors[3] key time [2] is 0.25, not after key time [1] (0.5)"},
+      {{0, std::numeric_limits<float>::quiet_NaN(), 1},
+       "accessors[3] key time [1] is nan: key times must be finite"},
+      {{0, std::numeric_limits<float>::infinity(), 1},
+       "accessors[3] key time [1] is inf: key times must be finite"},
+      {{-1, 0, 1}, "accessors[3] key time [0] is -1: key times must be finite and non-negative"},
+  };
+  for (const auto& [times, message] : bad) {
+    Glb b = load("tiny_morph.glb");
+    for (size_t k = 0; k < times.size(); ++k) set_time(b, k, times[k]);
+    b.doc["accessors"][3].erase("min");
+    b.doc["accessors"][3].erase("max");
+    PN_EXPECT_THROW_WITH(inspect_glb_bytes(bytes_of(b), "a.glb"), DataError,
+                         "a.glb: animations[0].samplers[0].input: " + message);
+  }
+}
+
+TEST(GlbReader, KeyTimesNeedDataAndASaneCount) {
+  // 2·10^9 times without a bufferView (under the element cap): 2 billion "frames" of zeros, before.
+  const auto input = [](int64_t count) {
+    return [count](json& d) {
+      d["accessors"].push_back({{"componentType", 5126}, {"count", count}, {"type", "SCALAR"}});
+      d["animations"][0]["samplers"][0]["input"] = 5;
+    };
+  };
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(tiny_with(input(2000000000)), "a.glb"), DataError,
+      "a.glb: animations[0].samplers[0].input: accessors[5] holds 2000000000 key times, more than "
+      "the 10000000 this reader accepts");
+  PN_EXPECT_THROW_WITH(inspect_glb_bytes(tiny_with(input(3)), "a.glb"), DataError,
+                       "a.glb: animations[0].samplers[0].input: accessors[5] has no bufferView");
+  // The cap holds for all the samplers together: two of 6 million times over the same bytes.
+  Glb g = load("tiny_morph.glb");
+  constexpr int64_t kHalf = 6000000;
+  const size_t at = g.bin.size();
+  for (int64_t k = 0; k < kHalf; ++k) {
+    const auto t = static_cast<float>(k);
+    g.bin.append(reinterpret_cast<const char*>(&t), 4);
+  }
+  g.doc["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", 4 * kHalf}});
+  for (int k = 0; k < 2; ++k) {
+    g.doc["accessors"].push_back(
+        {{"bufferView", 5}, {"componentType", 5126}, {"count", kHalf}, {"type", "SCALAR"}});
+    g.doc["animations"][0]["samplers"].push_back({{"input", 5 + k}, {"output", 4}});
+  }
+  PN_EXPECT_THROW_WITH(
+      inspect_glb_bytes(bytes_of(g), "a.glb"), DataError,
+      "a.glb: animations[0].samplers[2].input: accessors[6] holds 6000000 key times (12000003 in all "
+      "the samplers), more than the 10000000 this reader accepts");
+}
+
 TEST(GlbReader, TheViewersCheckNamesThePath) {
   test::TempDir dir("glb_reader");
   const std::string path = dir.file("bad types.glb");
