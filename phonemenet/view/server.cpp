@@ -20,12 +20,14 @@
 #include <cerrno>
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <list>
 #include <map>
 #include <mutex>
 #include <set>
@@ -193,20 +195,24 @@ const httplib::Headers& security_headers() {
   return h;
 }
 
-/// One request's connection: reads within a deadline and a byte budget, writes within a deadline, and
-/// gives up at once when the server stops.
+/// One request's connection: reads within a deadline and a byte budget (or until cut()), writes
+/// within a deadline and with progress at least every `write_timeout` (else the client is dropped),
+/// and gives up at once when the server stops.
 class GuardedStream final : public httplib::Stream {
  public:
-  GuardedStream(int sock, Clock::time_point read_deadline, Clock::time_point write_deadline, size_t budget,
-                const std::atomic<bool>& stopping)
+  GuardedStream(int sock, Clock::time_point read_deadline, Clock::time_point write_deadline,
+                std::chrono::milliseconds write_timeout, size_t budget, const std::atomic<bool>& stopping)
       : sock_(sock),
         read_deadline_(read_deadline),
         write_deadline_(write_deadline),
+        write_timeout_(write_timeout),
         budget_(budget),
         stopping_(stopping) {}
 
   bool is_readable() const override { return off_ < len_ || wait(POLLIN, read_deadline_); }
-  bool is_writable() const override { return wait(POLLOUT, write_deadline_); }
+  bool is_writable() const override { return wait(POLLOUT, write_until()); }
+  /// Ends the reading at once (another connection takes this one's slot): the request gets 408.
+  void cut() { cut_ = true; }
 
   ssize_t read(char* ptr, size_t size) override {
     if (off_ == len_) {
@@ -229,13 +235,20 @@ class GuardedStream final : public httplib::Stream {
     return static_cast<ssize_t>(n);
   }
 
+  /// All of `size` bytes or -1: httplib takes any other count as success. Never blocks in send (a
+  /// client that does not read would hold the thread): waits for room, at most write_timeout_ each.
   ssize_t write(const char* ptr, size_t size) override {
-    if (!wait(POLLOUT, write_deadline_)) return -1;
-    ssize_t r;
-    do r = ::send(sock_, ptr, size, MSG_NOSIGNAL);
-    while (r < 0 && errno == EINTR);
-    if (r > 0) written_ += static_cast<size_t>(r);
-    return r;
+    size_t off = 0;
+    while (off < size) {
+      if (!wait(POLLOUT, write_until())) return -1;
+      const ssize_t r =
+          ::send(sock_, ptr + off, std::min<size_t>(size - off, 65536), MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (r < 0 && (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)) continue;
+      if (r <= 0) return -1;
+      off += static_cast<size_t>(r);
+      written_ += static_cast<size_t>(r);
+    }
+    return static_cast<ssize_t>(size);
   }
   using httplib::Stream::write;
 
@@ -248,14 +261,19 @@ class GuardedStream final : public httplib::Stream {
   size_t written() const { return written_; }
 
  private:
-  /// Waits for `events` until `deadline` (false after it, or when the server stops).
+  Clock::time_point write_until() const { return std::min(write_deadline_, Clock::now() + write_timeout_); }
+  /// Waits for `events` until `deadline` (false after it, when the server stops, or, reading, when cut).
   bool wait(short events, Clock::time_point deadline) const {
     for (;;) {
       if (stopping_) return false;
+      if (events == POLLIN && cut_) {
+        timed_out_ = true;
+        return false;
+      }
       const auto left =
           std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
       if (left <= 0) {
-        timed_out_ = true;
+        if (events == POLLIN) timed_out_ = true;  // a write that stalls is dropped, not answered 408
         return false;
       }
       pollfd p{sock_, events, 0};
@@ -279,16 +297,93 @@ class GuardedStream final : public httplib::Stream {
 
   int sock_;
   Clock::time_point read_deadline_, write_deadline_;
+  std::chrono::milliseconds write_timeout_;
   size_t budget_;
   const std::atomic<bool>& stopping_;
   char buf_[4096];
   size_t off_ = 0, len_ = 0, written_ = 0;
   mutable bool timed_out_ = false;
   bool too_big_ = false;
+  std::atomic<bool> cut_{false};
+};
+
+/// The Range header of the request this thread serves, parsed by us (httplib's own ranges are cleared
+/// before routing, so that it never slices or builds a multipart response).
+struct ByteRange {
+  bool present = false;  ///< a Range header came
+  bool bad = false;      ///< several ranges, or one that does not parse: 416
+  long long first = -1,
+            last = -1;  ///< bytes=first-last; first -1: the last `last` bytes; last -1: to the end
 };
 
 thread_local bool t_reject = false;              // the pool is full: close the connection at once
 thread_local GuardedStream* t_stream = nullptr;  // the connection this thread serves
+thread_local bool t_parsed = false;              // its request line and headers were parsed (setup ran)
+thread_local ByteRange t_range;                  // its Range header
+
+/// `Range: bytes=A-B`, `bytes=A-`, `bytes=-N` (one range, digits only, spaces around allowed).
+ByteRange parse_byte_range(const std::string& value) {
+  ByteRange r;
+  r.present = true;
+  r.bad = true;
+  auto trim = [](std::string t) {
+    while (!t.empty() && (t.front() == ' ' || t.front() == '\t')) t.erase(t.begin());
+    while (!t.empty() && (t.back() == ' ' || t.back() == '\t')) t.pop_back();
+    return t;
+  };
+  const std::string v = trim(value);
+  if (v.compare(0, 6, "bytes=") != 0 || v.find(',') != std::string::npos) return r;
+  const std::string spec = trim(v.substr(6));
+  const size_t dash = spec.find('-');
+  if (dash == std::string::npos) return r;
+  auto number = [](const std::string& t, long long* out) {
+    if (t.empty() || t.size() > 18) return false;
+    for (char c : t)
+      if (c < '0' || c > '9') return false;
+    *out = std::stoll(t);
+    return true;
+  };
+  const std::string a = trim(spec.substr(0, dash)), b = trim(spec.substr(dash + 1));
+  if (a.empty()) {
+    if (!number(b, &r.last) || r.last == 0) return r;  // bytes=-N: the last N bytes
+  } else {
+    if (!number(a, &r.first)) return r;
+    if (!b.empty() && (!number(b, &r.last) || r.last < r.first)) return r;
+  }
+  r.bad = false;
+  return r;
+}
+
+/// Who a connection is for the per-client limit: its IPv4 /24 or IPv6 /64 (an IPv4-mapped address
+/// as IPv4); every loopback address (127.0.0.0/8, ::1) is one client, this machine.
+std::string client_key(int sock) {
+  sockaddr_storage ss{};
+  socklen_t len = sizeof(ss);
+  if (::getpeername(sock, reinterpret_cast<sockaddr*>(&ss), &len) != 0) return "?";
+  const sockaddr* sa = reinterpret_cast<const sockaddr*>(&ss);
+  if (is_loopback(sa)) return "this machine (loopback)";
+  uint32_t v4 = 0;
+  bool ipv4 = false;
+  if (ss.ss_family == AF_INET) {
+    v4 = ntohl(reinterpret_cast<const sockaddr_in*>(sa)->sin_addr.s_addr);
+    ipv4 = true;
+  } else if (ss.ss_family == AF_INET6) {
+    const in6_addr& a = reinterpret_cast<const sockaddr_in6*>(sa)->sin6_addr;
+    if (IN6_IS_ADDR_V4MAPPED(&a)) {
+      v4 = (uint32_t{a.s6_addr[12]} << 24) | (uint32_t{a.s6_addr[13]} << 16) | (uint32_t{a.s6_addr[14]} << 8);
+      ipv4 = true;
+    } else {
+      char buf[64];
+      std::snprintf(buf, sizeof(buf), "%x:%x:%x:%x::/64", (a.s6_addr[0] << 8) | a.s6_addr[1],
+                    (a.s6_addr[2] << 8) | a.s6_addr[3], (a.s6_addr[4] << 8) | a.s6_addr[5],
+                    (a.s6_addr[6] << 8) | a.s6_addr[7]);
+      return buf;
+    }
+  }
+  if (!ipv4) return "?";
+  return std::to_string(v4 >> 24) + "." + std::to_string((v4 >> 16) & 255) + "." +
+         std::to_string((v4 >> 8) & 255) + ".0/24";
+}
 
 /// Writes a whole response (status line, headers, a short text body) without httplib.
 void write_plain(GuardedStream& strm, int status, const std::string& body) {
@@ -394,6 +489,22 @@ class GuardedServer final : public httplib::Server {
   std::atomic<bool> stopping{false};
 
  private:
+  /// A connection being served: its client, and whether it holds a slot of that client's count.
+  struct Slot {
+    std::string client;
+    GuardedStream* strm = nullptr;
+    bool counted = false;
+  };
+
+  /// Takes this connection's headers off the receiving list (they arrived, or it ends). Under mutex_.
+  void done_receiving(Slot* slot) { receiving_.remove(slot); }
+
+  /// Cuts `victim` (still receiving its headers) off: it gets 408. Under mutex_.
+  void cut(Slot* victim) {
+    victim->strm->cut();
+    receiving_.remove(victim);
+  }
+
   bool process_and_close_socket(socket_t sock) override {
     if (t_reject || stopping) {
       ::close(sock);
@@ -401,37 +512,69 @@ class GuardedServer final : public httplib::Server {
     }
     const auto start = Clock::now();
     const auto read_deadline = start + std::chrono::milliseconds(options_.request_timeout_ms);
-    GuardedStream strm(sock, read_deadline,
-                       read_deadline + std::chrono::milliseconds(options_.response_timeout_ms),
-                       options_.max_request_bytes, stopping);
-    std::string peer;
-    int port = 0;
-    strm.get_remote_ip_and_port(peer, port);
+    GuardedStream strm(
+        sock, read_deadline, read_deadline + std::chrono::milliseconds(options_.response_timeout_ms),
+        std::chrono::milliseconds(options_.write_timeout_ms), options_.max_request_bytes, stopping);
+    Slot slot;
+    slot.client = client_key(sock);
+    slot.strm = &strm;
     bool over = false;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      int& n = active_[peer];
-      if (n >= options_.max_connections_per_client)
-        over = true;
-      else
+      int& n = active_[slot.client];
+      if (n >= options_.max_connections_per_client) {
+        // The client's oldest connection still sending its headers gives its slot to this one
+        // (a trickler cannot lock its own machine's browser out); none: 503.
+        Slot* victim = nullptr;
+        for (Slot* s : receiving_)
+          if (s->client == slot.client) {
+            victim = s;
+            break;
+          }
+        if (victim) {
+          cut(victim);
+          victim->counted = false;
+          --n;
+        } else {
+          over = true;
+        }
+      }
+      if (!over) {
         ++n;
+        slot.counted = true;
+        // Too many connections sending headers, from all clients: the oldest is cut off.
+        if (receiving_.size() >= static_cast<size_t>(options_.max_receiving)) cut(receiving_.front());
+        receiving_.push_back(&slot);
+      }
     }
     bool ok = false;
     if (over) {
       write_plain(strm, 503,
-                  "503: too many connections from " + peer + " at once (at most " +
+                  "503: too many connections from " + slot.client + " at once (at most " +
                       std::to_string(options_.max_connections_per_client) + ")\n");
     } else {
       t_stream = &strm;
+      t_parsed = false;
+      t_range = ByteRange();
       bool closed = false;
-      ok = process_request(strm, /*close_connection=*/true, closed, nullptr);
+      ok = process_request(strm, /*close_connection=*/true, closed, [this, &slot](httplib::Request& req) {
+        {
+          std::lock_guard<std::mutex> lock(mutex_);
+          done_receiving(&slot);
+        }
+        t_parsed = true;
+        // Ranges are ours (one at most, see ByteRange): httplib never sees any.
+        if (req.has_header("Range")) t_range = parse_byte_range(req.get_header_value("Range"));
+        req.ranges.clear();
+      });
       t_stream = nullptr;
       if (strm.written() == 0 && strm.timed_out())
         write_plain(strm, 408, "408: the request did not arrive in time\n");
       else if (strm.written() == 0 && strm.too_big())
         write_plain(strm, 431, "431: the request line and headers are too long\n");
       std::lock_guard<std::mutex> lock(mutex_);
-      if (--active_[peer] <= 0) active_.erase(peer);
+      done_receiving(&slot);
+      if (slot.counted && --active_[slot.client] <= 0) active_.erase(slot.client);
     }
     close_gently(sock, stopping, over ? 100 : 500);  // a refused client gets less of our time
     return ok;
@@ -439,19 +582,20 @@ class GuardedServer final : public httplib::Server {
 
   ViewServerOptions options_;
   std::mutex mutex_;
-  std::map<std::string, int> active_;  // connections being served, per client address
+  std::map<std::string, int> active_;  // connections holding a slot, per client (client_key)
+  std::list<Slot*> receiving_;         // connections still sending their headers, oldest first
 };
 
 /// The file `file` (canonical, inside the canonical folder `root`) opened from `root` one component
-/// at a time, following no symlink, and read whole if it is still a regular file. False (and `why`)
-/// when any component is gone or now a symlink, or the file is no longer a regular file.
-bool read_inside(const std::string& root, const std::string& file, std::string* bytes, std::string* why) {
+/// at a time, following no symlink: its descriptor (and `size`) if it is still a regular file. -1 (and
+/// `why`) when any component is gone or now a symlink, or the file is no longer a regular file.
+int open_inside(const std::string& root, const std::string& file, size_t* size, std::string* why) {
   const fs::path rel = fs::path(file).lexically_relative(root);
   std::vector<std::string> parts;
   for (const auto& c : rel) parts.push_back(c.string());
   if (root.empty() || parts.empty() || parts.front() == ".." || rel.is_absolute()) {
     *why = "not inside the folder given";
-    return false;
+    return -1;
   }
   int dir = ::open(root.c_str(), O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
   for (size_t k = 0; dir >= 0 && k + 1 < parts.size(); ++k) {
@@ -461,7 +605,7 @@ bool read_inside(const std::string& root, const std::string& file, std::string* 
   }
   if (dir < 0) {
     *why = "a folder on its way is gone or now a symlink (not followed)";
-    return false;
+    return -1;
   }
   const int fd =
       ::openat(dir, parts.back().c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
@@ -469,27 +613,43 @@ bool read_inside(const std::string& root, const std::string& file, std::string* 
   ::close(dir);
   if (fd < 0) {
     *why = err == ELOOP ? "now a symlink (not followed)" : "gone";
-    return false;
+    return -1;
   }
   struct stat st {};
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
     ::close(fd);
     *why = "no longer a regular file";
-    return false;
+    return -1;
   }
-  bytes->clear();
-  bytes->reserve(static_cast<size_t>(st.st_size));
-  char buf[65536];
-  for (;;) {
-    const ssize_t n = ::read(fd, buf, sizeof(buf));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      ::close(fd);
-      if (n < 0) *why = "unreadable";
-      return n == 0;
-    }
-    bytes->append(buf, static_cast<size_t>(n));
+  *size = static_cast<size_t>(st.st_size);
+  return fd;
+}
+
+/// A descriptor closed when the last response part holding it is gone.
+struct OpenFile {
+  explicit OpenFile(int f) : fd(f) {}
+  ~OpenFile() { ::close(fd); }
+  OpenFile(const OpenFile&) = delete;
+  OpenFile& operator=(const OpenFile&) = delete;
+  int fd;
+};
+
+/// Streams bytes [first, first + length) of `fd`: 64 KiB at a time read with pread as the client
+/// takes them (memory per request is bounded whatever the file's size). A file that shrinks under
+/// the response ends it (the client sees a short body).
+void stream_file(httplib::Response& res, int fd, size_t first, size_t length, const std::string& type) {
+  auto file = std::make_shared<OpenFile>(fd);
+  if (length == 0) {
+    res.set_content("", type);
+    return;
   }
+  res.set_content_provider(length, type, [file, first](size_t offset, size_t want, httplib::DataSink& sink) {
+    std::vector<char> buf(std::min<size_t>(want, 65536));
+    ssize_t n;
+    do n = ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(first + offset));
+    while (n < 0 && errno == EINTR);
+    return n > 0 && sink.write(buf.data(), static_cast<size_t>(n));
+  });
 }
 
 using HandlerResponse = httplib::Server::HandlerResponse;
@@ -541,8 +701,9 @@ ViewServer::ViewServer(ViewSession session, ViewServerOptions options) : impl_(s
   const ViewServerOptions& o = m.options;
   if (o.port < 0 || o.port > 65535)
     throw ConfigError("view: --port " + std::to_string(o.port) + ": expected 0..65535");
-  if (o.request_timeout_ms <= 0 || o.response_timeout_ms <= 0 || o.max_connections_per_client <= 0 ||
-      o.threads <= 0 || o.max_queued < 0 || o.max_request_bytes < 256)
+  if (o.request_timeout_ms <= 0 || o.response_timeout_ms <= 0 || o.write_timeout_ms <= 0 ||
+      o.max_connections_per_client <= 0 || o.max_receiving <= 0 || o.threads <= 0 || o.max_queued < 0 ||
+      o.max_request_bytes < 256)
     throw ConfigError(
         "view: the server's limits must be positive (timeouts, connections, threads, request bytes)");
   const std::string page = o.page.empty() ? find_viewer_page() : o.page;
@@ -579,6 +740,8 @@ ViewServer::ViewServer(ViewSession session, ViewServerOptions options) : impl_(s
   svr.set_keep_alive_max_count(1);
 
   svr.set_pre_routing_handler([&m](const httplib::Request& req, httplib::Response& res) {
+    if (req.get_header_value_count("Host") > 1)
+      return refuse(res, 400, "400: two Host headers (which one is meant is ambiguous)\n");
     const std::string host = lower(req.get_header_value("Host"));
     if (!m.hosts.count(host))
       return refuse(res, 403,
@@ -591,6 +754,10 @@ ViewServer::ViewServer(ViewSession session, ViewServerOptions options) : impl_(s
     if (req.has_header("Transfer-Encoding") ||
         (req.has_header("Content-Length") && req.get_header_value("Content-Length") != "0"))
       return refuse(res, 413, "413: no request bodies here\n");
+    if (req.get_header_value_count("Range") > 1 || t_range.bad)
+      return refuse(res, 416,
+                    "416: one byte range at most (Range: bytes=A-B, bytes=A- or bytes=-N), not " +
+                        quote(req.get_header_value("Range"), 80) + "\n");
     std::string path = req.path;
     if (path == "/favicon.ico") {  // browsers ask at the root, without the token: nothing there
       res.status = 204;
@@ -623,6 +790,16 @@ ViewServer::ViewServer(ViewSession session, ViewServerOptions options) : impl_(s
   });
   svr.set_error_handler(
       httplib::Server::HandlerWithResponse([](const httplib::Request&, httplib::Response& res) {
+        if (!t_parsed) {
+          // Refused while parsing (a bad request line, a Range httplib cannot parse, ...): the ranges
+          // it parsed so far must not be applied to this body (Unhandled: it applies none).
+          if (t_stream && t_stream->timed_out()) res.status = 408;
+          if (t_stream && t_stream->too_big()) res.status = 431;
+          const std::string body = std::to_string(res.status) + ": " + reason(res.status) + "\n";
+          res.set_content(body, "text/plain; charset=utf-8");
+          res.set_header("Content-Length", std::to_string(body.size()));
+          return HandlerResponse::Unhandled;
+        }
         if (t_stream && t_stream->timed_out()) {
           res.status = 408;
           res.body.clear();
@@ -672,12 +849,38 @@ ViewServer::ViewServer(ViewSession session, ViewServerOptions options) : impl_(s
               refuse(res, 404, "404: no " + what + " for this panel\n");
               return;
             }
-            std::string bytes, why;
-            if (!read_inside(p.root, file, &bytes, &why)) {
+            std::string why;
+            size_t size = 0;
+            const int fd = open_inside(p.root, file, &size, &why);
+            if (fd < 0) {
               refuse(res, 404, "404: " + id + ": " + why + "\n");
               return;
             }
-            res.set_content(bytes, content_type(file));
+            res.set_header("Accept-Ranges", "bytes");
+            if (!t_range.present) {
+              stream_file(res, fd, 0, size, content_type(file));
+              return;
+            }
+            // One range (parse_byte_range), against the file as it is now.
+            const long long n = static_cast<long long>(size);
+            long long first = t_range.first, last = t_range.last;
+            if (first < 0) {
+              first = std::max(0LL, n - last);
+              last = n - 1;
+            } else if (last < 0 || last >= n) {
+              last = n - 1;
+            }
+            if (first >= n) {
+              ::close(fd);
+              res.set_header("Content-Range", "bytes */" + std::to_string(size));
+              refuse(res, 416, "416: " + id + " has " + std::to_string(size) + " bytes\n");
+              return;
+            }
+            res.status = 206;
+            res.set_header("Content-Range", "bytes " + std::to_string(first) + "-" + std::to_string(last) +
+                                                "/" + std::to_string(size));
+            stream_file(res, fd, static_cast<size_t>(first), static_cast<size_t>(last - first + 1),
+                        content_type(file));
           });
 
   if (o.port > 0) {

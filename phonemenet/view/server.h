@@ -19,8 +19,17 @@
 ///   carries it, everything else is 403;
 /// - GET and HEAD only (405 otherwise), no request bodies (413), the request line and headers within
 ///   max_request_bytes (431) and within request_timeout_ms of the connection (408): one request per
-///   connection, at most max_connections_per_client at once from one address (503), `threads`
-///   connections served at once and max_queued waiting (more are closed at once).
+///   connection, at most max_connections_per_client at once from one client (an IPv4 /24, an IPv6
+///   /64; every loopback address, 127.0.0.0/8 and ::1, is one client): a new connection beyond it
+///   takes the slot of that client's oldest connection still sending its headers (cut off, 408), or
+///   gets 503 when all of them are being answered; at most max_receiving connections still sending
+///   their headers from all clients (beyond it the oldest is cut off); `threads` connections served
+///   at once and max_queued waiting (more are closed at once);
+/// - files are streamed from the descriptor opened for the request (64 KiB at a time: memory per
+///   request is bounded whatever the file's size), with at most one byte range (`Range: bytes=A-B`,
+///   `A-`, `-N`: 206); a Range with several ranges or one that does not parse is 416 (never a
+///   multipart response), one beyond the file 416 with `Content-Range: bytes */SIZE`; a client
+///   that takes no bytes for write_timeout_ms is dropped; two Host headers are 400.
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -36,7 +45,9 @@ struct ViewServerOptions {
   std::string page;                     ///< the built page folder ("" = find_viewer_page())
   int request_timeout_ms = 10000;       ///< the request line and headers arrive within this
   int response_timeout_ms = 120000;     ///< one response is sent within this
+  int write_timeout_ms = 5000;          ///< a client that takes no bytes for this long is dropped
   int max_connections_per_client = 16;  ///< connections served at once for one client address
+  int max_receiving = 24;               ///< connections still sending their headers, all clients
   int threads = 32;                     ///< connections served at once
   int max_queued = 256;                 ///< connections waiting for a thread (more are closed)
   size_t max_request_bytes = 16384;     ///< the request line and headers

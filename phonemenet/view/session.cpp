@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <set>
+#include <system_error>
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
@@ -46,6 +47,8 @@ bool present(const fs::path& file) {
 std::string resolve_inside(const fs::path& file, const fs::path& root) {
   std::error_code ec;
   const fs::path real = fs::canonical(file, ec);
+  if (ec == std::errc::too_many_symbolic_link_levels)
+    throw DataError(file.string() + ": a symbolic link loop");
   if (ec)
     throw DataError(file.string() + ": " + (fs::is_symlink(file) ? "a symlink to nothing" : "not found"));
   if (!is_within(real, root))
@@ -115,6 +118,8 @@ std::string view_json_file(const std::string& vj, const nlohmann::json& obj, con
   if (!norm.empty() && *norm.begin() == "..") throw DataError(at + ": leaves view/ (`..`)");
   std::error_code ec;
   const fs::path real = fs::canonical(view / rel, ec);
+  if (ec == std::errc::too_many_symbolic_link_levels)
+    throw DataError(at + ": a symbolic link loop (" + (view / rel).string() + ")");
   if (ec) throw DataError(at + ": missing (" + (view / rel).string() + ")");
   if (!is_within(real, view))
     throw DataError(at + ": resolves to " + real.string() + ", outside " + view.string() +

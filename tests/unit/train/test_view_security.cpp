@@ -2,7 +2,9 @@
 // spoken to over raw sockets. Files a crafted folder names outside itself (view.json with `..` or an
 // absolute path, a symlinked speech.wav, a file or folder swapped for a symlink after the start), a
 // foreign Host or Origin (DNS rebinding, other sites' pages), the token beyond loopback, slowloris,
-// too many connections from one client, oversize requests and methods other than GET/HEAD.
+// too many connections from one client, oversize requests and methods other than GET/HEAD; and the
+// second campaign: multi-range requests, clients spread over 127.0.0.0/8, clients that never read,
+// files too large to hold in memory, two Host headers, a symlink loop in view.json.
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
@@ -16,6 +18,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <regex>
 #include <string>
@@ -100,6 +103,26 @@ ViewServerOptions options_for(const fs::path& page, const std::string& host = "1
   return o;
 }
 
+/// A TCP connection to 127.0.0.1:port from `from` (another loopback address), with a receive buffer
+/// of `rcvbuf` bytes when > 0 (-1 when refused).
+int dial_from(int port, const std::string& from, int rcvbuf = 0) {
+  const int s = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (rcvbuf > 0) ::setsockopt(s, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof(rcvbuf));
+  sockaddr_in src{};
+  src.sin_family = AF_INET;
+  ::inet_pton(AF_INET, from.c_str(), &src.sin_addr);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+  if (::bind(s, reinterpret_cast<sockaddr*>(&src), sizeof(src)) != 0 ||
+      ::connect(s, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0) {
+    ::close(s);
+    return -1;
+  }
+  return s;
+}
+
 /// A TCP connection to 127.0.0.1:port (-1 when refused).
 int dial(int port) {
   const int s = ::socket(AF_INET, SOCK_STREAM, 0);
@@ -174,6 +197,60 @@ Reply get(int port, const std::string& path, const std::string& extra = "", cons
   return exchange(port,
                   request("GET", path, host.empty() ? "127.0.0.1:" + std::to_string(port) : host, extra),
                   timeout_ms);
+}
+
+/// What a connection receives until the server closes it (or `timeout_ms`): the head, and the body's
+/// length only (a large body is counted, not kept).
+struct Counted {
+  int status = 0;
+  std::string head;
+  size_t body = 0;
+  bool closed = false;
+};
+
+Counted read_counted(int s, int timeout_ms) {
+  Counted c;
+  std::string start;
+  bool in_body = false;
+  const auto until = Clock::now() + std::chrono::milliseconds(timeout_ms);
+  std::vector<char> buf(1 << 16);
+  while (Clock::now() < until) {
+    pollfd p{s, POLLIN, 0};
+    if (::poll(&p, 1, 100) <= 0) continue;
+    const ssize_t n = ::recv(s, buf.data(), buf.size(), 0);
+    if (n <= 0) {
+      c.closed = true;
+      break;
+    }
+    if (in_body) {
+      c.body += static_cast<size_t>(n);
+      continue;
+    }
+    start.append(buf.data(), static_cast<size_t>(n));
+    if (const size_t end = start.find("\r\n\r\n"); end != std::string::npos) {
+      c.head = start.substr(0, end);
+      c.body = start.size() - end - 4;
+      in_body = true;
+    }
+  }
+  if (c.head.rfind("HTTP/1.1 ", 0) == 0 && c.head.size() >= 12)
+    c.status = std::atoi(c.head.substr(9, 3).c_str());
+  return c;
+}
+
+/// This process's peak resident memory (VmHWM), in bytes.
+size_t peak_rss() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  return 0;
+}
+
+/// An export folder whose speech.wav is a sparse file of `size` bytes (no disk, no memory).
+void write_big_export(const fs::path& dir, uintmax_t size) {
+  write_export(dir);
+  fs::resize_file(dir / "speech.wav", size);
 }
 
 std::string secret_text() {
@@ -433,23 +510,37 @@ TEST(ViewSecurity, ATricklingRequestIsCutOffAtItsDeadline) {
   EXPECT_EQ(get(r.port(), "/api/session").status, 200);
 }
 
+constexpr uintmax_t kBig = 256u << 20;  // a sparse speech.wav: 256 MiB
+
+/// "GET path" for 127.0.0.1:port with `extra` headers.
+std::string get_request(int port, const std::string& path, const std::string& extra = "") {
+  return request("GET", path, "127.0.0.1:" + std::to_string(port), extra);
+}
+
 TEST(ViewSecurity, ConnectionsFromOneClientAreLimited) {
+  // 127.0.0.1, .2, .3 (any local process can use them) are one client: this machine.
   test::TempDir tmp("view_per_client");
-  write_export(tmp.path() / "A");
+  write_big_export(tmp.path() / "A", kBig);
   ViewServerOptions o = options_for(tmp.path() / "page");
   o.max_connections_per_client = 3;
+  o.write_timeout_ms = 60000;  // the held ones stay held
   Running r(build_view_session({(tmp.path() / "A").string()}), o);
   std::vector<int> held;
-  for (int k = 0; k < 3; ++k) {
-    held.push_back(dial(r.port()));
-    send_all(held.back(), "GET / HTTP/1.1\r\n");  // and nothing more: each holds its slot
+  for (const char* from : {"127.0.0.1", "127.0.0.2", "127.0.0.3"}) {
+    held.push_back(dial_from(r.port(), from, 4096));
+    ASSERT_GE(held.back(), 0) << from;
+    send_all(held.back(), get_request(r.port(), "/files/0/wav"));  // and never read: each holds its slot
   }
   int status = 0;
-  for (int tries = 0; tries < 25 && status != 503; ++tries) {  // until the three are being served
+  for (int tries = 0; tries < 25 && status != 503; ++tries) {  // until the three are being answered
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    status = get(r.port(), "/api/session").status;
+    const int s = dial_from(r.port(), "127.0.0.4");
+    ASSERT_GE(s, 0);
+    send_all(s, get_request(r.port(), "/api/session"));
+    status = read_reply(s, 10000).status;
+    ::close(s);
   }
-  EXPECT_EQ(status, 503) << "a fourth connection from the same client was served";
+  EXPECT_EQ(status, 503) << "a fourth connection from another loopback address was served";
   for (int s : held) ::close(s);
   status = 0;
   for (int tries = 0; tries < 25 && status != 200; ++tries) {
@@ -457,6 +548,176 @@ TEST(ViewSecurity, ConnectionsFromOneClientAreLimited) {
     status = get(r.port(), "/api/session").status;
   }
   EXPECT_EQ(status, 200) << "the slots were not given back";
+}
+
+TEST(ViewSecurity, ConnectionsStillSendingHeadersGiveWay) {
+  test::TempDir tmp("view_give_way");
+  write_export(tmp.path() / "A");
+  // Per client: three tricklers from this machine hold its three slots; a fourth, normal request
+  // takes the oldest one's (cut off with 408) instead of getting 503.
+  // All clients: at most two connections sending headers; a third cuts the oldest off.
+  for (const bool per_client : {true, false}) {
+    ViewServerOptions o = options_for(tmp.path() / (per_client ? "page1" : "page2"));
+    o.request_timeout_ms = 60000;  // a trickler is never cut off by its own deadline here
+    if (per_client)
+      o.max_connections_per_client = 3;
+    else
+      o.max_receiving = 2;
+    Running r(build_view_session({(tmp.path() / "A").string()}), o);
+    std::vector<int> slow;
+    for (int k = 0; k < (per_client ? 3 : 2); ++k) {
+      slow.push_back(dial_from(r.port(), "127.0.0." + std::to_string(5 + k)));
+      ASSERT_GE(slow.back(), 0);
+      send_all(slow.back(), "GET / HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(r.port()) + "\r\n");
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));  // served in this order
+    }
+    const Reply ok = get(r.port(), "/api/session", "", "", 25000);
+    EXPECT_EQ(ok.status, 200) << (per_client ? "per client: " : "all clients: ") << ok.head;
+    const Reply cut = read_reply(slow.front(), 10000);
+    EXPECT_EQ(cut.status, 408) << (per_client ? "per client: " : "all clients: ")
+                               << "the oldest trickler was not cut off: " << cut.head;
+    for (int s : slow) ::close(s);
+  }
+}
+
+TEST(ViewSecurity, AClientThatDoesNotReadIsDropped) {
+  test::TempDir tmp("view_no_read");
+  write_big_export(tmp.path() / "A", kBig);
+  ViewServerOptions o = options_for(tmp.path() / "page");
+  o.threads = 2;
+  o.write_timeout_ms = 1000;
+  Running r(build_view_session({(tmp.path() / "A").string()}), o);
+  // Two clients ask for the large file and never read: every thread is theirs until they are dropped.
+  std::vector<int> held;
+  for (int k = 0; k < 2; ++k) {
+    held.push_back(dial_from(r.port(), "127.0.0.1", 4096));
+    ASSERT_GE(held.back(), 0);
+    send_all(held.back(), get_request(r.port(), "/files/0/wav"));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const Reply ok = get(r.port(), "/api/session", "", "", 30000);
+  EXPECT_EQ(ok.status, 200) << "a normal request was not answered while two clients did not read";
+  for (int s : held) {
+    const Counted c = read_counted(s, 30000);
+    EXPECT_EQ(c.status, 200) << c.head;
+    EXPECT_TRUE(c.closed);
+    EXPECT_LT(c.body, kBig) << "a client that did not read was kept until it took the whole file";
+    ::close(s);
+  }
+}
+
+TEST(ViewSecurity, LargeFilesAreStreamedInBoundedMemory) {
+  test::TempDir tmp("view_big");
+  write_big_export(tmp.path() / "A", kBig);
+  Running r(build_view_session({(tmp.path() / "A").string()}), options_for(tmp.path() / "page"));
+  { std::ofstream("/proc/self/clear_refs") << "5"; }  // resets VmHWM where the kernel allows it
+  const size_t before = peak_rss();
+  const int s = dial(r.port());
+  ASSERT_GE(s, 0);
+  send_all(s, get_request(r.port(), "/files/0/wav"));
+  const Counted c = read_counted(s, 120000);
+  ::close(s);
+  const size_t after = peak_rss();
+  EXPECT_EQ(c.status, 200) << c.head;
+  EXPECT_NE(c.head.find("Content-Length: " + std::to_string(kBig)), std::string::npos) << c.head;
+  EXPECT_EQ(c.body, kBig);
+  ASSERT_GT(before, 0u);
+  EXPECT_LT(after - before, size_t{64} << 20)
+      << "serving a " << kBig << "-byte file raised the peak RSS from " << before << " to " << after;
+  // HEAD: the length, no body.
+  const Reply head =
+      exchange(r.port(), request("HEAD", "/files/0/wav", "127.0.0.1:" + std::to_string(r.port())));
+  EXPECT_EQ(head.status, 200) << head.head;
+  EXPECT_NE(head.head.find("Content-Length: " + std::to_string(kBig)), std::string::npos) << head.head;
+  EXPECT_EQ(head.body, "");
+  // One range, streamed too: exact bytes of the .glb; the end of the large file; beyond the end: 416.
+  const std::string glb = test::read_file((tmp.path() / "A" / "animation.glb").string());
+  Reply part = get(r.port(), "/files/0/glb", "Range: bytes=4-11\r\n");
+  EXPECT_EQ(part.status, 206) << part.head;
+  EXPECT_EQ(part.body, glb.substr(4, 8));
+  EXPECT_NE(part.head.find("Content-Range: bytes 4-11/" + std::to_string(glb.size())), std::string::npos)
+      << part.head;
+  part = get(r.port(), "/files/0/glb", "Range: bytes=-4\r\n");
+  EXPECT_EQ(part.status, 206) << part.head;
+  EXPECT_EQ(part.body, glb.substr(glb.size() - 4));
+  part = get(r.port(), "/files/0/glb", "Range: bytes=0-\r\n");
+  EXPECT_EQ(part.status, 206) << part.head;
+  EXPECT_EQ(part.body, glb);
+  part = get(r.port(), "/files/0/wav", "Range: bytes=" + std::to_string(kBig - 10) + "-\r\n");
+  EXPECT_EQ(part.status, 206) << part.head;
+  EXPECT_EQ(part.body, std::string(10, '\0'));
+  for (const std::string& beyond : {std::to_string(glb.size()) + "-",
+                                    std::to_string(glb.size() + 5) + "-" + std::to_string(glb.size() + 9)}) {
+    part = get(r.port(), "/files/0/glb", "Range: bytes=" + beyond + "\r\n");
+    EXPECT_EQ(part.status, 416) << beyond << "\n" << part.head;
+    EXPECT_NE(part.head.find("Content-Range: bytes */" + std::to_string(glb.size())), std::string::npos)
+        << part.head;
+  }
+}
+
+TEST(ViewSecurity, MultiRangeRequestsAreRefused) {
+  test::TempDir tmp("view_ranges");
+  write_export(tmp.path() / "A");
+  Running r(build_view_session({(tmp.path() / "A").string()}), options_for(tmp.path() / "page"));
+  auto ranges = [](int n, const std::string& last = "") {
+    std::string v = "Range: bytes=";
+    for (int k = 0; k < n; ++k) v += k ? ",0-" : "0-";
+    return v + last + "\r\n";
+  };
+  const std::vector<std::string> bad = {
+      ranges(2),
+      ranges(200),
+      ranges(1500),
+      ranges(2700),          // as many as one header line may hold (httplib: 8 KiB; a longer one is 400)
+      ranges(1500, ",5-1"),  // not even httplib parses it (its partial ranges must not be applied)
+      "Range: bytes=0-1, 3-4\r\n",
+      "Range: bytes=abc\r\n",
+      "Range: items=0-1\r\n",
+      "Range: bytes=5-1\r\n",
+      "Range: bytes=-0\r\n",
+      "Range: bytes=0-1\r\nRange: bytes=2-3\r\n"};
+  for (const std::string path : {"/files/0/glb", "/files/0/wav", "/api/session", "/"}) {
+    for (const std::string& range : bad) {
+      const Reply b = get(r.port(), path, range);
+      const std::string what = path + " " + range.substr(0, 60);
+      EXPECT_EQ(b.status, 416) << what << "\n" << b.head;
+      EXPECT_EQ(b.head.find("multipart"), std::string::npos) << what << "\n" << b.head;
+      EXPECT_LT(b.body.size(), 1000u) << what;
+    }
+  }
+  // The server still answers, and one range of the page or the API is ignored (200, whole).
+  EXPECT_EQ(get(r.port(), "/api/session").status, 200);
+  const Reply api = get(r.port(), "/api/session", "Range: bytes=0-3\r\n");
+  EXPECT_EQ(api.status, 200) << api.head;
+  EXPECT_NE(api.body.find("\"panels\""), std::string::npos);
+}
+
+TEST(ViewSecurity, TwoHostHeadersAreRefused) {
+  test::TempDir tmp("view_two_hosts");
+  write_export(tmp.path() / "A");
+  Running r(build_view_session({(tmp.path() / "A").string()}), options_for(tmp.path() / "page"));
+  const std::string own = "127.0.0.1:" + std::to_string(r.port());
+  for (const std::string& hosts :
+       {"Host: " + own + "\r\nHost: evil.com\r\n", "Host: evil.com\r\nHost: " + own + "\r\n",
+        "Host: " + own + "\r\nHost: " + own + "\r\n"}) {
+    const Reply b = exchange(r.port(), "GET /api/session HTTP/1.1\r\n" + hosts + "Connection: close\r\n\r\n");
+    EXPECT_EQ(b.status, 400) << hosts << b.head;
+    EXPECT_EQ(b.body.find("\"panels\""), std::string::npos);
+  }
+  EXPECT_EQ(get(r.port(), "/api/session").status, 200);
+}
+
+TEST(ViewSecurity, ASymlinkLoopIsSaidToBeOne) {
+  test::TempDir tmp("view_loop");
+  const fs::path view = write_evaluation(tmp.path() / "eval", "loop.json");
+  fs::create_symlink("loop.json", view / "loop.json");
+  PN_EXPECT_THROW_WITH(build_view_session({(tmp.path() / "eval").string()}), DataError,
+                       "panels[0].weights = 'loop.json': a symbolic link loop");
+  const fs::path out = tmp.path() / "export";
+  write_export(out);
+  fs::remove(out / "speech.wav");
+  fs::create_symlink("speech.wav", out / "speech.wav");
+  PN_EXPECT_THROW_WITH(build_view_session({out.string()}), DataError, "speech.wav: a symbolic link loop");
 }
 
 TEST(ViewSecurity, OversizeRequestsAreRefused) {
