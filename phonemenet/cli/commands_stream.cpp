@@ -395,7 +395,7 @@ void add_stream_commands(CLI::App& app, Context& ctx) {
       ->capture_default_str()
       ->check(CLI::Validator(
           [](std::string& v) {
-            return listen_number(v, 1e9, "a finite number of seconds >= 0 (0: wait forever)");
+            return listen_number(v, 1e9, "a number of seconds in 0..1e9 (0: wait forever)");
           },
           ""));
   listen->add_option("--file", l->file, "Decode a raw capture (datagrams back to back) instead of a port");
