@@ -1,13 +1,11 @@
 #include "evaluation/run_method.h"
 
-#include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <filesystem>
 #include <map>
 #include <numeric>
-#include <set>
 
 #include "datasets/corpus_audio.h"
 #include "phonemenet/core/errors.h"
@@ -56,9 +54,9 @@ class RunMethod : public Method {
     if (code_hits_.empty()) return nullptr;
     double hits = 0, total = 0;
     nlohmann::json per = nlohmann::json::object();
-    for (const auto& [id, ht] : code_hits_) {
-      hits += ht.first, total += ht.second;
-      per[id] = ht.first / ht.second;
+    for (const auto& [id, h] : code_hits_) {
+      hits += h.matches, total += h.positions;
+      per[id] = h.matches / h.positions;
     }
     return {{"code_accuracy", hits / total}, {"code_accuracy_per_sequence", per}};
   }
@@ -98,11 +96,7 @@ class RunMethod : public Method {
                           "(--durations alignment)");
       pieces.emplace_back(seq.phones, seq.durations);
     }
-    if (options_.variant != RunVariant::kGenerate) {
-      torch::Tensor r = predict_from_truth(seq, subject);
-      counted_.insert(seq.id);
-      return r;
-    }
+    if (options_.variant != RunVariant::kGenerate) return predict_from_truth(seq, subject);
     const int64_t K = deterministic() ? 1 : k;
     GenerateOptions go;
     go.latent(latent_).temperature(options_.temperature).samples(K);
@@ -110,6 +104,7 @@ class RunMethod : public Method {
     std::vector<torch::Tensor> parts;
     torch::Tensor gt;  // the ground truth [T, D], for the code accuracy of aligned pieces
     int64_t at = 0;
+    CodeHits hits;
     for (const auto& [phones, durations] : pieces) {
       const std::vector<int64_t> ids = tokenizer_.encode(phones);
       const auto S = static_cast<int64_t>(ids.size());
@@ -123,11 +118,11 @@ class RunMethod : public Method {
         const int64_t T =
             static_cast<int64_t>(std::accumulate(durations.begin(), durations.end(), int64_t{0}));
         if (!gt.defined()) gt = space_.ground_truth(seq);
-        count_codes(seq.id, g.indices.select(1, 0), truth_codes(gt.narrow(0, at, T)));
+        hits.add(g.indices.select(1, 0), truth_codes(gt.narrow(0, at, T)));
         at += T;
       }
     }
-    counted_.insert(seq.id);
+    if (hits.positions > 0) code_hits_.emplace(seq.id, hits);  // the first predict() of an utterance
     return torch::cat(parts, 1).contiguous();
   }
 
@@ -138,6 +133,7 @@ class RunMethod : public Method {
     const torch::Tensor gt = space_.ground_truth(seq);  // [T, D]
     std::vector<torch::Tensor> parts;
     int64_t at = 0;
+    CodeHits hits;
     for (int64_t i : seq.chunks) {
       const Sample& s = space_.corpus->samples[static_cast<size_t>(i)];
       const int64_t T = s.num_frames();
@@ -161,15 +157,15 @@ class RunMethod : public Method {
       torch::Tensor feed;  // teacher forcing: the ground truth
       if (options_.variant == RunVariant::kTrainFed) {
         const StageTrainConfig& tc = run_.config.train.stage("phonemenet");
-        at::Generator g = at::detail::createCPUGenerator(0x5eed);
-        feed = stage2_feed(run_.model, b, tc.feedback, tc.scheduled_sampling, &g);
+        feed = stage2_repeatable_feed(run_.model, b, tc.feedback, tc.scheduled_sampling);
       }
       const PhonemeNetOutput out =
           run_.model->forward(b.phone_ids, torch::tensor({S}, torch::kInt64).to(device), b.durations, lengths,
                               target, b.subject, feed);
       parts.push_back(out.deltas_pred.squeeze(0).to(torch::kCPU));
-      if (out.indices.defined()) count_codes(seq.id, out.indices, truth_codes(target.squeeze(0)));
+      if (out.indices.defined()) hits.add(out.indices, truth_codes(target.squeeze(0)));
     }
+    if (hits.positions > 0) code_hits_.emplace(seq.id, hits);
     return torch::cat(parts, 0).to(torch::kFloat).unsqueeze(0).contiguous();
   }
 
@@ -181,21 +177,23 @@ class RunMethod : public Method {
     const torch::Tensor len = torch::tensor({gt.size(0)}, torch::kInt64).to(device);
     return vq->quantize(vq->encode(x, len), len).indices;
   }
-  /// Adds the matches of predicted codes [K or 1, N] against the truth [1, N] to utterance `id`'s count
-  /// (the first predict() of an utterance counts: predict_condition's other subjects do not).
-  void count_codes(const std::string& id, const torch::Tensor& predicted, const torch::Tensor& truth) {
-    if (counted_.count(id)) return;
-    const double n = static_cast<double>(predicted.numel());
-    auto& ht = code_hits_[id];
-    ht.first += code_accuracy(predicted, truth) * n;
-    ht.second += n;
-  }
+  /// Matching codes over one utterance's pieces.
+  struct CodeHits {
+    double matches = 0, positions = 0;
+    /// Adds predicted codes [K or 1, N] against the truth [1, N].
+    void add(const torch::Tensor& predicted, const torch::Tensor& truth) {
+      const double n = static_cast<double>(predicted.numel());
+      matches += code_accuracy(predicted, truth) * n;
+      positions += n;
+    }
+  };
 
   const EvalSpace& space_;
   RunMethodOptions options_;
   LoadedRun run_;
-  std::map<std::string, std::pair<double, double>> code_hits_;  ///< utterance -> (matches, positions)
-  std::set<std::string> counted_;                               ///< utterances whose predict() finished
+  /// Utterance -> its code matches, from its first predict() (predict_condition's other subjects do
+  /// not count).
+  std::map<std::string, CodeHits> code_hits_;
   Tokenizer tokenizer_;
   std::string name_;
   bool multi_ = false;

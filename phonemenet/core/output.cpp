@@ -11,6 +11,7 @@
 #include <cstring>
 #include <filesystem>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 
 namespace phonemenet {
@@ -196,21 +197,7 @@ void write_output_with(const std::string& path, const std::function<void(const s
     if (::lstat(tmp.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
       throw DataError(path + ": the writer left no file at " + tmp);
     if (t.kind == OutputKind::kStream) {
-      std::string bytes;
-      {
-        const int fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
-        if (fd < 0) throw DataError(tmp + ": cannot read back: " + errno_text(errno));
-        bytes.resize(static_cast<size_t>(st.st_size));
-        size_t got = 0;
-        while (got < bytes.size()) {
-          const ssize_t r = ::read(fd, &bytes[got], bytes.size() - got);
-          if (r < 0 && errno == EINTR) continue;
-          if (r <= 0) break;
-          got += static_cast<size_t>(r);
-        }
-        ::close(fd);
-        if (got != bytes.size()) throw DataError(tmp + ": short read of the temporary file");
-      }
+      const std::string bytes = read_file_bytes(tmp);
       ::unlink(tmp.c_str());
       write_stream(t.path, bytes, path);
       return;

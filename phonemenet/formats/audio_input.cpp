@@ -9,7 +9,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -37,49 +36,8 @@ std::string SpeechAudio::describe() const {
   return s.empty() ? s : file + ": " + s;
 }
 
-namespace audio_input_detail {
-
-uint32_t le32(const std::string& b, size_t at) {
-  return static_cast<uint32_t>(static_cast<unsigned char>(b[at])) |
-         static_cast<uint32_t>(static_cast<unsigned char>(b[at + 1])) << 8 |
-         static_cast<uint32_t>(static_cast<unsigned char>(b[at + 2])) << 16 |
-         static_cast<uint32_t>(static_cast<unsigned char>(b[at + 3])) << 24;
-}
-
-/// A RIFF/WAVE file whose data chunk promises more bytes than the file holds was cut (a copy or a
-/// download that stopped): libsndfile reads what is there without a word, and an aligner would then
-/// place the missing words in the audio that is left. FormatError naming the file and both lengths.
-/// Recorders that stream write 0 or 0xFFFFFFFF ("unknown") as the size: those read as they are.
-void check_wav_not_cut(const std::string& b, const std::string& name) {
-  if (b.size() < 12 || b.compare(0, 4, "RIFF") != 0 || b.compare(8, 4, "WAVE") != 0) return;
-  uint32_t byte_rate = 0;
-  size_t at = 12;
-  while (at <= b.size() - 8) {
-    const std::string id = b.substr(at, 4);
-    const uint64_t size = le32(b, at + 4), body = at + 8;
-    if (id == "fmt " && size >= 16 && body + 16 <= b.size()) byte_rate = le32(b, body + 8);
-    if (id == "data") {
-      const uint64_t have = b.size() - body;
-      if (size == 0 || size == 0xFFFFFFFFu || size <= have + 1) return;
-      auto secs = [&](uint64_t n) {
-        if (byte_rate == 0) return std::string();
-        char buf[48];
-        std::snprintf(buf, sizeof buf, " (%.2f s)", static_cast<double>(n) / byte_rate);
-        return std::string(buf);
-      };
-      throw FormatError::at_offset(name, static_cast<int64_t>(at),
-                                   "the file is cut: its data chunk promises " + std::to_string(size) +
-                                       " bytes of audio" + secs(size) + " but the file holds " +
-                                       std::to_string(have) + secs(have) + "; copy or export it again");
-    }
-    at = body + size + (size & 1);  // chunks are padded to an even size
-  }
-}
-
-}  // namespace audio_input_detail
-
 torch::Tensor decode_audio(const std::string& bytes, const std::string& name, int* sample_rate) {
-  audio_input_detail::check_wav_not_cut(bytes, name);
+  check_wav_not_cut(bytes, name);
   Audio a = decode_sound(bytes, name, [&](const SoundHeader& h) {
     if (h.channels < 1 || h.channels > 64)
       throw FormatError(name, 0, "unsupported channel count " + std::to_string(h.channels));

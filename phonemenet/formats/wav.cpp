@@ -75,17 +75,21 @@ struct SndCloser {
 
 /// What is wrong with a RIFF/WAVE header that libsndfile refused ("" when nothing is found): its
 /// message ("SF_INFO struct incomplete") names no field, this names the field, value and offset.
+uint32_t riff_u32(const std::string& b, size_t o) {
+  uint32_t v = 0;
+  std::memcpy(&v, b.data() + o, 4);
+  return v;
+}
+
+uint16_t riff_u16(const std::string& b, size_t o) {
+  uint16_t v = 0;
+  std::memcpy(&v, b.data() + o, 2);
+  return v;
+}
+
 std::string riff_header_problem(const std::string& b) {
-  auto u32 = [&](size_t o) {
-    uint32_t v = 0;
-    std::memcpy(&v, b.data() + o, 4);
-    return v;
-  };
-  auto u16 = [&](size_t o) {
-    uint16_t v = 0;
-    std::memcpy(&v, b.data() + o, 2);
-    return v;
-  };
+  auto u32 = [&](size_t o) { return riff_u32(b, o); };
+  auto u16 = [&](size_t o) { return riff_u16(b, o); };
   if (b.size() < 12 || b.compare(0, 4, "RIFF") != 0 || b.compare(8, 4, "WAVE") != 0) return "";
   for (size_t o = 12; o + 8 <= b.size();) {
     const uint32_t len = u32(o + 4);
@@ -105,6 +109,33 @@ std::string riff_header_problem(const std::string& b) {
 }
 
 }  // namespace wav_detail
+
+void check_wav_not_cut(const std::string& b, const std::string& name) {
+  using wav_detail::riff_u32;
+  if (b.size() < 12 || b.compare(0, 4, "RIFF") != 0 || b.compare(8, 4, "WAVE") != 0) return;
+  uint32_t byte_rate = 0;
+  size_t at = 12;
+  while (at <= b.size() - 8) {
+    const uint64_t size = riff_u32(b, at + 4), body = at + 8;
+    if (b.compare(at, 4, "fmt ") == 0 && size >= 16 && body + 16 <= b.size())
+      byte_rate = riff_u32(b, body + 8);
+    if (b.compare(at, 4, "data") == 0) {
+      const uint64_t have = b.size() - body;
+      if (size == 0 || size == 0xFFFFFFFFu || size <= have + 1) return;
+      auto secs = [&](uint64_t n) {
+        if (byte_rate == 0) return std::string();
+        char buf[48];
+        std::snprintf(buf, sizeof buf, " (%.2f s)", static_cast<double>(n) / byte_rate);
+        return std::string(buf);
+      };
+      throw FormatError::at_offset(name, static_cast<int64_t>(at),
+                                   "the file is cut: its data chunk promises " + std::to_string(size) +
+                                       " bytes of audio" + secs(size) + " but the file holds " +
+                                       std::to_string(have) + secs(have) + "; copy or export it again");
+    }
+    at = body + size + (size & 1);  // chunks are padded to an even size
+  }
+}
 
 Audio decode_sound(const std::string& bytes, const std::string& name,
                    const std::function<void(const SoundHeader&)>& check) {

@@ -43,6 +43,13 @@ Audio parse_wav(const std::string& bytes, const std::string& name);
 /// Reads a WAV file.
 Audio read_wav(const std::string& path);
 
+/// A RIFF/WAVE file whose data chunk promises more bytes than the file holds was cut (a copy or a
+/// download that stopped): libsndfile reads what is there without a word, and an aligner would then
+/// place the missing words in the audio that is left. FormatError naming `name`, the chunk's offset
+/// and both lengths. Recorders that stream write 0 or 0xFFFFFFFF ("unknown") as the size: those pass,
+/// and so does anything that is not RIFF/WAVE.
+void check_wav_not_cut(const std::string& bytes, const std::string& name);
+
 /// Writes `audio` (samples [C, N], clipped to [-1, 1] for PCM) as WAV. Throws DataError
 /// on bad shape/sample rate or naming the path and libsndfile's message on failure.
 void write_wav(const std::string& path, const Audio& audio, WavEncoding enc = WavEncoding::kPcm16);

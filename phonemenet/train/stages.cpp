@@ -123,16 +123,19 @@ torch::Tensor stage2_feed(PhonemeNet& model, const CorpusBatch& b, const std::st
   return model->prefix_feedback(codes, b.frame_lengths);
 }
 
+torch::Tensor stage2_repeatable_feed(PhonemeNet& model, const CorpusBatch& b, const std::string& feedback,
+                                     double scheduled_sampling) {
+  at::Generator g = at::detail::createCPUGenerator(0x5eed);
+  return stage2_feed(model, b, feedback, scheduled_sampling, &g);
+}
+
 LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
   const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
   torch::Tensor feed;  // undefined: the ground truth (teacher forcing)
-  if (model_->is_training()) {
-    feed = stage2_feed(model_, b, train_.feedback, train_.scheduled_sampling);
-  } else {
-    // Validation sees the input training uses (not the raw ground truth), drawn from a fixed seed.
-    at::Generator g = at::detail::createCPUGenerator(0x5eed);
-    feed = stage2_feed(model_, b, train_.feedback, train_.scheduled_sampling, &g);
-  }
+  // Validation sees the input training uses (not the raw ground truth), drawn from a fixed seed.
+  feed = model_->is_training()
+             ? stage2_feed(model_, b, train_.feedback, train_.scheduled_sampling)
+             : stage2_repeatable_feed(model_, b, train_.feedback, train_.scheduled_sampling);
   const PhonemeNetOutput out =
       model_->forward(b.phone_ids, phone_lengths, b.durations, b.frame_lengths, b.motion, b.subject, feed);
   const PhonemeNetLosses l = phonemenet_loss(out, b.motion, b.frame_lengths, model_->options, b.loss_mask);

@@ -54,6 +54,10 @@ class VqVaeStage : public TrainStage {
 /// (nullptr: the global generator, as training draws them). Result [B, T, V*3] like batch.motion.
 torch::Tensor stage2_feed(PhonemeNet& model, const CorpusBatch& batch, const std::string& feedback,
                           double scheduled_sampling, at::Generator* pick = nullptr);
+/// stage2_feed with the frames drawn from a fixed seed: the same feed every call (validation and
+/// evaluate's RUN/train_fed row measure training's input repeatably).
+torch::Tensor stage2_repeatable_feed(PhonemeNet& model, const CorpusBatch& batch, const std::string& feedback,
+                                     double scheduled_sampling);
 
 class PhonemeNetStage : public TrainStage {
  public:
