@@ -272,7 +272,8 @@ std::string results_table_markdown(const EvaluationResult& r) {
     m << "Corpus `" << r.corpus << "`, "
       << "test"
       << " split: " << r.sequences << " utterances, " << r.frames << " frames at " << r.fps
-      << " fps; phone durations from the " << r.durations << ".\n\n";
+      << " fps; phone durations from the " << r.durations << "; PhonemeNet runs' latent: " << r.latent
+      << ".\n\n";
   if (r.masked_frames > 0)
     m << r.masked_frames
       << " ground-truth frames hold no measured motion (tracking gaps kept as masked frames) and are"
@@ -385,6 +386,7 @@ nlohmann::json results_json(const EvaluationResult& r) {
       {"corpus", r.corpus},
       {"split", "test"},
       {"durations", r.durations},
+      {"latent", r.latent},
       {"fps", r.fps},
       {"lip_error", lip_error_name(r.metrics.lip_error)},
       {"averaging", averaging_name(r.metrics.averaging)},
@@ -501,6 +503,7 @@ std::vector<std::unique_ptr<Method>> build_methods(const Setup& s, const Evaluat
   if (options.baselines) {
     methods.push_back(make_zero_method(s.space));
     methods.push_back(make_phoneme_mean_method(s.space));
+    if (options.unstressed_mean) methods.push_back(make_phoneme_mean_method(s.space, false));
   }
   for (const auto& run : options.runs) {
     if (!options.run_factory)
@@ -1024,6 +1027,7 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   result.metrics = options.metrics;
   result.corpus = config.data.root;
   result.durations = options.durations_tts ? "TTS (flite G2P)" : "alignments";
+  result.latent = options.latent;
   result.fps = setup.corpus->fps;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 

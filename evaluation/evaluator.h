@@ -47,9 +47,14 @@ struct EvaluateOptions {
   std::vector<std::string> runs;                             ///< trained runs (--run DIR)
   std::vector<std::pair<std::string, std::string>> methods;  ///< external NAME=PRED_DIR (--method)
   bool baselines = true;                                     ///< include zero and phoneme_mean
-  int64_t samples = 10;                                      ///< K for stochastic in-repo methods
-  std::string export_gt;                                     ///< write the ground truth here ("" = no)
-  bool durations_tts = false;                                ///< drive methods with TTS durations
+  /// With the baselines, also phoneme_mean_unstressed (stress ignored; `evaluate --diagnose`).
+  bool unstressed_mean = false;
+  int64_t samples = 10;        ///< K for stochastic in-repo methods
+  std::string export_gt;       ///< write the ground truth here ("" = no)
+  bool durations_tts = false;  ///< drive methods with TTS durations
+  /// The latent the run factory's PhonemeNet runs draw (GenerateOptions::latent: posterior | prior |
+  /// mean); recorded in results.json's protocol and table.md, the factory applies it.
+  std::string latent = "posterior";
   int64_t frame_tolerance = -1;  ///< external frames short of GT; -1 = data.frame_tolerance
   MetricOptions metrics;
   /// Also compute the Diversity across subject conditions (FaceDiffuser) for methods that can be
@@ -98,6 +103,7 @@ struct EvaluationResult {
   MetricOptions metrics;
   std::string corpus;                    ///< data.root
   std::string durations = "alignments";  ///< or "TTS (flite G2P)"
+  std::string latent = "posterior";      ///< EvaluateOptions::latent
   int fps = 30;
   nlohmann::json summary;  ///< what the CLI prints (paths, methods, key numbers)
   // Lip sync: the protocol and the ground truth scored against itself (the sanity row).

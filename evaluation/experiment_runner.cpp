@@ -56,6 +56,7 @@ struct MethodSpec {
 
 struct EvalSpec {
   int64_t samples = 10, diversity_pairs = 5, plot_sequences = 3;
+  bool unstressed_mean = false;  ///< `evaluate: {phoneme_mean_unstressed: true}`: that baseline row too
 };
 
 struct SynthSpec {
@@ -64,6 +65,7 @@ struct SynthSpec {
   int64_t seed = 0;
   double held_out = 0.2;
   bool audio = true;
+  double take_variation = 0;  ///< SynthOptions::take_variation (0: one fixed style per subject)
 };
 
 struct FigureSpec {
@@ -102,6 +104,9 @@ void read_synth(ConfigReader r, SynthSpec& s) {
   s.rate = r.get<int>("rate", s.rate);
   s.held_out = r.get<double>("held_out", s.held_out);
   s.audio = r.get<bool>("audio", s.audio);
+  s.take_variation = r.get<double>("take_variation", s.take_variation);
+  if (!(s.take_variation >= 0 && std::isfinite(s.take_variation)))
+    r.fail("take_variation", "expected a finite number >= 0, got " + std::to_string(s.take_variation));
   // The generator takes an unsigned seed: a negative one would wrap to 2^64 - |seed| silently.
   if (s.seed < 0) r.fail("seed", "expected a seed >= 0, got " + std::to_string(s.seed));
   if (s.subjects < 1 || s.subjects > 999)
@@ -118,6 +123,7 @@ void read_evaluate(ConfigReader r, EvalSpec& e) {
   e.samples = r.get<int64_t>("samples", e.samples);
   e.diversity_pairs = r.get<int64_t>("diversity_pairs", e.diversity_pairs);
   e.plot_sequences = r.get<int64_t>("plot_sequences", e.plot_sequences);
+  e.unstressed_mean = r.get<bool>("phoneme_mean_unstressed", e.unstressed_mean);
   if (e.samples < 1 || e.samples > 1000)
     r.fail("samples", "expected 1..1000, got " + std::to_string(e.samples));
   if (e.diversity_pairs < 1) r.fail("diversity_pairs", "expected >= 1");
@@ -377,6 +383,8 @@ class Runner {
   bool train_all();
   nlohmann::json evaluation_inputs(int64_t seed, const ExperimentConfig& cfg) const;
   std::vector<SeedEvaluation> evaluate_all();
+  /// zero, phoneme_mean (and phoneme_mean_unstressed when the spec asks): the rows every table has.
+  std::vector<std::string> baseline_rows() const;
   void report(const std::vector<SeedEvaluation>& seeds);
   void write_plan() const;
   nlohmann::json plan_json() const;
@@ -435,9 +443,10 @@ void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
   }
   corpus_root_ = out_ + "/corpus";
   const SynthSpec& s = scale_.synth;
-  const nlohmann::json want = {{"kind", s.kind},   {"subjects", s.subjects}, {"sentences", s.sentences},
-                               {"seed", s.seed},   {"rate", s.rate},         {"held_out", s.held_out},
-                               {"audio", s.audio}, {"rig", probe.data.rig}};
+  nlohmann::json want = {{"kind", s.kind},   {"subjects", s.subjects}, {"sentences", s.sentences},
+                         {"seed", s.seed},   {"rate", s.rate},         {"held_out", s.held_out},
+                         {"audio", s.audio}, {"rig", probe.data.rig}};
+  if (s.take_variation > 0) want["take_variation"] = s.take_variation;  // absent: markers made before it
   const std::string marker = out_ + "/corpus.json";
   if (fs::exists(corpus_root_ + "/corpus.yaml") && fs::exists(marker)) {
     const nlohmann::json have = nlohmann::json::parse(read_file_bytes(marker), nullptr, false);
@@ -461,6 +470,7 @@ void Runner::prepare_corpus_dir(const ExperimentConfig& probe) {
   so.audio = s.audio;
   so.held_out_fraction = s.held_out;
   so.fps = s.rate;
+  so.take_variation = s.take_variation;
   so.progress = false;
   spdlog::info("experiment: generating the corpus ({} subjects x {} sentences, rig {}) in {}", s.subjects,
                s.sentences, probe.data.rig, corpus_root_);
@@ -777,9 +787,15 @@ nlohmann::json Runner::evaluation_inputs(int64_t s, const ExperimentConfig& cfg)
   return in;
 }
 
+std::vector<std::string> Runner::baseline_rows() const {
+  std::vector<std::string> rows = {"zero", "phoneme_mean"};
+  if (scale_.evaluate.unstressed_mean) rows.push_back("phoneme_mean_unstressed");
+  return rows;
+}
+
 std::vector<SeedEvaluation> Runner::evaluate_all() {
   std::vector<SeedEvaluation> out;
-  std::vector<std::string> rows = {"zero", "phoneme_mean"};
+  std::vector<std::string> rows = baseline_rows();
   for (const auto& m : spec_.methods) rows.push_back(m.name);
   for (int64_t s = 0; s < o_.seeds; ++s) {
     const std::string seed_dir = out_ + "/seed_" + std::to_string(s);
@@ -814,6 +830,7 @@ std::vector<SeedEvaluation> Runner::evaluate_all() {
         return make_run_methods(dir, space, r, diagnose.count(dir) > 0);
       };
       eo.samples = scale_.evaluate.samples;
+      eo.unstressed_mean = scale_.evaluate.unstressed_mean;
       eo.metrics.diversity_pairs = scale_.evaluate.diversity_pairs;
       eo.plot_sequences = scale_.evaluate.plot_sequences;
       eo.python = o_.python;
@@ -847,7 +864,7 @@ std::vector<SeedEvaluation> Runner::evaluate_all() {
 
 void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   // Rows: the baselines, then the spec's methods, each followed by its diagnostic rows.
-  std::vector<std::string> rows = {"zero", "phoneme_mean"};
+  std::vector<std::string> rows = baseline_rows();
   for (const auto& m : spec_.methods)
     for (const char* suffix : {"", "/teacher_forced", "/train_fed", "/vq_recon"})
       rows.push_back(m.name + suffix);

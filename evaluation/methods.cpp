@@ -150,7 +150,10 @@ class ZeroMethod : public Method {
 
 class PhonemeMeanMethod : public Method {
  public:
-  explicit PhonemeMeanMethod(const EvalSpace& space) {
+  /// stressed: keyed by the phone as the alignment spells it (AA1, AA0, ...), falling back to its
+  /// stress-free pool; otherwise keyed by the stress-free phone alone (phoneme_mean_unstressed).
+  PhonemeMeanMethod(const EvalSpace& space, bool stressed)
+      : name_(stressed ? "phoneme_mean" : "phoneme_mean_unstressed"), stressed_(stressed) {
     const PreparedCorpus& c = *space.corpus;
     std::map<std::string, std::pair<torch::Tensor, int64_t>> sums;  // phone -> (Σ motion [M] f64, frames)
     torch::Tensor total;
@@ -206,6 +209,7 @@ class PhonemeMeanMethod : public Method {
                 " values per row, expected ", space.dim());
     table_ = table.contiguous();
     phones_ = static_cast<int64_t>(sums.size());
+    pools_ = static_cast<int64_t>(pooled.size());
   }
   const std::string& name() const override { return name_; }
   bool deterministic() const override { return true; }
@@ -213,7 +217,7 @@ class PhonemeMeanMethod : public Method {
     std::vector<int64_t> rows;
     rows.reserve(seq.phones.size());
     for (const auto& p : seq.phones) {
-      auto it = index_.find(p);
+      auto it = stressed_ ? index_.find(p) : index_.end();
       if (it == index_.end()) it = index_.find("~" + strip_stress(p));
       if (it == index_.end()) it = index_.find("~~all");
       rows.push_back(it->second);
@@ -222,11 +226,15 @@ class PhonemeMeanMethod : public Method {
     return layout_keyframes(keys, seq.durations).unsqueeze(0).contiguous();
   }
   std::string source() const override {
-    return "per-phoneme mean delta of the training split (" + std::to_string(phones_) + " phones)";
+    return stressed_ ? "per-phoneme mean delta of the training split (" + std::to_string(phones_) + " phones)"
+                     : "per-phoneme mean delta of the training split, stress ignored (" +
+                           std::to_string(pools_) + " phones)";
   }
 
  private:
-  std::string name_ = "phoneme_mean";
+  std::string name_;
+  bool stressed_;
+  int64_t pools_ = 0;
   std::map<std::string, int64_t> index_;
   torch::Tensor table_;  // [rows, D]
   int64_t phones_ = 0;
@@ -503,8 +511,8 @@ std::unique_ptr<Method> make_zero_method(const EvalSpace& space) {
   return std::make_unique<methods_detail::ZeroMethod>(space.dim());
 }
 
-std::unique_ptr<Method> make_phoneme_mean_method(const EvalSpace& space) {
-  return std::make_unique<methods_detail::PhonemeMeanMethod>(space);
+std::unique_ptr<Method> make_phoneme_mean_method(const EvalSpace& space, bool stressed) {
+  return std::make_unique<methods_detail::PhonemeMeanMethod>(space, stressed);
 }
 
 std::unique_ptr<Method> make_external_method(const std::string& name, const std::string& dir,

@@ -145,8 +145,10 @@ std::unique_ptr<Method> make_zero_method(const EvalSpace& space);
 /// Per-phoneme mean delta over the frames of each phone of the TRAINING split, laid out over the
 /// sequence's durations with the paper's duration adapter (keyframe at the start of each phone's
 /// window, linear interpolation to the next one). A test phone never seen in training uses its
-/// stress-less form ("AH" for "AH1"), then the mean over all training frames.
-std::unique_ptr<Method> make_phoneme_mean_method(const EvalSpace& space);
+/// stress-less form ("AH" for "AH1"), then the mean over all training frames. stressed = false:
+/// `phoneme_mean_unstressed`, keyed by the stress-less form alone (every AH0/AH1/AH2 frame pooled),
+/// the information a model on the stress-free symbol table gets.
+std::unique_ptr<Method> make_phoneme_mean_method(const EvalSpace& space, bool stressed = true);
 
 /// `PRED_DIR/method.yaml` (kind: deltas|positions, vertices: N, optional samples: K, optional
 /// name) and one `PRED_DIR/<file_stem>.npy` per test sequence, float32, [T, N*3] or [T, N, 3], or

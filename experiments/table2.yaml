@@ -10,6 +10,12 @@
 # paper. Each method is a stage plus an overlay config of overrides (experiments/ablations/), layered
 # on the scale's config, so every ablation runs at every scale. Without --set data.root the corpus
 # below is generated into OUT/corpus (on data.rig: the procedural head unless set).
+#
+# Keys: corpus.synth {kind, subjects, sentences, seed, rate: 30|60, held_out, audio, take_variation
+# (>= 0: each take draws its style around its subject's, `data synth --take-variation`; 0 = none)};
+# scales.NAME {config, corpus, evaluate, figures, sets: {METHOD: [key=value]}}; evaluate {samples,
+# diversity_pairs, plot_sequences, phoneme_mean_unstressed (also the per-phoneme mean with stress
+# ignored)}; figures {enabled, phone, panel, video}; reference; methods.NAME {stage, config, diagnose}.
 corpus:
   synth: {kind: multi, subjects: 4, sentences: 40, seed: 0, rate: 60, held_out: 0.2}
 scales:

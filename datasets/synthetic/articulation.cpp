@@ -445,6 +445,41 @@ SubjectStyle sample_subject_style(const std::string& id, uint64_t seed) {
   return s;
 }
 
+const std::vector<TakeStyleField>& take_style_fields() {
+  static const std::vector<TakeStyleField> fields = {
+      {"articulation_gain", &SubjectStyle::articulation_gain, 0.75, 1.25},
+      {"jaw_gain", &SubjectStyle::jaw_gain, 0.8, 1.2},
+      {"spread_gain", &SubjectStyle::spread_gain, 0.75, 1.3},
+      {"smile", &SubjectStyle::smile, -0.1, 0.12},
+      {"brow_rest", &SubjectStyle::brow_rest, -0.1, 0.12},
+      {"brow_activity", &SubjectStyle::brow_activity, 0.15, 0.4},
+  };
+  return fields;
+}
+
+TakeStyle vary_take_style(const SubjectStyle& subject, double take_variation, uint64_t seed) {
+  using articulation_detail::round4;
+  if (!std::isfinite(take_variation) || take_variation < 0) {
+    std::ostringstream v;
+    v << take_variation;
+    throw ConfigError("synth: take_variation must be a finite number >= 0, got " + v.str());
+  }
+  TakeStyle t;
+  t.style = subject;
+  if (take_variation == 0) return t;
+  SynthRng rng(seed);
+  for (const TakeStyleField& f : take_style_fields()) {
+    const double sd = (f.hi - f.lo) / std::sqrt(12.0);
+    double v = subject.*f.member + take_variation * sd * rng.normal();
+    if (v < f.lo || v > f.hi) {
+      v = std::clamp(v, f.lo, f.hi);
+      t.clamped.emplace_back(f.name);
+    }
+    t.style.*f.member = std::clamp(round4(v), f.lo, f.hi);
+  }
+  return t;
+}
+
 // ---------------------------------------------------------------------------------------------
 // The model, by job: the subject's gains and factors, the take's speech plan (segments, closures)
 // and face plan (idle levels, brow raises, blinks, gaze, noise), then per frame: the blend of the

@@ -58,7 +58,8 @@
 ///    cheekSquint, noseSneer, ...); then clamp to [0, 1].
 /// The per-subject parts (5 and the habitual timing in corpus_writer.h) are fixed for a subject;
 /// only the jitter, events, gaze fixations and noise change between two takes of the same sentence,
-/// so two subjects differ more than two takes of one subject.
+/// so two subjects differ more than two takes of one subject -- unless the corpus asks for style
+/// variation per take (vary_take_style), which redraws a few of the style fields for every take.
 ///
 /// Everything is deterministic: randomness comes from SynthRng seeded by the caller, never
 /// from torch's global generator.
@@ -165,6 +166,38 @@ struct SubjectStyle {
 /// Draws a subject's style from `seed` (ranges in SubjectStyle), values rounded to 4 decimals
 /// (so the values written to subjects.yaml are exactly the ones used).
 SubjectStyle sample_subject_style(const std::string& id, uint64_t seed);
+
+/// Within-subject style variation per take (`data synth --take-variation V`). A take's style is the
+/// subject's style with these fields drawn again around the subject's own value:
+///   articulation_gain (energy), jaw_gain, spread_gain, smile, brow_rest, brow_activity.
+/// Each field gets value = subject value + V * sd * N(0, 1), sd = (hi - lo) / sqrt(12), the standard
+/// deviation of a uniform draw over the field's between-subject range [lo, hi] (the range
+/// SubjectStyle documents), so V = 1 spreads the takes of one subject about as widely as
+/// sample_subject_style spreads subjects. The result is clamped to [lo, hi] (a take never leaves
+/// the range a subject may have) and rounded to 4 decimals; every clamped draw is named in
+/// TakeStyle::clamped and counted in corpus.yaml (take_style_clamped), never dropped silently.
+/// Clamping pulls the takes of a subject near an edge of a range toward the inside, so their mean
+/// moves a little toward the centre (with V = 1 and the subject at the edge: by ~0.4 sd).
+/// V = 0 returns the subject's style unchanged and draws nothing (the output is bit-identical to
+/// a generator without the option).
+struct TakeStyleField {
+  const char* name;              ///< the SubjectStyle field (and its key in corpus.yaml)
+  double SubjectStyle::*member;  ///< the field itself
+  double lo, hi;                 ///< its documented range, the clamp bounds
+};
+
+/// The varied fields, in draw order.
+const std::vector<TakeStyleField>& take_style_fields();
+
+/// One take's style and what the draw clamped.
+struct TakeStyle {
+  SubjectStyle style;                ///< the subject's style with the take's fields
+  std::vector<std::string> clamped;  ///< names of the fields whose draw left [lo, hi] (clamped)
+};
+
+/// The style of one take of `subject`, drawn with `seed` (see TakeStyleField). ConfigError
+/// naming take_variation and its value when it is negative, NaN or infinite.
+TakeStyle vary_take_style(const SubjectStyle& subject, double take_variation, uint64_t seed);
 
 /// A phone with its time span (seconds). `phone` is stressed ARPAbet ("AH0") or "sil".
 struct TimedPhone {

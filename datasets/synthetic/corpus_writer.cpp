@@ -1,5 +1,6 @@
 #include "datasets/synthetic/corpus_writer.h"
 
+#include <spdlog/spdlog.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -179,6 +180,16 @@ std::string corpus_yaml(const CorpusPlan& cp, bool complete, const SynthSummary*
                          ", <utt>.{TextGrid,txt,wav}, neutral.obj, regions.txt"));
   if (o.kind == CorpusKind::kSingle) y << YAML::Key << "mesh_format" << YAML::Value << o.mesh_format;
   y << YAML::Key << "defects" << YAML::Value << o.defects;
+  // Written only when the takes vary, so a corpus without variation stays byte-identical to one
+  // written before the option existed (readers take a missing key as 0).
+  const bool varied = plan.take_variation > 0;
+  if (varied) {
+    y << YAML::Key << "take_variation" << YAML::Value << plan.take_variation;
+    std::vector<std::string> names;
+    for (const TakeStyleField& f : take_style_fields()) names.emplace_back(f.name);
+    y << YAML::Key << "take_style_fields" << YAML::Value << YAML::Flow << names;
+    y << YAML::Key << "take_style_clamped" << YAML::Value << plan.take_style_clamped();
+  }
   y << YAML::Key << "fps" << YAML::Value << o.fps;
   y << YAML::Key << "source_fps" << YAML::Value << o.fps;
   y << YAML::Key << "timecode_fps" << YAML::Value << 60;
@@ -208,6 +219,22 @@ std::string corpus_yaml(const CorpusPlan& cp, bool complete, const SynthSummary*
     if (plan.splits[i] != "train") held.push_back(plan.sentence_ids[i]);
   }
   y << YAML::Key << "held_out" << YAML::Value << YAML::Flow << held;
+  if (varied) {
+    y << YAML::Key << "takes" << YAML::Value << YAML::BeginMap;
+    for (size_t i = 0; i < plan.subject_ids.size(); ++i) {
+      y << YAML::Key << plan.subject_ids[i] << YAML::Value << YAML::BeginMap;
+      for (size_t j = 0; j < plan.sentence_ids.size(); ++j) {
+        const TakeStyle& t = plan.take_styles[i][j];
+        y << YAML::Key << plan.sentence_ids[j] << YAML::Value << YAML::Flow << YAML::BeginMap;
+        for (const TakeStyleField& f : take_style_fields())
+          y << YAML::Key << f.name << YAML::Value << t.style.*f.member;
+        if (!t.clamped.empty()) y << YAML::Key << "clamped" << YAML::Value << YAML::Flow << t.clamped;
+        y << YAML::EndMap;
+      }
+      y << YAML::EndMap;
+    }
+    y << YAML::EndMap;
+  }
   if (counts != nullptr) {
     y << YAML::Key << "counts" << YAML::Value << YAML::BeginMap;
     y << YAML::Key << "subjects" << YAML::Value << counts->subjects;
@@ -272,6 +299,8 @@ nlohmann::json SynthSummary::to_json() const {
                         {"frames", frames},
                         {"speech_seconds", corpus_writer_detail::round3(speech_seconds)},
                         {"phone_coverage", phone_coverage},
+                        {"take_variation", take_variation},
+                        {"take_style_clamped", take_style_clamped},
                         {"files", files},
                         {"bytes", bytes},
                         {"elapsed_seconds", corpus_writer_detail::round3(elapsed_seconds)}};
@@ -602,6 +631,18 @@ uint64_t SynthPlan::utterance_seed(int subject, int sentence) const {
   return derive_seed(seed, {13, static_cast<uint64_t>(subject), static_cast<uint64_t>(sentence)});
 }
 
+const SubjectStyle& SynthPlan::take_style(int subject, int sentence) const {
+  if (take_styles.empty()) return styles.at(static_cast<size_t>(subject));
+  return take_styles.at(static_cast<size_t>(subject)).at(static_cast<size_t>(sentence)).style;
+}
+
+int64_t SynthPlan::take_style_clamped() const {
+  int64_t n = 0;
+  for (const auto& subject : take_styles)
+    for (const TakeStyle& t : subject) n += static_cast<int64_t>(t.clamped.size());
+  return n;
+}
+
 SynthPlan plan_corpus(const SynthOptions& o) {
   using corpus_writer_detail::number_id;
   const bool multi = o.kind == CorpusKind::kMulti;
@@ -618,6 +659,11 @@ SynthPlan plan_corpus(const SynthOptions& o) {
   if (o.mesh_format != "npy" && o.mesh_format != "obj" && o.mesh_format != "ply") {
     throw ConfigError("synth: --mesh-format must be npy, obj or ply, got " + quote(o.mesh_format));
   }
+  if (!std::isfinite(o.take_variation) || o.take_variation < 0) {
+    std::ostringstream v;
+    v << o.take_variation;
+    throw ConfigError("synth: --take-variation must be a finite number >= 0, got " + v.str());
+  }
   const int n_sent = o.sentences == 0 ? (multi ? 60 : 8) : o.sentences;
   const int n_subj = multi ? o.subjects : 1;
   SynthPlan plan;
@@ -630,6 +676,17 @@ SynthPlan plan_corpus(const SynthOptions& o) {
     plan.subject_ids.push_back(number_id("S", i + 1, width));
     plan.styles.push_back(
         sample_subject_style(plan.subject_ids.back(), derive_seed(o.seed, {12, static_cast<uint64_t>(i)})));
+  }
+  plan.take_variation = o.take_variation;
+  if (o.take_variation > 0) {
+    plan.take_styles.resize(static_cast<size_t>(n_subj));
+    for (int i = 0; i < n_subj; ++i) {
+      for (int j = 0; j < n_sent; ++j) {
+        plan.take_styles[static_cast<size_t>(i)].push_back(
+            vary_take_style(plan.styles[static_cast<size_t>(i)], o.take_variation,
+                            derive_seed(plan.utterance_seed(i, j), {4})));
+      }
+    }
   }
   return plan;
 }
@@ -669,6 +726,14 @@ SynthSummary synthesize_corpus(const SynthOptions& o) {
   sum.rig = o.rig;
   sum.subjects = n_subj;
   sum.sentences = n_sent;
+  sum.take_variation = plan.take_variation;
+  sum.take_style_clamped = plan.take_style_clamped();
+  if (sum.take_style_clamped > 0) {
+    spdlog::info(
+        "synth: {} of {} take style draws fell outside their range and were clamped (corpus.yaml: takes)",
+        sum.take_style_clamped,
+        static_cast<int64_t>(n_subj) * n_sent * static_cast<int64_t>(take_style_fields().size()));
+  }
   for (const std::string& s : plan.splits) {
     (s == "train" ? sum.train_sentences : s == "val" ? sum.val_sentences : sum.test_sentences) += 1;
   }
@@ -676,13 +741,12 @@ SynthSummary synthesize_corpus(const SynthOptions& o) {
   std::optional<Progress> progress;
   if (o.progress) progress.emplace("synth", static_cast<int64_t>(n_subj) * n_sent);
   for (int i = 0; i < n_subj; ++i) {
-    const SubjectStyle& style = plan.styles[static_cast<size_t>(i)];
     const fs::path dir = multi ? root / "subjects" / plan.subject_ids[static_cast<size_t>(i)] : root;
     fs::create_directories(dir);
     for (int j = 0; j < n_sent; ++j) {
       const std::string& stem = plan.sentence_ids[static_cast<size_t>(j)];
       const std::string& text = plan.sentences[static_cast<size_t>(j)];
-      SynthUtterance u = synthesize_utterance(text, style, plan.utterance_seed(i, j), o.fps);
+      SynthUtterance u = synthesize_utterance(text, plan.take_style(i, j), plan.utterance_seed(i, j), o.fps);
       for (const G2pPhone& p : u.timing.timing.phones) {
         if (p.phone != kSilence) covered.insert(strip_stress(p.phone));
       }

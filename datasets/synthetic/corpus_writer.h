@@ -8,7 +8,13 @@
 ///
 /// Multi-subject layout (`--kind multi`):
 ///   DIR/corpus.yaml                      generator, version, seed, rig, fps, subjects, sentences
-///                                        with their split, counts (see write_corpus_yaml)
+///                                        with their split, counts (see write_corpus_yaml); with
+///                                        take_variation > 0 also take_variation,
+///                                        take_style_fields, take_style_clamped and `takes`:
+///                                        subject -> utterance -> the take's drawn style fields
+///                                        (+ `clamped: [fields]` where a draw was clamped).
+///                                        Without the key the corpus has no per-take variation
+///                                        (readers take a missing take_variation as 0).
 ///   DIR/subjects.yaml                    SubjectStyle of every subject
 ///   DIR/splits.yaml                      train/val/test lists of utterance stems (data.split_file)
 ///   DIR/subjects/<S01>/<sent_0001>.csv       Live Link Face CSV, 60 fps on a 60 fps timecode
@@ -64,6 +70,12 @@ struct SynthOptions {
   std::string mesh_format =
       "npy";             ///< single: "npy" (one <utt>.npy [F, V, 3]) | "obj" | "ply" (frame folders)
   bool defects = false;  ///< multi: write capture defects into the CSVs (add_capture_defects)
+  /// Within-subject style variation per take (`--take-variation`, finite, >= 0): every take draws
+  /// its own energy, jaw, spread, smile and brow style around its subject's (vary_take_style,
+  /// seeded by the take's utterance seed). 0 = one fixed style per subject (the output is
+  /// byte-identical to a generator without the option); 1 = takes of one subject spread about as
+  /// widely as the subjects do.
+  double take_variation = 0;
   bool progress = true;  ///< show a progress bar on stderr
 };
 
@@ -71,8 +83,10 @@ struct SynthSummary {
   std::string out, kind, rig;
   int64_t subjects = 0, sentences = 0, train_sentences = 0, val_sentences = 0, test_sentences = 0;
   int64_t utterances = 0, frames = 0, files = 0, bytes = 0;
-  int64_t phone_coverage = 0;  ///< distinct ARPAbet base phones spoken (of 39)
-  double speech_seconds = 0;   ///< total duration of all takes
+  int64_t phone_coverage = 0;      ///< distinct ARPAbet base phones spoken (of 39)
+  double take_variation = 0;       ///< SynthOptions::take_variation
+  int64_t take_style_clamped = 0;  ///< take style draws clamped to their range (of takes x fields)
+  double speech_seconds = 0;       ///< total duration of all takes
   double elapsed_seconds = 0;
   nlohmann::json to_json() const;
 };
@@ -94,8 +108,16 @@ struct SynthPlan {
   std::vector<std::string> sentences;     ///< texts
   std::vector<std::string> splits;        ///< "train" | "val" | "test" per sentence
   uint64_t seed = 0;
+  double take_variation = 0;  ///< SynthOptions::take_variation
+  /// take_variation > 0: take_styles[i][j] is subject i's style for sentence j, drawn by
+  /// vary_take_style with derive_seed(utterance_seed(i, j), {4}); empty when take_variation is 0.
+  std::vector<std::vector<TakeStyle>> take_styles;
   /// Seed of subject i speaking sentence j (synthesize_utterance's `seed`).
   uint64_t utterance_seed(int subject, int sentence) const;
+  /// The style subject i speaks sentence j with: its take style, or styles[i] without variation.
+  const SubjectStyle& take_style(int subject, int sentence) const;
+  /// Clamped draws over all take styles (TakeStyle::clamped sizes summed).
+  int64_t take_style_clamped() const;
 };
 
 /// The plan synthesize_corpus follows. ConfigError/DataError for bad options.

@@ -3,6 +3,8 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <cmath>
+#include <cstdlib>
 #include <iostream>
 #include <memory>
 
@@ -57,6 +59,20 @@ void add_data_synth_command(CLI::App& data, Context& ctx) {
   synth->add_flag(
       "--defects", o.defects,
       "multi: write capture defects (tracking-loss rows, dropped frames, values slightly above 1)");
+  synth
+      ->add_option("--take-variation", o.take_variation,
+                   "Style variation per take (energy, jaw, spread, smile, brows) around each subject's "
+                   "style: 0 = one fixed style per subject, 1 = about the spread between subjects")
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            char* end = nullptr;
+            const double x = std::strtod(v.c_str(), &end);
+            if (end == v.c_str() || *end != '\0' || !std::isfinite(x) || x < 0)
+              return "expected a finite number >= 0, got " + v;
+            return "";
+          },
+          ">=0"))
+      ->capture_default_str();
   synth->add_flag("--force", o.force, "Write into a non-empty folder that is not a synth output");
   synth->add_flag("--no-audio", args->no_audio, "Do not write the .wav files");
   synth->callback([&ctx, args, subjects] {

@@ -28,6 +28,7 @@ struct EvaluateArgs {
   std::string export_gt;
   std::string out;
   std::string durations = "alignment";
+  std::string latent = "posterior";
   std::string lve = "max_squared";
   std::string average = "frames";
   int64_t diversity_pairs = 5;
@@ -50,10 +51,13 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
   const std::string device = cfg.run.device;
   const DataConfig data = cfg.data;
   const bool diagnose = a.diagnose;
-  o.run_factory = [device, data, diagnose](const std::string& dir, const EvalSpace& space) {
+  const std::string latent = a.latent;
+  o.latent = latent;
+  o.run_factory = [device, data, diagnose, latent](const std::string& dir, const EvalSpace& space) {
     RunMethodOptions r;
     r.device = device;
     r.data = data;
+    r.latent = latent;
     return make_run_methods(dir, space, r, diagnose);
   };
   for (const auto& m : a.methods) {
@@ -62,6 +66,7 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
       throw ConfigError("--method " + quote(m) + ": expected NAME=PRED_DIR");
     o.methods.emplace_back(m.substr(0, eq), m.substr(eq + 1));
   }
+  o.unstressed_mean = diagnose;  // the per-phoneme mean keyed both ways (stress kept and ignored)
   o.samples = a.samples;
   o.export_gt = a.export_gt;
   o.durations_tts = a.durations == "tts";
@@ -103,13 +108,18 @@ void add_evaluate_command(CLI::App& app, Context& ctx) {
                "Per PhonemeNet run also the rows RUN/teacher_forced (aligner fed the true past frames), "
                "RUN/train_fed (fed what training fed it: train.phonemenet.feedback) and RUN/vq_recon "
                "(stage-1 reconstruction of the ground truth): where the error comes from; each row's code "
-               "accuracy is in results.json (diagnostics)");
+               "accuracy is in results.json (diagnostics). Also the baseline phoneme_mean_unstressed "
+               "(the per-phoneme mean with stress ignored)");
   ev->add_option("--samples", a->samples, "Samples per utterance K for stochastic methods (default 10)");
   ev->add_option("--method", a->methods,
                  "NAME=PRED_DIR external predictions (repeatable; see evaluation/README.md)");
   ev->add_option("--export-gt", a->export_gt, "Write the ground truth in the external contract to DIR");
   ev->add_option("--durations", a->durations, "Phone durations driving the methods")
       ->check(CLI::IsMember({"alignment", "tts"}));
+  ev->add_option("--latent", a->latent,
+                 "Latent z of multi-subject PhonemeNet runs: posterior (default; a motion-posterior run has "
+                 "no motion at test time and draws the N(0, I) prior) | prior | mean (deterministic)")
+      ->check(CLI::IsMember({"posterior", "prior", "mean"}));
   ev->add_option("--lve", a->lve, "Lip error: max_squared (literature) | meshtalk")
       ->check(CLI::IsMember({"max_squared", "meshtalk"}));
   ev->add_option("--average", a->average, "Frame metrics over: frames (pooled) | sequences")

@@ -114,6 +114,7 @@ AlignerOptions aligner_from(ConfigReader& r) {
   o.dropout(probability(r, "dropout", o.dropout()));
   o.period(positive(r, "period", o.period()));
   o.max_frames(positive(r, "max_frames", o.max_frames()));
+  o.band(positive(r, "band", o.band(), 0));  // 0: the paper's diagonal alignment
   r.finish();
   return o;
 }
@@ -131,6 +132,11 @@ ModulationSection modulation_from(ConfigReader& r) {
   o.local_heads(positive(r, "local_heads", o.local_heads()));
   o.local_ffn(positive(r, "local_ffn", o.local_ffn()));
   o.dropout(probability(r, "dropout", o.dropout()));
+  o.posterior(parse_latent_posterior(r.choice(
+      "posterior", latent_posterior_name(o.posterior()),
+      {latent_posterior_name(LatentPosterior::kText), latent_posterior_name(LatentPosterior::kMotion)})));
+  o.local_kl(parse_local_kl(r.choice("local_kl", local_kl_name(o.local_kl()),
+                                     {local_kl_name(LocalKl::kMean), local_kl_name(LocalKl::kSum)})));
   r.finish();
   return c;
 }

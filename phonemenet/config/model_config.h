@@ -36,7 +36,7 @@ struct VqVaeSection {
 };
 
 /// `model.modulation:` keys global local latent_dim mlp_hidden chunk local_layers local_heads local_ffn
-/// dropout. `subjects` comes from the data (subject table).
+/// dropout posterior (text|motion) local_kl (mean|sum). `subjects` comes from the data (subject table).
 struct ModulationSection {
   ModulationOptions options;
 };
@@ -47,8 +47,8 @@ struct ModelConfig {
   TextEncoderSection text_encoder;  ///< model.text_encoder
   DurationAdapterOptions adapter;   ///< model.adapter {mode}
   VqVaeSection vqvae;               ///< model.vqvae
-  AlignerOptions aligner;           ///< model.aligner {d_model layers heads ffn dropout period max_frames}
-  ModulationSection modulation;     ///< model.modulation
+  AlignerOptions aligner;        ///< model.aligner {d_model layers heads ffn dropout period max_frames band}
+  ModulationSection modulation;  ///< model.modulation
   // The audio-driven baselines (converters in config/baseline_config.h; docs/baselines.md).
   AudioFrontendOptions frontend;  ///< model.frontend (FaceFormer's and CodeTalker's speech encoder)
   std::string frontend_weights;   ///< model.frontend.wav2vec2_weights (a file: loaded by the trainer)

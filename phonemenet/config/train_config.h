@@ -23,10 +23,12 @@
 ///       checkpoint_steps: 0       # also rewrite `last.pt` every N optimizer steps (mid-epoch resume)
 ///       log_every: 10             # steps between `step` lines in metrics.jsonl
 ///       max_steps: 0              # stop after N optimizer steps in total; 0 = run all epochs
+///       select: loss              # what picks best.pt: loss | generated_lve (phonemenet only)
 ///       recon_loss: l1            # vqvae: l1 | mse on the deltas
 ///       quant_loss_weight: 1.0    # vqvae: weight of the VQ loss
 ///     phonemenet:                 # stage 2 (paper: Adam 0.9/0.999, eps 1e-8, no decay, warm-up+cosine)
 ///       ... same keys ...
+///       select: generated_lve     # stage 2's default: best.pt by the LVE of a real generation pass
 ///   (stage 2 weights its loss terms with model.kl_weight (γ = 0.001) and model.feature_weight)
 ///
 /// Keys that may change on `--resume` (everything else must equal the run's stored config):
@@ -60,6 +62,14 @@ struct StageTrainConfig {
   int checkpoint_steps = 0;                  ///< steps between `last` checkpoints; 0 = epoch ends only
   int log_every = 10;                        ///< steps between metrics lines
   int64_t max_steps = 0;                     ///< total optimizer steps limit; 0 = none
+  /// What picks `best.pt` at each validation. `loss`: the validation loss. `generated_lve`
+  /// (phonemenet only, its default: generation is what stage 2 is used for): every validation also
+  /// runs a real generation pass over the validation split (eval mode, exact mode, 1 sample, the
+  /// model's default latent, seeded per sample) and computes the LVE as evaluation does (max over
+  /// the rig's `lips` vertices of the squared L2 error per frame, frames pooled; mm² when the rig
+  /// declares its unit), logged as `val_generated_lve`. A stage without generation (vqvae, the
+  /// baselines, the encoder pretraining) refuses it (ConfigError naming the key).
+  std::string select = "loss";
   // Stage-1 loss (stage 2 weights its terms with model.kl_weight and model.feature_weight).
   std::string recon_loss = "l1";   ///< vqvae: l1 | mse
   double quant_loss_weight = 1.0;  ///< vqvae: VQ loss weight
@@ -74,6 +84,11 @@ struct StageTrainConfig {
   /// ground truth (parallel scheduled sampling: a no-grad teacher-forced pass first; with `prefix`
   /// feedback the frame's codes are replaced before the prefix decoding); 0 = off.
   double scheduled_sampling = 0.0;
+  /// phonemenet: weight of the rig's `lips` vertices in the motion term of Eq. 7 (1 = the paper: every
+  /// coordinate alike). w > 1 adds (w − 1) × the same squared error over the lip coordinates only
+  /// (logged as the `lips` term), so a 2 mm miss of a lip closure is not outweighed by the rest of
+  /// the face. Needs a rig with a `lips` region (refused before anything is written otherwise).
+  double lip_weight = 1.0;
 };
 
 /// Default train settings of both audio-driven baselines (reference: Adam 1e-4, no schedule, batch 1).

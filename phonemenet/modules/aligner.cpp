@@ -2,6 +2,8 @@
 
 #include <torch/nn/init.h>
 
+#include <string>
+
 #include "phonemenet/modules/functional.h"
 
 namespace phonemenet {
@@ -28,6 +30,7 @@ void AlignerImpl::reset() {
   TORCH_CHECK(o.d_model() >= 2 && o.d_model() % 2 == 0 && o.heads() >= 1 && o.d_model() % o.heads() == 0,
               "aligner: ", o.heads(), " heads do not divide the even width ", o.d_model());
   TORCH_CHECK(o.period() >= 1 && o.max_frames() >= 1, "aligner: period and max_frames must be >= 1");
+  TORCH_CHECK(o.band() >= 0, "aligner: band must be >= 0, got ", o.band());
   vertice_map = register_module("vertice_map", torch::nn::Linear(o.motion_dim(), o.d_model()));
   memory_map = register_module("memory_map", torch::nn::Linear(o.memory_dim(), o.d_model()));
   layers = register_module("layers", torch::nn::ModuleList());
@@ -65,7 +68,7 @@ torch::Tensor AlignerImpl::forward(const torch::Tensor& prev_motion, const torch
                     periodic_positions(frames, o.d_model(), o.period(), prev_motion.device()).unsqueeze(0);
   x = phonemenet::dropout(x, o.dropout(), is_training());
   x = decode_layers(layers, x, memory_map(memory), o.heads(), o.period(), padding, memory_padding,
-                    /*shortcut=*/true);
+                    /*shortcut=*/true, o.band());
   return feat_map(x);
 }
 
@@ -107,7 +110,8 @@ torch::Tensor AlignerImpl::step(const torch::Tensor& prev, AlignerCache& cache) 
   x = phonemenet::dropout(x, o.dropout(), is_training());
   // Row t of the biased mask over keys 0..t (all allowed: causal).
   torch::Tensor slopes = torch::tensor(alibi_slopes(o.heads()), torch::kDouble).to(x.device(), torch::kFloat);
-  x = step_layers(layers, x, cache.layers, slopes, t, cache.frames, o.period(), cache.memory_padding);
+  x = step_layers(layers, x, cache.layers, slopes, t, cache.frames, o.period(), cache.memory_padding,
+                  o.band());
   ++cache.position;
   return feat_map(x).squeeze(1);
 }
@@ -119,7 +123,7 @@ AlignerCache AlignerImpl::start_diagonal(const torch::Tensor& memory, const torc
   torch::Tensor mem = memory_map(memory);
   for (size_t i = 0; i < layers->size(); ++i)
     cache.layers.push_back(
-        layers[i]->as<TransformerDecoderLayerImpl>()->start_diagonal(mem, cache.memory_padding));
+        layers[i]->as<TransformerDecoderLayerImpl>()->start_diagonal(mem, cache.memory_padding, o.band()));
   cache.positions =
       periodic_positions(cache.frames, o.d_model(), o.period(), memory.device()).to(memory.dtype());
   cache.self_bias =
@@ -176,7 +180,7 @@ void AlignerImpl::pretty_print(std::ostream& s) const {
   s << "phonemenet::Aligner(motion=" << o.motion_dim() << ", memory=" << o.memory_dim()
     << ", out=" << o.output_dim() << ", d=" << o.d_model() << ", layers=" << o.layers()
     << ", heads=" << o.heads() << ", ffn=" << o.ffn() << ", dropout=" << o.dropout()
-    << ", period=" << o.period() << ")";
+    << ", period=" << o.period() << (o.band() > 0 ? ", band=" + std::to_string(o.band()) : "") << ")";
 }
 
 }  // namespace phonemenet

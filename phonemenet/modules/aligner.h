@@ -6,7 +6,8 @@
 ///   memory [B, T, C_m] (duration-adapted, modulated phoneme features, one per frame)
 ///     ─► memory_map Linear(C_m → d)
 ///   tgt ─► `layers` × TransformerDecoderLayer (post-LN, ReLU; self-attention with the biased
-///     causal mask, cross-attention with the diagonal alignment mask) ─► feat_map Linear(d → out,
+///     causal mask, cross-attention with the diagonal alignment mask, or with `band` b > 0 the banded
+///     one: frame t attends memory frames t − b .. t + b) ─► feat_map Linear(d → out,
 ///     bias-free, zero-initialised) ─► [B, T, out]
 ///
 /// `out` is face_quan_num × code_dim (motion codes, reshaped by the caller to [B, T·F, d]) or V·3
@@ -51,6 +52,10 @@ struct AlignerOptions {
   TORCH_ARG(int64_t, period) = 30;
   /// Longest sequence in frames (longer input: one error naming both numbers).
   TORCH_ARG(int64_t, max_frames) = 3600;
+  /// Alignment band b in frames (alignment_mask): 0 = the paper's diagonal (a frame sees its own
+  /// phone feature only); b > 0 lets frame t also see the phone features of frames t − b .. t + b
+  /// (look-ahead for anticipatory closures; model.aligner.band).
+  TORCH_ARG(int64_t, band) = 0;
 };
 
 /// Incremental state of one sequence batch (see AlignerImpl::start / step).

@@ -194,16 +194,18 @@ torch::Tensor biased_causal_mask(int64_t heads, int64_t length, int64_t period, 
   return bias.masked_fill((diff < 0).unsqueeze(0), -std::numeric_limits<float>::infinity());
 }
 
-StepMasks step_masks(const torch::Tensor& slopes, int64_t t, int64_t frames, int64_t period) {
+StepMasks step_masks(const torch::Tensor& slopes, int64_t t, int64_t frames, int64_t period, int64_t band) {
+  TORCH_CHECK(band >= 0, "alignment band must be >= 0, got ", band);
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(slopes.device());
   const torch::Tensor steps = torch::div(t - torch::arange(t + 1, lopt), period, "floor").to(torch::kFloat);
   StepMasks m;
   m.self_bias = -slopes.view({slopes.size(0), 1, 1}) * steps.view({1, 1, t + 1});
-  m.blocked = (torch::arange(frames, lopt) != t).view({1, frames});
+  m.blocked = ((torch::arange(frames, lopt) - t).abs() > band).view({1, frames});
   return m;
 }
 
-torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device) {
+torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device, int64_t band) {
+  TORCH_CHECK(band >= 0, "alignment band must be >= 0, got ", band);
   TORCH_CHECK(frames >= 1 && memory >= frames && memory % frames == 0,
               "alignment mask needs a memory length (", memory,
               ") that is a positive multiple of the frame count (", frames, ")");
@@ -211,7 +213,7 @@ torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device devic
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(device);
   torch::Tensor i = torch::arange(frames, lopt).unsqueeze(1);
   torch::Tensor j = torch::arange(memory, lopt).unsqueeze(0);
-  return torch::div(j, k, "floor") != i;
+  return (torch::div(j, k, "floor") - i).abs() > band;
 }
 
 torch::Tensor lengths_to_mask(const torch::Tensor& lengths, int64_t max_length) {

@@ -68,16 +68,28 @@ torch::Tensor biased_causal_mask(int64_t heads, int64_t length, int64_t period,
 
 /// FaceFormer's alignment (memory) mask [frames, memory] bool, TRUE = blocked. With
 /// memory = k·frames, frame i may attend memory positions k·i .. k·i + k − 1 (k = 1: the diagonal).
-/// Throws unless memory is a positive multiple of frames.
-torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device = torch::kCPU);
+/// `band` b >= 0 widens that to the memory of frames i − b .. i + b (look-ahead and look-behind of b
+/// frames; b = 0 is FaceFormer's mask). For frames = 3, memory = 3, band = 1 (x = blocked):
+///
+///          memory j
+///          0 1 2
+///   i = 0  . . x
+///   i = 1  . . .
+///   i = 2  x . .
+///
+/// Throws unless memory is a positive multiple of frames and band >= 0.
+torch::Tensor alignment_mask(int64_t frames, int64_t memory, torch::Device device = torch::kCPU,
+                             int64_t band = 0);
 
-/// Row t of both masks for one autoregressive step over `frames` diagonal memory frames:
+/// Row t of both masks for one autoregressive step over `frames` memory frames (one per frame):
 /// self_bias [heads, 1, t + 1] = −slopes_h · floor((t − j) / period) over keys j = 0..t (slopes [heads]
-/// float32, alibi_slopes on the device), blocked [1, frames] bool = every memory frame but t.
+/// float32, alibi_slopes on the device), blocked [1, frames] bool = every memory frame farther than
+/// `band` frames from t (band 0: every memory frame but t), row t of alignment_mask.
 struct StepMasks {
   torch::Tensor self_bias, blocked;
 };
-StepMasks step_masks(const torch::Tensor& slopes, int64_t t, int64_t frames, int64_t period);
+StepMasks step_masks(const torch::Tensor& slopes, int64_t t, int64_t frames, int64_t period,
+                     int64_t band = 0);
 
 /// lengths [B] integral → [B, max_length] bool, true where t < lengths[b] (on lengths' device).
 torch::Tensor lengths_to_mask(const torch::Tensor& lengths, int64_t max_length);

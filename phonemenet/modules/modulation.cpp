@@ -26,6 +26,26 @@ LatentMode parse_latent_mode(const std::string& name) {
   TORCH_CHECK(false, "unknown latent mode '", name, "' (expected posterior, prior or mean)");
 }
 
+std::string latent_posterior_name(LatentPosterior p) {
+  return p == LatentPosterior::kMotion ? "motion" : "text";
+}
+
+LatentPosterior parse_latent_posterior(const std::string& name) {
+  for (LatentPosterior p : {LatentPosterior::kText, LatentPosterior::kMotion})
+    if (latent_posterior_name(p) == name) return p;
+  TORCH_CHECK(false, "unknown latent posterior '", name, "' (expected text or motion)");
+}
+
+std::string local_kl_name(LocalKl k) {
+  return k == LocalKl::kSum ? "sum" : "mean";
+}
+
+LocalKl parse_local_kl(const std::string& name) {
+  for (LocalKl k : {LocalKl::kMean, LocalKl::kSum})
+    if (local_kl_name(k) == name) return k;
+  TORCH_CHECK(false, "unknown local KL reduction '", name, "' (expected mean or sum)");
+}
+
 namespace modulation_detail {
 
 // z from (μ, log σ²): reparameterised in training; by mode in eval.
@@ -41,6 +61,24 @@ torch::Tensor sample(const torch::Tensor& mu, const torch::Tensor& logvar, bool 
       break;
   }
   return mu + temperature * torch::exp(0.5 * logvar) * torch::randn_like(mu);
+}
+
+// z from the N(0, I) prior alone (the motion posterior without motion): the mean 0 or temperature·ε.
+torch::Tensor prior_sample(c10::IntArrayRef shape, const torch::TensorOptions& options, LatentMode mode,
+                           double temperature) {
+  if (mode == LatentMode::kMean) return torch::zeros(shape, options);
+  return temperature * torch::randn(shape, options);
+}
+
+// Means of x [B, T, D] over chunks of k frames, padded frames (maskf [B, T, 1] = 0) left out:
+// [B, N, D] (0 for a chunk without valid frames), N = ceil(T / k).
+torch::Tensor chunk_means(const torch::Tensor& x, const torch::Tensor& maskf, int64_t k) {
+  const int64_t batch = x.size(0), frames = x.size(1), d = x.size(2);
+  const int64_t n = (frames + k - 1) / k, padded = n * k;
+  torch::Tensor xp = torch::constant_pad_nd(x * maskf, {0, 0, 0, padded - frames});
+  torch::Tensor mp = torch::constant_pad_nd(maskf, {0, 0, 0, padded - frames});
+  torch::Tensor count = mp.view({batch, n, k, 1}).sum(2);  // [B, N, 1]
+  return xp.view({batch, n, k, d}).sum(2) / count.clamp_min(1.0);
 }
 
 // KL(N(μ, σ²) ‖ N(0, 1)) summed over the last dim → [...].
@@ -92,14 +130,20 @@ void ModulationImpl::reset() {
     local_out = register_module("local_out", torch::nn::Linear(c, 2 * c));
     modulation_detail::zero_linear(local_out);
   }
+  if (o.posterior() == LatentPosterior::kMotion && (o.global() || o.local())) {
+    TORCH_CHECK(o.motion_dim() >= 1, "modulation: the motion posterior needs motion_dim >= 1, got ",
+                o.motion_dim());
+    motion_proj = register_module("motion_proj", torch::nn::Linear(o.motion_dim(), c));
+  }
 }
 
 ModulationOutput ModulationImpl::forward(const torch::Tensor& hidden, const torch::Tensor& frame_lengths,
-                                         const torch::Tensor& subject, LatentMode mode, double temperature) {
+                                         const torch::Tensor& subject, LatentMode mode, double temperature,
+                                         const torch::Tensor& motion) {
   const ModulationOptions& o = options;
   TORCH_CHECK(hidden.dim() == 3 && hidden.size(2) == o.channels(), "modulation expects hidden [B, T, ",
               o.channels(), "], got ", hidden.sizes());
-  const int64_t batch = hidden.size(0), frames = hidden.size(1), c = o.channels();
+  const int64_t batch = hidden.size(0), frames = hidden.size(1);
   TORCH_CHECK(frames >= 1, "modulation needs at least one frame");
   TORCH_CHECK(
       subject.defined() && subject.dim() == 1 && subject.size(0) == batch && !subject.is_floating_point(),
@@ -122,32 +166,58 @@ ModulationOutput ModulationImpl::forward(const torch::Tensor& hidden, const torc
     mask = torch::ones({batch, frames}, torch::TensorOptions().dtype(torch::kBool).device(hidden.device()));
   }
   const torch::Tensor maskf = mask.to(hidden.dtype()).unsqueeze(2);
+  // The motion posterior sees V′ when given; without it (generation) z comes from the prior.
+  const bool sees_motion = motion_proj && motion.defined();
+  const bool from_prior = motion_proj && !motion.defined();
+  TORCH_CHECK(!(from_prior && is_training()),
+              "modulation: posterior 'motion' needs the ground-truth motion [B, T, ", o.motion_dim(),
+              "] in training");
+  if (sees_motion) {
+    TORCH_CHECK(motion.dim() == 3 && motion.size(0) == batch && motion.size(1) == frames &&
+                    motion.size(2) == o.motion_dim(),
+                "modulation: motion must be [B, T, V·3] = [", batch, ", ", frames, ", ", o.motion_dim(),
+                "], got ", motion.sizes());
+    debug_check_finite(motion, "modulation motion");
+  }
   torch::Tensor f_id = subject_embedding(subject.to(torch::kLong));  // [B, C]
   ModulationOutput out;
   out.kl_global = torch::zeros({}, hidden.options());
   out.kl_local = torch::zeros({}, hidden.options());
+  const torch::TensorOptions zopt = hidden.options();
   torch::Tensor h = hidden;
   if (o.global()) {
-    torch::Tensor stats = global_encoder->forward(masked_mean_time(hidden, mask) + f_id);  // [B, 2Z]
-    std::vector<torch::Tensor> ml = stats.chunk(2, -1);
-    out.z_global = modulation_detail::sample(ml[0], ml[1], is_training(), mode, temperature);
-    out.kl_global = modulation_detail::kl_terms(ml[0], ml[1]).mean();
+    if (from_prior) {
+      out.z_global = modulation_detail::prior_sample({batch, o.latent_dim()}, zopt, mode, temperature);
+    } else {
+      torch::Tensor in = masked_mean_time(hidden, mask) + f_id;  // [B, C]
+      if (sees_motion) in = in + motion_proj(masked_mean_time(motion.to(hidden.dtype()), mask));
+      std::vector<torch::Tensor> ml = global_encoder->forward(in).chunk(2, -1);  // [B, Z] each
+      out.z_global = modulation_detail::sample(ml[0], ml[1], is_training(), mode, temperature);
+      out.kl_global = modulation_detail::kl_terms(ml[0], ml[1]).mean();
+    }
     std::vector<torch::Tensor> sb = global_decoder->forward(out.z_global).chunk(2, -1);  // [B, C] each
     h = h * (1 + sb[0].unsqueeze(1)) + sb[1].unsqueeze(1);
   }
   if (o.local()) {
     const int64_t k = o.chunk(), n = (frames + k - 1) / k;
     const int64_t padded = n * k;
-    torch::Tensor hp = torch::constant_pad_nd(hidden * maskf, {0, 0, 0, padded - frames});
     torch::Tensor mp = torch::constant_pad_nd(maskf, {0, 0, 0, padded - frames});
-    torch::Tensor count = mp.view({batch, n, k, 1}).sum(2);                              // [B, N, 1]
-    torch::Tensor chunk_mean = hp.view({batch, n, k, c}).sum(2) / count.clamp_min(1.0);  // [B, N, C]
-    torch::Tensor chunk_padding = count.squeeze(2) <= 0;                                 // [B, N]
-    torch::Tensor enc = local_encoder(chunk_mean + f_id.unsqueeze(1), chunk_padding);
-    std::vector<torch::Tensor> ml = local_stats(enc).chunk(2, -1);  // [B, N, Z]
-    out.z_local = modulation_detail::sample(ml[0], ml[1], is_training(), mode, temperature);
-    torch::Tensor valid = (~chunk_padding).to(hidden.dtype());
-    out.kl_local = (modulation_detail::kl_terms(ml[0], ml[1]) * valid).sum() / valid.sum().clamp_min(1.0);
+    torch::Tensor count = mp.view({batch, n, k, 1}).sum(2);  // [B, N, 1]
+    torch::Tensor chunk_padding = count.squeeze(2) <= 0;     // [B, N]
+    if (from_prior) {
+      out.z_local = modulation_detail::prior_sample({batch, n, o.latent_dim()}, zopt, mode, temperature);
+    } else {
+      torch::Tensor in = modulation_detail::chunk_means(hidden, maskf, k) + f_id.unsqueeze(1);  // [B, N, C]
+      if (sees_motion)
+        in = in + motion_proj(modulation_detail::chunk_means(motion.to(hidden.dtype()), maskf, k));
+      torch::Tensor enc = local_encoder(in, chunk_padding);
+      std::vector<torch::Tensor> ml = local_stats(enc).chunk(2, -1);  // [B, N, Z]
+      out.z_local = modulation_detail::sample(ml[0], ml[1], is_training(), mode, temperature);
+      torch::Tensor valid = (~chunk_padding).to(hidden.dtype());
+      torch::Tensor kl_sum = (modulation_detail::kl_terms(ml[0], ml[1]) * valid).sum();
+      out.kl_local = o.local_kl() == LocalKl::kSum ? kl_sum / static_cast<double>(batch)
+                                                   : kl_sum / valid.sum().clamp_min(1.0);
+    }
     torch::Tensor dec = local_decoder(local_in(out.z_local), chunk_padding);
     std::vector<torch::Tensor> sb = local_out(dec).chunk(2, -1);  // [B, N, C]
     torch::Tensor scale = sb[0].repeat_interleave(k, 1).slice(1, 0, frames);
@@ -162,7 +232,10 @@ void ModulationImpl::pretty_print(std::ostream& s) const {
   const ModulationOptions& o = options;
   s << "phonemenet::Modulation(channels=" << o.channels() << ", subjects=" << o.subjects()
     << ", global=" << (o.global() ? "true" : "false") << ", local=" << (o.local() ? "true" : "false")
-    << ", latent=" << o.latent_dim() << ", chunk=" << o.chunk() << ")";
+    << ", latent=" << o.latent_dim() << ", chunk=" << o.chunk();
+  if (o.posterior() != LatentPosterior::kText) s << ", posterior=" << latent_posterior_name(o.posterior());
+  if (o.local_kl() != LocalKl::kMean) s << ", local_kl=" << local_kl_name(o.local_kl());
+  s << ")";
 }
 
 }  // namespace phonemenet

@@ -13,10 +13,20 @@
 /// Scales are parameterised as 1 + s and the last layers producing (s, b) start at zero, so an
 /// untrained modulation is the identity. A switched-off branch contributes nothing (s = b = 0,
 /// KL = 0). KL(N(μ, σ²) ‖ N(0, 1)) = −½ Σ_z (1 + log σ² − μ² − σ²): summed over latent dims, averaged
-/// over batch items (global) or over the valid chunks of all items (local).
+/// over batch items (global); local, by `local_kl`: averaged over the valid chunks of all items
+/// (mean, the default) or summed over each item's valid chunks and averaged over items (sum, as
+/// Eq. 9 writes it: every chunk's KL counts like the global one).
+///
+/// What the encoders see (`posterior`):
+///   text (default): H and f_ID only, as above; q(z | H, f_ID).
+///   motion (paper Eq. 5, q(z | V′, H, f_ID)): the ground-truth deltas V′ [B, T, V·3] too, through
+///     one motion_proj Linear(V·3 → C): the global input adds motion_proj(masked mean over time of V′),
+///     each local chunk's input adds motion_proj(the chunk's mean of V′). Training needs the motion
+///     (one error without it). Without motion (generation) there is no posterior: z comes from the
+///     N(0, I) prior whatever `mode` asks (posterior and prior: z = temperature·ε; mean: z = 0, the
+///     prior's mean) and both KLs are 0.
 /// Sampling: in training, z = μ + σ·ε (reparameterised). In eval, `mode` decides: posterior
-/// (z = μ + temperature·σ·ε; depends on H and f_ID only, as in the paper), prior (z = temperature·ε)
-/// or mean (z = μ).
+/// (z = μ + temperature·σ·ε), prior (z = temperature·ε) or mean (z = μ).
 #include <torch/nn/cloneable.h>
 #include <torch/nn/module.h>
 #include <torch/nn/modules/container/sequential.h>
@@ -38,6 +48,26 @@ enum class LatentMode { kPosterior, kPrior, kMean };
 std::string latent_mode_name(LatentMode mode);
 /// Inverse of latent_mode_name; throws c10::Error listing the names for anything else.
 LatentMode parse_latent_mode(const std::string& name);
+
+/// What the latent encoders see besides H and f_ID (model.modulation.posterior).
+enum class LatentPosterior {
+  kText,    ///< H and f_ID only (default; checkpoints from before the option)
+  kMotion,  ///< also the ground-truth motion V′ (paper Eq. 5); the N(0, I) prior at generation
+};
+/// "text" / "motion".
+std::string latent_posterior_name(LatentPosterior p);
+/// Inverse of latent_posterior_name; throws c10::Error listing the names for anything else.
+LatentPosterior parse_latent_posterior(const std::string& name);
+
+/// How the local KL is reduced over chunks (model.modulation.local_kl).
+enum class LocalKl {
+  kMean,  ///< averaged over the valid chunks of all items (default)
+  kSum,   ///< summed over each item's valid chunks, averaged over items (paper Eq. 9)
+};
+/// "mean" / "sum".
+std::string local_kl_name(LocalKl k);
+/// Inverse of local_kl_name; throws c10::Error listing the names for anything else.
+LocalKl parse_local_kl(const std::string& name);
 
 struct ModulationOptions {
   ModulationOptions(int64_t channels = 384, int64_t subjects = 1)
@@ -64,6 +94,13 @@ struct ModulationOptions {
   TORCH_ARG(int64_t, local_ffn) = 1024;
   /// Dropout inside the local transformer encoders (0.1).
   TORCH_ARG(double, dropout) = 0.1;
+  /// What the encoders see: text (H, f_ID) | motion (also V′; needs motion_dim).
+  TORCH_ARG(LatentPosterior, posterior) = LatentPosterior::kText;
+  /// Reduction of the local KL over chunks: mean | sum.
+  TORCH_ARG(LocalKl, local_kl) = LocalKl::kMean;
+  /// Width V·3 of the motion the motion posterior sees (PhonemeNet sets it from its VQ-VAE's
+  /// vertices; unused with the text posterior).
+  TORCH_ARG(int64_t, motion_dim) = 0;
 };
 
 struct ModulationOutput {
@@ -81,8 +118,11 @@ class ModulationImpl : public torch::nn::Cloneable<ModulationImpl> {
 
   /// hidden [B, T, C], frame_lengths [B] int64 (undefined = all T), subject [B] int64 in
   /// 0..subjects−1 (out of range: one error naming the value). mode/temperature apply in eval only.
+  /// motion [B, T, motion_dim] the ground-truth deltas (0 past each length), seen by the motion
+  /// posterior only (ignored with the text posterior); undefined = none (generation: the prior).
   ModulationOutput forward(const torch::Tensor& hidden, const torch::Tensor& frame_lengths,
-                           const torch::Tensor& subject, LatentMode mode, double temperature);
+                           const torch::Tensor& subject, LatentMode mode, double temperature,
+                           const torch::Tensor& motion = torch::Tensor());
 
   void pretty_print(std::ostream& stream) const override;
 
@@ -91,6 +131,7 @@ class ModulationImpl : public torch::nn::Cloneable<ModulationImpl> {
   torch::nn::Sequential global_encoder{nullptr}, global_decoder{nullptr};
   TransformerEncoder local_encoder{nullptr}, local_decoder{nullptr};
   torch::nn::Linear local_stats{nullptr}, local_in{nullptr}, local_out{nullptr};
+  torch::nn::Linear motion_proj{nullptr};  // motion posterior only
 };
 TORCH_MODULE(Modulation);
 

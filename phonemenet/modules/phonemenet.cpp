@@ -125,7 +125,7 @@ void PhonemeNetImpl::reset() {
   PhonemeNetOptions& o = options;
   const int64_t c = o.text_encoder.d_model();
   const int64_t motion = o.vqvae.vertices() * 3;
-  o.modulation.channels(c);
+  o.modulation.channels(c).motion_dim(motion);
   o.aligner.motion_dim(motion).memory_dim(c).output_dim(
       o.use_vq_prior() ? o.vqvae.face_quan_num() * o.vqvae.resolved_code_dim() : motion);
   text_encoder = register_module("text_encoder", TextEncoder(o.text_encoder));
@@ -161,12 +161,12 @@ void PhonemeNetImpl::load_vqvae(const VqVae& stage1) {
 
 ModulationOutput PhonemeNetImpl::condition(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                                            const torch::Tensor& durations, const torch::Tensor& frame_lengths,
-                                           const torch::Tensor& subject, LatentMode mode,
-                                           double temperature) {
+                                           const torch::Tensor& subject, LatentMode mode, double temperature,
+                                           const torch::Tensor& motion) {
   TextEncoderOutput text = text_encoder->encode(phone_ids, phone_lengths);
   AdaptedFrames frames = adapter(text.hidden, phone_lengths, durations, frame_lengths);
   TORCH_CHECK(frames.frames.size(1) >= 1, "durations give no frames");
-  if (modulation) return modulation(frames.frames, frames.frame_lengths, subject, mode, temperature);
+  if (modulation) return modulation(frames.frames, frames.frame_lengths, subject, mode, temperature, motion);
   ModulationOutput out;
   out.hidden = frames.frames;
   out.kl_global = torch::zeros({}, frames.frames.options());
@@ -177,14 +177,17 @@ ModulationOutput PhonemeNetImpl::condition(const torch::Tensor& phone_ids, const
 PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                                          const torch::Tensor& durations, const torch::Tensor& frame_lengths,
                                          const torch::Tensor& target, const torch::Tensor& subject,
-                                         const torch::Tensor& feed) {
+                                         const torch::Tensor& feed, bool latent_sees_motion) {
   const int64_t motion = options.vqvae.vertices() * 3;
   TORCH_CHECK(target.dim() == 3 && target.size(2) == motion, "target deltas must be [B, T, ", motion, "] (",
               options.vqvae.vertices(), " vertices), got ", target.sizes());
   TORCH_CHECK(frame_lengths.defined(), "forward needs frame_lengths [B]");
   debug_check_finite(target, "target deltas");
-  ModulationOutput cond =
-      condition(phone_ids, phone_lengths, durations, frame_lengths, subject, LatentMode::kPosterior, 1.0);
+  // The motion posterior sees the target in training (and in eval when asked); else the prior.
+  const bool sees_motion =
+      options.modulation.posterior() == LatentPosterior::kMotion && (is_training() || latent_sees_motion);
+  ModulationOutput cond = condition(phone_ids, phone_lengths, durations, frame_lengths, subject,
+                                    LatentMode::kPosterior, 1.0, sees_motion ? target : torch::Tensor());
   const int64_t batch = target.size(0), frames = target.size(1);
   TORCH_CHECK(cond.hidden.size(0) == batch && cond.hidden.size(1) == frames, "durations give ",
               cond.hidden.size(1), " frames (longest item) but target has ", frames);

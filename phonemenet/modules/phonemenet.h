@@ -178,17 +178,25 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
   /// Phone features per frame: text encoder + duration adapter (+ modulation in multi mode).
   /// phone_ids [B, S] int64, phone_lengths [B], durations [B, S] frames (0 past each sequence),
   /// frame_lengths [B] (= row sums; checked), subject [B] int64 (multi mode; may be undefined in single).
+  /// `motion` [B, T, V·3]: the ground-truth deltas for a motion posterior (model.modulation.posterior:
+  /// motion; forward passes them); undefined (generate never has them): with the motion posterior, z
+  /// comes from the N(0, I) prior whatever `mode` asks (kPosterior/kPrior: temperature·ε, kMean: 0;
+  /// modulation.h), so generation of such a model is a prior sample. Ignored by the text posterior.
   ModulationOutput condition(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                              const torch::Tensor& durations, const torch::Tensor& frame_lengths,
-                             const torch::Tensor& subject, LatentMode mode, double temperature);
+                             const torch::Tensor& subject, LatentMode mode, double temperature,
+                             const torch::Tensor& motion = torch::Tensor());
 
   /// Teacher-forced forward. target [B, T, V·3] GT deltas (0 past each sequence). `feed` [B, T, V·3]
   /// is the motion the aligner sees, shifted right by one frame (undefined: target; scheduled
   /// sampling passes a mix of target and the model's own prediction).
+  /// With model.modulation.posterior: motion the latent encoders also see `target` (q(z | V′, H,
+  /// f_ID)) in training mode always, and in eval mode when `latent_sees_motion` (default false: the
+  /// N(0, I) prior, as at generation; KL 0). The text posterior ignores `latent_sees_motion`.
   PhonemeNetOutput forward(const torch::Tensor& phone_ids, const torch::Tensor& phone_lengths,
                            const torch::Tensor& durations, const torch::Tensor& frame_lengths,
                            const torch::Tensor& target, const torch::Tensor& subject,
-                           const torch::Tensor& feed = torch::Tensor());
+                           const torch::Tensor& feed = torch::Tensor(), bool latent_sees_motion = false);
 
   /// What autoregressive inference feeds back for the codes z_q [B, T·F, d] (frame_lengths [B]):
   /// frame t = the VQ decoder's output at t when it decodes the prefix 0..t alone (the decoder is

@@ -2,6 +2,7 @@
 
 #include <torch/nn/init.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -219,20 +220,44 @@ torch::Tensor TransformerDecoderLayerImpl::step(const torch::Tensor& x, DecoderL
 }
 
 DecoderLayerCache TransformerDecoderLayerImpl::start_diagonal(const torch::Tensor& memory,
-                                                              const torch::Tensor& memory_padding) {
+                                                              const torch::Tensor& memory_padding,
+                                                              int64_t band) {
   using transformer_detail::split_heads;
   TORCH_CHECK(memory.dim() == 3 && memory.size(2) == channels, "decoder start expects memory [B, S, ",
               channels, "], got ", memory.sizes());
+  TORCH_CHECK(band >= 0, "alignment band must be >= 0, got ", band);
   const int64_t b = memory.size(0), s = memory.size(1), c = channels;
   DecoderLayerCache cache;
+  cache.self.keys = torch::empty({b, heads, s, c / heads}, memory.options());
+  cache.self.values = torch::empty({b, heads, s, c / heads}, memory.options());
+  cache.filled = 0;
+  if (band > 0) {
+    cache.band = band;
+    cache.memory = multihead_attn->project_kv(memory, memory);
+    cache.memory_padding = memory_padding;
+    return cache;
+  }
   torch::Tensor v = torch::nn::functional::linear(memory, multihead_attn->in_proj_weight.slice(0, 2 * c),
                                                   multihead_attn->in_proj_bias.slice(0, 2 * c));
   if (memory_padding.defined()) v = v.masked_fill(memory_padding.unsqueeze(2), 0.0);
   cache.cross_out = multihead_attn->out_proj(v).contiguous();  // padded: out_proj(0) = bias
-  cache.self.keys = torch::empty({b, heads, s, c / heads}, memory.options());
-  cache.self.values = torch::empty({b, heads, s, c / heads}, memory.options());
-  cache.filled = 0;
   return cache;
+}
+
+torch::Tensor TransformerDecoderLayerImpl::cached_cross(const torch::Tensor& y,
+                                                        const DecoderLayerCache& cache, int64_t t) {
+  const int64_t n = y.size(1);
+  if (cache.band == 0) return cache.cross_out.narrow(1, t, n);
+  const int64_t s = cache.memory.keys.size(2), band = cache.band;
+  const int64_t lo = std::max<int64_t>(0, t - band), hi = std::min<int64_t>(s, t + n + band);
+  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(y.device());
+  const torch::Tensor blocked =
+      (torch::arange(t, t + n, lopt).unsqueeze(1) - torch::arange(lo, hi, lopt).unsqueeze(0)).abs() > band;
+  const AttentionCache window{cache.memory.keys.narrow(2, lo, hi - lo),
+                              cache.memory.values.narrow(2, lo, hi - lo)};
+  const torch::Tensor padding =
+      cache.memory_padding.defined() ? cache.memory_padding.narrow(1, lo, hi - lo) : torch::Tensor();
+  return multihead_attn->attend(y, window, torch::Tensor(), blocked, padding);
 }
 
 torch::Tensor TransformerDecoderLayerImpl::step_diagonal(const torch::Tensor& x, DecoderLayerCache& cache,
@@ -242,7 +267,7 @@ torch::Tensor TransformerDecoderLayerImpl::step_diagonal(const torch::Tensor& x,
   TORCH_CHECK(x.dim() == 3 && x.size(1) >= 1 && x.size(2) == channels, "decoder step expects x [B, n, ",
               channels, "], got ", x.sizes());
   const int64_t t = cache.filled, n = x.size(1);
-  TORCH_CHECK(cache.cross_out.defined() && t + n <= cache.self.keys.size(2),
+  TORCH_CHECK((cache.cross_out.defined() || cache.memory.keys.defined()) && t + n <= cache.self.keys.size(2),
               "decoder step_diagonal: cache not started with start_diagonal, or ", t, " + ", n,
               " frames exceed ", cache.self.keys.defined() ? cache.self.keys.size(2) : 0);
   // One GEMV/GEMM over the whole in_proj (q|k|v rows) instead of three.
@@ -256,7 +281,7 @@ torch::Tensor TransformerDecoderLayerImpl::step_diagonal(const torch::Tensor& x,
       scale, self_bias, torch::Tensor(), torch::Tensor(), 0.0, false);
   const torch::nn::Linear& out = self_attn->out_proj;
   torch::Tensor y = norm1(x + dense(merge_heads(att), out->weight, out->bias));
-  y = norm2(y + cache.cross_out.narrow(1, t, n));
+  y = norm2(y + cached_cross(y, cache, t));
   torch::Tensor h = torch::relu(dense(y, linear1->weight, linear1->bias));
   return norm3(y + dense(h, linear2->weight, linear2->bias));
 }
@@ -265,12 +290,13 @@ torch::Tensor TransformerDecoderLayerImpl::forward_diagonal(const torch::Tensor&
                                                             const DecoderLayerCache& cache,
                                                             const torch::Tensor& self_bias,
                                                             const torch::Tensor& self_padding) {
-  TORCH_CHECK(x.dim() == 3 && x.size(2) == channels && cache.cross_out.defined() &&
-                  x.size(1) <= cache.cross_out.size(1),
+  TORCH_CHECK(x.dim() == 3 && x.size(2) == channels &&
+                  (cache.cross_out.defined() || cache.memory.keys.defined()) &&
+                  x.size(1) <= cache.self.keys.size(2),
               "decoder forward_diagonal expects x [B, T <= S, ", channels,
               "] and a start_diagonal cache, got ", x.sizes());
   torch::Tensor y = norm1(x + self_attn(x, x, x, self_bias, torch::Tensor(), self_padding));
-  y = norm2(y + cache.cross_out.narrow(1, 0, x.size(1)));
+  y = norm2(y + cached_cross(y, cache, 0));
   return norm3(y + linear2(torch::relu(linear1(y))));
 }
 
@@ -480,16 +506,17 @@ torch::Tensor CtTransformerImpl::step(const torch::Tensor& x, std::vector<torch:
 
 torch::Tensor decode_layers(torch::nn::ModuleList& layers, torch::Tensor x, const torch::Tensor& memory,
                             int64_t heads, int64_t period, const torch::Tensor& padding,
-                            const torch::Tensor& memory_padding, bool shortcut) {
+                            const torch::Tensor& memory_padding, bool shortcut, int64_t band) {
   const int64_t frames = x.size(1);
   const torch::Tensor self_bias = biased_causal_mask(heads, frames, period, x.device());
-  if (shortcut && memory.size(1) == frames) {  // one memory frame per output frame: the diagonal shortcut
+  if (shortcut && band == 0 &&
+      memory.size(1) == frames) {  // one memory frame per output frame: the diagonal shortcut
     for (size_t i = 0; i < layers->size(); ++i)
       x = layers[i]->as<TransformerDecoderLayerImpl>()->forward_aligned(x, memory, self_bias, padding,
                                                                         memory_padding);
     return x;
   }
-  const torch::Tensor blocked = alignment_mask(frames, memory.size(1), x.device());
+  const torch::Tensor blocked = alignment_mask(frames, memory.size(1), x.device(), band);
   for (size_t i = 0; i < layers->size(); ++i)
     x = layers[i]->as<TransformerDecoderLayerImpl>()->forward(x, memory, self_bias, blocked, padding,
                                                               memory_padding);
@@ -505,8 +532,8 @@ std::vector<DecoderLayerCache> start_layers(torch::nn::ModuleList& layers, const
 
 torch::Tensor step_layers(torch::nn::ModuleList& layers, torch::Tensor x,
                           std::vector<DecoderLayerCache>& caches, const torch::Tensor& slopes, int64_t t,
-                          int64_t frames, int64_t period, const torch::Tensor& memory_padding) {
-  const StepMasks m = step_masks(slopes, t, frames, period);
+                          int64_t frames, int64_t period, const torch::Tensor& memory_padding, int64_t band) {
+  const StepMasks m = step_masks(slopes, t, frames, period, band);
   for (size_t i = 0; i < layers->size(); ++i)
     x = layers[i]->as<TransformerDecoderLayerImpl>()->step(x, caches[i], m.self_bias, m.blocked,
                                                            memory_padding);

@@ -67,6 +67,11 @@ struct DecoderLayerCache {
   torch::Tensor cross_out;
   /// start_diagonal: `self` is preallocated [B, H, S, head_dim] and holds `filled` frames.
   int64_t filled = 0;
+  /// start_diagonal with band b > 0 (frame t attends memory frames t − b .. t + b): `memory` holds the
+  /// projected keys/values of all S memory frames and `memory_padding` [B, S] (or undefined) their
+  /// padding; cross_out is then undefined.
+  int64_t band = 0;
+  torch::Tensor memory_padding;
 };
 
 /// torch.nn.TransformerDecoderLayer (post-LN, ReLU, batch_first).
@@ -105,7 +110,12 @@ class TransformerDecoderLayerImpl : public torch::nn::Cloneable<TransformerDecod
   /// output is out_proj(value of memory t), independent of the query. start_diagonal computes that
   /// for every t in one GEMM (memory [B, S, C], memory_padding [B, S] or undefined) and preallocates
   /// the self keys/values for S frames, so no step reads the cross-attention's query or output weights.
-  DecoderLayerCache start_diagonal(const torch::Tensor& memory, const torch::Tensor& memory_padding);
+  ///
+  /// band b > 0 (alignment_mask's band: frame t attends memory frames t − b .. t + b): the softmax then
+  /// has up to 2b + 1 keys, so the cross-attention is computed per step over that window of keys and
+  /// values, which start_diagonal projects once for all S frames.
+  DecoderLayerCache start_diagonal(const torch::Tensor& memory, const torch::Tensor& memory_padding,
+                                   int64_t band = 0);
   /// n new frames x [B, n, C] at positions t = cache.filled .. t+n−1, attending to the cached frames
   /// and each other (self_bias [H, n, t+n], rows t.. of the biased causal mask) → [B, n, C]; their
   /// keys/values are written into the cache (set `filled` back to redo frames). For n = 1 equals
@@ -126,6 +136,9 @@ class TransformerDecoderLayerImpl : public torch::nn::Cloneable<TransformerDecod
  private:
   torch::Tensor feed_forward_and_norms(torch::Tensor x, const torch::Tensor& self_out,
                                        const std::function<torch::Tensor(const torch::Tensor&)>& cross);
+  /// Cross-attention output of the n query rows y [B, n, C] at frames t .. t + n − 1 over a
+  /// start_diagonal cache (band 0: the precomputed rows; band b: the window of keys t − b .. t + n − 1 + b).
+  torch::Tensor cached_cross(const torch::Tensor& y, const DecoderLayerCache& cache, int64_t t);
 };
 TORCH_MODULE(TransformerDecoderLayer);
 
@@ -135,17 +148,19 @@ TORCH_MODULE(TransformerDecoderLayer);
 ///
 /// Teacher forcing: x [B, T, C] (the embedded previous frames, positions added) over memory
 /// [B, S, C] (S = k·T) → [B, T, C]; padding [B, T] and memory_padding [B, S] true = padded, or
-/// undefined. `shortcut` with S = T takes forward_aligned (the same values, less work).
+/// undefined. `shortcut` with S = T and band 0 takes forward_aligned (the same values, less work).
+/// band: alignment_mask's band (0: the diagonal).
 torch::Tensor decode_layers(torch::nn::ModuleList& layers, torch::Tensor x, const torch::Tensor& memory,
                             int64_t heads, int64_t period, const torch::Tensor& padding,
-                            const torch::Tensor& memory_padding, bool shortcut = false);
+                            const torch::Tensor& memory_padding, bool shortcut = false, int64_t band = 0);
 /// Autoregressive decoding: one cache per layer over memory [B, S, C] ...
 std::vector<DecoderLayerCache> start_layers(torch::nn::ModuleList& layers, const torch::Tensor& memory);
 /// ... then frame t of `frames`: x [B, 1, C] → [B, 1, C] (slopes: alibi_slopes(heads) as float32 on
 /// the device; memory_padding [B, S] or undefined).
 torch::Tensor step_layers(torch::nn::ModuleList& layers, torch::Tensor x,
                           std::vector<DecoderLayerCache>& caches, const torch::Tensor& slopes, int64_t t,
-                          int64_t frames, int64_t period, const torch::Tensor& memory_padding);
+                          int64_t frames, int64_t period, const torch::Tensor& memory_padding,
+                          int64_t band = 0);
 
 /// torch.nn.TransformerEncoderLayer (post-LN, ReLU, batch_first).
 class TransformerEncoderLayerImpl : public torch::nn::Cloneable<TransformerEncoderLayerImpl> {

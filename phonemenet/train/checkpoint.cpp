@@ -386,19 +386,28 @@ void set_rng_state(const torch::Device& device, const torch::Tensor& state) {
   gen.set_state(state);
 }
 
-std::vector<std::string> config_differences(const std::string& yaml_a, const std::string& yaml_b) {
-  std::map<std::string, std::string> a, b;
+std::vector<std::string> config_differences(const std::string& yaml_a, const std::string& yaml_b,
+                                            const std::string& defaults_yaml) {
+  std::map<std::string, std::string> a, b, defaults;
   checkpoint_detail::flatten_yaml(YAML::Load(yaml_a), "", a);
   checkpoint_detail::flatten_yaml(YAML::Load(yaml_b), "", b);
+  if (!defaults_yaml.empty()) checkpoint_detail::flatten_yaml(YAML::Load(defaults_yaml), "", defaults);
   std::vector<std::string> diff;
   for (const auto& [k, v] : a) {
     auto it = b.find(k);
     if (it == b.end() || it->second != v) diff.push_back(k);
   }
-  for (const auto& [k, v] : b)
-    if (a.find(k) == a.end()) diff.push_back(k);
+  for (const auto& [k, v] : b) {
+    if (a.find(k) != a.end()) continue;
+    const auto d = defaults.find(k);
+    if (d == defaults.end() || d->second != v) diff.push_back(k);
+  }
   std::sort(diff.begin(), diff.end());
   return diff;
+}
+
+std::vector<std::string> config_differences(const std::string& yaml_a, const std::string& yaml_b) {
+  return config_differences(yaml_a, yaml_b, "");
 }
 
 }  // namespace phonemenet

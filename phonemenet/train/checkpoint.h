@@ -82,5 +82,10 @@ void set_rng_state(const torch::Device& device, const torch::Tensor& state);
 /// Key paths ("train.vqvae.lr") whose values differ between two YAML documents (added and removed
 /// keys included), sorted.
 std::vector<std::string> config_differences(const std::string& yaml_a, const std::string& yaml_b);
+/// The same, except that a key absent from yaml_a (a config written before the key existed) whose
+/// value in yaml_b equals its value in defaults_yaml (every key at its default) is not a difference:
+/// new keys default to the behaviour they were added beside, so the older run trained with it.
+std::vector<std::string> config_differences(const std::string& yaml_a, const std::string& yaml_b,
+                                            const std::string& defaults_yaml);
 
 }  // namespace phonemenet

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <memory>
 
+#include "datasets/rig.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
 #include "phonemenet/formats/safetensors.h"
@@ -25,6 +26,35 @@ nlohmann::json code_layout(const VqVaeOptions& o) {
           {"code_dim", o.resolved_code_dim()},
           {"n_embed", o.n_embed()},
           {"hidden", o.hidden()}};
+}
+
+/// The vertices of the generated validation LVE (train.phonemenet.select: generated_lve) and of
+/// train.phonemenet.lip_weight: the rig's `lips` region as indices into the dataset's rows of
+/// `vertices` vertices (the masked list, or the full mesh), the layout evaluate uses. DataError
+/// naming the setting that needs them, the rig and the way out when it has none.
+std::vector<int64_t> lip_vertices(const BlendshapeRig& rig, int64_t vertices, const StageTrainConfig& tc) {
+  const bool generated = tc.select == "generated_lve";
+  const std::string why =
+      (generated ? "train.phonemenet.select: generated_lve measures"
+                 : "train.phonemenet.lip_weight " + std::to_string(tc.lip_weight) + " weights") +
+      " the lips of rig " + quote(rig.name()) + " (data.rig)";
+  const std::string way_out =
+      std::string("; give the rig a `lips` region or set ") +
+      (generated ? "train.phonemenet.select: loss" : "train.phonemenet.lip_weight: 1");
+  if (!rig.has_region("lips")) throw DataError(why + ", which has no `lips` region" + way_out);
+  torch::Tensor lips;
+  if (vertices == rig.num_masked_vertices())
+    lips = rig.masked_region("lips");
+  else if (vertices == rig.num_vertices())
+    lips = rig.region("lips");
+  else
+    throw DataError(why + ": the corpus has " + std::to_string(vertices) + " vertices per frame, the rig " +
+                    std::to_string(rig.num_vertices()) + " (" + std::to_string(rig.num_masked_vertices()) +
+                    " masked); set data.rig to the corpus' rig");
+  lips = lips.to(torch::kInt64).contiguous();
+  std::vector<int64_t> out(lips.data_ptr<int64_t>(), lips.data_ptr<int64_t>() + lips.numel());
+  if (out.empty()) throw DataError(why + ", whose `lips` region has no animated (masked) vertex" + way_out);
+  return out;
 }
 
 /// Data parallel when the environment says so (torchrun, srun wrappers, `train --nproc`).
@@ -80,6 +110,16 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   const int64_t vertices = motion_dim / 3;
   nlohmann::json info = stage_run_info(cfg, o, *start.rig, corpus->subjects, motion_dim);
   info["symbols"] = symbol_table_name(cfg.model.text_encoder.symbols);
+  // Stage 2's generated validation LVE: the rig's lips, checked before anything is written.
+  std::vector<int64_t> lips;
+  double lip_scale = 1.0;
+  if (!stage1 && (tc.select == "generated_lve" || tc.lip_weight > 1)) {
+    lips = lip_vertices(*start.rig, vertices, tc);
+    const double mm = start.rig->mm_per_unit();
+    if (mm > 0) lip_scale = mm * mm;  // mm², as evaluate reports the LVE
+    info["val_generated_lve_unit"] =
+        mm > 0 ? "mm²" : (start.rig->units().empty() ? "rig units²" : start.rig->units() + "²");
+  }
 
   if (main_rank) fs::create_directories(dir);
   if (log_file && main_rank) add_log_file(dir + "/train.log");
@@ -129,6 +169,7 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   if (vq) net->load_vqvae(vq);
   net->to(device);
   PhonemeNetStage stage(net, tc, te.frozen);
+  if (!lips.empty()) stage.set_lip_vertices(lips, lip_scale);
   Trainer trainer(stage, train, val, to);
   return run(trainer);
 }

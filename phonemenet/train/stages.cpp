@@ -3,6 +3,8 @@
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
+#include <cmath>
+
 #include "phonemenet/modules/weights.h"
 
 namespace phonemenet {
@@ -12,6 +14,23 @@ std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m) {
   for (const auto& p : m.parameters(true))
     if (p.requires_grad()) out.push_back(p);
   return out;
+}
+
+torch::Tensor max_squared_lip_error(const torch::Tensor& gt, const torch::Tensor& pred,
+                                    const std::vector<int64_t>& lips) {
+  TORCH_CHECK(gt.dim() == 2 && pred.sizes() == gt.sizes() && gt.size(1) % 3 == 0,
+              "max_squared_lip_error: gt and pred must be [T, V*3] of the same shape, got ", gt.sizes(),
+              " and ", pred.sizes());
+  TORCH_CHECK(!lips.empty(), "max_squared_lip_error: empty lip vertex set");
+  const int64_t T = gt.size(0), V = gt.size(1) / 3;
+  for (int64_t v : lips)
+    TORCH_CHECK(v >= 0 && v < V, "max_squared_lip_error: lip vertex ", v, " is out of range for ", V,
+                " vertices");
+  if (T == 0) return torch::zeros({0}, gt.options().dtype(torch::kDouble));
+  const torch::Tensor index = torch::tensor(lips, torch::kInt64).to(gt.device());
+  const torch::Tensor d =
+      (gt.to(torch::kDouble) - pred.to(torch::kDouble)).view({T, V, 3}).index_select(1, index);
+  return std::get<0>(d.pow(2).sum(2).max(1));
 }
 
 VqVaeStage::VqVaeStage(VqVae model, const StageTrainConfig& train) : model_(std::move(model)), train_(train) {
@@ -86,6 +105,59 @@ PhonemeNetStage::PhonemeNetStage(PhonemeNet model, const StageTrainConfig& train
   if (freeze_text_encoder_) set_requires_grad(*model_->text_encoder, false);
 }
 
+void PhonemeNetStage::set_lip_vertices(std::vector<int64_t> lips, double scale) {
+  TORCH_CHECK(scale > 0 && std::isfinite(scale), "set_lip_vertices: scale must be positive, got ", scale);
+  lips_ = std::move(lips);
+  lip_scale_ = scale;
+}
+
+GeneratedLipError PhonemeNetStage::generated_lip_error(const CorpusBatch& b, uint64_t seed) {
+  TORCH_CHECK(!lips_.empty(), "PhonemeNetStage::generated_lip_error: no lip vertices (set_lip_vertices)");
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(seed);
+  const torch::Tensor phone_lengths = b.phone_mask.sum(1).to(torch::kLong);
+  GenerateOptions go;  // the model's default latent and temperature
+  go.mode(GenerateMode::kExact).samples(1);
+  const GenerateOutput g = model_->generate(b.phone_ids, phone_lengths, b.durations, b.subject, go);
+  const torch::Tensor pred = g.deltas.select(0, 0).to(torch::kCPU);  // [B, T, V·3]
+  const torch::Tensor gt = b.motion.to(torch::kCPU);
+  const torch::Tensor measured =
+      (b.loss_mask.defined() ? b.loss_mask : b.frame_mask).to(torch::kCPU, torch::kBool);
+  const torch::Tensor lengths = b.frame_lengths.to(torch::kCPU);
+  GeneratedLipError out;
+  for (int64_t i = 0; i < gt.size(0); ++i) {
+    const int64_t T = lengths[i].item<int64_t>();
+    const torch::Tensor e = max_squared_lip_error(gt[i].narrow(0, 0, T), pred[i].narrow(0, 0, T), lips_);
+    const torch::Tensor keep = measured[i].narrow(0, 0, T);
+    out.sum += e.masked_select(keep).sum().item<double>() * lip_scale_;
+    out.frames += keep.sum().item<int64_t>();
+  }
+  return out;
+}
+
+torch::Tensor PhonemeNetStage::lip_motion_term(const torch::Tensor& pred, const CorpusBatch& b) {
+  TORCH_CHECK(!lips_.empty(), "train.phonemenet.lip_weight: no lip vertices (set_lip_vertices)");
+  if (!lip_coords_.defined() || lip_coords_.device() != pred.device()) {
+    std::vector<int64_t> coords;
+    coords.reserve(lips_.size() * 3);
+    for (int64_t v : lips_)
+      for (int64_t k = 0; k < 3; ++k) coords.push_back(3 * v + k);
+    lip_coords_ = torch::tensor(coords, torch::kInt64).to(pred.device());
+  }
+  TORCH_CHECK(pred.dim() == 3 && lip_coords_.max().item<int64_t>() < pred.size(2),
+              "train.phonemenet.lip_weight: lip vertices beyond the ", pred.size(2) / 3,
+              " vertices of the motion");
+  const torch::Tensor frames = (b.loss_mask.defined() ? b.loss_mask : b.frame_mask).to(pred.device());
+  const torch::Tensor m = frames.to(pred.dtype()).unsqueeze(2);
+  const torch::Tensor d2 =
+      (pred.index_select(2, lip_coords_) - b.motion.to(pred.device()).index_select(2, lip_coords_)).pow(2);
+  // The motion term's own denominator, so the lip coordinates count lip_weight times in it.
+  torch::Tensor denom = m.sum().clamp_min(1.0);
+  if (model_->options.reduction() == LossReduction::kElementMean)
+    denom = denom * static_cast<double>(pred.size(2));
+  return (d2 * m).sum() / denom;
+}
+
 std::vector<torch::Tensor> PhonemeNetStage::trainable_parameters() {
   return requiring_grad(*model_);
 }
@@ -146,6 +218,11 @@ LossTerms PhonemeNetStage::loss(const CorpusBatch& b) {
              {"kl_global", l.kl_global.detach()},
              {"kl_local", l.kl_local.detach()},
              {"kl", l.kl.detach()}};
+  if (train_.lip_weight > 1) {
+    const torch::Tensor lips = lip_motion_term(out.deltas_pred, b);
+    t.total = t.total + (train_.lip_weight - 1) * lips;
+    t.terms.emplace_back("lips", lips.detach());
+  }
   return t;
 }
 

@@ -3,7 +3,8 @@
 ///   VqVaeStage       stage 1: VQ-VAE on vertex deltas, L1 (or MSE) reconstruction + VQ loss,
 ///                    codebook perplexity and usage (dead codes) per epoch.
 ///   PhonemeNetStage  stage 2: teacher-forced PhonemeNet with the frozen stage-1 quantizer and
-///                    decoder, loss terms of Eq. 7–10.
+///                    decoder, loss terms of Eq. 7–10; a generation pass for the validation LVE
+///                    (train.phonemenet.select: generated_lve).
 #include <nlohmann/json.hpp>
 
 #include <string>
@@ -18,6 +19,16 @@ namespace phonemenet {
 
 /// The parameters of `m` that require a gradient (every stage's trainable_parameters).
 std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m);
+
+/// The per-frame lip error of the LVE (evaluation/metrics.h, LipError::kMaxSquared), on tensors:
+/// gt and pred [T, V*3] deltas of one sequence (x y z per vertex, the same T and V), `lips` vertex
+/// indices in [0, V) → e [T] float64 (arithmetic in float64), e_t = max over the lip vertices of
+/// ‖gt_tv − pred_tv‖₂². The LVE is the mean of e_t over the frames, pooled over sequences. It lives
+/// here because the trainer's generated validation LVE needs it and phonemenet_pipeline sits below
+/// phonemenet_evaluation; evaluation's sequence_metrics gives the same numbers (a unit test checks)
+/// and may share it. TORCH_CHECK on shapes, an empty lip set or an index out of range.
+torch::Tensor max_squared_lip_error(const torch::Tensor& gt, const torch::Tensor& pred,
+                                    const std::vector<int64_t>& lips);
 
 class VqVaeStage : public TrainStage {
  public:
@@ -64,7 +75,19 @@ class PhonemeNetStage : public TrainStage {
   /// `model` already holds the frozen stage-1 VQ-VAE (load_vqvae) when it uses the VQ prior;
   /// `freeze_text_encoder` keeps the text encoder frozen and in eval mode (pretrained weights).
   PhonemeNetStage(PhonemeNet model, const StageTrainConfig& train, bool freeze_text_encoder);
+  /// The lip vertices of generated_lip_error: indices into the V vertices of the motion rows (the
+  /// rig's `lips` region as the dataset lays its vertices out), and `scale` applied to each frame's
+  /// error (mm_per_unit², so the value is in mm² like evaluation's tables; 1 when the rig has no unit).
+  void set_lip_vertices(std::vector<int64_t> lips, double scale = 1.0);
   std::string name() const override { return "phonemenet"; }
+  /// True once set_lip_vertices gave a non-empty set.
+  bool can_generate() const override { return !lips_.empty(); }
+  /// A real generation pass over the batch (PhonemeNetImpl::generate, exact mode, 1 sample, the
+  /// model's default latent; the global generator seeded with `seed` first, so the latent draw is
+  /// repeatable), with the batch's phones, durations and subjects; the lip error of every measured
+  /// frame (loss_mask, else frame_mask) against batch.motion, summed, and the frame count. Call in
+  /// eval mode (the Trainer's validation); runs under NoGradGuard.
+  GeneratedLipError generated_lip_error(const CorpusBatch& batch, uint64_t seed) override;
   torch::nn::Module& module() override { return *model_; }
   std::vector<torch::Tensor> trainable_parameters() override;
   void set_training(bool training) override;
@@ -80,6 +103,12 @@ class PhonemeNetStage : public TrainStage {
   PhonemeNet model_;
   StageTrainConfig train_;
   bool freeze_text_encoder_;
+  /// The lip coordinates' squared error of pred [B, T, V·3] against batch.motion over the measured
+  /// frames, with the motion term's denominator (train.phonemenet.lip_weight).
+  torch::Tensor lip_motion_term(const torch::Tensor& pred, const CorpusBatch& batch);
+  std::vector<int64_t> lips_;
+  double lip_scale_ = 1.0;
+  torch::Tensor lip_coords_;  // [3·|lips|] int64: x y z of each lip vertex
 };
 
 }  // namespace phonemenet

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
+#include <yaml-cpp/yaml.h>
 
 #include <chrono>
 #include <cmath>
@@ -12,6 +13,7 @@
 #include <limits>
 #include <sstream>
 
+#include "phonemenet/config/experiment.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/log.h"
@@ -78,7 +80,15 @@ std::string sample_ids(const CorpusDataset& ds, const std::vector<size_t>& local
   return s;
 }
 
+bool generated(const StageTrainConfig& c) {
+  return c.select == "generated_lve";
+}
+
 }  // namespace trainer_detail
+
+GeneratedLipError TrainStage::generated_lip_error(const CorpusBatch&, uint64_t) {
+  throw std::logic_error(name() + ": this stage has no generation pass (can_generate() is false)");
+}
 
 double scheduled_lr(const StageTrainConfig& cfg, int64_t step, int64_t steps_per_epoch, int64_t total_steps) {
   if (cfg.warmup_steps > 0 && step < cfg.warmup_steps)
@@ -145,11 +155,13 @@ nlohmann::json TrainResult::json() const {
   return {{"dir", dir},
           {"steps", steps},
           {"epochs", epochs},
+          {"select", select},
           {"best_val", number_or_null(best_val)},
           {"best_epoch", best_epoch},
           {"first_val", number_or_null(first_val)},
           {"last_val", number_or_null(last_val)},
           {"last_train", number_or_null(last_train)},
+          {"last_generated_lve", number_or_null(last_generated_lve)},
           {"interrupted", interrupted}};
 }
 
@@ -161,7 +173,7 @@ Trainer::Trainer(TrainStage& stage, CorpusDataset train, std::optional<CorpusDat
                  TrainerOptions options)
     : stage_(stage), train_(std::move(train)), val_(std::move(val)), opt_(std::move(options)) {
   using trainer_detail::nan;
-  best_val_ = first_val_ = last_val_ = last_train_ = nan();
+  best_val_ = first_val_ = last_val_ = last_train_ = last_generated_lve_ = nan();
   if (train_.size().value() == 0)
     throw DataError(opt_.dir +
                     ": the training split has no samples (check data.root, data.subjects and the split)");
@@ -169,6 +181,14 @@ Trainer::Trainer(TrainStage& stage, CorpusDataset train, std::optional<CorpusDat
   params_ = stage_.trainable_parameters();
   if (params_.empty()) throw DataError(stage_.name() + ": the model has no trainable parameters");
   const StageTrainConfig& c = opt_.train;
+  const std::string key = "train." + stage_.name() + ".select";
+  if (c.select != "loss" && c.select != "generated_lve")
+    throw ConfigError(key + ": expected loss or generated_lve, got " + quote(c.select));
+  if (trainer_detail::generated(c) && !stage_.can_generate())
+    throw ConfigError(key +
+                      ": 'generated_lve' needs a generation pass with the rig's lip vertices, which "
+                      "stage '" +
+                      stage_.name() + "' does not have (use loss)");
   optimizer_ = make_optimizer(c, params_);
   if (opt_.collectives) {
     rank_ = opt_.collectives->rank();
@@ -196,11 +216,13 @@ nlohmann::json Trainer::state_json(const nlohmann::json& stage_epoch_state) cons
           {"epoch_sums", sums},
           {"epoch_batches", epoch_batches_},
           {"epoch_samples", epoch_samples_},
+          {"select", opt_.train.select},  // what best_val / best_epoch measure
           {"best_val", trainer_detail::number_or_null(best_val_)},
           {"best_epoch", best_epoch_},
           {"first_val", trainer_detail::number_or_null(first_val_)},
           {"last_val", trainer_detail::number_or_null(last_val_)},
           {"last_train", trainer_detail::number_or_null(last_train_)},
+          {"last_generated_lve", trainer_detail::number_or_null(last_generated_lve_)},
           {"stage_epoch_state", stage_epoch_state},
           {"world_size", world_},
           {"seed", opt_.seed}};
@@ -218,6 +240,18 @@ void Trainer::save(const std::string& path) {
   save_checkpoint(path, stage_.module(), optimizer_.get(), meta);
 }
 
+namespace trainer_detail {
+
+/// Every config key at its default (the only key a config must set is data.root), for the keys a
+/// checkpoint of an older version did not write.
+std::string default_config_yaml() {
+  ConfigSource source;
+  source.root = YAML::Load("data: {root: .}");
+  return experiment_from_source(source).resolved_yaml;
+}
+
+}  // namespace trainer_detail
+
 void Trainer::resume_from_last() {
   const std::string path = trainer_detail::checkpoint_dir(opt_.dir) + "/last.pt";
   if (!std::filesystem::exists(path))
@@ -226,7 +260,8 @@ void Trainer::resume_from_last() {
   if (head.stage != stage_.name())
     throw DataError(path + ": checkpoint of stage '" + head.stage + "', not '" + stage_.name() + "'");
   std::vector<std::string> unsafe;
-  for (const std::string& k : config_differences(head.config_yaml, opt_.config_yaml)) {
+  for (const std::string& k :
+       config_differences(head.config_yaml, opt_.config_yaml, trainer_detail::default_config_yaml())) {
     const auto& safe = safe_resume_keys();
     if (std::find(safe.begin(), safe.end(), k) == safe.end()) unsafe.push_back(k);
   }
@@ -345,16 +380,26 @@ void Trainer::apply_state(const nlohmann::json& s) {
   for (const auto& [k, v] : s.at("epoch_sums").items()) epoch_sums_[k] = v.get<double>();
   epoch_batches_ = s.at("epoch_batches");
   epoch_samples_ = s.at("epoch_samples");
+  // best_val is the best value of the criterion that chose best.pt; another criterion's value would
+  // not compare (checkpoints from before the setting chose by the loss).
+  const std::string select = s.value("select", std::string("loss"));
+  if (select != opt_.train.select)
+    throw DataError(opt_.dir + ": the checkpoint chose best.pt by " + quote(select) + ", but train." +
+                    stage_.name() + ".select is " + quote(opt_.train.select) +
+                    "; resume with the run's setting (--set train." + stage_.name() + ".select=" + select +
+                    ") or start a new run");
   best_val_ = num(s.at("best_val"));
   best_epoch_ = s.at("best_epoch");
   first_val_ = num(s.at("first_val"));
   last_val_ = num(s.at("last_val"));
   last_train_ = num(s.at("last_train"));
+  last_generated_lve_ = num(s.value("last_generated_lve", nlohmann::json()));
   stage_.load_epoch_state(s.at("stage_epoch_state"));
 }
 
-nlohmann::json Trainer::validate() {
-  nlohmann::json out = nlohmann::json::object();
+Trainer::Validation Trainer::validate() {
+  Validation out;
+  out.generated_lve = trainer_detail::nan();
   if (!val_) return out;
   // Validation must not move the training RNG streams.
   const torch::Tensor rng = get_rng_state(torch::kCPU);
@@ -375,17 +420,38 @@ nlohmann::json Trainer::validate() {
       ++count;
     }
   }
+  // The generation pass (select: generated_lve): every sample seeded from (seed, its index), so each
+  // validation draws the same latents whatever the rank layout.
+  double lip_sum = 0, lip_frames = 0;
+  if (trainer_detail::generated(opt_.train)) {
+    const auto t0 = std::chrono::steady_clock::now();
+    torch::NoGradGuard no_grad;
+    const size_t n = val_->size().value();
+    for (size_t i = static_cast<size_t>(rank_); i < n; i += static_cast<size_t>(world_)) {
+      const CorpusBatch b = batch_to(val_->get_batch({i}), opt_.device);
+      const GeneratedLipError e = stage_.generated_lip_error(
+          b, derive_seed(opt_.seed, {0x67656e6c7665ull, static_cast<uint64_t>(i)}));
+      lip_sum += e.sum;
+      lip_frames += static_cast<double>(e.frames);
+    }
+    out.generated_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
   set_rng_state(torch::kCPU, rng);
   if (rng_cuda.defined()) set_rng_state(opt_.device, rng_cuda);
   if (world_ > 1) {
     std::vector<double> v{static_cast<double>(count)};
     for (const auto& k : term_names_) v.push_back(sums[k]);
+    v.push_back(lip_sum);
+    v.push_back(lip_frames);
     opt_.collectives->sum(v);
     count = static_cast<int64_t>(v[0]);
     sums.clear();
     for (size_t i = 0; i < term_names_.size(); ++i) sums[term_names_[i]] = v[i + 1];
+    lip_sum = v[v.size() - 2];
+    lip_frames = v.back();
   }
-  for (const auto& [k, v] : sums) out[k] = v / static_cast<double>(std::max<int64_t>(1, count));
+  for (const auto& [k, v] : sums) out.terms[k] = v / static_cast<double>(std::max<int64_t>(1, count));
+  if (trainer_detail::generated(opt_.train) && lip_frames > 0) out.generated_lve = lip_sum / lip_frames;
   return out;
 }
 
@@ -399,6 +465,7 @@ void Trainer::write_run_info() {
   if (rank_ == 0) write_file_atomic(opt_.dir + "/config.yaml", opt_.config_yaml);
   nlohmann::json info = opt_.run_info.is_object() ? opt_.run_info : nlohmann::json::object();
   info["stage"] = stage_.name();
+  info["select"] = opt_.train.select;
   info["steps_per_epoch"] = steps_per_epoch_;
   info["train_samples"] = train_.size().value();
   info["val_samples"] = val_ ? val_->size().value() : 0;
@@ -492,13 +559,22 @@ void Trainer::end_epoch(double secs, int64_t samples_this_pass) {
   if (!stats.empty()) line["stats"] = stats;
   const bool last_epoch = epoch_ >= c.epochs || step_ >= total_steps_;
   bool improved = false;
+  const bool generated = trainer_detail::generated(c);
+  double generated_s = 0;
   if (val_ && (epoch_ % c.val_every == 0 || last_epoch)) {
-    const nlohmann::json v = validate();
-    line["val"] = v;
-    last_val_ = v.value("loss", trainer_detail::nan());
+    const Validation v = validate();
+    line["val"] = v.terms;
+    last_val_ = v.terms.value("loss", trainer_detail::nan());
     if (!std::isfinite(first_val_)) first_val_ = last_val_;
-    if (std::isfinite(last_val_) && (!std::isfinite(best_val_) || last_val_ < best_val_)) {
-      best_val_ = last_val_;
+    if (generated) {
+      last_generated_lve_ = v.generated_lve;
+      generated_s = v.generated_s;
+      line["val_generated_lve"] = trainer_detail::number_or_null(v.generated_lve);
+      line["val_generated_s"] = v.generated_s;
+    }
+    const double score = generated ? last_generated_lve_ : last_val_;  // what picks best.pt
+    if (std::isfinite(score) && (!std::isfinite(best_val_) || score < best_val_)) {
+      best_val_ = score;
       best_epoch_ = epoch_;
       improved = true;
     }
@@ -506,7 +582,16 @@ void Trainer::end_epoch(double secs, int64_t samples_this_pass) {
   append_metrics(line);
   std::string msg = name + " epoch " + std::to_string(epoch_) + "/" + std::to_string(c.epochs) + " train " +
                     std::to_string(last_train_);
-  if (line.contains("val")) msg += " val " + std::to_string(last_val_) + (improved ? " (best)" : "");
+  if (line.contains("val")) {
+    msg += " val " + std::to_string(last_val_);
+    if (generated) {
+      char buf[96];
+      std::snprintf(buf, sizeof(buf), " generated LVE %.6g (%.1f s generating)", last_generated_lve_,
+                    generated_s);
+      msg += buf;
+    }
+    msg += improved ? " (best)" : "";
+  }
   if (stats.contains("perplexity")) msg += " perplexity " + std::to_string(stats["perplexity"].get<double>());
   spdlog::info("{}", msg);
   if (improved) save(ckdir + "/best.pt");
@@ -539,9 +624,12 @@ std::unique_ptr<RunDirLock> Trainer::start_run() {
   sync_start();
   write_run_info();
   const std::string name = stage_.name();
-  spdlog::info("{}: {} training / {} validation samples, {} steps per epoch, {} epochs ({} steps), {} on {}",
-               name, train_.size().value(), val_ ? val_->size().value() : 0, steps_per_epoch_, c.epochs,
-               total_steps_, c.optimizer, opt_.device.str());
+  spdlog::info(
+      "{}: {} training / {} validation samples, {} steps per epoch, {} epochs ({} steps), {} on {}; best.pt "
+      "by {}",
+      name, train_.size().value(), val_ ? val_->size().value() : 0, steps_per_epoch_, c.epochs, total_steps_,
+      c.optimizer, opt_.device.str(),
+      trainer_detail::generated(c) ? "the generated validation LVE" : "the validation loss");
   if (world_ > 1)
     spdlog::info("{}: data parallel over {} processes, global batch {} ({} per process)", name, world_,
                  static_cast<int64_t>(c.batch_size) * world_, c.batch_size);
@@ -620,11 +708,13 @@ TrainResult Trainer::result(bool interrupted) const {
   r.dir = opt_.dir;
   r.steps = step_;
   r.epochs = epoch_;
+  r.select = opt_.train.select;
   r.best_val = best_val_;
   r.best_epoch = best_epoch_;
   r.first_val = first_val_;
   r.last_val = last_val_;
   r.last_train = last_train_;
+  r.last_generated_lve = last_generated_lve_;
   r.interrupted = interrupted;
   return r;
 }
@@ -643,6 +733,7 @@ TrainResult Trainer::run() {
                   {"stage", stage_.name()},
                   {"step", step_},
                   {"epoch", epoch_},
+                  {"select", opt_.train.select},
                   {"best_val", trainer_detail::number_or_null(best_val_)},
                   {"best_epoch", best_epoch_}});
   return result(false);

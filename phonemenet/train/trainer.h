@@ -49,6 +49,13 @@ struct LossTerms {
   std::vector<std::pair<std::string, torch::Tensor>> terms;
 };
 
+/// What a generation pass over a batch gives for the validation LVE (TrainStage::generated_lip_error):
+/// the per-frame lip error summed over the batch's measured frames, and their count.
+struct GeneratedLipError {
+  double sum = 0;
+  int64_t frames = 0;
+};
+
 /// What a training stage plugs into the Trainer.
 class TrainStage {
  public:
@@ -73,6 +80,11 @@ class TrainStage {
   /// ranks before epoch_statistics() and before a checkpoint stores save_epoch_state().
   virtual std::vector<double> epoch_accumulators() { return {}; }
   virtual void set_epoch_accumulators(const std::vector<double>&) {}
+  /// Whether the stage can run generated_lip_error (train.<stage>.select: generated_lve needs it).
+  virtual bool can_generate() const { return false; }
+  /// A real generation pass over one validation batch (eval mode; `seed` makes its random draws
+  /// repeatable) → the lip error of its frames (stages.h PhonemeNetStage). The default throws.
+  virtual GeneratedLipError generated_lip_error(const CorpusBatch& batch, uint64_t seed);
 };
 
 /// Learning rate at optimizer step `step` (0-based) of `total_steps` with `steps_per_epoch`:
@@ -130,14 +142,18 @@ struct TrainerOptions {
 
 /// What a finished (or stopped) run reports.
 struct TrainResult {
-  int64_t steps = 0;    ///< optimizer steps done in total
-  int64_t epochs = 0;   ///< complete epochs
-  double best_val = 0;  ///< best validation loss (NaN when never validated)
-  int64_t best_epoch = -1;
-  double last_train = 0;     ///< mean training loss of the last complete epoch
-  double last_val = 0;       ///< last validation loss (NaN when never validated)
-  double first_val = 0;      ///< first validation loss of this run directory (NaN when none)
-  bool interrupted = false;  ///< stopped by a signal or request_stop()
+  int64_t steps = 0;            ///< optimizer steps done in total
+  int64_t epochs = 0;           ///< complete epochs
+  std::string select = "loss";  ///< what picked best.pt (train.<stage>.select)
+  /// The best value of `select` (the validation loss, or the generated validation LVE under
+  /// generated_lve): best.pt's (NaN when never validated).
+  double best_val = 0;
+  int64_t best_epoch = -1;        ///< epoch of best.pt (-1 when none)
+  double last_train = 0;          ///< mean training loss of the last complete epoch
+  double last_val = 0;            ///< last validation loss (NaN when never validated)
+  double first_val = 0;           ///< first validation loss of this run directory (NaN when none)
+  double last_generated_lve = 0;  ///< last val_generated_lve (NaN unless select is generated_lve)
+  bool interrupted = false;       ///< stopped by a signal or request_stop()
   std::string dir;
   nlohmann::json json() const;
 };
@@ -145,7 +161,14 @@ struct TrainResult {
 class Trainer {
  public:
   /// `val` may be empty (no validation; `best` is then never written). Throws DataError when the
-  /// training split is empty.
+  /// training split is empty, ConfigError when train.select is generated_lve and the stage cannot
+  /// generate (TrainStage::can_generate) or select is neither loss nor generated_lve.
+  ///
+  /// Validation (every val_every epochs and the last): the mean loss and terms over the validation
+  /// split ("val" in the epoch's metrics line); with select generated_lve also a generation pass over
+  /// it, each sample seeded from (seed, its index) so every validation draws alike:
+  /// "val_generated_lve" (Σ lip error / Σ measured frames, pooled) and "val_generated_s" (the seconds
+  /// the pass took, also in the log line). best.pt is written when the selected value improves.
   Trainer(TrainStage& stage, CorpusDataset train, std::optional<CorpusDataset> val, TrainerOptions options);
 
   /// Called after backward with the trainable parameters (their .grad() set), before clipping.
@@ -170,7 +193,13 @@ class Trainer {
   nlohmann::json global_stage_epoch_state();
   nlohmann::json global_epoch_statistics();
   void learn_term_names();
-  nlohmann::json validate();
+  /// One validation's results (the ranks' sums reduced).
+  struct Validation {
+    nlohmann::json terms = nlohmann::json::object();  ///< "loss" and the stage's terms, means
+    double generated_lve = 0;                         ///< NaN unless select is generated_lve
+    double generated_s = 0;                           ///< seconds of the generation pass
+  };
+  Validation validate();
   void append_metrics(const nlohmann::json& line);
   // The parts of run(), in order.
   /// The writer lock (unless the caller holds it), a fresh run folder or the resumed position, the
@@ -213,7 +242,7 @@ class Trainer {
   int64_t steps_per_epoch_ = 0, total_steps_ = 0;
   std::map<std::string, double> epoch_sums_;
   int64_t epoch_batches_ = 0, epoch_samples_ = 0;
-  double best_val_, first_val_, last_val_, last_train_;
+  double best_val_, first_val_, last_val_, last_train_, last_generated_lve_;  // best_val_: of select
   int64_t best_epoch_ = -1;
   int rank_ = 0, world_ = 1;
   std::vector<std::string> term_names_;  ///< "loss" + the stage's terms (data parallel: fixed order)

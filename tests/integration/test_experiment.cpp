@@ -175,6 +175,64 @@ TEST(ExperimentIntegration, EncoderRowsWithThePretrainedEncoderAtTinyScale) {
     EXPECT_NE(md.find(std::string("| ") + m + " |"), std::string::npos) << m;
 }
 
+// experiments/fidelity.yaml (issue 40): each deviation from the paper as one overlay against the
+// default, all on one shared stage 1, with the diagnostic rows and the per-phoneme mean keyed with
+// and without stress; every run's stored config holds its one change.
+TEST(ExperimentIntegration, FidelityRowsAtTinyScale) {
+  test::TempDir dir("fidelity_rows");
+  const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", ".");
+  const std::string out = dir.file("f");
+  const auto r = test::run_cli({"--threads", "2", "experiment", "run", src + "/experiments/fidelity.yaml",
+                                "--scale", "tiny", "--seeds", "1", "--out", out});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json res = nlohmann::json::parse(read_file_bytes(out + "/results.json"));
+  for (const char* m :
+       {"zero", "phoneme_mean", "phoneme_mean_unstressed", "PhonemeNet", "PhonemeNet/train_fed",
+        "PhonemeNet/teacher_forced", "PhonemeNet/vq_recon", "teacher_forcing", "stressed", "element_mean",
+        "feature_weight_20", "posterior_motion", "local_kl_sum", "band_2"}) {
+    ASSERT_TRUE(res["methods"].contains(m)) << m;
+    EXPECT_TRUE(res["methods"][m]["metrics"]["LVE"]["mean"].is_number()) << m;
+  }
+  EXPECT_TRUE(res["methods"]["band_2"]["metrics"]["LVE"]["vs_reference"]["p_value"].is_number());
+  auto config = [&](const std::string& m) {
+    return read_file_bytes(out + "/seed_0/" + m + "/phonemenet/config.yaml");
+  };
+  for (const auto& [m, key] :
+       std::vector<std::pair<std::string, std::string>>{{"teacher_forcing", "feedback: truth"},
+                                                        {"stressed", "symbols: espnet"},
+                                                        {"element_mean", "reduction: element_mean"},
+                                                        {"feature_weight_20", "feature_weight: 20"},
+                                                        {"posterior_motion", "posterior: motion"},
+                                                        {"local_kl_sum", "local_kl: sum"},
+                                                        {"band_2", "band: 2"}}) {
+    EXPECT_NE(config(m).find(key), std::string::npos) << m << " lacks " << key;
+    EXPECT_EQ(config("PhonemeNet").find(key), std::string::npos) << "the default has " << key;
+  }
+  EXPECT_FALSE(fs::exists(out + "/seed_0/band_2/vqvae"));  // no overlay changes stage 1
+}
+
+// experiments/branches.yaml: the ablation rows on a corpus whose takes vary in style around their
+// subject's (data synth --take-variation), recorded in the corpus and in the experiment's marker.
+TEST(ExperimentIntegration, BranchesOnATakeVariationCorpusAtTinyScale) {
+  test::TempDir dir("branches_rows");
+  const std::string src = test::env_or("PHONEMENET_SOURCE_DIR", ".");
+  const std::string out = dir.file("b");
+  const auto r = test::run_cli({"--threads", "2", "experiment", "run", src + "/experiments/branches.yaml",
+                                "--scale", "tiny", "--seeds", "1", "--out", out});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(read_file_bytes(out + "/corpus/corpus.yaml").find("take_variation: 0.5"), std::string::npos);
+  EXPECT_EQ(nlohmann::json::parse(read_file_bytes(out + "/corpus.json"))["take_variation"], 0.5);
+  const nlohmann::json res = nlohmann::json::parse(read_file_bytes(out + "/results.json"));
+  for (const char* m : {"PhonemeNet", "wo_modulation", "wo_mlp", "wo_transformer"})
+    EXPECT_TRUE(res["methods"].contains(m)) << m;
+  // The learning-curve spec parses and plans at each of its scales.
+  for (const char* scale : {"n40", "n160", "n640"}) {
+    const auto dry = test::run_cli({"experiment", "run", src + "/experiments/learning_curve.yaml", "--scale",
+                                    scale, "--seeds", "1", "--out", dir.file(scale), "--dry-run"});
+    EXPECT_EQ(dry.code, 0) << scale << ": " << dry.err;
+  }
+}
+
 // experiments/causal.yaml: the causal method's overlay changes model.vqvae, so it trains its own
 // stage 1 (seed_0/causal/vqvae, causal) while paper_decoder reads the shared one; both rows, with
 // their stage-1 reconstructions, are in the table.

@@ -5,10 +5,14 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <set>
 
+#include "datasets/corpus.h"
+#include "datasets/inspect.h"
 #include "datasets/rig.h"
 #include "datasets/synthetic/articulation.h"
 #include "datasets/synthetic/corpus_writer.h"
@@ -514,6 +518,234 @@ TEST(SynthCli, PrintsJsonSummary) {
   auto refused = test::run_cli({"data", "synth", "--out", dir.file("e"), "--sentences", "1"});
   EXPECT_EQ(refused.code, 1);
   EXPECT_NE(refused.err.find("--force"), std::string::npos) << refused.err;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Style variation per take (--take-variation)
+
+TEST(SynthTakeVariation, ZeroKeepsTheCorpusByteIdentical) {
+  test::TempDir dir("synth_tv0");
+  synth::SynthOptions o = test_synthetic_detail::tiny_options(dir.file("zero"));
+  o.take_variation = 0;
+  const synth::SynthPlan plan = synth::plan_corpus(o);
+  EXPECT_TRUE(plan.take_styles.empty());
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 3; ++j) EXPECT_EQ(&plan.take_style(i, j), &plan.styles[static_cast<size_t>(i)]);
+  synth::synthesize_corpus(o);
+  // Against the default-options corpus: every file, corpus.yaml included, is the same.
+  const auto zero = test_synthetic_detail::tree(dir.path() / "zero");
+  EXPECT_EQ(zero, test_synthetic_detail::tree(test_synthetic_detail::tiny_corpus()));
+  YAML::Node c = YAML::LoadFile(dir.file("zero/corpus.yaml"));
+  EXPECT_FALSE(c["take_variation"]);
+  EXPECT_FALSE(c["takes"]);
+  // A take's draw has its own stream: with variation the timing (TextGrids) stays the same and
+  // every take's motion changes.
+  o.out = dir.file("varied");
+  o.take_variation = 0.5;
+  synth::synthesize_corpus(o);
+  const auto varied = test_synthetic_detail::tree(dir.path() / "varied");
+  ASSERT_EQ(zero.size(), varied.size());
+  int64_t csv_changed = 0, textgrids = 0;
+  for (const auto& [name, bytes] : zero) {
+    const std::string ext = std::filesystem::path(name).extension().string();
+    if (ext == ".TextGrid") {
+      EXPECT_EQ(varied.at(name), bytes) << name;
+      ++textgrids;
+    }
+    if (ext == ".csv") csv_changed += varied.at(name) != bytes;
+  }
+  EXPECT_EQ(textgrids, 6);
+  EXPECT_EQ(csv_changed, 6);
+}
+
+TEST(SynthTakeVariation, TakesSpreadAroundTheSubjectsOwnStyle) {
+  const auto& fields = synth::take_style_fields();
+  ASSERT_GE(fields.size(), 4u);
+  synth::SubjectStyle centre = synth::sample_subject_style("S01", 5);
+  synth::SubjectStyle edge = centre;
+  for (const synth::TakeStyleField& f : fields) {
+    centre.*f.member = 0.5 * (f.lo + f.hi);
+    edge.*f.member = f.lo;
+  }
+  const int n = 2000;
+  for (double v : {0.25, 1.0}) {
+    std::map<std::string, double> sum, sum2, edge_sum;
+    int64_t clamped = 0, at_bound = 0, edge_clamped = 0;
+    for (int k = 0; k < n; ++k) {
+      const synth::TakeStyle t = synth::vary_take_style(centre, v, static_cast<uint64_t>(k));
+      const synth::TakeStyle e = synth::vary_take_style(edge, v, static_cast<uint64_t>(k));
+      clamped += static_cast<int64_t>(t.clamped.size());
+      edge_clamped += static_cast<int64_t>(e.clamped.size());
+      // Only the varied fields move.
+      EXPECT_EQ(t.style.speaking_rate, centre.speaking_rate);
+      EXPECT_EQ(t.style.tension, centre.tension);
+      EXPECT_EQ(t.style.rounding_gain, centre.rounding_gain);
+      EXPECT_EQ(t.style.viseme_seed, centre.viseme_seed);
+      for (const synth::TakeStyleField& f : fields) {
+        const double x = t.style.*f.member, y = e.style.*f.member;
+        ASSERT_GE(x, f.lo) << f.name;
+        ASSERT_LE(x, f.hi) << f.name;
+        ASSERT_GE(y, f.lo) << f.name;
+        ASSERT_LE(y, f.hi) << f.name;
+        at_bound += x == f.lo || x == f.hi;
+        sum[f.name] += x;
+        sum2[f.name] += x * x;
+        edge_sum[f.name] += y;
+      }
+    }
+    for (const synth::TakeStyleField& f : fields) {
+      const double sd = (f.hi - f.lo) / std::sqrt(12.0);
+      const double mean = sum[f.name] / n;
+      const double spread = std::sqrt(std::max(0.0, sum2[f.name] / n - mean * mean));
+      EXPECT_NEAR(mean, centre.*f.member, 0.08 * sd) << f.name << " v=" << v;  // the subject's mean holds
+      // The spread is v times the between-subject sd (a little less at v = 1, where some draws clamp).
+      EXPECT_GT(spread, (v < 1 ? 0.9 : 0.75) * v * sd) << f.name << " v=" << v;
+      EXPECT_LT(spread, 1.05 * v * sd) << f.name << " v=" << v;
+      // At the edge the takes are pulled inside the range (0.4 sd at v = 1), never outside it.
+      EXPECT_GT(edge_sum[f.name] / n, f.lo + 0.3 * v * sd) << f.name << " v=" << v;
+      EXPECT_LT(edge_sum[f.name] / n, f.lo + 0.5 * v * sd) << f.name << " v=" << v;
+    }
+    // Every clamp is reported; at the edge about half of the draws clamp.
+    EXPECT_EQ(clamped, at_bound) << v;
+    EXPECT_NEAR(static_cast<double>(edge_clamped) / (n * static_cast<double>(fields.size())), 0.5, 0.05);
+  }
+  // Seeded: the same seed gives the same take, another seed another one.
+  const synth::TakeStyle a = synth::vary_take_style(centre, 1, 11), b = synth::vary_take_style(centre, 1, 11);
+  const synth::TakeStyle c = synth::vary_take_style(centre, 1, 12);
+  EXPECT_EQ(a.style.jaw_gain, b.style.jaw_gain);
+  EXPECT_EQ(a.style.smile, b.style.smile);
+  EXPECT_NE(a.style.jaw_gain, c.style.jaw_gain);
+  // 0 draws nothing.
+  const synth::TakeStyle z = synth::vary_take_style(edge, 0, 11);
+  EXPECT_TRUE(z.clamped.empty());
+  for (const synth::TakeStyleField& f : fields) EXPECT_EQ(z.style.*f.member, edge.*f.member);
+}
+
+TEST(SynthTakeVariation, TwoTakesOfOneSubjectDifferInJawAndEnergy) {
+  synth::SynthOptions o = test_synthetic_detail::tiny_options("unused");
+  o.subjects = 1;
+  o.sentences = 12;
+  o.take_variation = 1;
+  const synth::SynthPlan plan = synth::plan_corpus(o);
+  ASSERT_EQ(plan.take_styles.size(), 1u);
+  ASSERT_EQ(plan.take_styles[0].size(), 12u);
+  // The most and the least energetic take of the subject (articulation gain x jaw gain).
+  auto energy = [](const synth::SubjectStyle& s) { return s.articulation_gain * s.jaw_gain; };
+  int hi = 0, lo = 0;
+  for (int j = 1; j < 12; ++j) {
+    if (energy(plan.take_style(0, j)) > energy(plan.take_style(0, hi))) hi = j;
+    if (energy(plan.take_style(0, j)) < energy(plan.take_style(0, lo))) lo = j;
+  }
+  const double e_hi = energy(plan.take_style(0, hi)), e_lo = energy(plan.take_style(0, lo));
+  ASSERT_GT(e_hi / e_lo, 1.15);
+  // One sentence, one utterance seed (same timing, blinks and noise), the two takes' styles: the jaw
+  // opens further in the energetic take.
+  const std::string& text = plan.sentences[0];
+  const uint64_t seed = plan.utterance_seed(0, 0);
+  const synth::SynthUtterance a = synth::synthesize_utterance(text, plan.take_style(0, hi), seed);
+  const synth::SynthUtterance b = synth::synthesize_utterance(text, plan.take_style(0, lo), seed);
+  const synth::SynthUtterance base = synth::synthesize_utterance(text, plan.styles[0], seed);
+  ASSERT_EQ(a.weights.size(0), b.weights.size(0));
+  const int64_t jaw = synth_shape("jawOpen");
+  const double jaw_a = a.weights.select(1, jaw).mean().item<double>();
+  const double jaw_b = b.weights.select(1, jaw).mean().item<double>();
+  const double jaw_base = base.weights.select(1, jaw).mean().item<double>();
+  EXPECT_GT(jaw_a, 1.1 * jaw_b) << e_hi << " vs " << e_lo;
+  const double peak_a = a.weights.select(1, jaw).max().item<double>();
+  const double peak_b = b.weights.select(1, jaw).max().item<double>();
+  EXPECT_GT(peak_a, peak_b);
+  // The subject's own style sits between its extreme takes.
+  EXPECT_GT(jaw_base, jaw_b);
+  EXPECT_LT(jaw_base, jaw_a);
+  // Over the takes, the mean energy stays near the subject's own.
+  double mean_gain = 0;
+  for (int j = 0; j < 12; ++j) mean_gain += plan.take_style(0, j).articulation_gain / 12;
+  EXPECT_NEAR(mean_gain, plan.styles[0].articulation_gain, 0.15);
+}
+
+TEST(SynthTakeVariation, CorpusYamlRecordsEveryTakesStyle) {
+  namespace fs = std::filesystem;
+  test::TempDir dir("synth_tv_yaml");
+  synth::SynthOptions o = test_synthetic_detail::tiny_options(dir.file("a"));
+  o.take_variation = 1;
+  o.audio = false;
+  const synth::SynthSummary sum = synth::synthesize_corpus(o);
+  const synth::SynthPlan plan = synth::plan_corpus(o);
+  YAML::Node c = YAML::LoadFile(dir.file("a/corpus.yaml"));
+  ASSERT_TRUE(c["take_variation"]);
+  EXPECT_EQ(c["take_variation"].as<double>(), 1.0);
+  EXPECT_TRUE(c["complete"].as<bool>());
+  const auto& fields = synth::take_style_fields();
+  ASSERT_EQ(c["take_style_fields"].size(), fields.size());
+  int64_t clamped = 0;
+  std::set<double> jaws;
+  for (int i = 0; i < 2; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      const synth::TakeStyle& t = plan.take_styles[static_cast<size_t>(i)][static_cast<size_t>(j)];
+      YAML::Node n =
+          c["takes"][plan.subject_ids[static_cast<size_t>(i)]][plan.sentence_ids[static_cast<size_t>(j)]];
+      ASSERT_TRUE(n) << i << " " << j;
+      for (const synth::TakeStyleField& f : fields)
+        EXPECT_EQ(n[f.name].as<double>(), t.style.*f.member) << f.name;
+      if (t.clamped.empty()) {
+        EXPECT_FALSE(n["clamped"]);
+      } else {
+        EXPECT_EQ(n["clamped"].as<std::vector<std::string>>(), t.clamped);
+      }
+      clamped += static_cast<int64_t>(t.clamped.size());
+      jaws.insert(t.style.jaw_gain);
+      // The CSV holds the motion of exactly that style.
+      const fs::path base = dir.path() / "a/subjects" / plan.subject_ids[static_cast<size_t>(i)] /
+                            plan.sentence_ids[static_cast<size_t>(j)];
+      const synth::SynthUtterance u = synth::synthesize_utterance(plan.sentences[static_cast<size_t>(j)],
+                                                                  t.style, plan.utterance_seed(i, j));
+      EXPECT_TRUE(torch::equal(read_llf_csv(base.string() + ".csv").weights, u.weights)) << base;
+    }
+  }
+  EXPECT_EQ(jaws.size(), 6u);  // every take drew its own jaw
+  EXPECT_EQ(c["take_style_clamped"].as<int64_t>(), clamped);
+  EXPECT_EQ(sum.take_style_clamped, clamped);
+  EXPECT_EQ(sum.to_json()["take_variation"].get<double>(), 1.0);
+  // Deterministic for a seed, and the corpus reads back through the real loader and inspect.
+  o.out = dir.file("b");
+  synth::synthesize_corpus(o);
+  EXPECT_EQ(test_synthetic_detail::tree(dir.path() / "a"), test_synthetic_detail::tree(dir.path() / "b"));
+  DataConfig d;
+  d.root = dir.file("a");
+  d.format = "arkit";
+  d.split_file = dir.file("a/splits.yaml");
+  EXPECT_EQ(build_corpus(d).utterances, 6);
+  EXPECT_NO_THROW(inspect_path(dir.file("a")));
+}
+
+TEST(SynthTakeVariation, NegativeOrNonFiniteValuesAreRefused) {
+  test::TempDir dir("synth_tv_bad");
+  synth::SynthOptions o = test_synthetic_detail::tiny_options(dir.file("c"));
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  for (const auto& [v, text] :
+       std::vector<std::pair<double, std::string>>{{-1, "-1"}, {nan, "nan"}, {inf, "inf"}}) {
+    o.take_variation = v;
+    PN_EXPECT_THROW_WITH(synth::plan_corpus(o), ConfigError,
+                         "--take-variation must be a finite number >= 0, got " + text);
+    PN_EXPECT_THROW_WITH(synth::synthesize_corpus(o), ConfigError, "--take-variation");
+    PN_EXPECT_THROW_WITH(synth::vary_take_style(synth::sample_subject_style("S01", 1), v, 3), ConfigError,
+                         "take_variation must be a finite number >= 0, got " + text);
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir.file("c")));  // refused before writing anything
+  // The CLI: bad usage (exit 2) naming the flag and the value; a good value is recorded.
+  for (const char* v : {"-0.5", "nan", "inf", "abc"}) {
+    const auto r =
+        test::run_cli({"data", "synth", "--out", dir.file("d"), "--sentences", "1", "--take-variation", v});
+    EXPECT_EQ(r.code, 2) << v << ": " << r.err;
+    EXPECT_NE(r.err.find("--take-variation"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(v), std::string::npos) << r.err;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("d")));
+  }
+  const auto ok = test::run_cli({"data", "synth", "--out", dir.file("e"), "--subjects", "1", "--sentences",
+                                 "1", "--no-audio", "--take-variation", "0.5"});
+  ASSERT_EQ(ok.code, 0) << ok.err;
+  EXPECT_EQ(nlohmann::json::parse(ok.out)["take_variation"].get<double>(), 0.5);
+  EXPECT_EQ(YAML::LoadFile(dir.file("e/corpus.yaml"))["take_variation"].as<double>(), 0.5);
 }
 
 }  // namespace phonemenet

@@ -73,6 +73,21 @@ class EvaluatorTest : public ::testing::Test {
 TempDir* EvaluatorTest::dir_ = nullptr;
 ExperimentConfig* EvaluatorTest::cfg_ = nullptr;
 
+// The per-phoneme mean keyed both ways (`evaluate --diagnose`): stress kept (AH0 and AH1 apart) and
+// stress ignored (pooled), the information the stress-free symbol table gives a model. The synthetic
+// corpus opens the jaw by stress, so the stressed table is the better baseline.
+TEST_F(EvaluatorTest, PhonemeMeanKeyedWithAndWithoutStress) {
+  EvaluateOptions o = options("unstressed");
+  o.unstressed_mean = true;
+  const EvaluationResult r = evaluate(*cfg_, o);
+  ASSERT_EQ(r.methods.size(), 3U);
+  EXPECT_EQ(r.methods[1].name, "phoneme_mean");
+  EXPECT_EQ(r.methods[2].name, "phoneme_mean_unstressed");
+  EXPECT_NE(r.methods[2].source.find("stress ignored"), std::string::npos) << r.methods[2].source;
+  EXPECT_GT(r.methods[2].metrics.MVE, r.methods[1].metrics.MVE);
+  EXPECT_LT(r.methods[2].metrics.MVE, r.methods[0].metrics.MVE);  // still far better than the neutral face
+}
+
 TEST_F(EvaluatorTest, BaselinesGtRoundTripAndNoise) {
   EvaluateOptions o = options("out1");
   o.export_gt = dir_->file("gt");

@@ -44,9 +44,11 @@ PhonemeNetOptions small_net(SubjectMode mode, bool vq = true) {
   return o;
 }
 
-PhonemeNet make_net(SubjectMode mode, bool vq = true) {
+PhonemeNet make_net(SubjectMode mode, bool vq = true, int64_t band = 0) {
   torch::manual_seed(21);
-  PhonemeNet net(small_net(mode, vq));
+  PhonemeNetOptions options = small_net(mode, vq);
+  options.aligner.band(band);
+  PhonemeNet net(options);
   if (vq) {
     VqVae stage1(net->options.vqvae);
     randomize(*stage1, 0.3);
@@ -294,6 +296,70 @@ TEST(Generate, BuildingBlocksEqualTheirPlainForms) {
   torch::Tensor tf = al->forward_embedded(al->vertice_map(prev), diag);
   torch::Tensor valid = lengths_to_mask(flen, frames).unsqueeze(2);
   EXPECT_LE(max_abs(tf * valid, teacher * valid), 1e-5);
+}
+
+// model.aligner.band: every path of the banded aligner (teacher-forced forward in training and eval,
+// the plain KV-cache step, the start_diagonal cache one frame or a chunk at a time, forward_embedded)
+// gives the same frames, frame t really sees the phone features of frames t − b .. t + b and no
+// farther, and generation's exact loop still equals the reference loop.
+TEST(Generate, BandedAlignerPathsAgreeAndLookAhead) {
+  const int64_t band = 2, frames = 12;
+  PhonemeNet net = make_net(SubjectMode::kSingle, true, band);
+  Aligner& al = net->aligner;
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(4);
+  torch::Tensor motion = torch::randn({2, frames, 30}), memory = torch::randn({2, frames, 16});
+  torch::Tensor flen = longs({12, 7});
+  torch::Tensor prev = AlignerImpl::shift_right(motion);
+  torch::Tensor valid = lengths_to_mask(flen, frames).unsqueeze(2);
+  torch::Tensor teacher = al(prev, memory, flen) * valid;
+  AlignerCache plain = al->start(memory, flen), diag = al->start_diagonal(memory, flen),
+               chunked = al->start_diagonal(memory, flen);
+  std::vector<torch::Tensor> steps, diag_steps;
+  for (int64_t t = 0; t < frames; ++t) {
+    steps.push_back(al->step(prev.select(1, t), plain));
+    diag_steps.push_back(al->step_embedded(al->vertice_map(prev.select(1, t)), diag));
+  }
+  const torch::Tensor emb = al->vertice_map(prev);
+  torch::Tensor chunks = torch::cat({al->step_embedded_chunk(emb.narrow(1, 0, 5), chunked),
+                                     al->step_embedded_chunk(emb.narrow(1, 5, 7), chunked)},
+                                    1);
+  const double scale = teacher.abs().max().item<double>();
+  ASSERT_GT(scale, 1e-3);
+  EXPECT_LE(max_abs(torch::stack(steps, 1) * valid, teacher), 1e-5 * scale);
+  EXPECT_LE(max_abs(torch::stack(diag_steps, 1) * valid, teacher), 1e-5 * scale);
+  EXPECT_LE(max_abs(chunks * valid, teacher), 1e-5 * scale);
+  EXPECT_LE(max_abs(al->forward_embedded(emb, diag) * valid, teacher), 1e-5 * scale);
+  al->train();  // training's path (the generic masked attention; dropout is 0 here)
+  EXPECT_LE(max_abs(al(prev, memory, flen) * valid, teacher), 1e-5 * scale);
+  al->eval();
+
+  // Frame 4 sees memory frame 6 (4 + band) but not frame 7.
+  for (int64_t j : {6, 7}) {
+    torch::Tensor moved = memory.clone();
+    moved.select(1, j).add_(1.0);
+    torch::Tensor out = al(prev, moved, flen) * valid;
+    const double at4 = max_abs(out.select(1, 4), teacher.select(1, 4));
+    if (j == 6) {
+      EXPECT_GT(at4, 1e-4);
+    } else {
+      EXPECT_EQ(at4, 0.0);
+    }
+  }
+  // Band 0 (the paper's diagonal): frame 4 does not see memory frame 5.
+  PhonemeNet diagonal = make_net(SubjectMode::kSingle, true, 0);
+  torch::Tensor moved = memory.clone();
+  moved.select(1, 5).add_(1.0);
+  EXPECT_EQ(max_abs(diagonal->aligner(prev, moved, flen).select(1, 4),
+                    diagonal->aligner(prev, memory, flen).select(1, 4)),
+            0.0);
+
+  const Batch b = batch();
+  const GenerateOptions g = GenerateOptions().samples(1);
+  GenerateOutput ref = run(net, b, GenerateOptions(g).mode(GenerateMode::kReference));
+  GenerateOutput exact = run(net, b, GenerateOptions(g).mode(GenerateMode::kExact));
+  EXPECT_LE(max_abs(exact.deltas, ref.deltas), 1e-5 * ref.deltas.abs().max().item<double>());
+  EXPECT_TRUE(torch::equal(exact.indices, ref.indices));
 }
 
 // prefix_feedback (what training with `feedback: prefix` feeds) is exactly what the reference loop

@@ -67,6 +67,26 @@ TEST(Functional, BiasedCausalMaskMatchesFormula) {
       a.logical_not().to(torch::kLong),
       torch::tensor({{1, 1, 0, 0, 0, 0}, {0, 0, 1, 1, 0, 0}, {0, 0, 0, 0, 1, 1}}, torch::kLong)));
   EXPECT_THROW(alignment_mask(3, 4), c10::Error);
+  // Band 1 over one memory frame per frame (x = blocked):
+  //          j 0 1 2 3
+  //   i = 0    . . x x
+  //   i = 1    . . . x
+  //   i = 2    x . . .
+  //   i = 3    x x . .
+  EXPECT_TRUE(
+      torch::equal(alignment_mask(4, 4, torch::kCPU, 1).logical_not().to(torch::kLong),
+                   torch::tensor({{1, 1, 0, 0}, {1, 1, 1, 0}, {0, 1, 1, 1}, {0, 0, 1, 1}}, torch::kLong)));
+  // Band 1 with two memory positions per frame: frame i sees the memory of frames i − 1 .. i + 1.
+  EXPECT_TRUE(torch::equal(
+      alignment_mask(3, 6, torch::kCPU, 1).logical_not().to(torch::kLong),
+      torch::tensor({{1, 1, 1, 1, 0, 0}, {1, 1, 1, 1, 1, 1}, {0, 0, 1, 1, 1, 1}}, torch::kLong)));
+  EXPECT_TRUE(torch::equal(alignment_mask(5, 5, torch::kCPU, 0), alignment_mask(5, 5)));
+  EXPECT_THROW(alignment_mask(3, 3, torch::kCPU, -1), c10::Error);
+  // The step masks are rows of it.
+  const torch::Tensor slopes = torch::tensor(alibi_slopes(4), torch::kDouble).to(torch::kFloat);
+  for (int64_t t = 0; t < 4; ++t)
+    EXPECT_TRUE(
+        torch::equal(step_masks(slopes, t, 4, 3, 1).blocked[0], alignment_mask(4, 4, torch::kCPU, 1)[t]));
   torch::Tensor p = periodic_positions(7, 4, 3);
   EXPECT_TRUE(torch::equal(p[4], p[1]));
   EXPECT_TRUE(torch::equal(p.slice(0, 0, 3), sinusoidal_positions(3, 4)));

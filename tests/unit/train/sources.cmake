@@ -1,6 +1,7 @@
 list(APPEND PHONEMENET_TEST_SOURCES
   unit/train/train_fixtures.cpp
   unit/train/test_trainer.cpp
+  unit/train/test_trainer_select.cpp
   unit/train/test_stages.cpp
   unit/train/test_experiments.cpp
   unit/train/test_export.cpp

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "phonemenet/config/experiment.h"
+#include "phonemenet/core/errors.h"
 #include "phonemenet/modules/weights.h"
 #include "phonemenet/train/bench.h"
 #include "phonemenet/train/stages.h"
@@ -221,6 +223,52 @@ TEST(Stages, ScheduledSamplingFeedsTheModelsOwnPrediction) {
   PN_EXPECT_THROW_WITH(net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject,
                                     own.narrow(1, 0, 2)),
                        c10::Error, "does not match the target");
+}
+
+// train.phonemenet.lip_weight w: the lip vertices' coordinates count w times in the motion term (its
+// own per-frame denominator), logged as the `lips` term; the other vertices are unchanged.
+TEST(Stages, LipWeightCountsTheLipCoordinatesWTimes) {
+  torch::manual_seed(8);
+  PhonemeNet net(tiny_pn(SubjectMode::kSingle));
+  {
+    torch::NoGradGuard ng;
+    net->aligner->feat_map->weight.normal_(0.0, 0.3);
+  }
+  const CorpusBatch b = make_batch({0, 1});
+  StageTrainConfig plain_config;
+  PhonemeNetStage plain(net, plain_config, false);
+  plain.set_training(false);
+  const LossTerms base = plain.loss(b);
+  for (const auto& [name, v] : base.terms) EXPECT_NE(name, "lips");
+  StageTrainConfig weighted_config;
+  weighted_config.lip_weight = 3.0;
+  PhonemeNetStage weighted(net, weighted_config, false);
+  weighted.set_training(false);
+  PN_EXPECT_THROW_WITH(weighted.loss(b), c10::Error, "lip_weight");  // no lip vertices given
+  weighted.set_lip_vertices({1, 3});
+  const LossTerms l = weighted.loss(b);
+  // By hand: vertices 1 and 3 are coordinates 3..5 and 9..11; 2 items x 6 frames.
+  torch::Tensor pred;
+  {
+    torch::NoGradGuard ng;
+    const torch::Tensor lengths = b.phone_mask.sum(1).to(torch::kLong);
+    pred = net->forward(b.phone_ids, lengths, b.durations, b.frame_lengths, b.motion, b.subject).deltas_pred;
+  }
+  const torch::Tensor coords = torch::tensor({3, 4, 5, 9, 10, 11}, torch::kLong);
+  const double lips =
+      (pred.index_select(2, coords) - b.motion.index_select(2, coords)).pow(2).sum().item<double>() / 12.0;
+  ASSERT_GT(lips, 0.0);
+  double logged = -1;
+  for (const auto& [name, v] : l.terms)
+    if (name == "lips") logged = v.item<double>();
+  EXPECT_NEAR(logged, lips, 1e-5 * lips);
+  EXPECT_NEAR(l.total.item<double>(), base.total.item<double>() + 2.0 * lips, 1e-5 * l.total.item<double>());
+  // The config refuses a weight below 1 or not finite, naming the key.
+  for (const char* bad : {"0.5", "nan", "inf"})
+    PN_EXPECT_THROW_WITH(
+        load_experiment(test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml",
+                        {std::string("train.phonemenet.lip_weight=") + bad}),
+        ConfigError, "train.phonemenet.lip_weight");
 }
 
 // feedback: prefix feeds what inference feeds back: the prefix decodes (PhonemeNet::prefix_feedback)

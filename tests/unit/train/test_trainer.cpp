@@ -334,6 +334,16 @@ TEST(Trainer, SafeAndUnsafeKeyDifferences) {
       config_differences("train:\n  vqvae:\n    epochs: 2\n    lr: 1\nrun:\n  threads: 1\n",
                          "train:\n  vqvae:\n    epochs: 5\n    lr: 1\n    clip: 2\nrun:\n  threads: 2\n");
   EXPECT_EQ(d, (std::vector<std::string>{"run.threads", "train.vqvae.clip", "train.vqvae.epochs"}));
+  // A key the older checkpoint's config lacks (added since) is no difference while it holds its
+  // default, which reproduces what the older version did; set to anything else it is one.
+  const std::string old_cfg = "model:\n  aligner:\n    d_model: 8\n";
+  const std::string defaults = "model:\n  aligner:\n    d_model: 1024\n    band: 0\n";
+  EXPECT_TRUE(
+      config_differences(old_cfg, "model:\n  aligner:\n    d_model: 8\n    band: 0\n", defaults).empty());
+  EXPECT_EQ(config_differences(old_cfg, "model:\n  aligner:\n    d_model: 8\n    band: 2\n", defaults),
+            (std::vector<std::string>{"model.aligner.band"}));
+  EXPECT_EQ(config_differences(old_cfg, "model:\n  aligner:\n    d_model: 8\n    band: 0\n"),
+            (std::vector<std::string>{"model.aligner.band"}));  // without defaults: every added key
   // A moved run directory resumes: run.dir is where the run is, not what it is.
   const auto& safe = safe_resume_keys();
   EXPECT_NE(std::find(safe.begin(), safe.end(), "run.dir"), safe.end());
