@@ -225,13 +225,21 @@ torch::Tensor PhonemeNetImpl::prefix_feedback(const torch::Tensor& z_q, const to
   const std::vector<int64_t> lengths = host_lengths(frame_lengths, batch, frames);
   torch::Tensor out = torch::zeros({batch, frames, options.vqvae.vertices() * 3}, z_q.options());
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(z_q.device());
+  // Prefixes a .. c − 1 run as one batch padded to c frames (not to n): padding to the longest
+  // prefix of a group of kPrefixGroup, instead of all n, does 0.6 n² frame rows of decoder work
+  // instead of n² (and ≈ 0.45 n³ of attention instead of n³) for the same values up to rounding.
+  constexpr int64_t kPrefixGroup = 32;
   for (int64_t b = 0; b < batch; ++b) {
     const int64_t n = lengths[static_cast<size_t>(b)];
-    if (n == 0) continue;
-    torch::Tensor codes = z_q[b].narrow(0, 0, n * f).unsqueeze(0).expand({n, n * f, d});  // prefix p: row p
-    torch::Tensor rows = torch::arange(n, lopt);
-    torch::Tensor h = vqvae->decode_trunk(codes, rows + 1);  // [n, n, hidden]: prefix p has length p + 1
-    out[b].narrow(0, 0, n).copy_(vqvae->decoder->vertice_map_reverse(h.index({rows, rows})));
+    for (int64_t a = 0; a < n; a += kPrefixGroup) {
+      const int64_t c = std::min(n, a + kPrefixGroup), m = c - a;
+      torch::Tensor codes =
+          z_q[b].narrow(0, 0, c * f).unsqueeze(0).expand({m, c * f, d});  // prefix a + i: row i
+      torch::Tensor rows = torch::arange(m, lopt);
+      torch::Tensor h =
+          vqvae->decode_trunk(codes, rows + a + 1);  // [m, c, hidden]: prefix p has length p + 1
+      out[b].narrow(0, a, m).copy_(vqvae->decoder->vertice_map_reverse(h.index({rows, rows + a})));
+    }
   }
   return out;
 }

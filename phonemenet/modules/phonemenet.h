@@ -200,8 +200,9 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
 
   /// What autoregressive inference feeds back for the codes z_q [B, T·F, d] (frame_lengths [B]):
   /// frame t = the VQ decoder's output at t when it decodes the prefix 0..t alone (the decoder is
-  /// not causal, so this differs from the full decode) → [B, T, V·3], 0 past each length. All T
-  /// prefixes of an item run as one batch (O(T²) decoder work). Needs the VQ prior.
+  /// not causal, so this differs from the full decode) → [B, T, V·3], 0 past each length. An item's
+  /// T prefixes run in batches of 32, each padded to its longest prefix (O(T²) decoder work, about
+  /// 0.6 T² frame rows). Needs the VQ prior.
   torch::Tensor prefix_feedback(const torch::Tensor& z_q, const torch::Tensor& frame_lengths);
 
   /// Autoregressive inference (run under eval() and NoGradGuard). Frame t's input is the decoded

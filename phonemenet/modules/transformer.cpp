@@ -53,7 +53,7 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
   }
   torch::Tensor weights = torch::softmax(logits, -1);
   if (blocked.defined() || key_padding.defined() || attn_bias.defined())
-    weights = torch::where(torch::isnan(weights), torch::zeros_like(weights), weights);
+    weights = torch::nan_to_num(weights, 0.0);  // one pass (isnan + zeros_like + where were three)
   weights = phonemenet::dropout(weights, dropout, training);
   return torch::matmul(weights, v);
 }

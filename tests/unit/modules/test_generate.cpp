@@ -368,13 +368,16 @@ TEST(Generate, PrefixFeedbackIsWhatTheReferenceLoopFeedsBack) {
   PhonemeNet net = make_net(SubjectMode::kSingle);
   torch::NoGradGuard no_grad;
   torch::manual_seed(4);
-  torch::Tensor codes = torch::randn({2, 9 * 4, 8});
-  torch::Tensor lengths = longs({9, 6});
+  // 70 frames: three groups of prefixes (0..31, 32..63, 64..69); the second item ends one frame
+  // into its second group.
+  const int64_t frames = 70;
+  torch::Tensor codes = torch::randn({2, frames * 4, 8});
+  torch::Tensor lengths = longs({frames, 33});
   torch::Tensor fed = net->prefix_feedback(codes, lengths);
-  ASSERT_EQ(fed.sizes(), (std::vector<int64_t>{2, 9, 30}));
+  ASSERT_EQ(fed.sizes(), (std::vector<int64_t>{2, frames, 30}));
   for (int64_t b = 0; b < 2; ++b) {
     const int64_t n = lengths[b].item<int64_t>();
-    for (int64_t t = 0; t < 9; ++t) {
+    for (int64_t t = 0; t < frames; ++t) {
       torch::Tensor expected = torch::zeros({30});
       if (t < n)
         expected = net->vqvae->decode(codes[b].narrow(0, 0, (t + 1) * 4).unsqueeze(0), longs({t + 1}))[0][t];
@@ -385,7 +388,7 @@ TEST(Generate, PrefixFeedbackIsWhatTheReferenceLoopFeedsBack) {
   // Not the full decode: the decoder is not causal (so training on the truth differs from inference).
   torch::Tensor full = net->vqvae->decode(codes, lengths);
   EXPECT_GT(max_abs(fed[0].narrow(0, 0, 3), full[0].narrow(0, 0, 3)), 1e-3);
-  EXPECT_THROW(net->prefix_feedback(codes.narrow(1, 0, 7), lengths), c10::Error);
+  EXPECT_THROW(net->prefix_feedback(codes.narrow(1, 0, 7), longs({1, 1})), c10::Error);
 }
 
 // forward_aligned (the aligner's training path: cross-attention without the query/key work) equals
