@@ -38,7 +38,7 @@ def load(spec):
             r = json.load(f)
     except (OSError, ValueError) as e:
         fail("%s: %s" % (path, e))
-    runs = [m for m in r["methods"] if "/" not in m and m not in ("zero", "phoneme_mean")]
+    runs = [m for m in r["methods"] if "/" not in m and m not in ("zero", "phoneme_mean", "phoneme_mean_unstressed")]
     if row is None or row.startswith("run"):
         if len(runs) != 1:
             fail("%s: %d trained runs (%s); name the row as %s:ROW" % (path, len(runs), ", ".join(runs), spec))

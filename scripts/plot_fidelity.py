@@ -36,7 +36,7 @@ def main():
         except (OSError, ValueError) as e:
             sys.exit("error: %s: %s" % (path, e))
         mm = (r.get("units") or {}).get("mm_per_unit") or 1.0
-        runs = [m for m in r["methods"] if "/" not in m and m not in ("zero", "phoneme_mean")]
+        runs = [m for m in r["methods"] if "/" not in m and m not in ("zero", "phoneme_mean", "phoneme_mean_unstressed")]
         if len(runs) != 1:
             sys.exit("error: %s: expected one run row, found %s" % (path, runs))
         for row in a.rows.split(","):

@@ -209,11 +209,28 @@ PhonemeNetOutput PhonemeNetImpl::forward(const torch::Tensor& phone_ids, const t
   QuantizerOutput q = vqvae->quantize(out.feat_pred, frame_lengths);
   out.indices = q.indices;
   out.deltas_pred = vqvae->decode(q.z_q, frame_lengths);
-  {
-    torch::NoGradGuard no_grad;
-    out.feat_gt_q = vqvae->quantize(vqvae->encode(target, frame_lengths), frame_lengths).z_q.detach();
-  }
+  out.feat_gt_q = target_codes(target, frame_lengths);
   return out;
+}
+
+torch::Tensor PhonemeNetImpl::target_codes(const torch::Tensor& target, const torch::Tensor& frame_lengths) {
+  TORCH_CHECK(vqvae, "target_codes needs the VQ prior");
+  TORCH_CHECK(frame_lengths.defined(), "target_codes needs frame_lengths [B]");
+  // The memo holds the target itself, so its storage cannot be reused by another tensor while the
+  // entry lives; the version counters catch in-place changes of it and of the stage-1 weights.
+  const torch::Tensor& w = vqvae->encoder->mapping->weight;
+  const std::vector<int64_t> key = {target._version(), frame_lengths._version(), w._version()};
+  TargetCodes& m = target_codes_;
+  if (m.target.defined() && m.target.is_same(target) && m.frame_lengths.is_same(frame_lengths) &&
+      m.weight.is_same(w) && m.key == key)
+    return m.z_q;
+  torch::NoGradGuard no_grad;
+  m.z_q = vqvae->quantize(vqvae->encode(target, frame_lengths), frame_lengths).z_q.detach();
+  m.target = target;
+  m.frame_lengths = frame_lengths;
+  m.weight = w;
+  m.key = key;
+  return m.z_q;
 }
 
 torch::Tensor PhonemeNetImpl::prefix_feedback(const torch::Tensor& z_q, const torch::Tensor& frame_lengths) {

@@ -205,6 +205,12 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
   /// 0.6 T² frame rows). Needs the VQ prior.
   torch::Tensor prefix_feedback(const torch::Tensor& z_q, const torch::Tensor& frame_lengths);
 
+  /// The quantised codes sg(z_q) [B, T·F, d] of the ground truth target [B, T, V·3] (frozen stage 1,
+  /// no grad): the feature term's target, and what the prefix feed decodes. The last call's result
+  /// is reused while the same target and frame_lengths tensors come back unchanged (training
+  /// computes them three times a step otherwise: the feed, its pre-pass and the forward).
+  torch::Tensor target_codes(const torch::Tensor& target, const torch::Tensor& frame_lengths);
+
   /// Autoregressive inference (run under eval() and NoGradGuard). Frame t's input is the decoded
   /// delta of frame t − 1 (the VQ decoder re-decodes the prefix, as CodeTalker does); the final
   /// output decodes all codes in one pass. frame_lengths = row sums of durations.
@@ -236,6 +242,10 @@ class PhonemeNetImpl : public torch::nn::Cloneable<PhonemeNetImpl> {
   std::pair<torch::Tensor, torch::Tensor> generate_fast(const ModulationOutput& cond,
                                                         const torch::Tensor& frame_lengths, int64_t sweeps,
                                                         int64_t chunk);
+  struct TargetCodes {
+    torch::Tensor target, frame_lengths, weight, z_q;
+    std::vector<int64_t> key;  // versions of target, frame_lengths and the stage-1 input weight
+  } target_codes_;
   struct FusedEmbedding {
     torch::Tensor weight, bias;
     std::vector<std::pair<const void*, int64_t>> key;  // (data pointer, version) of the sources

@@ -52,8 +52,12 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
     logits = logits.masked_fill(key_padding.view({key_padding.size(0), 1, 1, key_padding.size(1)}), neg_inf);
   }
   torch::Tensor weights = torch::softmax(logits, -1);
-  if (blocked.defined() || key_padding.defined() || attn_bias.defined())
-    weights = torch::nan_to_num(weights, 0.0);  // one pass (isnan + zeros_like + where were three)
+  // A row whose keys are all blocked is NaN after the softmax and must give 0. With key padding
+  // alone, that happens only for an item with no valid key (a cheap [B, Tk] test spares the pass
+  // over the [B, H, Tq, Tk] weights, e.g. in the prefix decodes of the training feed).
+  const bool empty_rows_possible = blocked.defined() || attn_bias.defined() ||
+                                   (key_padding.defined() && key_padding.all(1).any().item<bool>());
+  if (empty_rows_possible) weights = torch::nan_to_num(weights, 0.0);  // one pass (was isnan + where)
   weights = phonemenet::dropout(weights, dropout, training);
   return torch::matmul(weights, v);
 }

@@ -186,7 +186,7 @@ torch::Tensor stage2_feed(PhonemeNet& model, const CorpusBatch& b, const std::st
   }
   if (!prefix) return torch::where(pick.unsqueeze(2), own.deltas_pred, b.motion);
   VqVae& vq = model->vqvae;
-  torch::Tensor codes = vq->quantize(vq->encode(b.motion, b.frame_lengths), b.frame_lengths).z_q;
+  torch::Tensor codes = model->target_codes(b.motion, b.frame_lengths);
   if (pick.defined()) {
     const int64_t f = model->options.vqvae.face_quan_num();
     const torch::Tensor own_codes = vq->quantize(own.feat_pred, b.frame_lengths).z_q;

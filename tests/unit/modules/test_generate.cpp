@@ -391,6 +391,29 @@ TEST(Generate, PrefixFeedbackIsWhatTheReferenceLoopFeedsBack) {
   EXPECT_THROW(net->prefix_feedback(codes.narrow(1, 0, 7), longs({1, 1})), c10::Error);
 }
 
+// target_codes reuses the last result only for the very same, unchanged tensors: an in-place change
+// of the target, another target and changed stage-1 weights are each computed afresh.
+TEST(Generate, TargetCodesReuseOnlyTheSameUnchangedTensors) {
+  PhonemeNet net = make_net(SubjectMode::kSingle);
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(9);
+  const torch::Tensor lengths = longs({9, 6});
+  torch::Tensor target = torch::randn({2, 9, 30});
+  auto direct = [&](const torch::Tensor& t) {
+    return net->vqvae->quantize(net->vqvae->encode(t, lengths), lengths).z_q;
+  };
+  const torch::Tensor first = net->target_codes(target, lengths);
+  EXPECT_TRUE(torch::equal(first, direct(target)));
+  EXPECT_TRUE(net->target_codes(target, lengths).is_same(first));  // reused
+  target.mul_(-3.0);                                               // in place: the version changes
+  EXPECT_TRUE(torch::equal(net->target_codes(target, lengths), direct(target)));
+  EXPECT_FALSE(torch::equal(net->target_codes(target, lengths), first));
+  const torch::Tensor other = torch::randn({2, 9, 30});
+  EXPECT_TRUE(torch::equal(net->target_codes(other, lengths), direct(other)));
+  net->vqvae->encoder->mapping->weight.mul_(2.0);  // stage-1 weights changed (load_vqvae copies in place)
+  EXPECT_TRUE(torch::equal(net->target_codes(other, lengths), direct(other)));
+}
+
 // forward_aligned (the aligner's training path: cross-attention without the query/key work) equals
 // forward with the alignment mask in training, dropout on and a padded batch: the same outputs, the
 // same gradients to the inputs and to every parameter (the cross-attention's query/key rows get

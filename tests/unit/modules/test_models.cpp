@@ -15,6 +15,7 @@
 #include "phonemenet/formats/safetensors.h"
 #include "phonemenet/modules/functional.h"
 #include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/modules/transformer.h"
 #include "phonemenet/modules/weights.h"
 #include "tests/support.h"
 
@@ -90,6 +91,31 @@ TEST(Functional, BiasedCausalMaskMatchesFormula) {
   torch::Tensor p = periodic_positions(7, 4, 3);
   EXPECT_TRUE(torch::equal(p[4], p[1]));
   EXPECT_TRUE(torch::equal(p.slice(0, 0, 3), sinusoidal_positions(3, 4)));
+}
+
+// Key padding alone: an item's attention is that over its valid keys only, and an item with no
+// valid key gives a zero attention output (out_proj of 0 = its bias), not NaN.
+TEST(Functional, AttentionOverPaddedKeysAndAnItemWithNoValidKey) {
+  torch::manual_seed(2);
+  MultiheadAttention mha(8, 2, 0.0);
+  {
+    torch::NoGradGuard ng;
+    mha->out_proj->bias.normal_();
+  }
+  const torch::Tensor q = torch::randn({3, 2, 8}), kv = torch::randn({3, 4, 8});
+  const torch::Tensor padding =
+      torch::tensor({0, 0, 1, 1, 0, 0, 0, 0, 1, 1, 1, 1}, torch::kLong).view({3, 4}).to(torch::kBool);
+  torch::NoGradGuard ng;
+  const torch::Tensor out = mha(q, kv, kv, torch::Tensor(), torch::Tensor(), padding);
+  ASSERT_TRUE(torch::isfinite(out).all().item<bool>());
+  const torch::Tensor first =
+      mha(q.narrow(0, 0, 1), kv.narrow(0, 0, 1).narrow(1, 0, 2), kv.narrow(0, 0, 1).narrow(1, 0, 2),
+          torch::Tensor(), torch::Tensor(), torch::Tensor());
+  EXPECT_LE((out[0] - first[0]).abs().max().item<double>(), 1e-6);
+  const torch::Tensor all = mha(q.narrow(0, 1, 1), kv.narrow(0, 1, 1), kv.narrow(0, 1, 1), torch::Tensor(),
+                                torch::Tensor(), torch::Tensor());
+  EXPECT_LE((out[1] - all[0]).abs().max().item<double>(), 1e-6);
+  EXPECT_TRUE(torch::allclose(out[2], mha->out_proj->bias.expand({2, 8})));
 }
 
 TEST(Functional, ReplicatePadPerSequence) {
