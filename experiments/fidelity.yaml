@@ -1,5 +1,6 @@
 # Fidelity (issue 40): each place where this implementation departs from the paper, or where the
-# paper is silent, as one overlay against the current default (`PhonemeNet`), with the same corpus,
+# paper is silent, as one overlay against the current default (`PhonemeNet`: quickstart/small's
+# prefix feed, stressed symbols and alignment band 2; the paper's choices are the overlays), with the same corpus,
 # seeds, stage 1 (shared per seed: no overlay here changes the VQ-VAE) and statistics as
 # experiments/table2.yaml (its keys are documented there). Every row changes one thing.
 #
@@ -24,9 +25,10 @@ reference: PhonemeNet
 methods:
   PhonemeNet: {stage: phonemenet, diagnose: true}   # the default; /teacher_forced, /train_fed, /vq_recon
   teacher_forcing: {stage: phonemenet, config: fidelity/teacher_forcing.yaml, diagnose: true}
-  stressed: {stage: phonemenet, config: fidelity/stressed.yaml}
+  unstressed: {stage: phonemenet, config: fidelity/unstressed.yaml}
+  diagonal: {stage: phonemenet, config: fidelity/diagonal.yaml}
   element_mean: {stage: phonemenet, config: fidelity/element_mean.yaml}
   feature_weight_20: {stage: phonemenet, config: fidelity/feature_weight_20.yaml}
+  lip_weight_10: {stage: phonemenet, config: fidelity/lip_weight_10.yaml}
   posterior_motion: {stage: phonemenet, config: fidelity/posterior_motion.yaml}
   local_kl_sum: {stage: phonemenet, config: fidelity/local_kl_sum.yaml}
-  band_2: {stage: phonemenet, config: fidelity/band_2.yaml}

@@ -19,8 +19,8 @@ pretrain:
   stretch: 1.0                     # flite duration_stretch
   probe_sentences: 0               # 0 = every held-out sentence
 model:
-  # The encoder PhonemeNet takes: these sizes are experiments/quickstart.yaml's (= scales/small.yaml's).
-  text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1}
+  # The encoder PhonemeNet takes: these sizes and symbols are experiments/quickstart.yaml's (= scales/small.yaml's).
+  text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1, symbols: espnet}
   decoder: {layers: 2}
   variance: {kernel: 3, dropout: 0.5}
   n_mels: 80
@@ -52,6 +52,6 @@ scales:
   paper:                           # SpeechBrain's LJSpeech FastSpeech 2 sizes (= scales/paper.yaml's encoder)
     pretrain: {sentences: 6000}
     model:
-      text_encoder: {d_model: 384, layers: 4, heads: 2, ffn: 1024, dropout: 0.2}
+      text_encoder: {d_model: 384, layers: 4, heads: 2, ffn: 1024, dropout: 0.2, symbols: speechbrain}
       decoder: {layers: 4}
     train: {encoder: {epochs: 60, lr: 1.0e-3, warmup_steps: 4000, batch_size: 32}}

@@ -15,12 +15,16 @@ data:
   split_ratios: [0.75, 0.125, 0.125]   # without splits.yaml (40 sentences: 30 train, 5 val, 5 test)
 model:
   mode: multi                  # subject modulation on (4 synthetic speakers)
-  text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1}
+  # Stressed ARPAbet (AA0 AA1 AA2 ...; the paper's SpeechBrain table drops the digits): the corpus
+  # opens the jaw by stress. And an alignment band of +-2 frames (the paper: the diagonal), so a frame
+  # sees the phones it anticipates. With both the demo's model closes 89 % of the P/B/M spans (61 %
+  # before) and beats the per-phoneme mean on MVE and LVE (docs/results.md, "Fidelity").
+  text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1, symbols: espnet}
   adapter: {mode: interpolate}
   # 8 codes of 16 dims per frame from a 256-code book: with 4 codes of 16 from 64 (hidden 64) the
   # reconstruction smoothed away the 3-5 frame lip closures of b/m/p (docs/training.md).
   vqvae: {hidden: 128, layers: 2, heads: 4, mlp: 256, face_quan_num: 8, n_embed: 256, dropout: 0.1}
-  aligner: {d_model: 96, layers: 2, heads: 4, ffn: 192, dropout: 0.1}
+  aligner: {d_model: 96, layers: 2, heads: 4, ffn: 192, dropout: 0.1, band: 2}
   modulation: {latent_dim: 8, mlp_hidden: 64, chunk: 10, local_layers: 1, local_heads: 2, local_ffn: 96}
 train:
   vqvae:

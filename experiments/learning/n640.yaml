@@ -5,3 +5,9 @@ base: ../scales/small.yaml
 train:
   vqvae: {epochs: 2, val_every: 1}
   phonemenet: {epochs: 1, val_every: 1}
+data:
+  # 28 of the 3,200 takes say the name "Lou", which flite's text normalisation reads as "Louisiana"
+  # (a state abbreviation), so their TextGrid words disagree with their transcripts and the corpus
+  # reader refuses them; they are skipped and counted (data prepare lists them) until the G2P keeps
+  # lexicon words as written.
+  skip_invalid: true

@@ -407,7 +407,8 @@ nlohmann::json bench_inference(const BenchOptions& a) {
   return j;
 }
 
-// One optimizer step of a stage as the Trainer runs it: forward, backward, clip, Adam.
+// One optimizer step of a stage as the Trainer runs it: forward, backward, clip, Adam; and its phases
+// (loss with stage 2's feed inside it, backward, optimizer; the feed alone).
 nlohmann::json bench_train(const BenchOptions& a) {
   using namespace bench_detail;  // NOLINT: function scope
   set_threads(a.threads);
@@ -431,21 +432,47 @@ nlohmann::json bench_train(const BenchOptions& a) {
   j["ceiling"] = ceiling_json(ceil);
   j["frames"] = T;
   j["vertices"] = o.vqvae.vertices();
+  // The feed of stage 2 alone (what `feedback` / `scheduled_sampling` cost before the forward):
+  // set for the phonemenet stage, timed as one more phase.
+  std::function<void()> feed_only;
   auto bench_stage = [&](TrainStage& stage, const StageTrainConfig& tc, double gflop) {
     stage.set_training(true);
     std::vector<torch::Tensor> params = stage.trainable_parameters();
     std::unique_ptr<torch::optim::Optimizer> opt = make_optimizer(tc, params, a.optimizer == "fused");
+    // Per phase, the minimum over the timed steps: loss (the feed included), backward, optimizer.
+    double phase_min[3] = {1e300, 1e300, 1e300};
+    bool timing_phases = false;
     auto step = [&] {  // the Trainer's step (train/trainer.cpp), without data loading
+      const double t0 = bench_detail::now_s();
       const std::vector<bool> had = clear_grads(params);
       LossTerms l = stage.loss(b);
       (void)l.total.item<double>();  // the Trainer's finite check
+      const double t1 = bench_detail::now_s();
       l.total.backward();
       fill_missing_grads(params, had);
+      const double t2 = bench_detail::now_s();
       clip_grad_norm(params, tc.clip);
       opt->step();
+      const double t3 = bench_detail::now_s();
+      if (timing_phases) {
+        phase_min[0] = std::min(phase_min[0], t1 - t0);
+        phase_min[1] = std::min(phase_min[1], t2 - t1);
+        phase_min[2] = std::min(phase_min[2], t3 - t2);
+      }
     };
-    Timing t = time_it(step, a.repeats, 1);
+    step();  // warm-up
+    timing_phases = true;
+    Timing t = time_it(step, a.repeats, 0);
+    timing_phases = false;
     nlohmann::json r = timing_json(t);
+    nlohmann::json phases = {
+        {"loss_s", phase_min[0]}, {"backward_s", phase_min[1]}, {"optimizer_s", phase_min[2]}};
+    if (feed_only) {
+      const double feed = time_it(feed_only, a.repeats, 1).min;
+      phases["feed_s"] = feed;  // inside loss_s
+      phases["forward_and_loss_s"] = std::max(0.0, phase_min[0] - feed);
+    }
+    r["phases"] = phases;
     if (a.profile > 0) r["profile"] = profile_ops(step, a.profile, stage.name() + " step", a.profile_shapes);
     r["gflop"] = gflop;
     r["optimizer"] = a.optimizer;
@@ -464,7 +491,10 @@ nlohmann::json bench_train(const BenchOptions& a) {
   }
   if (a.stage == "phonemenet" || a.stage == "both") {
     PhonemeNetStage stage(m.net, cfg.train.phonemenet, cfg.model.text_encoder.frozen);
+    const StageTrainConfig& tc = cfg.train.phonemenet;
+    feed_only = [&] { (void)stage2_feed(m.net, b, tc.feedback, tc.scheduled_sampling); };
     j["stage2"] = bench_stage(stage, cfg.train.phonemenet, gf.stage2);
+    feed_only = nullptr;
   }
   return j;
 }

@@ -76,7 +76,10 @@ struct BenchOptions {
 /// any work.
 nlohmann::json bench_inference(const BenchOptions& options);
 /// One optimizer step of each `stage` (vqvae | phonemenet | both) as the Trainer runs it: wall time,
-/// analytic GFLOP and the GEMM floor.
+/// analytic GFLOP and the GEMM floor, and `phases` (each the minimum over the timed steps): loss_s
+/// (the forward and the loss, stage 2's feed inside it), backward_s, optimizer_s (clip and update);
+/// for stage 2 also feed_s (stage2_feed alone: the pre-pass and prefix decodes of feedback /
+/// scheduled_sampling) and forward_and_loss_s = loss_s − feed_s.
 nlohmann::json bench_train(const BenchOptions& options);
 
 /// `phonemenet bench align`: forced-alignment accuracy, cross-voice (docs/alignment.md). Each of

@@ -188,27 +188,28 @@ TEST(ExperimentIntegration, FidelityRowsAtTinyScale) {
   const nlohmann::json res = nlohmann::json::parse(read_file_bytes(out + "/results.json"));
   for (const char* m :
        {"zero", "phoneme_mean", "phoneme_mean_unstressed", "PhonemeNet", "PhonemeNet/train_fed",
-        "PhonemeNet/teacher_forced", "PhonemeNet/vq_recon", "teacher_forcing", "stressed", "element_mean",
-        "feature_weight_20", "posterior_motion", "local_kl_sum", "band_2"}) {
+        "PhonemeNet/teacher_forced", "PhonemeNet/vq_recon", "teacher_forcing", "unstressed", "diagonal",
+        "element_mean", "feature_weight_20", "lip_weight_10", "posterior_motion", "local_kl_sum"}) {
     ASSERT_TRUE(res["methods"].contains(m)) << m;
     EXPECT_TRUE(res["methods"][m]["metrics"]["LVE"]["mean"].is_number()) << m;
   }
-  EXPECT_TRUE(res["methods"]["band_2"]["metrics"]["LVE"]["vs_reference"]["p_value"].is_number());
+  EXPECT_TRUE(res["methods"]["diagonal"]["metrics"]["LVE"]["vs_reference"]["p_value"].is_number());
   auto config = [&](const std::string& m) {
     return read_file_bytes(out + "/seed_0/" + m + "/phonemenet/config.yaml");
   };
   for (const auto& [m, key] :
        std::vector<std::pair<std::string, std::string>>{{"teacher_forcing", "feedback: truth"},
-                                                        {"stressed", "symbols: espnet"},
+                                                        {"unstressed", "symbols: speechbrain"},
+                                                        {"diagonal", "band: 0"},
                                                         {"element_mean", "reduction: element_mean"},
                                                         {"feature_weight_20", "feature_weight: 20"},
+                                                        {"lip_weight_10", "lip_weight: 10"},
                                                         {"posterior_motion", "posterior: motion"},
-                                                        {"local_kl_sum", "local_kl: sum"},
-                                                        {"band_2", "band: 2"}}) {
+                                                        {"local_kl_sum", "local_kl: sum"}}) {
     EXPECT_NE(config(m).find(key), std::string::npos) << m << " lacks " << key;
     EXPECT_EQ(config("PhonemeNet").find(key), std::string::npos) << "the default has " << key;
   }
-  EXPECT_FALSE(fs::exists(out + "/seed_0/band_2/vqvae"));  // no overlay changes stage 1
+  EXPECT_FALSE(fs::exists(out + "/seed_0/diagonal/vqvae"));  // no overlay changes stage 1
 }
 
 // experiments/branches.yaml: the ablation rows on a corpus whose takes vary in style around their

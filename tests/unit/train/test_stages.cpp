@@ -335,7 +335,15 @@ TEST(Bench, TrainStepOfEachStageAndModeCheck) {
     EXPECT_GT(j[stage]["gflop"].get<double>(), 0) << stage;
     EXPECT_GT(j[stage]["min_s"].get<double>(), 0) << stage;
     EXPECT_GT(j[stage]["fused_parameter_updates"].get<int64_t>(), 0) << stage;
+    const auto& p = j[stage]["phases"];
+    for (const char* phase : {"loss_s", "backward_s", "optimizer_s"})
+      EXPECT_GT(p[phase].get<double>(), 0) << phase;
+    // The phases are parts of one step: together at most the slowest step.
+    EXPECT_LE(p["loss_s"].get<double>() + p["backward_s"].get<double>() + p["optimizer_s"].get<double>(),
+              j[stage]["all_s"][0].get<double>() * 1.5 + 1e-3);
   }
+  // quickstart trains stage 2 on the prefix feed: its cost is reported inside the loss phase.
+  EXPECT_GT(j["stage2"]["phases"]["feed_s"].get<double>(), 0);
   EXPECT_EQ(j["vertices"].get<int64_t>(), 12);
   o.modes = "exact,turbo";
   PN_EXPECT_THROW_WITH(bench_inference(o), std::exception, "'turbo'");
