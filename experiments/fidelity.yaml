@@ -1,8 +1,9 @@
 # Fidelity (issue 40): each place where this implementation departs from the paper, or where the
 # paper is silent, as one overlay against the current default (`PhonemeNet`: quickstart/small's
-# prefix feed, stressed symbols and alignment band 2; the paper's choices are the overlays), with the same corpus,
-# seeds, stage 1 (shared per seed: no overlay here changes the VQ-VAE) and statistics as
-# experiments/table2.yaml (its keys are documented there). Every row changes one thing.
+# prefix feed, stressed symbols, alignment band 2 and lip weight 3; the paper's choices are the
+# overlays), with the same corpus, seeds, stage 1 (shared per seed: no overlay here changes the
+# VQ-VAE) and statistics as experiments/table2.yaml (its keys are documented there). Every row
+# changes one thing.
 #
 #   phonemenet experiment run experiments/fidelity.yaml --scale small --seeds 3 --out results/fidelity
 #   phonemenet experiment run experiments/fidelity.yaml --scale small --seeds 2 --out results/fidelity_ict \
@@ -29,6 +30,7 @@ methods:
   diagonal: {stage: phonemenet, config: fidelity/diagonal.yaml}
   element_mean: {stage: phonemenet, config: fidelity/element_mean.yaml}
   feature_weight_20: {stage: phonemenet, config: fidelity/feature_weight_20.yaml}
+  lip_weight_1: {stage: phonemenet, config: fidelity/lip_weight_1.yaml}
   lip_weight_10: {stage: phonemenet, config: fidelity/lip_weight_10.yaml}
   posterior_motion: {stage: phonemenet, config: fidelity/posterior_motion.yaml}
   local_kl_sum: {stage: phonemenet, config: fidelity/local_kl_sum.yaml}

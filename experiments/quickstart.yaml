@@ -17,8 +17,9 @@ model:
   mode: multi                  # subject modulation on (4 synthetic speakers)
   # Stressed ARPAbet (AA0 AA1 AA2 ...; the paper's SpeechBrain table drops the digits): the corpus
   # opens the jaw by stress. And an alignment band of +-2 frames (the paper: the diagonal), so a frame
-  # sees the phones it anticipates. With both the demo's model closes 89 % of the P/B/M spans (61 %
-  # before) and beats the per-phoneme mean on MVE and LVE (docs/results.md, "Fidelity").
+  # sees the phones it anticipates. With these and train.phonemenet.lip_weight 3 the demo's model
+  # beats the per-phoneme mean on MVE and LVE beyond the paired interval on both seeds measured
+  # (docs/results.md, "Fidelity").
   text_encoder: {d_model: 64, layers: 2, heads: 2, ffn: 128, dropout: 0.1, symbols: espnet}
   adapter: {mode: interpolate}
   # 8 codes of 16 dims per frame from a 256-code book: with 4 codes of 16 from 64 (hidden 64) the
@@ -58,6 +59,9 @@ train:
     # (docs/training.md; `evaluate --diagnose` shows the teacher-forced and VQ-VAE bounds).
     feedback: prefix
     scheduled_sampling: 1.0
+    # The lips count 3 times in the motion term (the paper: 1): LVE 6.84 -> 5.94 mm² on the demo
+    # (seed 0; 7.54 -> 6.05 on seed 1), where 9,555 coordinates otherwise drown a 2 mm lip miss.
+    lip_weight: 3
 run:
   dir: runs/quickstart
   seed: 0

@@ -492,6 +492,13 @@ nlohmann::json bench_train(const BenchOptions& a) {
   if (a.stage == "phonemenet" || a.stage == "both") {
     PhonemeNetStage stage(m.net, cfg.train.phonemenet, cfg.model.text_encoder.frozen);
     const StageTrainConfig& tc = cfg.train.phonemenet;
+    if (tc.lip_weight > 1) {
+      // No rig here: every 25th vertex stands in for the lips (4 %, about the procedural head's
+      // share); the term's cost depends on the count, not on which vertices.
+      std::vector<int64_t> lips;
+      for (int64_t v = 0; v < o.vqvae.vertices(); v += 25) lips.push_back(v);
+      stage.set_lip_vertices(lips);
+    }
     feed_only = [&] { (void)stage2_feed(m.net, b, tc.feedback, tc.scheduled_sampling); };
     j["stage2"] = bench_stage(stage, cfg.train.phonemenet, gf.stage2);
     feed_only = nullptr;

@@ -186,10 +186,10 @@ TEST(ExperimentIntegration, FidelityRowsAtTinyScale) {
                                 "--scale", "tiny", "--seeds", "1", "--out", out});
   ASSERT_EQ(r.code, 0) << r.err;
   const nlohmann::json res = nlohmann::json::parse(read_file_bytes(out + "/results.json"));
-  for (const char* m :
-       {"zero", "phoneme_mean", "phoneme_mean_unstressed", "PhonemeNet", "PhonemeNet/train_fed",
-        "PhonemeNet/teacher_forced", "PhonemeNet/vq_recon", "teacher_forcing", "unstressed", "diagonal",
-        "element_mean", "feature_weight_20", "lip_weight_10", "posterior_motion", "local_kl_sum"}) {
+  for (const char* m : {"zero", "phoneme_mean", "phoneme_mean_unstressed", "PhonemeNet",
+                        "PhonemeNet/train_fed", "PhonemeNet/teacher_forced", "PhonemeNet/vq_recon",
+                        "teacher_forcing", "unstressed", "diagonal", "element_mean", "feature_weight_20",
+                        "lip_weight_1", "lip_weight_10", "posterior_motion", "local_kl_sum"}) {
     ASSERT_TRUE(res["methods"].contains(m)) << m;
     EXPECT_TRUE(res["methods"][m]["metrics"]["LVE"]["mean"].is_number()) << m;
   }
@@ -203,6 +203,7 @@ TEST(ExperimentIntegration, FidelityRowsAtTinyScale) {
                                                         {"diagonal", "band: 0"},
                                                         {"element_mean", "reduction: element_mean"},
                                                         {"feature_weight_20", "feature_weight: 20"},
+                                                        {"lip_weight_1", "lip_weight: 1\n"},
                                                         {"lip_weight_10", "lip_weight: 10"},
                                                         {"posterior_motion", "posterior: motion"},
                                                         {"local_kl_sum", "local_kl: sum"}}) {
