@@ -76,6 +76,7 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
   positive("log_every", c.log_every, 1);
   c.max_steps = r.get<int64_t>("max_steps", c.max_steps);
   positive("max_steps", c.max_steps, 0);
+  c.select_given = r.has("select");
   c.select = r.choice("select", c.select, {"loss", "generated_lve"});
   if (c.select == "generated_lve" && stage != "phonemenet")
     r.fail("select", "'generated_lve' needs a stage that generates motion (phonemenet); stage '" + stage +

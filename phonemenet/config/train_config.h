@@ -70,6 +70,10 @@ struct StageTrainConfig {
   /// declares its unit), logged as `val_generated_lve`. A stage without generation (vqvae, the
   /// baselines, the encoder pretraining) refuses it (ConfigError naming the key).
   std::string select = "loss";
+  /// True when the config gave `select` (false: the stage's default). Stage 2's default
+  /// generated_lve falls back to loss, logged and recorded in run.json, where the rig has no lips
+  /// for the corpus' vertices (VOCASET's FLAME mesh without a rig); a select the config gave does not.
+  bool select_given = false;
   // Stage-1 loss (stage 2 weights its terms with model.kl_weight and model.feature_weight).
   std::string recon_loss = "l1";   ///< vqvae: l1 | mse
   double quant_loss_weight = 1.0;  ///< vqvae: VQ loss weight

@@ -72,7 +72,7 @@ std::shared_ptr<Collectives> connect_from_environment(const ExperimentConfig& cf
 TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
   namespace fs = std::filesystem;
   const bool stage1 = o.stage == "vqvae";
-  const StageTrainConfig& tc = stage1 ? cfg.train.vqvae : cfg.train.phonemenet;
+  StageTrainConfig tc = stage1 ? cfg.train.vqvae : cfg.train.phonemenet;
   const std::string dir = stage_run_dir(cfg, o.stage);
 
   std::string device_name = cfg.run.device;
@@ -113,6 +113,19 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   // Stage 2's generated validation LVE: the rig's lips, checked before anything is written.
   std::vector<int64_t> lips;
   double lip_scale = 1.0;
+  if (!stage1 && tc.select == "generated_lve" && !tc.select_given && tc.lip_weight <= 1) {
+    // The default only: without lips for these vertices there is no LVE to pick best.pt by.
+    try {
+      (void)lip_vertices(*start.rig, vertices, tc);
+    } catch (const DataError& e) {
+      spdlog::info(
+          "train phonemenet: best.pt is chosen by the validation loss (select: loss), not the "
+          "default generated LVE: {}",
+          e.what());
+      tc.select = "loss";
+      info["select_fallback"] = e.what();
+    }
+  }
   if (!stage1 && (tc.select == "generated_lve" || tc.lip_weight > 1)) {
     lips = lip_vertices(*start.rig, vertices, tc);
     const double mm = start.rig->mm_per_unit();

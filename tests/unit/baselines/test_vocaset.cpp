@@ -167,6 +167,17 @@ run: {dir: )" +
   o.stage = "phonemenet";
   train_experiment(cfg, o, false);
   const LoadedRun pn = load_run(dir.file("run"));
+  // No rig with lips for the FLAME mesh here: the default generated-LVE selection falls back to the
+  // loss, recorded in run.json; asking for it explicitly is refused, naming the way out.
+  EXPECT_EQ(pn.info["select"], "loss");
+  EXPECT_NE(pn.info["select_fallback"].get<std::string>().find("5023 vertices"), std::string::npos);
+  {
+    ExperimentConfig asked = cfg;
+    asked.train.phonemenet.select_given = true;
+    asked.run.dir = dir.file("run_asked");
+    PN_EXPECT_THROW_WITH(train_experiment(asked, o, false), DataError,
+                         "train.phonemenet.select: generated_lve");
+  }
   EXPECT_EQ(pn.info["vqvae_weights"], dir.file("stage1.safetensors"));
   EXPECT_EQ(pn.info["vertices"], kVertices);
   const SafetensorsFile file = read_safetensors(dir.file("stage1.safetensors"));

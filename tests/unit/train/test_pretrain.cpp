@@ -269,7 +269,7 @@ TEST(PretrainEncoder, TinyRunWritesAnEncoderThatPhonemeNetLoadsFrozenBitForBit) 
   EXPECT_TRUE(fs::is_regular_file(dir.file("probe") + "/figures/probe.png"));
   const SafetensorsFile f = read_safetensors(out + "/encoder.safetensors");
   EXPECT_EQ(f.metadata.at("format"), "phonemenet-text-encoder");
-  EXPECT_EQ(f.metadata.at("symbols"), "speechbrain");
+  EXPECT_EQ(f.metadata.at("symbols"), "espnet");  // quickstart's table, which the tiny scale follows
   EXPECT_EQ(f.metadata.at("d_model"), "16");
 
   // --resume continues the finished run with more epochs (train.encoder.epochs may change on resume).
