@@ -12,18 +12,13 @@
 #include "phonemenet/modules/functional.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/modules/transformer.h"
+#include "tests/unit/modules/tensor_checks.h"
 
 namespace phonemenet {
 namespace generate_test {
 
-torch::Tensor longs(std::vector<int64_t> v) {
-  return torch::tensor(v, torch::kLong);
-}
-
-double max_abs(const torch::Tensor& a, const torch::Tensor& b) {
-  EXPECT_EQ(a.sizes(), b.sizes());
-  return (a - b).abs().max().item<double>();
-}
+using test::longs;
+using test::max_abs;
 
 // Random weights large enough that the aligner's zero-initialised head produces varied codes and
 // the fed-back motion matters.

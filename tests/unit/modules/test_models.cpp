@@ -18,20 +18,15 @@
 #include "phonemenet/modules/transformer.h"
 #include "phonemenet/modules/weights.h"
 #include "tests/support.h"
+#include "tests/unit/modules/tensor_checks.h"
 
 namespace phonemenet {
 namespace models_test {
 
+using test::longs;
+using test::max_abs;
+
 using test::TempDir;
-
-torch::Tensor longs(std::vector<int64_t> v) {
-  return torch::tensor(v, torch::kLong);
-}
-
-double max_abs(const torch::Tensor& a, const torch::Tensor& b) {
-  EXPECT_EQ(a.sizes(), b.sizes());
-  return (a - b).abs().max().item<double>();
-}
 
 VqVaeOptions tiny_vq(bool compat = false) {
   return VqVaeOptions(10)

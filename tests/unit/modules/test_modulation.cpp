@@ -15,18 +15,13 @@
 #include "phonemenet/modules/modulation.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "tests/support.h"
+#include "tests/unit/modules/tensor_checks.h"
 
 namespace phonemenet {
 namespace modulation_test {
 
-torch::Tensor longs(std::vector<int64_t> v) {
-  return torch::tensor(v, torch::kLong);
-}
-
-double max_abs(const torch::Tensor& a, const torch::Tensor& b) {
-  EXPECT_EQ(a.sizes(), b.sizes());
-  return (a - b).abs().max().item<double>();
-}
+using test::longs;
+using test::max_abs;
 
 void randomize(torch::nn::Module& m, double scale = 0.1) {
   torch::NoGradGuard g;

@@ -21,6 +21,7 @@
 #include "phonemenet/modules/weights.h"
 #include "phonemenet/train/speech_family.h"
 #include "tests/support.h"
+#include "tests/unit/modules/tensor_checks.h"
 
 namespace phonemenet {
 namespace wav2vec2_test {
@@ -47,17 +48,13 @@ struct Fixture {
   }
 };
 
+using test::max_abs;
+
 Fixture load_fixture(const std::string& path) {
   Fixture f{read_safetensors(path), {}};
   for (const auto& [name, t] : f.file.tensors)
     if (name.rfind("model.", 0) == 0) f.weights.emplace_back(name.substr(6), t);
   return f;
-}
-
-double max_abs(const torch::Tensor& a, const torch::Tensor& b) {
-  EXPECT_EQ(a.sizes(), b.sizes());
-  if (a.sizes() != b.sizes()) return 1e30;
-  return (a - b).abs().max().item<double>();
 }
 
 TEST(Wav2Vec2, BaseParametersAreTheHuggingFaceKeysAndShapes) {

@@ -165,16 +165,6 @@ double max_abs_diff(const std::vector<torch::Tensor>& a, const std::vector<torch
   return m;
 }
 
-std::vector<nlohmann::json> epoch_lines(const std::string& dir) {
-  std::vector<nlohmann::json> out;
-  for (const auto& line : split_lines(read_file_bytes(dir + "/metrics.jsonl")))
-    if (!trim(line).empty()) {
-      auto j = nlohmann::json::parse(line);
-      if (j["kind"] == "epoch") out.push_back(j);
-    }
-  return out;
-}
-
 TEST(DistributedSampler, RanksSplitEachGlobalBatchOfOneProcess) {
   const size_t n = 11, batch = 2;
   const int world = 3;
@@ -260,7 +250,7 @@ TEST(Distributed, TwoRanksOfBatchOneEqualOneProcessOfBatchTwo) {
   const auto distributed = checkpoint_params(dp.dir);
   EXPECT_LE(max_abs_diff(reference, distributed), 1e-6);
   // Rank 0 logged the global losses, codebook-like statistics and the validation of one process.
-  const auto a = epoch_lines(ref.dir), b = epoch_lines(dp.dir);
+  const auto a = test::metrics_lines(ref.dir, "epoch"), b = test::metrics_lines(dp.dir, "epoch");
   ASSERT_EQ(a.size(), 1u);
   ASSERT_EQ(b.size(), 1u);
   EXPECT_EQ(b[0]["stats"]["seen"], 7);

@@ -9,6 +9,7 @@
 #include "phonemenet/train/bench.h"
 #include "phonemenet/train/stages.h"
 #include "tests/support.h"
+#include "train_fixtures.h"
 
 namespace phonemenet {
 namespace {
@@ -16,26 +17,11 @@ namespace {
 constexpr int64_t kVertices = 4;  // deltas of 12 numbers per frame
 
 VqVaeOptions tiny_vq() {
-  VqVaeOptions o(kVertices);
-  o.hidden(16).layers(1).heads(2).mlp(32).face_quan_num(2).n_embed(8).dropout(0.0);
-  return o;
+  return test::tiny_vq_options(kVertices);
 }
 
 PhonemeNetOptions tiny_pn(SubjectMode mode) {
-  PhonemeNetOptions o;
-  o.text_encoder.vocab_size(42).d_model(16).layers(1).heads(2).ffn_dim(32).dropout(0.0).duration_dropout(0.0);
-  o.aligner.d_model(16).layers(1).heads(2).ffn(32).dropout(0.0);
-  o.modulation.subjects(3)
-      .latent_dim(4)
-      .mlp_hidden(8)
-      .chunk(2)
-      .local_layers(1)
-      .local_heads(2)
-      .local_ffn(16)
-      .dropout(0.0);
-  o.vqvae = tiny_vq();
-  o.mode(mode);
-  return o;
+  return test::tiny_phonemenet_options(mode, kVertices, 42, 3);
 }
 
 /// Two items with the same S and T (B = 2) and each alone (B = 1).

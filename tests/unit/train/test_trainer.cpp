@@ -27,13 +27,6 @@ namespace {
 
 using test::TempDir;
 
-std::vector<nlohmann::json> read_metrics(const std::string& dir) {
-  std::vector<nlohmann::json> out;
-  for (const auto& line : split_lines(read_file_bytes(dir + "/metrics.jsonl")))
-    if (!trim(line).empty()) out.push_back(nlohmann::json::parse(line));
-  return out;
-}
-
 /// Trains a fresh TinyStage (seeded) in `dir`; returns its parameters.
 std::vector<torch::Tensor> train_tiny(const std::string& /*dir: o.dir*/, TrainerOptions o,
                                       std::function<void(int64_t)> on_step = nullptr,
@@ -202,7 +195,7 @@ TEST(Trainer, TrainsWritesMetricsAndCheckpoints) {
   for (const char* f : {"config.yaml", "run.json", "metrics.jsonl", "checkpoints/last.pt",
                         "checkpoints/best.pt", "checkpoints/epoch_0003.pt", "checkpoints/epoch_0006.pt"})
     EXPECT_TRUE(std::filesystem::exists(dir.path() / f)) << f;
-  const auto m = read_metrics(dir.path().string());
+  const auto m = test::metrics_lines(dir.path().string());
   int steps = 0, epochs = 0;
   for (const auto& j : m) {
     if (j["kind"] == "step") {
@@ -264,7 +257,7 @@ TEST(Trainer, ResumeAfterStopIsBitIdentical) {
   EXPECT_EQ(r.steps, 9);
   expect_identical(straight, resumed);
   // Metrics of the resumed run equal the straight run's, line for line, apart from timings.
-  auto ma = read_metrics(a.path().string()), mb = read_metrics(b.path().string());
+  auto ma = test::metrics_lines(a.path().string()), mb = test::metrics_lines(b.path().string());
   std::vector<nlohmann::json> fa, fb;
   for (auto& j : ma)
     if (j["kind"] == "epoch") fa.push_back(j["val"]);
@@ -300,7 +293,7 @@ TEST(Trainer, ResumeAfterSigkillMidEpochIsBitIdentical) {
   const auto resumed = train_tiny(b.path().string(), ob, nullptr, &r);
   EXPECT_EQ(r.steps, 16);
   expect_identical(straight, resumed);
-  for (const auto& j : read_metrics(b.path().string()))
+  for (const auto& j : test::metrics_lines(b.path().string()))
     if (j["kind"] == "step") {
       EXPECT_LE(j["step"].get<int>(), 16);
     }

@@ -31,16 +31,6 @@ namespace {
 
 constexpr int64_t kVertices = 2;  // tiny_delta_corpus: 6 numbers per frame
 
-std::vector<nlohmann::json> epoch_lines(const std::string& dir) {
-  std::vector<nlohmann::json> out;
-  for (const auto& line : split_lines(read_file_bytes(dir + "/metrics.jsonl")))
-    if (!trim(line).empty()) {
-      auto j = nlohmann::json::parse(line);
-      if (j["kind"] == "epoch") out.push_back(j);
-    }
-  return out;
-}
-
 std::string experiments_dir() {
   return test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments";
 }
@@ -95,26 +85,13 @@ TEST(Select, LipErrorEqualsEvaluationsLve) {
 }
 
 VqVaeOptions tiny_vq() {
-  VqVaeOptions o(kVertices);
-  o.hidden(16).layers(1).heads(2).mlp(32).face_quan_num(2).n_embed(8).dropout(0.0);
-  return o;
+  return test::tiny_vq_options(kVertices);
 }
 
 PhonemeNet tiny_net(SubjectMode mode, uint64_t seed, bool vq_prior = true) {
   torch::manual_seed(seed);
-  PhonemeNetOptions o;
-  o.text_encoder.vocab_size(8).d_model(16).layers(1).heads(2).ffn_dim(32).dropout(0.0).duration_dropout(0.0);
-  o.aligner.d_model(16).layers(1).heads(2).ffn(32).dropout(0.0);
-  o.modulation.subjects(2)
-      .latent_dim(4)
-      .mlp_hidden(8)
-      .chunk(2)
-      .local_layers(1)
-      .local_heads(2)
-      .local_ffn(16)
-      .dropout(0.0);
-  o.vqvae = tiny_vq();
-  o.mode(mode).use_vq_prior(vq_prior);
+  PhonemeNetOptions o = test::tiny_phonemenet_options(mode, kVertices, 8, 2);
+  o.use_vq_prior(vq_prior);
   PhonemeNet net(o);
   if (vq_prior) net->load_vqvae(VqVae(tiny_vq()));
   return net;
@@ -174,7 +151,7 @@ Stage2Run train_stage2(const std::string& dir, const std::string& select, Subjec
   Trainer t(stage, test::tiny_dataset(corpus, Split::kTrain), test::tiny_dataset(corpus, Split::kVal), o);
   t.on_step = std::move(on_step);
   run.result = t.run();
-  run.epochs = epoch_lines(dir);
+  run.epochs = test::metrics_lines(dir, "epoch");
   return run;
 }
 
@@ -342,14 +319,14 @@ run: {dir: )" + run_dir + R"(, seed: 0, threads: 1}
   const auto info = nlohmann::json::parse(read_file_bytes(stage_dir + "/run.json"));
   EXPECT_EQ(info["select"], "generated_lve");
   EXPECT_EQ(info["val_generated_lve_unit"], "mm²");
-  const auto epochs = epoch_lines(stage_dir);
+  const auto epochs = test::metrics_lines(stage_dir, "epoch");
   ASSERT_EQ(epochs.size(), 2u);
   for (const auto& j : epochs) EXPECT_GT(j["val_generated_lve"].get<double>(), 0) << j.dump();
   EXPECT_EQ(r.best_epoch, argmin_epoch(epochs, "val_generated_lve"));
   const TrainResult loss =
       train_experiment(config(dir.file("run_loss"), {"train.phonemenet.select=loss"}), o, false);
   EXPECT_EQ(loss.select, "loss");
-  for (const auto& j : epoch_lines(dir.file("run_loss/phonemenet")))
+  for (const auto& j : test::metrics_lines(dir.file("run_loss/phonemenet"), "epoch"))
     EXPECT_FALSE(j.contains("val_generated_lve"));
 }
 

@@ -2,7 +2,9 @@
 
 #include <cmath>
 
+#include "phonemenet/core/bytes.h"
 #include "phonemenet/core/rng.h"
+#include "phonemenet/core/strings.h"
 
 namespace phonemenet::test {
 
@@ -80,6 +82,41 @@ TrainerOptions tiny_options(const std::string& dir, int epochs, int batch_size) 
   o.progress = false;
   o.handle_signals = false;
   return o;
+}
+
+VqVaeOptions tiny_vq_options(int64_t vertices) {
+  VqVaeOptions o(vertices);
+  o.hidden(16).layers(1).heads(2).mlp(32).face_quan_num(2).n_embed(8).dropout(0.0);
+  return o;
+}
+
+PhonemeNetOptions tiny_phonemenet_options(SubjectMode mode, int64_t vertices, int64_t vocab,
+                                          int64_t subjects) {
+  PhonemeNetOptions o;
+  o.text_encoder.vocab_size(vocab).d_model(16).layers(1).heads(2).ffn_dim(32).dropout(0.0).duration_dropout(
+      0.0);
+  o.aligner.d_model(16).layers(1).heads(2).ffn(32).dropout(0.0);
+  o.modulation.subjects(subjects)
+      .latent_dim(4)
+      .mlp_hidden(8)
+      .chunk(2)
+      .local_layers(1)
+      .local_heads(2)
+      .local_ffn(16)
+      .dropout(0.0);
+  o.vqvae = tiny_vq_options(vertices);
+  o.mode(mode);
+  return o;
+}
+
+std::vector<nlohmann::json> metrics_lines(const std::string& dir, const std::string& kind) {
+  std::vector<nlohmann::json> out;
+  for (const auto& line : split_lines(read_file_bytes(dir + "/metrics.jsonl"))) {
+    if (trim(line).empty()) continue;
+    nlohmann::json j = nlohmann::json::parse(line);
+    if (kind.empty() || j["kind"] == kind) out.push_back(std::move(j));
+  }
+  return out;
 }
 
 }  // namespace phonemenet::test

@@ -1,6 +1,7 @@
 #pragma once
 // A tiny in-memory delta corpus and a tiny stage (an MLP autoencoder with dropout) that exercise
 // the Trainer without the real models.
+#include <nlohmann/json.hpp>
 #include <torch/nn/modules/dropout.h>
 #include <torch/nn/modules/linear.h>
 #include <torch/types.h>
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include "datasets/torch_dataset.h"
+#include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/train/trainer.h"
 
 namespace phonemenet::test {
@@ -44,6 +46,17 @@ class TinyStage : public TrainStage {
   TinyNet net;
   int64_t calls = 0, poison_at = 0, seen = 0;
 };
+
+/// Tiny stage-1 sizes (hidden 16, one layer, 2 codes of 8 a frame, no dropout) over `vertices`.
+VqVaeOptions tiny_vq_options(int64_t vertices);
+/// Tiny PhonemeNet sizes (width 16, one layer everywhere, no dropout) with tiny_vq_options(vertices),
+/// a vocabulary of `vocab` and `subjects` rows in the subject table.
+PhonemeNetOptions tiny_phonemenet_options(SubjectMode mode, int64_t vertices, int64_t vocab,
+                                          int64_t subjects);
+
+/// The lines of DIR/metrics.jsonl, parsed; `kind` non-empty keeps only the lines of that kind
+/// ("epoch", "step", "end").
+std::vector<nlohmann::json> metrics_lines(const std::string& dir, const std::string& kind = "");
 
 /// Trainer options for a tiny run in `dir`.
 TrainerOptions tiny_options(const std::string& dir, int epochs = 3, int batch_size = 2);
