@@ -35,9 +35,8 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import safe_output  # noqa: E402
 import safe_pickle  # noqa: E402
-from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors, load_checkpoint  # noqa: E402
+from convert_speechbrain_fastspeech2 import ConversionError, load_checkpoint, write_converted  # noqa: E402
 
 KEEP_PREFIXES = ("encoder.", "decoder.", "quantize.")
 DROP_SUFFIX = "_pos_embedding.pe"
@@ -122,28 +121,22 @@ def main(argv=None):
                          "VOCASET and BIWI configs: 8)")
     ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
-    try:
-        safe_output.check_output(args.output)
-        obj = load_checkpoint(args.checkpoint, args.trust)
-        kept, sizes, summary = select(state_dict_of(obj), args.heads)
+
+    def convert():
+        kept, sizes, summary = select(state_dict_of(load_checkpoint(args.checkpoint, args.trust)), args.heads)
         metadata = {"format": "phonemenet.vqvae", "source": "codetalker.stage1",
                     "source_file": os.path.basename(args.checkpoint)}
-        data = encode_safetensors(kept, metadata)
-        safe_output.write_output(args.output, data)
-    except ConversionError as e:
-        print("error: %s: %s" % (args.checkpoint, e), file=sys.stderr)
+        return kept, metadata, (sizes, summary, len(kept))
+
+    done = write_converted(args.checkpoint, args.output, convert)
+    if done is None:
         return 1
-    except safe_output.OutputError as e:
-        print("error: %s" % e, file=sys.stderr)
-        return 1
-    except OSError as e:
-        print("error: %s: %s" % (e.filename or args.checkpoint, e.strerror or e), file=sys.stderr)
-        return 1
+    sizes, summary, tensors = done
     model_vqvae = dict(sizes, weights=args.output)
     print("model:\n  vqvae:", file=sys.stderr)
     for k, v in model_vqvae.items():
         print("    %s: %s" % (k, json.dumps(v)), file=sys.stderr)
-    print(json.dumps(dict(summary, model_vqvae=model_vqvae, output=args.output, tensors=len(kept))))
+    print(json.dumps(dict(summary, model_vqvae=model_vqvae, output=args.output, tensors=tensors)))
     return 0
 
 

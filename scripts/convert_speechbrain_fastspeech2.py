@@ -142,31 +142,44 @@ def encode_safetensors(tensors, metadata):
     return len(text).to_bytes(8, "little") + text + b"".join(blobs)
 
 
+def write_converted(checkpoint, output, convert):
+    """Every converter's main step: checks `output` first (safe_output.check_output), runs
+    convert() -> (tensors, metadata, summary), writes the safetensors file by safe_output's rules
+    and returns the summary. A ConversionError (named after `checkpoint`), an OutputError or an
+    OSError prints its one error line and returns None: nothing is written then."""
+    try:
+        safe_output.check_output(output)
+        tensors, metadata, summary = convert()
+        safe_output.write_output(output, encode_safetensors(tensors, metadata))
+        return summary
+    except ConversionError as e:
+        print("error: %s: %s" % (checkpoint, e), file=sys.stderr)
+    except safe_output.OutputError as e:
+        print("error: %s" % e, file=sys.stderr)
+    except OSError as e:
+        print("error: %s: %s" % (e.filename or checkpoint, e.strerror or e), file=sys.stderr)
+    return None
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoint", help="SpeechBrain FastSpeech 2 model.ckpt")
     ap.add_argument("output", help="output .safetensors")
     ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
-    try:
-        safe_output.check_output(args.output)
+
+    def convert():
         kept, summary = select(find_state_dict(load_checkpoint(args.checkpoint, args.trust)))
         metadata = {"format": "phonemenet.text_encoder", "source": "speechbrain.fastspeech2",
                     "source_file": os.path.basename(args.checkpoint), "symbols": "speechbrain"}
         metadata.update({k: json.dumps(v) for k, v in summary.items()
                          if k in ("vocab_size", "d_model", "layers", "ffn", "kernels", "duration_kernel")})
-        data = encode_safetensors(kept, metadata)
-        safe_output.write_output(args.output, data)
-    except ConversionError as e:
-        print("error: %s: %s" % (args.checkpoint, e), file=sys.stderr)
+        return kept, metadata, dict(summary, output=args.output, tensors=len(kept))
+
+    summary = write_converted(args.checkpoint, args.output, convert)
+    if summary is None:
         return 1
-    except safe_output.OutputError as e:
-        print("error: %s" % e, file=sys.stderr)
-        return 1
-    except OSError as e:
-        print("error: %s: %s" % (e.filename or args.checkpoint, e.strerror or e), file=sys.stderr)
-        return 1
-    print(json.dumps(dict(summary, output=args.output, tensors=len(kept))))
+    print(json.dumps(summary))
     return 0
 
 

@@ -36,9 +36,8 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import safe_output  # noqa: E402
 import safe_pickle  # noqa: E402
-from convert_speechbrain_fastspeech2 import ConversionError, encode_safetensors, load_checkpoint  # noqa: E402
+from convert_speechbrain_fastspeech2 import ConversionError, load_checkpoint, write_converted  # noqa: E402
 
 HF_HEADS = ("lm_head.", "quantizer.", "project_q.", "project_hid.", "projector.", "classifier.")
 HF_PREFIX = "wav2vec2."
@@ -209,27 +208,22 @@ def main(argv=None):
     ap.add_argument("output", help="output .safetensors")
     ap.add_argument("--trust", action="store_true", help=safe_pickle.TRUST_HELP)
     args = ap.parse_args(argv)
-    try:
-        safe_output.check_output(args.output)
+
+    def convert_file():
         out, summary = convert(load_state(args.checkpoint, args.trust))
         metadata = {"format": "phonemenet.wav2vec2", "source": summary["layout"],
                     "source_file": os.path.basename(args.checkpoint),
                     "notes": "; ".join(summary["notes"])}
-        data = encode_safetensors(out, metadata)
-        safe_output.write_output(args.output, data)
-    except ConversionError as e:
-        print("error: %s: %s" % (args.checkpoint, e), file=sys.stderr)
+        return out, metadata, (summary, len(out))
+
+    done = write_converted(args.checkpoint, args.output, convert_file)
+    if done is None:
         return 1
-    except safe_output.OutputError as e:
-        print("error: %s" % e, file=sys.stderr)
-        return 1
-    except OSError as e:
-        print("error: %s: %s" % (e.filename or args.checkpoint, e.strerror or e), file=sys.stderr)
-        return 1
+    summary, tensors = done
     for note in summary["notes"]:
         print("warning: %s" % note, file=sys.stderr)
     summary["conv_layers_note"] = "[channels, kernel] per layer; strides are not stored in weights (base: 5,2,2,2,2,2,2)"
-    print(json.dumps(dict(summary, output=args.output, tensors=len(out))))
+    print(json.dumps(dict(summary, output=args.output, tensors=tensors)))
     return 0
 
 
