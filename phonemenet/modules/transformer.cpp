@@ -54,9 +54,11 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
   torch::Tensor weights = torch::softmax(logits, -1);
   // A row whose keys are all blocked is NaN after the softmax and must give 0. With key padding
   // alone, that happens only for an item with no valid key (a cheap [B, Tk] test spares the pass
-  // over the [B, H, Tq, Tk] weights, e.g. in the prefix decodes of the training feed).
-  const bool empty_rows_possible = blocked.defined() || attn_bias.defined() ||
-                                   (key_padding.defined() && key_padding.all(1).any().item<bool>());
+  // over the [B, H, Tq, Tk] weights, e.g. in the prefix decodes of the training feed). On a GPU the
+  // test would wait for the device each call, so there the pass always runs.
+  const bool empty_rows_possible =
+      blocked.defined() || attn_bias.defined() ||
+      (key_padding.defined() && (!key_padding.device().is_cpu() || key_padding.all(1).any().item<bool>()));
   if (empty_rows_possible) weights = torch::nan_to_num(weights, 0.0);  // one pass (was isnan + where)
   weights = phonemenet::dropout(weights, dropout, training);
   return torch::matmul(weights, v);

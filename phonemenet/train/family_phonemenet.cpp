@@ -113,11 +113,13 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   // Stage 2's generated validation LVE: the rig's lips, checked before anything is written.
   std::vector<int64_t> lips;
   double lip_scale = 1.0;
-  if (!stage1 && tc.select == "generated_lve" && !tc.select_given && tc.lip_weight <= 1) {
-    // The default only: without lips for these vertices there is no LVE to pick best.pt by.
+  if (!stage1 && (tc.select == "generated_lve" || tc.lip_weight > 1)) {
     try {
-      (void)lip_vertices(*start.rig, vertices, tc);
+      lips = lip_vertices(*start.rig, vertices, tc);
     } catch (const DataError& e) {
+      // The default select alone falls back: without lips for these vertices there is no LVE to
+      // pick best.pt by. A select the config gave, or a lip weight, needs them.
+      if (tc.select_given || tc.lip_weight > 1) throw;
       spdlog::info(
           "train phonemenet: best.pt is chosen by the validation loss (select: loss), not the "
           "default generated LVE: {}",
@@ -126,8 +128,7 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
       info["select_fallback"] = e.what();
     }
   }
-  if (!stage1 && (tc.select == "generated_lve" || tc.lip_weight > 1)) {
-    lips = lip_vertices(*start.rig, vertices, tc);
+  if (!lips.empty()) {
     const double mm = start.rig->mm_per_unit();
     if (mm > 0) lip_scale = mm * mm;  // mm², as evaluate reports the LVE
     info["val_generated_lve_unit"] =

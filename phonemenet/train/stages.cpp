@@ -3,6 +3,7 @@
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "phonemenet/modules/weights.h"
@@ -144,7 +145,8 @@ torch::Tensor PhonemeNetStage::lip_motion_term(const torch::Tensor& pred, const 
       for (int64_t k = 0; k < 3; ++k) coords.push_back(3 * v + k);
     lip_coords_ = torch::tensor(coords, torch::kInt64).to(pred.device());
   }
-  TORCH_CHECK(pred.dim() == 3 && lip_coords_.max().item<int64_t>() < pred.size(2),
+  // The largest coordinate from the host list: no device round trip each step.
+  TORCH_CHECK(pred.dim() == 3 && 3 * *std::max_element(lips_.begin(), lips_.end()) + 2 < pred.size(2),
               "train.phonemenet.lip_weight: lip vertices beyond the ", pred.size(2) / 3,
               " vertices of the motion");
   const torch::Tensor frames = (b.loss_mask.defined() ? b.loss_mask : b.frame_mask).to(pred.device());
