@@ -81,6 +81,12 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
   if (c.select == "generated_lve" && stage != "phonemenet")
     r.fail("select", "'generated_lve' needs a stage that generates motion (phonemenet); stage '" + stage +
                          "' has no generation pass (use loss)");
+  if (stage == "vqvae" || stage == "phonemenet") {
+    c.lip_weight = r.get<double>("lip_weight", c.lip_weight);
+    if (!(c.lip_weight >= 1 && std::isfinite(c.lip_weight)))
+      r.fail("lip_weight",
+             "expected a finite number >= 1 (1 = every vertex alike), got " + std::to_string(c.lip_weight));
+  }
   if (stage == "vqvae") {
     c.recon_loss = r.choice("recon_loss", c.recon_loss, {"l1", "mse"});
     c.quant_loss_weight = r.get<double>("quant_loss_weight", c.quant_loss_weight);
@@ -91,10 +97,6 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
     c.scheduled_sampling = r.get<double>("scheduled_sampling", c.scheduled_sampling);
     if (!(c.scheduled_sampling >= 0 && c.scheduled_sampling <= 1))
       r.fail("scheduled_sampling", "expected a probability in [0, 1]");
-    c.lip_weight = r.get<double>("lip_weight", c.lip_weight);
-    if (!(c.lip_weight >= 1 && std::isfinite(c.lip_weight)))
-      r.fail("lip_weight",
-             "expected a finite number >= 1 (1 = every vertex alike), got " + std::to_string(c.lip_weight));
   }
   r.finish();
   return c;

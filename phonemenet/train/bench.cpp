@@ -409,6 +409,14 @@ nlohmann::json bench_inference(const BenchOptions& a) {
 
 // One optimizer step of a stage as the Trainer runs it: forward, backward, clip, Adam; and its phases
 // (loss with stage 2's feed inside it, backward, optimizer; the feed alone).
+/// No rig in a bench: every 25th vertex stands in for the lips of a lip weight (4 %, about the
+/// procedural head's share); the term's cost depends on the count, not on which vertices.
+std::vector<int64_t> bench_lips(int64_t vertices) {
+  std::vector<int64_t> lips;
+  for (int64_t v = 0; v < vertices; v += 25) lips.push_back(v);
+  return lips;
+}
+
 nlohmann::json bench_train(const BenchOptions& a) {
   using namespace bench_detail;  // NOLINT: function scope
   set_threads(a.threads);
@@ -487,18 +495,13 @@ nlohmann::json bench_train(const BenchOptions& a) {
   if (a.stage == "vqvae" || a.stage == "both") {
     VqVae vq(o.vqvae);
     VqVaeStage stage(vq, cfg.train.vqvae);
+    if (cfg.train.vqvae.lip_weight > 1) stage.set_lip_vertices(bench_lips(o.vqvae.vertices()));
     j["stage1"] = bench_stage(stage, cfg.train.vqvae, gf.stage1);
   }
   if (a.stage == "phonemenet" || a.stage == "both") {
     PhonemeNetStage stage(m.net, cfg.train.phonemenet, cfg.model.text_encoder.frozen);
     const StageTrainConfig& tc = cfg.train.phonemenet;
-    if (tc.lip_weight > 1) {
-      // No rig here: every 25th vertex stands in for the lips (4 %, about the procedural head's
-      // share); the term's cost depends on the count, not on which vertices.
-      std::vector<int64_t> lips;
-      for (int64_t v = 0; v < o.vqvae.vertices(); v += 25) lips.push_back(v);
-      stage.set_lip_vertices(lips);
-    }
+    if (tc.lip_weight > 1) stage.set_lip_vertices(bench_lips(o.vqvae.vertices()));
     feed_only = [&] { (void)stage2_feed(m.net, b, tc.feedback, tc.scheduled_sampling); };
     j["stage2"] = bench_stage(stage, cfg.train.phonemenet, gf.stage2);
     feed_only = nullptr;

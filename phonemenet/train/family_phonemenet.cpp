@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <memory>
+#include <sstream>
 
 #include "datasets/rig.h"
 #include "phonemenet/core/errors.h"
@@ -29,18 +30,20 @@ nlohmann::json code_layout(const VqVaeOptions& o) {
 }
 
 /// The vertices of the generated validation LVE (train.phonemenet.select: generated_lve) and of
-/// train.phonemenet.lip_weight: the rig's `lips` region as indices into the dataset's rows of
+/// train.<stage>.lip_weight: the rig's `lips` region as indices into the dataset's rows of
 /// `vertices` vertices (the masked list, or the full mesh), the layout evaluate uses. DataError
 /// naming the setting that needs them, the rig and the way out when it has none.
-std::vector<int64_t> lip_vertices(const BlendshapeRig& rig, int64_t vertices, const StageTrainConfig& tc) {
-  const bool generated = tc.select == "generated_lve";
-  const std::string why =
-      (generated ? "train.phonemenet.select: generated_lve measures"
-                 : "train.phonemenet.lip_weight " + std::to_string(tc.lip_weight) + " weights") +
-      " the lips of rig " + quote(rig.name()) + " (data.rig)";
-  const std::string way_out =
-      std::string("; give the rig a `lips` region or set ") +
-      (generated ? "train.phonemenet.select: loss" : "train.phonemenet.lip_weight: 1");
+std::vector<int64_t> lip_vertices(const BlendshapeRig& rig, int64_t vertices, const StageTrainConfig& tc,
+                                  const std::string& stage) {
+  const bool generated = tc.select == "generated_lve" && tc.lip_weight == 1;
+  const std::string key = "train." + stage + ".";
+  std::ostringstream w;
+  w << tc.lip_weight;
+  const std::string why = (generated ? key + "select: generated_lve measures"
+                                     : key + "lip_weight " + w.str() + " weights") +
+                          " the lips of rig " + quote(rig.name()) + " (data.rig)";
+  const std::string way_out = "; give the rig a `lips` region or set " +
+                              (generated ? key + "select: loss" : key + "lip_weight: 1");
   if (!rig.has_region("lips")) throw DataError(why + ", which has no `lips` region" + way_out);
   torch::Tensor lips;
   if (vertices == rig.num_masked_vertices())
@@ -110,12 +113,13 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   const int64_t vertices = motion_dim / 3;
   nlohmann::json info = stage_run_info(cfg, o, *start.rig, corpus->subjects, motion_dim);
   info["symbols"] = symbol_table_name(cfg.model.text_encoder.symbols);
-  // Stage 2's generated validation LVE: the rig's lips, checked before anything is written.
+  // The lip weight's and stage 2's generated validation LVE's lips, checked before anything is written.
   std::vector<int64_t> lips;
   double lip_scale = 1.0;
+  if (stage1 && tc.lip_weight > 1) lips = lip_vertices(*start.rig, vertices, tc, o.stage);
   if (!stage1 && (tc.select == "generated_lve" || tc.lip_weight > 1)) {
     try {
-      lips = lip_vertices(*start.rig, vertices, tc);
+      lips = lip_vertices(*start.rig, vertices, tc, o.stage);
     } catch (const DataError& e) {
       // The default select alone falls back: without lips for these vertices there is no LVE to
       // pick best.pt by. A select the config gave, or a lip weight, needs them.
@@ -128,7 +132,7 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
       info["select_fallback"] = e.what();
     }
   }
-  if (!lips.empty()) {
+  if (!stage1 && !lips.empty()) {
     const double mm = start.rig->mm_per_unit();
     if (mm > 0) lip_scale = mm * mm;  // mm², as evaluate reports the LVE
     info["val_generated_lve_unit"] =
@@ -156,6 +160,7 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
     VqVae model(vo);
     model->to(device);
     VqVaeStage stage(model, tc);
+    if (!lips.empty()) stage.set_lip_vertices(lips);
     Trainer trainer(stage, train, val, to);
     return run(trainer);
   }

@@ -34,6 +34,31 @@ torch::Tensor max_squared_lip_error(const torch::Tensor& gt, const torch::Tensor
   return std::get<0>(d.pow(2).sum(2).max(1));
 }
 
+torch::Tensor lip_term(const torch::Tensor& pred, const CorpusBatch& b, const std::vector<int64_t>& lips,
+                       torch::Tensor& coords_cache, LipDistance distance, bool per_coordinate,
+                       const char* setting) {
+  TORCH_CHECK(!lips.empty(), setting, ": no lip vertices (set_lip_vertices)");
+  if (!coords_cache.defined() || coords_cache.device() != pred.device()) {
+    std::vector<int64_t> coords;
+    coords.reserve(lips.size() * 3);
+    for (int64_t v : lips)
+      for (int64_t k = 0; k < 3; ++k) coords.push_back(3 * v + k);
+    coords_cache = torch::tensor(coords, torch::kInt64).to(pred.device());
+  }
+  // The largest coordinate from the host list: no device round trip each step.
+  TORCH_CHECK(pred.dim() == 3 && 3 * *std::max_element(lips.begin(), lips.end()) + 2 < pred.size(2), setting,
+              ": lip vertices beyond the ", pred.size(2) / 3, " vertices of the motion");
+  const torch::Tensor frames = (b.loss_mask.defined() ? b.loss_mask : b.frame_mask).to(pred.device());
+  const torch::Tensor m = frames.to(pred.dtype()).unsqueeze(2);
+  const torch::Tensor diff =
+      pred.index_select(2, coords_cache) - b.motion.to(pred.device()).index_select(2, coords_cache);
+  const torch::Tensor d = distance == LipDistance::kSquared ? diff.pow(2) : diff.abs();
+  // The whole term's own denominator, so the lip coordinates count lip_weight times in it.
+  torch::Tensor denom = m.sum().clamp_min(1.0);
+  if (per_coordinate) denom = denom * static_cast<double>(pred.size(2));
+  return (d * m).sum() / denom;
+}
+
 VqVaeStage::VqVaeStage(VqVae model, const StageTrainConfig& train) : model_(std::move(model)), train_(train) {
   begin_epoch();
 }
@@ -58,8 +83,22 @@ LossTerms VqVaeStage::loss(const CorpusBatch& b) {
              {"commit", l.commit.detach()},
              {"codebook", l.codebook.detach()},
              {"perplexity", l.perplexity.detach()}};
+  if (train_.lip_weight > 1) {
+    // The reconstruction's own distance and element-mean denominator.
+    const torch::Tensor lips =
+        lip_term(out.recon, b, lips_, lip_coords_,
+                 train_.recon_loss == "mse" ? LipDistance::kSquared : LipDistance::kAbsolute, true,
+                 "train.vqvae.lip_weight");
+    t.total = t.total + (train_.lip_weight - 1) * lips;
+    t.terms.emplace_back("lips", lips.detach());
+  }
   if (model_->is_training()) usage_.add(out.quant.usage.detach().to(torch::kCPU));
   return t;
+}
+
+void VqVaeStage::set_lip_vertices(std::vector<int64_t> lips) {
+  lips_ = std::move(lips);
+  lip_coords_ = torch::Tensor();
 }
 
 void VqVaeStage::begin_epoch() {
@@ -138,26 +177,8 @@ GeneratedLipError PhonemeNetStage::generated_lip_error(const CorpusBatch& b, uin
 
 torch::Tensor PhonemeNetStage::lip_motion_term(const torch::Tensor& pred, const CorpusBatch& b) {
   TORCH_CHECK(!lips_.empty(), "train.phonemenet.lip_weight: no lip vertices (set_lip_vertices)");
-  if (!lip_coords_.defined() || lip_coords_.device() != pred.device()) {
-    std::vector<int64_t> coords;
-    coords.reserve(lips_.size() * 3);
-    for (int64_t v : lips_)
-      for (int64_t k = 0; k < 3; ++k) coords.push_back(3 * v + k);
-    lip_coords_ = torch::tensor(coords, torch::kInt64).to(pred.device());
-  }
-  // The largest coordinate from the host list: no device round trip each step.
-  TORCH_CHECK(pred.dim() == 3 && 3 * *std::max_element(lips_.begin(), lips_.end()) + 2 < pred.size(2),
-              "train.phonemenet.lip_weight: lip vertices beyond the ", pred.size(2) / 3,
-              " vertices of the motion");
-  const torch::Tensor frames = (b.loss_mask.defined() ? b.loss_mask : b.frame_mask).to(pred.device());
-  const torch::Tensor m = frames.to(pred.dtype()).unsqueeze(2);
-  const torch::Tensor d2 =
-      (pred.index_select(2, lip_coords_) - b.motion.to(pred.device()).index_select(2, lip_coords_)).pow(2);
-  // The motion term's own denominator, so the lip coordinates count lip_weight times in it.
-  torch::Tensor denom = m.sum().clamp_min(1.0);
-  if (model_->options.reduction() == LossReduction::kElementMean)
-    denom = denom * static_cast<double>(pred.size(2));
-  return (d2 * m).sum() / denom;
+  return lip_term(pred, b, lips_, lip_coords_, LipDistance::kSquared,
+                  model_->options.reduction() == LossReduction::kElementMean, "train.phonemenet.lip_weight");
 }
 
 std::vector<torch::Tensor> PhonemeNetStage::trainable_parameters() {

@@ -30,6 +30,21 @@ std::vector<torch::Tensor> requiring_grad(const torch::nn::Module& m);
 torch::Tensor max_squared_lip_error(const torch::Tensor& gt, const torch::Tensor& pred,
                                     const std::vector<int64_t>& lips);
 
+/// How lip_term measures a coordinate's miss: |d| (stage 1's L1 reconstruction) or d² (stage 2's
+/// motion term, stage 1's MSE).
+enum class LipDistance { kAbsolute, kSquared };
+
+/// The lip weight's extra term (train.<stage>.lip_weight w adds (w − 1) times it to the loss, so the
+/// lip coordinates count w times): the distance of pred [B, T, V·3] from batch.motion on the x y z
+/// coordinates of `lips` (vertex indices in [0, V)), summed over the measured frames (loss_mask, else
+/// frame_mask) and divided by the term it weights' own denominator: the frame count, times V·3 when
+/// `per_coordinate` (an element mean). `coords_cache` holds the coordinate indices on pred's device
+/// between calls (undefined at first). TORCH_CHECK naming `setting` on an empty set or a vertex
+/// beyond V.
+torch::Tensor lip_term(const torch::Tensor& pred, const CorpusBatch& batch, const std::vector<int64_t>& lips,
+                       torch::Tensor& coords_cache, LipDistance distance, bool per_coordinate,
+                       const char* setting);
+
 class VqVaeStage : public TrainStage {
  public:
   VqVaeStage(VqVae model, const StageTrainConfig& train);
@@ -37,8 +52,11 @@ class VqVaeStage : public TrainStage {
   torch::nn::Module& module() override { return *model_; }
   std::vector<torch::Tensor> trainable_parameters() override;
   void set_training(bool training) override { model_->train(training); }
-  /// batch.motion [B, T, V·3] deltas → recon (L1 | MSE over real frames) + quant_loss_weight · VQ.
-  /// Terms: recon, vq, commit, codebook, perplexity.
+  /// The lip vertices of train.vqvae.lip_weight (indices into the V vertices of the motion rows).
+  void set_lip_vertices(std::vector<int64_t> lips);
+  /// batch.motion [B, T, V·3] deltas → recon (L1 | MSE over real frames) + quant_loss_weight · VQ,
+  /// plus (lip_weight − 1) · lip_term when train.vqvae.lip_weight > 1.
+  /// Terms: recon, vq, commit, codebook, perplexity (and lips).
   LossTerms loss(const CorpusBatch& batch) override;
   void begin_epoch() override;
   /// {perplexity, used_codes, dead_codes, used_fraction} of the epoch's training batches.
@@ -54,6 +72,8 @@ class VqVaeStage : public TrainStage {
   VqVae model_;
   StageTrainConfig train_;
   CodeUsage usage_;
+  std::vector<int64_t> lips_;
+  torch::Tensor lip_coords_;
 };
 
 /// The aligner's input as stage-2 training builds it from a batch (train.phonemenet.feedback and

@@ -257,6 +257,55 @@ TEST(Stages, LipWeightCountsTheLipCoordinatesWTimes) {
         ConfigError, "train.phonemenet.lip_weight");
 }
 
+// train.vqvae.lip_weight w: the lip coordinates count w times in stage 1's reconstruction term, with
+// the reconstruction's own distance (|d| for l1, d² for mse) and element-mean denominator.
+TEST(Stages, VqVaeLipWeightCountsTheLipCoordinatesWTimes) {
+  torch::manual_seed(9);
+  VqVae vq(tiny_vq());
+  const CorpusBatch b = make_batch({0, 1});
+  for (const char* recon_loss : {"l1", "mse"}) {
+    SCOPED_TRACE(recon_loss);
+    StageTrainConfig plain_config;
+    plain_config.recon_loss = recon_loss;
+    VqVaeStage plain(vq, plain_config);
+    plain.set_training(false);
+    const LossTerms base = plain.loss(b);
+    for (const auto& [name, v] : base.terms) EXPECT_NE(name, "lips");
+    StageTrainConfig weighted_config = plain_config;
+    weighted_config.lip_weight = 4.0;
+    VqVaeStage weighted(vq, weighted_config);
+    weighted.set_training(false);
+    PN_EXPECT_THROW_WITH(weighted.loss(b), c10::Error, "train.vqvae.lip_weight");  // no lips given
+    weighted.set_lip_vertices({0, 2});
+    const LossTerms l = weighted.loss(b);
+    torch::Tensor recon;
+    {
+      torch::NoGradGuard ng;
+      recon = vq->forward(b.motion, b.frame_lengths).recon;
+    }
+    // By hand: vertices 0 and 2 are coordinates 0..2 and 6..8; the denominator is every coordinate
+    // of the 2 x 6 frames.
+    const torch::Tensor coords = torch::tensor({0, 1, 2, 6, 7, 8}, torch::kLong);
+    const torch::Tensor d = recon.index_select(2, coords) - b.motion.index_select(2, coords);
+    const double lips = (std::string(recon_loss) == "mse" ? d.pow(2) : d.abs()).sum().item<double>() /
+                        (12.0 * static_cast<double>(b.motion.size(2)));
+    ASSERT_GT(lips, 0.0);
+    double logged = -1;
+    for (const auto& [name, v] : l.terms)
+      if (name == "lips") logged = v.item<double>();
+    EXPECT_NEAR(logged, lips, 1e-5 * lips);
+    EXPECT_NEAR(l.total.item<double>(), base.total.item<double>() + 3.0 * lips,
+                1e-5 * l.total.item<double>());
+    weighted.set_lip_vertices({kVertices});  // one past the last vertex
+    PN_EXPECT_THROW_WITH(weighted.loss(b), c10::Error, "beyond the");
+  }
+  // The config reads the key in the vqvae section and refuses a weight below 1, naming it.
+  const std::string quickstart = test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml";
+  EXPECT_EQ(load_experiment(quickstart, {"train.vqvae.lip_weight=2.5"}).train.vqvae.lip_weight, 2.5);
+  PN_EXPECT_THROW_WITH(load_experiment(quickstart, {"train.vqvae.lip_weight=0"}), ConfigError,
+                       "train.vqvae.lip_weight");
+}
+
 // feedback: prefix feeds what inference feeds back: the prefix decodes (PhonemeNet::prefix_feedback)
 // of the ground truth's codes, or with scheduled sampling 1 of the model's own teacher-forced codes.
 TEST(Stages, PrefixFeedbackFeedsPrefixDecodesOfTheCodes) {
