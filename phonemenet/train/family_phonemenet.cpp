@@ -39,11 +39,11 @@ std::vector<int64_t> lip_vertices(const BlendshapeRig& rig, int64_t vertices, co
   const std::string key = "train." + stage + ".";
   std::ostringstream w;
   w << tc.lip_weight;
-  const std::string why = (generated ? key + "select: generated_lve measures"
-                                     : key + "lip_weight " + w.str() + " weights") +
-                          " the lips of rig " + quote(rig.name()) + " (data.rig)";
-  const std::string way_out = "; give the rig a `lips` region or set " +
-                              (generated ? key + "select: loss" : key + "lip_weight: 1");
+  const std::string why =
+      (generated ? key + "select: generated_lve measures" : key + "lip_weight " + w.str() + " weights") +
+      " the lips of rig " + quote(rig.name()) + " (data.rig)";
+  const std::string way_out =
+      "; give the rig a `lips` region or set " + (generated ? key + "select: loss" : key + "lip_weight: 1");
   if (!rig.has_region("lips")) throw DataError(why + ", which has no `lips` region" + way_out);
   torch::Tensor lips;
   if (vertices == rig.num_masked_vertices())
