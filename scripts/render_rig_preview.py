@@ -28,6 +28,9 @@ import zlib
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from arkit_names import ARKIT  # noqa: E402
+
 ALBEDO = np.array([[0.86, 0.70, 0.60],   # skin
                    [0.95, 0.95, 0.93],   # eyeball (iris painted below)
                    [0.35, 0.08, 0.10],   # mouth interior
@@ -106,18 +109,6 @@ def render(verts, tris, colors, size, yaw_deg, bounds):
         c = (w0[..., None] * colors[i] + w1[..., None] * colors[j] + w2[..., None] * colors[k]) * shade[t]
         img[by0:by1 + 1, bx0:bx1 + 1][upd] = c[upd]
     return (np.clip(img, 0, 1) * 255).astype(np.uint8)
-
-
-ARKIT = [
-    "eyeBlinkLeft", "eyeLookDownLeft", "eyeLookInLeft", "eyeLookOutLeft", "eyeLookUpLeft", "eyeSquintLeft",
-    "eyeWideLeft", "eyeBlinkRight", "eyeLookDownRight", "eyeLookInRight", "eyeLookOutRight", "eyeLookUpRight",
-    "eyeSquintRight", "eyeWideRight", "jawForward", "jawLeft", "jawRight", "jawOpen", "mouthClose",
-    "mouthFunnel", "mouthPucker", "mouthLeft", "mouthRight", "mouthSmileLeft", "mouthSmileRight",
-    "mouthFrownLeft", "mouthFrownRight", "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft",
-    "mouthStretchRight", "mouthRollLower", "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper",
-    "mouthPressLeft", "mouthPressRight", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft",
-    "mouthUpperUpRight", "browDownLeft", "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight",
-    "cheekPuff", "cheekSquintLeft", "cheekSquintRight", "noseSneerLeft", "noseSneerRight", "tongueOut"]
 
 
 def read_obj(path):

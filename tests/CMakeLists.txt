@@ -59,6 +59,10 @@ add_test(NAME install_downstream
 set_tests_properties(install_downstream PROPERTIES LABELS "integration" TIMEOUT 600)
 
 # `phonemenet view` in headless Chromium (tests/browser/viewer.test.mjs; skipped when it is absent).
+if(NOT PHONEMENET_VIEWER_BUILT AND "$ENV{PHONEMENET_REQUIRE_DEPENDENCIES}" STREQUAL "1")
+  message(FATAL_ERROR "PHONEMENET_REQUIRE_DEPENDENCIES=1 (.ci/run) but the viewer page is not built, so "
+                      "viewer_browser would not run: install node and npm (scripts/setup.sh)")
+endif()
 if(PHONEMENET_VIEWER_BUILT)
   add_test(NAME viewer_browser COMMAND ${PHONEMENET_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/viewer.test.mjs)
   set_tests_properties(viewer_browser PROPERTIES LABELS "integration;browser" SKIP_RETURN_CODE 77 TIMEOUT 300

@@ -38,6 +38,11 @@ std::string ict_facekit_dir();
 void write_file(const std::string& path, const std::string& content);
 std::string read_file(const std::string& path);
 
+/// True when PHONEMENET_REQUIRE_DEPENDENCIES is "1" (.ci/run sets it): a test that would skip for a
+/// missing dependency scripts/setup.sh installs (python3 with torch and numpy, OSMesa, ffmpeg, ALSA,
+/// the reference BLAS) fails instead. Any other value is refused, naming it.
+bool dependencies_required();
+
 /// Runs the CLI in-process, capturing stdout and stderr.
 struct CliResult {
   int code = 0;
@@ -57,4 +62,18 @@ CliResult run_cli(const std::vector<std::string>& args);
       EXPECT_NE(std::string(e__.what()).find(substr), std::string::npos)         \
           << "message: " << e__.what() << "\nexpected to contain: " << (substr); \
     }                                                                            \
+  } while (0)
+
+/// Skips the test for a missing dependency that scripts/setup.sh installs (`message` is streamed as
+/// GTEST_SKIP's: `PN_SKIP_MISSING_DEPENDENCY(python() << " has no numpy")`), or fails it when
+/// dependencies_required(). Skips for what setup.sh does not install (the ICT-FaceKit rig, opt-in
+/// environment variables) stay GTEST_SKIP.
+#define PN_SKIP_MISSING_DEPENDENCY(message)                                                  \
+  do {                                                                                       \
+    if (::phonemenet::test::dependencies_required()) {                                       \
+      GTEST_FAIL() << "PHONEMENET_REQUIRE_DEPENDENCIES=1 and a dependency scripts/setup.sh " \
+                      "installs is missing: "                                                \
+                   << message;                                                               \
+    }                                                                                        \
+    GTEST_SKIP() << message;                                                                 \
   } while (0)

@@ -4,9 +4,11 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <stdexcept>
 
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/log.h"
@@ -30,6 +32,14 @@ TempDir::~TempDir() {
 std::string env_or(const char* name, const std::string& fallback) {
   const char* v = std::getenv(name);
   return v && *v ? std::string(v) : fallback;
+}
+
+bool dependencies_required() {
+  const char* v = std::getenv("PHONEMENET_REQUIRE_DEPENDENCIES");
+  if (v == nullptr || *v == 0 || std::string(v) == "0") return false;
+  if (std::string(v) == "1") return true;
+  throw std::invalid_argument(std::string("PHONEMENET_REQUIRE_DEPENDENCIES: expected 0 or 1, got '") + v +
+                              "'");
 }
 
 std::string phonemenet_bin() {

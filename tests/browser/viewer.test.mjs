@@ -5,7 +5,8 @@
 //   UPDATE_REFERENCE=1 node tests/browser/viewer.test.mjs   rewrites tests/data/viewer/reference.png
 //
 // Environment: PHONEMENET_BIN, PHONEMENET_SOURCE_DIR, PHONEMENET_VIEWER_NPM (node_modules' parent),
-// PHONEMENET_CHROMIUM (default /usr/bin/chromium). Exits 77 (ctest: skipped) when Chromium is absent.
+// PHONEMENET_CHROMIUM (default /usr/bin/chromium). Exits 77 (ctest: skipped) when Chromium is absent
+// (1 when PHONEMENET_REQUIRE_DEPENDENCIES=1, as .ci/run sets).
 //
 // A tiny run is trained on a procedural-rig corpus and two subjects' exports (glb, wav, TextGrid) are
 // served side by side. The page is checked against the files themselves: the morph weights at a time
@@ -27,8 +28,11 @@ const CHROMIUM = process.env.PHONEMENET_CHROMIUM || '/usr/bin/chromium';
 const REFERENCE = join(SRC, 'tests/data/viewer/reference.png');
 
 if (!existsSync(CHROMIUM)) {
-  console.log(`SKIP: ${CHROMIUM} not found (apt install chromium; scripts/setup.sh installs it)`);
-  process.exit(77);
+  // .ci/run sets PHONEMENET_REQUIRE_DEPENDENCIES=1: scripts/setup.sh installs Chromium, so a skip fails.
+  const required = process.env.PHONEMENET_REQUIRE_DEPENDENCIES === '1';
+  console.log(`${required ? 'FAIL (PHONEMENET_REQUIRE_DEPENDENCIES=1)' : 'SKIP'}: ${CHROMIUM} not found ` +
+              '(apt install chromium; scripts/setup.sh installs it)');
+  process.exit(required ? 1 : 77);
 }
 const puppeteer = createRequire(join(NPM, 'package.json'))('puppeteer-core');
 

@@ -418,7 +418,7 @@ TEST(Stream, PlayStartsEachSentenceAtItsFirstFrameOnTheSoundDevice) {
     const test::CliResult off = test::run_cli({"stream", "--run", run, "--text", "Hi.", "--play"});
     EXPECT_EQ(off.code, 1);
     EXPECT_NE(off.err.find("install libasound2-dev"), std::string::npos) << off.err;
-    GTEST_SKIP() << "built without ALSA";
+    PN_SKIP_MISSING_DEPENDENCY("built without ALSA");
   }
   {
     SoundPlayer p("null", 16000);

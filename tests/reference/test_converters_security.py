@@ -11,7 +11,8 @@ integer masks pickle is not vertices, a flipped byte in data.pkl is one clear er
 restricted checkpoint reader (used when torch.load has no weights_only) gives what torch.load gives.
 
     /usr/bin/python3 tests/reference/test_converters_security.py [-v]
-Exit code 0 when every check passes, 1 otherwise, 77 when numpy or torch cannot be imported (ctest skip).
+Exit code 0 when every check passes, 1 otherwise, 77 when numpy or torch cannot be imported (ctest skip;
+1 when PHONEMENET_REQUIRE_DEPENDENCIES=1).
 """
 import collections
 import os
@@ -34,8 +35,11 @@ try:
     import numpy as np
     import torch
 except ImportError as e:
-    print("test_converters_security: skipped: %s" % e)
-    sys.exit(77)
+    # .ci/run sets PHONEMENET_REQUIRE_DEPENDENCIES=1: scripts/setup.sh installs both, so a skip is a failure.
+    required = os.environ.get("PHONEMENET_REQUIRE_DEPENDENCIES") == "1"
+    print("test_converters_security: %s: %s" % ("failed (PHONEMENET_REQUIRE_DEPENDENCIES=1)" if required
+                                                 else "skipped", e))
+    sys.exit(1 if required else 77)
 
 sys.path.insert(0, SCRIPTS)
 import safe_pickle  # noqa: E402

@@ -85,7 +85,7 @@ TEST(Vocaset, ReplicaConvertsPreparesAndTrainsOnAConvertedStage1) {
   const std::string convert = source_dir() + "/scripts/convert_vocaset_templates.py";
   const int made =
       run_python(maker + " " + (root / "templates.pkl").string() + pkl_args, dir.file("pkl.log"));
-  if (made == -1 || made == 77) GTEST_SKIP() << python() << " with numpy is not available";
+  if (made == -1 || made == 77) PN_SKIP_MISSING_DEPENDENCY(python() << " with numpy is not available");
   ASSERT_EQ(made, 0) << test::read_file(dir.file("pkl.log"));
 
   // The converter: templates/<subject>.npy, float32 [5023, 3], equal to the pickled arrays.
@@ -123,7 +123,7 @@ TEST(Vocaset, ReplicaConvertsPreparesAndTrainsOnAConvertedStage1) {
                      dir.file("stage1.pth.tar") + " --inputs " + dir.file("in.safetensors") + " --expected " +
                      dir.file("twin.safetensors"),
                  dir.file("twin.log"));
-  if (rc == 77) GTEST_SKIP() << python() << " with torch is not available";
+  if (rc == 77) PN_SKIP_MISSING_DEPENDENCY(python() << " with torch is not available");
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("twin.log"));
   ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("stage1.pth.tar") + " " +
                            dir.file("stage1.safetensors") + " --heads 4",

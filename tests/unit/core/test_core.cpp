@@ -147,7 +147,7 @@ TEST(Cli, VersionWarnsOnReferenceBlas) {
   // A real process with the reference BLAS forced in front of the selected one.
   const std::string ref = "/usr/lib/x86_64-linux-gnu/blas";
   if (!std::filesystem::exists(ref + "/libblas.so.3"))
-    GTEST_SKIP() << "reference BLAS (libblas3) not installed";
+    PN_SKIP_MISSING_DEPENDENCY("reference BLAS (libblas3) not installed");
   const std::string bin = test::phonemenet_bin();
   ASSERT_FALSE(bin.empty());
   test::TempDir dir("blas");

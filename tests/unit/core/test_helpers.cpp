@@ -2,9 +2,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <numeric>
 #include <set>
+#include <stdexcept>
+#include <string>
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
@@ -25,6 +28,25 @@ TEST(Bytes, WriteFailureNamesTheReason) {
   const std::string s = "phonemenet";
   EXPECT_EQ(fnv1a_64(s.data(), s.size()), fnv1a_64(s));
   EXPECT_EQ(fnv1a_64(s.data() + 5, 5, fnv1a_64(s.substr(0, 5))), fnv1a_64(s));
+}
+
+// PHONEMENET_REQUIRE_DEPENDENCIES (on in .ci/run) turns a skip for a dependency scripts/setup.sh
+// installs into a failure: 1 requires, unset / empty / 0 do not, anything else is refused by name.
+TEST(Support, RequireDependenciesSwitch) {
+  const char* was = std::getenv("PHONEMENET_REQUIRE_DEPENDENCIES");
+  const std::string saved = was != nullptr ? was : "";
+  ::unsetenv("PHONEMENET_REQUIRE_DEPENDENCIES");
+  EXPECT_FALSE(test::dependencies_required());
+  ::setenv("PHONEMENET_REQUIRE_DEPENDENCIES", "0", 1);
+  EXPECT_FALSE(test::dependencies_required());
+  ::setenv("PHONEMENET_REQUIRE_DEPENDENCIES", "1", 1);
+  EXPECT_TRUE(test::dependencies_required());
+  ::setenv("PHONEMENET_REQUIRE_DEPENDENCIES", "yes", 1);
+  PN_EXPECT_THROW_WITH(test::dependencies_required(), std::invalid_argument, "got 'yes'");
+  if (was != nullptr)
+    ::setenv("PHONEMENET_REQUIRE_DEPENDENCIES", saved.c_str(), 1);
+  else
+    ::unsetenv("PHONEMENET_REQUIRE_DEPENDENCIES");
 }
 
 TEST(Strings, ShellQuoteLeavesPlainWordsAndQuotesTheRest) {

@@ -190,7 +190,7 @@ TEST_F(EvaluatorTest, LipSyncGtSanityDelayedMethodAndOracle) {
   EXPECT_NEAR(r2.methods[0].lipsync.lag_median_ms, 2000.0 / 30.0, 1e-9);
   EXPECT_LT(r2.methods[0].lipsync.correlation, 1.0);
   const int rc = run_lipsync_oracle(o.export_gt, late, dir_->file("lip_oracle.json"));
-  if (rc == 77 || rc == -1) GTEST_SKIP() << "numpy not available";
+  if (rc == 77 || rc == -1) PN_SKIP_MISSING_DEPENDENCY("numpy not available");
   ASSERT_EQ(rc, 0) << test::read_file(dir_->file("lip_oracle.json.log"));
   const auto oracle = nlohmann::json::parse(test::read_file(dir_->file("lip_oracle.json")));
   const auto mine = nlohmann::json::parse(test::read_file(o2.out + "/results.json"));

@@ -242,7 +242,7 @@ void check_against_oracle(LipError lip) {
                       {"lip_error", lip_error_name(lip)}};
   test::write_file(dir.file("case.json"), c.dump());
   const int rc = run_oracle(dir.path().string());
-  if (rc == -1 || rc == 77) GTEST_SKIP() << "no /usr/bin/python3 with numpy";
+  if (rc == -1 || rc == 77) PN_SKIP_MISSING_DEPENDENCY("no /usr/bin/python3 with numpy");
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("oracle.log"));
   const nlohmann::json ref = nlohmann::json::parse(test::read_file(dir.file("oracle.json")));
   for (size_t i = 0; i < mine.size(); ++i) {

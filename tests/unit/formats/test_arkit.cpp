@@ -1,12 +1,36 @@
 // ARKit name registry: canonical order, tool-specific orders, spelling normalisation.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <regex>
+#include <sstream>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "phonemenet/formats/arkit.h"
+#include "tests/support.h"
 
 namespace phonemenet {
 namespace {
+
+// scripts/arkit_names.py, the bundled Python scripts' copy, lists the same 52 names in the same order.
+TEST(ArkitNames, PythonListMatchesTheLibrary) {
+  const std::string path = test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/scripts/arkit_names.py";
+  std::ifstream in(path);
+  ASSERT_TRUE(in) << path;
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string s = text.str();
+  const size_t list = s.find("ARKIT = [");
+  ASSERT_NE(list, std::string::npos) << path;
+  const std::string body = s.substr(list, s.find(']', list) - list);
+  std::vector<std::string> names;
+  const std::regex quoted("\"([A-Za-z]+)\"");
+  for (auto it = std::sregex_iterator(body.begin(), body.end(), quoted); it != std::sregex_iterator(); ++it)
+    names.push_back((*it)[1]);
+  EXPECT_EQ(names, arkit_names());
+}
 
 TEST(Arkit, OrdersAndNames) {
   ASSERT_EQ(arkit_names().size(), 52u);

@@ -166,7 +166,7 @@ TEST(Npy, BadInputNamesFileOffsetAndValue) {
 
 TEST(Npy, NumpyReadsOurFilesAndWeReadNumpys) {
   const std::string py = ttd::python_with_numpy();
-  if (py.empty()) GTEST_SKIP() << "/usr/bin/python3 with numpy not available";
+  if (py.empty()) PN_SKIP_MISSING_DEPENDENCY("/usr/bin/python3 with numpy not available");
   test::TempDir dir("npy");
   write_npy(dir.file("f32.npy"), torch::arange(12, torch::kFloat32).reshape({3, 4}) / 4);
   write_npy(dir.file("i64.npy"), torch::arange(-3, 3, torch::kInt64));
@@ -250,7 +250,7 @@ TEST(Safetensors, RoundTripKeepsOrderMetadataAndDtypes) {
 
 TEST(Safetensors, PythonSeesTheLayout) {
   const std::string py = ttd::python_with_numpy();
-  if (py.empty()) GTEST_SKIP() << "/usr/bin/python3 with numpy not available";
+  if (py.empty()) PN_SKIP_MISSING_DEPENDENCY("/usr/bin/python3 with numpy not available");
   test::TempDir dir("st");
   write_safetensors(dir.file("t.safetensors"),
                     {{"second", torch::arange(6, torch::kFloat32).reshape({2, 3})},

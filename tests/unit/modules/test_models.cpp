@@ -555,7 +555,8 @@ TEST(ModelsTwin, VqVaeAlignerModulationMatchPython) {
                                   "--weights " + dir.file("w.safetensors") + " --inputs " +
                                   dir.file("in.safetensors") + " --out " + dir.file("out.safetensors"),
                               dir.file("log.txt"));
-    if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+    if (rc == -1 || rc == 77)
+      PN_SKIP_MISSING_DEPENDENCY(python() << " with torch and numpy is not available");
     ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
     SafetensorsFile ref = read_safetensors(dir.file("out.safetensors"));
     torch::NoGradGuard g;
@@ -630,7 +631,7 @@ TEST(ModelsTwin, FakeCodeTalkerCheckpointConvertsAndMatches) {
                                 dir.file("model.pth.tar") + " --inputs " + dir.file("in.safetensors") +
                                 " --expected " + dir.file("ref.safetensors"),
                             dir.file("log.txt"));
-  if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+  if (rc == -1 || rc == 77) PN_SKIP_MISSING_DEPENDENCY(python() << " with torch and numpy is not available");
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
   ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("model.pth.tar") + " " +
                            dir.file("vq.safetensors") + " --heads 4",
@@ -692,7 +693,7 @@ TEST(ModelsTwin, VocasetSizedCodeTalkerCheckpointConvertsAndMatches) {
                      dir.file("model.pth.tar") + " --inputs " + dir.file("in.safetensors") + " --expected " +
                      dir.file("ref.safetensors"),
                  dir.file("log.txt"));
-  if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+  if (rc == -1 || rc == 77) PN_SKIP_MISSING_DEPENDENCY(python() << " with torch and numpy is not available");
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
   ASSERT_EQ(run_python(source_dir() + "/scripts/convert_codetalker.py " + dir.file("model.pth.tar") + " " +
                            dir.file("vq.safetensors"),

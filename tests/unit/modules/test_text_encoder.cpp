@@ -218,7 +218,7 @@ TEST(TextEncoderTwin, MatchesPythonReference) {
   const int rc = run_python(twin + " forward --weights " + dir.file("w.safetensors") + " --inputs " +
                                 dir.file("in.safetensors") + " --out " + dir.file("out.safetensors"),
                             dir.file("log.txt"));
-  if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+  if (rc == -1 || rc == 77) PN_SKIP_MISSING_DEPENDENCY(python() << " with torch and numpy is not available");
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
   SafetensorsFile ref = read_safetensors(dir.file("out.safetensors"));
   TextEncoderOutput out;
@@ -254,7 +254,7 @@ TEST(TextEncoderTwin, ConverterKeepsEncoderKeysOfASpeechBrainCheckpoint) {
                                 " --convert " + source_dir() + "/scripts/convert_speechbrain_fastspeech2.py" +
                                 " --converted " + dir.file("enc.safetensors"),
                             dir.file("log.txt"));
-  if (rc == -1 || rc == 77) GTEST_SKIP() << python() << " with torch and numpy is not available";
+  if (rc == -1 || rc == 77) PN_SKIP_MISSING_DEPENDENCY(python() << " with torch and numpy is not available");
   ASSERT_EQ(rc, 0) << test::read_file(dir.file("log.txt"));
   EXPECT_NE(test::read_file(dir.file("log.txt")).find("\"pe_max_abs_diff\": 0.0"), std::string::npos)
       << test::read_file(dir.file("log.txt"));

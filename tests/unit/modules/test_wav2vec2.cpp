@@ -252,7 +252,7 @@ TEST(Wav2Vec2, LoaderNamesOtherLayoutsAndListsProblems) {
 // positional conv stored as torch parametrizations, an lm_head), then on a file of another layout.
 TEST(Wav2Vec2, ConverterMapsHuggingFaceForCtcKeys) {
   const std::string python = test::env_or("PHONEMENET_PYTHON", "/usr/bin/python3");
-  if (!std::filesystem::exists(python)) GTEST_SKIP() << python << " is not available";
+  if (!std::filesystem::exists(python)) PN_SKIP_MISSING_DEPENDENCY(python << " is not available");
   const std::string script =
       test::env_or("PHONEMENET_SOURCE_DIR", test::test_data() + "/../..") + "/scripts/convert_wav2vec2.py";
   test::TempDir dir("w2v_convert");

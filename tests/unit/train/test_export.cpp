@@ -207,7 +207,7 @@ TEST(Png, RoundTripsAndTheFontDraws) {
 }
 
 TEST(Render, JawOpenChangesPixelsAndRenderingIsDeterministic) {
-  if (!test_export_detail::osmesa_available()) GTEST_SKIP() << "OSMesa not installed";
+  if (!test_export_detail::osmesa_available()) PN_SKIP_MISSING_DEPENDENCY("OSMesa not installed");
   const BlendshapeRig& rig = small_rig();
   torch::Tensor w = torch::zeros({2, 52});
   w[1][arkit_index("jawOpen")] = 1;
@@ -349,7 +349,7 @@ TEST(Export, RetimeMatchesTheFrameCount) {
 // writes a partial file and exits 1, as a killed one finalising a short file would) leaves neither
 // the target nor its partial file.
 TEST(Render, AFailedEncodeLeavesNoVideo) {
-  if (!test_export_detail::osmesa_available()) GTEST_SKIP() << "OSMesa not installed";
+  if (!test_export_detail::osmesa_available()) PN_SKIP_MISSING_DEPENDENCY("OSMesa not installed");
   const BlendshapeRig& rig = small_rig();
   test::TempDir dir("render_fail");
   const std::string fake = dir.file("ffmpeg");
@@ -372,7 +372,7 @@ TEST(Render, AFailedEncodeLeavesNoVideo) {
 
 TEST(Render, VideoAndContactSheetThroughTheCli) {
   if (!test_export_detail::osmesa_available() || !test_export_detail::ffmpeg_available()) {
-    GTEST_SKIP() << "OSMesa or ffmpeg not installed";
+    PN_SKIP_MISSING_DEPENDENCY("OSMesa or ffmpeg not installed");
   }
   const BlendshapeRig& rig = small_rig();
   test::TempDir dir("render");

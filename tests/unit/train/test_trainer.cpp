@@ -473,7 +473,7 @@ TEST(Checkpoint, TorchScriptCodeInAFileIsRefusedBeforeItCanRun) {
                    "    dst.writestr(i.filename, data)\n"
                    "dst.close()\n");
   if (std::system((python + " " + rezip + " " + dir.file("a.pt") + " " + dir.file("code.pt")).c_str()) != 0)
-    GTEST_SKIP() << "no python3 to rewrite the archive";
+    PN_SKIP_MISSING_DEPENDENCY("no python3 to rewrite the archive");
   test::TinyNet b;
   EXPECT_NO_THROW(load_checkpoint(dir.file("a.pt"), *b, nullptr));  // its own code declares only
   PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("code.pt"), *b, nullptr), DataError,
@@ -496,7 +496,7 @@ TEST(Checkpoint, TorchScriptCodeInAFileIsRefusedBeforeItCanRun) {
           "        self.x = state[0]\n        self.training = state[1]\n"
           "torch.jit.save(torch.jit.script(M()), sys.argv[1])\n");
   if (std::system((python + " " + script + " " + dir.file("ts.pt") + " 2>/dev/null").c_str()) != 0)
-    GTEST_SKIP() << "no python3-torch to make a TorchScript file";
+    PN_SKIP_MISSING_DEPENDENCY("no python3-torch to make a TorchScript file");
   ASSERT_FALSE(std::filesystem::exists(marker));
   PN_EXPECT_THROW_WITH(load_checkpoint(dir.file("ts.pt"), *b, nullptr), DataError,
                        "ts.pt: refusing the checkpoint: it holds TorchScript code");
