@@ -79,6 +79,7 @@ add_custom_target(phonemenet_version_stamp
 #   phonemenet_datasets   datasets/ (+ datasets/synthetic/)       rigs, corpora, splits, cache
 #   phonemenet_pipeline   phonemenet/{train,infer,export}/        model families, trainers, inference, exporters
 #   phonemenet_evaluation evaluation/                             metrics (tensors only), evaluator, reports
+#   phonemenet_view       phonemenet/view/                        the viewer's session and HTTP server (links phonemenet)
 #   phonemenet_cli        phonemenet/cli/                         commands; the `phonemenet` executable on top
 add_subdirectory(phonemenet)
 add_subdirectory(datasets)

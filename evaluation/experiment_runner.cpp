@@ -31,7 +31,6 @@
 #include "phonemenet/core/log.h"
 #include "phonemenet/core/output.h"
 #include "phonemenet/core/process.h"
-#include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/train/checkpoint.h"
@@ -942,11 +941,9 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
   // Figures: bars per metric (from results.json) and the lip-opening plot of seed 0.
   const fs::path fig = fs::path(out_) / "figures";
   fs::create_directories(fig);
-  write_output((fig / "plot_experiment.py").string(), std::string(resource("scripts/plot_experiment.py")),
-               OutputLink::kReplace);
-  const int rc =
-      run_program({o_.python, (fig / "plot_experiment.py").string(), out_ + "/results.json", fig.string()},
-                  (fig / "plot_experiment.log").string());
+  const int rc = run_bundled_script(
+      o_.python, "scripts/plot_experiment.py", (fig / "plot_experiment.py").string(),
+      {out_ + "/results.json", fig.string()}, (fig / "plot_experiment.log").string(), /*keep=*/true);
   if (rc == 0) {
     figures_ = {(fig / "bars.png").string()};
   } else {

@@ -29,10 +29,13 @@ model:
   modulation: {latent_dim: 8, mlp_hidden: 64, chunk: 10, local_layers: 1, local_heads: 2, local_ffn: 96}
 train:
   vqvae:
-    # 24, not 12: at 12 the code space itself lost to the per-phoneme mean on the procedural rig
-    # (reconstruction LVE 7.52 vs 7.07 mm²) and so did the demo's model (8.50); at 24 the model beats
-    # the mean on MVE (0.438 vs 0.582 mm) and LVE (6.75 vs 7.07 mm²): docs/results.md, "Fidelity".
-    epochs: 24
+    # 48 epochs with the lips counted 10 times (the paper: 1): at 24 epochs and weight 1 the code
+    # space itself closed only 86 % of the demo's P/B/M spans (its lips stopped 1.3-2.9 mm apart
+    # where the ground truth's meet at 0.5 mm), and so capped the model's closure; 48 epochs alone
+    # did not fix it (71 %). 48 and 10: reconstruction closure 100 %, LVE 5.09 -> 1.68 mm², MVE
+    # 0.303 -> 0.215 mm, and the demo's model LVE 5.94 -> 4.30 mm² (docs/results.md, "Fidelity").
+    epochs: 48
+    lip_weight: 10
     optimizer: adamw
     lr: 1.0e-3
     weight_decay: 0.01

@@ -20,34 +20,16 @@ import os
 import random
 import sys
 
-
-def fail(msg):
-    sys.exit("error: " + msg)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from eval_rows import fail, load_results, mm_per_unit, parse_spec, resolve_row  # noqa: E402
 
 
 def load(spec):
-    if "=" not in spec:
-        fail("%s: expected LABEL=EVAL_DIR[:ROW]" % spec)
-    label, rest = spec.split("=", 1)
-    row = None
-    if ":" in rest:
-        rest, row = rest.rsplit(":", 1)
-    path = os.path.join(rest, "results.json")
-    try:
-        with open(path) as f:
-            r = json.load(f)
-    except (OSError, ValueError) as e:
-        fail("%s: %s" % (path, e))
-    runs = [m for m in r["methods"] if "/" not in m and m not in ("zero", "phoneme_mean", "phoneme_mean_unstressed")]
-    if row is None or row.startswith("run"):
-        if len(runs) != 1:
-            fail("%s: %d trained runs (%s); name the row as %s:ROW" % (path, len(runs), ", ".join(runs), spec))
-        row = runs[0] + (row[3:] if row else "")
-    if row not in r["methods"]:
-        fail("%s: no row %r (rows: %s)" % (path, row, ", ".join(r["methods"])))
-    mm = (r.get("units") or {}).get("mm_per_unit") or 1.0
+    label, eval_dir, row = parse_spec(spec)
+    r, path = load_results(eval_dir)
+    row = resolve_row(r, row, path, spec)
     tau = (r.get("lipsync") or {}).get("tau")
-    return label, row, r["methods"][row], mm, path, tau
+    return label, row, r["methods"][row], mm_per_unit(r), path, tau
 
 
 def per_utt(m, key, scale, path, row):

@@ -14,6 +14,9 @@ import math
 import os
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from eval_rows import load_results, mm_per_unit, parse_spec, resolve_row  # noqa: E402
+
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -27,24 +30,13 @@ def main():
 
     bars = []  # (label, MVE, LVE, closure)
     for k, spec in enumerate(a.evals):
-        if "=" not in spec:
-            sys.exit("error: %s: expected LABEL=EVAL_DIR" % spec)
-        label, d = spec.split("=", 1)
-        path = os.path.join(d, "results.json")
-        try:
-            r = json.load(open(path))
-        except (OSError, ValueError) as e:
-            sys.exit("error: %s: %s" % (path, e))
-        mm = (r.get("units") or {}).get("mm_per_unit") or 1.0
-        runs = [m for m in r["methods"] if "/" not in m and m not in ("zero", "phoneme_mean", "phoneme_mean_unstressed")]
-        if len(runs) != 1:
-            sys.exit("error: %s: expected one run row, found %s" % (path, runs))
+        label, d, _ = parse_spec(spec)
+        r, path = load_results(d)
+        mm = mm_per_unit(r)
         for row in a.rows.split(","):
             if row == "phoneme_mean" and k > 0:
                 continue
-            name = row.replace("run", runs[0], 1) if row.startswith("run") else row
-            if name not in r["methods"]:
-                sys.exit("error: %s: no row %s" % (path, name))
+            name = resolve_row(r, row, path, spec)
             e = r["methods"][name]
             vals = (e["MVE"] * mm, e["LVE"] * mm * mm, 100 * e["lipsync"]["closure_rate"])
             if not all(math.isfinite(v) for v in vals):

@@ -1,9 +1,8 @@
 # Scale `small` of experiments/table2.yaml: the whole table (PhonemeNet, its five ablations, FaceFormer,
 # CodeTalker, 3 seeds) trains and evaluates in about an hour on 2 CPU cores (docs/results.md has the
-# measured times). The PhonemeNet sizes and stage 2 (12 epochs) are the quickstart's; stage 1 trains
-# twice as long (24 epochs): at 12 its reconstruction lost LVE to the per-phoneme mean on the
-# procedural rig (7.52 vs 7.07 mm²), at 24 it wins (5.09; docs/results.md, "Why stage 1 lost").
-# (Stage 2 at 20 epochs had its best validation at epoch 9 and cost 5 min a run.)
+# measured times). The PhonemeNet sizes and both stages' training are the quickstart's (stage 1: 48
+# epochs with the lips weighted 10 times; stage 2: 12 epochs; docs/results.md, "Fidelity" and "Why
+# stage 1 lost"). (Stage 2 at 20 epochs had its best validation at epoch 9 and cost 5 min a run.)
 base: ../quickstart.yaml
 model:
   # The audio front end of both baselines (log-mel; no pretrained wav2vec 2.0 weights here).
@@ -11,8 +10,6 @@ model:
   faceformer: {d_model: 64, layers: 1, heads: 4, period: 30, teacher_forcing: true}
   codetalker: {d_model: 96, layers: 2, heads: 4, dropout: 0.1, period: 30, motion_weight: 1.0, reg_weight: 1.0}
 train:
-  vqvae:
-    epochs: 24
   faceformer:
     epochs: 15
     optimizer: adam

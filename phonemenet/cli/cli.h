@@ -25,16 +25,16 @@ void add_data_commands(CLI::App& app, Context& ctx);
 void add_data_synth_command(CLI::App& data, Context& ctx);
 void add_data_inspect_command(CLI::App& data, Context& ctx);
 void add_data_prepare_command(CLI::App& data, Context& ctx);
-/// Registers `g2p` (commands_text.cpp).
+/// Registers `g2p` and `align` (commands_text.cpp).
 void add_text_commands(CLI::App& app, Context& ctx);
 /// Registers `model summary` (commands_model.cpp).
 void add_model_commands(CLI::App& app, Context& ctx);
-/// Registers `bench ceiling|inference|train` (commands_bench.cpp).
+/// Registers `bench ceiling|inference|align|train` (commands_bench.cpp).
 void add_bench_command(CLI::App& app, Context& ctx);
 /// Registers `train` and `plot` (commands_train.cpp).
 void add_train_command(CLI::App& app, Context& ctx);
 void add_plot_command(CLI::App& app, Context& ctx);
-/// Registers `pretrain encoder` (commands_train.cpp).
+/// Registers `pretrain encoder|probe` (commands_train.cpp).
 void add_pretrain_command(CLI::App& app, Context& ctx);
 /// Registers `evaluate` (commands_evaluate.cpp).
 void add_evaluate_command(CLI::App& app, Context& ctx);
@@ -46,6 +46,7 @@ void add_render_command(CLI::App& app, Context& ctx);
 
 /// Registers `stream` and `listen` (commands_stream.cpp).
 void add_stream_commands(CLI::App& app, Context& ctx);
+/// Registers `view` (commands_view.cpp).
 void add_view_commands(CLI::App& app, Context& ctx);
 
 /// Text of `phonemenet --version`: version + git describe, libtorch, BLAS in use.

@@ -219,10 +219,8 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
     for (const std::string& t : a.texts)
       if (!g_stream_stop && !stdout_failed) one(t);
   } else if (!a.text_file.empty()) {
-    int n = 0;
-    for (const std::string& line : split_lines(read_file_bytes(a.text_file)))
-      if (!g_stream_stop && !stdout_failed && !trim(line).empty()) one(trim(line)), ++n;
-    if (n == 0 && !g_stream_stop) throw DataError(a.text_file + ": no text (every line is empty)");
+    for (const std::string& line : read_text_lines(a.text_file))
+      if (!g_stream_stop && !stdout_failed) one(line);
   } else {
     std::string line;
     while (!g_stream_stop && !stdout_failed && std::getline(std::cin, line))  // sentences as they arrive

@@ -143,9 +143,7 @@ int run_synthesize(const SynthArgs& a, const Context& ctx) {
   if (!a.text.empty()) {
     texts.push_back(a.text);
   } else {
-    for (const std::string& line : split_lines(read_file_bytes(a.text_file)))
-      if (!trim(line).empty()) texts.push_back(trim(line));
-    if (texts.empty()) throw DataError(a.text_file + ": no text (every line is empty)");
+    texts = read_text_lines(a.text_file);
   }
   ExportOptions eo;
   eo.formats = parse_export_formats(a.formats);

@@ -20,7 +20,6 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/output.h"
 #include "phonemenet/core/process.h"
-#include "phonemenet/core/resources.h"
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/core/version_stamp.h"
@@ -132,13 +131,11 @@ int run_plot(const PlotArgs& args) {
   const int fd = mkstemp(tmpl);
   if (fd < 0) throw DataError("plot: cannot create a temporary file");
   ::close(fd);
-  write_file_bytes(tmpl, std::string(resource("scripts/plot_runs.py")));
   check_output_path(out, "plot --out");
   // The figure is written beside --out and moved into place complete (a device node is written into).
   try {
     write_output_with(out, [&](const std::string& partial) {
-      std::vector<std::string> argv_s = {python, tmpl};
-      for (const auto& r : args.runs) argv_s.push_back(r);
+      std::vector<std::string> argv_s = args.runs;
       argv_s.push_back("--out");
       argv_s.push_back(partial);
       argv_s.push_back("--name");
@@ -148,16 +145,15 @@ int run_plot(const PlotArgs& args) {
       if (ext.size() > 1) ext = ext.substr(1);
       argv_s.push_back("--format");
       argv_s.push_back(ext.size() > 1 && ext != "partial" ? ext : "png");
-      const int rc = run_program(argv_s);
+      const int rc = run_bundled_script(python, "scripts/plot_runs.py", tmpl, argv_s);
       if (rc != 0)
         throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +
                         "; needs python3-matplotlib, see scripts/setup.sh)");
     });
   } catch (...) {
-    std::remove(tmpl);
+    std::remove(tmpl);  // run_bundled_script removed it, unless check or write_output_with threw first
     throw;
   }
-  std::remove(tmpl);
   return 0;
 }
 

@@ -12,6 +12,7 @@
 
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/output.h"
+#include "phonemenet/core/strings.h"
 
 namespace phonemenet {
 
@@ -24,6 +25,14 @@ std::string read_file_bytes(const std::string& path) {
   ss << in.rdbuf();
   if (in.bad()) throw DataError(path + ": read error");
   return ss.str();
+}
+
+std::vector<std::string> read_text_lines(const std::string& path) {
+  std::vector<std::string> out;
+  for (const std::string& line : split_lines(read_file_bytes(path)))
+    if (!trim(line).empty()) out.push_back(trim(line));
+  if (out.empty()) throw DataError(path + ": no text (every line is empty)");
+  return out;
 }
 
 void write_file_bytes(const std::string& path, const std::string& bytes) {

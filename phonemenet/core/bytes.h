@@ -3,11 +3,15 @@
 /// buffers; these are the only places that touch the file system for them.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace phonemenet {
 
 /// All bytes of a file. DataError "path: cannot open file: <reason>" / "path: read error".
 std::string read_file_bytes(const std::string& path);
+/// The lines of a text file (`--text-file`: one sentence a line), each trimmed, the empty ones
+/// dropped. DataError naming the file when it cannot be read or has no non-empty line.
+std::vector<std::string> read_text_lines(const std::string& path);
 
 /// Replaces a file's contents. DataError "path: cannot open for writing: <reason>" /
 /// "path: write failed".

@@ -7,6 +7,10 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+
+#include "phonemenet/core/output.h"
+#include "phonemenet/core/resources.h"
 
 namespace phonemenet {
 
@@ -39,6 +43,26 @@ int run_program(const std::vector<std::string>& argv_in, const std::string& log_
   if (WIFEXITED(status)) return WEXITSTATUS(status);
   if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
   return 127;
+}
+
+int run_bundled_script(const std::string& python, const std::string& name, const std::string& script,
+                       const std::vector<std::string>& args, const std::string& log_file, bool keep) {
+  auto remove = [&] {
+    std::error_code ec;
+    if (!keep) std::filesystem::remove(script, ec);
+  };
+  int rc = 127;
+  try {
+    write_output(script, std::string(resource(name)), OutputLink::kReplace);
+    std::vector<std::string> argv = {python, script};
+    argv.insert(argv.end(), args.begin(), args.end());
+    rc = run_program(argv, log_file);
+  } catch (...) {
+    remove();
+    throw;
+  }
+  remove();
+  return rc;
 }
 
 }  // namespace phonemenet

@@ -1,6 +1,6 @@
 #pragma once
 /// Running a helper program (the matplotlib plot scripts) without a shell: no quoting of paths,
-/// the exit status as it is.
+/// the exit status as it is; and the bundled Python scripts through it.
 ///
 ///   const int rc = run_program({"/usr/bin/python3", "plot.py", "a b.json"}, "plot.log");
 #include <string>
@@ -12,5 +12,14 @@ namespace phonemenet {
 /// exit status (128 + N when killed by signal N, 127 when it could not be started). stdout and
 /// stderr go to `log_file` (truncated) when it is given, else they are inherited.
 int run_program(const std::vector<std::string>& argv, const std::string& log_file = "");
+
+/// A Python script bundled in the binary (core/resources.h: `name` such as "scripts/plot_runs.py"),
+/// written to the path `script` (write_output, OutputLink::kReplace) and run as
+/// `python script args...` (run_program; stdout and stderr to `log_file` when given). The script is
+/// removed afterwards, also when writing or running throws, unless `keep` (a figures folder keeps its
+/// script so its user can run it again). Returns the exit status.
+int run_bundled_script(const std::string& python, const std::string& name, const std::string& script,
+                       const std::vector<std::string>& args, const std::string& log_file = "",
+                       bool keep = false);
 
 }  // namespace phonemenet

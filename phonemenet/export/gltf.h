@@ -9,7 +9,7 @@
 
 #include <string>
 
-#include "phonemenet/export/gltf_read.h"  // parse_glb, inspect_glb_bytes: the reader
+#include "phonemenet/formats/glb.h"  // parse_glb, inspect_glb_bytes: the reader
 
 namespace phonemenet {
 

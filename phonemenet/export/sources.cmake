@@ -1,12 +1,11 @@
 # export/ sources, relative to phonemenet/train/.
 #   arkit_solve  deltas -> ARKit weights (bounded least squares)
-#   gltf         .glb writer
-#   gltf_read    .glb reader (chunks, checked JSON and sizes; no LibTorch, fuzzed)
+#   gltf         .glb writer (the reader is a codec: formats/glb.h)
 #   image        PNG (zlib), bitmap font, compositing (no LibTorch)
 #   render       OSMesa (dlopen'ed at run time) + ffmpeg pipe
 #   exporters    the export directory: npy/obj/ply/csv/wav/glb/mp4; render inputs
-list(APPEND PHONEMENET_TRAIN_SOURCES ../export/arkit_solve.cpp ../export/gltf.cpp ../export/gltf_read.cpp
-     ../export/image.cpp ../export/render.cpp ../export/exporters.cpp)
+list(APPEND PHONEMENET_TRAIN_SOURCES ../export/arkit_solve.cpp ../export/gltf.cpp ../export/image.cpp
+     ../export/render.cpp ../export/exporters.cpp)
 
 # OSMesa headers (Debian libosmesa6-dev) are needed at build time only: the library is dlopen'ed when a
 # render starts, so a machine without it gets one error naming the package instead of a loader failure.

@@ -1,4 +1,4 @@
-target_sources(phonemenet PRIVATE
-  formats/arkit.cpp)
-include(formats/sources_binary.cmake)  # npy, safetensors, wav, mesh
-include(formats/sources_text.cmake)    # llf csv, beat json, textgrid
+include(formats/codec_sources.cmake)  # PHONEMENET_CODEC_SOURCES: every fuzzed codec
+target_sources(phonemenet PRIVATE ${PHONEMENET_CODEC_SOURCES})
+# formats-audio: speech input (any libsndfile container, mono, libsamplerate to 16 kHz, normalised).
+target_sources(phonemenet PRIVATE formats/audio_input.cpp)

@@ -11,7 +11,6 @@
 #include <map>
 #include <memory>
 #include <set>
-#include <tuple>
 
 #include "datasets/corpus.h"
 #include "datasets/synthetic/corpus_writer.h"
@@ -718,10 +717,8 @@ nlohmann::json probe_encoder_file(const PretrainConfig& cfg, const std::string& 
 void write_probe_report(const nlohmann::json& probe, const std::string& dir, const std::string& python) {
   fs::create_directories(dir + "/figures");
   write_file_atomic(dir + "/probe.json", probe.dump(2) + "\n");
-  const std::string script = dir + "/figures/.plot_probe.py";
-  write_file_bytes(script, std::string(resource("scripts/plot_probe.py")));
-  const int rc = run_program({python, script, dir + "/probe.json", "--out", dir + "/figures/probe.png"});
-  fs::remove(script);
+  const int rc = run_bundled_script(python, "scripts/plot_probe.py", dir + "/figures/.plot_probe.py",
+                                    {dir + "/probe.json", "--out", dir + "/figures/probe.png"});
   if (rc != 0)
     spdlog::warn("probe: {}/figures/probe.png not drawn ({} exit {}; needs python3-matplotlib)", dir, python,
                  rc);
@@ -827,21 +824,14 @@ nlohmann::json pretrain_encoder(const PretrainConfig& cfg, const PretrainOptions
     report["mel_figure"] = {{"file", o.out + "/figures/mel.png"}, {"utterance", s.utterance}, {"l1", l1}};
     break;
   }
-  // figures/loss.png through `phonemenet plot`'s script, figures/probe.png (skipped with a warning
-  // without matplotlib).
-  for (const auto& [script_name, input, figure] :
-       std::vector<std::tuple<std::string, std::string, std::string>>{{"plot_runs.py", o.out, "loss"}}) {
-    const std::string script = o.out + "/figures/." + script_name;
-    write_file_bytes(script, std::string(resource("scripts/" + script_name)));
-    const std::string png = o.out + "/figures/" + figure + ".png";
-    const int rc = run_program({o.python, script, input, "--out", png});
-    fs::remove(script);
-    if (rc != 0)
-      spdlog::warn("pretrain encoder: {} not drawn ({} exit {}; needs python3-matplotlib)", png, o.python,
-                   rc);
-    else
-      report[figure + "_figure"] = png;
-  }
+  // figures/loss.png through `phonemenet plot`'s script (skipped with a warning without matplotlib).
+  const std::string png = o.out + "/figures/loss.png";
+  const int rc = run_bundled_script(o.python, "scripts/plot_runs.py", o.out + "/figures/.plot_runs.py",
+                                    {o.out, "--out", png});
+  if (rc != 0)
+    spdlog::warn("pretrain encoder: {} not drawn ({} exit {}; needs python3-matplotlib)", png, o.python, rc);
+  else
+    report["loss_figure"] = png;
   write_file_atomic(o.out + "/pretrain.json", report.dump(2) + "\n");
   return report;
 }

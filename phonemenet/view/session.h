@@ -25,7 +25,7 @@
 #include <string>
 #include <vector>
 
-#include "phonemenet/export/gltf_read.h"
+#include "phonemenet/formats/glb.h"
 
 namespace phonemenet {
 
@@ -65,7 +65,7 @@ struct ViewSession {
 };
 
 /// Reads and checks a .glb written by `export` (or any glTF 2.0 binary with one morph-target mesh and
-/// one weights animation): inspect_glb_bytes (export/gltf_read.h, GlbAnimationInfo) on the file's
+/// one weights animation): inspect_glb_bytes (formats/glb.h, GlbAnimationInfo) on the file's
 /// bytes. DataError naming the path: missing, not a file, and everything inspect_glb_bytes refuses.
 GlbAnimationInfo inspect_glb_animation(const std::string& path);
 

@@ -7,22 +7,14 @@ if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   return()
 endif()
 set(_pn_fuzz_flags -fsanitize=address,undefined -fno-sanitize-recover=undefined)
+include(${PROJECT_SOURCE_DIR}/phonemenet/formats/codec_sources.cmake)  # the library's own codec list
+list(TRANSFORM PHONEMENET_CODEC_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/phonemenet/)
 add_library(phonemenet_codecs_fuzz STATIC
   ${PROJECT_SOURCE_DIR}/phonemenet/core/bytes.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/output.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/errors.cpp
   ${PROJECT_SOURCE_DIR}/phonemenet/core/strings.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/arkit.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/tensor_bytes.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/npy.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/safetensors.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/mesh_io.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/wav.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/llf_csv.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/beat_json.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/textgrid.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/formats/livelink.cpp
-  ${PROJECT_SOURCE_DIR}/phonemenet/export/gltf_read.cpp)
+  ${PHONEMENET_CODEC_SOURCES})
 set_target_properties(phonemenet_codecs_fuzz PROPERTIES UNITY_BUILD OFF)
 target_include_directories(phonemenet_codecs_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_options(phonemenet_codecs_fuzz PRIVATE ${_pn_fuzz_flags} -fsanitize=fuzzer-no-link)

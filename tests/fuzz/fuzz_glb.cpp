@@ -1,4 +1,4 @@
-// libFuzzer target: the .glb reader (export/gltf_read.h). parse_glb must return the chunks or throw
+// libFuzzer target: the .glb reader (formats/glb.h). parse_glb must return the chunks or throw
 // FormatError; inspect_glb_bytes must return sane facts or throw DataError (never a JSON library
 // error, a wrapped size or an out-of-bounds read).
 //
@@ -13,7 +13,7 @@
 #include <string>
 
 #include "phonemenet/core/errors.h"
-#include "phonemenet/export/gltf_read.h"
+#include "phonemenet/formats/glb.h"
 
 namespace {
 

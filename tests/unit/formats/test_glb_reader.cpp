@@ -1,4 +1,4 @@
-// The .glb reader (export/gltf_read.h) against hostile files: sizes that wrap or overflow, accessors
+// The .glb reader (formats/glb.h) against hostile files: sizes that wrap or overflow, accessors
 // without data, compressed files, JSON fields of the wrong type. Each message names the file and the
 // JSON path. The base file is tests/data/glb/tiny_morph.glb (one triangle, 2 targets, 3 frames):
 //
@@ -16,7 +16,7 @@
 #include "datasets/rig.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/export/gltf.h"
-#include "phonemenet/export/gltf_read.h"
+#include "phonemenet/formats/glb.h"
 #include "phonemenet/view/session.h"
 #include "tests/support.h"
 

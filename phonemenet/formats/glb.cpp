@@ -1,5 +1,5 @@
-// Reading .glb files (see gltf_read.h): chunks, then the JSON checked field by field against the BIN chunk.
-#include "phonemenet/export/gltf_read.h"
+// Reading .glb files (see glb.h): chunks, then the JSON checked field by field against the BIN chunk.
+#include "phonemenet/formats/glb.h"
 
 #include <nlohmann/json.hpp>
 
@@ -16,7 +16,7 @@
 
 namespace phonemenet {
 
-namespace gltf_read_detail {
+namespace glb_detail {
 
 using Json = nlohmann::json;
 
@@ -441,10 +441,10 @@ TimesFacts check_times(const Reader& r, const std::string& path, size_t index, c
   return out;
 }
 
-}  // namespace gltf_read_detail
+}  // namespace glb_detail
 
 GlbChunks parse_glb(const std::string& bytes, const std::string& name) {
-  using gltf_read_detail::read_u32;
+  using glb_detail::read_u32;
   if (bytes.size() < 20) throw FormatError::at_offset(name, 0, "too short for a .glb header");
   if (read_u32(bytes, 0) != 0x46546C67u) throw FormatError::at_offset(name, 0, "bad magic (not glTF)");
   if (read_u32(bytes, 4) != 2)
@@ -484,7 +484,7 @@ GlbChunks parse_glb(const std::string& bytes, const std::string& name) {
 }
 
 GlbAnimationInfo inspect_glb_bytes(const std::string& bytes, const std::string& name) {
-  using namespace gltf_read_detail;
+  using namespace glb_detail;
   GlbChunks c;
   try {
     c = parse_glb(bytes, name);
