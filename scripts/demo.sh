@@ -30,15 +30,28 @@ if [ "$setup" = 1 ]; then
   scripts/setup.sh
 fi
 
-if [ -x build/ci/bin/phonemenet ]; then
-  bin=build/ci/bin/phonemenet
-elif [ -x build/release/bin/phonemenet ]; then
-  bin=build/release/bin/phonemenet
+# One build tree for both commands: the demo builds what it runs (the CLI and the viewer page it
+# advertises at the end) into build/ci, the tree scripts/test.sh builds, with the same ccache settings,
+# so whichever runs second builds only what is missing. An existing build/release is reused as before.
+export CCACHE_BASEDIR="$PWD"
+export CCACHE_NOHASHDIR=1
+export CCACHE_DIR="${CCACHE_DIR:-$HOME/.cache/ccache}"
+if [ ! -x build/ci/bin/phonemenet ] && [ -x build/release/bin/phonemenet ]; then
+  tree=release
 else
-  cmake --preset release >/dev/null
-  cmake --build --preset release -j"$(nproc)" --target phonemenet_exe
-  bin=build/release/bin/phonemenet
+  tree=ci
 fi
+if [ ! -f "build/$tree/CMakeCache.txt" ]; then
+  cmake --preset "$tree" >/dev/null
+fi
+targets=(phonemenet_exe)
+if grep -q '^PHONEMENET_VIEWER_BUILT:INTERNAL=ON' "build/$tree/CMakeCache.txt"; then
+  targets+=(phonemenet_viewer)
+fi
+# Incremental: nothing is rebuilt when both are up to date.
+cmake --build --preset "$tree" --target "${targets[@]}"
+bin="build/$tree/bin/phonemenet"
+viewer_page="build/$tree/share/phonemenet/viewer/index.html"
 
 ict="${PHONEMENET_ICT_DIR:-../shared/ict-facekit}"
 if [ -f "$ict/generic_neutral_mesh.obj" ]; then
@@ -118,5 +131,9 @@ echo "  run               $run"
 echo "  evaluation        $out/eval  (table.md, table.csv, results.json, plots)"
 echo "  synthesis         $out/S01 $out/S02  (deltas/vertices .npy, arkit.csv, speech.wav, animation.glb, video.mp4, contact_sheet.png)"
 echo "  side by side      $out/synth_S01_vs_S02.mp4"
-echo "  in the browser    $bin view $out          (S01 and S02, with the speech; docs/viewer.md)"
-echo "                    $bin view $out/eval     (GT and every method on a test utterance, with metrics)"
+if [ -f "$viewer_page" ]; then
+  echo "  in the browser    $bin view $out          (S01 and S02, with the speech; docs/viewer.md)"
+  echo "                    $bin view $out/eval     (GT and every method on a test utterance, with metrics)"
+else
+  echo "  in the browser    the page was not bundled in build/$tree (node or npm missing, or PHONEMENET_VIEWER=OFF; docs/viewer.md)"
+fi
