@@ -124,6 +124,25 @@ fi
 echo
 echo "demo: step times"
 printf '  %s\n' "${timings[@]}"
+# What the list below names must be there, and the view commands it prints must open: each is run
+# here (--print-session: the panels, no server) so the demo never advertises a command that fails.
+missing=0
+for f in "$corpus/corpus.yaml" "$out/corpus_S01_vs_S02.mp4" "$out/corpus_S01_vs_S02_sheet.png" \
+         "$run/phonemenet/checkpoints/best.pt" "$out/eval/table.md" "$out/S01/video.mp4" "$out/S02/video.mp4" \
+         "$out/synth_S01_vs_S02.mp4"; do
+  if [ ! -s "$f" ]; then
+    echo "demo: missing output $f" >&2
+    missing=1
+  fi
+done
+if [ -f "$viewer_page" ]; then
+  for d in "$out" "$out/eval"; do
+    if ! "$bin" -q view "$d" --print-session >/dev/null; then
+      echo "demo: \`$bin view $d\` fails (above)" >&2
+      missing=1
+    fi
+  done
+fi
 echo "demo: outputs"
 echo "  corpus            $corpus  (Live Link Face CSV, TextGrid, WAV per take)"
 echo "  corpus render     $out/corpus_S01_vs_S02.mp4 and $out/corpus_S01_vs_S02_sheet.png"
@@ -137,3 +156,4 @@ if [ -f "$viewer_page" ]; then
 else
   echo "  in the browser    the page was not bundled in build/$tree (node or npm missing, or PHONEMENET_VIEWER=OFF; docs/viewer.md)"
 fi
+exit "$missing"
