@@ -12,6 +12,7 @@
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/process.h"
 #include "phonemenet/core/runtime.h"
 
 namespace phonemenet::cli {
@@ -47,6 +48,7 @@ int run_evaluate(const EvaluateArgs& a, const Context& ctx) {
   setup_runtime(cfg.run);
   EvaluateOptions o;
   o.out = a.out;
+  o.python = scripts_python();  // the plots
   o.runs = a.runs;
   const std::string device = cfg.run.device;
   const DataConfig data = cfg.data;

@@ -10,6 +10,7 @@
 
 #include "evaluation/experiment_runner.h"
 #include "phonemenet/cli/cli.h"
+#include "phonemenet/core/process.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/core/version_stamp.h"
 
@@ -21,6 +22,7 @@ int run_experiment_command(ExperimentRunOptions o, const Context& ctx) {
   o.threads = ctx.threads;
   o.quiet_training = ctx.verbosity <= 0;
   o.git_revision = PHONEMENET_GIT_DESCRIBE;
+  o.python = scripts_python();  // the figures
   std::string cmd = "phonemenet experiment run " + shell_quote(o.spec) + " --out " + shell_quote(o.out) +
                     " --scale " + shell_quote(o.scale) + " --seeds " + std::to_string(o.seeds);
   for (const auto& kv : o.overrides) cmd += " --set " + shell_quote(kv);

@@ -17,6 +17,7 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/modules/phonemenet.h"
+#include "phonemenet/modules/weights.h"
 #include "phonemenet/train/bench.h"
 #include "phonemenet/train/family.h"
 
@@ -32,20 +33,16 @@ struct SummaryArgs {
   int64_t frames = 0;  // 0 = data.max_frames
 };
 
-nlohmann::json counts(const torch::nn::Module& m) {
-  int64_t trainable = 0, frozen = 0;
-  for (const auto& p : m.parameters()) (p.requires_grad() ? trainable : frozen) += p.numel();
-  return {{"parameters", trainable + frozen}, {"trainable", trainable}, {"frozen", frozen}};
-}
-
-nlohmann::json tree(const std::string& name, const torch::nn::Module& m, int depth) {
-  nlohmann::json j = counts(m);
-  j["name"] = name;
-  j["type"] = m.name();
-  if (depth > 0) {
+nlohmann::json tree_json(const ModuleNode& n) {
+  nlohmann::json j = {{"parameters", n.counts.total},
+                      {"trainable", n.counts.trainable},
+                      {"frozen", n.counts.frozen()},
+                      {"name", n.name},
+                      {"type", n.type}};
+  if (!n.children.empty()) {
     nlohmann::json children = nlohmann::json::array();
-    for (const auto& c : m.named_children()) children.push_back(tree(c.key(), *c.value(), depth - 1));
-    if (!children.empty()) j["children"] = children;
+    for (const ModuleNode& c : n.children) children.push_back(tree_json(c));
+    j["children"] = children;
   }
   return j;
 }
@@ -94,8 +91,8 @@ int run_summary(const SummaryArgs& args) {
   j["use_vq_prior"] = o.use_vq_prior();
   j["text_encoder"] = {{"weights", te_info.is_null() ? nlohmann::json(nullptr) : te_info},
                        {"frozen", cfg.model.text_encoder.frozen}};
-  j["stage1"] = tree("vqvae", *vq_model, 2);
-  j["stage2"] = tree("phonemenet", *net, 2);
+  j["stage1"] = tree_json(module_tree("vqvae", *vq_model, 2));
+  j["stage2"] = tree_json(module_tree("phonemenet", *net, 2));
   j["gflop"] = {{"frames", static_cast<int64_t>(t)},
                 {"phones", static_cast<int64_t>(s)},
                 {"stage1_step", gflop.stage1},

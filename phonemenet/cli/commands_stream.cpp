@@ -8,7 +8,6 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
-#include <torch/torch.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -135,29 +134,12 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   // Unreal's Live Link source drops packets over 774 bytes: a long subject name is refused up front.
   if (udp) check_livelink_names(streamer.options().device_id, streamer.options().subject_name);
   nlohmann::json sentences = nlohmann::json::array(), failed = nlohmann::json::array();
-  // The speech of every sentence, frame for frame: sentence k's audio covers exactly its frames
-  // (flite speaking the timing the frames were made from), so sample n sounds with frame n·fps/16000.
-  // --wav collects it; --play starts each sentence's audio at its first frame's slot.
-  std::vector<float> speech, clip;
-  const int64_t per_frame_num = kSpeechSampleRate, per_frame_den = run.fps;
-  int64_t frames_so_far = 0;
-  auto samples_for = [&](int64_t frames) {
-    return (frames_so_far + frames) * per_frame_num / per_frame_den -
-           frames_so_far * per_frame_num / per_frame_den;
-  };
-  auto sentence_audio = [&](const G2pResult& timing) {
-    int64_t frames = 0;
-    for (int64_t f : timing.frames) frames += f;
-    const Audio spoken = synthesize_speech(timing);
-    const int64_t n = samples_for(frames);
-    const float* x = spoken.samples.data_ptr<float>();
-    const int64_t have = spoken.samples.size(1);
-    std::vector<float> out(static_cast<size_t>(n), 0.0f);
-    for (int64_t i = 0; i < n && i < have; ++i) out[static_cast<size_t>(i)] = x[i];
-    return out;
-  };
+  // The speech, frame for frame (StreamSpeech): --wav collects it; --play starts each sentence's
+  // audio at its first frame's slot.
+  StreamSpeech speech(run.fps, !a.wav.empty());
+  std::vector<float> clip;
   std::function<void(const G2pResult&)> on_timing;
-  if (player) on_timing = [&](const G2pResult& timing) { clip = sentence_audio(timing); };
+  if (player) on_timing = [&](const G2pResult& timing) { clip = speech.clip(timing); };
   StreamSignals signals;
   bool stdout_failed = false;
   auto one = [&](const std::string& text) {
@@ -178,22 +160,12 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
             }
           },
           on_timing);
-      if (!a.wav.empty()) {
-        if (!player) clip = sentence_audio(r.timing);
-        speech.insert(speech.end(), clip.begin(), clip.end());
-      }
-      frames_so_far += r.frames;
+      if (!a.wav.empty() && !player) clip = speech.clip(r.timing);
+      speech.append(clip, r.frames);
       spdlog::info("stream: {} frames, first after {:.0f} ms, real-time factor {:.3f}{}: {}", r.frames,
                    r.first_frame_ms, r.real_time_factor,
                    r.late_frames ? fmt::format(", {} late", r.late_frames) : "", quote(text));
-      sentences.push_back({{"text", r.text},
-                           {"frames", r.frames},
-                           {"first_frame_ms", r.first_frame_ms},
-                           {"streamed", r.streamed},
-                           {"compute_seconds", r.compute_seconds},
-                           {"real_time_factor", r.real_time_factor},
-                           {"late_frames", r.late_frames},
-                           {"arkit_residual_rms", r.arkit_residual_rms}});
+      sentences.push_back(sentence_report_json(r));
       return;
     } catch (const StreamInterrupted&) {
       spdlog::warn("stream: interrupted during {}", quote(escape_invalid_utf8(text)));
@@ -210,8 +182,7 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
     // Frames of the failed sentence that went out are kept in step with silence in the WAV.
     const int64_t partial = streamer.frames_sent() - sent_before;
     if (partial > 0) {
-      if (!a.wav.empty()) speech.resize(speech.size() + static_cast<size_t>(samples_for(partial)), 0.0f);
-      frames_so_far += partial;
+      speech.append_silence(partial);
       failed.back()["frames"] = partial;
     }
   };
@@ -227,10 +198,7 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
       if (!trim(line).empty()) one(trim(line));
   }
   if (!a.wav.empty()) {
-    Audio out;
-    out.sample_rate = kSpeechSampleRate;
-    out.samples =
-        torch::from_blob(speech.data(), {1, static_cast<int64_t>(speech.size())}, torch::kFloat32).clone();
+    const Audio out = speech.audio();
     write_output_with(a.wav, [&](const std::string& tmp) { write_wav(tmp, out); });  // complete or absent
   }
   nlohmann::json summary = {{"run", run.dir},
@@ -242,19 +210,9 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
                             {"failed", failed},
                             {"interrupted", g_stream_stop != 0}};
   if (player) {
-    const SoundStats st = player->finish();
-    const double ms = 1000.0 / static_cast<double>(st.sample_rate);
-    summary["play"] = {{"device", st.device},
-                       {"clips", st.clips},
-                       {"samples", st.samples_queued},
-                       {"samples_played", st.samples_played},
-                       {"late_samples", st.late_samples},
-                       {"max_late_ms", static_cast<double>(st.max_late_samples) * ms},
-                       {"underruns", st.underruns}};
-    if (st.underruns > 0 || st.max_late_samples * ms > 40)
-      spdlog::warn(
-          "stream --play: {} underrun(s), up to {:.0f} ms of a sentence's start dropped to stay in sync",
-          st.underruns, static_cast<double>(st.max_late_samples) * ms);
+    std::string warning;
+    summary["play"] = sound_report_json(player->finish(), &warning);
+    if (!warning.empty()) spdlog::warn("stream --play: {}", warning);
   }
   std::cout << nlohmann::json{{"summary", summary}}.dump(-1, ' ', false,
                                                          nlohmann::json::error_handler_t::replace)

@@ -5,7 +5,6 @@
 // (FastSpeech 2 on flite speech, train/pretrain_encoder.h).
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
-#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -39,25 +38,15 @@ struct TrainArgs {
   int nproc = 1;
 };
 
-std::string self_executable() {
-  std::vector<char> buf(4096);
-  const ssize_t n = ::readlink("/proc/self/exe", buf.data(), buf.size() - 1);
-  if (n <= 0) throw DataError("--nproc: cannot read /proc/self/exe (the path of this executable)");
-  return std::string(buf.data(), static_cast<size_t>(n));
-}
-
 /// `--nproc N`: the same command N times, as workers of one data-parallel run (train/distributed.h).
 int launch_train_workers(const TrainArgs& args, const Context& ctx, const ExperimentConfig& cfg) {
-  if (const char* ws = std::getenv("WORLD_SIZE"); ws != nullptr && *ws != '\0')
-    throw ConfigError(
-        "--nproc: WORLD_SIZE is already set in the environment (this is a worker of a launched "
-        "run); use either --nproc or the RANK/WORLD_SIZE/MASTER_* variables");
   if (ctx.threads == 0 && cfg.run.threads == 0)
     spdlog::warn(
         "--nproc {}: run.threads is 0 (auto) in every worker: each takes the cores free when it "
         "starts, which the others are about to use; set --threads or run.threads to cores / workers",
         args.nproc);
-  std::vector<std::string> argv = {self_executable()};
+  // The worker's command line: this command's global flags, then `train` with its own arguments.
+  std::vector<std::string> argv;
   if (ctx.verbosity < 0) argv.emplace_back("-q");
   for (int i = 0; i < ctx.verbosity; ++i) argv.emplace_back("-v");
   if (ctx.threads > 0) {
@@ -73,15 +62,7 @@ int launch_train_workers(const TrainArgs& args, const Context& ctx, const Experi
     argv.push_back(kv);
   }
   if (args.resume) argv.emplace_back("--resume");
-  int port = 0;  // a free one
-  if (const char* p = std::getenv("MASTER_PORT"); p != nullptr && *p != '\0') {
-    char* end = nullptr;
-    const long v = std::strtol(p, &end, 10);
-    if (end == p || *end != '\0' || v < 1 || v > 65535)
-      throw ConfigError(std::string("environment: MASTER_PORT: expected 1..65535, got ") + quote(p));
-    port = static_cast<int>(v);
-  }
-  return launch_local_workers(argv, args.nproc, port);
+  return relaunch_as_local_workers(argv, args.nproc);
 }
 
 /// A stopped run is not a finished one (`train ... && touch stage.done` must not mark it done): prints
@@ -125,35 +106,25 @@ struct PlotArgs {
 int run_plot(const PlotArgs& args) {
   std::string out = args.out;
   if (out.empty()) out = (std::filesystem::path(args.runs.front()) / "loss_curves.png").string();
-  const char* env = std::getenv("PHONEMENET_PYTHON");
-  const std::string python = env != nullptr && *env != '\0' ? env : "/usr/bin/python3";
-  char tmpl[] = "/tmp/phonemenet_plot_XXXXXX";
-  const int fd = mkstemp(tmpl);
-  if (fd < 0) throw DataError("plot: cannot create a temporary file");
-  ::close(fd);
+  const std::string python = scripts_python();
   check_output_path(out, "plot --out");
   // The figure is written beside --out and moved into place complete (a device node is written into).
-  try {
-    write_output_with(out, [&](const std::string& partial) {
-      std::vector<std::string> argv_s = args.runs;
-      argv_s.push_back("--out");
-      argv_s.push_back(partial);
-      argv_s.push_back("--name");
-      argv_s.push_back(out);
-      // The format from --out's name (the temporary file's name may have none: a device, /dev/stdout).
-      std::string ext = std::filesystem::path(out).extension().string();
-      if (ext.size() > 1) ext = ext.substr(1);
-      argv_s.push_back("--format");
-      argv_s.push_back(ext.size() > 1 && ext != "partial" ? ext : "png");
-      const int rc = run_bundled_script(python, "scripts/plot_runs.py", tmpl, argv_s);
-      if (rc != 0)
-        throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +
-                        "; needs python3-matplotlib, see scripts/setup.sh)");
-    });
-  } catch (...) {
-    std::remove(tmpl);  // run_bundled_script removed it, unless check or write_output_with threw first
-    throw;
-  }
+  write_output_with(out, [&](const std::string& partial) {
+    std::vector<std::string> argv_s = args.runs;
+    argv_s.push_back("--out");
+    argv_s.push_back(partial);
+    argv_s.push_back("--name");
+    argv_s.push_back(out);
+    // The format from --out's name (the temporary file's name may have none: a device, /dev/stdout).
+    std::string ext = std::filesystem::path(out).extension().string();
+    if (ext.size() > 1) ext = ext.substr(1);
+    argv_s.push_back("--format");
+    argv_s.push_back(ext.size() > 1 && ext != "partial" ? ext : "png");
+    const int rc = run_bundled_script_in_temp(python, "scripts/plot_runs.py", argv_s);
+    if (rc != 0)
+      throw DataError("plot: " + python + " " + "plot_runs.py failed (exit " + std::to_string(rc) +
+                      "; needs python3-matplotlib, see scripts/setup.sh)");
+  });
   return 0;
 }
 
@@ -173,7 +144,7 @@ int run_pretrain(const PretrainArgs& args, const Context& ctx) {
   o.resume = args.resume;
   o.progress = !args.no_progress;
   o.git_revision = PHONEMENET_GIT_DESCRIBE;
-  if (const char* env = std::getenv("PHONEMENET_PYTHON"); env != nullptr && *env != '\0') o.python = env;
+  o.python = scripts_python();
   const nlohmann::json r = pretrain_encoder(cfg, o);
   nlohmann::json shown = r;
   shown.erase("data");
@@ -200,8 +171,7 @@ int run_probe(const ProbeArgs& args, const Context& ctx) {
   if (!std::filesystem::is_regular_file(args.encoder))
     throw ConfigError("pretrain probe: --encoder: file not found: " + quote(args.encoder));
   const nlohmann::json probe = probe_encoder_file(cfg, args.encoder);
-  const char* env = std::getenv("PHONEMENET_PYTHON");
-  write_probe_report(probe, args.out, env != nullptr && *env != '\0' ? env : "/usr/bin/python3");
+  write_probe_report(probe, args.out, scripts_python());
   std::printf("%s\n", probe.dump(2).c_str());
   return 0;
 }

@@ -74,22 +74,16 @@ int run_view(const ViewArgs& a, const Context& ctx) {
       throw DataError("view: cannot make a temporary folder in " + fs::temp_directory_path().string() + ": " +
                       std::strerror(errno));
     tmp.path = pattern;
-    std::vector<std::string> subjects = a.subjects;
-    if (subjects.empty()) subjects.push_back(run.subjects.empty() ? "" : run.subjects.front());
+    const std::vector<SynthesizedPanel> made = synthesize_panels(run, a.text, a.subjects, a.seed, tmp.path);
     std::vector<std::string> dirs;
-    for (const std::string& subject : subjects) {
-      const std::string name = subject.empty() ? "PhonemeNet" : subject;
-      ExportOptions eo;
-      eo.formats = {"glb", "wav"};
-      SynthesisOptions so;
-      so.subject(subject).seed(a.seed);
-      StagedDir out((fs::path(tmp.path) / name).string());
-      synthesize_texts_to_dir(run, {a.text}, so, eo, out);  // commits the folder
-      dirs.push_back((fs::path(tmp.path) / name).string());
-    }
-    ViewSession made = build_view_session(dirs);
-    for (auto& p : made.panels) {
-      p.subject = p.name == "PhonemeNet" ? "" : p.name;
+    for (const SynthesizedPanel& m : made) dirs.push_back(m.dir);
+    ViewSession run_session = build_view_session(dirs);
+    if (run_session.panels.size() != made.size())
+      throw DataError("view: " + std::to_string(made.size()) + " synthesised folder(s) gave " +
+                      std::to_string(run_session.panels.size()) + " panel(s)");
+    for (size_t i = 0; i < made.size(); ++i) {
+      ViewPanel& p = run_session.panels[i];
+      p.subject = made[i].subject;
       p.name = fs::path(run.dir).parent_path().filename().string() + " " + p.name;
       p.source = a.run;
       session.panels.push_back(std::move(p));

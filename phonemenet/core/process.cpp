@@ -7,8 +7,10 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 
+#include "phonemenet/core/errors.h"
 #include "phonemenet/core/output.h"
 #include "phonemenet/core/resources.h"
 
@@ -63,6 +65,23 @@ int run_bundled_script(const std::string& python, const std::string& name, const
   }
   remove();
   return rc;
+}
+
+int run_bundled_script_in_temp(const std::string& python, const std::string& name,
+                               const std::vector<std::string>& args, const std::string& log_file) {
+  const char* dir = std::getenv("TMPDIR");
+  std::string tmpl = std::string(dir != nullptr && *dir != '\0' ? dir : "/tmp") + "/phonemenet_script_XXXXXX";
+  const int fd = ::mkstemp(tmpl.data());
+  if (fd < 0)
+    throw DataError("cannot create a temporary file for " + name + " (" + tmpl +
+                    "): " + std::strerror(errno));
+  ::close(fd);
+  return run_bundled_script(python, name, tmpl, args, log_file);  // removes it, also when it throws
+}
+
+std::string scripts_python() {
+  const char* env = std::getenv("PHONEMENET_PYTHON");
+  return env != nullptr && *env != '\0' ? env : "/usr/bin/python3";
 }
 
 }  // namespace phonemenet

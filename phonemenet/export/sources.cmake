@@ -4,7 +4,7 @@
 #   image        PNG (zlib), bitmap font, compositing (no LibTorch)
 #   render       OSMesa (dlopen'ed at run time) + ffmpeg pipe
 #   exporters    the export directory: npy/obj/ply/csv/wav/glb/mp4; render inputs
-list(APPEND PHONEMENET_TRAIN_SOURCES ../export/arkit_solve.cpp ../export/gltf.cpp ../export/image.cpp
+list(APPEND PHONEMENET_PIPELINE_SOURCES ../export/arkit_solve.cpp ../export/gltf.cpp ../export/image.cpp
      ../export/render.cpp ../export/exporters.cpp)
 
 # OSMesa headers (Debian libosmesa6-dev) are needed at build time only: the library is dlopen'ed when a

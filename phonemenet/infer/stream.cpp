@@ -10,6 +10,8 @@
 #include "datasets/rig.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/arkit.h"
+#include "phonemenet/formats/audio_input.h"
+#include "phonemenet/text/speech.h"
 
 namespace phonemenet {
 
@@ -114,6 +116,84 @@ SentenceReport TextStreamer::stream(const std::string& text,
   next_slot_ = base + rep.frames * frame_period;
   ++sentences_;
   return rep;
+}
+
+StreamSpeech::StreamSpeech(int64_t fps, bool collect) : fps_(fps), collect_(collect) {
+  if (fps <= 0) throw DataError("stream: the run's frame rate must be positive, got " + std::to_string(fps));
+}
+
+int64_t StreamSpeech::samples_for(int64_t frames) const {
+  // Overflow-safe for any stream shorter than 2^63 / 16000 frames (over 18,000 years at 30 fps).
+  const int64_t rate = kSpeechSampleRate;
+  return (frames_ + frames) * rate / fps_ - frames_ * rate / fps_;
+}
+
+std::vector<float> StreamSpeech::clip(const G2pResult& timing) const {
+  int64_t frames = 0;
+  for (int64_t f : timing.frames) frames += f;
+  const Audio spoken = synthesize_speech(timing);
+  const int64_t n = samples_for(frames);
+  const torch::Tensor x = spoken.samples.contiguous();
+  const float* p = x.data_ptr<float>();
+  const int64_t have = x.size(1);
+  std::vector<float> out(static_cast<size_t>(n), 0.0f);
+  std::copy(p, p + std::min(n, have), out.begin());
+  return out;
+}
+
+void StreamSpeech::append(const std::vector<float>& clip, int64_t frames) {
+  if (collect_) {
+    const int64_t n = samples_for(frames);
+    if (static_cast<int64_t>(clip.size()) != n)
+      throw DataError("stream: a clip of " + std::to_string(clip.size()) + " samples for " +
+                      std::to_string(frames) + " frame(s) that span " + std::to_string(n));
+    samples_.insert(samples_.end(), clip.begin(), clip.end());
+  }
+  frames_ += frames;
+}
+
+void StreamSpeech::append_silence(int64_t frames) {
+  if (collect_) samples_.resize(samples_.size() + static_cast<size_t>(samples_for(frames)), 0.0f);
+  frames_ += frames;
+}
+
+Audio StreamSpeech::audio() const {
+  if (!collect_) throw DataError("stream: the speech was not collected");
+  Audio out;
+  out.sample_rate = kSpeechSampleRate;
+  out.samples = torch::from_blob(const_cast<float*>(samples_.data()),
+                                 {1, static_cast<int64_t>(samples_.size())}, torch::kFloat32)
+                    .clone();
+  return out;
+}
+
+nlohmann::json sentence_report_json(const SentenceReport& r) {
+  return {{"text", r.text},
+          {"frames", r.frames},
+          {"first_frame_ms", r.first_frame_ms},
+          {"streamed", r.streamed},
+          {"compute_seconds", r.compute_seconds},
+          {"real_time_factor", r.real_time_factor},
+          {"late_frames", r.late_frames},
+          {"arkit_residual_rms", r.arkit_residual_rms}};
+}
+
+nlohmann::json sound_report_json(const SoundStats& st, std::string* warning) {
+  const double ms = st.sample_rate > 0 ? 1000.0 / static_cast<double>(st.sample_rate) : 0.0;
+  const double max_late_ms = static_cast<double>(st.max_late_samples) * ms;
+  if (warning)
+    *warning = st.underruns > 0 || max_late_ms > 40
+                   ? std::to_string(st.underruns) + " underrun(s), up to " +
+                         std::to_string(static_cast<int64_t>(std::lround(max_late_ms))) +
+                         " ms of a sentence's start dropped to stay in sync"
+                   : std::string();
+  return {{"device", st.device},
+          {"clips", st.clips},
+          {"samples", st.samples_queued},
+          {"samples_played", st.samples_played},
+          {"late_samples", st.late_samples},
+          {"max_late_ms", max_late_ms},
+          {"underruns", st.underruns}};
 }
 
 }  // namespace phonemenet

@@ -14,14 +14,19 @@
 /// `csv` export's exactly. With a causal decoder (model.vqvae.causal) and a sentence within
 /// data.max_frames, each frame goes out as the exact loop makes it (`streamed`), solved on its own
 /// (the export's temporal smoothing would need the later frames); its deltas are `synthesize`'s.
+#include <nlohmann/json.hpp>
+
 #include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include "phonemenet/core/sound.h"
 #include "phonemenet/export/arkit_solve.h"
 #include "phonemenet/formats/livelink.h"
+#include "phonemenet/formats/wav.h"
 #include "phonemenet/infer/synthesize.h"
 
 namespace phonemenet {
@@ -83,5 +88,43 @@ class TextStreamer {
   std::chrono::steady_clock::time_point next_slot_{};
   bool started_ = false;
 };
+
+/// The speech of a stream, frame for frame (`stream --wav` and `--play`): sentence k's audio covers
+/// exactly its frames (flite speaking the timing the frames were made from), so sample n sounds with
+/// stream frame n * fps / 16000. Frame and sample counts are integers throughout: the samples of frames
+/// [a, b) are floor(b * 16000 / fps) - floor(a * 16000 / fps), so no drift accumulates.
+///
+///   StreamSpeech speech(run.fps, /*collect=*/true);
+///   const std::vector<float> clip = speech.clip(report.timing);   // the next sentence's samples
+///   speech.append(clip, report.frames);                           // or append_silence(frames)
+///   write_wav(path, speech.audio());
+class StreamSpeech {
+ public:
+  /// `collect`: keep the samples (for audio()); false only counts frames (`--play` without `--wav`).
+  StreamSpeech(int64_t fps, bool collect);
+  /// The samples of the next `timing`'s frames: flite's speech of it, cut or padded with silence to
+  /// exactly the samples those frames span after what was appended so far.
+  std::vector<float> clip(const G2pResult& timing) const;
+  /// Appends the next `frames` frames: `clip` (from clip(), of exactly their samples) when collecting.
+  void append(const std::vector<float>& clip, int64_t frames);
+  /// Appends `frames` frames of silence (the frames of a sentence that failed after some went out).
+  void append_silence(int64_t frames);
+  int64_t frames() const { return frames_; }
+  /// Mono, 16 kHz: every sample appended (collect must be true).
+  Audio audio() const;
+
+ private:
+  int64_t samples_for(int64_t frames) const;
+  int64_t fps_;
+  bool collect_;
+  int64_t frames_ = 0;
+  std::vector<float> samples_;
+};
+
+/// One sentence's line of the `stream` summary (timing and quality of what was streamed).
+nlohmann::json sentence_report_json(const SentenceReport& r);
+/// The `play` entry of the `stream --play` summary; `warning` is set when the device ran dry or a
+/// sentence's start was dropped by more than 40 ms to stay in sync (the caller logs it).
+nlohmann::json sound_report_json(const SoundStats& st, std::string* warning);
 
 }  // namespace phonemenet

@@ -291,4 +291,23 @@ nlohmann::json synthesize_audio_to_dir(const LoadedSpeechRun& run, const std::st
   return j;
 }
 
+std::vector<SynthesizedPanel> synthesize_panels(const LoadedRun& run, const std::string& text,
+                                                std::vector<std::string> subjects, uint64_t seed,
+                                                const std::string& dir) {
+  if (subjects.empty()) subjects.push_back(run.subjects.empty() ? "" : run.subjects.front());
+  std::vector<SynthesizedPanel> out;
+  for (const std::string& subject : subjects) {
+    const std::string folder =
+        (std::filesystem::path(dir) / (subject.empty() ? "PhonemeNet" : subject)).string();
+    ExportOptions eo;
+    eo.formats = {"glb", "wav"};
+    SynthesisOptions so;
+    so.subject(subject).seed(seed);
+    StagedDir staged(folder);
+    synthesize_texts_to_dir(run, {text}, so, eo, staged);  // commits the folder
+    out.push_back({folder, subject});
+  }
+  return out;
+}
+
 }  // namespace phonemenet

@@ -95,6 +95,20 @@ nlohmann::json synthesize_texts_to_dir(const LoadedRun& run, const std::vector<s
                                        const SynthesisOptions& options, ExportOptions export_options,
                                        StagedDir& out);
 
+/// One folder synthesize_panels made: the export (glb + wav) of one subject's animation.
+struct SynthesizedPanel {
+  std::string dir;      ///< DIR/<subject>, or DIR/PhonemeNet for a single-subject run
+  std::string subject;  ///< the run's subject ("" for a single-subject run)
+};
+
+/// `phonemenet view --run DIR --text T [--subject S]...`: `text` animated by `run` for each of
+/// `subjects` (empty: the run's first, or its one unnamed subject) with seed `seed`, each exported as
+/// glb + wav into its own committed folder under `dir` (an existing folder). DataError for a subject
+/// the run does not have (synthesize_text's message).
+std::vector<SynthesizedPanel> synthesize_panels(const LoadedRun& run, const std::string& text,
+                                                std::vector<std::string> subjects, uint64_t seed,
+                                                const std::string& dir);
+
 /// Speech → animation files with a run of a speech-driven family (`synthesize --audio`): the recording
 /// (any rate, mixed to mono) drives `run` for `subject` (a row of run.subjects); the formats of
 /// `export_options` are written into `out`, "wav" as the input recording itself, then committed.

@@ -2,6 +2,8 @@
 
 #include <string>
 
+#include "phonemenet/core/enum_names.h"
+
 namespace phonemenet {
 
 namespace duration_adapter_detail {
@@ -43,22 +45,17 @@ torch::Tensor blend(const torch::Tensor& table, const std::vector<int64_t>& firs
 
 }  // namespace duration_adapter_detail
 
+constexpr NamedValue<AdapterMode> kAdapterModes[] = {{AdapterMode::kInterpolate, "interpolate"},
+                                                     {AdapterMode::kInterpolateCenter, "interpolate_center"},
+                                                     {AdapterMode::kRepeat, "repeat"}};
+
 std::string adapter_mode_name(AdapterMode mode) {
-  switch (mode) {
-    case AdapterMode::kInterpolate:
-      return "interpolate";
-    case AdapterMode::kInterpolateCenter:
-      return "interpolate_center";
-    case AdapterMode::kRepeat:
-      return "repeat";
-  }
-  return "?";
+  return enum_name(kAdapterModes, mode);
 }
 
 AdapterMode parse_adapter_mode(const std::string& name) {
-  for (AdapterMode m : {AdapterMode::kInterpolate, AdapterMode::kInterpolateCenter, AdapterMode::kRepeat})
-    if (adapter_mode_name(m) == name) return m;
-  TORCH_CHECK(false, "adapter mode: expected interpolate|interpolate_center|repeat, got '", name, "'");
+  if (auto m = find_enum(kAdapterModes, name)) return *m;
+  TORCH_CHECK(false, "unknown adapter mode '", name, "' (expected ", enum_choices(kAdapterModes), ")");
 }
 
 AdapterPlan plan_adapter(const std::vector<int64_t>& durations, AdapterMode mode) {

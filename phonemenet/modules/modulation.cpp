@@ -4,46 +4,43 @@
 
 #include <cmath>
 
+#include "phonemenet/core/enum_names.h"
 #include "phonemenet/modules/functional.h"
 
 namespace phonemenet {
 
+constexpr NamedValue<LatentMode> kLatentModes[] = {
+    {LatentMode::kPosterior, "posterior"}, {LatentMode::kPrior, "prior"}, {LatentMode::kMean, "mean"}};
+constexpr NamedValue<LatentPosterior> kLatentPosteriors[] = {{LatentPosterior::kText, "text"},
+                                                             {LatentPosterior::kMotion, "motion"}};
+constexpr NamedValue<LocalKl> kLocalKls[] = {{LocalKl::kMean, "mean"}, {LocalKl::kSum, "sum"}};
+
 std::string latent_mode_name(LatentMode mode) {
-  switch (mode) {
-    case LatentMode::kPosterior:
-      return "posterior";
-    case LatentMode::kPrior:
-      return "prior";
-    case LatentMode::kMean:
-      return "mean";
-  }
-  return "posterior";
+  return enum_name(kLatentModes, mode);
 }
 
 LatentMode parse_latent_mode(const std::string& name) {
-  for (LatentMode m : {LatentMode::kPosterior, LatentMode::kPrior, LatentMode::kMean})
-    if (latent_mode_name(m) == name) return m;
-  TORCH_CHECK(false, "unknown latent mode '", name, "' (expected posterior, prior or mean)");
+  if (auto m = find_enum(kLatentModes, name)) return *m;
+  TORCH_CHECK(false, "unknown latent mode '", name, "' (expected ", enum_choices(kLatentModes), ")");
 }
 
 std::string latent_posterior_name(LatentPosterior p) {
-  return p == LatentPosterior::kMotion ? "motion" : "text";
+  return enum_name(kLatentPosteriors, p);
 }
 
 LatentPosterior parse_latent_posterior(const std::string& name) {
-  for (LatentPosterior p : {LatentPosterior::kText, LatentPosterior::kMotion})
-    if (latent_posterior_name(p) == name) return p;
-  TORCH_CHECK(false, "unknown latent posterior '", name, "' (expected text or motion)");
+  if (auto p = find_enum(kLatentPosteriors, name)) return *p;
+  TORCH_CHECK(false, "unknown latent posterior '", name, "' (expected ", enum_choices(kLatentPosteriors),
+              ")");
 }
 
 std::string local_kl_name(LocalKl k) {
-  return k == LocalKl::kSum ? "sum" : "mean";
+  return enum_name(kLocalKls, k);
 }
 
 LocalKl parse_local_kl(const std::string& name) {
-  for (LocalKl k : {LocalKl::kMean, LocalKl::kSum})
-    if (local_kl_name(k) == name) return k;
-  TORCH_CHECK(false, "unknown local KL reduction '", name, "' (expected mean or sum)");
+  if (auto k = find_enum(kLocalKls, name)) return *k;
+  TORCH_CHECK(false, "unknown local KL reduction '", name, "' (expected ", enum_choices(kLocalKls), ")");
 }
 
 namespace modulation_detail {

@@ -2,29 +2,35 @@
 
 #include <algorithm>
 
+#include "phonemenet/core/enum_names.h"
 #include "phonemenet/modules/functional.h"
 #include "phonemenet/modules/weights.h"
 
 namespace phonemenet {
 
+constexpr NamedValue<SubjectMode> kSubjectModes[] = {{SubjectMode::kSingle, "single"},
+                                                     {SubjectMode::kMulti, "multi"}};
+constexpr NamedValue<LossReduction> kLossReductions[] = {{LossReduction::kFrameSum, "frame_sum"},
+                                                         {LossReduction::kElementMean, "element_mean"}};
+constexpr NamedValue<GenerateMode> kGenerateModes[] = {
+    {GenerateMode::kReference, "reference"}, {GenerateMode::kExact, "exact"}, {GenerateMode::kFast, "fast"}};
+
 std::string subject_mode_name(SubjectMode mode) {
-  return mode == SubjectMode::kMulti ? "multi" : "single";
+  return enum_name(kSubjectModes, mode);
 }
 
 SubjectMode parse_subject_mode(const std::string& name) {
-  if (name == "single") return SubjectMode::kSingle;
-  if (name == "multi") return SubjectMode::kMulti;
-  TORCH_CHECK(false, "unknown model mode '", name, "' (expected single or multi)");
+  if (auto m = find_enum(kSubjectModes, name)) return *m;
+  TORCH_CHECK(false, "unknown model mode '", name, "' (expected ", enum_choices(kSubjectModes), ")");
 }
 
 std::string loss_reduction_name(LossReduction r) {
-  return r == LossReduction::kElementMean ? "element_mean" : "frame_sum";
+  return enum_name(kLossReductions, r);
 }
 
 LossReduction parse_loss_reduction(const std::string& name) {
-  if (name == "frame_sum") return LossReduction::kFrameSum;
-  if (name == "element_mean") return LossReduction::kElementMean;
-  TORCH_CHECK(false, "unknown loss reduction '", name, "' (expected frame_sum or element_mean)");
+  if (auto r = find_enum(kLossReductions, name)) return *r;
+  TORCH_CHECK(false, "unknown loss reduction '", name, "' (expected ", enum_choices(kLossReductions), ")");
 }
 
 namespace phonemenet_detail {
@@ -262,22 +268,12 @@ torch::Tensor PhonemeNetImpl::prefix_feedback(const torch::Tensor& z_q, const to
 }
 
 std::string generate_mode_name(GenerateMode mode) {
-  switch (mode) {
-    case GenerateMode::kReference:
-      return "reference";
-    case GenerateMode::kFast:
-      return "fast";
-    case GenerateMode::kExact:
-      break;
-  }
-  return "exact";
+  return enum_name(kGenerateModes, mode);
 }
 
 GenerateMode parse_generate_mode(const std::string& name) {
-  if (name == "reference") return GenerateMode::kReference;
-  if (name == "exact") return GenerateMode::kExact;
-  if (name == "fast") return GenerateMode::kFast;
-  TORCH_CHECK(false, "unknown generate mode '", name, "' (expected reference, exact or fast)");
+  if (auto m = find_enum(kGenerateModes, name)) return *m;
+  TORCH_CHECK(false, "unknown generate mode '", name, "' (expected ", enum_choices(kGenerateModes), ")");
 }
 
 std::pair<torch::Tensor, torch::Tensor> PhonemeNetImpl::fused_input_embedding() {

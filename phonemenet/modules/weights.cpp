@@ -88,4 +88,21 @@ void set_requires_grad(torch::nn::Module& module, bool requires_grad) {
   for (auto& p : module.parameters()) p.set_requires_grad(requires_grad);
 }
 
+ParameterCounts parameter_counts(const torch::nn::Module& module) {
+  ParameterCounts c;
+  for (const auto& p : module.parameters()) {
+    c.total += p.numel();
+    if (p.requires_grad()) c.trainable += p.numel();
+  }
+  return c;
+}
+
+ModuleNode module_tree(const std::string& name, const torch::nn::Module& module, int depth) {
+  ModuleNode n{name, module.name(), parameter_counts(module), {}};
+  if (depth > 0)
+    for (const auto& c : module.named_children())
+      n.children.push_back(module_tree(c.key(), *c.value(), depth - 1));
+  return n;
+}
+
 }  // namespace phonemenet

@@ -8,6 +8,7 @@
 #include <torch/nn/module.h>
 #include <torch/types.h>
 
+#include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
@@ -31,5 +32,21 @@ void load_named_tensors(torch::nn::Module& module,
 
 /// Sets requires_grad on every parameter of `module` (frozen = set_requires_grad(m, false)).
 void set_requires_grad(torch::nn::Module& module, bool requires_grad);
+
+/// Elements of the parameters of `module` (recursive): all, and those with requires_grad.
+struct ParameterCounts {
+  int64_t total = 0, trainable = 0;
+  int64_t frozen() const { return total - trainable; }
+};
+ParameterCounts parameter_counts(const torch::nn::Module& module);
+
+/// One node of a module tree (`phonemenet model summary`): the module's name, type and counts, and
+/// its children `depth` levels down (a leaf has no children).
+struct ModuleNode {
+  std::string name, type;
+  ParameterCounts counts;
+  std::vector<ModuleNode> children;
+};
+ModuleNode module_tree(const std::string& name, const torch::nn::Module& module, int depth);
 
 }  // namespace phonemenet

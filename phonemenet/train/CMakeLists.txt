@@ -2,11 +2,11 @@
 # trainers and run loading (train/), inference (infer/) and exporters (export/).
 # Sits above `phonemenet_datasets` (it needs the rig and CorpusDataset) and below
 # `phonemenet_evaluation` (the evaluator runs inference). Each folder lists its own files.
-set(PHONEMENET_TRAIN_SOURCES)
+set(PHONEMENET_PIPELINE_SOURCES)
 include(sources.cmake)            # train/: stage 1 and stage 2 trainers, checkpoints, schedules
 include(../infer/sources.cmake)   # infer/: text -> deltas, K samples
 include(../export/sources.cmake)  # export/: OBJ/PLY/NPY/LLF CSV/WAV/glTF/MP4
-phonemenet_add_library(phonemenet_pipeline train "${PHONEMENET_TRAIN_SOURCES}"
+phonemenet_add_library(phonemenet_pipeline pipeline "${PHONEMENET_PIPELINE_SOURCES}"
                        PUBLIC phonemenet phonemenet_datasets)
 set_source_files_properties(adam_kernel.cpp PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno" SKIP_PRECOMPILE_HEADERS ON)
 # train/distributed.cpp: c10d Gloo always (Debian's and the official libtorch ship it), NCCL on request.

@@ -93,4 +93,10 @@ int free_local_port();
 /// once every worker has ended.
 int launch_local_workers(const std::vector<std::string>& argv, int nproc, int port, double grace_s = 10);
 
+/// `--nproc N` of a command: this executable (/proc/self/exe) re-executed with `args` (its command
+/// line after the program name) as N local workers (launch_local_workers), on MASTER_PORT when the
+/// environment sets it, else a free port. ConfigError when WORLD_SIZE is set (this process is itself
+/// a worker of a launched run) or MASTER_PORT is not a port 1..65535 (the message names the value).
+int relaunch_as_local_workers(const std::vector<std::string>& args, int nproc);
+
 }  // namespace phonemenet

@@ -3,14 +3,17 @@
 // a second call skips everything; a changed config and the runner's own keys are refused.
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include <filesystem>
 #include <iterator>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
 #include "phonemenet/core/bytes.h"
+#include "phonemenet/core/strings.h"
 #include "tests/support.h"
 
 namespace phonemenet {
@@ -194,21 +197,28 @@ TEST(ExperimentIntegration, FidelityRowsAtTinyScale) {
     EXPECT_TRUE(res["methods"][m]["metrics"]["LVE"]["mean"].is_number()) << m;
   }
   EXPECT_TRUE(res["methods"]["diagonal"]["metrics"]["LVE"]["vs_reference"]["p_value"].is_number());
-  auto config = [&](const std::string& m) {
-    return read_file_bytes(out + "/seed_0/" + m + "/phonemenet/config.yaml");
+  // The stored config's value at a dotted key (yaml-cpp): a key by its section, so that stage 1's
+  // train.vqvae.lip_weight is not taken for stage 2's.
+  auto value = [&](const std::string& m, const std::string& dotted) {
+    YAML::Node n = YAML::LoadFile(out + "/seed_0/" + m + "/phonemenet/config.yaml");
+    for (const std::string& k : split(dotted, '.')) {
+      if (!n.IsMap() || !n[k]) return std::string("<absent>");
+      n = n[k];
+    }
+    return n.as<std::string>();
   };
-  for (const auto& [m, key] :
-       std::vector<std::pair<std::string, std::string>>{{"teacher_forcing", "feedback: truth"},
-                                                        {"unstressed", "symbols: speechbrain"},
-                                                        {"diagonal", "band: 0"},
-                                                        {"element_mean", "reduction: element_mean"},
-                                                        {"feature_weight_20", "feature_weight: 20"},
-                                                        {"lip_weight_1", "lip_weight: 1\n"},
-                                                        {"lip_weight_10", "lip_weight: 10"},
-                                                        {"posterior_motion", "posterior: motion"},
-                                                        {"local_kl_sum", "local_kl: sum"}}) {
-    EXPECT_NE(config(m).find(key), std::string::npos) << m << " lacks " << key;
-    EXPECT_EQ(config("PhonemeNet").find(key), std::string::npos) << "the default has " << key;
+  for (const auto& [m, key, want] : std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"teacher_forcing", "train.phonemenet.feedback", "truth"},
+           {"unstressed", "model.text_encoder.symbols", "speechbrain"},
+           {"diagonal", "model.aligner.band", "0"},
+           {"element_mean", "model.reduction", "element_mean"},
+           {"feature_weight_20", "model.feature_weight", "20"},
+           {"lip_weight_1", "train.phonemenet.lip_weight", "1"},
+           {"lip_weight_10", "train.phonemenet.lip_weight", "10"},
+           {"posterior_motion", "model.modulation.posterior", "motion"},
+           {"local_kl_sum", "model.modulation.local_kl", "sum"}}) {
+    EXPECT_EQ(value(m, key), want) << m;
+    EXPECT_NE(value("PhonemeNet", key), want) << "the default has " << key << ": " << want;
   }
   EXPECT_FALSE(fs::exists(out + "/seed_0/diagonal/vqvae"));  // no overlay changes stage 1
 }

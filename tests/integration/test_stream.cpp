@@ -72,6 +72,29 @@ run: {dir: )" +
   return dir.file("run");
 }
 
+// The speech track keeps samples and frames in step with integer arithmetic: at 30 fps a frame is
+// 533.33 samples, so frames [0, 1) span 533 and [1, 3) 1067 (3 frames: exactly 1600); a clip of the
+// wrong length is refused; without collecting only frames are counted.
+TEST(Stream, SpeechTrackSpansExactlyTheFramesSamples) {
+  StreamSpeech s(30, true);
+  s.append_silence(1);
+  s.append(std::vector<float>(1067, 0.5f), 2);
+  EXPECT_EQ(s.frames(), 3);
+  const Audio a = s.audio();
+  EXPECT_EQ(a.sample_rate, 16000);
+  ASSERT_EQ(a.samples.size(1), 1600);
+  EXPECT_EQ(a.samples[0][532].item<float>(), 0.0f);
+  EXPECT_EQ(a.samples[0][533].item<float>(), 0.5f);
+  PN_EXPECT_THROW_WITH(s.append(std::vector<float>(10), 1), DataError,
+                       "a clip of 10 samples for 1 frame(s) that span 533");
+  StreamSpeech counted(60, false);
+  counted.append({}, 7);
+  counted.append_silence(2);
+  EXPECT_EQ(counted.frames(), 9);
+  PN_EXPECT_THROW_WITH(counted.audio(), DataError, "not collected");
+  PN_EXPECT_THROW_WITH(StreamSpeech(0, true), DataError, "frame rate must be positive, got 0");
+}
+
 TEST(Stream, LoopbackPacketsEqualSynthesizeAndListenDecodesThem) {
   test::TempDir dir("stream");
   const std::string run = tiny_run(dir);

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "phonemenet/core/bytes.h"
+#include "phonemenet/core/enum_names.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/rng.h"
 #include "phonemenet/core/strings.h"
@@ -85,6 +86,23 @@ TEST(Strings, SplitKeepsEmptyPiecesAndLinesDropTerminators) {
   EXPECT_FALSE(starts_with("m", "mouth"));
   EXPECT_TRUE(ends_with("eyeBlinkLeft", "Left"));
   EXPECT_FALSE(ends_with("Left", "eyeBlinkLeft"));
+}
+
+enum class Colour { kRed, kGreen, kBlue, kUnnamed };
+constexpr NamedValue<Colour> kColours[] = {
+    {Colour::kRed, "red"}, {Colour::kGreen, "green"}, {Colour::kBlue, "blue"}};
+constexpr NamedValue<Colour> kOneColour[] = {{Colour::kRed, "red"}};
+
+// One table gives the name, the parse and the choices of an error message; a value left out of the
+// table is a programming error, not a default.
+TEST(EnumNames, OneTableNamesParsesAndListsChoices) {
+  EXPECT_EQ(enum_name(kColours, Colour::kGreen), "green");
+  EXPECT_EQ(find_enum(kColours, "blue"), Colour::kBlue);
+  EXPECT_EQ(find_enum(kColours, "Blue"), std::nullopt);  // exact
+  EXPECT_EQ(find_enum(kColours, ""), std::nullopt);
+  EXPECT_EQ(enum_choices(kColours), "red, green or blue");
+  EXPECT_EQ(enum_choices(kOneColour), "red");
+  PN_EXPECT_THROW_WITH(enum_name(kColours, Colour::kUnnamed), std::logic_error, "enum value 3 has no name");
 }
 
 TEST(Rng, SplitMix64ReferenceValues) {

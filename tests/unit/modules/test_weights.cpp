@@ -71,5 +71,32 @@ TEST(Weights, SetRequiresGrad) {
   for (const auto& p : a->parameters()) EXPECT_FALSE(p.requires_grad());
 }
 
+// Counts by requires_grad, and the tree `model summary` prints: children in registration order,
+// each with its own counts, `depth` levels down.
+TEST(Weights, ParameterCountsAndModuleTree) {
+  struct Net : torch::nn::Module {
+    torch::nn::Linear a{nullptr}, b{nullptr};
+    Net() {
+      a = register_module("a", torch::nn::Linear(3, 4));  // 12 + 4
+      b = register_module("b", torch::nn::Linear(4, 2));  // 8 + 2
+    }
+  };
+  Net net;
+  set_requires_grad(*net.b, false);
+  const ParameterCounts c = parameter_counts(net);
+  EXPECT_EQ(c.total, 26);
+  EXPECT_EQ(c.trainable, 16);
+  EXPECT_EQ(c.frozen(), 10);
+  const ModuleNode tree = module_tree("net", net, 1);
+  EXPECT_EQ(tree.name, "net");
+  ASSERT_EQ(tree.children.size(), 2u);
+  EXPECT_EQ(tree.children[0].name, "a");
+  EXPECT_EQ(tree.children[0].type, "torch::nn::LinearImpl");
+  EXPECT_EQ(tree.children[0].counts.trainable, 16);
+  EXPECT_EQ(tree.children[1].counts.frozen(), 10);
+  EXPECT_TRUE(tree.children[0].children.empty());
+  EXPECT_TRUE(module_tree("net", net, 0).children.empty());
+}
+
 }  // namespace weights_test
 }  // namespace phonemenet
