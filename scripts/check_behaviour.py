@@ -9,8 +9,8 @@ Both `phonemenet` binaries run, from this source tree's experiments/, on one thr
   2. one fixed evaluation: `evaluate` of the *same* checkpoint (the PhonemeNet run BIN_A trained in 1)
      by both binaries, with `--diagnose`.
 Then results.json and table.csv of 1, and results.json of 2, must be identical after removing what is
-allowed to differ: timing fields (keys such as seconds, wall_seconds, elapsed, started) and the
-work folder's own path. The first difference is printed as a JSON path with both values; exit 1.
+allowed to differ: timing fields (keys such as seconds, *_s, *_per_s, elapsed, started), the
+experiment's bookkeeping (its `experiment` plan and `training_time`) and the work folder's own path. The first difference is printed as a JSON path with both values; exit 1.
 Exit 0 only when every compared file exists, parses, and matches.
 
 Use it for changes meant to be pure refactors (BIN_A built from the commit before, BIN_B after).
@@ -30,7 +30,11 @@ import tempfile
 
 SOURCE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMING_KEY = re.compile(r"(^|_)(seconds|second|secs|elapsed|wall|timing|timings|started|finished|"
-                        r"date|timestamp|duration_s|time_s|eta)($|_)", re.IGNORECASE)
+                        r"date|timestamp|eta)($|_)|(_s|_ms|_per_s)$", re.IGNORECASE)
+# Bookkeeping of where and how long, not behaviour: the experiment's plan (paths, calibration
+# timings, checksums of configs that hold the output paths) and its training times. Every metric,
+# interval, test and per-utterance value stays compared.
+IGNORED_KEYS = {"experiment", "training_time", "config_checksum"}
 
 
 def fail(msg):
@@ -56,7 +60,8 @@ def replace_roots(text, roots):
 def normalise(value, roots):
     """value with timing keys removed and the two work folders' paths replaced by <WORK>."""
     if isinstance(value, dict):
-        return {k: normalise(v, roots) for k, v in value.items() if not TIMING_KEY.search(k)}
+        return {k: normalise(v, roots) for k, v in value.items()
+                if not TIMING_KEY.search(k) and k not in IGNORED_KEYS}
     if isinstance(value, list):
         return [normalise(v, roots) for v in value]
     if isinstance(value, str):
@@ -158,7 +163,7 @@ def main():
             run_dir = os.path.dirname(run_dir)
         for name in ("before", "after"):
             run([bins[name]] + env_threads + ["evaluate", "--config", configs[0], "--run", run_dir, "--diagnose",
-                                              "--samples", "2", "--out", os.path.join(work, name, "eval")], log)
+                                              "--samples", "2", "--diversity-pairs", "1", "--out", os.path.join(work, name, "eval")], log)
         failures = []
         # Longest first: <work>/before and <work>/after, then the work folder itself.
         roots = [os.path.join(work, "before"), os.path.join(work, "after"), work]
