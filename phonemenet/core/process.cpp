@@ -69,14 +69,21 @@ int run_bundled_script(const std::string& python, const std::string& name, const
 
 int run_bundled_script_in_temp(const std::string& python, const std::string& name,
                                const std::vector<std::string>& args, const std::string& log_file) {
-  const char* dir = std::getenv("TMPDIR");
-  std::string tmpl = std::string(dir != nullptr && *dir != '\0' ? dir : "/tmp") + "/phonemenet_script_XXXXXX";
+  std::string tmpl = (std::filesystem::temp_directory_path() / "phonemenet_script_XXXXXX").string();
   const int fd = ::mkstemp(tmpl.data());
   if (fd < 0)
     throw DataError("cannot create a temporary file for " + name + " (" + tmpl +
                     "): " + std::strerror(errno));
   ::close(fd);
   return run_bundled_script(python, name, tmpl, args, log_file);  // removes it, also when it throws
+}
+
+std::string executable_path() {
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec || exe.empty())
+    throw DataError("cannot read /proc/self/exe (the path of this executable): " + ec.message());
+  return exe.string();
 }
 
 std::string scripts_python() {

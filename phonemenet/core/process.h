@@ -23,9 +23,14 @@ int run_bundled_script(const std::string& python, const std::string& name, const
                        bool keep = false);
 
 /// run_bundled_script with the script written to a new private temporary file (mkstemp in
-/// $TMPDIR, else /tmp), removed afterwards. DataError when no temporary file can be made.
+/// std::filesystem::temp_directory_path(): $TMPDIR, else /tmp), removed afterwards. DataError when no
+/// temporary file can be made.
 int run_bundled_script_in_temp(const std::string& python, const std::string& name,
                                const std::vector<std::string>& args, const std::string& log_file = "");
+
+/// The path of this executable (/proc/self/exe resolved, any length), for re-executing it or finding
+/// what was installed beside it. DataError naming the reason when it cannot be read.
+std::string executable_path();
 
 /// The Python that runs the bundled scripts: $PHONEMENET_PYTHON when it is set and not empty, else
 /// /usr/bin/python3 (Debian's, with the numpy and matplotlib scripts/setup.sh installs).

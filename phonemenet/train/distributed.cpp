@@ -38,6 +38,7 @@
 #include <thread>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/process.h"
 
 namespace phonemenet {
 
@@ -448,10 +449,7 @@ int relaunch_as_local_workers(const std::vector<std::string>& args, int nproc) {
         "--nproc: WORLD_SIZE is already set in the environment (this is a worker of a launched "
         "run); use either --nproc or the RANK/WORLD_SIZE/MASTER_* variables");
   const int port = distributed_detail::env_int("MASTER_PORT", false, 0, 1, 65535);  // 0: a free one
-  std::vector<char> buf(4096);
-  const ssize_t n = ::readlink("/proc/self/exe", buf.data(), buf.size() - 1);
-  if (n <= 0) throw DataError("--nproc: cannot read /proc/self/exe (the path of this executable)");
-  std::vector<std::string> argv = {std::string(buf.data(), static_cast<size_t>(n))};
+  std::vector<std::string> argv = {executable_path()};
   argv.insert(argv.end(), args.begin(), args.end());
   return launch_local_workers(argv, nproc, port);
 }

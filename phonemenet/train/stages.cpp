@@ -176,7 +176,6 @@ GeneratedLipError PhonemeNetStage::generated_lip_error(const CorpusBatch& b, uin
 }
 
 torch::Tensor PhonemeNetStage::lip_motion_term(const torch::Tensor& pred, const CorpusBatch& b) {
-  TORCH_CHECK(!lips_.empty(), "train.phonemenet.lip_weight: no lip vertices (set_lip_vertices)");
   return lip_term(pred, b, lips_, lip_coords_, LipDistance::kSquared,
                   model_->options.reduction() == LossReduction::kElementMean, "train.phonemenet.lip_weight");
 }

@@ -35,6 +35,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/process.h"
 #include "phonemenet/core/udp.h"
 
 namespace phonemenet {
@@ -669,16 +670,18 @@ std::string find_viewer_page() {
       throw DataError(std::string("PHONEMENET_VIEWER_DIR=") + env + ": no index.html and viewer.js there");
     return fs::absolute(env).string();
   }
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    const fs::path page = exe.parent_path().parent_path() / "share" / "phonemenet" / "viewer";
-    if (page_ok(page)) return page.string();
-    throw DataError("view: the viewer page was not built (expected " + page.string() +
-                    "/index.html): it is bundled at build time with node and npm (apt install nodejs npm, "
-                    "then cmake --preset release && cmake --build --preset release)");
+  fs::path exe;
+  try {
+    exe = executable_path();
+  } catch (const DataError& e) {
+    throw DataError(std::string("view: cannot locate this executable to find the viewer page (") + e.what() +
+                    "); set PHONEMENET_VIEWER_DIR");
   }
-  throw DataError("view: cannot locate this executable to find the viewer page; set PHONEMENET_VIEWER_DIR");
+  const fs::path page = exe.parent_path().parent_path() / "share" / "phonemenet" / "viewer";
+  if (page_ok(page)) return page.string();
+  throw DataError("view: the viewer page was not built (expected " + page.string() +
+                  "/index.html): it is bundled at build time with node and npm (apt install nodejs npm, "
+                  "then cmake --preset release && cmake --build --preset release)");
 }
 
 struct ViewServer::Impl {
