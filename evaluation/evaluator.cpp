@@ -1,3 +1,5 @@
+// The evaluate() loop (evaluator.h): the test utterances one at a time, every method scored on
+// each; the reports are evaluation_report.cpp's, OUT/view/ evaluation_view.cpp's.
 #include "evaluation/evaluator.h"
 
 #include <spdlog/spdlog.h>
@@ -6,91 +8,23 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
-#include <map>
 #include <set>
-#include <sstream>
 
 #include "datasets/cache.h"
+#include "evaluation/evaluator_internal.h"
 #include "evaluation/experiment_output.h"
-#include "phonemenet/core/bytes.h"
+#include "evaluation/metric_table.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/output.h"
-#include "phonemenet/core/process.h"
 #include "phonemenet/core/rng.h"
-#include "phonemenet/export/arkit_solve.h"
-#include "phonemenet/export/exporters.h"
-#include "phonemenet/export/gltf.h"
-#include "phonemenet/formats/textgrid.h"
-#include "phonemenet/formats/wav.h"
-#include "phonemenet/text/g2p.h"
-#include "phonemenet/text/speech.h"
+#include "phonemenet/core/strings.h"
 
 namespace phonemenet {
 
 namespace evaluator_detail {
 
 namespace fs = std::filesystem;
-
-/// Matplotlib script that renders plots.json (written next to the reports so anyone can rerun it).
-constexpr const char* kPlotScript =
-    R"PY(# Renders the evaluator's plots from plots.json (written by `phonemenet evaluate`).
-#   /usr/bin/python3 plot_eval.py plots.json OUT_DIR
-import json, sys
-import matplotlib
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
-data = json.load(open(sys.argv[1]))
-out = sys.argv[2]
-seqs = data["sequences"]
-fps = data.get("fps", 30)
-if not seqs:
-    sys.exit(0)
-
-def grid(n):
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.8 * n), squeeze=False)
-    return fig, [a[0] for a in axes]
-
-def save(fig, axes, title, name):
-    axes[-1].set_xlabel("time (s)")
-    axes[0].legend(fontsize=8, ncol=4)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out + "/" + name, dpi=90)
-
-fig, axes = grid(len(seqs))
-for ax, s in zip(axes, seqs):
-    for name, ys in s["lve"].items():
-        ax.plot([i / fps for i in range(len(ys))], ys, label=name, linewidth=1.2)
-    ax.set_title(s["id"], fontsize=9)
-    ax.set_ylabel("lip error (" + data["lve_unit"] + ")")
-    ax.grid(alpha=0.3)
-save(fig, axes, "Per-frame lip vertex error (max over lip vertices)", "lve_per_frame.png")
-
-if all(s.get("lip_opening") for s in seqs):
-    tau = data.get("tau")
-    fig, axes = grid(len(seqs))
-    for ax, s in zip(axes, seqs):
-        for k, (b, e, phone) in enumerate(s.get("bilabials", [])):
-            ax.axvspan(b / fps, e / fps, color="tab:red", alpha=0.12, linewidth=0,
-                       label="P/B/M (alignment)" if k == 0 else None)
-            ax.text((b + e) / 2 / fps, 1.0, phone, transform=ax.get_xaxis_transform(), ha="center",
-                    va="bottom", fontsize=6, color="tab:red")
-        for name, ys in s["lip_opening"].items():
-            ys = [float("nan") if v is None else v for v in ys]
-            style = dict(color="black", linewidth=2.0) if name == "GT" else dict(linewidth=1.2)
-            ax.plot([i / fps for i in range(len(ys))], ys, label=name, **style)
-        if tau is not None:
-            ax.axhline(tau, color="gray", linestyle="--", linewidth=0.8, label="closure threshold")
-        ax.set_title(s["id"] + ": " + s.get("text", "")[:90], fontsize=9, pad=10)
-        ax.set_ylabel("inner-lip gap (" + data["length_unit"] + ")")
-        ax.grid(alpha=0.3)
-    save(fig, axes, "Lip opening: upper minus lower inner-lip height (GT vs methods); P/B/M spans shaded",
-         "lip_opening.png")
-)PY";
 
 /// Curve values with unmeasured frames (measured[t] false) replaced by NaN.
 void mask_unmeasured(std::vector<double>& curve, const torch::Tensor& measured) {
@@ -114,144 +48,6 @@ struct LipCurves {
   }
 };
 
-nlohmann::json json_number(double v) {
-  return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
-}
-
-nlohmann::json lipsync_json(const LipSyncMetrics& m) {
-  nlohmann::json j;
-  const auto num = json_number;
-  j["closure_rate"] = num(m.closure_rate);
-  j["gap_mae"] = num(m.gap_mae);
-  j["correlation"] = num(m.correlation);
-  j["lag_median_ms"] = num(m.lag_median_ms);
-  j["lag_p25_ms"] = num(m.lag_p25_ms);
-  j["lag_p75_ms"] = num(m.lag_p75_ms);
-  j["lag_mean_abs_ms"] = num(m.lag_mean_abs_ms);
-  j["width_ratio"] = num(m.width_ratio);
-  j["narrowing"] = num(m.narrowing);
-  j["pass_through"] = num(m.pass_through);
-  j["bilabials"] = m.bilabials;
-  j["correlated_sequences"] = m.correlated;
-  j["lagged_sequences"] = m.lagged;
-  j["rounding_frames"] = m.rounding_frames;
-  return j;
-}
-
-nlohmann::json lipsync_sequence_json(const SequenceLipSync& s) {
-  const auto num = json_number;
-  nlohmann::json q;
-  q["bilabial_phones"] = s.bilabial_phones;
-  q["bilabial_frames"] = s.bilabial_frames;
-  q["min_gap"] = s.min_gap;
-  q["min_gap_gt"] = s.min_gap_gt;
-  q["correlation"] = num(s.correlation);
-  q["lag_ms"] = num(s.lag_ms);
-  q["rounding_frames"] = s.rounding_frames;
-  q["width_sum"] = s.width_sum;
-  q["width_gt_sum"] = s.width_gt_sum;
-  q["narrowing_sum"] = s.narrowing_sum;
-  q["narrowing_gt_sum"] = s.narrowing_gt_sum;
-  return q;
-}
-
-/// Report scale of a metric: length metrics (MVE, Div, MeshTalk lip error) scale by mm_per_unit,
-/// squared ones (LVE, MEE, CE, FDD) by its square.
-struct Units {
-  double length = 1, squared = 1, lip = 1;
-  std::string length_name, squared_name, lip_name;
-};
-
-Units report_units(const EvaluationResult& r, LipError lip) {
-  Units u;
-  const bool mm = r.mm_per_unit > 0;
-  const std::string base = mm ? "mm" : (r.units.empty() ? "rig units" : r.units);
-  u.length = mm ? r.mm_per_unit : 1.0;
-  u.squared = u.length * u.length;
-  u.length_name = base;
-  u.squared_name = base + "²";
-  const bool sq = lip == LipError::kMaxSquared;
-  u.lip = sq ? u.squared : u.length;
-  u.lip_name = sq ? u.squared_name : u.length_name;
-  return u;
-}
-
-std::string format_value(double v) {
-  if (std::isnan(v)) return "N/A";
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.4g", v);
-  return buf;
-}
-
-/// The 95 % intervals of table.md: MVE, LVE and (when measured) Closure per method.
-std::string intervals_markdown(const EvaluationResult& r) {
-  const Units u = report_units(r, r.metrics.lip_error);
-  std::ostringstream m;
-  m << "\n95 % bootstrap intervals over the " << r.sequences
-    << " test utterances (2000 seeded resamples of the utterances; `intervals_95` in results.json has every "
-       "metric's):\n\n"
-    << "| Method | MVE (" << u.length_name << ") | LVE (" << u.lip_name
-    << ") | Closure (%) |\n|---|---:|---:|---:|\n";
-  auto cell = [](const std::map<std::string, Interval>& iv, const char* key, double scale) {
-    const auto it = iv.find(key);
-    if (it == iv.end() || std::isnan(it->second.lo)) return std::string("N/A");
-    return format_value(it->second.lo * scale) + " – " + format_value(it->second.hi * scale);
-  };
-  for (const auto& mr : r.methods)
-    m << "| " << mr.name << " | " << cell(mr.intervals, "MVE", u.length) << " | "
-      << cell(mr.intervals, "LVE", u.lip) << " | " << cell(mr.intervals, "closure_rate", 100) << " |\n";
-  return m.str();
-}
-
-/// The lip-sync section of table.md: GT (scored against itself) first, then every method.
-std::string lipsync_markdown(const EvaluationResult& r) {
-  std::ostringstream m;
-  m << "\n## Lip sync\n\n";
-  if (!r.lipsync_warning.empty()) {
-    m << r.lipsync_warning << ".\n";
-    return m.str();
-  }
-  const Units u = report_units(r, r.metrics.lip_error);
-  const double L = u.length;
-  const LipSyncOptions& o = r.lipsync_options;
-  m << "Inner-lip gap and mouth width on sample 0 (definitions: evaluation/README.md), vertex sets "
-    << r.lipsync_source << ". Closure: share of the " << r.gt_lipsync.bilabials
-    << " P/B/M spans of the alignment (± " << o.pad
-    << " frame) whose minimum gap is at most τ = " << format_value(r.gt_lipsync.tau * L) << " "
-    << u.length_name << " (GT's median closure " << format_value(r.closed_gap * L) << " " << u.length_name
-    << " + " << o.closure_fraction << " × (median GT open-vowel gap " << format_value(r.median_open_gap * L)
-    << " " << u.length_name << " − that); the neutral face's gap is " << format_value(r.neutral_gap * L)
-    << " " << u.length_name
-    << (r.neutral_gap <= r.gt_lipsync.tau ? ", so it counts as closed: read Closure with Gap err and r" : "")
-    << "). "
-    << "Gap err: mean |min gap − GT's| over those spans. r: Pearson correlation of the opening curves, mean "
-       "over utterances. Lag: the shift (± "
-    << o.max_lag << " frames) that best aligns the opening curve with GT's; positive = late; median and "
-    << "25th–75th percentile over utterances. Width: mouth-corner distance over the "
-    << r.gt_lipsync.rounding_frames
-    << " UW/OW/W frames relative to GT's (1 = GT, above 1 = under-rounded); Narrowing: the share of "
-       "GT's narrowing from the neutral width. Pass-through: share of frames whose gap is below "
-    << format_value(r.gt_lipsync.pass_floor * L) << " " << u.length_name
-    << " (the GT's lowest gap minus the closure tolerance): lips pressed through each other.\n\n";
-  m << "| Method | Closure (%) | Gap err (" << u.length_name
-    << ") | Opening r | Lag median (ms) | Lag 25–75 % (ms) | Width (× GT) | Narrowing (%) | Pass-through (%) "
-       "|\n"
-    << "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
-  auto row = [&](const std::string& name, const LipSyncMetrics& x) {
-    m << "| " << name << " | " << format_value(x.closure_rate * 100) << " | " << format_value(x.gap_mae * L)
-      << " | " << format_value(x.correlation) << " | " << format_value(x.lag_median_ms) << " | "
-      << (std::isnan(x.lag_p25_ms) ? std::string("N/A")
-                                   : format_value(x.lag_p25_ms) + " – " + format_value(x.lag_p75_ms))
-      << " | " << format_value(x.width_ratio) << " | " << format_value(x.narrowing * 100) << " | "
-      << format_value(x.pass_through * 100) << " |\n";
-  };
-  row("GT", r.gt_lipsync);
-  for (const auto& mr : r.methods) row(mr.name, mr.lipsync);
-  m << "\nN/A: undefined for that method (a constant opening curve has no correlation or lag, e.g. the "
-       "neutral face).\n";
-  return m.str();
-}
-
 /// Seeds LibTorch's generator for one prediction: a pure function of (--seed, method, utterance,
 /// purpose), so a row's numbers do not depend on which other rows (and how many models, whose
 /// construction draws random numbers) are evaluated beside it.
@@ -260,214 +56,6 @@ void seed_prediction(uint64_t seed, const std::string& method, const std::string
   const uint64_t s = derive_seed(seed, {fnv1a_64(method), fnv1a_64(utterance), purpose});
   torch::manual_seed(s >> 1);  // a 63-bit value: LibTorch stores the seed as uint64, CUDA as int64
 }
-
-}  // namespace evaluator_detail
-
-std::string results_table_markdown(const EvaluationResult& r) {
-  using evaluator_detail::format_value;
-  const evaluator_detail::Units u = evaluator_detail::report_units(r, r.metrics.lip_error);
-  std::ostringstream m;
-  m << "# Evaluation\n\n";
-  if (!r.corpus.empty())
-    m << "Corpus `" << r.corpus << "`, "
-      << "test"
-      << " split: " << r.sequences << " utterances, " << r.frames << " frames at " << r.fps
-      << " fps; phone durations from the " << r.durations << "; PhonemeNet runs' latent: " << r.latent
-      << ".\n\n";
-  if (r.masked_frames > 0)
-    m << r.masked_frames
-      << " ground-truth frames hold no measured motion (tracking gaps kept as masked frames) and are"
-      << " left out of every metric.\n\n";
-  m << "Units: MVE and Div in " << u.length_name << "; LVE, MEE, CE in " << u.lip_name << "; FDD in "
-    << u.squared_name;
-  if (r.mm_per_unit > 0)
-    m << " (the rig's unit is " << r.units << "; 1 " << r.units << " = " << r.mm_per_unit << " mm)";
-  m << ". Lower is better for MVE, LVE, MEE and CE; FDD is signed (GT − prediction; positive = less "
-       "upper-face "
-       "motion than GT), closest to 0 is best; Div: higher = more diverse samples. N/A: deterministic "
-       "method. "
-       "Best value in bold.\n\n";
-  struct Col {
-    const char* name;
-    double MethodMetrics::*field;
-    double scale;
-    int best;  // 0 min, 1 closest to zero, 2 max
-  };
-  const std::vector<Col> cols = {
-      {"MVE", &MethodMetrics::MVE, u.length, 0},  {"LVE", &MethodMetrics::LVE, u.lip, 0},
-      {"FDD", &MethodMetrics::FDD, u.squared, 1}, {"Div", &MethodMetrics::Div, u.length, 2},
-      {"MEE", &MethodMetrics::MEE, u.lip, 0},     {"CE", &MethodMetrics::CE, u.lip, 0}};
-  const std::vector<std::string> unit_of = {u.length_name, u.lip_name, u.squared_name,
-                                            u.length_name, u.lip_name, u.lip_name};
-  m << "| Method |";
-  for (size_t c = 0; c < cols.size(); ++c) m << " " << cols[c].name << " (" << unit_of[c] << ") |";
-  m << "\n|---|";
-  for (size_t c = 0; c < cols.size(); ++c) m << "---:|";
-  m << "\n";
-  std::vector<int> best(cols.size(), -1);
-  for (size_t c = 0; c < cols.size(); ++c) {
-    double bv = 0;
-    for (size_t i = 0; i < r.methods.size(); ++i) {
-      double v = r.methods[i].metrics.*(cols[c].field);
-      if (std::isnan(v)) continue;
-      if (cols[c].best == 1) v = std::abs(v);
-      if (cols[c].best == 2) v = -v;
-      if (best[c] < 0 || v < bv) {
-        best[c] = static_cast<int>(i);
-        bv = v;
-      }
-    }
-  }
-  for (size_t i = 0; i < r.methods.size(); ++i) {
-    m << "| " << r.methods[i].name << " |";
-    for (size_t c = 0; c < cols.size(); ++c) {
-      const double v = r.methods[i].metrics.*(cols[c].field);
-      const std::string s = format_value(std::isnan(v) ? v : v * cols[c].scale);
-      m << " " << (best[c] == static_cast<int>(i) && r.methods.size() > 1 ? "**" + s + "**" : s) << " |";
-    }
-    m << "\n";
-  }
-  m << "\nMVE, LVE and FDD use sample 0; MEE, CE and Div use the K samples (Div: "
-    << r.metrics.diversity_pairs << "/" << r.metrics.diversity_pairs << " random pairs, seed "
-    << r.metrics.seed << "). LVE: "
-    << (r.metrics.lip_error == LipError::kMaxSquared ? "max over lip vertices of the squared L2"
-                                                     : "MeshTalk (lips centred, non-squared max)")
-    << "; frame metrics averaged over "
-    << (r.metrics.averaging == Averaging::kPooledFrames ? "all frames (pooled)" : "sequences")
-    << ". Sources:\n\n";
-  for (const auto& mr : r.methods)
-    m << "- **" << mr.name << "**: " << mr.source
-      << (mr.deterministic ? "" : ", K = " + std::to_string(mr.metrics.samples)) << "\n";
-  m << evaluator_detail::intervals_markdown(r);
-  m << evaluator_detail::lipsync_markdown(r);
-  return m.str();
-}
-
-std::string results_table_csv(const EvaluationResult& r) {
-  const evaluator_detail::Units u = evaluator_detail::report_units(r, r.metrics.lip_error);
-  const std::string L = r.mm_per_unit > 0 ? "mm" : (r.units.empty() ? "units" : r.units);
-  const std::string S = L + "2";
-  const std::string LL = r.metrics.lip_error == LipError::kMaxSquared ? S : L;
-  std::ostringstream c;
-  c << "method,MVE_" << L << ",LVE_" << LL << ",FDD_" << S << ",Div_" << L << ",MEE_" << LL << ",CE_" << LL
-    << ",FDD_abs_" << S << ",DivAll_" << L << ",samples,sequences,frames"
-    << ",closure_rate,gap_err_" << L
-    << ",opening_r,lag_median_ms,lag_p25_ms,lag_p75_ms,width_ratio,narrowing,pass_through\n";
-  auto v = [](double x, double s) {
-    if (std::isnan(x)) return std::string();
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "%.10g", x * s);
-    return std::string(buf);
-  };
-  for (const auto& mr : r.methods) {
-    const MethodMetrics& m = mr.metrics;
-    c << mr.name << "," << v(m.MVE, u.length) << "," << v(m.LVE, u.lip) << "," << v(m.FDD, u.squared) << ","
-      << v(m.Div, u.length) << "," << v(m.MEE, u.lip) << "," << v(m.CE, u.lip) << ","
-      << v(m.FDD_abs, u.squared) << "," << v(m.DivAll, u.length) << "," << m.samples << "," << m.sequences
-      << "," << m.frames;
-    const LipSyncMetrics& x = mr.lipsync;
-    c << "," << v(x.closure_rate, 1) << "," << v(x.gap_mae, u.length) << "," << v(x.correlation, 1) << ","
-      << v(x.lag_median_ms, 1) << "," << v(x.lag_p25_ms, 1) << "," << v(x.lag_p75_ms, 1) << ","
-      << v(x.width_ratio, 1) << "," << v(x.narrowing, 1) << "," << v(x.pass_through, 1) << "\n";
-  }
-  return c.str();
-}
-
-nlohmann::json results_json(const EvaluationResult& r) {
-  using evaluator_detail::json_number;
-
-  nlohmann::json j;
-  j["units"] = {{"length", r.units},
-                {"mm_per_unit", r.mm_per_unit},
-                {"note",
-                 "values are in the rig's units (squared for LVE, MEE, CE, FDD); table.md/csv are in mm when "
-                 "the rig declares its scale"}};
-  j["protocol"] = {
-      {"corpus", r.corpus},
-      {"split", "test"},
-      {"durations", r.durations},
-      {"latent", r.latent},
-      {"fps", r.fps},
-      {"lip_error", lip_error_name(r.metrics.lip_error)},
-      {"averaging", averaging_name(r.metrics.averaging)},
-      {"diversity_pairs", r.metrics.diversity_pairs},
-      {"seed", r.metrics.seed},
-      {"intervals", "intervals_95: 95 % percentile bootstrap over the test utterances, 2000 resamples"}};
-  j["sequences"] = r.sequences;
-  j["frames"] = r.frames;
-  j["masked_frames"] = r.masked_frames;
-  j["seconds"] = r.seconds;
-  nlohmann::json methods = nlohmann::json::object();
-  for (const auto& mr : r.methods) {
-    const MethodMetrics& m = mr.metrics;
-    const bool det = mr.deterministic;
-    nlohmann::json e;
-    e["MVE"] = json_number(m.MVE);
-    e["LVE"] = json_number(m.LVE);
-    e["FDD"] = json_number(m.FDD);
-    e["FDD_abs"] = json_number(m.FDD_abs);
-    e["Div"] = det ? nlohmann::json(nullptr) : json_number(m.Div);
-    e["DivAll"] = det ? nlohmann::json(nullptr) : json_number(m.DivAll);
-    e["MEE"] = det ? nlohmann::json(nullptr) : json_number(m.MEE);
-    e["CE"] = det ? nlohmann::json(nullptr) : json_number(m.CE);
-    e["DivStyles"] = json_number(mr.DivStyles);
-    e["samples"] = m.samples;
-    e["deterministic"] = det;
-    e["source"] = mr.source;
-    e["lipsync"] = evaluator_detail::lipsync_json(mr.lipsync);
-    if (!mr.diagnostics.is_null()) e["diagnostics"] = mr.diagnostics;
-    nlohmann::json iv = nlohmann::json::object();
-    for (const auto& [metric, interval] : mr.intervals)
-      iv[metric] = {json_number(interval.lo), json_number(interval.hi)};
-    e["intervals_95"] = iv;
-    std::map<std::string, const SequenceLipSync*> lip_of;
-    for (const auto& q : mr.lipsync_sequences) lip_of[q.id] = &q;
-    nlohmann::json per = nlohmann::json::object();
-    for (const auto& s : mr.sequences) {
-      const double T = static_cast<double>(s.frames);
-      nlohmann::json q;
-      q["frames"] = s.frames;
-      q["MVE"] = json_number(s.mve_sum / T);
-      q["LVE"] = json_number(s.lve_sum / T);
-      q["FDD"] = json_number(s.fdd);
-      if (!det) {
-        q["Div"] = json_number(s.div);
-        q["DivAll"] = json_number(s.div_all);
-        q["MEE"] = json_number(s.mee_sum / T);
-        q["CE"] = json_number(s.ce_sum / T);
-        q["best_sample"] = s.best_sample;
-      }
-      const auto lit = lip_of.find(s.id);
-      if (lit != lip_of.end()) q["lipsync"] = evaluator_detail::lipsync_sequence_json(*lit->second);
-      per[s.id] = q;
-    }
-    e["per_sequence"] = per;
-    methods[mr.name] = e;
-  }
-  j["methods"] = methods;
-  nlohmann::json ls;
-  ls["source"] = r.lipsync_source;
-  if (!r.lipsync_warning.empty()) ls["warning"] = r.lipsync_warning;
-  ls["tau"] = json_number(r.gt_lipsync.tau);
-  ls["neutral_gap"] = json_number(r.neutral_gap);
-  ls["median_open_vowel_gap"] = json_number(r.median_open_gap);
-  ls["median_closed_gap"] = json_number(r.closed_gap);
-  ls["pass_through_floor"] = json_number(r.gt_lipsync.pass_floor);
-  ls["closure_fraction"] = r.lipsync_options.closure_fraction;
-  ls["pad_frames"] = r.lipsync_options.pad;
-  ls["max_lag_frames"] = r.lipsync_options.max_lag;
-  ls["GT"] = evaluator_detail::lipsync_json(r.gt_lipsync);
-  nlohmann::json gper = nlohmann::json::object();
-  for (const auto& q : r.gt_lipsync_sequences) gper[q.id] = evaluator_detail::lipsync_sequence_json(q);
-  ls["GT"]["per_sequence"] = gper;
-  ls["note"] =
-      "gaps and tau in the rig's units; closure_rate and narrowing are shares (0-1); lag in ms, positive = "
-      "late; per-utterance values are in methods.NAME.per_sequence.ID.lipsync";
-  j["lipsync"] = ls;
-  return j;
-}
-
-namespace evaluator_detail {
 
 /// What evaluate() works on: the prepared corpus, its vertex space and the test utterances.
 struct Setup {
@@ -565,70 +153,6 @@ LipCurves gt_lip_curves(const EvalSpace& space, const TestSequence& seq, const t
   return lc;
 }
 
-/// The bootstrap intervals of one method's test-set values (MethodResult::intervals): each metric
-/// as a ratio of per-utterance sums, reduced as the table reduces it.
-std::map<std::string, Interval> method_intervals(const MethodResult& mr, const MetricOptions& metrics) {
-  constexpr int64_t kResamples = 2000;
-  const uint64_t seed = derive_seed(metrics.seed, {fnv1a_64(mr.name), fnv1a_64("bootstrap")});
-  const bool pooled = metrics.averaging == Averaging::kPooledFrames;
-  auto frame_metric = [&](double SequenceMetrics::*sum) {
-    RatioSamples x;
-    x.num.resize(1);
-    x.den.resize(1);
-    for (const auto& q : mr.sequences) {
-      const double T = static_cast<double>(q.frames);
-      x.num[0].push_back(pooled ? q.*sum : q.*sum / T);
-      x.den[0].push_back(pooled ? T : 1.0);
-    }
-    return bootstrap_interval(x, kResamples, seed);
-  };
-  std::map<std::string, Interval> out;
-  out["MVE"] = frame_metric(&SequenceMetrics::mve_sum);
-  out["LVE"] = frame_metric(&SequenceMetrics::lve_sum);
-  if (!mr.deterministic) {
-    out["MEE"] = frame_metric(&SequenceMetrics::mee_sum);
-    out["CE"] = frame_metric(&SequenceMetrics::ce_sum);
-  }
-  RatioSamples fdd;
-  fdd.num.resize(1);
-  fdd.den.resize(1);
-  for (const auto& q : mr.sequences) {
-    fdd.num[0].push_back(q.fdd);
-    fdd.den[0].push_back(1.0);
-  }
-  out["FDD"] = bootstrap_interval(fdd, kResamples, seed);
-  if (!mr.lipsync_sequences.empty() && std::isfinite(mr.lipsync.tau)) {
-    RatioSamples closed, gap;
-    closed.num.resize(1);
-    closed.den.resize(1);
-    gap = closed;
-    for (const auto& q : mr.lipsync_sequences) {
-      double c = 0, e = 0;
-      for (size_t b = 0; b < q.min_gap.size(); ++b) {
-        c += q.min_gap[b] <= mr.lipsync.tau ? 1 : 0;
-        e += std::abs(q.min_gap[b] - q.min_gap_gt[b]);
-      }
-      const auto n = static_cast<double>(q.min_gap.size());
-      closed.num[0].push_back(c);
-      closed.den[0].push_back(n);
-      gap.num[0].push_back(e);
-      gap.den[0].push_back(n);
-    }
-    out["closure_rate"] = bootstrap_interval(closed, kResamples, seed);
-    out["gap_mae"] = bootstrap_interval(gap, kResamples, seed);
-  }
-  return out;
-}
-
-/// The first test utterance as every method made it, for `phonemenet view EVAL_DIR` (write_view).
-struct ViewTake {
-  bool active = false;
-  TestSequence seq;
-  torch::Tensor gt;                                          ///< [T, V*3]
-  std::vector<std::pair<std::string, torch::Tensor>> preds;  ///< sample 0 of each method [T, V*3]
-  std::vector<nlohmann::json> metrics;                       ///< MVE / LVE of each, as the table shows them
-};
-
 /// The scoring loop: one utterance at a time, every method, only the per-sequence numbers kept.
 class Scorer {
  public:
@@ -712,7 +236,7 @@ class Scorer {
       }
     }
     if (lipsync_) finish_lipsync();
-    for (auto& mr : result_.methods) mr.intervals = method_intervals(mr, options_.metrics);
+    for (auto& mr : result_.methods) mr.intervals = metric_intervals(mr, options_.metrics);
   }
 
   const nlohmann::json& plots() const { return plots_; }
@@ -720,6 +244,33 @@ class Scorer {
 
  private:
   ViewTake* view_ = nullptr;  ///< collecting the current utterance for view/ (else null)
+
+  /// The metrics add_metric added (metric_table.h): each one's function on the same frames
+  /// sequence_metrics scored (measured frames, truncated to the shorter), into sm.extra.
+  void added_metrics(SequenceMetrics& sm, const torch::Tensor& gt, const torch::Tensor& pred,
+                     const torch::Tensor& keep) const {
+    torch::Tensor g, p;
+    for (const MetricDef& d : metric_table()) {
+      if (!d.compute || (d.stochastic && sm.samples < 2)) continue;
+      if (!g.defined()) {
+        g = gt.to(torch::kCPU, torch::kFloat);
+        p = pred.to(torch::kCPU, torch::kFloat);
+        if (keep.defined()) {
+          const torch::Tensor k_in = keep.masked_select(keep < p.size(1));
+          g = g.index_select(0, k_in);
+          p = p.index_select(1, k_in);
+        }
+        const int64_t T = std::min(g.size(0), p.size(1));
+        g = g.narrow(0, 0, T).contiguous();
+        p = p.narrow(1, 0, T).contiguous();
+      }
+      const double v = d.compute(g, p, setup_.space.regions);
+      if (!std::isfinite(v))
+        throw DataError("evaluate: metric " + quote(d.key) + " is not a finite number for utterance " +
+                        quote(sm.id));
+      sm.extra[d.key] = v;
+    }
+  }
   void method_on(size_t i, const TestSequence& seq, const torch::Tensor& gt, const torch::Tensor& keep,
                  const LipCurves& lc, nlohmann::json* pj) {
     const EvalSpace& space = setup_.space;
@@ -735,16 +286,21 @@ class Scorer {
     } else {
       sm = sequence_metrics(seq.id, gt, pred, space.regions, options_.metrics);
     }
+    added_metrics(sm, gt, pred, keep);
     acc_[i].add(sm);
     // Rig units to the table's: mm for MVE, mm² for the squared lip error (1 when the rig has no scale).
-    const double mm = space.mm_per_unit > 0 ? space.mm_per_unit : 1.0;
-    const double lve_scale = options_.metrics.lip_error == LipError::kMaxSquared ? mm * mm : mm;
+    const LipError lip = options_.metrics.lip_error;
+    const double lve_scale = metric_scale(MetricUnit::kLipError, lip, space.mm_per_unit, "", false).factor;
     if (view_) {
-      const double T = static_cast<double>(std::max<int64_t>(sm.frames, 1));
       view_->preds.emplace_back(m.name(), pred[0].to(torch::kCPU, torch::kFloat).clone());
-      const bool in_mm = space.mm_per_unit > 0;
-      view_->metrics.push_back({{in_mm ? "MVE (mm)" : "MVE", sm.mve_sum / T * mm},
-                                {in_mm ? "LVE (mm²)" : "LVE", sm.lve_sum / T * lve_scale}});
+      nlohmann::json numbers = nlohmann::json::object();
+      for (const MetricDef* d : metrics_shown(kMetricView)) {
+        const MetricScale sc = metric_scale(d->unit, lip, space.mm_per_unit, "mm", false);
+        const double v = sm.frames > 0 ? metric_sequence_value(*d, sm) : 0.0;
+        numbers[space.mm_per_unit > 0 && !sc.name.empty() ? d->title + " (" + sc.name + ")" : d->title] =
+            v * sc.factor;
+      }
+      view_->metrics.push_back(numbers);
     }
     std::vector<double> gap;
     if (lipsync_) {
@@ -819,182 +375,6 @@ class Scorer {
   nlohmann::json plots_ = nlohmann::json::array();
 };
 
-/// Renders plots.json with matplotlib; the PNG paths, or "" and a warning when it fails.
-std::vector<std::string> render_plots(const EvaluationResult& result, const Setup& setup,
-                                      const EvaluateOptions& options, const nlohmann::json& plot_seqs,
-                                      bool lipsync, std::string& warning) {
-  namespace fs = std::filesystem;
-  if (options.plot_sequences <= 0 || plot_seqs.empty()) return {};
-  const fs::path out(options.out);
-  const Units u = report_units(result, result.metrics.lip_error);
-  nlohmann::json pd;
-  pd["fps"] = setup.corpus->fps;
-  pd["lve_unit"] = u.lip_name;
-  pd["length_unit"] = setup.space.units.empty() ? "rig units" : setup.space.units;
-  pd["sequences"] = plot_seqs;
-  if (lipsync && std::isfinite(result.gt_lipsync.tau)) pd["tau"] = result.gt_lipsync.tau;
-  write_output((out / "plots.json").string(), pd.dump() + "\n", OutputLink::kReplace);
-  write_output((out / "plot_eval.py").string(), kPlotScript, OutputLink::kReplace);
-  const int rc = run_program(
-      {options.python, (out / "plot_eval.py").string(), (out / "plots.json").string(), out.string()},
-      (out / "plot_eval.log").string());
-  if (rc == 0) return {(out / "lve_per_frame.png").string(), (out / "lip_opening.png").string()};
-  warning = "plots skipped: " + options.python + " plot_eval.py failed (see " +
-            (out / "plot_eval.log").string() + "; needs python3-matplotlib)";
-  return {};
-}
-
-/// What the CLI prints: paths, warnings and the key numbers of every method.
-nlohmann::json summary_json(const EvaluationResult& result, const EvaluateOptions& options,
-                            const nlohmann::json& rj, const std::vector<std::string>& plots,
-                            const std::vector<std::string>& warnings, bool lipsync) {
-  namespace fs = std::filesystem;
-  const fs::path out(options.out);
-  nlohmann::json sum;
-  sum["out"] = options.out;
-  sum["table"] = (out / "table.md").string();
-  sum["results"] = (out / "results.json").string();
-  sum["plots"] = plots;
-  if (!warnings.empty()) sum["warnings"] = warnings;
-  if (!options.export_gt.empty()) sum["export_gt"] = options.export_gt;
-  sum["sequences"] = result.sequences;
-  sum["frames"] = result.frames;
-  sum["masked_frames"] = result.masked_frames;
-  sum["seconds"] = result.seconds;
-  nlohmann::json ms = nlohmann::json::object();
-  for (auto it = rj["methods"].begin(); it != rj["methods"].end(); ++it) {
-    const nlohmann::json& e = it.value();
-    ms[it.key()] = {{"MVE", e["MVE"]},
-                    {"LVE", e["LVE"]},
-                    {"FDD", e["FDD"]},
-                    {"Div", e["Div"]},
-                    {"MEE", e["MEE"]},
-                    {"CE", e["CE"]},
-                    {"closure_rate", e["lipsync"]["closure_rate"]},
-                    {"lag_median_ms", e["lipsync"]["lag_median_ms"]}};
-  }
-  if (lipsync)
-    sum["lipsync_gt"] = {{"closure_rate", rj["lipsync"]["GT"]["closure_rate"]},
-                         {"tau", rj["lipsync"]["tau"]}};
-  sum["methods"] = ms;
-  sum["units"] = rj["units"];
-  return sum;
-}
-
-}  // namespace evaluator_detail
-
-namespace evaluator_detail {
-
-/// OUT/view/: the rig as a .glb (its neutral and 52 ARKit targets), each method's and GT's weights
-/// (the rig's ARKit solve of the deltas, JSON [T][52]), the utterance's phones (TextGrid) and flite
-/// speech with that timing, and view.json naming the panels with their MVE / LVE. "" or a warning.
-std::string write_view(const std::string& dir, const EvalSpace& space, const ViewTake& v, int fps) {
-  namespace fs = std::filesystem;
-  if (!v.active) return "";
-  if (!space.rig || !space.rig->faces().defined() || space.rig->faces().numel() == 0)
-    return "view/ skipped: the rig has no faces to draw";
-  const auto& present = space.rig->present();
-  if (std::none_of(present.begin(), present.end(), [](bool b) { return b; }))
-    return "view/ skipped: rig " + quote(space.rig->name()) + " has no ARKit shapes to drive a .glb with";
-  if (v.gt.size(1) != space.rig->basis().size(1))
-    return "view/ skipped: the deltas (" + std::to_string(v.gt.size(1) / 3) +
-           " vertices) are not the rig's " + std::to_string(space.rig->basis().size(1) / 3) +
-           " masked vertices";
-  const std::string partial = dir + ".partial";
-  fs::remove_all(partial);
-  fs::create_directories(partial);
-  const ArkitSolver solver(*space.rig, ExportOptions().solve);
-  write_glb(partial + "/rig.glb", *space.rig, torch::zeros({1, 52}), GlbOptions{static_cast<double>(fps)});
-  nlohmann::json panels = nlohmann::json::array();
-  auto add = [&](const std::string& name, const torch::Tensor& deltas, nlohmann::json metrics, bool gt) {
-    const ArkitSolveResult r = solver.solve(deltas);
-    const torch::Tensor w = r.weights.contiguous();
-    nlohmann::json rows = nlohmann::json::array();
-    const float* x = w.data_ptr<float>();
-    for (int64_t t = 0; t < w.size(0); ++t) {
-      nlohmann::json row = nlohmann::json::array();
-      for (int64_t k = 0; k < 52; ++k) row.push_back(std::round(1e5 * x[t * 52 + k]) / 1e5);
-      rows.push_back(row);
-    }
-    const std::string file = std::to_string(panels.size()) + ".json";
-    write_file_bytes(partial + "/" + file, rows.dump() + "\n");
-    metrics["ARKit residual"] = r.rms_error;
-    panels.push_back({{"name", name},
-                      {"weights", file},
-                      {"frames", w.size(0)},
-                      {"ground_truth", gt},
-                      {"subject", v.seq.subject_name},
-                      {"metrics", metrics}});
-  };
-  add("GT", v.gt, nlohmann::json::object(), true);
-  for (size_t i = 0; i < v.preds.size(); ++i) add(v.preds[i].first, v.preds[i].second, v.metrics[i], false);
-  // The utterance's timing (the corpus alignment the methods were driven by), with its words where
-  // flite's G2P of the transcript has the same phones.
-  const std::vector<std::string>& ph = v.seq.aligned_phones.empty() ? v.seq.phones : v.seq.aligned_phones;
-  const std::vector<int64_t>& du = v.seq.aligned_phones.empty() ? v.seq.durations : v.seq.aligned_durations;
-  G2pResult timing;
-  timing.fps = fps;
-  int64_t f = 0;
-  for (size_t k = 0; k < ph.size(); ++k) {
-    G2pPhone p;
-    p.phone = ph[k];
-    p.start = static_cast<double>(f) / fps;
-    f += du[k];
-    p.end = static_cast<double>(f) / fps;
-    timing.phones.push_back(p);
-    timing.frames.push_back(du[k]);
-  }
-  timing.total_seconds = static_cast<double>(f) / fps;
-  try {
-    G2pOptions go;
-    go.fps = fps;
-    const G2pResult said = text_to_phones(v.seq.text, go);
-    std::vector<size_t> spoken;  // indices of non-silence phones
-    for (size_t k = 0; k < timing.phones.size(); ++k)
-      if (!is_silence_label(timing.phones[k].phone) && timing.phones[k].phone != "sil") spoken.push_back(k);
-    size_t n = 0;
-    bool same = true;
-    std::vector<G2pWord> words;
-    for (const G2pWord& w : said.words) {
-      if (n + static_cast<size_t>(w.num_phones) > spoken.size()) {
-        same = false;
-        break;
-      }
-      G2pWord out = w;
-      out.first_phone = static_cast<int>(spoken[n]);
-      out.start = timing.phones[spoken[n]].start;
-      out.end = timing.phones[spoken[n + static_cast<size_t>(w.num_phones) - 1]].end;
-      for (int j = 0; j < w.num_phones; ++j)
-        timing.phones[spoken[n + static_cast<size_t>(j)]].word = static_cast<int>(words.size());
-      words.push_back(out);
-      n += static_cast<size_t>(w.num_phones);
-    }
-    if (same && n == spoken.size())
-      timing.words = words;
-    else
-      for (auto& p : timing.phones) p.word = -1;
-  } catch (const Error&) {
-    for (auto& p : timing.phones) p.word = -1;
-  }
-  write_textgrid(partial + "/phones.TextGrid", timing_textgrid(timing));
-  try {
-    write_wav(partial + "/speech.wav", synthesize_speech(timing));
-  } catch (const Error&) {
-    // no speech for this timing (flite): the page plays without sound
-  }
-  const nlohmann::json vj = {{"title", v.seq.id + ": " + quote(v.seq.text, 80)},
-                             {"utterance", v.seq.id},
-                             {"text", v.seq.text},
-                             {"fps", fps},
-                             {"rig", "rig.glb"},
-                             {"weights_from", "the rig's ARKit solve of each method's vertex deltas"},
-                             {"panels", panels}};
-  write_file_bytes(partial + "/view.json", vj.dump(2) + "\n");
-  fs::remove_all(dir);
-  fs::rename(partial, dir);
-  return "";
-}
-
 }  // namespace evaluator_detail
 
 EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions& options) {
@@ -1038,8 +418,8 @@ EvaluationResult evaluate(const ExperimentConfig& config, const EvaluateOptions&
   write_output((out / "table.csv").string(), results_table_csv(result), OutputLink::kReplace);
   nlohmann::json rj = results_json(result);
   std::string plot_warning;
-  const std::vector<std::string> plots =
-      d::render_plots(result, setup, options, scorer.plots(), scorer.lipsync(), plot_warning);
+  const std::vector<std::string> plots = d::render_plots(result, options, scorer.plots(), setup.corpus->fps,
+                                                         setup.space.units, scorer.lipsync(), plot_warning);
   std::vector<std::string> warnings;
   const std::string view_warning = d::write_view((out / "view").string(), setup.space, view,
                                                  static_cast<int>(std::lround(setup.corpus->fps)));

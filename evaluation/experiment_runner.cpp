@@ -23,6 +23,7 @@
 #include "evaluation/experiment_figures.h"
 #include "evaluation/experiment_output.h"
 #include "evaluation/experiment_table.h"
+#include "evaluation/metric_table.h"
 #include "evaluation/run_method.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/bytes.h"
@@ -922,6 +923,8 @@ void Runner::report(const std::vector<SeedEvaluation>& seeds) {
                      "interval excludes 0"},
                     {"std", "sample standard deviation over seeds (n - 1)"},
                     {"units", "MVE, Div in mm (or rig units); LVE, MEE, CE, FDD squared; closure in %"}};
+  // What each metric is (title, unit, which way is better), from the metric table: the plots read it.
+  rj["metrics"] = experiment_metrics_json(t.units.empty() ? "rig units" : t.units, t.lip_error);
   rj["methods"] = experiment_table_json(t);
   nlohmann::json method_order = nlohmann::json::array();
   for (const auto& m : t.methods) method_order.push_back(m.name);

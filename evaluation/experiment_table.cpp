@@ -11,6 +11,7 @@
 #include <sstream>
 #include <utility>
 
+#include "evaluation/metric_table.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/rng.h"
@@ -35,50 +36,40 @@ struct SeedMetric {
   double reported = kNaN;
 };
 
-/// The per-utterance ratio pieces of `metric` (experiment_table.h file comment); `defined` false
-/// when the method does not have it (deterministic methods: Div, MEE, CE; no lip sync).
-SeedMetric seed_metric(const nlohmann::json& method, const std::string& metric,
+/// The per-utterance ratio pieces of `metric` (experiment_table.h file comment), rebuilt from
+/// results.json by the metric's pooling; `defined` false when the method does not have it
+/// (deterministic methods: Div, MEE, CE; no lip sync).
+SeedMetric seed_metric(const nlohmann::json& method, const MetricDef& def,
                        const std::vector<std::string>& ids, bool pooled, double tau, bool& defined) {
   SeedMetric m;
   const nlohmann::json& per = method.at("per_sequence");
-  const bool lip = metric == "closure" || metric == "opening_r";
-  if (lip) {
+  if (def.lipsync) {
     if (!method.contains("lipsync") || !method["lipsync"].is_object() || !std::isfinite(tau)) {
       defined = false;
       return m;
     }
-    m.reported = number(method["lipsync"], metric == "closure" ? "closure_rate" : "correlation");
-    if (metric == "closure") m.reported *= 100;
+    m.reported = number(method["lipsync"], def.key);
   } else {
-    m.reported = number(method, metric);
+    m.reported = number(method, def.key);
   }
   defined = std::isfinite(m.reported);
   if (!defined) return m;
   for (const auto& id : ids) {
     const nlohmann::json& q = per.at(id);
-    const double T = number(q, "frames");
+    const nlohmann::json* at = &q;
+    if (def.lipsync) at = q.contains("lipsync") ? &q["lipsync"] : nullptr;
     double n = 0, d = 0;
-    if (metric == "closure" || metric == "opening_r") {
-      if (q.contains("lipsync")) {
-        const nlohmann::json& l = q["lipsync"];
-        if (metric == "closure") {
-          for (const auto& g : l.value("min_gap", nlohmann::json::array())) {
-            n += g.get<double>() <= tau ? 100.0 : 0.0;
-            d += 1;
-          }
-        } else if (const double r = number(l, "correlation"); std::isfinite(r)) {
-          n = r;
-          d = 1;
-        }
-      }
-    } else if (metric == "FDD" || metric == "Div") {
-      const double v = number(q, metric);
-      if (std::isfinite(v)) {
+    if (at == nullptr) {
+      // no lip-sync record for this utterance: it adds nothing
+    } else if (def.pooling == MetricPooling::kSpans) {
+      def.json_piece(*at, tau, n, d);
+    } else if (def.pooling == MetricPooling::kSequences) {
+      if (const double v = number(*at, def.per_sequence); std::isfinite(v)) {
         n = v;
         d = 1;
       }
     } else {
-      const double v = number(q, metric);
+      const double v = number(*at, def.per_sequence), T = number(q, "frames");
       n = pooled ? v * T : v;
       d = pooled ? T : 1.0;
       if (!std::isfinite(n)) n = kNaN;  // a NaN frame metric is an error below
@@ -102,23 +93,21 @@ std::string p_text(double p, int64_t resamples) {
   return fmt(p, 2);
 }
 
-/// Scale from rig units to table units for a metric kind.
-double unit_scale(const std::string& kind, double mm_per_unit) {
-  const double s = mm_per_unit > 0 ? mm_per_unit : 1.0;
-  if (kind == "length") return s;
-  if (kind == "area") return s * s;
-  return 1.0;
+/// The experiment table's metrics (kMetricExperiment) that can be rebuilt per utterance.
+std::vector<const MetricDef*> table_metrics() {
+  std::vector<const MetricDef*> out;
+  for (const MetricDef* d : metrics_shown(kMetricExperiment))
+    if (d->pooling != MetricPooling::kSummary && !d->per_sequence.empty() &&
+        (d->pooling != MetricPooling::kSpans || d->json_piece))
+      out.push_back(d);
+  return out;
 }
 
-std::string unit_label(const std::string& kind, const std::string& units) {
-  if (kind == "percent") return " (%)";
-  if (kind == "ratio" || units.empty()) return "";
-  return kind == "area" ? " (" + units + "²)" : " (" + units + ")";
-}
-
-/// Lower is better, except Div (higher), FDD (closest to 0), closure and opening r (higher).
-bool higher_is_better(const std::string& metric) {
-  return metric == "Div" || metric == "closure" || metric == "opening_r";
+/// " (mm)", " (mm²)", " (%)" or "" (dimensionless, or no unit known).
+std::string unit_label(const MetricDef& d, const ExperimentTable& t) {
+  const MetricScale s = metric_scale(d.unit, t.lip_error, 1.0, t.units, true);
+  if (s.name.empty() || (s.name != "%" && t.units.empty())) return "";
+  return " (" + s.name + ")";
 }
 
 }  // namespace experiment_table_detail
@@ -127,19 +116,6 @@ const MethodSummary* ExperimentTable::find(const std::string& name) const {
   for (const auto& m : methods)
     if (m.name == name) return &m;
   return nullptr;
-}
-
-const std::vector<std::pair<std::string, std::string>>& experiment_metrics() {
-  static const std::vector<std::pair<std::string, std::string>> k = {
-      {"MVE", "length"}, {"LVE", "area"}, {"FDD", "area"},        {"Div", "length"},
-      {"MEE", "area"},   {"CE", "area"},  {"closure", "percent"}, {"opening_r", "ratio"}};
-  return k;
-}
-
-std::string experiment_metric_title(const std::string& metric) {
-  if (metric == "closure") return "Closure";
-  if (metric == "opening_r") return "Opening r";
-  return metric;
 }
 
 ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const std::string& reference,
@@ -153,6 +129,7 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
   t.mm_per_unit = first.contains("units") ? number(first["units"], "mm_per_unit") : 0;
   if (!std::isfinite(t.mm_per_unit)) t.mm_per_unit = 0;
   t.units = t.mm_per_unit > 0 ? "mm" : first.value("/units/length"_json_pointer, std::string());
+  t.lip_error = parse_lip_error(first.value("/protocol/lip_error"_json_pointer, std::string("max_squared")));
   std::vector<std::string> names, rest;
   for (const auto& [name, m] : first.at("methods").items()) rest.push_back(name);
   for (const auto& name : order)
@@ -194,8 +171,9 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
     MethodSummary ms;
     ms.name = name;
     ms.deterministic = first["methods"][name].value("deterministic", true);
-    for (const auto& [metric, kind] : experiment_metrics()) {
-      const double scale = unit_scale(kind, t.mm_per_unit);
+    for (const MetricDef* def : table_metrics()) {
+      const std::string metric = experiment_key(*def);
+      const double scale = metric_scale(def->unit, t.lip_error, t.mm_per_unit, "", true).factor;
       RatioSamples x;
       MetricSummary sum;
       bool all_defined = true, any_defined = false;
@@ -204,7 +182,7 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
         const bool pooled = r.value("/protocol/averaging"_json_pointer, std::string("frames")) == "frames";
         const double tau = r.contains("lipsync") ? number(r["lipsync"], "tau") : kNaN;
         bool defined = false;
-        SeedMetric sm = seed_metric(r["methods"][name], metric, ids, pooled, tau, defined);
+        SeedMetric sm = seed_metric(r["methods"][name], *def, ids, pooled, tau, defined);
         all_defined = all_defined && defined;
         any_defined = any_defined || defined;
         if (!defined) continue;
@@ -254,7 +232,8 @@ ExperimentTable aggregate_seeds(const std::vector<SeedEvaluation>& seeds, const 
 std::string experiment_table_markdown(const ExperimentTable& t) {
   using namespace experiment_table_detail;
   std::ostringstream m;
-  const auto& metrics = experiment_metrics();
+  std::vector<std::pair<std::string, const MetricDef*>> metrics;
+  for (const MetricDef* d : table_metrics()) metrics.emplace_back(experiment_key(*d), d);
   // One table: a row per method (the reference left out when `skip_reference`), a column per metric,
   // `cell` filling the metrics the method has (N/A otherwise).
   auto table =
@@ -262,15 +241,14 @@ std::string experiment_table_markdown(const ExperimentTable& t) {
           const std::function<std::string(const MethodSummary&, const std::string&, const MetricSummary&)>&
               cell) {
         m << "| Method";
-        for (const auto& [metric, kind] : metrics)
-          m << " | " << experiment_metric_title(metric) << unit_label(kind, t.units);
+        for (const auto& [metric, def] : metrics) m << " | " << def->title << unit_label(*def, t);
         m << " |\n|---";
         for (size_t i = 0; i < metrics.size(); ++i) m << "|---:";
         m << "|\n";
         for (const auto& ms : t.methods) {
           if (skip_reference && ms.name == t.reference) continue;
           m << "| " << ms.name;
-          for (const auto& [metric, kind] : metrics) {
+          for (const auto& [metric, def] : metrics) {
             auto it = ms.metrics.find(metric);
             const std::string c = it == ms.metrics.end() ? "" : cell(ms, metric, it->second);
             m << " | " << (c.empty() ? "N/A" : c);
@@ -280,15 +258,16 @@ std::string experiment_table_markdown(const ExperimentTable& t) {
       };
   // Best mean per metric (closest to 0 for FDD).
   std::map<std::string, std::string> best;
-  for (const auto& [metric, kind] : metrics) {
+  for (const auto& [metric, def] : metrics) {
+    if (def->better == MetricBetter::kNone) continue;
     double bv = kNaN;
     for (const auto& ms : t.methods) {
       auto it = ms.metrics.find(metric);
       if (it == ms.metrics.end() || !std::isfinite(it->second.spread.mean)) continue;
       double v = it->second.spread.mean;
-      if (metric == "FDD")
+      if (def->better == MetricBetter::kClosestToZero)
         v = -std::abs(v);
-      else if (!higher_is_better(metric))
+      else if (def->better == MetricBetter::kLower)
         v = -v;
       if (!std::isfinite(bv) || v > bv) {
         bv = v;
@@ -296,12 +275,26 @@ std::string experiment_table_markdown(const ExperimentTable& t) {
       }
     }
   }
+  // Which way is better, and which metrics need K > 1 samples, from the metric table.
+  std::vector<std::string> higher, zero, stochastic;
+  for (const auto& [metric, def] : metrics) {
+    if (def->better == MetricBetter::kHigher) higher.push_back(def->title);
+    if (def->better == MetricBetter::kClosestToZero) zero.push_back(def->title);
+    if (def->stochastic) stochastic.push_back(def->title);
+  }
+  auto legend = [&] {
+    std::string l = "Lower is better";
+    std::vector<std::string> except;
+    if (!higher.empty()) except.push_back(join(higher, ", ") + " (higher)");
+    if (!zero.empty()) except.push_back(join(zero, ", ") + " (closest to 0)");
+    if (!except.empty()) l += " except " + join(except, " and ");
+    return l + ".";
+  };
   m << "Mean ± standard deviation over " << t.seeds.size() << " seed" << (t.seeds.size() == 1 ? "" : "s")
     << ", on " << t.utterances << " test utterances. Best mean in bold. † = the paired bootstrap against **"
-    << t.reference
-    << "** (same utterances and seeds) puts the 95 % interval of the difference away from 0. "
-       "Lower is better except Div, Closure and Opening r (higher) and FDD (closest to 0). N/A: the method "
-       "does not have the metric (deterministic methods have no Div, MEE, CE).\n\n";
+    << t.reference << "** (same utterances and seeds) puts the 95 % interval of the difference away from 0. "
+    << legend() << " N/A: the method does not have the metric (deterministic methods have no "
+    << join(stochastic, ", ") << ").\n\n";
   table(false, [&](const MethodSummary& ms, const std::string& metric, const MetricSummary& s) {
     std::string cell = fmt(s.spread.mean);
     // Identical seeds (zero, phoneme_mean) leave a rounding residue, not a spread.
@@ -342,11 +335,12 @@ std::string experiment_table_csv(const ExperimentTable& t) {
   c << "method,metric,unit,mean,std,seeds,ci_lo,ci_hi,diff_vs_reference,diff_lo,diff_hi,p_value,significant,"
        "per_seed\n";
   for (const auto& ms : t.methods)
-    for (const auto& [metric, kind] : experiment_metrics()) {
+    for (const MetricDef* def : table_metrics()) {
+      const std::string metric = experiment_key(*def);
       auto it = ms.metrics.find(metric);
       if (it == ms.metrics.end()) continue;
       const MetricSummary& s = it->second;
-      std::string unit = unit_label(kind, t.units);
+      std::string unit = unit_label(*def, t);
       if (unit.size() > 3) unit = unit.substr(2, unit.size() - 3);
       std::vector<std::string> per;
       for (double x : s.per_seed) per.push_back(fmt(x, 10));

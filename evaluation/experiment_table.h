@@ -3,7 +3,8 @@
 /// over seeds and test utterances, from the per-seed evaluations' results.json. Numbers in (JSON),
 /// numbers and text out; nothing here trains or reads files.
 ///
-/// Per method and metric (MVE, LVE, FDD, Div, MEE, CE, closure, opening r):
+/// Per method and metric (the metric table's kMetricExperiment entries, metric_table.h: MVE, LVE,
+/// FDD, Div, MEE, CE, closure, opening r):
 ///   - the value of each seed (results.json's method value, in the rig's units);
 ///   - mean ± sample std over seeds (statistics.h seed_spread);
 ///   - a 95 % percentile-bootstrap interval over the test utterances, every seed's measurement of an
@@ -22,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "evaluation/metrics.h"
 #include "evaluation/statistics.h"
 
 namespace phonemenet {
@@ -53,17 +55,12 @@ struct ExperimentTable {
   int64_t utterances = 0;
   std::string units;       ///< "mm" when the rig declares its scale, else the rig's unit or ""
   double mm_per_unit = 0;  ///< 0: values stay in rig units
+  LipError lip_error = LipError::kMaxSquared;  ///< the seeds' protocol: the lip error's unit
   int64_t resamples = 2000;
   std::vector<MethodSummary> methods;  ///< in the requested order
 
   const MethodSummary* find(const std::string& name) const;
 };
-
-/// The metric keys in table order, with the unit kind of each: "length", "area" (squared length),
-/// "percent" or "ratio" (dimensionless).
-const std::vector<std::pair<std::string, std::string>>& experiment_metrics();
-/// The column title of a metric key ("closure" → "Closure", "opening_r" → "Opening r").
-std::string experiment_metric_title(const std::string& metric);
 
 /// Aggregates the seeds (file comment). DataError naming the file when the seeds' methods or test
 /// utterances differ, a value is non-finite where the method defines it, or a rebuilt value does not

@@ -29,6 +29,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -86,6 +87,9 @@ struct SequenceMetrics {
   double div_all = 0;                    ///< all-pairs Diversity (NaN when K < 2 or not computed)
   std::vector<int64_t> diversity_order;  ///< the shuffled sample order (A = first P, B = last P)
   std::vector<double> lve_per_frame;     ///< e_t of sample 0, T entries (for plots)
+  /// Metrics added to the metric table (metric_table.h add_metric): key -> the utterance's frame sum
+  /// (pooled over frames) or value (pooled over utterances).
+  std::map<std::string, double> extra;
 };
 
 /// Metrics of one sequence. gt [T_gt, V*3], preds [K, T_pred, V*3] (or [T_pred, V*3] for K = 1),

@@ -2,16 +2,21 @@
 """Behaviour identity of two builds: a refactor must not change a single number.
 
     scripts/check_behaviour.py --before BIN_A --after BIN_B [--work DIR] [--keep] [--threads 1]
+                               [--new-key KEY]...
 
 Both `phonemenet` binaries run, from this source tree's experiments/, on one thread:
   1. the tiny Table 2 (`experiment run experiments/table2.yaml --scale tiny --seeds 1`), each into its
      own folder: corpus, training of every method, evaluation, the experiment table;
   2. one fixed evaluation: `evaluate` of the *same* checkpoint (the PhonemeNet run BIN_A trained in 1)
      by both binaries, with `--diagnose`.
-Then results.json and table.csv of 1, and results.json of 2, must be identical after removing what is
+Then results.json and table.csv of 1, and results.json and table.csv of 2, must be identical after removing what is
 allowed to differ: timing fields (keys such as seconds, *_s, *_per_s, elapsed, started), the
 experiment's bookkeeping (its `experiment` plan and `training_time`) and the work folder's own path. The first difference is printed as a JSON path with both values; exit 1.
 Exit 0 only when every compared file exists, parses, and matches.
+
+--new-key KEY: a top-level key of a results.json that the change adds (a description, not a number:
+the experiment's `metrics` list, say). It must be absent before and present after; it is then left
+out of the comparison. Every other key is compared as above.
 
 Use it for changes meant to be pure refactors (BIN_A built from the commit before, BIN_B after).
 A change of a default or a config key is not a refactor: the two binaries then read the same YAML
@@ -128,6 +133,8 @@ def main():
     ap.add_argument("--work", help="folder for both runs (default: a new temporary folder)")
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--new-key", action="append", default=[],
+                    help="top-level results.json key the change adds (absent before, present after)")
     a = ap.parse_args()
     bins = {}
     for name in ("before", "after"):
@@ -168,9 +175,17 @@ def main():
         # Longest first: <work>/before and <work>/after, then the work folder itself.
         roots = [os.path.join(work, "before"), os.path.join(work, "after"), work]
         for rel in ("exp/results.json", "eval/results.json"):
-            compare(rel, *(load_json(os.path.join(work, n, rel), roots) for n in ("before", "after")), failures)
-        compare("exp/table.csv", *(load_csv(os.path.join(work, n, "exp", "table.csv"), roots)
-                                   for n in ("before", "after")), failures)
+            before, after = (load_json(os.path.join(work, n, rel), roots) for n in ("before", "after"))
+            for key in a.new_key:
+                if key in before:
+                    failures.append("%s: --new-key %s is there before the change" % (rel, key))
+                if key in after:
+                    del after[key]
+                elif rel == "exp/results.json":
+                    failures.append("%s: --new-key %s is missing after the change" % (rel, key))
+            compare(rel, before, after, failures)
+        for rel in ("exp/table.csv", "eval/table.csv"):
+            compare(rel, *(load_csv(os.path.join(work, n, rel), roots) for n in ("before", "after")), failures)
         if failures:
             for f in failures:
                 print("check_behaviour: " + f, file=sys.stderr)

@@ -15,11 +15,12 @@ import matplotlib.pyplot as plt
 
 results = json.load(open(sys.argv[1]))
 out = sys.argv[2]
-units = results.get("units") or "rig units"
-labels = {
-    "MVE": f"MVE ({units})", "LVE": f"LVE ({units}²)", "FDD": f"FDD ({units}²)", "Div": f"Div ({units})",
-    "MEE": f"MEE ({units}²)", "CE": f"CE ({units}²)", "closure": "Closure (%)", "opening_r": "Opening r",
-}
+# The metrics, their titles, units and which way is better: the experiment's metric table.
+described = results.get("metrics") or []
+if not described:
+    sys.exit("plot_experiment.py: %s has no 'metrics' list (written by an older phonemenet?)" % sys.argv[1])
+labels = {m["key"]: m["title"] + (" (%s)" % m["unit"] if m.get("unit") else "") for m in described}
+better = {m["key"]: m.get("better") for m in described}
 methods = results.get("method_order") or list(results["methods"].keys())
 reference = results.get("reference")
 metrics = [m for m in labels if any(m in results["methods"][n]["metrics"] for n in methods)]
@@ -51,7 +52,7 @@ for ax, metric in zip(axes.flat, metrics):
     ax.set_xticks(xs)
     ax.set_xticklabels(names, rotation=60, ha="right", fontsize=7)
     ax.set_title(labels[metric], fontsize=10)
-    if metric == "FDD":
+    if better.get(metric) == "closest_to_zero":
         ax.axhline(0, color="gray", linewidth=0.8)
     ax.grid(axis="y", alpha=0.3)
 for ax in list(axes.flat)[len(metrics):]:

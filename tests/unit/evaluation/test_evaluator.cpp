@@ -13,12 +13,15 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "datasets/cache.h"
 #include "datasets/synthetic/corpus_writer.h"
 #include "evaluation/evaluator.h"
+#include "evaluation/experiment_table.h"
+#include "evaluation/metric_table.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/formats/npy.h"
@@ -486,6 +489,125 @@ TEST_F(EvaluatorTest, OutputFolderOfTheUserIsRefusedItsOwnIsReused) {
   test::write_file(own.out + "/table.md", "stale\n");
   evaluate(*cfg_, own);  // its own folder: replaced
   EXPECT_NE(test::read_file(own.out + "/table.md").find("| zero |"), std::string::npos);
+}
+
+/// Adds metrics to the table for one test and takes them out again, whatever the test does.
+class AddedMetrics {
+ public:
+  explicit AddedMetrics(const std::vector<MetricDef>& defs) {
+    for (const auto& d : defs) {
+      add_metric(d);
+      keys_.push_back(d.key);
+    }
+  }
+  ~AddedMetrics() {
+    for (const auto& k : keys_) remove_metric(k);
+  }
+
+ private:
+  std::vector<std::string> keys_;
+};
+
+// Adding a metric is one entry and its function (metric_table.h): two toy metrics appear in every
+// report (table.md, table.csv, results.json with its per-utterance values and intervals, the CLI
+// summary) and in the experiment table over seeds, with values that can be checked exactly.
+//   frames_seen: the utterance's scored frames (pooled over utterances: their mean)
+//   MVE_again:   MVE computed a second time by its own function (pooled over frames: equals MVE)
+TEST_F(EvaluatorTest, AToyMetricIsOneEntryAndItsFunction) {
+  MetricDef frames;
+  frames.key = frames.title = frames.csv = "frames_seen";
+  frames.unit = MetricUnit::kRatio;
+  frames.better = MetricBetter::kNone;
+  frames.pooling = MetricPooling::kSequences;
+  frames.per_sequence = "frames_seen";
+  frames.shown =
+      kMetricEvalTable | kMetricCsv | kMetricJson | kMetricInterval | kMetricSummary | kMetricExperiment;
+  frames.compute = [](const torch::Tensor& gt, const torch::Tensor&, const MetricRegions&) {
+    return static_cast<double>(gt.size(0));
+  };
+  MetricDef mve = frames;
+  mve.key = mve.title = mve.csv = mve.per_sequence = "MVE_again";
+  mve.unit = MetricUnit::kLength;
+  mve.better = MetricBetter::kLower;
+  mve.pooling = MetricPooling::kFrames;
+  mve.compute = [](const torch::Tensor& gt, const torch::Tensor& preds, const MetricRegions& regions) {
+    // Σ over frames of the mean over vertices of ‖gt − sample 0‖ (float64).
+    const torch::Tensor d =
+        (gt.to(torch::kFloat64) - preds[0].to(torch::kFloat64)).view({gt.size(0), regions.num_vertices, 3});
+    return d.norm(2, -1).mean(1).sum().item<double>();
+  };
+  const AddedMetrics added({frames, mve});
+  EXPECT_THROW(add_metric(frames), ConfigError);    // a key is taken once
+  EXPECT_THROW(remove_metric("MVE"), ConfigError);  // built-ins stay
+
+  EvaluateOptions o = options("toy_metric");
+  const EvaluationResult r = evaluate(*cfg_, o);
+  const auto j = nlohmann::json::parse(test::read_file(o.out + "/results.json"));
+  for (const auto& mr : r.methods) {
+    const nlohmann::json& e = j["methods"][mr.name];
+    double sum = 0;
+    for (const auto& s : mr.sequences) {
+      EXPECT_EQ(e["per_sequence"][s.id]["frames_seen"].get<double>(), static_cast<double>(s.frames)) << s.id;
+      sum += static_cast<double>(s.frames);
+    }
+    EXPECT_DOUBLE_EQ(e["frames_seen"].get<double>(), sum / static_cast<double>(mr.sequences.size()))
+        << mr.name;
+    EXPECT_NEAR(e["MVE_again"].get<double>(), mr.metrics.MVE, 1e-9 * mr.metrics.MVE) << mr.name;
+    ASSERT_TRUE(e["intervals_95"].contains("MVE_again")) << mr.name;
+    EXPECT_LE(e["intervals_95"]["MVE_again"][0].get<double>(), e["MVE_again"].get<double>());
+    EXPECT_GE(e["intervals_95"]["MVE_again"][1].get<double>(), e["MVE_again"].get<double>());
+    EXPECT_TRUE(r.summary["methods"][mr.name].contains("MVE_again"));
+  }
+  const std::string md = test::read_file(o.out + "/table.md");
+  EXPECT_NE(md.find("| frames_seen |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| MVE_again (mm) |"), std::string::npos) << md;
+  const std::string csv = test::read_file(o.out + "/table.csv");
+  EXPECT_NE(csv.find(",frames_seen,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find(",MVE_again_mm,"), std::string::npos) << csv;
+
+  // The experiment table rebuilds it per utterance like the built-ins (and checks it adds up).
+  const ExperimentTable t = aggregate_seeds({SeedEvaluation{0, j, o.out + "/results.json"}}, "phoneme_mean");
+  const MethodSummary* zero = t.find("zero");
+  ASSERT_NE(zero, nullptr);
+  ASSERT_TRUE(zero->metrics.count("MVE_again"));
+  EXPECT_NEAR(zero->metrics.at("MVE_again").spread.mean, zero->metrics.at("MVE").spread.mean, 1e-6);
+  EXPECT_TRUE(zero->metrics.at("MVE_again").compared);
+  EXPECT_NE(experiment_table_markdown(t).find("MVE_again (mm)"), std::string::npos);
+  EXPECT_NE(experiment_table_csv(t).find("zero,frames_seen,"), std::string::npos);
+  bool described = false;
+  for (const auto& m : experiment_metrics_json("mm", LipError::kMaxSquared))
+    described = described || (m["key"] == "MVE_again" && m["unit"] == "mm" && m["better"] == "lower");
+  EXPECT_TRUE(described);
+}
+
+// The table itself: unique keys, and every metric that is resampled or rebuilt has what that needs.
+TEST(MetricTable, EntriesAreCompleteAndUnique) {
+  std::set<std::string> keys, experiment;
+  for (const MetricDef& d : metric_table()) {
+    EXPECT_TRUE(keys.insert(d.key).second) << d.key;
+    if (d.shown & kMetricExperiment) {
+      EXPECT_TRUE(experiment.insert(experiment_key(d)).second) << d.key;
+      EXPECT_FALSE(d.per_sequence.empty()) << d.key << ": the experiment rebuilds it per utterance";
+    }
+    if (d.shown & kMetricInterval) {
+      EXPECT_NE(d.pooling, MetricPooling::kSummary) << d.key;
+    }
+    if (d.pooling == MetricPooling::kSpans) {
+      EXPECT_TRUE(d.lip_piece != nullptr) << d.key;
+    }
+    EXPECT_FALSE(d.title.empty()) << d.key;
+  }
+  for (const char* k : {"MVE", "LVE", "FDD", "Div", "MEE", "CE", "closure_rate", "correlation"})
+    EXPECT_NE(find_metric(k), nullptr) << k;
+  EXPECT_EQ(experiment_key(*find_metric("closure_rate")), "closure");
+  // Units: the lip error is squared with the default LVE and a length with MeshTalk's.
+  EXPECT_EQ(metric_scale(MetricUnit::kLipError, LipError::kMaxSquared, 10, "mm", true).factor, 100);
+  EXPECT_EQ(metric_scale(MetricUnit::kLipError, LipError::kMeshTalk, 10, "mm", true).name, "mm");
+  EXPECT_EQ(metric_scale(MetricUnit::kShare, LipError::kMaxSquared, 10, "mm", true).factor, 100);
+  EXPECT_EQ(metric_scale(MetricUnit::kShare, LipError::kMaxSquared, 10, "mm", false).factor, 1);
+  MetricDef empty;
+  empty.key = "nothing";
+  EXPECT_THROW(add_metric(empty), ConfigError);  // neither compute nor value
 }
 
 }  // namespace test_evaluator_detail
