@@ -12,4 +12,6 @@ set(PHONEMENET_EVALUATION_SOURCES
   experiment_table.cpp   # the table over seeds: mean ± std, intervals, paired comparisons
   experiment_figures.cpp # Figures 7 and 8: every method side by side (MP4, contact sheet, a phone's grid)
   experiment_output.cpp  # the folders evaluate / experiment run write (markers), evaluation inputs
-  experiment_runner.cpp) # `experiment run`: plan, calibrate, train, evaluate per seed, report
+  experiment_spec.cpp    # `experiment run`: the spec and the configs it layers
+  experiment_runner.cpp  # `experiment run`: plan, calibrate, train, evaluate per seed
+  experiment_report.cpp) # `experiment run`: the table over seeds, results.json, the figures
