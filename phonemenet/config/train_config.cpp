@@ -3,34 +3,120 @@
 #include <cmath>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/strings.h"
 
 namespace phonemenet {
 
-StageTrainConfig default_vqvae_train_config() {
-  StageTrainConfig c;
-  c.epochs = 200;
-  c.optimizer = "adamw";
-  c.lr = 1e-4;
-  c.weight_decay = 0.01;
-  c.schedule = "step";
-  c.step_size = 20;
-  c.step_gamma = 0.5;
-  c.val_every = 10;
-  return c;
+namespace train_config_detail {
+
+std::vector<StageSection> builtin_sections() {
+  std::vector<StageSection> t;
+  {
+    StageSection s{"vqvae", "stage 1: the VQ-VAE", {}, kStageLipWeight | kStageVqLoss, true};
+    StageTrainConfig& c = s.defaults;  // CodeTalker's VOCASET recipe
+    c.epochs = 200;
+    c.optimizer = "adamw";
+    c.lr = 1e-4;
+    c.weight_decay = 0.01;
+    c.schedule = "step";
+    c.step_size = 20;
+    c.step_gamma = 0.5;
+    c.val_every = 10;
+    t.push_back(s);
+  }
+  {
+    StageSection s{
+        "phonemenet", "stage 2: PhonemeNet", {}, kStageGenerates | kStageLipWeight | kStageFeedback, true};
+    StageTrainConfig& c = s.defaults;  // paper §3.7, multi-subject
+    c.epochs = 200;
+    c.optimizer = "adam";
+    c.lr = 1e-6;
+    c.weight_decay = 0.0;
+    c.schedule = "cosine";
+    c.warmup_steps = 1000;
+    c.clip = 1.0;
+    c.val_every = 10;
+    c.select = "generated_lve";  // generation is what stage 2 is for
+    t.push_back(s);
+  }
+  StageTrainConfig baseline;  // both audio-driven baselines' reference: Adam 1e-4, no schedule, batch 1
+  baseline.epochs = 100;
+  baseline.optimizer = "adam";
+  baseline.lr = 1e-4;
+  baseline.schedule = "constant";
+  baseline.val_every = 10;
+  t.push_back({"faceformer", "FaceFormer (audio-driven baseline)", baseline, 0, true});
+  t.push_back({"codetalker", "CodeTalker stage 2 (audio-driven baseline)", baseline, 0, true});
+  {
+    StageSection s{"encoder", "the text encoder's pretraining (pretrain encoder)", {}, 0, false};
+    StageTrainConfig& c = s.defaults;
+    c.epochs = 20;
+    c.optimizer = "adam";
+    c.lr = 1e-3;
+    c.schedule = "cosine";
+    c.warmup_steps = 200;
+    c.min_lr = 1e-4;
+    c.clip = 1.0;
+    c.batch_size = 16;
+    c.log_every = 20;
+    t.push_back(s);
+  }
+  return t;
 }
 
-StageTrainConfig default_phonemenet_train_config() {
-  StageTrainConfig c;
-  c.epochs = 200;
-  c.optimizer = "adam";
-  c.lr = 1e-6;
-  c.weight_decay = 0.0;
-  c.schedule = "cosine";
-  c.warmup_steps = 1000;
-  c.clip = 1.0;
-  c.val_every = 10;
-  c.select = "generated_lve";  // generation is what stage 2 is for
-  return c;
+size_t& builtin_count() {
+  static size_t n = 0;
+  return n;
+}
+
+std::vector<StageSection>& sections() {
+  static std::vector<StageSection> t = [] {
+    std::vector<StageSection> b = builtin_sections();
+    builtin_count() = b.size();
+    return b;
+  }();
+  return t;
+}
+
+/// "vqvae, phonemenet, faceformer, codetalker": the sections an experiment's train: may have.
+std::string train_section_names() {
+  std::vector<std::string> names;
+  for (const auto& s : sections())
+    if (s.in_train) names.push_back(s.name);
+  return join(names, ", ");
+}
+
+}  // namespace train_config_detail
+
+const std::vector<StageSection>& stage_sections() {
+  return train_config_detail::sections();
+}
+
+const StageSection* find_stage_section(const std::string& name) {
+  for (const auto& s : stage_sections())
+    if (s.name == name) return &s;
+  return nullptr;
+}
+
+void add_stage_section(const StageSection& section) {
+  if (section.name.empty() ||
+      section.name.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") != std::string::npos)
+    throw ConfigError("add_stage_section: " + quote(section.name) +
+                      " is not a section name (lower-case letters, digits, _)");
+  if (find_stage_section(section.name))
+    throw ConfigError("add_stage_section: train." + section.name + " exists already");
+  train_config_detail::sections().push_back(section);
+}
+
+void remove_stage_section(const std::string& name) {
+  auto& t = train_config_detail::sections();
+  for (size_t i = 0; i < t.size(); ++i)
+    if (t[i].name == name) {
+      if (i < train_config_detail::builtin_count())
+        throw ConfigError("remove_stage_section: train." + name + " is a built-in section");
+      t.erase(t.begin() + static_cast<std::ptrdiff_t>(i));
+      return;
+    }
 }
 
 StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig& d,
@@ -76,23 +162,29 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
   positive("log_every", c.log_every, 1);
   c.max_steps = r.get<int64_t>("max_steps", c.max_steps);
   positive("max_steps", c.max_steps, 0);
+  const StageSection* section = find_stage_section(stage);
+  const unsigned keys = section ? section->keys : 0;
   c.select_given = r.has("select");
   c.select = r.choice("select", c.select, {"loss", "generated_lve"});
-  if (c.select == "generated_lve" && stage != "phonemenet")
-    r.fail("select", "'generated_lve' needs a stage that generates motion (phonemenet); stage '" + stage +
-                         "' has no generation pass (use loss)");
-  if (stage == "vqvae" || stage == "phonemenet") {
+  if (c.select == "generated_lve" && !(keys & kStageGenerates)) {
+    std::vector<std::string> generating;
+    for (const auto& s : stage_sections())
+      if (s.keys & kStageGenerates) generating.push_back(s.name);
+    r.fail("select", "'generated_lve' needs a stage that generates motion (" + join(generating, ", ") +
+                         "); stage '" + stage + "' has no generation pass (use loss)");
+  }
+  if (keys & kStageLipWeight) {
     c.lip_weight = r.get<double>("lip_weight", c.lip_weight);
     if (!(c.lip_weight >= 1 && std::isfinite(c.lip_weight)))
       r.fail("lip_weight",
              "expected a finite number >= 1 (1 = every vertex alike), got " + std::to_string(c.lip_weight));
   }
-  if (stage == "vqvae") {
+  if (keys & kStageVqLoss) {
     c.recon_loss = r.choice("recon_loss", c.recon_loss, {"l1", "mse"});
     c.quant_loss_weight = r.get<double>("quant_loss_weight", c.quant_loss_weight);
     if (!(c.quant_loss_weight >= 0)) r.fail("quant_loss_weight", "expected >= 0");
   }
-  if (stage == "phonemenet") {
+  if (keys & kStageFeedback) {
     c.feedback = r.choice("feedback", c.feedback, {"truth", "prefix"});
     c.scheduled_sampling = r.get<double>("scheduled_sampling", c.scheduled_sampling);
     if (!(c.scheduled_sampling >= 0 && c.scheduled_sampling <= 1))
@@ -102,86 +194,45 @@ StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig
   return c;
 }
 
-const StageTrainConfig& TrainConfig::stage(const std::string& name) const {
-  if (name == "vqvae") return vqvae;
-  if (name == "phonemenet") return phonemenet;
-  if (name == "faceformer") return faceformer;
-  if (name == "codetalker") return codetalker;
-  throw ConfigError("train." + name + ": no such stage section (vqvae, phonemenet, faceformer, codetalker)");
+TrainConfig::TrainConfig() {
+  for (const auto& s : stage_sections())
+    if (s.in_train) stages[s.name] = s.defaults;
 }
 
-StageTrainConfig default_baseline_train_config() {
-  StageTrainConfig c;
-  c.epochs = 100;
-  c.optimizer = "adam";
-  c.lr = 1e-4;
-  c.schedule = "constant";
-  c.val_every = 10;
-  return c;
+const StageTrainConfig& TrainConfig::stage(const std::string& name) const {
+  const auto it = stages.find(name);
+  if (it == stages.end())
+    throw ConfigError("train." + name + ": no such stage section (" +
+                      train_config_detail::train_section_names() + ")");
+  return it->second;
+}
+
+StageTrainConfig& TrainConfig::stage(const std::string& name) {
+  return const_cast<StageTrainConfig&>(static_cast<const TrainConfig&>(*this).stage(name));
 }
 
 TrainConfig train_config_from(ConfigReader& r) {
   TrainConfig c;
   c.workers = r.get<int>("workers", c.workers);
   if (c.workers < 0 || c.workers > 64) r.fail("workers", "expected 0..64");
-  {
-    ConfigReader s = r.section("vqvae");
-    c.vqvae = stage_train_config_from(s, default_vqvae_train_config(), "vqvae");
-  }
-  {
-    ConfigReader s = r.section("phonemenet");
-    c.phonemenet = stage_train_config_from(s, default_phonemenet_train_config(), "phonemenet");
-  }
-  {
-    ConfigReader s = r.section("faceformer");
-    c.faceformer = stage_train_config_from(s, default_baseline_train_config(), "faceformer");
-  }
-  {
-    ConfigReader s = r.section("codetalker");
-    c.codetalker = stage_train_config_from(s, default_baseline_train_config(), "codetalker");
+  for (const auto& s : stage_sections()) {
+    if (!s.in_train) continue;
+    ConfigReader section = r.section(s.name);
+    c.stages[s.name] = stage_train_config_from(section, s.defaults, s.name);
   }
   r.finish();
   return c;
 }
 
-const std::vector<std::string>& safe_resume_keys() {
-  static const std::vector<std::string> keys = {"train.encoder.epochs",  // pretrain encoder
-                                                "train.encoder.max_steps",
-                                                "train.encoder.log_every",
-                                                "train.encoder.val_every",
-                                                "train.encoder.checkpoint_every",
-                                                "train.encoder.checkpoint_steps",
-                                                "train.vqvae.epochs",
-                                                "train.vqvae.max_steps",
-                                                "train.vqvae.log_every",
-                                                "train.vqvae.val_every",
-                                                "train.vqvae.checkpoint_every",
-                                                "train.vqvae.checkpoint_steps",
-                                                "train.phonemenet.epochs",
-                                                "train.phonemenet.max_steps",
-                                                "train.phonemenet.log_every",
-                                                "train.phonemenet.val_every",
-                                                "train.phonemenet.checkpoint_every",
-                                                "train.phonemenet.checkpoint_steps",
-                                                "train.faceformer.epochs",
-                                                "train.faceformer.max_steps",
-                                                "train.faceformer.log_every",
-                                                "train.faceformer.val_every",
-                                                "train.faceformer.checkpoint_every",
-                                                "train.faceformer.checkpoint_steps",
-                                                "train.codetalker.epochs",
-                                                "train.codetalker.max_steps",
-                                                "train.codetalker.log_every",
-                                                "train.codetalker.val_every",
-                                                "train.codetalker.checkpoint_every",
-                                                "train.codetalker.checkpoint_steps",
-                                                "train.workers",
-                                                "run.threads",
-                                                "run.device",
-                                                "run.dist_backend",
-                                                "run.dist_timeout_s",
-                                                "data.cache_dir",
-                                                "run.dir"};
+std::vector<std::string> safe_resume_keys() {
+  std::vector<std::string> keys;
+  for (const auto& s : stage_sections())
+    for (const char* k :
+         {"epochs", "max_steps", "log_every", "val_every", "checkpoint_every", "checkpoint_steps"})
+      keys.push_back("train." + s.name + "." + k);
+  for (const char* k : {"train.workers", "run.threads", "run.device", "run.dist_backend",
+                        "run.dist_timeout_s", "data.cache_dir", "run.dir"})
+    keys.push_back(k);
   return keys;
 }
 

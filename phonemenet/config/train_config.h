@@ -34,6 +34,7 @@
 /// Keys that may change on `--resume` (everything else must equal the run's stored config):
 /// `safe_resume_keys()`.
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -95,36 +96,59 @@ struct StageTrainConfig {
   double lip_weight = 1.0;
 };
 
-/// Default train settings of both audio-driven baselines (reference: Adam 1e-4, no schedule, batch 1).
-StageTrainConfig default_baseline_train_config();
+/// What a stage section accepts beside the common keys (StageSection::keys, a bit set).
+enum StageKeys : unsigned {
+  kStageGenerates = 1u << 0,  ///< `select: generated_lve` (the stage generates motion in validation)
+  kStageLipWeight = 1u << 1,  ///< `lip_weight`
+  kStageVqLoss = 1u << 2,     ///< `recon_loss`, `quant_loss_weight` (stage 1)
+  kStageFeedback = 1u << 3,   ///< `feedback`, `scheduled_sampling` (stage 2)
+};
+
+/// One `train.<name>` section: the stage's defaults and the keys it accepts. The table of every
+/// stage section (stage_sections()) is the one place a stage's settings are named: TrainConfig's
+/// sections, its reader, `TrainConfig::stage`, `safe_resume_keys` and the error messages are made
+/// from it, and every family's stages (train/family.h) must have one.
+struct StageSection {
+  std::string name;  ///< train.<name>; the `--stage` value of the stage it configures
+  std::string what;  ///< a few words for messages ("stage 1: the VQ-VAE")
+  StageTrainConfig defaults;
+  unsigned keys = 0;     ///< StageKeys beyond the common ones
+  bool in_train = true;  ///< read from an experiment's `train:` (false: `pretrain encoder`'s own file)
+};
+
+/// Every stage section: vqvae, phonemenet, faceformer, codetalker, then encoder (the text encoder's
+/// pretraining), then those add_stage_section added.
+const std::vector<StageSection>& stage_sections();
+/// The section `name`, or nullptr.
+const StageSection* find_stage_section(const std::string& name);
+/// Adds a section (a new family's stage). ConfigError when the name is taken or not a key name.
+void add_stage_section(const StageSection& section);
+/// Removes a section add_stage_section added (the built-in ones stay: ConfigError).
+void remove_stage_section(const std::string& name);
 
 /// `train:` every stage.
 struct TrainConfig {
-  StageTrainConfig vqvae;                                         ///< stage 1
-  StageTrainConfig phonemenet;                                    ///< stage 2
-  StageTrainConfig faceformer = default_baseline_train_config();  ///< FaceFormer (audio-driven baseline)
-  StageTrainConfig codetalker = default_baseline_train_config();  ///< CodeTalker stage 2 (audio-driven)
-  int workers = 0;                                                ///< reserved: background loading threads
+  /// Every in_train stage section with its defaults, by name.
+  std::map<std::string, StageTrainConfig> stages;
+  int workers = 0;        ///< reserved: background loading threads
   std::string vqvae_run;  ///< `model.vqvae_run`: stage-1 run dir for stage 2; "" = <run.dir>/vqvae
 
-  /// The section of a stage by name (vqvae | phonemenet | faceformer | codetalker); ConfigError otherwise.
+  TrainConfig();  ///< every section at its defaults
+  /// The section of a stage by name; ConfigError listing the sections otherwise.
   const StageTrainConfig& stage(const std::string& name) const;
+  StageTrainConfig& stage(const std::string& name);
 };
-
-/// Default stage-1 settings (CodeTalker's VOCASET recipe).
-StageTrainConfig default_vqvae_train_config();
-/// Default stage-2 settings (paper §3.7, multi-subject).
-StageTrainConfig default_phonemenet_train_config();
 
 /// Reads `train:` strictly (calls reader.finish()). `vqvae_run` is not read here (model section).
 TrainConfig train_config_from(ConfigReader& reader);
-/// One stage section with `defaults` for absent keys; `stage` is "vqvae" or "phonemenet".
+/// One stage section with `defaults` for absent keys; `stage` names its StageSection (its keys).
 StageTrainConfig stage_train_config_from(ConfigReader& reader, const StageTrainConfig& defaults,
                                          const std::string& stage);
 
-/// Key paths that `--resume` accepts with a changed value (epochs, max_steps, logging and
-/// checkpoint cadence, run.threads, run.device, run.dist_backend, run.dist_timeout_s, train.workers,
-/// data.cache_dir, and run.dir: where the run is, not what it is, so a moved run resumes).
-const std::vector<std::string>& safe_resume_keys();
+/// Key paths that `--resume` accepts with a changed value: per stage section epochs, max_steps,
+/// log_every, val_every, checkpoint_every, checkpoint_steps; train.workers, run.threads, run.device,
+/// run.dist_backend, run.dist_timeout_s, data.cache_dir, and run.dir (where the run is, not what it
+/// is, so a moved run resumes).
+std::vector<std::string> safe_resume_keys();
 
 }  // namespace phonemenet

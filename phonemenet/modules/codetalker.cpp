@@ -67,16 +67,12 @@ void CodeTalkerImpl::train(bool on) {
 }
 
 torch::Tensor CodeTalkerImpl::memory(const torch::Tensor& wave, int64_t frames) {
-  TORCH_CHECK(frames >= 1 && frames <= options.max_frames(), "codetalker: ", frames, " frames is outside 1..",
-              options.max_frames(), " (max_frames)");
+  check_motion_frames("codetalker", frames, options.max_frames());
   return audio_feature_map(frontend(wave, frames));
 }
 
 torch::Tensor CodeTalkerImpl::style(const torch::Tensor& subject) {
-  TORCH_CHECK(subject.dim() == 1, "codetalker: subject must be [B], got ", subject.sizes());
-  TORCH_CHECK(subject.numel() == 0 ||
-                  (subject.min().item<int64_t>() >= 0 && subject.max().item<int64_t>() < options.subjects()),
-              "codetalker: subject ids must lie in 0..", options.subjects() - 1);
+  check_subject_ids("codetalker", subject, options.subjects());
   return learnable_style_emb(subject.to(torch::kLong)).unsqueeze(1);
 }
 

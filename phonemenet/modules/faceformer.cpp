@@ -46,16 +46,12 @@ void FaceFormerImpl::reset() {
 }
 
 torch::Tensor FaceFormerImpl::memory(const torch::Tensor& wave, int64_t frames) {
-  TORCH_CHECK(frames >= 1 && frames <= options.max_frames(), "faceformer: ", frames, " frames is outside 1..",
-              options.max_frames(), " (max_frames)");
+  check_motion_frames("faceformer", frames, options.max_frames());
   return audio_feature_map(frontend(wave, frames));
 }
 
 torch::Tensor FaceFormerImpl::style(const torch::Tensor& subject) {
-  TORCH_CHECK(subject.dim() == 1, "faceformer: subject must be [B], got ", subject.sizes());
-  TORCH_CHECK(subject.numel() == 0 ||
-                  (subject.min().item<int64_t>() >= 0 && subject.max().item<int64_t>() < options.subjects()),
-              "faceformer: subject ids must lie in 0..", options.subjects() - 1);
+  check_subject_ids("faceformer", subject, options.subjects());
   const torch::Tensor one_hot =
       torch::one_hot(subject.to(torch::kLong), options.subjects()).to(obj_vector->weight.scalar_type());
   return obj_vector(one_hot).unsqueeze(1);

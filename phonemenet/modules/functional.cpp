@@ -269,4 +269,16 @@ void debug_check_finite(const torch::Tensor& x, const char* what) {
 #endif
 }
 
+void check_motion_frames(const char* who, int64_t frames, int64_t max_frames) {
+  TORCH_CHECK(frames >= 1 && frames <= max_frames, who, ": ", frames, " frames is outside 1..", max_frames,
+              " (max_frames)");
+}
+
+void check_subject_ids(const char* who, const torch::Tensor& subject, int64_t subjects) {
+  TORCH_CHECK(subject.dim() == 1, who, ": subject must be [B], got ", subject.sizes());
+  TORCH_CHECK(subject.numel() == 0 ||
+                  (subject.min().item<int64_t>() >= 0 && subject.max().item<int64_t>() < subjects),
+              who, ": subject ids must lie in 0..", subjects - 1);
+}
+
 }  // namespace phonemenet

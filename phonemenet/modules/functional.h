@@ -109,4 +109,9 @@ torch::Tensor masked_mean_time(const torch::Tensor& x, const torch::Tensor& mask
 /// position when x holds NaN or Inf. A no-op in release builds.
 void debug_check_finite(const torch::Tensor& x, const char* what);
 
+/// The input checks every speech-driven model makes (`who` names it in the message, TORCH_CHECK):
+/// `frames` within 1..max_frames, and subject ids [B] within 0..subjects − 1.
+void check_motion_frames(const char* who, int64_t frames, int64_t max_frames);
+void check_subject_ids(const char* who, const torch::Tensor& subject, int64_t subjects);
+
 }  // namespace phonemenet

@@ -494,16 +494,16 @@ nlohmann::json bench_train(const BenchOptions& a) {
   };
   if (a.stage == "vqvae" || a.stage == "both") {
     VqVae vq(o.vqvae);
-    VqVaeStage stage(vq, cfg.train.vqvae);
-    if (cfg.train.vqvae.lip_weight > 1) stage.set_lip_vertices(bench_lips(o.vqvae.vertices()));
-    j["stage1"] = bench_stage(stage, cfg.train.vqvae, gf.stage1);
+    VqVaeStage stage(vq, cfg.train.stage("vqvae"));
+    if (cfg.train.stage("vqvae").lip_weight > 1) stage.set_lip_vertices(bench_lips(o.vqvae.vertices()));
+    j["stage1"] = bench_stage(stage, cfg.train.stage("vqvae"), gf.stage1);
   }
   if (a.stage == "phonemenet" || a.stage == "both") {
-    PhonemeNetStage stage(m.net, cfg.train.phonemenet, cfg.model.text_encoder.frozen);
-    const StageTrainConfig& tc = cfg.train.phonemenet;
+    PhonemeNetStage stage(m.net, cfg.train.stage("phonemenet"), cfg.model.text_encoder.frozen);
+    const StageTrainConfig& tc = cfg.train.stage("phonemenet");
     if (tc.lip_weight > 1) stage.set_lip_vertices(bench_lips(o.vqvae.vertices()));
     feed_only = [&] { (void)stage2_feed(m.net, b, tc.feedback, tc.scheduled_sampling); };
-    j["stage2"] = bench_stage(stage, cfg.train.phonemenet, gf.stage2);
+    j["stage2"] = bench_stage(stage, cfg.train.stage("phonemenet"), gf.stage2);
     feed_only = nullptr;
   }
   return j;

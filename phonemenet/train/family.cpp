@@ -19,15 +19,65 @@
 namespace phonemenet {
 
 // The families, in the order `--stage` lists their stages. A new family: its file
-// (family_NAME.cpp) defines NAME_family(); declare it and add it to the list, nothing else.
+// (family_NAME.cpp) defines NAME_family(); declare it and add it to the list, and give each of its
+// stages a section in config/train_config.cpp's table (its train.<stage> defaults and keys).
 ModelFamily phonemenet_family();
 ModelFamily faceformer_family();
 ModelFamily codetalker_family();
 
+namespace family_detail {
+
+/// Every stage of `f` has a train.<stage> section and no other family trains it; ConfigError otherwise.
+void check_family(const ModelFamily& f, const std::vector<ModelFamily>& others) {
+  if (f.stages.empty() || f.stages.back() != f.name)
+    throw ConfigError("model family " + quote(f.name) +
+                      ": its last stage must be its name (it names its runs)");
+  for (const std::string& stage : f.stages) {
+    if (!find_stage_section(stage))
+      throw ConfigError("model family " + quote(f.name) + ": stage " + quote(stage) + " has no train." +
+                        stage + " section (config/train_config.cpp, add_stage_section)");
+    for (const ModelFamily& g : others)
+      for (const std::string& t : g.stages)
+        if (t == stage)
+          throw ConfigError("model family " + quote(f.name) + ": stage " + quote(stage) + " is " +
+                            quote(g.name) + "'s already");
+  }
+}
+
+std::vector<ModelFamily>& families() {
+  static std::vector<ModelFamily> all = [] {
+    std::vector<ModelFamily> b;
+    for (ModelFamily f : {phonemenet_family(), faceformer_family(), codetalker_family()}) {
+      check_family(f, b);
+      b.push_back(std::move(f));
+    }
+    return b;
+  }();
+  return all;
+}
+
+constexpr size_t kBuiltinFamilies = 3;
+
+}  // namespace family_detail
+
 const std::vector<ModelFamily>& model_families() {
-  static const std::vector<ModelFamily> families = {phonemenet_family(), faceformer_family(),
-                                                    codetalker_family()};
-  return families;
+  return family_detail::families();
+}
+
+void add_model_family(const ModelFamily& family) {
+  family_detail::check_family(family, family_detail::families());
+  family_detail::families().push_back(family);
+}
+
+void remove_model_family(const std::string& name) {
+  auto& all = family_detail::families();
+  for (size_t i = 0; i < all.size(); ++i)
+    if (all[i].name == name) {
+      if (i < family_detail::kBuiltinFamilies)
+        throw ConfigError("remove_model_family: " + quote(name) + " is a built-in family");
+      all.erase(all.begin() + static_cast<std::ptrdiff_t>(i));
+      return;
+    }
 }
 
 std::string stage_run_dir(const ExperimentConfig& cfg, const std::string& stage) {

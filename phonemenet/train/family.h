@@ -10,7 +10,10 @@
 ///   family_faceformer.cpp   stage faceformer           speech
 ///   family_codetalker.cpp   stage codetalker           speech (uses the shared stage-1 VQ-VAE)
 ///
-/// Its config sections (model.<name>, train.<stage>) live in config/ beside the others.
+/// Its config sections live in config/ beside the others: model.<name> (model_config.h or
+/// baseline_config.h) and one train.<stage> section per stage in the stage-section table
+/// (config/train_config.cpp: its defaults and the keys it accepts, from which TrainConfig::stage,
+/// safe_resume_keys and the messages are made).
 ///
 /// Run folders: <run.dir>/<stage>/ with config.yaml, run.json (`stage` = the stage name), metrics.jsonl,
 /// train.log and checkpoints/. A family's final stage names its runs: a folder whose run.json says
@@ -69,8 +72,13 @@ struct ModelFamily {
   std::shared_ptr<SpeechModel> (*load_speech)(const RunHeader& header, const torch::Device& device) = nullptr;
 };
 
-/// Every family, in the order `--stage` lists them.
+/// Every family, in the order `--stage` lists them (the built-ins, then those add_model_family added).
 const std::vector<ModelFamily>& model_families();
+/// Adds a family (a plug-in, or a test's toy). ConfigError when its last stage is not its name, a
+/// stage has no train.<stage> section (config/train_config.h add_stage_section) or is another's.
+void add_model_family(const ModelFamily& family);
+/// Removes a family add_model_family added (the built-ins stay: ConfigError).
+void remove_model_family(const std::string& name);
 
 /// Every stage of every family, in order ("vqvae", "phonemenet", "faceformer", "codetalker").
 std::vector<std::string> training_stages();

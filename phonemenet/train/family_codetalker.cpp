@@ -29,7 +29,7 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
   const Stage1 s1 = load_stage1(cfg, vq_src, s.motion_dim / 3);
   if (!s1.from_file) check_stage1_fits(vq_src, s1.info, s.info);
   const VqVae& vq = s1.model;
-  TrainerOptions to = stage_trainer_options(cfg, o, cfg.train.codetalker, s.dir, s.device);
+  TrainerOptions to = stage_trainer_options(cfg, o, cfg.train.stage("codetalker"), s.dir, s.device);
   to.run_info = s.info;
   to.run_info[s1.from_file ? "vqvae_weights" : "vqvae_run"] = vq_src;
   to.run_info["vqvae_config"] = s1.config_yaml;
@@ -44,12 +44,9 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
 }
 
 std::shared_ptr<SpeechModel> load(const RunHeader& h, const torch::Device& device) {
-  CodeTalker m(
-      codetalker_options(h.config.model, h.stage1_options(), static_cast<int64_t>(h.subjects.size())));
-  load_checkpoint(h.checkpoint, *m, nullptr);
-  m->to(device);
-  m->eval();
-  return std::make_shared<SpeechModelOf<CodeTalker>>(m);
+  return loaded_speech_model(CodeTalker(codetalker_options(h.config.model, h.stage1_options(),
+                                                           static_cast<int64_t>(h.subjects.size()))),
+                             h, device);
 }
 
 }  // namespace family_codetalker_detail

@@ -20,7 +20,7 @@ LossTerms loss(FaceFormer& model, const torch::Tensor& wave, const CorpusBatch& 
 
 TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
   SpeechStageStart s = start_speech_stage(cfg, o, log_file);
-  TrainerOptions to = stage_trainer_options(cfg, o, cfg.train.faceformer, s.dir, s.device);
+  TrainerOptions to = stage_trainer_options(cfg, o, cfg.train.stage("faceformer"), s.dir, s.device);
   to.run_info = s.info;
   FaceFormer model(faceformer_options(cfg.model, s.motion_dim, s.subjects));
   const std::string w2v = init_wav2vec2_frontend(*model->frontend, cfg.model.frontend_weights, o.stage);
@@ -32,11 +32,9 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
 }
 
 std::shared_ptr<SpeechModel> load(const RunHeader& h, const torch::Device& device) {
-  FaceFormer m(faceformer_options(h.config.model, 3 * h.vertices, static_cast<int64_t>(h.subjects.size())));
-  load_checkpoint(h.checkpoint, *m, nullptr);
-  m->to(device);
-  m->eval();
-  return std::make_shared<SpeechModelOf<FaceFormer>>(m);
+  return loaded_speech_model(
+      FaceFormer(faceformer_options(h.config.model, 3 * h.vertices, static_cast<int64_t>(h.subjects.size()))),
+      h, device);
 }
 
 }  // namespace family_faceformer_detail

@@ -75,7 +75,7 @@ std::shared_ptr<Collectives> connect_from_environment(const ExperimentConfig& cf
 TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool log_file) {
   namespace fs = std::filesystem;
   const bool stage1 = o.stage == "vqvae";
-  StageTrainConfig tc = stage1 ? cfg.train.vqvae : cfg.train.phonemenet;
+  StageTrainConfig tc = stage1 ? cfg.train.stage("vqvae") : cfg.train.stage("phonemenet");
   const std::string dir = stage_run_dir(cfg, o.stage);
 
   std::string device_name = cfg.run.device;

@@ -43,20 +43,6 @@ constexpr int64_t kRate = 16000, kHop = 160, kFps = 100, kMelWindow = 400;
 /// Decoder frames (100 fps) → SpeechBrain mel frames (22050 Hz, hop 256).
 constexpr double kSpeechBrainFramesPerFrame = 22050.0 / 256.0 / kFps;
 
-StageTrainConfig default_encoder_train_config() {
-  StageTrainConfig c;
-  c.epochs = 20;
-  c.optimizer = "adam";
-  c.lr = 1e-3;
-  c.schedule = "cosine";
-  c.warmup_steps = 200;
-  c.min_lr = 1e-4;
-  c.clip = 1.0;
-  c.batch_size = 16;
-  c.log_every = 20;
-  return c;
-}
-
 /// pretrain.sentence_source → parsed material (PretrainConfig::sentence_source).
 std::shared_ptr<const synth::SentenceMaterial> sentence_material(const std::string& source,
                                                                  const std::string& config_dir,
@@ -113,7 +99,7 @@ PretrainConfig load_pretrain_config(const std::string& path, const std::string& 
   PretrainConfig c;
   c.source_file = path;
   c.scale = scale;
-  c.train = default_encoder_train_config();
+  c.train = find_stage_section("encoder")->defaults;  // config/train_config.cpp's table
   ConfigReader root(src);
   root.ignore("scales");
   {

@@ -18,6 +18,7 @@
 
 #include "datasets/torch_dataset.h"
 #include "phonemenet/modules/audio_frontend.h"
+#include "phonemenet/train/checkpoint.h"
 #include "phonemenet/train/family.h"
 #include "phonemenet/train/stages.h"
 
@@ -85,6 +86,17 @@ class SpeechModelOf : public SpeechModel {
  private:
   Holder model_;
 };
+
+/// A speech family's `load`: `model` (built from the run's header) with the header's checkpoint loaded,
+/// on `device`, in eval mode.
+template <class Holder>
+std::shared_ptr<SpeechModel> loaded_speech_model(Holder model, const RunHeader& header,
+                                                 const torch::Device& device) {
+  load_checkpoint(header.checkpoint, *model, nullptr);
+  model->to(device);
+  model->eval();
+  return std::make_shared<SpeechModelOf<Holder>>(model);
+}
 
 /// A speech family of one stage, `name`, trained by `train` and loaded by `load`.
 ModelFamily speech_family(const std::string& name, decltype(ModelFamily::train) train,

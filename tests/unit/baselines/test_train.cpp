@@ -202,15 +202,15 @@ TEST(BaselineTrain, Stage1FromAFileServesPhonemeNetAndCodeTalker) {
   o.stage = "vqvae";
   {
     ExperimentConfig c = tiny_config(dir.file("source"), corpus);
-    c.train.vqvae.max_steps = 4;
+    c.train.stage("vqvae").max_steps = 4;
     train_experiment(c, o, false);
   }
   const VqVae source = load_vqvae_run(dir.file("source"));
   write_safetensors(dir.file("stage1.safetensors"), named_tensors(*source));
   const std::vector<std::string> sets = {"model.vqvae.weights=" + dir.file("stage1.safetensors")};
   ExperimentConfig cfg = tiny_config(dir.file("run"), corpus, sets);
-  cfg.train.phonemenet.max_steps = 2;
-  cfg.train.codetalker.max_steps = 2;
+  cfg.train.stage("phonemenet").max_steps = 2;
+  cfg.train.stage("codetalker").max_steps = 2;
   // Nothing to train in stage 1.
   PN_EXPECT_THROW_WITH(train_experiment(cfg, o, false), ConfigError, "there is none to train");
   o.stage = "phonemenet";
@@ -265,8 +265,8 @@ TEST(BaselineConfig, ShippedConfigsBuildTheirModelsAndPresetsApply) {
   EXPECT_EQ(f->options.period(), 30);
   EXPECT_EQ(f->options.frontend.kind(), "logmel");
   EXPECT_EQ(f->options.frontend.channels(), 64);
-  EXPECT_EQ(ff.train.faceformer.batch_size, 1);
-  EXPECT_EQ(ff.train.faceformer.epochs, 15);
+  EXPECT_EQ(ff.train.stage("faceformer").batch_size, 1);
+  EXPECT_EQ(ff.train.stage("faceformer").epochs, 15);
   CodeTalker c(codetalker_options(ct.model, vqvae_options(ct.model, 8), 4));
   EXPECT_EQ(c->options.reg_weight(), 1.0);
   EXPECT_EQ(c->options.d_model(), 96);

@@ -173,7 +173,7 @@ run: {dir: )" +
   EXPECT_NE(pn.info["select_fallback"].get<std::string>().find("5023 vertices"), std::string::npos);
   {
     ExperimentConfig asked = cfg;
-    asked.train.phonemenet.select_given = true;
+    asked.train.stage("phonemenet").select_given = true;
     asked.run.dir = dir.file("run_asked");
     PN_EXPECT_THROW_WITH(train_experiment(asked, o, false), DataError,
                          "train.phonemenet.select: generated_lve");

@@ -76,20 +76,20 @@ TEST(Experiments, Table1Values) {
   EXPECT_EQ(phonemenet_options(multi.model, 8, 4).modulation.chunk(), 10);
   EXPECT_EQ(phonemenet_options(multi.model, 8, 4).mode(), SubjectMode::kMulti);
   EXPECT_EQ(phonemenet_options(single.model, 8, 1).mode(), SubjectMode::kSingle);
-  EXPECT_EQ(single.train.vqvae.epochs, 1000);
-  EXPECT_EQ(single.train.phonemenet.epochs, 4000);
-  EXPECT_EQ(multi.train.vqvae.epochs, 100);
-  EXPECT_EQ(multi.train.phonemenet.epochs, 200);
-  EXPECT_DOUBLE_EQ(single.train.phonemenet.lr, 1e-5);
-  EXPECT_DOUBLE_EQ(multi.train.phonemenet.lr, 1e-6);
+  EXPECT_EQ(single.train.stage("vqvae").epochs, 1000);
+  EXPECT_EQ(single.train.stage("phonemenet").epochs, 4000);
+  EXPECT_EQ(multi.train.stage("vqvae").epochs, 100);
+  EXPECT_EQ(multi.train.stage("phonemenet").epochs, 200);
+  EXPECT_DOUBLE_EQ(single.train.stage("phonemenet").lr, 1e-5);
+  EXPECT_DOUBLE_EQ(multi.train.stage("phonemenet").lr, 1e-6);
   for (const auto* c : {&single, &multi}) {
-    EXPECT_EQ(c->train.phonemenet.optimizer, "adam");
-    EXPECT_EQ(c->train.phonemenet.schedule, "cosine");
-    EXPECT_DOUBLE_EQ(c->train.phonemenet.weight_decay, 0.0);
-    EXPECT_DOUBLE_EQ(c->train.phonemenet.eps, 1e-8);
+    EXPECT_EQ(c->train.stage("phonemenet").optimizer, "adam");
+    EXPECT_EQ(c->train.stage("phonemenet").schedule, "cosine");
+    EXPECT_DOUBLE_EQ(c->train.stage("phonemenet").weight_decay, 0.0);
+    EXPECT_DOUBLE_EQ(c->train.stage("phonemenet").eps, 1e-8);
     EXPECT_DOUBLE_EQ(c->model.kl_weight, 0.001);
-    EXPECT_GT(c->train.phonemenet.clip, 0.0);
-    EXPECT_EQ(c->train.phonemenet.batch_size, 1);
+    EXPECT_GT(c->train.stage("phonemenet").clip, 0.0);
+    EXPECT_EQ(c->train.stage("phonemenet").batch_size, 1);
   }
 }
 
@@ -108,7 +108,7 @@ TEST(Experiments, TrainSectionIsStrict) {
                        "scheduled_sampling");
   EXPECT_THROW(load_experiment(base, {"train.vqvae.scheduled_sampling=0.5"}), ConfigError);  // stage 2 only
   EXPECT_DOUBLE_EQ(
-      load_experiment(base, {"train.phonemenet.scheduled_sampling=0.25"}).train.phonemenet.scheduled_sampling,
+      load_experiment(base, {"train.phonemenet.scheduled_sampling=0.25"}).train.stage("phonemenet").scheduled_sampling,
       0.25);
   const ExperimentConfig c = load_experiment(base, {"model.vqvae_run=/some/run"});
   EXPECT_EQ(c.train.vqvae_run, "/some/run");

@@ -301,7 +301,7 @@ TEST(Stages, VqVaeLipWeightCountsTheLipCoordinatesWTimes) {
   }
   // The config reads the key in the vqvae section and refuses a weight below 1, naming it.
   const std::string quickstart = test::env_or("PHONEMENET_SOURCE_DIR", ".") + "/experiments/quickstart.yaml";
-  EXPECT_EQ(load_experiment(quickstart, {"train.vqvae.lip_weight=2.5"}).train.vqvae.lip_weight, 2.5);
+  EXPECT_EQ(load_experiment(quickstart, {"train.vqvae.lip_weight=2.5"}).train.stage("vqvae").lip_weight, 2.5);
   PN_EXPECT_THROW_WITH(load_experiment(quickstart, {"train.vqvae.lip_weight=0"}), ConfigError,
                        "train.vqvae.lip_weight");
 }

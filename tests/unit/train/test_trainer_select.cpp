@@ -38,10 +38,10 @@ std::string experiments_dir() {
 TEST(Select, ConfigKeyParsesWithStageDefaultsAndRefusesBadValues) {
   const std::string base = experiments_dir() + "/quickstart.yaml";
   const ExperimentConfig c = load_experiment(base, {});
-  EXPECT_EQ(c.train.phonemenet.select, "generated_lve");  // stage 2: generation is the use
-  EXPECT_EQ(c.train.vqvae.select, "loss");
-  EXPECT_EQ(c.train.faceformer.select, "loss");
-  EXPECT_EQ(load_experiment(base, {"train.phonemenet.select=loss"}).train.phonemenet.select, "loss");
+  EXPECT_EQ(c.train.stage("phonemenet").select, "generated_lve");  // stage 2: generation is the use
+  EXPECT_EQ(c.train.stage("vqvae").select, "loss");
+  EXPECT_EQ(c.train.stage("faceformer").select, "loss");
+  EXPECT_EQ(load_experiment(base, {"train.phonemenet.select=loss"}).train.stage("phonemenet").select, "loss");
   EXPECT_NE(c.resolved_yaml.find("select: generated_lve"), std::string::npos);  // stored in config.yaml
   PN_EXPECT_THROW_WITH(load_experiment(base, {"train.phonemenet.select=lve"}), ConfigError,
                        "train.phonemenet.select");
