@@ -6,6 +6,7 @@
 
 #include "evaluation/evaluator.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/registry.h"
 #include "phonemenet/core/rng.h"
 #include "phonemenet/core/strings.h"
 
@@ -187,30 +188,20 @@ std::vector<MetricDef> builtin_metrics() {
   return t;
 }
 
-size_t& builtin_count() {
-  static size_t n = 0;
-  return n;
-}
-
-std::vector<MetricDef>& table() {
-  static std::vector<MetricDef> t = [] {
-    std::vector<MetricDef> b = builtin_metrics();
-    builtin_count() = b.size();
-    return b;
-  }();
+Registry<MetricDef>& table() {
+  static Registry<MetricDef> t(
+      builtin_metrics, [](const MetricDef& d) { return d.key; }, "metric");
   return t;
 }
 
 }  // namespace metric_table_detail
 
 const std::vector<MetricDef>& metric_table() {
-  return metric_table_detail::table();
+  return metric_table_detail::table().all();
 }
 
 const MetricDef* find_metric(const std::string& key) {
-  for (const auto& d : metric_table())
-    if (d.key == key) return &d;
-  return nullptr;
+  return metric_table_detail::table().find(key);
 }
 
 std::string experiment_key(const MetricDef& def) {
@@ -218,11 +209,11 @@ std::string experiment_key(const MetricDef& def) {
 }
 
 void add_metric(const MetricDef& def) {
-  auto& t = metric_table_detail::table();
   if (def.key.empty()) throw ConfigError("add_metric: the metric has no key");
-  for (const auto& d : t)
-    if (d.key == def.key || experiment_key(d) == experiment_key(def))
-      throw ConfigError("add_metric: a metric named " + quote(def.key) + " exists already");
+  for (const auto& d : metric_table())
+    if (experiment_key(d) == experiment_key(def))
+      throw ConfigError("add_metric: the experiment table has a metric " + quote(experiment_key(def)) +
+                        " already");
   if (!def.compute && !def.value)
     throw ConfigError("add_metric: metric " + quote(def.key) + " has neither a compute nor a value function");
   const bool ratio = def.pooling == MetricPooling::kFrames || def.pooling == MetricPooling::kSequences;
@@ -231,18 +222,11 @@ void add_metric(const MetricDef& def) {
                       " pools over frames or utterances but has neither compute nor sum");
   if (def.pooling == MetricPooling::kSpans && !def.lip_piece)
     throw ConfigError("add_metric: metric " + quote(def.key) + " pools over spans but has no lip_piece");
-  t.push_back(def);
+  metric_table_detail::table().add(def);
 }
 
 void remove_metric(const std::string& key) {
-  auto& t = metric_table_detail::table();
-  for (size_t i = 0; i < t.size(); ++i)
-    if (t[i].key == key) {
-      if (i < metric_table_detail::builtin_count())
-        throw ConfigError("remove_metric: " + quote(key) + " is a built-in metric");
-      t.erase(t.begin() + static_cast<std::ptrdiff_t>(i));
-      return;
-    }
+  metric_table_detail::table().remove(key);
 }
 
 std::vector<const MetricDef*> metrics_shown(unsigned where) {

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/registry.h"
 #include "phonemenet/core/strings.h"
 
 namespace phonemenet {
@@ -64,24 +65,16 @@ std::vector<StageSection> builtin_sections() {
   return t;
 }
 
-size_t& builtin_count() {
-  static size_t n = 0;
-  return n;
-}
-
-std::vector<StageSection>& sections() {
-  static std::vector<StageSection> t = [] {
-    std::vector<StageSection> b = builtin_sections();
-    builtin_count() = b.size();
-    return b;
-  }();
+Registry<StageSection>& sections() {
+  static Registry<StageSection> t(
+      builtin_sections, [](const StageSection& s) { return s.name; }, "stage section");
   return t;
 }
 
 /// "vqvae, phonemenet, faceformer, codetalker": the sections an experiment's train: may have.
 std::string train_section_names() {
   std::vector<std::string> names;
-  for (const auto& s : sections())
+  for (const auto& s : sections().all())
     if (s.in_train) names.push_back(s.name);
   return join(names, ", ");
 }
@@ -89,13 +82,11 @@ std::string train_section_names() {
 }  // namespace train_config_detail
 
 const std::vector<StageSection>& stage_sections() {
-  return train_config_detail::sections();
+  return train_config_detail::sections().all();
 }
 
 const StageSection* find_stage_section(const std::string& name) {
-  for (const auto& s : stage_sections())
-    if (s.name == name) return &s;
-  return nullptr;
+  return train_config_detail::sections().find(name);
 }
 
 void add_stage_section(const StageSection& section) {
@@ -103,20 +94,11 @@ void add_stage_section(const StageSection& section) {
       section.name.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") != std::string::npos)
     throw ConfigError("add_stage_section: " + quote(section.name) +
                       " is not a section name (lower-case letters, digits, _)");
-  if (find_stage_section(section.name))
-    throw ConfigError("add_stage_section: train." + section.name + " exists already");
-  train_config_detail::sections().push_back(section);
+  train_config_detail::sections().add(section);
 }
 
 void remove_stage_section(const std::string& name) {
-  auto& t = train_config_detail::sections();
-  for (size_t i = 0; i < t.size(); ++i)
-    if (t[i].name == name) {
-      if (i < train_config_detail::builtin_count())
-        throw ConfigError("remove_stage_section: train." + name + " is a built-in section");
-      t.erase(t.begin() + static_cast<std::ptrdiff_t>(i));
-      return;
-    }
+  train_config_detail::sections().remove(name);
 }
 
 StageTrainConfig stage_train_config_from(ConfigReader& r, const StageTrainConfig& d,

@@ -9,6 +9,7 @@
 #include "datasets/cache.h"
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/registry.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/safetensors.h"
 #include "phonemenet/modules/weights.h"
@@ -44,40 +45,34 @@ void check_family(const ModelFamily& f, const std::vector<ModelFamily>& others) 
   }
 }
 
-std::vector<ModelFamily>& families() {
-  static std::vector<ModelFamily> all = [] {
-    std::vector<ModelFamily> b;
-    for (ModelFamily f : {phonemenet_family(), faceformer_family(), codetalker_family()}) {
-      check_family(f, b);
-      b.push_back(std::move(f));
-    }
-    return b;
-  }();
-  return all;
+std::vector<ModelFamily> builtin_families() {
+  std::vector<ModelFamily> b;
+  for (ModelFamily f : {phonemenet_family(), faceformer_family(), codetalker_family()}) {
+    check_family(f, b);
+    b.push_back(std::move(f));
+  }
+  return b;
 }
 
-constexpr size_t kBuiltinFamilies = 3;
+Registry<ModelFamily>& families() {
+  static Registry<ModelFamily> all(
+      builtin_families, [](const ModelFamily& f) { return f.name; }, "model family");
+  return all;
+}
 
 }  // namespace family_detail
 
 const std::vector<ModelFamily>& model_families() {
-  return family_detail::families();
+  return family_detail::families().all();
 }
 
 void add_model_family(const ModelFamily& family) {
-  family_detail::check_family(family, family_detail::families());
-  family_detail::families().push_back(family);
+  family_detail::check_family(family, model_families());
+  family_detail::families().add(family);
 }
 
 void remove_model_family(const std::string& name) {
-  auto& all = family_detail::families();
-  for (size_t i = 0; i < all.size(); ++i)
-    if (all[i].name == name) {
-      if (i < family_detail::kBuiltinFamilies)
-        throw ConfigError("remove_model_family: " + quote(name) + " is a built-in family");
-      all.erase(all.begin() + static_cast<std::ptrdiff_t>(i));
-      return;
-    }
+  family_detail::families().remove(name);
 }
 
 std::string stage_run_dir(const ExperimentConfig& cfg, const std::string& stage) {
