@@ -104,7 +104,9 @@ class StreamSignals {
 /// keeping the WAV, and exits 1 naming it.
 struct StdoutFailed {};
 
-int run_stream(const StreamArgs& a, const Context& ctx) {
+/// The option combinations stream refuses, and the WAV's path: checked before the model loads, so
+/// a folder or a device that cannot take the WAV is reported now, not after the session.
+void check_stream_args(const StreamArgs& a) {
   if (a.live_link.empty() && !a.json && a.wav.empty() && !a.play)
     throw ConfigError(
         "stream: nothing to stream to: give --live-link HOST:PORT, --json, --wav FILE and/or --play");
@@ -113,9 +115,32 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
   if (a.play && a.no_pace)
     throw ConfigError(
         "stream: --play plays the speech at the frame rate; it cannot be combined with --no-pace");
-  // Every output is checked before the model loads: a folder or a device that cannot take the WAV is
-  // reported now, not after the session.
   if (!a.wav.empty()) check_output_path(a.wav, "stream --wav");
+}
+
+/// The exit of a session whose summary is printed: DataError when stdout failed or a sentence could
+/// not be streamed (naming what was kept), 130 when interrupted, else 0.
+int stream_exit(const StreamArgs& a, bool stdout_failed, int64_t frames, size_t streamed, size_t bad) {
+  if (stdout_failed || !std::cout)
+    throw DataError("stream: stdout stopped taking the output (closed pipe or full disk) after " +
+                    std::to_string(frames) + " frame(s)" +
+                    (a.wav.empty() ? std::string() : "; the speech of what was streamed is in " + a.wav));
+  if (g_stream_stop) {
+    spdlog::warn("stream: interrupted; {} frame(s) of {} sentence(s) kept{}", frames, streamed,
+                 a.wav.empty() ? "" : " in " + a.wav);
+    return 130;
+  }
+  if (bad > 0 && streamed == 0)
+    throw DataError("stream: no sentence could be streamed (" + std::to_string(bad) + " listed above)");
+  if (bad > 0)
+    throw DataError("stream: " + std::to_string(bad) + " sentence(s) could not be streamed (listed above; " +
+                    "the other " + std::to_string(streamed) + " were streamed" +
+                    (a.wav.empty() ? "" : " and written to " + a.wav) + ")");
+  return 0;
+}
+
+int run_stream(const StreamArgs& a, const Context& ctx) {
+  check_stream_args(a);
   std::unique_ptr<UdpSender> udp;
   if (!a.live_link.empty()) udp = std::make_unique<UdpSender>(a.live_link);
   // The device is opened first: a missing sound card is reported before the model loads.
@@ -218,23 +243,7 @@ int run_stream(const StreamArgs& a, const Context& ctx) {
                                                          nlohmann::json::error_handler_t::replace)
             << "\n";
   std::cout.flush();
-  if (stdout_failed || !std::cout)
-    throw DataError("stream: stdout stopped taking the output (closed pipe or full disk) after " +
-                    std::to_string(streamer.frames_sent()) + " frame(s)" +
-                    (a.wav.empty() ? std::string() : "; the speech of what was streamed is in " + a.wav));
-  if (g_stream_stop) {
-    spdlog::warn("stream: interrupted; {} frame(s) of {} sentence(s) kept{}", streamer.frames_sent(),
-                 sentences.size(), a.wav.empty() ? "" : " in " + a.wav);
-    return 130;
-  }
-  const size_t bad = failed.size();
-  if (bad > 0 && sentences.empty())
-    throw DataError("stream: no sentence could be streamed (" + std::to_string(bad) + " listed above)");
-  if (bad > 0)
-    throw DataError("stream: " + std::to_string(bad) + " sentence(s) could not be streamed (listed above; " +
-                    "the other " + std::to_string(sentences.size()) + " were streamed" +
-                    (a.wav.empty() ? "" : " and written to " + a.wav) + ")");
-  return 0;
+  return stream_exit(a, stdout_failed, streamer.frames_sent(), sentences.size(), failed.size());
 }
 
 /// "" when `v` is a finite number in [0, max], else the message CLI11 prints (exit 2), naming `v`.

@@ -333,6 +333,70 @@ struct SpeechCorpus {
   torch::Tensor mel_mean, mel_std;
 };
 
+/// One sentence spoken by one voice (flite): its phones, durations and features [T, m + 2] (log-mel,
+/// log F0, log energy; not normalised), the voiced frames, the frames padded at the end, the seconds.
+struct Spoken {
+  Sample sample;
+  torch::Tensor voiced;
+  int64_t padded = 0;
+  double seconds = 0;
+};
+
+Spoken spoken_sample(const PretrainConfig& cfg, LogMel& logmel, const std::string& sentence, size_t i,
+                     size_t v) {
+  const int64_t m = cfg.model.n_mels();
+  int64_t padded = 0;
+  SpokenText st;
+  try {
+    st = speak_text(sentence, cfg.voices[v], cfg.stretch);
+  } catch (const Error& e) {
+    throw DataError("pretrain: sentence " + std::to_string(i + 1) + " " + quote(sentence) + ", voice " +
+                    cfg.voices[v] + ": " + describe_exception(e));
+  }
+  const torch::Tensor wave = st.audio.samples.reshape({-1}).to(torch::kFloat);
+  if (!torch::isfinite(wave).all().item<bool>())
+    throw DataError("pretrain: flite voice " + cfg.voices[v] + " made non-finite samples for " +
+                    quote(sentence));
+  Sample s;
+  s.subject = static_cast<int64_t>(v);
+  s.utterance = cfg.voices[v] + "/sent_" + std::to_string(i + 1);
+  s.text = sentence;
+  s.phones = st.timing.phone_symbols();
+  std::vector<double> phone_seconds;
+  for (const auto& p : st.timing.phones) phone_seconds.push_back(p.end - p.start);
+  s.durations = durations_to_frames(phone_seconds, static_cast<int>(kFps));
+  s.fps = static_cast<int>(kFps);
+  int64_t t = 0;
+  for (int64_t d : s.durations) t += d;
+  if (t < 1) throw DataError("pretrain: " + s.utterance + " is empty");
+  torch::Tensor mel = logmel(wave.unsqueeze(0)).squeeze(0);  // [1 + N/hop, m]
+  const PitchTrack pitch = estimate_pitch(wave, kRate, kHop);
+  torch::Tensor lf0 = interpolated_log_f0(pitch);
+  torch::Tensor energy = frame_log_energy(wave, kHop, kMelWindow);
+  torch::Tensor voiced = pitch.voiced;
+  if (mel.size(0) < t) {  // the phones may end a frame after the last full mel frame
+    padded = t - mel.size(0);
+    const int64_t extra = t - mel.size(0);
+    mel = torch::cat({mel, mel.narrow(0, mel.size(0) - 1, 1).expand({extra, m})});
+    lf0 = torch::cat({lf0, lf0.narrow(0, lf0.size(0) - 1, 1).expand({extra})});
+    energy = torch::cat({energy, energy.narrow(0, energy.size(0) - 1, 1).expand({extra})});
+    voiced = torch::cat({voiced, torch::zeros({extra}, torch::kBool)});
+  }
+  mel = mel.narrow(0, 0, t);
+  lf0 = lf0.narrow(0, 0, t);
+  energy = energy.narrow(0, 0, t);
+  voiced = voiced.narrow(0, 0, t);
+  s.deltas = torch::cat({mel, lf0.unsqueeze(1), energy.unsqueeze(1)}, 1).contiguous();
+  if (!torch::isfinite(s.deltas).all().item<bool>())
+    throw DataError("pretrain: non-finite features for " + s.utterance + " " + quote(s.text));
+  Spoken out;
+  out.seconds = st.timing.total_seconds;
+  out.sample = std::move(s);
+  out.voiced = voiced;
+  out.padded = padded;
+  return out;
+}
+
 /// The speech of every sentence and voice, normalised (training statistics). `probe_only`: only the
 /// held-out sentences of the first voice, not normalised (what the probes need).
 SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = false) {
@@ -372,46 +436,11 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = fa
     const Split split = split_from_name(splits[i]);
     if (probe_only && split == Split::kTrain) continue;
     for (size_t v = 0; v < (probe_only ? 1 : cfg.voices.size()); ++v) {
-      SpokenText st;
-      try {
-        st = speak_text(sc.sentences[i], cfg.voices[v], cfg.stretch);
-      } catch (const Error& e) {
-        throw DataError("pretrain: sentence " + std::to_string(i + 1) + " " + quote(sc.sentences[i]) +
-                        ", voice " + cfg.voices[v] + ": " + describe_exception(e));
-      }
-      const torch::Tensor wave = st.audio.samples.reshape({-1}).to(torch::kFloat);
-      if (!torch::isfinite(wave).all().item<bool>())
-        throw DataError("pretrain: flite voice " + cfg.voices[v] + " made non-finite samples for " +
-                        quote(sc.sentences[i]));
-      Sample s;
-      s.subject = static_cast<int64_t>(v);
-      s.utterance = cfg.voices[v] + "/sent_" + std::to_string(i + 1);
-      s.text = sc.sentences[i];
-      s.phones = st.timing.phone_symbols();
-      std::vector<double> phone_seconds;
-      for (const auto& p : st.timing.phones) phone_seconds.push_back(p.end - p.start);
-      s.durations = durations_to_frames(phone_seconds, static_cast<int>(kFps));
-      s.fps = static_cast<int>(kFps);
-      int64_t t = 0;
-      for (int64_t d : s.durations) t += d;
-      if (t < 1) throw DataError("pretrain: " + s.utterance + " is empty");
-      torch::Tensor mel = logmel(wave.unsqueeze(0)).squeeze(0);  // [1 + N/hop, m]
-      const PitchTrack pitch = estimate_pitch(wave, kRate, kHop);
-      torch::Tensor lf0 = interpolated_log_f0(pitch);
-      torch::Tensor energy = frame_log_energy(wave, kHop, kMelWindow);
-      torch::Tensor voiced = pitch.voiced;
-      if (mel.size(0) < t) {  // the phones may end a frame after the last full mel frame
-        padded_frames += t - mel.size(0);
-        const int64_t extra = t - mel.size(0);
-        mel = torch::cat({mel, mel.narrow(0, mel.size(0) - 1, 1).expand({extra, m})});
-        lf0 = torch::cat({lf0, lf0.narrow(0, lf0.size(0) - 1, 1).expand({extra})});
-        energy = torch::cat({energy, energy.narrow(0, energy.size(0) - 1, 1).expand({extra})});
-        voiced = torch::cat({voiced, torch::zeros({extra}, torch::kBool)});
-      }
-      mel = mel.narrow(0, 0, t);
-      lf0 = lf0.narrow(0, 0, t);
-      energy = energy.narrow(0, 0, t);
-      voiced = voiced.narrow(0, 0, t);
+      Spoken sp = spoken_sample(cfg, logmel, sc.sentences[i], i, v);
+      Sample& s = sp.sample;
+      const int64_t t = s.deltas.size(0);
+      const torch::Tensor lf0 = s.deltas.select(1, m), voiced = sp.voiced;
+      padded_frames += sp.padded;
       if (split == Split::kTrain) {
         const torch::Tensor lv = lf0.index({voiced});
         f0_sum[v] += lv.sum().item<double>();
@@ -420,10 +449,7 @@ SpeechCorpus build_speech_corpus(const PretrainConfig& cfg, bool probe_only = fa
       }
       voiced_frames += voiced.sum().item<int64_t>();
       all_frames += t;
-      s.deltas = torch::cat({mel, lf0.unsqueeze(1), energy.unsqueeze(1)}, 1).contiguous();
-      if (!torch::isfinite(s.deltas).all().item<bool>())
-        throw DataError("pretrain: non-finite features for " + s.utterance + " " + quote(s.text));
-      seconds += st.timing.total_seconds;
+      seconds += sp.seconds;
       pc->samples.push_back(std::move(s));
       pc->splits.push_back(split);
       ++done;
