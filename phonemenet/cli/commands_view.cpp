@@ -19,6 +19,7 @@
 
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/runtime.h"
 #include "phonemenet/export/exporters.h"
 #include "phonemenet/infer/synthesize.h"
@@ -45,15 +46,6 @@ extern "C" void stop_view(int) {
   if (g_server) g_server->stop();
 }
 
-/// Removes the synthesised panels' folder when the command ends (also after Ctrl-C: the server stops).
-struct TempDir {
-  std::string path;
-  ~TempDir() {
-    std::error_code ec;
-    if (!path.empty()) fs::remove_all(path, ec);
-  }
-};
-
 int run_view(const ViewArgs& a, const Context& ctx) {
   if (a.run.empty() != a.text.empty()) throw ConfigError("view: --run and --text go together");
   if (a.paths.empty() && a.run.empty())
@@ -61,20 +53,16 @@ int run_view(const ViewArgs& a, const Context& ctx) {
         "view: give PATH... (export folders, .glb files, evaluation folders) and/or --run DIR --text T");
   ViewSession session;
   if (!a.paths.empty()) session = build_view_session(a.paths);
-  TempDir tmp;
+  std::unique_ptr<PrivateTempDir> tmp;
   if (!a.run.empty()) {
     RunConfig rc;
     rc.threads = ctx.threads;
     rc.seed = static_cast<int64_t>(a.seed);
     setup_runtime(rc);
     const LoadedRun run = load_run(a.run, "cpu", a.which);
-    // A fresh private folder (mkdtemp: mode 0700, a name no other user can take first).
-    std::string pattern = (fs::temp_directory_path() / "phonemenet-view-XXXXXX").string();
-    if (!::mkdtemp(pattern.data()))
-      throw DataError("view: cannot make a temporary folder in " + fs::temp_directory_path().string() + ": " +
-                      std::strerror(errno));
-    tmp.path = pattern;
-    const std::vector<SynthesizedPanel> made = synthesize_panels(run, a.text, a.subjects, a.seed, tmp.path);
+    tmp = std::make_unique<PrivateTempDir>("phonemenet-view", "view --run");  // kept while the page serves
+    const std::vector<SynthesizedPanel> made =
+        synthesize_panels(run, a.text, a.subjects, a.seed, tmp->path());
     std::vector<std::string> dirs;
     for (const SynthesizedPanel& m : made) dirs.push_back(m.dir);
     ViewSession run_session = build_view_session(dirs);

@@ -210,4 +210,20 @@ void write_output_with(const std::string& path, const std::function<void(const s
   commit(tmp, t.path, path);
 }
 
+PrivateTempDir::PrivateTempDir(const std::string& prefix, const std::string& what) {
+  std::error_code ec;
+  const std::filesystem::path base = std::filesystem::temp_directory_path(ec);
+  if (ec) throw DataError(what + ": no temporary folder ($TMPDIR or /tmp): " + ec.message());
+  std::string pattern = (base / (prefix + "-XXXXXX")).string();
+  if (::mkdtemp(pattern.data()) == nullptr)
+    throw DataError(what + ": cannot make a temporary folder in " + base.string() + ": " +
+                    std::strerror(errno));
+  path_ = pattern;
+}
+
+PrivateTempDir::~PrivateTempDir() {
+  std::error_code ec;
+  std::filesystem::remove_all(path_, ec);
+}
+
 }  // namespace phonemenet

@@ -46,4 +46,21 @@ void write_output(const std::string& path, const std::string& bytes, OutputLink 
 void write_output_with(const std::string& path, const std::function<void(const std::string& tmp)>& write,
                        OutputLink link = OutputLink::kFollow);
 
+/// A new private scratch folder: mkdtemp (mode 0700, a name no other user can take first) of
+/// PREFIX-XXXXXX in std::filesystem::temp_directory_path() ($TMPDIR, else /tmp), removed with all it
+/// holds when this goes. DataError naming `what`, the folder and the reason when it cannot be made.
+///
+///   PrivateTempDir tmp("phonemenet-ffmpeg", path);  run(..., tmp.path() + "/audio.wav");
+class PrivateTempDir {
+ public:
+  PrivateTempDir(const std::string& prefix, const std::string& what);
+  ~PrivateTempDir();
+  PrivateTempDir(const PrivateTempDir&) = delete;
+  PrivateTempDir& operator=(const PrivateTempDir&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
 }  // namespace phonemenet

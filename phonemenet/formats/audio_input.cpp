@@ -16,6 +16,7 @@
 
 #include "phonemenet/core/bytes.h"
 #include "phonemenet/core/errors.h"
+#include "phonemenet/core/output.h"
 #include "phonemenet/core/process.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/formats/wav.h"
@@ -123,10 +124,8 @@ std::string ffmpeg_audio_wav(const std::string& path) {
                     " file needs the ffmpeg program, not found at " + ffmpeg +
                     " (install Debian's ffmpeg, or set PHONEMENET_FFMPEG to its path)");
   }
-  std::string dir = (fs::temp_directory_path() / "phonemenet-ffmpeg-XXXXXX").string();
-  if (::mkdtemp(dir.data()) == nullptr)
-    throw DataError(path + ": cannot create a temporary folder for ffmpeg");
-  const std::string wav = dir + "/audio.wav", log = dir + "/ffmpeg.log";
+  const PrivateTempDir tmp("phonemenet-ffmpeg", path + ": ffmpeg's output");
+  const std::string wav = tmp.path() + "/audio.wav", log = tmp.path() + "/ffmpeg.log";
   // The first audio stream, as it is (channels and rate kept: the caller converts and reports).
   const int rc = run_program({ffmpeg, "-nostdin", "-v", "error", "-i", path, "-map", "0:a:0", "-vn", "-c:a",
                               "pcm_f32le", "-f", "wav", "-y", wav},
@@ -135,7 +134,6 @@ std::string ffmpeg_audio_wav(const std::string& path) {
   std::error_code ec;
   if (fs::exists(log, ec)) message = trim(read_file_bytes(log));
   if (rc == 0 && fs::exists(wav, ec)) bytes = read_file_bytes(wav);
-  fs::remove_all(dir, ec);
   if (rc != 0 || bytes.empty()) {
     if (message.find("matches no streams") != std::string::npos) {
       throw NoAudioStream(path + ": the file has no audio stream");

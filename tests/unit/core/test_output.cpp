@@ -7,6 +7,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <thread>
 
@@ -109,6 +110,55 @@ TEST(Output, ALinkTheUserNamedIsFollowedALinkInsideAnOutputIsReplaced) {
   EXPECT_FALSE(fs::exists(dir.file("nowhere")));
   fs::create_symlink("loop", dir.file("loop"));
   PN_EXPECT_THROW_WITH(write_output(dir.file("loop"), "x"), DataError, "too many levels of symbolic links");
+}
+
+/// Sets an environment variable for a scope and restores it.
+class EnvFor {
+ public:
+  EnvFor(const char* name, const std::string& value) : name_(name) {
+    const char* old = std::getenv(name);
+    had_ = old != nullptr;
+    if (had_) old_ = old;
+    ::setenv(name, value.c_str(), 1);
+  }
+  ~EnvFor() {
+    if (had_)
+      ::setenv(name_, old_.c_str(), 1);
+    else
+      ::unsetenv(name_);
+  }
+
+ private:
+  const char* name_;
+  bool had_ = false;
+  std::string old_;
+};
+
+// The private scratch folder of `view --run` and the ffmpeg reader: 0700, under $TMPDIR, gone with
+// everything in it afterwards; a $TMPDIR that is no folder is one error naming the caller.
+TEST(Output, PrivateTempDirIsPrivateAndRemovedWithItsFiles) {
+  test::TempDir dir("privtmp");
+  std::string path;
+  {
+    EnvFor env("TMPDIR", dir.path().string());
+    const PrivateTempDir tmp("phonemenet-test", "the test");
+    path = tmp.path();
+    EXPECT_EQ(std::filesystem::path(path).parent_path(), dir.path());
+    EXPECT_EQ(std::filesystem::path(path).filename().string().rfind("phonemenet-test-", 0), 0U) << path;
+    struct stat st {};
+    ASSERT_EQ(::stat(path.c_str(), &st), 0);
+    EXPECT_EQ(st.st_mode & 0777, 0700U);
+    test::write_file(path + "/inside/file.txt", "x");
+  }
+  EXPECT_FALSE(std::filesystem::exists(path));
+  test::write_file(dir.file("not_a_folder"), "x");
+  EnvFor env("TMPDIR", dir.file("not_a_folder"));
+  try {
+    const PrivateTempDir tmp("phonemenet-test", "the test");
+    ADD_FAILURE() << "made " << tmp.path();
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("the test"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace output_test
