@@ -6,7 +6,7 @@
 /// Everything that asks "which kind of run is this?" (train, evaluate, synthesize, experiment) asks
 /// this registry, so a new family is its file plus its line in the list of family.cpp:
 ///
-///   family_phonemenet.cpp   stages vqvae, phonemenet   text   (run loaded by train/run_loader.h)
+///   family_phonemenet.cpp   stages vqvae, phonemenet   text   (load_text; run_loader.h load_run)
 ///   family_faceformer.cpp   stage faceformer           speech
 ///   family_codetalker.cpp   stage codetalker           speech (uses the shared stage-1 VQ-VAE)
 ///
@@ -70,6 +70,10 @@ struct ModelFamily {
   /// Speech families: builds the model of a run from its header and loads header.checkpoint into it
   /// (eval mode, on `device`).
   std::shared_ptr<SpeechModel> (*load_speech)(const RunHeader& header, const torch::Device& device) = nullptr;
+  /// Text families: builds the model of a run whose header `run` holds (run_loader.h LoadedRun: a
+  /// PhonemeNet and its symbol table) and loads run.checkpoint into it (eval mode, on `device`).
+  /// load_run finds a run's text family through this slot, as load_speech_run does through load_speech.
+  void (*load_text)(LoadedRun& run, const torch::Device& device) = nullptr;
 };
 
 /// Every family, in the order `--stage` lists them (the built-ins, then those add_model_family added).

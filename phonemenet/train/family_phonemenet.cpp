@@ -195,12 +195,30 @@ TrainResult train(const ExperimentConfig& cfg, const TrainRunOptions& o, bool lo
 
 }  // namespace family_phonemenet_detail
 
+namespace family_phonemenet_detail {
+
+/// The PhonemeNet of a run (its header read into `run`): built from the config it was trained with
+/// and the stage-1 sizes run.json keeps, the checkpoint loaded, eval mode, on `device`.
+void load_text(LoadedRun& run, const torch::Device& device) {
+  run.symbols = parse_symbol_table(run.info.value("symbols", std::string("speechbrain")));
+  PhonemeNetOptions po =
+      phonemenet_options(run.config.model, run.vertices, static_cast<int64_t>(run.subjects.size()));
+  if (po.use_vq_prior()) po.vqvae = run.stage1_options();  // the stage-1 run's sizes, kept in run.json
+  run.model = PhonemeNet(po);
+  load_checkpoint(run.checkpoint, *run.model, nullptr);
+  run.model->to(device);
+  run.model->eval();
+}
+
+}  // namespace family_phonemenet_detail
+
 ModelFamily phonemenet_family() {
   ModelFamily f;
   f.name = "phonemenet";
   f.input = FamilyInput::kText;
   f.stages = {"vqvae", "phonemenet"};
   f.train = &family_phonemenet_detail::train;
+  f.load_text = &family_phonemenet_detail::load_text;
   return f;
 }
 

@@ -9,6 +9,7 @@
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/train/checkpoint.h"
+#include "phonemenet/train/family.h"
 #include "phonemenet/train/train_run.h"
 
 namespace phonemenet {
@@ -111,16 +112,21 @@ VqVae load_vqvae_run(const std::string& dir, ExperimentConfig* config, nlohmann:
 }
 
 LoadedRun load_run(const std::string& dir, const std::string& device, const std::string& which) {
+  // The text family whose run this is (its own stage folder, or a run dir holding one), through the
+  // family registry's load_text slot, as load_speech_run does for the speech families.
+  const ModelFamily* f = nullptr;
+  for (const ModelFamily& g : model_families())
+    if (g.input == FamilyInput::kText && g.load_text) {
+      if (run_stage(dir) == g.name || run_stage((std::filesystem::path(dir) / g.name).string()) == g.name) {
+        f = &g;
+        break;
+      }
+      if (!f) f = &g;  // none matches: the first one's folder, whose absence read_run_header reports
+    }
+  if (!f) throw DataError(dir + ": no text-driven model family can load runs (train/family.cpp)");
   LoadedRun run;
-  static_cast<RunHeader&>(run) = read_run_header(resolve_stage_dir(dir, "phonemenet"), which);
-  run.symbols = parse_symbol_table(run.info.value("symbols", std::string("speechbrain")));
-  PhonemeNetOptions po =
-      phonemenet_options(run.config.model, run.vertices, static_cast<int64_t>(run.subjects.size()));
-  if (po.use_vq_prior()) po.vqvae = run.stage1_options();  // the stage-1 run's sizes, kept in run.json
-  run.model = PhonemeNet(po);
-  load_checkpoint(run.checkpoint, *run.model, nullptr);
-  run.model->to(torch::Device(device));
-  run.model->eval();
+  static_cast<RunHeader&>(run) = read_run_header(resolve_stage_dir(dir, f->name), which);
+  f->load_text(run, torch::Device(device));
   return run;
 }
 
