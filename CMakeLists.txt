@@ -77,7 +77,7 @@ add_custom_target(phonemenet_version_stamp
 # Library layering, lowest first; each links only the ones before it (never the reverse):
 #   phonemenet            core/ formats/ text/ modules/ config/   (no datasets, no files in modules/)
 #   phonemenet_datasets   datasets/ (+ datasets/synthetic/)       rigs, corpora, splits, cache
-#   phonemenet_pipeline   phonemenet/{train,infer,export}/        model families, trainers, inference, exporters
+#   phonemenet_pipeline   phonemenet/{train,infer,export,bench}/  model families, trainers, inference, exporters, benchmarks
 #   phonemenet_evaluation evaluation/                             metrics (tensors only), evaluator, reports
 #   phonemenet_view       phonemenet/view/                        the viewer's session and HTTP server (links phonemenet)
 #   phonemenet_cli        phonemenet/cli/                         commands; the `phonemenet` executable on top

@@ -11,7 +11,7 @@ install(TARGETS ${_pn_targets} EXPORT phonemenetTargets
         INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 foreach(dir phonemenet datasets evaluation)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/${dir}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/${dir}
-          FILES_MATCHING PATTERN "*.h")
+          FILES_MATCHING PATTERN "*.h" PATTERN "*_internal.h" EXCLUDE)  # *_internal.h: shared by a room's files only
 endforeach()
 install(FILES ${PROJECT_BINARY_DIR}/generated/phonemenet/core/version_stamp.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/phonemenet/core)

@@ -1,7 +1,7 @@
 #pragma once
 /// What evaluator.cpp (the scoring loop), evaluation_report.cpp (table.md, table.csv, results.json,
-/// plots, the CLI summary) and evaluation_view.cpp (OUT/view/) share. Not installed; the library's
-/// interface is evaluator.h.
+/// plots, the CLI summary) and evaluation_view.cpp (OUT/view/) share. Not installed
+/// (cmake/PhonemenetInstall.cmake leaves *_internal.h out); the library's interface is evaluator.h.
 #include <nlohmann/json.hpp>
 
 #include <string>

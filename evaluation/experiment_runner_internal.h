@@ -1,8 +1,8 @@
 #pragma once
 /// What experiment_spec.cpp (the spec and the layered configs), experiment_runner.cpp (plan,
 /// calibration, training, evaluation per seed) and experiment_report.cpp (the table over seeds and
-/// the figures) share: the spec, the jobs and the Runner. Not installed; the library's interface is
-/// experiment_runner.h.
+/// the figures) share: the spec, the jobs and the Runner. Not installed (cmake/PhonemenetInstall.cmake leaves
+/// *_internal.h out); the library's interface is experiment_runner.h.
 #include <nlohmann/json.hpp>
 #include <spdlog/sinks/sink.h>
 #include <spdlog/spdlog.h>

@@ -17,7 +17,7 @@
 
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/runtime.h"
-#include "phonemenet/train/bench.h"
+#include "phonemenet/bench/bench.h"
 
 namespace phonemenet::cli {
 

@@ -18,7 +18,7 @@
 #include "phonemenet/core/strings.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/modules/weights.h"
-#include "phonemenet/train/bench.h"
+#include "phonemenet/bench/bench.h"
 #include "phonemenet/train/family.h"
 
 namespace phonemenet::cli {

@@ -1,7 +1,5 @@
 # train/ sources, relative to phonemenet/train/.
 list(APPEND PHONEMENET_PIPELINE_SOURCES checkpoint.cpp trainer.cpp optimizer.cpp stages.cpp run_loader.cpp
-     bench.cpp  # cost models and measurements (bench, model summary)
-     bench_align.cpp  # bench align: the forced aligner's accuracy
      pretrain_encoder.cpp  # pretrain encoder: FastSpeech 2 on flite speech
      family.cpp  # the model-family registry and what every family's stages share
      family_phonemenet.cpp  # stages vqvae, phonemenet

@@ -6,7 +6,7 @@
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/modules/weights.h"
-#include "phonemenet/train/bench.h"
+#include "phonemenet/bench/bench.h"
 #include "phonemenet/train/stages.h"
 #include "tests/support.h"
 #include "train_fixtures.h"
@@ -354,7 +354,7 @@ TEST(Stages, PrefixFeedbackFeedsPrefixDecodesOfTheCodes) {
 namespace phonemenet {
 namespace {
 
-// The bench module (train/bench.h) times one step of each stage of a config's model and reports the
+// The bench module (bench/bench.h) times one step of each stage of a config's model and reports the
 // analytic GFLOP next to the time; an unknown generate mode is refused before any work.
 TEST(Bench, TrainStepOfEachStageAndModeCheck) {
   using namespace bench;  // NOLINT: test scope

@@ -17,7 +17,7 @@
 #include "phonemenet/text/align.h"
 #include "phonemenet/text/phones.h"
 #include "phonemenet/text/speech.h"
-#include "phonemenet/train/bench.h"
+#include "phonemenet/bench/bench.h"
 
 namespace phonemenet::bench {
 

@@ -1,5 +1,5 @@
-// Cost models and measurements for `phonemenet bench` and `model summary` (train/bench.h).
-#include "phonemenet/train/bench.h"
+// Cost models and measurements for `phonemenet bench` and `model summary` (bench/bench.h).
+#include "phonemenet/bench/bench.h"
 
 #include <ATen/Parallel.h>
 #include <c10/core/InferenceMode.h>
