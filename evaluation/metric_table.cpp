@@ -222,6 +222,14 @@ void add_metric(const MetricDef& def) {
                       " pools over frames or utterances but has neither compute nor sum");
   if (def.pooling == MetricPooling::kSpans && !def.lip_piece)
     throw ConfigError("add_metric: metric " + quote(def.key) + " pools over spans but has no lip_piece");
+  if (def.lipsync && def.compute)
+    throw ConfigError("add_metric: metric " + quote(def.key) +
+                      ": a lip-sync metric is computed from the lip curves (lipsync.h), not by compute; "
+                      "give it value and lip_piece, or lipsync: false");
+  if ((def.shown & (kMetricExperiment | kMetricInterval)) && def.per_sequence.empty() &&
+      def.pooling != MetricPooling::kSpans)
+    throw ConfigError("add_metric: metric " + quote(def.key) +
+                      " is resampled (experiment table or intervals) but names no per_sequence key");
   metric_table_detail::table().add(def);
 }
 

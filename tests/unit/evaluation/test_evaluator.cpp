@@ -608,6 +608,11 @@ TEST(MetricTable, EntriesAreCompleteAndUnique) {
   MetricDef empty;
   empty.key = "nothing";
   EXPECT_THROW(add_metric(empty), ConfigError);  // neither compute nor value
+  MetricDef unplaced = empty;
+  unplaced.compute = [](const torch::Tensor&, const torch::Tensor&, const MetricRegions&) { return 1.0; };
+  unplaced.shown = kMetricExperiment;
+  EXPECT_THROW(add_metric(unplaced), ConfigError);  // resampled, but no per-utterance key
+  EXPECT_EQ(find_metric("nothing"), nullptr);
 }
 
 }  // namespace test_evaluator_detail
