@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "datasets/synthetic/corpus_writer.h"
+#include "phonemenet/bench/bench.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/rng.h"
 #include "phonemenet/core/runtime.h"
@@ -17,7 +18,6 @@
 #include "phonemenet/text/align.h"
 #include "phonemenet/text/phones.h"
 #include "phonemenet/text/speech.h"
-#include "phonemenet/bench/bench.h"
 
 namespace phonemenet::bench {
 

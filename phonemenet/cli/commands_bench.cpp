@@ -15,9 +15,9 @@
 #include <memory>
 #include <string>
 
+#include "phonemenet/bench/bench.h"
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/core/runtime.h"
-#include "phonemenet/bench/bench.h"
 
 namespace phonemenet::cli {
 

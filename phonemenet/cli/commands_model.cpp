@@ -12,13 +12,13 @@
 #include <string>
 #include <vector>
 
+#include "phonemenet/bench/bench.h"
 #include "phonemenet/cli/cli.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/core/strings.h"
 #include "phonemenet/modules/phonemenet.h"
 #include "phonemenet/modules/weights.h"
-#include "phonemenet/bench/bench.h"
 #include "phonemenet/train/family.h"
 
 namespace phonemenet::cli {

@@ -107,9 +107,10 @@ TEST(Experiments, TrainSectionIsStrict) {
   PN_EXPECT_THROW_WITH(load_experiment(base, {"train.phonemenet.scheduled_sampling=1.5"}), ConfigError,
                        "scheduled_sampling");
   EXPECT_THROW(load_experiment(base, {"train.vqvae.scheduled_sampling=0.5"}), ConfigError);  // stage 2 only
-  EXPECT_DOUBLE_EQ(
-      load_experiment(base, {"train.phonemenet.scheduled_sampling=0.25"}).train.stage("phonemenet").scheduled_sampling,
-      0.25);
+  EXPECT_DOUBLE_EQ(load_experiment(base, {"train.phonemenet.scheduled_sampling=0.25"})
+                       .train.stage("phonemenet")
+                       .scheduled_sampling,
+                   0.25);
   const ExperimentConfig c = load_experiment(base, {"model.vqvae_run=/some/run"});
   EXPECT_EQ(c.train.vqvae_run, "/some/run");
   EXPECT_NE(c.resolved_yaml.find("vqvae_run: /some/run"), std::string::npos);

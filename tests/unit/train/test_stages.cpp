@@ -3,10 +3,10 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "phonemenet/bench/bench.h"
 #include "phonemenet/config/experiment.h"
 #include "phonemenet/core/errors.h"
 #include "phonemenet/modules/weights.h"
-#include "phonemenet/bench/bench.h"
 #include "phonemenet/train/stages.h"
 #include "tests/support.h"
 #include "train_fixtures.h"
