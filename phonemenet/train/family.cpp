@@ -119,6 +119,10 @@ bool any_family(const ModelFamily&) {
   return true;
 }
 
+bool text_family_with_loader(const ModelFamily& f) {
+  return f.input == FamilyInput::kText && f.load_text;
+}
+
 bool speech_family_with_loader(const ModelFamily& f) {
   return f.input == FamilyInput::kSpeech && f.load_speech;
 }
@@ -127,6 +131,14 @@ bool speech_family_with_loader(const ModelFamily& f) {
 
 const ModelFamily* family_of_run(const std::string& dir) {
   return family_detail::find_run_family(dir, &family_detail::any_family);
+}
+
+const ModelFamily* text_family_of_run(const std::string& dir) {
+  if (const ModelFamily* f = family_detail::find_run_family(dir, &family_detail::text_family_with_loader))
+    return f;
+  for (const ModelFamily& f : model_families())
+    if (family_detail::text_family_with_loader(f)) return &f;
+  return nullptr;
 }
 
 torch::Tensor LoadedSpeechRun::predict(const torch::Tensor& wave, int64_t frames, int64_t subject) const {

@@ -94,6 +94,11 @@ const ModelFamily& family_of_stage(const std::string& stage);
 /// stage folder, tried in registry order), or nullptr when there is none.
 const ModelFamily* family_of_run(const std::string& dir);
 
+/// The text family (one with load_text) whose run is in `dir`, found as family_of_run finds any; when
+/// none matches, the first text family (whose absent folder read_run_header then reports); nullptr when
+/// no family can load text-driven runs.
+const ModelFamily* text_family_of_run(const std::string& dir);
+
 /// Loads a speech-driven run (`dir` = its stage folder, or the run dir holding it). DataError when
 /// `dir` holds no run of a speech family.
 LoadedSpeechRun load_speech_run(const std::string& dir, const std::string& device = "cpu",

@@ -112,17 +112,9 @@ VqVae load_vqvae_run(const std::string& dir, ExperimentConfig* config, nlohmann:
 }
 
 LoadedRun load_run(const std::string& dir, const std::string& device, const std::string& which) {
-  // The text family whose run this is (its own stage folder, or a run dir holding one), through the
-  // family registry's load_text slot, as load_speech_run does for the speech families.
-  const ModelFamily* f = nullptr;
-  for (const ModelFamily& g : model_families())
-    if (g.input == FamilyInput::kText && g.load_text) {
-      if (run_stage(dir) == g.name || run_stage((std::filesystem::path(dir) / g.name).string()) == g.name) {
-        f = &g;
-        break;
-      }
-      if (!f) f = &g;  // none matches: the first one's folder, whose absence read_run_header reports
-    }
+  // The text family whose run this is, through the family registry's load_text slot, as
+  // load_speech_run does for the speech families.
+  const ModelFamily* f = text_family_of_run(dir);
   if (!f) throw DataError(dir + ": no text-driven model family can load runs (train/family.cpp)");
   LoadedRun run;
   static_cast<RunHeader&>(run) = read_run_header(resolve_stage_dir(dir, f->name), which);
